@@ -1,0 +1,84 @@
+# Build, test and run everything from a fresh clone:  make run  |  make test
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+CC     := gcc
+
+WARN    := -Wall -Wextra -Wpedantic -Werror
+CFLAGS  := -std=c99 -O2 -fPIC $(WARN) -fvisibility=hidden
+SANFLAGS := -std=c99 -O1 -g -fPIC $(WARN) -fvisibility=hidden -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined
+
+FMU_NAMES := $(patsubst fmus/%/variables.toml,%,$(wildcard fmus/*/variables.toml))
+NUMERIC_SRC := $(shell find src_c -name '*.c' -not -path 'src_c/fmi/*' | sort)
+ALL_C := $(shell find src_c fmus -name '*.c' -o -name '*.h' | sort)
+FMUBUILD := fmus/fmubuild.py
+FMI_HEADERS = $(shell $(PY) -c 'import fmpy, os; print(os.path.join(os.path.dirname(fmpy.__file__), "c-code"))')
+
+FMI2_FMUS := $(FMU_NAMES:%=fmus/dist/fmi2/%.fmu)
+FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
+ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
+CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
+
+.PHONY: all venv system-deps fmus asan-fmus ctests host run test clean bench
+all: fmus
+
+venv: $(STAMP)
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[test]'
+	@touch $@
+
+# Debian packages pip cannot give: libtbb12 (ecospy), valgrind, cmake (fmpy's source-FMU build).
+system-deps:
+	@missing=""; \
+	ldconfig -p | grep -q 'libtbb.so.12' || missing="$$missing libtbb12"; \
+	command -v valgrind >/dev/null || missing="$$missing valgrind"; \
+	command -v cmake >/dev/null || missing="$$missing cmake"; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
+	fi
+
+fmus: $(FMI2_FMUS) $(FMI3_FMUS)
+
+fmus/dist/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
+	$(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ --cc "$(CC)" --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
+fmus/dist/fmi3/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
+	$(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ --cc "$(CC)" --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
+
+# The same FMUs built with AddressSanitizer + UBSan, exercised by tests/c/fmu_host.c.
+asan-fmus: $(ASAN_FMUS)
+build/asan/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
+	$(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags "-fsanitize=address,undefined" --fmi-headers "$(FMI_HEADERS)"
+build/asan/fmi3/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
+	$(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags "-fsanitize=address,undefined" --fmi-headers "$(FMI_HEADERS)"
+
+# A plain C importer: loads an FMU binary with dlopen and drives it (sanitizer and valgrind runs, C floor benchmark).
+host: build/host/fmu_host build/host/fmu_host_asan
+build/host/fmu_host: tests/c/host/fmu_host.c $(STAMP)
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O2 -g $(WARN) -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
+build/host/fmu_host_asan: tests/c/host/fmu_host.c $(STAMP)
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O1 -g $(WARN) -fsanitize=address,undefined -fno-omit-frame-pointer -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
+
+# Unit tests of the pure numerics in src_c/ (no FMI): one binary per tests/c/test_*.c.
+ctests: $(CTEST_BINS)
+build/ctests/%: tests/c/%.c $(NUMERIC_SRC) $(shell find src_c tests/c -name '*.h')
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O1 -g $(WARN) -fsanitize=address,undefined -fno-omit-frame-pointer -Isrc_c -Itests/c -o $@ $< $(NUMERIC_SRC) -lm
+
+run: fmus
+	$(VENV)/bin/orchestrator run scenarios/flex1.toml
+
+test: system-deps fmus asan-fmus ctests host
+	$(PY) -m pytest -q tests
+
+bench: fmus host
+	$(PY) benchmarks/run_all.py
+
+clean:
+	rm -rf build fmus/dist results

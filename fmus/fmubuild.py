@@ -1,0 +1,466 @@
+#!/usr/bin/env python3
+"""Builds one FMU archive (FMI 2.0 or 3.0 Co-Simulation) from its variable table.
+
+fmus/<Name>/variables.toml is the single source of truth: the value-reference enum and ModelData struct
+(model_variables.h/.c), both modelDescription.xml files, buildDescription.xml and the variable table of the
+documentation are all generated from it. The archive ships binaries/, sources/ and documentation/.
+
+    python fmus/fmubuild.py --name Flex1MasterRobot --fmi 2 --out fmus/dist/fmi2/Flex1MasterRobot.fmu \
+        --cc gcc --cflags "..." --fmi-headers DIR
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import html
+import os
+import pathlib
+import shlex
+import shutil
+import subprocess
+import sys
+import tempfile
+import tomllib
+import uuid
+import zipfile
+from xml.sax.saxutils import quoteattr
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+SRC_C = ROOT / "src_c"
+FRAMEWORK = ["fmi/fmu_model.h", "fmi/instance.h", "fmi/instance.c"]
+ADAPTER = {2: "fmi/fmi2Functions.c", 3: "fmi/fmi3Functions.c"}
+PLATFORM_DIR = {2: "linux64", 3: "x86_64-linux"}
+
+# SI base-unit exponents of every unit a variable table may use.
+UNITS: dict[str, dict[str, int]] = {
+    "s": {"s": 1}, "1/s": {"s": -1}, "1/s2": {"s": -2}, "1/s3": {"s": -3}, "1/s4": {"s": -4},
+    "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2}, "rad/s3": {"rad": 1, "s": -3},
+    "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "m/s2": {"m": 1, "s": -2},
+    "kg": {"kg": 1}, "kg.m2": {"kg": 1, "m": 2},
+    "N": {"kg": 1, "m": 1, "s": -2}, "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1}, "N/(m.s)": {"kg": 1, "s": -3},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1}, "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "N.m/(rad.s)": {"kg": 1, "m": 2, "s": -3, "rad": -1},
+    "s/rad": {"s": 1, "rad": -1}, "s/m": {"s": 1, "m": -1}, "1": {},
+}
+TYPES = {"Float64": ("double", "TYPE_FLOAT64", "Real"), "Int32": ("int32_t", "TYPE_INT32", "Integer"),
+         "Boolean": ("int", "TYPE_BOOLEAN", "Boolean")}
+CAUSALITIES = {"parameter": "CAUSALITY_PARAMETER", "input": "CAUSALITY_INPUT", "output": "CAUSALITY_OUTPUT",
+               "local": "CAUSALITY_LOCAL", "independent": "CAUSALITY_INDEPENDENT"}
+VARIABILITIES = {"constant": "VARIABILITY_CONSTANT", "fixed": "VARIABILITY_FIXED", "tunable": "VARIABILITY_TUNABLE",
+                 "discrete": "VARIABILITY_DISCRETE", "continuous": "VARIABILITY_CONTINUOUS"}
+VAR_KEYS = {"name", "causality", "type", "vector", "unit", "start", "min", "max", "positive", "tunable",
+            "description", "depends_on"}
+FMU_KEYS = {"name", "description", "joints", "default_step", "stop_time", "sources", "documentation"}
+
+
+class TableError(Exception):
+    """A variable table is malformed: names the file, the variable and the reason."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Variable:
+    name: str
+    causality: str
+    type: str
+    dim: int               # 0 scalar, n vector
+    unit: str | None
+    start: tuple | None    # one value per element
+    min: float | None
+    max: float | None
+    positive: bool
+    variability: str
+    description: str
+    depends_on: tuple[str, ...]
+    vr: int = 0
+
+    @property
+    def count(self) -> int:
+        return self.dim or 1
+
+    def element_names(self) -> list[str]:
+        return [self.name] if self.dim == 0 else [f"{self.name}[{i + 1}]" for i in range(self.dim)]
+
+
+@dataclasses.dataclass(frozen=True)
+class FmuTable:
+    name: str
+    description: str
+    joints: int
+    default_step: float
+    stop_time: float
+    sources: tuple[str, ...]
+    documentation: str
+    variables: tuple[Variable, ...]
+    guid: str
+    folder: pathlib.Path
+
+
+def _variable(raw: dict, joints: int, where: str) -> Variable:
+    unknown = set(raw) - VAR_KEYS
+    if unknown:
+        raise TableError(f"{where}: unknown keys {sorted(unknown)}")
+    for key in ("name", "causality", "description"):
+        if key not in raw:
+            raise TableError(f"{where}: missing key '{key}'")
+    name, causality, vtype = raw["name"], raw["causality"], raw.get("type", "Float64")
+    if causality not in CAUSALITIES:
+        raise TableError(f"{where} ({name}): causality must be one of {sorted(CAUSALITIES)}")
+    if vtype not in TYPES:
+        raise TableError(f"{where} ({name}): type must be one of {sorted(TYPES)}")
+    unit = raw.get("unit")
+    if unit is not None and unit not in UNITS:
+        raise TableError(f"{where} ({name}): unit '{unit}' is not in fmubuild.UNITS")
+    if vtype == "Float64" and unit is None:
+        raise TableError(f"{where} ({name}): every Float64 variable needs a unit (use \"1\" if dimensionless)")
+    dim = joints if raw.get("vector", False) else 0
+    start = raw.get("start")
+    if causality in ("parameter", "input"):
+        if start is None:
+            raise TableError(f"{where} ({name}): parameters and inputs need a start value")
+        values = list(start) if isinstance(start, list) else [start] * (dim or 1)
+        if len(values) != (dim or 1):
+            raise TableError(f"{where} ({name}): start has {len(values)} values, expected {dim or 1}")
+        start = tuple(values)
+    elif start is not None:
+        raise TableError(f"{where} ({name}): outputs are calculated and take no start value")
+    if causality == "parameter":
+        variability = "tunable" if raw.get("tunable", False) else "fixed"
+    elif causality == "independent":
+        variability = "continuous"
+    else:
+        variability = "continuous" if vtype == "Float64" else "discrete"
+    return Variable(name=name, causality=causality, type=vtype, dim=dim, unit=unit, start=start,
+                    min=raw.get("min"), max=raw.get("max"), positive=bool(raw.get("positive", False)),
+                    variability=variability, description=raw["description"],
+                    depends_on=tuple(raw.get("depends_on", ())))
+
+
+def load_table(folder: pathlib.Path) -> FmuTable:
+    path = folder / "variables.toml"
+    text = path.read_bytes()
+    try:
+        data = tomllib.loads(text.decode())
+    except tomllib.TOMLDecodeError as exc:
+        raise TableError(f"{path}: {exc}") from exc
+    fmu = data.get("fmu", {})
+    unknown = (set(fmu) - FMU_KEYS) | (set(data) - {"fmu", "variable"})
+    if unknown:
+        raise TableError(f"{path}: unknown keys {sorted(unknown)}")
+    joints = int(fmu["joints"])
+    variables = [Variable("time", "independent", "Float64", 0, "s", None, None, None, False, "continuous",
+                          "Simulation time", ())]
+    for i, raw in enumerate(data.get("variable", [])):
+        variables.append(_variable(raw, joints, f"{path}: variable #{i + 1}"))
+    names = [v.name for v in variables]
+    duplicates = {n for n in names if names.count(n) > 1}
+    if duplicates:
+        raise TableError(f"{path}: duplicate variable names {sorted(duplicates)}")
+    by_name = {v.name: v for v in variables}
+    for v in variables:
+        for dep in v.depends_on:
+            if v.causality != "output":
+                raise TableError(f"{path}: {v.name}: depends_on is only meaningful for outputs")
+            if dep not in by_name or by_name[dep].causality != "input":
+                raise TableError(f"{path}: {v.name}: depends_on '{dep}' is not an input")
+    numbered, vr = [], 0
+    for v in variables:           # each element takes one value reference; FMI 3 uses the first
+        numbered.append(dataclasses.replace(v, vr=vr))
+        vr += v.count
+    guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "robosync:" + hashlib.sha256(text).hexdigest())) + "}"
+    return FmuTable(name=fmu["name"], description=fmu["description"], joints=joints,
+                    default_step=float(fmu["default_step"]), stop_time=float(fmu["stop_time"]),
+                    sources=tuple(fmu.get("sources", ())), documentation=fmu.get("documentation", ""),
+                    variables=tuple(numbered), guid=guid, folder=folder)
+
+
+# ---------------------------------------------------------------- C code
+
+def _c_number(x: float | int | bool, vtype: str) -> str:
+    if vtype == "Boolean":
+        return "1" if x else "0"
+    if vtype == "Int32":
+        return str(int(x))
+    return repr(float(x))
+
+
+def generate_header(t: FmuTable) -> str:
+    lines = [f"/* Generated by fmus/fmubuild.py from fmus/{t.name}/variables.toml: do not edit. */",
+             "#ifndef MODEL_VARIABLES_H", "#define MODEL_VARIABLES_H", "#include <stdint.h>", '#include "binding.h"',
+             f'#define MODEL_NAME "{t.name}"', f'#define MODEL_GUID "{t.guid}"', f"#define MODEL_NUM_JOINTS {t.joints}",
+             f"#define MODEL_NUM_VARIABLES {len(t.variables)}",
+             f"#define MODEL_NUM_VRS {t.variables[-1].vr + t.variables[-1].count}", "", "typedef enum {"]
+    lines += [f"    VR_{v.name} = {v.vr}," for v in t.variables]
+    lines += ["} ValueReference;", "", "typedef struct {"]
+    for v in t.variables:
+        ctype = TYPES[v.type][0]
+        lines.append(f"    {ctype} {v.name}{f'[{v.dim}]' if v.dim else ''};  /* {v.description} */")
+    lines += ["    ModelInternal internal;", "} ModelData;", "",
+              "extern const VariableInfo model_variables[MODEL_NUM_VARIABLES];",
+              "extern const short model_vr_variable[MODEL_NUM_VRS];",
+              "extern const unsigned char model_vr_element[MODEL_NUM_VRS];",
+              "void model_set_start_values(ModelData *d);", "#endif", ""]
+    return "\n".join(lines)
+
+
+def generate_source(t: FmuTable) -> str:
+    lines = [f"/* Generated by fmus/fmubuild.py from fmus/{t.name}/variables.toml: do not edit. */",
+             "#include <stddef.h>", '#include "fmi/fmu_model.h"', "",
+             "const VariableInfo model_variables[MODEL_NUM_VARIABLES] = {"]
+    for v in t.variables:
+        lo = v.min if v.min is not None else (0.0 if v.positive else 0.0)
+        has_min = int(v.min is not None or v.positive)
+        hi = v.max if v.max is not None else 0.0
+        lines.append(f'    {{"{v.name}", {v.vr}, {v.dim}, {TYPES[v.type][1]}, {CAUSALITIES[v.causality]}, '
+                     f"{VARIABILITIES[v.variability]}, offsetof(ModelData, {v.name}), {float(lo)!r}, {float(hi)!r}, "
+                     f"{has_min}, {int(v.max is not None)}, {int(v.positive)}}},")
+    lines += ["};", "", "const short model_vr_variable[MODEL_NUM_VRS] = {"]
+    lines += [f"    {i}," for i, v in enumerate(t.variables) for _ in range(v.count)]
+    lines += ["};", "", "const unsigned char model_vr_element[MODEL_NUM_VRS] = {"]
+    lines += [f"    {k}," for v in t.variables for k in range(v.count)]
+    lines += ["};", "", "void model_set_start_values(ModelData *d)", "{"]
+    for v in t.variables:
+        if v.start is None:
+            continue
+        for k, x in enumerate(v.start):
+            target = f"d->{v.name}[{k}]" if v.dim else f"d->{v.name}"
+            lines.append(f"    {target} = {_c_number(x, v.type)};")
+    lines += ["}", ""]
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- XML
+
+def _xml_number(x, vtype: str) -> str:
+    if vtype == "Boolean":
+        return "true" if x else "false"
+    if vtype == "Int32":
+        return str(int(x))
+    return repr(float(x))
+
+
+def _unit_definitions(t: FmuTable) -> list[str]:
+    used = sorted({v.unit for v in t.variables if v.unit})
+    out = ["  <UnitDefinitions>"]
+    for u in used:
+        exps = " ".join(f'{k}="{e}"' for k, e in UNITS[u].items())
+        out.append(f"    <Unit name={quoteattr(u)}><BaseUnit {exps}/></Unit>")
+    out.append("  </UnitDefinitions>")
+    return out
+
+
+LOG_CATEGORIES = ["  <LogCategories>",
+                  '    <Category name="logEvents" description="Informational messages (debug logging)"/>',
+                  '    <Category name="logStatusWarning" description="Warnings, e.g. gains outside the stable range"/>',
+                  '    <Category name="logStatusError" description="Errors: rejected values, illegal calls"/>',
+                  "  </LogCategories>"]
+
+
+def _range_attrs(v: Variable) -> str:
+    attrs = ""
+    if v.type == "Boolean":
+        return attrs
+    if v.min is not None or v.positive:
+        attrs += f' min="{_xml_number(v.min if v.min is not None else 0.0, v.type)}"'
+    if v.max is not None:
+        attrs += f' max="{_xml_number(v.max, v.type)}"'
+    return attrs
+
+
+def _initial(v: Variable) -> str:
+    if v.causality == "parameter":
+        return ' initial="exact"'
+    if v.causality == "output":
+        return ' initial="calculated"'
+    return ""
+
+
+def model_description_fmi2(t: FmuTable, sources: list[str]) -> str:
+    out = ['<?xml version="1.0" encoding="UTF-8"?>',
+           f'<fmiModelDescription fmiVersion="2.0" modelName="{t.name}" guid="{t.guid}" '
+           f'description={quoteattr(t.description)} generationTool="robosync fmubuild" '
+           'variableNamingConvention="structured" numberOfEventIndicators="0">',
+           f'  <CoSimulation modelIdentifier="{t.name}" canHandleVariableCommunicationStepSize="true" '
+           'canGetAndSetFMUstate="true" canSerializeFMUstate="true" canInterpolateInputs="false" '
+           'maxOutputDerivativeOrder="0" providesDirectionalDerivative="false">',
+           "    <SourceFiles>"]
+    out += [f'      <File name="{s}"/>' for s in sources if s.endswith(".c")]
+    out += ["    </SourceFiles>", "  </CoSimulation>"]
+    out += _unit_definitions(t) + LOG_CATEGORIES
+    out.append(f'  <DefaultExperiment startTime="0" stopTime="{t.stop_time!r}" stepSize="{t.default_step!r}"/>')
+    out.append("  <ModelVariables>")
+    index: dict[str, int] = {}
+    for v in t.variables:
+        tag = TYPES[v.type][2]
+        for k, element in enumerate(v.element_names()):
+            index[element] = len(index) + 1
+            attrs = f' name="{element}" valueReference="{v.vr + k}" description={quoteattr(v.description)}'
+            attrs += f' causality="{v.causality}" variability="{v.variability}"{_initial(v)}'
+            inner = (f' unit="{v.unit}"' if v.unit and v.type == "Float64" else "") + _range_attrs(v)
+            if v.start is not None:
+                inner += f' start="{_xml_number(v.start[k], v.type)}"'
+            out.append(f"    <ScalarVariable{attrs}><{tag}{inner}/></ScalarVariable>")
+    out += ["  </ModelVariables>", "  <ModelStructure>", "    <Outputs>"]
+    by_name = {v.name: v for v in t.variables}
+    outputs = [v for v in t.variables if v.causality == "output"]
+    for v in outputs:
+        for element in v.element_names():
+            deps = " ".join(str(index[e]) for d in v.depends_on for e in by_name[d].element_names())
+            kinds = " ".join("dependent" for _ in deps.split()) if deps else ""
+            kind_attr = f' dependenciesKind="{kinds}"' if deps else ""
+            out.append(f'      <Unknown index="{index[element]}" dependencies="{deps}"{kind_attr}/>')
+    out += ["    </Outputs>", "    <InitialUnknowns>"]
+    for v in outputs:
+        out += [f'      <Unknown index="{index[e]}"/>' for e in v.element_names()]
+    out += ["    </InitialUnknowns>", "  </ModelStructure>", "</fmiModelDescription>", ""]
+    return "\n".join(out)
+
+
+def model_description_fmi3(t: FmuTable) -> str:
+    out = ['<?xml version="1.0" encoding="UTF-8"?>',
+           f'<fmiModelDescription fmiVersion="3.0" modelName="{t.name}" instantiationToken="{t.guid}" '
+           f'description={quoteattr(t.description)} generationTool="robosync fmubuild" '
+           'variableNamingConvention="structured">',
+           f'  <CoSimulation modelIdentifier="{t.name}" canHandleVariableCommunicationStepSize="true" '
+           'canGetAndSetFMUState="true" canSerializeFMUState="true" hasEventMode="false" '
+           'providesIntermediateUpdate="false" canReturnEarlyAfterIntermediateUpdate="false" '
+           'maxOutputDerivativeOrder="0" providesDirectionalDerivatives="false"/>']
+    out += _unit_definitions(t) + LOG_CATEGORIES
+    out.append(f'  <DefaultExperiment startTime="0" stopTime="{t.stop_time!r}" stepSize="{t.default_step!r}"/>')
+    out.append("  <ModelVariables>")
+    for v in t.variables:
+        tag = v.type
+        attrs = f' name="{v.name}" valueReference="{v.vr}" description={quoteattr(v.description)}'
+        attrs += f' causality="{v.causality}" variability="{v.variability}"{_initial(v)}'
+        attrs += (f' unit="{v.unit}"' if v.unit and v.type == "Float64" else "") + _range_attrs(v)
+        if v.start is not None:
+            attrs += f' start="{" ".join(_xml_number(x, v.type) for x in v.start)}"'
+        if v.dim:
+            out.append(f'    <{tag}{attrs}><Dimension start="{v.dim}"/></{tag}>')
+        else:
+            out.append(f"    <{tag}{attrs}/>")
+    out += ["  </ModelVariables>", "  <ModelStructure>"]
+    by_name = {v.name: v for v in t.variables}
+    outputs = [v for v in t.variables if v.causality == "output"]
+    for v in outputs:
+        deps = " ".join(str(by_name[d].vr) for d in v.depends_on)
+        kind_attr = f' dependenciesKind="{" ".join("dependent" for _ in v.depends_on)}"' if deps else ""
+        out.append(f'    <Output valueReference="{v.vr}" dependencies="{deps}"{kind_attr}/>')
+    for v in outputs:
+        out.append(f'    <InitialUnknown valueReference="{v.vr}"/>')
+    out += ["  </ModelStructure>", "</fmiModelDescription>", ""]
+    return "\n".join(out)
+
+
+def build_description_fmi3(t: FmuTable, sources: list[str]) -> str:
+    out = ['<?xml version="1.0" encoding="UTF-8"?>', '<fmiBuildDescription fmiVersion="3.0">',
+           f'  <BuildConfiguration modelIdentifier="{t.name}">', '    <SourceFileSet language="C99">']
+    out += [f'      <SourceFile name="{s}"/>' for s in sources if s.endswith(".c")]
+    out += ["    </SourceFileSet>", "  </BuildConfiguration>", "</fmiBuildDescription>", ""]
+    return "\n".join(out)
+
+
+def documentation_html(t: FmuTable, fmi: int) -> str:
+    doc = (t.folder / t.documentation).read_text() if t.documentation else ""
+    rows = []
+    for v in t.variables:
+        start = "" if v.start is None else " ".join(_xml_number(x, v.type) for x in v.start)
+        name = v.name + (f"[1..{v.dim}]" if v.dim else "")
+        rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in
+                                     (name, v.causality, v.variability, v.type, v.unit or "", start,
+                                      v.description)) + "</tr>")
+    return "\n".join([
+        "<!DOCTYPE html>", f"<html><head><meta charset=\"utf-8\"><title>{t.name}</title></head><body>",
+        f"<h1>{t.name}</h1>", f"<p>{html.escape(t.description)}</p>",
+        f"<p>FMI {fmi}.0 Co-Simulation. Default communication step {t.default_step} s.</p>",
+        f"<pre>{html.escape(doc)}</pre>", "<h2>Variables</h2>",
+        "<table border=\"1\"><tr><th>name</th><th>causality</th><th>variability</th><th>type</th><th>unit</th>"
+        "<th>start</th><th>description</th></tr>", *rows, "</table>", "</body></html>", ""])
+
+
+# ---------------------------------------------------------------- build
+
+def stage_sources(t: FmuTable, fmi: int, staging: pathlib.Path) -> list[str]:
+    """Copies every source the FMU needs into sources/ (the tree below src_c is kept) and returns their names."""
+    rel = FRAMEWORK + [ADAPTER[fmi]] + list(t.sources)
+    for name in list(t.sources):        # headers that belong to the numerics sources
+        header = pathlib.Path(name).with_suffix(".h")
+        if (SRC_C / header).exists():
+            rel.append(str(header))
+    for dependency in ("numerics/rk4.h", "sensors/encoder.h"):
+        if (SRC_C / dependency).exists() and dependency not in rel:
+            rel.append(dependency)
+    for name in rel:
+        target = staging / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(SRC_C / name, target)
+    for extra in sorted(t.folder.iterdir()):
+        if extra.suffix in (".c", ".h"):
+            shutil.copy2(extra, staging / extra.name)
+            rel.append(extra.name)
+    (staging / "model_variables.h").write_text(generate_header(t))
+    (staging / "model_variables.c").write_text(generate_source(t))
+    rel += ["model_variables.h", "model_variables.c"]
+    return sorted(set(rel))
+
+
+def compile_binary(sources_dir: pathlib.Path, sources: list[str], out: pathlib.Path, cc: str, cflags: str,
+                   ldflags: str, fmi_headers: str) -> None:
+    c_files = [str(sources_dir / s) for s in sources if s.endswith(".c")]
+    cmd = [*shlex.split(cc), *shlex.split(cflags), f"-I{sources_dir}", f"-I{fmi_headers}", "-shared", "-o",
+           str(out), *c_files, *shlex.split(ldflags), "-lm"]
+    result = subprocess.run(cmd, capture_output=True, text=True)
+    if result.returncode != 0:
+        sys.stderr.write(" ".join(cmd) + "\n" + result.stdout + result.stderr)
+        raise SystemExit(f"fmubuild: compiling {out.name} failed")
+
+
+def build(name: str, fmi: int, out: pathlib.Path, cc: str, cflags: str, ldflags: str, fmi_headers: str) -> None:
+    table = load_table(ROOT / "fmus" / name)
+    if table.name != name:
+        raise TableError(f"fmus/{name}/variables.toml: [fmu] name is '{table.name}', expected '{name}'")
+    with tempfile.TemporaryDirectory() as tmp:
+        unzip = pathlib.Path(tmp) / name
+        sources_dir = unzip / "sources"
+        sources = stage_sources(table, fmi, sources_dir)
+        binary_dir = unzip / "binaries" / PLATFORM_DIR[fmi]
+        binary_dir.mkdir(parents=True)
+        compile_binary(sources_dir, sources, binary_dir / f"{name}.so", cc, cflags, ldflags, fmi_headers)
+        if fmi == 2:
+            (unzip / "modelDescription.xml").write_text(model_description_fmi2(table, sources))
+        else:
+            (unzip / "modelDescription.xml").write_text(model_description_fmi3(table))
+            (sources_dir / "buildDescription.xml").write_text(build_description_fmi3(table, sources))
+        (unzip / "documentation").mkdir()
+        (unzip / "documentation" / "index.html").write_text(documentation_html(table, fmi))
+        out.parent.mkdir(parents=True, exist_ok=True)
+        partial = out.with_name(out.name + ".partial")
+        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+            for path in sorted(unzip.rglob("*")):
+                if path.is_file():
+                    archive.write(path, path.relative_to(unzip).as_posix())
+        os.replace(partial, out)   # never leave a half-written archive under the final name
+    print(f"fmubuild: wrote {out}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--name", required=True)
+    parser.add_argument("--fmi", type=int, choices=(2, 3), required=True)
+    parser.add_argument("--out", type=pathlib.Path, required=True)
+    parser.add_argument("--cc", default="gcc")
+    parser.add_argument("--cflags", default="-std=c99 -O2 -fPIC -Wall -Wextra -Wpedantic -Werror -fvisibility=hidden")
+    parser.add_argument("--ldflags", default="")
+    parser.add_argument("--fmi-headers", required=True)
+    args = parser.parse_args(argv)
+    try:
+        build(args.name, args.fmi, args.out, args.cc, args.cflags, args.ldflags, args.fmi_headers)
+    except TableError as exc:
+        print(f"fmubuild: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

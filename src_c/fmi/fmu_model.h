@@ -1,0 +1,63 @@
+/* The contract between the shared FMI framework (instance.c, fmi2Functions.c, fmi3Functions.c) and one model.
+ *
+ * Each FMU provides:
+ *   - model_variables.h / model_variables.c, generated from fmus/<Name>/variables.toml by fmus/fmubuild.py:
+ *     the ModelData struct (one field per variable), the value-reference enum, the variable table;
+ *   - binding.h: `typedef struct {...} ModelInternal;` (private state, plain data, no pointers);
+ *   - binding.c: the four model_* functions below, calling the pure numerics of src_c/.
+ * The framework does everything FMI: call sequence, value access and range checks, time, logging, FMU state. */
+#ifndef FMI_FMU_MODEL_H
+#define FMI_FMU_MODEL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+typedef enum { STATUS_OK = 0, STATUS_WARNING = 1, STATUS_DISCARD = 2, STATUS_ERROR = 3, STATUS_FATAL = 4 } Status;
+
+typedef enum { TYPE_FLOAT64, TYPE_INT32, TYPE_BOOLEAN } VariableType;
+typedef enum { CAUSALITY_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT, CAUSALITY_LOCAL, CAUSALITY_INDEPENDENT } Causality;
+typedef enum { VARIABILITY_CONSTANT, VARIABILITY_FIXED, VARIABILITY_TUNABLE, VARIABILITY_DISCRETE,
+               VARIABILITY_CONTINUOUS } Variability;
+
+/* One row of the generated variable table. Vectors occupy `dim` consecutive FMI 2 value references starting
+ * at `vr`; FMI 3 addresses the whole array by `vr`. */
+typedef struct {
+    const char *name;
+    unsigned vr;
+    unsigned dim;           /* 0: scalar; n: array of n */
+    VariableType type;
+    Causality causality;
+    Variability variability;
+    size_t offset;          /* offsetof(ModelData, field) */
+    double min, max;        /* valid range (inclusive) for Float64 and Int32 */
+    int has_min, has_max;
+    int min_exclusive;      /* strictly greater than min (masses, stiffness, inertias) */
+} VariableInfo;
+
+typedef struct ModelInstance ModelInstance;
+
+#include "model_variables.h"   /* generated: ModelData, ValueReference, MODEL_* macros, model_variables[] */
+
+/* Log through the importer's logger (errors and warnings always, info when debug logging is on). */
+void fmu_log_error(ModelInstance *inst, const char *fmt, ...);
+void fmu_log_warning(ModelInstance *inst, const char *fmt, ...);
+void fmu_log_info(ModelInstance *inst, const char *fmt, ...);
+
+/* The model data of an instance (parameters, inputs, outputs, internal state). */
+ModelData *fmu_data(ModelInstance *inst);
+
+/* ---- implemented by each model's binding.c ---- */
+
+/* Cross-parameter checks beyond each variable's range (called on exit from initialization mode and when a
+ * tunable parameter changes). Return STATUS_ERROR to refuse, STATUS_WARNING to accept with a logged warning. */
+Status model_check_parameters(ModelInstance *inst);
+
+/* Set the internal state from parameters (start of the run; may be called repeatedly in initialization mode). */
+void model_initialize(ModelInstance *inst);
+
+/* Compute outputs from the internal state and current inputs. */
+void model_update_outputs(ModelInstance *inst);
+
+/* Advance the internal state from t to t + h with the inputs held. */
+Status model_do_step(ModelInstance *inst, double t, double h);
+#endif

@@ -1,0 +1,471 @@
+#include "fmi/instance.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define STATE_MAGIC 0x52534655u  /* "RSFU" */
+#define SERIAL_VERSION 1u
+
+typedef struct {
+    unsigned magic;
+    InstanceSnapshot s;
+} SavedState;
+
+typedef struct {
+    unsigned magic;
+    unsigned version;
+    unsigned size;
+    char guid[64];
+} SerialHeader;
+
+static const char *state_name(unsigned state)
+{
+    switch (state) {
+    case STATE_INSTANTIATED: return "Instantiated";
+    case STATE_INITIALIZATION: return "Initialization Mode";
+    case STATE_STEP: return "Step Mode";
+    case STATE_TERMINATED: return "Terminated";
+    case STATE_ERROR: return "Error";
+    case STATE_FATAL: return "Fatal";
+    case STATE_CONFIGURATION: return "Configuration Mode";
+    default: return "unknown";
+    }
+}
+
+static void vlog(ModelInstance *inst, Status status, const char *fmt, va_list args)
+{
+    char message[1024];
+    const char *category = status >= STATUS_ERROR ? "logStatusError"
+                         : status == STATUS_WARNING ? "logStatusWarning" : "logEvents";
+    if (!inst || !inst->log_sink) return;
+    if (status == STATUS_OK && !inst->logging_on) return;
+    vsnprintf(message, sizeof message, fmt, args);
+    inst->log_sink(inst, status, category, message);
+}
+
+void instance_log(ModelInstance *inst, Status status, const char *fmt, ...)
+{
+    va_list args;
+    va_start(args, fmt);
+    vlog(inst, status, fmt, args);
+    va_end(args);
+}
+
+void fmu_log_error(ModelInstance *inst, const char *fmt, ...)
+{
+    va_list args;
+    va_start(args, fmt);
+    vlog(inst, STATUS_ERROR, fmt, args);
+    va_end(args);
+}
+
+void fmu_log_warning(ModelInstance *inst, const char *fmt, ...)
+{
+    va_list args;
+    va_start(args, fmt);
+    vlog(inst, STATUS_WARNING, fmt, args);
+    va_end(args);
+}
+
+void fmu_log_info(ModelInstance *inst, const char *fmt, ...)
+{
+    va_list args;
+    va_start(args, fmt);
+    vlog(inst, STATUS_OK, fmt, args);
+    va_end(args);
+}
+
+ModelData *fmu_data(ModelInstance *inst)
+{
+    return &inst->s.data;
+}
+
+ModelInstance *instance_new(const char *name, LogSink sink, AllocFn alloc, FreeFn free_memory, void *adapter_data)
+{
+    ModelInstance *inst = (ModelInstance *)calloc(1, sizeof *inst);
+    if (!inst) return NULL;
+    snprintf(inst->name, sizeof inst->name, "%s", name ? name : "");
+    inst->log_sink = sink;
+    inst->alloc = alloc;
+    inst->free_memory = free_memory;
+    inst->adapter_data = adapter_data;
+    instance_reset(inst);
+    return inst;
+}
+
+void instance_delete(ModelInstance *inst)
+{
+    free(inst);
+}
+
+void instance_reset(ModelInstance *inst)
+{
+    memset(&inst->s, 0, sizeof inst->s);
+    model_set_start_values(&inst->s.data);
+    inst->s.state = STATE_INSTANTIATED;
+    inst->s.outputs_dirty = 1;
+}
+
+Status instance_check_state(ModelInstance *inst, unsigned allowed, const char *function)
+{
+    if (!inst) return STATUS_ERROR;
+    if (inst->s.state & allowed) return STATUS_OK;
+    fmu_log_error(inst, "%s: call not allowed in state %s (illegal call sequence)", function,
+                  state_name(inst->s.state));
+    return STATUS_ERROR;
+}
+
+/* Recompute outputs if inputs or parameters changed. Before the run starts, the state follows the parameters. */
+static void refresh(ModelInstance *inst)
+{
+    if (!inst->s.outputs_dirty) return;
+    if (inst->s.state & (STATE_INSTANTIATED | STATE_INITIALIZATION)) model_initialize(inst);
+    inst->s.data.time = inst->s.time;
+    model_update_outputs(inst);
+    inst->s.outputs_dirty = 0;
+}
+
+Status instance_enter_initialization(ModelInstance *inst, double start_time)
+{
+    inst->s.start_time = start_time;
+    inst->s.time = start_time;
+    inst->s.step_origin = start_time;
+    inst->s.step_count = 0;
+    inst->s.step_size = 0.0;
+    inst->s.state = STATE_INITIALIZATION;
+    inst->s.outputs_dirty = 1;
+    return STATUS_OK;
+}
+
+/* First Float64 output that is not finite, or NULL. */
+static const VariableInfo *non_finite_output(ModelInstance *inst, unsigned *element)
+{
+    int i;
+    unsigned k;
+    for (i = 0; i < MODEL_NUM_VARIABLES; i++) {
+        const VariableInfo *v = &model_variables[i];
+        const double *x = (const double *)((const char *)&inst->s.data + v->offset);
+        if (v->type != TYPE_FLOAT64 || v->causality != CAUSALITY_OUTPUT) continue;
+        for (k = 0; k < (v->dim ? v->dim : 1); k++) {
+            if (!isfinite(x[k])) { *element = k; return v; }
+        }
+    }
+    return NULL;
+}
+
+Status instance_exit_initialization(ModelInstance *inst, const char *function)
+{
+    Status status = model_check_parameters(inst);
+    if (status >= STATUS_ERROR) {
+        fmu_log_error(inst, "%s: parameters rejected (see the previous messages)", function);
+        return status;
+    }
+    inst->s.outputs_dirty = 1;
+    refresh(inst);
+    inst->s.state = STATE_STEP;
+    return status;
+}
+
+Status instance_do_step(ModelInstance *inst, double t, double h, const char *function)
+{
+    Status status;
+    const VariableInfo *bad;
+    unsigned element = 0;
+    double tolerance;
+    if (!isfinite(h) || !(h > 0.0)) {
+        fmu_log_error(inst, "%s: communicationStepSize = %g must be positive and finite", function, h);
+        return STATUS_ERROR;
+    }
+    tolerance = 1e-9 * (fabs(inst->s.time) > 1.0 ? fabs(inst->s.time) : 1.0);
+    if (!isfinite(t) || fabs(t - inst->s.time) > tolerance) {
+        fmu_log_error(inst, "%s: currentCommunicationPoint = %.17g differs from the FMU time %.17g", function, t,
+                      inst->s.time);
+        return STATUS_ERROR;
+    }
+    if (h != inst->s.step_size) {   /* a new step size starts a new drift-free grid at the current time */
+        inst->s.step_origin = inst->s.time;
+        inst->s.step_size = h;
+        inst->s.step_count = 0;
+    }
+    refresh(inst);
+    status = model_do_step(inst, inst->s.time, h);
+    if (status >= STATUS_ERROR) {
+        inst->s.state = STATE_ERROR;
+        return status;
+    }
+    inst->s.step_count++;
+    inst->s.time = inst->s.step_origin + (double)inst->s.step_count * h;
+    inst->s.outputs_dirty = 1;
+    refresh(inst);
+    bad = non_finite_output(inst, &element);
+    if (bad) {
+        fmu_log_error(inst, "%s: the solution diverged: output %s[%u] is not finite at t = %g", function, bad->name,
+                      element + 1, inst->s.time);
+        inst->s.state = STATE_ERROR;
+        return STATUS_ERROR;
+    }
+    return status;
+}
+
+Status instance_terminate(ModelInstance *inst)
+{
+    inst->s.state = STATE_TERMINATED;
+    return STATUS_OK;
+}
+
+static const char *type_name(VariableType type)
+{
+    return type == TYPE_FLOAT64 ? "Float64/Real" : type == TYPE_INT32 ? "Int32/Integer" : "Boolean";
+}
+
+/* Resolve one value reference: the variable and its first element. */
+static const VariableInfo *resolve(unsigned vr, int arrays, unsigned *element)
+{
+    int index;
+    if (vr >= MODEL_NUM_VRS) return NULL;
+    index = model_vr_variable[vr];
+    if (index < 0) return NULL;
+    *element = model_vr_element[vr];
+    if (arrays && *element != 0) return NULL;   /* FMI 3 addresses arrays by their first value reference */
+    return &model_variables[index];
+}
+
+static unsigned count_of(const VariableInfo *v, int arrays)
+{
+    return arrays ? (v->dim ? v->dim : 1) : 1;
+}
+
+static void *address(ModelInstance *inst, const VariableInfo *v, unsigned element)
+{
+    size_t size = v->type == TYPE_FLOAT64 ? sizeof(double) : v->type == TYPE_INT32 ? sizeof(int32_t) : sizeof(int);
+    return (char *)&inst->s.data + v->offset + element * size;
+}
+
+/* Walks (vr, values) pairs; checks counts and types. Returns the number of values consumed or -1. */
+static long check_layout(ModelInstance *inst, VariableType type, const unsigned *vr, size_t nvr, size_t nvalues,
+                         int arrays, const char *function)
+{
+    size_t i, used = 0;
+    unsigned element = 0;
+    for (i = 0; i < nvr; i++) {
+        const VariableInfo *v = resolve(vr[i], arrays, &element);
+        if (!v) {
+            fmu_log_error(inst, "%s: unknown value reference %u", function, vr[i]);
+            return -1;
+        }
+        if (v->type != type) {
+            fmu_log_error(inst, "%s: variable %s (vr %u) is %s, not %s", function, v->name, vr[i], type_name(v->type),
+                          type_name(type));
+            return -1;
+        }
+        used += count_of(v, arrays);
+    }
+    if (arrays && used != nvalues) {
+        fmu_log_error(inst, "%s: %zu values given for %zu value references needing %zu", function, nvalues, nvr, used);
+        return -1;
+    }
+    return (long)used;
+}
+
+Status instance_get(ModelInstance *inst, VariableType type, const unsigned *vr, size_t nvr, void *values,
+                    size_t nvalues, int arrays, const char *function)
+{
+    size_t i, out = 0;
+    unsigned element = 0, k;
+    if (nvr > 0 && (!vr || !values)) {
+        fmu_log_error(inst, "%s: NULL argument", function);
+        return STATUS_ERROR;
+    }
+    if (check_layout(inst, type, vr, nvr, nvalues, arrays, function) < 0) return STATUS_ERROR;
+    if (inst->s.state & (STATE_INITIALIZATION | STATE_STEP | STATE_INSTANTIATED)) refresh(inst);
+    for (i = 0; i < nvr; i++) {
+        const VariableInfo *v = resolve(vr[i], arrays, &element);
+        for (k = 0; k < count_of(v, arrays); k++, out++) {
+            const void *src = address(inst, v, element + k);
+            if (type == TYPE_FLOAT64) ((double *)values)[out] = *(const double *)src;
+            else if (type == TYPE_INT32) ((int32_t *)values)[out] = *(const int32_t *)src;
+            else ((int *)values)[out] = *(const int *)src;
+        }
+    }
+    return STATUS_OK;
+}
+
+/* Whether variable v may be set in the current state; logs why not. */
+static int settable(ModelInstance *inst, const VariableInfo *v, const char *function)
+{
+    unsigned allowed;
+    switch (v->causality) {
+    case CAUSALITY_INPUT:
+        allowed = STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEP;
+        break;
+    case CAUSALITY_PARAMETER:
+        allowed = v->variability == VARIABILITY_TUNABLE ? STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEP
+                                                        : STATE_INSTANTIATED | STATE_INITIALIZATION;
+        break;
+    default:
+        fmu_log_error(inst, "%s: variable %s is an %s and cannot be set", function, v->name,
+                      v->causality == CAUSALITY_OUTPUT ? "output" : "independent or local variable");
+        return 0;
+    }
+    if (inst->s.state & allowed) return 1;
+    fmu_log_error(inst, "%s: variable %s (%s parameter or input) cannot be set in state %s", function, v->name,
+                  v->variability == VARIABILITY_TUNABLE ? "tunable" : "fixed", state_name(inst->s.state));
+    return 0;
+}
+
+static int value_valid(ModelInstance *inst, const VariableInfo *v, unsigned element, double x, const char *function)
+{
+    char label[96];
+    if (v->dim) snprintf(label, sizeof label, "%s[%u]", v->name, element + 1);
+    else snprintf(label, sizeof label, "%s", v->name);
+    if (!isfinite(x)) {
+        fmu_log_error(inst, "%s: %s = %g rejected: the value must be finite", function, label, x);
+        return 0;
+    }
+    if (v->has_min && (v->min_exclusive ? !(x > v->min) : !(x >= v->min))) {
+        fmu_log_error(inst, "%s: %s = %g rejected: it must be %s %g", function, label, x,
+                      v->min_exclusive ? ">" : ">=", v->min);
+        return 0;
+    }
+    if (v->has_max && !(x <= v->max)) {
+        fmu_log_error(inst, "%s: %s = %g rejected: it must be <= %g", function, label, x, v->max);
+        return 0;
+    }
+    return 1;
+}
+
+Status instance_set(ModelInstance *inst, VariableType type, const unsigned *vr, size_t nvr, const void *values,
+                    size_t nvalues, int arrays, const char *function)
+{
+    size_t i, in = 0;
+    unsigned element = 0, k;
+    int tunable_changed = 0;
+    if (nvr > 0 && (!vr || !values)) {
+        fmu_log_error(inst, "%s: NULL argument", function);
+        return STATUS_ERROR;
+    }
+    if (check_layout(inst, type, vr, nvr, nvalues, arrays, function) < 0) return STATUS_ERROR;
+    for (i = 0; i < nvr; i++) {   /* check everything first: a rejected call changes nothing */
+        const VariableInfo *v = resolve(vr[i], arrays, &element);
+        if (!settable(inst, v, function)) return STATUS_ERROR;
+        for (k = 0; k < count_of(v, arrays); k++, in++) {
+            double x = type == TYPE_FLOAT64 ? ((const double *)values)[in]
+                     : type == TYPE_INT32 ? (double)((const int32_t *)values)[in] : 0.0;
+            if (type != TYPE_BOOLEAN && !value_valid(inst, v, element + k, x, function)) return STATUS_ERROR;
+        }
+    }
+    for (i = 0, in = 0; i < nvr; i++) {
+        const VariableInfo *v = resolve(vr[i], arrays, &element);
+        if (v->causality == CAUSALITY_PARAMETER && (inst->s.state & STATE_STEP)) tunable_changed = 1;
+        for (k = 0; k < count_of(v, arrays); k++, in++) {
+            void *dst = address(inst, v, element + k);
+            if (type == TYPE_FLOAT64) *(double *)dst = ((const double *)values)[in];
+            else if (type == TYPE_INT32) *(int32_t *)dst = ((const int32_t *)values)[in];
+            else *(int *)dst = ((const int *)values)[in] ? 1 : 0;
+        }
+    }
+    inst->s.outputs_dirty = 1;
+    if (tunable_changed) return model_check_parameters(inst);
+    return STATUS_OK;
+}
+
+Status instance_get_state(ModelInstance *inst, void **state)
+{
+    SavedState *saved;
+    if (!state) return STATUS_ERROR;
+    saved = (SavedState *)*state;
+    if (!saved) {
+        saved = (SavedState *)inst->alloc(inst, sizeof *saved);
+        if (!saved) {
+            fmu_log_error(inst, "GetFMUState: out of memory");
+            return STATUS_ERROR;
+        }
+    } else if (saved->magic != STATE_MAGIC) {
+        fmu_log_error(inst, "GetFMUState: the given FMU state was not created by this FMU");
+        return STATUS_ERROR;
+    }
+    saved->magic = STATE_MAGIC;
+    saved->s = inst->s;
+    *state = saved;
+    return STATUS_OK;
+}
+
+Status instance_set_state(ModelInstance *inst, const void *state, const char *function)
+{
+    const SavedState *saved = (const SavedState *)state;
+    if (!saved || saved->magic != STATE_MAGIC) {
+        fmu_log_error(inst, "%s: the given FMU state is NULL or was not created by this FMU", function);
+        return STATUS_ERROR;
+    }
+    inst->s = saved->s;
+    return STATUS_OK;
+}
+
+void instance_free_state(ModelInstance *inst, void *state)
+{
+    SavedState *saved = (SavedState *)state;
+    if (!saved) return;
+    saved->magic = 0;
+    inst->free_memory(inst, saved);
+}
+
+size_t instance_serialized_size(void)
+{
+    return sizeof(SerialHeader) + sizeof(InstanceSnapshot);
+}
+
+Status instance_serialize(ModelInstance *inst, const void *state, unsigned char *buffer, size_t size,
+                          const char *function)
+{
+    const SavedState *saved = (const SavedState *)state;
+    SerialHeader header;
+    if (!saved || saved->magic != STATE_MAGIC || !buffer) {
+        fmu_log_error(inst, "%s: invalid FMU state or buffer", function);
+        return STATUS_ERROR;
+    }
+    if (size < instance_serialized_size()) {
+        fmu_log_error(inst, "%s: buffer of %zu bytes is smaller than the %zu needed", function, size,
+                      instance_serialized_size());
+        return STATUS_ERROR;
+    }
+    memset(&header, 0, sizeof header);
+    header.magic = STATE_MAGIC;
+    header.version = SERIAL_VERSION;
+    header.size = (unsigned)sizeof(InstanceSnapshot);
+    snprintf(header.guid, sizeof header.guid, "%s", MODEL_GUID);
+    memcpy(buffer, &header, sizeof header);
+    memcpy(buffer + sizeof header, &saved->s, sizeof saved->s);
+    return STATUS_OK;
+}
+
+Status instance_deserialize(ModelInstance *inst, const unsigned char *buffer, size_t size, void **state,
+                            const char *function)
+{
+    SerialHeader header;
+    SavedState *saved;
+    if (!buffer || !state || size != instance_serialized_size()) {
+        fmu_log_error(inst, "%s: serialized state has %zu bytes, expected %zu", function, size,
+                      instance_serialized_size());
+        return STATUS_ERROR;
+    }
+    memcpy(&header, buffer, sizeof header);
+    header.guid[sizeof header.guid - 1] = '\0';
+    if (header.magic != STATE_MAGIC || header.version != SERIAL_VERSION || header.size != sizeof(InstanceSnapshot)
+        || strcmp(header.guid, MODEL_GUID) != 0) {
+        fmu_log_error(inst, "%s: serialized state belongs to another FMU or version", function);
+        return STATUS_ERROR;
+    }
+    saved = (SavedState *)*state;
+    if (!saved) saved = (SavedState *)inst->alloc(inst, sizeof *saved);
+    if (!saved) {
+        fmu_log_error(inst, "%s: out of memory", function);
+        return STATUS_ERROR;
+    }
+    saved->magic = STATE_MAGIC;
+    memcpy(&saved->s, buffer + sizeof header, sizeof saved->s);
+    *state = saved;
+    return STATUS_OK;
+}
