@@ -1,0 +1,107 @@
+"""CAN adapter benchmark (not a test): frames per second through codec + virtual bus, and
+the cost the bus adds per communication step in lockstep mode (fake sources/destinations).
+
+    .venv/bin/python benchmarks/bench_can.py [--steps N]
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from orchestrator.can import build_channels, finish_step, parse  # noqa: E402
+from orchestrator.can.codec import codec_for  # noqa: E402
+from orchestrator.can.dbc import MessageSpec  # noqa: E402
+
+H = 0.0005
+
+
+def _best(fn, repeat=3):
+    return min(fn() for _ in range(repeat))
+
+
+def codec_us(fd: bool, n: int = 20000) -> float:
+    joints = 4 if fd else 2
+    codec = codec_for(MessageSpec("B", 0x101, fd, (1e-3,) * joints))
+    counts = list(range(1000, 1000 + joints))
+
+    def run():
+        t = time.perf_counter()
+        for i in range(n):
+            codec.decode(codec.encode(counts, i & 0xFF)[0])
+        return (time.perf_counter() - t) / n * 1e6
+    return _best(run)
+
+
+def section(fd: bool, **faults) -> dict:
+    joints = 4 if fd else 2
+    return {"interface": "virtual", "channel": f"bench-{fd}-{len(faults)}", "fd": fd, "route": [{
+        "name": "enc", "frame_id": 0x101, "sources": [f"master.count[{j}]" for j in range(1, joints + 1)],
+        "destinations": [f"controller.q_m[{j}]" for j in range(1, joints + 1)], "scale": [1e-3] * joints,
+        "timeout": 1.0, **faults}]}
+
+
+def lockstep_us_per_step(sec: dict, steps: int) -> float:
+    joints = len(sec["route"][0]["sources"])
+    values = [[int(1000 * math.sin(0.01 * k + j)) for j in range(joints)] for k in range(steps)]
+
+    def run():
+        channels = build_channels(parse(sec, H), H)
+        ch = channels[0]
+        t = time.perf_counter()
+        for k in range(steps):
+            now = k * H
+            ch.send(k, now, values[k])
+            ch.receive(k, now)
+            finish_step(channels, k, now)
+        elapsed = time.perf_counter() - t
+        ch.close()
+        return elapsed / steps * 1e6
+    return _best(run)
+
+
+def direct_us_per_step(steps: int) -> float:
+    """Baseline: the same loop with a direct copy (what the bus replaces)."""
+    values = [[k, k + 1] for k in range(steps)]
+
+    def run():
+        latest = None
+        t = time.perf_counter()
+        for k in range(steps):
+            latest = tuple(1e-3 * v for v in values[k])
+        elapsed = time.perf_counter() - t
+        assert latest is not None
+        return elapsed / steps * 1e6
+    return _best(run)
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20000)
+    args = parser.parse_args(argv)
+    results = {
+        "codec classic encode+decode [us/frame]": codec_us(False),
+        "codec CAN FD (4 joints) encode+decode [us/frame]": codec_us(True),
+    }
+    direct = direct_us_per_step(args.steps)
+    for label, sec in [("classic, no faults", section(False)), ("CAN FD 4 joints, no faults", section(True)),
+                       ("classic, all faults", section(False, latency=H, jitter=H, drop=0.05, duplicate=0.05,
+                                                       reorder=0.05, corrupt=0.05))]:
+        per_step = lockstep_us_per_step(sec, args.steps)
+        results[f"lockstep {label} [us/step]"] = per_step
+        results[f"lockstep {label}: added vs direct [us/step]"] = per_step - direct
+        results[f"lockstep {label} [frames/s]"] = 1e6 / per_step
+    results["direct copy baseline [us/step]"] = direct
+    width = max(map(len, results))
+    print(f"{'CAN adapter benchmark':<{width}}  value")
+    for name, value in results.items():
+        print(f"{name:<{width}}  {value:10.2f}")
+    return results
+
+
+if __name__ == "__main__":
+    main()

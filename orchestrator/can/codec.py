@@ -1,0 +1,112 @@
+"""Encoder frame codec on cantools: counts + sequence counter + CRC-8 <-> bytes."""
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import cantools
+
+from .crc import crc8_sae_j1850
+from .dbc import CRC_SIGNAL, SEQ_SIGNAL, load_database, render_dbc, MessageSpec
+from .errors import CountRangeError, CrcError, DbcLayoutError, EncodeRangeError, LengthError
+
+
+@dataclasses.dataclass(frozen=True)
+class DecodedFrame:
+    counts: tuple[int, ...]
+    seq: int
+
+
+class FrameCodec:
+    """Encode/decode one DBC message of the adapter layout (see dbc.py).
+
+    The joint signals must be named Joint1..JointN, signed, Intel order; `Seq` must be
+    byte L-2 and `Crc` byte L-1. `scales` are the DBC factors of the joint signals.
+    """
+
+    def __init__(self, message: cantools.database.can.Message) -> None:
+        self.message = message
+        self.length = message.length
+        joints = []
+        n = 1
+        while True:
+            try:
+                joints.append(message.get_signal_by_name(f"Joint{n}"))
+            except KeyError:
+                break
+            n += 1
+        problems = []
+        if not joints:
+            problems.append("no Joint1 signal")
+        for sig in joints:
+            if not sig.is_signed or sig.byte_order != "little_endian" or sig.offset != 0:
+                problems.append(f"{sig.name} must be signed, little endian, offset 0")
+        bits = {sig.length for sig in joints}
+        if len(bits) > 1:
+            problems.append("joint signals differ in width")
+        for name, byte in ((SEQ_SIGNAL, self.length - 2), (CRC_SIGNAL, self.length - 1)):
+            try:
+                sig = message.get_signal_by_name(name)
+            except KeyError:
+                problems.append(f"no {name} signal")
+                continue
+            if (sig.start, sig.length, sig.byte_order, sig.is_signed) != (byte * 8, 8, "little_endian", False):
+                problems.append(f"{name} must be the unsigned byte {byte}")
+        if problems:
+            raise DbcLayoutError(f"message {message.name}: " + "; ".join(problems))
+        self.count_bits = joints[0].length
+        self.count_max = (1 << (self.count_bits - 1)) - 1
+        self.sentinel = -(1 << (self.count_bits - 1))
+        self.names = tuple(sig.name for sig in joints)
+        self.scales = tuple(float(sig.scale) for sig in joints)
+        self.joints = len(joints)
+
+    # -- sending ------------------------------------------------------------
+    def encode(self, counts: Sequence[int], seq: int, saturate: bool = True) -> tuple[bytes, int]:
+        """Frame bytes for `counts` with counter `seq`; returns (data, number of saturated counts).
+
+        A count outside +-count_max is sent as the sentinel when `saturate`, else raises.
+        """
+        if len(counts) != self.joints:
+            raise EncodeRangeError(f"{self.message.name}: {len(counts)} counts for {self.joints} joints")
+        values = {SEQ_SIGNAL: seq & 0xFF, CRC_SIGNAL: 0}
+        saturated = 0
+        limit = self.count_max
+        for name, count in zip(self.names, counts):
+            count = int(count)
+            if count > limit or count < -limit:
+                if not saturate:
+                    raise EncodeRangeError(f"{self.message.name}.{name}: {count} outside +-{limit}")
+                count = self.sentinel
+                saturated += 1
+            values[name] = count
+        data = bytearray(self.message.encode(values, scaling=False, padding=False, strict=False))
+        data[-1] = crc8_sae_j1850(memoryview(data)[:-1])
+        return bytes(data), saturated
+
+    def quantize(self, values: Sequence[float]) -> list[int]:
+        """Counts of real values (fixed-point routes, e.g. torque): round(value / scale)."""
+        return [int(round(float(v) / s)) for v, s in zip(values, self.scales)]
+
+    # -- receiving ----------------------------------------------------------
+    def decode(self, data: bytes | bytearray) -> DecodedFrame:
+        """Counts and counter of `data`; raises LengthError, CrcError or CountRangeError."""
+        if len(data) != self.length:
+            raise LengthError(f"{self.message.name}: {len(data)} bytes, expected {self.length}")
+        if crc8_sae_j1850(memoryview(data)[:-1]) != data[-1]:
+            raise CrcError(f"{self.message.name}: CRC mismatch")
+        raw = self.message.decode(bytes(data), decode_choices=False, scaling=False)
+        counts = tuple(int(raw[name]) for name in self.names)
+        if self.sentinel in counts:
+            raise CountRangeError(f"{self.message.name}: a count is out of range (sentinel)")
+        return DecodedFrame(counts, int(raw[SEQ_SIGNAL]))
+
+    def positions(self, counts: Sequence[int]) -> list[float]:
+        """Physical values: (double) count * factor, as the FMUs compute q from count."""
+        return [float(c) * s for c, s in zip(counts, self.scales)]
+
+
+def codec_for(spec: MessageSpec) -> FrameCodec:
+    """A codec for one message spec, going through its DBC text (so the factor is the DBC's)."""
+    db = load_database(render_dbc([spec]))
+    return FrameCodec(db.get_message_by_name(spec.name))

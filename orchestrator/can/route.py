@@ -1,0 +1,328 @@
+"""Routes: source outputs -> frame -> bus -> destination inputs, as a Channel.
+
+Sender: at every `period` (a multiple of the step, phase 0 at the start time) it samples
+the sources, encodes counts + counter n mod 256 + CRC, passes the frame through the
+route's FaultInjector and puts every frame whose due time has come on the bus.
+
+Receiver: drains the bus, then judges each frame of its id, counting it under exactly one
+reason, in this order, and delivering only fresh valid frames:
+
+    length_errors, crc_errors, saturated   the frame itself is invalid
+    duplicates                             its sample was already seen
+    out_of_order                           older than the newest seen sample (stale)
+    late                                   older than max_age when it arrives
+    delivered                              otherwise; the newest one of a drain is used
+
+The counter is unwrapped with the clock: sample n was taken at start + n * period, so n is
+the newest value <= now/period congruent to the counter mod 256 (unambiguous for ages up
+to 255 periods). `missing` counts samples never seen (gaps, minus late arrivals of them).
+No fresh frame for `timeout` -> fault flag 1 (counted in `timeouts`); it clears after
+`recovery_frames` consecutive fresh frames. The destination keeps its previous value
+whenever nothing is delivered (receive() returns None).
+"""
+from __future__ import annotations
+
+import abc
+import collections
+import math
+from collections.abc import Callable, Collection, Mapping, Sequence
+
+from .bus import TRANSPORTS, BarrierTransport, BusLog, Transport, open_bus
+from .codec import FrameCodec, codec_for
+from .config import CanConfig, RouteConfig
+from .dbc import MessageSpec, render_dbc
+from .errors import CanConfigError, FrameError
+from .faults import TIME_EPS, FaultInjector, WireFrame, percentiles
+
+try:
+    from orchestrator.channels import Channel
+except ModuleNotFoundError as missing:  # the orchestrator core may not exist yet
+    if missing.name not in ("orchestrator.channels", "orchestrator"):
+        raise
+
+    class Channel(abc.ABC):  # type: ignore[no-redef]
+        """Fallback copy of orchestrator.channels.Channel (same protocol)."""
+
+        sources: tuple[str, ...]
+        destinations: tuple[str, ...]
+
+        @abc.abstractmethod
+        def send(self, step: int, time: float, values: Sequence[float]) -> None: ...
+
+        @abc.abstractmethod
+        def receive(self, step: int, time: float) -> Sequence[float] | None: ...
+
+        @abc.abstractmethod
+        def fault_outputs(self) -> dict[str, float]: ...
+
+        @abc.abstractmethod
+        def statistics(self) -> dict: ...
+
+        @abc.abstractmethod
+        def close(self) -> None: ...
+
+SEQ_MODULO = 256
+
+
+class RouteTiming:
+    """Period, timeout and age limit of a route in seconds and steps."""
+
+    def __init__(self, route: RouteConfig, step_size: float, start_time: float) -> None:
+        period = route.period if route.period is not None else step_size
+        ratio = period / step_size
+        if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+            raise CanConfigError([(f"route {route.name}.period", f"{period} s is not a multiple of the step {step_size} s")])
+        self.period_steps = int(round(ratio))
+        self.period = self.period_steps * step_size
+        self.start_time = start_time
+        self.timeout = route.timeout if route.timeout is not None else 10 * self.period
+        self.max_age = route.max_age if route.max_age is not None else self.timeout
+
+    def sample_time(self, n: int) -> float:
+        return self.start_time + n * self.period
+
+
+class RouteSender:
+    def __init__(self, route: RouteConfig, codec: FrameCodec, transport: Transport, timing: RouteTiming) -> None:
+        self.route = route
+        self.codec = codec
+        self.transport = transport
+        self.timing = timing
+        self.injector = FaultInjector(route.faults)
+        self.counts = {"samples": 0, "saturated": 0, "non_integer": 0}
+        transport.register(tx_id=route.frame_id)
+
+    def send(self, step: int, now: float, values: Sequence[float]) -> None:
+        if step % self.timing.period_steps == 0:
+            n = step // self.timing.period_steps
+            if self.route.encoding == "fixed":
+                counts = self.codec.quantize(values)
+            else:
+                counts = [int(round(v)) for v in values]
+                self.counts["non_integer"] += sum(1 for v, c in zip(values, counts) if v != c)
+            data, saturated = self.codec.encode(counts, n % SEQ_MODULO)
+            self.counts["samples"] += 1
+            self.counts["saturated"] += saturated
+            self.injector.submit(WireFrame(self.route.frame_id, data, self.route.fd, self.timing.sample_time(n)), now)
+        due = self.injector.release(now)
+        if due:
+            self.transport.transmit(due, now)
+
+    def statistics(self) -> dict:
+        return {**self.counts, "injected": dict(self.injector.counts), "in_flight": self.injector.pending()}
+
+
+class RouteReceiver:
+    COUNTERS = ("received", "delivered", "length_errors", "crc_errors", "saturated", "duplicates",
+                "out_of_order", "late", "missing", "timeouts")
+
+    def __init__(self, route: RouteConfig, codec: FrameCodec, transport: Transport, timing: RouteTiming,
+                 slack_periods: int = 0) -> None:
+        self.route = route
+        self.codec = codec
+        self.transport = transport
+        self.timing = timing
+        self.slack_periods = slack_periods
+        self.inbox = transport.register(rx_id=route.frame_id)
+        self.counts = dict.fromkeys(self.COUNTERS, 0)
+        self.last_n = -1
+        self.last_fresh = timing.start_time   # sample time of the newest delivered frame
+        self.fault = False
+        self.valid_run = 0
+        self.fault_time = 0.0
+        self._seen: set[int] = set()
+        self._gaps: set[int] = set()
+        self._prev_now: float | None = None
+        self.ages: list[float] = []
+
+    def _unwrap(self, seq: int, now: float) -> int:
+        newest = math.floor((now - self.timing.start_time) / self.timing.period + 1e-6) + self.slack_periods
+        return newest - ((newest - seq) % SEQ_MODULO)
+
+    def _judge(self, data: bytes, now: float):
+        counts = self.counts
+        counts["received"] += 1
+        try:
+            frame = self.codec.decode(data)
+        except FrameError as err:
+            counts[err.counter] += 1
+            self.valid_run = 0
+            return None
+        n = self._unwrap(frame.seq, now)
+        if n in self._seen:
+            counts["duplicates"] += 1
+            return None
+        if n < self.last_n:
+            counts["out_of_order"] += 1
+            self._seen.add(n)
+            if n in self._gaps:
+                self._gaps.discard(n)
+                counts["missing"] -= 1
+            return None
+        gap = n - self.last_n - 1
+        if gap > 0:
+            counts["missing"] += gap
+            self._gaps.update(range(max(self.last_n + 1, n - SEQ_MODULO), n))
+        self.last_n = n
+        self._seen.add(n)
+        if len(self._seen) > 2 * SEQ_MODULO:
+            floor = n - SEQ_MODULO
+            self._seen = {s for s in self._seen if s > floor}
+            self._gaps = {s for s in self._gaps if s > floor}
+        age = now - self.timing.sample_time(n)
+        if age > self.timing.max_age + TIME_EPS:
+            counts["late"] += 1
+            self.valid_run = 0
+            return None
+        counts["delivered"] += 1
+        self.valid_run += 1
+        self.last_fresh = self.timing.sample_time(n)
+        self.ages.append(age)
+        return frame
+
+    def receive(self, step: int, now: float) -> list[float] | None:
+        self.transport.poll(step, now)
+        newest = None
+        inbox = self.inbox
+        while inbox:
+            frame = self._judge(inbox.popleft().data, now)
+            if frame is not None:
+                newest = frame
+        if self.fault and self._prev_now is not None:
+            self.fault_time += now - self._prev_now
+        self._prev_now = now
+        stale = now - self.last_fresh > self.timing.timeout + TIME_EPS
+        if self.fault:
+            if not stale and self.valid_run >= self.route.recovery_frames:
+                self.fault = False
+        elif stale:
+            self.fault = True
+            self.valid_run = 0
+            self.counts["timeouts"] += 1
+        if newest is None:
+            return None
+        return self.codec.positions(newest.counts)
+
+    def statistics(self) -> dict:
+        age = percentiles(self.ages)
+        return {**self.counts, "fault": int(self.fault), "fault_time": self.fault_time,
+                "age_p50": age["p50"], "age_p99": age["p99"], "age_max": age["max"]}
+
+
+def message_spec(route: RouteConfig, timing_period: float | None = None) -> MessageSpec:
+    units = ("count",) * len(route.scale) if route.encoding == "counts" else ()
+    return MessageSpec(route.name, route.frame_id, route.fd, route.scale, units=units,
+                       comments=tuple(f"{s} -> {d}" for s, d in zip(route.sources, route.destinations)),
+                       comment=f"route {route.name}", sender=route.sources[0].split(".")[0].upper(),
+                       receiver=route.destinations[0].split(".")[0].upper(),
+                       cycle_time_ms=int(round(timing_period * 1000)) if timing_period else 0)
+
+
+class CanChannel(Channel):
+    """One route as a Channel: send() at the sources' side, receive() at the destinations'."""
+
+    def __init__(self, route: RouteConfig, transport: Transport, *, step_size: float, start_time: float = 0.0,
+                 sends: bool = True, receives: bool = True, clock: Callable[[], float] | None = None,
+                 slack_periods: int = 0) -> None:
+        self.route = route
+        self.name = route.name
+        self.sources = route.sources
+        self.destinations = route.destinations
+        self.fault_destination = route.fault_flag or None
+        self.fault_key = f"can.{route.name}.fault"
+        self.timing = RouteTiming(route, step_size, start_time)
+        self.codec = codec_for(message_spec(route))
+        self.transport = transport
+        self.clock = clock
+        self.sender = RouteSender(route, self.codec, transport, self.timing) if sends else None
+        self.receiver = RouteReceiver(route, self.codec, transport, self.timing, slack_periods) if receives else None
+        transport.acquire()
+        self._closed = False
+
+    def _now(self, time: float) -> float:
+        return self.clock() if self.clock is not None else time
+
+    def send(self, step: int, time: float, values: Sequence[float]) -> None:
+        if self.sender is not None:
+            self.sender.send(step, self._now(time), values)
+
+    def receive(self, step: int, time: float) -> Sequence[float] | None:
+        if self.receiver is None:
+            return None
+        return self.receiver.receive(step, self._now(time))
+
+    def fault_outputs(self) -> dict[str, float]:
+        if self.receiver is None:
+            return {}
+        return {self.fault_key: 1.0 if self.receiver.fault else 0.0}
+
+    def statistics(self) -> dict:
+        stats: dict = {"frame_id": self.route.frame_id, "fd": self.route.fd, "period": self.timing.period}
+        if self.sender is not None:
+            stats["sender"] = self.sender.statistics()
+        if self.receiver is not None:
+            stats["receiver"] = self.receiver.statistics()
+        return stats
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self.transport.release()
+
+
+def instance_of(variable: str) -> str:
+    return variable.split(".", 1)[0]
+
+
+def routes_dbc(config: CanConfig, step_size: float) -> str:
+    """DBC text of every route of `config` (factor = the route's scale)."""
+    specs = [message_spec(r, RouteTiming(r, step_size, 0.0).period) for r in config.routes]
+    return render_dbc(specs, "robosync CAN adapter routes (see orchestrator/can/dbc.py for the layout)")
+
+
+def build_channels(config: CanConfig, step_size: float, start_time: float = 0.0, *,
+                   nodes: Mapping[int, Collection[str]] | None = None, node: int | None = None,
+                   clock: Callable[[], float] | None = None, log_path: str | None = None) -> list[CanChannel]:
+    """Open the bus of `config` and make one CanChannel per route.
+
+    One process (lockstep): `nodes` None, every route sends and receives here.
+    Several processes: `nodes` maps a node id to the instances it hosts and `node` is this
+    process; a route sends where its sources live and receives where its destinations live.
+    """
+    log_file = config.log if log_path is None else log_path
+    log = BusLog(log_file) if log_file else None
+    bus = open_bus(config.interface, config.channel, config.fd, config.bus_options)
+    try:
+        if config.barrier:
+            if nodes is None or node is None:
+                raise CanConfigError([("can.barrier", "needs the process layout (nodes, node)")])
+            owner = {r.frame_id: n for r in config.routes for n, hosted in nodes.items()
+                     if instance_of(r.sources[0]) in hosted}
+            transport: Transport = BarrierTransport(bus, log, node=node, peers=nodes.keys(), frame_owner=owner,
+                                                    marker_id=config.barrier_id, timeout=config.barrier_timeout)
+            transport.handshake()
+        else:
+            transport = TRANSPORTS[config.mode](bus, log)
+        hosted = None if nodes is None else set(nodes[node])
+        slack = 1 if config.mode == "realtime" else 0
+        channels = []
+        for route in config.routes:
+            sends = hosted is None or instance_of(route.sources[0]) in hosted
+            receives = hosted is None or instance_of(route.destinations[0]) in hosted
+            channels.append(CanChannel(route, transport, step_size=step_size, start_time=start_time, sends=sends,
+                                       receives=receives, clock=clock, slack_periods=slack))
+    except BaseException:
+        bus.shutdown()
+        if log is not None:
+            log.close()
+        raise
+    return channels
+
+
+def finish_step(channels: Sequence[CanChannel], step: int, time: float) -> None:
+    """End of a communication point: once per transport (markers, barrier wait)."""
+    seen = set()
+    for channel in channels:
+        if id(channel.transport) not in seen:
+            seen.add(id(channel.transport))
+            channel.transport.finish_step(step, channel._now(time))
