@@ -47,6 +47,7 @@ class Fmu:
                 self.messages.append((status, message.decode()))
             self.slave.instantiate(logMessage=log3)
         self.vars = {v.name: v for v in self.md.modelVariables}
+        self._arrays: dict[str, list] = {}
 
     def names(self, causality: str) -> list[str]:
         """Scalar names (q[1] style for both versions) of the variables with that causality."""
@@ -83,9 +84,11 @@ class Fmu:
 
     def set(self, name: str, value) -> None:
         v, i = self._ref(name)
-        if self.fmi == 3 and v.dimensions:
-            getter = self.slave.getFloat64 if v.type == "Float64" else self.slave.getInt32
-            values = list(getter([v.valueReference], self._count(v)))
+        if self.fmi == 3 and v.dimensions:   # arrays are set whole: keep the other elements' values
+            if v.name not in self._arrays:
+                cast = float if v.type == "Float64" else int
+                self._arrays[v.name] = [cast(x) for x in str(v.start).split()]
+            values = self._arrays[v.name]
             values[i] = value
         else:
             values = [value]
