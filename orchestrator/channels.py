@@ -1,0 +1,123 @@
+"""Channels: pluggable carriers for groups of connections (extension point for the CAN adapter).
+
+A channel replaces the direct copies of some connections.  At every communication
+point the algorithm reads the channel's source outputs, calls `send`, then
+`receive`, and writes what `receive` returned into the destination inputs.
+"""
+from __future__ import annotations
+
+import abc
+from collections import deque
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+
+class Channel(abc.ABC):
+    """Carries the values of a group of connections (source outputs -> destination inputs)."""
+
+    sources: tuple[str, ...]       # "instance.variable" of source outputs, in order
+    destinations: tuple[str, ...]  # "instance.variable" of destination inputs, same length
+
+    @abc.abstractmethod
+    def send(self, step: int, time: float, values: Sequence[float]) -> None:
+        """At communication point `step`, with the source outputs just read."""
+
+    @abc.abstractmethod
+    def receive(self, step: int, time: float) -> Sequence[float] | None:
+        """Same communication point, after send(): values for the destination inputs,
+        or None = keep the destinations' previous values."""
+
+    def fault_outputs(self) -> dict[str, float]:
+        """Extra recorded signals, e.g. fault flags."""
+        return {}
+
+    def statistics(self) -> dict:
+        """Counters for summary.json."""
+        return {}
+
+    def close(self) -> None:
+        pass
+
+
+def _check_lengths(sources: Sequence[str], destinations: Sequence[str]) -> None:
+    if len(sources) != len(destinations):
+        raise ValueError(f"channel needs as many sources as destinations, "
+                         f"got {len(sources)} and {len(destinations)}")
+
+
+class DirectChannel(Channel):
+    """Identity: the destinations get the source values of the same communication point."""
+
+    def __init__(self, sources: Sequence[str], destinations: Sequence[str]):
+        _check_lengths(sources, destinations)
+        self.sources, self.destinations = tuple(sources), tuple(destinations)
+        self._latest: Sequence[float] | None = None
+
+    def send(self, step, time, values):
+        self._latest = tuple(values)
+
+    def receive(self, step, time):
+        return self._latest
+
+
+class ScaledChannel(DirectChannel):
+    """Destination = scale * source (e.g. Int32 encoder counts -> radians)."""
+
+    def __init__(self, sources: Sequence[str], destinations: Sequence[str], scale: float):
+        super().__init__(sources, destinations)
+        self.scale = float(scale)
+
+    def send(self, step, time, values):
+        self._latest = tuple(self.scale * v for v in values)
+
+
+class DelayChannel(Channel):
+    """FIFO delaying the values by `k` communication steps (k = 0 behaves like DirectChannel).
+
+    Before k values have been sent, receive() returns None, so the destinations keep
+    their previous (start) values.
+    """
+
+    def __init__(self, sources: Sequence[str], destinations: Sequence[str], k: int):
+        _check_lengths(sources, destinations)
+        if k < 0:
+            raise ValueError(f"delay must be >= 0 steps, got {k}")
+        self.sources, self.destinations, self.k = tuple(sources), tuple(destinations), int(k)
+        self._fifo: deque[tuple[float, ...]] = deque()
+        self.sent = 0
+
+    def send(self, step, time, values):
+        self._fifo.append(tuple(values))
+        self.sent += 1
+
+    def receive(self, step, time):
+        if len(self._fifo) <= self.k:
+            return None
+        return self._fifo.popleft()
+
+    def statistics(self):
+        return {"delay_steps": self.k, "sent": self.sent}
+
+
+@dataclass
+class SectionChannels:
+    """What a section hook may return instead of a plain list of channels."""
+    channels: list[Channel]
+    # called once per communication point, after every transfer (e.g. CAN finish_step)
+    after_transfer: Callable[[int, float], None] | None = None
+
+
+# Scenario sections handled by plug-ins (e.g. "can" by orchestrator.can).
+# A hook gets (section_table, system_structure, scenario) -- scenario.step is already
+# resolved -- and returns a list of channels or a SectionChannels.
+ChannelHook = Callable[[dict, object, object], "list[Channel] | SectionChannels"]
+_SECTION_HOOKS: dict[str, ChannelHook] = {}
+
+
+def register_section_hook(section: str, hook: ChannelHook) -> None:
+    """Let a plug-in turn a top-level scenario table (e.g. [can]) into channels."""
+    _SECTION_HOOKS[section] = hook
+
+
+def section_hook(section: str) -> ChannelHook | None:
+    return _SECTION_HOOKS.get(section)

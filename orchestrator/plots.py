@@ -1,0 +1,82 @@
+"""PNG plots like the papers' figures (matplotlib, Agg backend)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
+
+from .metrics import joint_index  # noqa: E402
+
+
+def _elements(memory, reference: str) -> list[str]:
+    """Recorded scalar names of `reference` ('slave.q' -> ['slave.q[1]', ...])."""
+    if reference in memory.names:
+        return [reference]
+    return [n for n in memory.names if n.startswith(reference + "[")]
+
+
+def _joints(names: list[str]) -> list[int]:
+    return sorted({joint_index(n) for n in names})
+
+
+def _figure(rows: int, title: str):
+    fig, axes = plt.subplots(rows, 1, figsize=(8, 2.6 * rows + 0.6), sharex=True, squeeze=False)
+    fig.suptitle(title)
+    return fig, axes[:, 0]
+
+
+def _save(fig, path: Path) -> Path:
+    fig.axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_signals(memory, references: list[str], title: str, ylabel: str, path: Path) -> Path | None:
+    """One subplot per joint; each reference one line."""
+    names = [n for ref in references for n in _elements(memory, ref)]
+    if not names:
+        return None
+    joints = _joints(names)
+    fig, axes = _figure(len(joints), title)
+    for ax, joint in zip(axes, joints):
+        for name in names:
+            if joint_index(name) == joint:
+                ax.plot(memory.time, memory[name], label=name, linewidth=1)
+        ax.set_ylabel(f"{ylabel} (joint {joint})")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    return _save(fig, path)
+
+
+def plot_estimation_errors(memory, pairs, path: Path) -> Path | None:
+    lines = []
+    for true_ref, estimate_ref in pairs:
+        for true_name in _elements(memory, true_ref):
+            suffix = true_name[len(true_ref):]
+            estimate = estimate_ref + suffix
+            if estimate in memory:
+                lines.append((true_name, estimate))
+    if not lines:
+        return None
+    fig, axes = _figure(len(lines), "Estimation errors")
+    for ax, (true_name, estimate) in zip(axes, lines):
+        ax.plot(memory.time, memory[true_name] - memory[estimate], linewidth=1)
+        ax.set_ylabel(f"{true_name}\n- {estimate}", fontsize=8)
+        ax.grid(True, alpha=0.3)
+    return _save(fig, path)
+
+
+def write_plots(scenario, memory, directory: Path) -> list[Path]:
+    directory = Path(directory)
+    made = [
+        plot_signals(memory, scenario.plot_positions, "Master and slave positions", "position", directory / "positions.png"),
+        plot_signals(memory, [scenario.error_signal], "Coordination error e = q_s - q_m", "e", directory / "error.png"),
+        plot_signals(memory, [scenario.torque_signal], "Slave torque", "torque [N.m]", directory / "torque.png"),
+        plot_estimation_errors(memory, scenario.plot_estimates, directory / "estimation_errors.png"),
+    ]
+    return [p for p in made if p is not None]

@@ -1,0 +1,137 @@
+#include "rigid/slave_controller.h"
+#include <stddef.h>
+
+enum { WANT_DZ = 1, WANT_ESTIMATES = 2, WANT_TORQUE = 4 };
+
+typedef struct {
+    int n;
+    const double *e_hat, *ed_hat, *qs_hat, *qsd_hat;
+    double e[RIGID_MAX_DOF], e_tilde[RIGID_MAX_DOF], eq_tilde[RIGID_MAX_DOF];
+} SlaveSignals;
+
+static SlaveSignals slave_signals(int n, const double *z, const double *q_m, const double *q_s)
+{
+    SlaveSignals s;
+    int i;
+    s.n = n;
+    s.e_hat = z;
+    s.ed_hat = z + n;
+    s.qs_hat = z + 2 * n;
+    s.qsd_hat = z + 3 * n;
+    for (i = 0; i < RIGID_MAX_DOF; i++) s.e[i] = s.e_tilde[i] = s.eq_tilde[i] = 0.0;
+    for (i = 0; i < n; i++) {
+        s.e[i] = q_s[i] - q_m[i];                 /* (3) */
+        s.e_tilde[i] = s.e[i] - s.e_hat[i];       /* (5) */
+        s.eq_tilde[i] = q_s[i] - s.qs_hat[i];     /* (7) */
+    }
+    return s;
+}
+
+static RigidStatus slave_compute(const RigidModel *model, const RigidSlaveGains *k, const double *z,
+                                 const double *q_m, const double *q_s, int want, RigidSlaveOutput *out)
+{
+    RigidKinematics kin;
+    double M[RIGID_MAX_DOF * RIGID_MAX_DOF], L[RIGID_MAX_DOF * RIGID_MAX_DOF];
+    double C_ed[RIGID_MAX_DOF] = {0, 0, 0, 0}, rhs[RIGID_MAX_DOF] = {0, 0, 0, 0}, sol[RIGID_MAX_DOF];
+    SlaveSignals s;
+    RigidStatus status;
+    int n, i;
+    if (model == NULL || k == NULL || z == NULL || q_m == NULL || q_s == NULL || out == NULL)
+        return RIGID_ERR_ARGUMENT;
+    n = model->n;
+    if (n < 1 || n > RIGID_MAX_DOF) return RIGID_ERR_DOF;
+    s = slave_signals(n, z, q_m, q_s);
+    rigid_kinematics(model, q_s, &kin);
+    rigid_mass_matrix_k(model, &kin, M);
+    status = rigid_cholesky(n, M, L);
+    if (status != RIGID_OK) return status;
+    /* C_s(q_s, q^sd) e^d, shared by both observers and (2) */
+    rigid_coriolis_product_k(model, &kin, s.qsd_hat, s.ed_hat, C_ed);
+
+    if (want & WANT_DZ) {
+        /* (4) */
+        for (i = 0; i < n; i++) rhs[i] = C_ed[i] + k->Kd[i] * s.ed_hat[i] + k->Kp[i] * s.e_hat[i];
+        rigid_cholesky_solve(n, L, rhs, sol);
+        for (i = 0; i < n; i++) {
+            out->dz[i] = s.ed_hat[i] + k->Lp1[i] * s.e_tilde[i];
+            out->dz[n + i] = -sol[i] + k->Lp2[i] * s.e_tilde[i];
+        }
+        /* (6): the measured e, not e^, in the Kp term */
+        for (i = 0; i < n; i++) rhs[i] = C_ed[i] + k->Kd[i] * s.ed_hat[i] + k->Kp[i] * s.e[i];
+        rigid_cholesky_solve(n, L, rhs, sol);
+        for (i = 0; i < n; i++) {
+            out->dz[2 * n + i] = s.qsd_hat[i] + k->Lp1[i] * s.eq_tilde[i];
+            out->dz[3 * n + i] = -sol[i] + k->Lp2[i] * s.eq_tilde[i];
+        }
+    }
+    if (want & (WANT_ESTIMATES | WANT_TORQUE)) {
+        /* (8): q^md = q^sd - e^d, q^mdd = -(M_s^-1 Kp + Lp2) e~ + Lp2 e~q */
+        for (i = 0; i < n; i++) rhs[i] = k->Kp[i] * s.e_tilde[i];
+        rigid_cholesky_solve(n, L, rhs, sol);
+        for (i = 0; i < n; i++) {
+            out->qmd[i] = s.qsd_hat[i] - s.ed_hat[i];
+            out->qmdd[i] = -sol[i] - k->Lp2[i] * s.e_tilde[i] + k->Lp2[i] * s.eq_tilde[i];
+        }
+    }
+    if (want & WANT_TORQUE) {
+        /* (2), with C_s(q_s, q^sd) q^md = c(q_s, q^sd) - C_s(q_s, q^sd) e^d by bilinearity */
+        double c_sd[RIGID_MAX_DOF], g[RIGID_MAX_DOF];
+        rigid_bias_k(model, &kin, s.qsd_hat, c_sd);
+        rigid_gravity_k(model, &kin, g);
+        for (i = 0; i < n; i++) {
+            double Mq = 0.0;
+            int j;
+            for (j = 0; j < n; j++) Mq += M[i * n + j] * out->qmdd[j];
+            out->tau[i] = Mq + (c_sd[i] - C_ed[i]) + g[i] - k->Kd[i] * s.ed_hat[i] - k->Kp[i] * s.e[i];
+        }
+    }
+    return RIGID_OK;
+}
+
+RigidStatus rigid_slave_observer_derivatives(const RigidModel *model, const RigidSlaveGains *gains, const double *z,
+                                             const double *q_m, const double *q_s, double *dz)
+{
+    RigidSlaveOutput out;
+    RigidStatus status;
+    int i;
+    if (dz == NULL) return RIGID_ERR_ARGUMENT;
+    status = slave_compute(model, gains, z, q_m, q_s, WANT_DZ, &out);
+    if (status == RIGID_OK)
+        for (i = 0; i < 4 * model->n; i++) dz[i] = out.dz[i];
+    return status;
+}
+
+RigidStatus rigid_slave_estimates(const RigidModel *model, const RigidSlaveGains *gains, const double *z,
+                                  const double *q_m, const double *q_s, double *qmd, double *qmdd)
+{
+    RigidSlaveOutput out;
+    RigidStatus status;
+    int i;
+    if (qmd == NULL || qmdd == NULL) return RIGID_ERR_ARGUMENT;
+    status = slave_compute(model, gains, z, q_m, q_s, WANT_ESTIMATES, &out);
+    if (status == RIGID_OK)
+        for (i = 0; i < model->n; i++) {
+            qmd[i] = out.qmd[i];
+            qmdd[i] = out.qmdd[i];
+        }
+    return status;
+}
+
+RigidStatus rigid_slave_torque(const RigidModel *model, const RigidSlaveGains *gains, const double *z,
+                               const double *q_m, const double *q_s, double *tau)
+{
+    RigidSlaveOutput out;
+    RigidStatus status;
+    int i;
+    if (tau == NULL) return RIGID_ERR_ARGUMENT;
+    status = slave_compute(model, gains, z, q_m, q_s, WANT_TORQUE, &out);
+    if (status == RIGID_OK)
+        for (i = 0; i < model->n; i++) tau[i] = out.tau[i];
+    return status;
+}
+
+RigidStatus rigid_slave_evaluate(const RigidModel *model, const RigidSlaveGains *gains, const double *z,
+                                 const double *q_m, const double *q_s, RigidSlaveOutput *out)
+{
+    return slave_compute(model, gains, z, q_m, q_s, WANT_DZ | WANT_ESTIMATES | WANT_TORQUE, out);
+}
