@@ -21,7 +21,7 @@ FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
 ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
-.PHONY: all venv system-deps fmus asan-fmus ctests host run test clean bench
+.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench
 all: fmus
 
 venv: $(STAMP)
@@ -45,16 +45,16 @@ system-deps:
 fmus: $(FMI2_FMUS) $(FMI3_FMUS)
 
 fmus/dist/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
-	$(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ --cc "$(CC)" --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
+	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ --cc "$(CC)" --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
 fmus/dist/fmi3/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
-	$(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ --cc "$(CC)" --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
+	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ --cc "$(CC)" --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
 
 # The same FMUs built with AddressSanitizer + UBSan, exercised by tests/c/host/fmu_host.c.
 asan-fmus: $(ASAN_FMUS)
 build/asan/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
-	$(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined --fmi-headers "$(FMI_HEADERS)"
+	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined --fmi-headers "$(FMI_HEADERS)"
 build/asan/fmi3/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
-	$(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined --fmi-headers "$(FMI_HEADERS)"
+	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined --fmi-headers "$(FMI_HEADERS)"
 
 # A plain C importer: loads an FMU binary with dlopen and drives it (sanitizer and valgrind runs, C floor benchmark).
 host: build/host/fmu_host build/host/fmu_host_asan
@@ -65,19 +65,33 @@ build/host/fmu_host_asan: tests/c/host/fmu_host.c $(STAMP)
 	@mkdir -p $(@D)
 	$(CC) -std=c99 -O1 -g $(WARN) -fsanitize=address,undefined -fno-omit-frame-pointer -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
 
+# The orchestrator's native stepping loop (orchestrator/native.py loads it with ctypes).
+NATIVE_LIB := build/native/libstepper.so
+native: $(NATIVE_LIB)
+$(NATIVE_LIB): orchestrator/native/stepper.c $(STAMP)
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O2 -fPIC $(WARN) -ffp-contract=off -fvisibility=hidden -shared -I"$(FMI_HEADERS)" -o $@ $<
+
+# The plain C floor of the benchmark: the flex1 FMUs wired and stepped by a C program.
+C_LOOP := build/bench/c_loop
+c-loop: $(C_LOOP)
+$(C_LOOP): benchmarks/c_loop.c $(STAMP)
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O2 $(WARN) -ffp-contract=off -I"$(FMI_HEADERS)" -o $@ $< -ldl
+
 # Unit tests of the pure numerics in src_c/ (no FMI): one binary per tests/c/test_*.c.
 ctests: $(CTEST_BINS)
 build/ctests/%: tests/c/%.c $(NUMERIC_SRC) $(shell find src_c tests/c -name '*.h')
 	@mkdir -p $(@D)
 	$(CC) -std=c99 -O1 -g $(WARN) -fsanitize=address,undefined -fno-omit-frame-pointer -Isrc_c -Itests/c -o $@ $< $(NUMERIC_SRC) -lm
 
-run: fmus
+run: fmus native
 	$(VENV)/bin/orchestrator run scenarios/flex1.toml
 
-test: system-deps fmus asan-fmus ctests host
+test: system-deps fmus asan-fmus ctests host native c-loop
 	$(PY) -m pytest -q tests
 
-bench: fmus host
+bench: system-deps fmus native c-loop
 	$(PY) benchmarks/run_all.py
 
 clean:

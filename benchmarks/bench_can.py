@@ -1,7 +1,9 @@
-"""CAN adapter benchmark (not a test): frames per second through codec + virtual bus, and
-the cost the bus adds per communication step in lockstep mode (fake sources/destinations).
+"""CAN adapter benchmark (not a test): frames per second through codec + virtual bus, the
+cost the bus adds per communication step in lockstep mode (fake sources/destinations), and
+the real Flex1 scenario: scenarios/flex1_can.toml (2 routes) against the direct connection
+of the same quantized positions (scenarios/flex1.toml + encoder_resolution), us per step.
 
-    .venv/bin/python benchmarks/bench_can.py [--steps N]
+    .venv/bin/python benchmarks/bench_can.py [--steps N] [--flex1-stop T]
 """
 from __future__ import annotations
 
@@ -79,9 +81,42 @@ def direct_us_per_step(steps: int) -> float:
     return _best(run)
 
 
+def _flex1_us_per_step(path: str, stop: float, overrides: list[str], native: bool) -> float:
+    from orchestrator.execution import run_scenario
+    from orchestrator.scenario import load_scenario
+
+    def run():
+        scenario = load_scenario(path)
+        scenario.stop_time = stop
+        scenario.write_csv = scenario.write_plots = False
+        result, _, summary = run_scenario(scenario, None, overrides, native=native)
+        assert result.completed, result.error
+        return summary["wall_time_per_step_us"]
+    return _best(run)
+
+
+def flex1_results(stop: float) -> dict:
+    """Real FMUs: direct (C loop and Python loop) vs the same over two CAN routes."""
+    from orchestrator.scenario import load_scenario
+    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scenarios")
+    can_path, direct_path = os.path.join(root, "flex1_can.toml"), os.path.join(root, "flex1.toml")
+    resolution, = load_scenario(can_path).instances["master"].parameters["encoder_resolution"]
+    quantized = [f"master.encoder_resolution[1]={resolution!r}", f"slave.encoder_resolution[1]={resolution!r}"]
+    direct_c = _flex1_us_per_step(direct_path, stop, quantized, native=True)
+    direct_py = _flex1_us_per_step(direct_path, stop, quantized, native=False)
+    over_can = _flex1_us_per_step(can_path, stop, [], native=False)
+    return {"flex1 direct, native C loop [us/step]": direct_c,
+            "flex1 direct, Python loop [us/step]": direct_py,
+            "flex1 over CAN (2 classic routes, virtual, lockstep) [us/step]": over_can,
+            "flex1 over CAN: added vs direct Python loop [us/step]": over_can - direct_py,
+            "flex1 over CAN: frames/s (2 frames per step)": 2e6 / over_can}
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20000)
+    parser.add_argument("--flex1-stop", type=float, default=5.0, dest="flex1_stop",
+                        help="simulated seconds of the Flex1 runs (0: skip them)")
     args = parser.parse_args(argv)
     results = {
         "codec classic encode+decode [us/frame]": codec_us(False),
@@ -96,6 +131,8 @@ def main(argv=None) -> dict:
         results[f"lockstep {label}: added vs direct [us/step]"] = per_step - direct
         results[f"lockstep {label} [frames/s]"] = 1e6 / per_step
     results["direct copy baseline [us/step]"] = direct
+    if args.flex1_stop > 0:
+        results.update(flex1_results(args.flex1_stop))
     width = max(map(len, results))
     print(f"{'CAN adapter benchmark':<{width}}  value")
     for name, value in results.items():

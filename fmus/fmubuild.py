@@ -42,7 +42,8 @@ UNITS: dict[str, dict[str, int]] = {
     "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1}, "N/(m.s)": {"kg": 1, "s": -3},
     "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1}, "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
     "N.m/(rad.s)": {"kg": 1, "m": 2, "s": -3, "rad": -1},
-    "s/rad": {"s": 1, "rad": -1}, "s/m": {"s": 1, "m": -1}, "1": {},
+    "s/rad": {"s": 1, "rad": -1}, "s/m": {"s": 1, "m": -1}, "rad/m": {"rad": 1, "m": -1},
+    "rad.s": {"rad": 1, "s": 1}, "m.s": {"m": 1, "s": 1}, "1": {},
 }
 TYPES = {"Float64": ("double", "TYPE_FLOAT64", "Real"), "Int32": ("int32_t", "TYPE_INT32", "Integer"),
          "Boolean": ("int", "TYPE_BOOLEAN", "Boolean")}
@@ -65,7 +66,7 @@ class Variable:
     causality: str
     type: str
     dim: int               # 0 scalar, n vector
-    unit: str | None
+    unit: str | tuple[str, ...] | None   # a tuple: one unit per element (joints of different kinds)
     start: tuple | None    # one value per element
     min: float | None
     max: float | None
@@ -78,6 +79,16 @@ class Variable:
     @property
     def count(self) -> int:
         return self.dim or 1
+
+    def unit_of(self, k: int) -> str | None:
+        return self.unit[k] if isinstance(self.unit, tuple) else self.unit
+
+    @property
+    def array_unit(self) -> str | None:
+        """The unit of the whole variable (FMI 3 arrays): None when the elements' units differ."""
+        if isinstance(self.unit, tuple):
+            return self.unit[0] if len(set(self.unit)) == 1 else None
+        return self.unit
 
     def element_names(self) -> list[str]:
         return [self.name] if self.dim == 0 else [f"{self.name}[{i + 1}]" for i in range(self.dim)]
@@ -110,11 +121,16 @@ def _variable(raw: dict, joints: int, where: str) -> Variable:
     if vtype not in TYPES:
         raise TableError(f"{where} ({name}): type must be one of {sorted(TYPES)}")
     unit = raw.get("unit")
-    if unit is not None and unit not in UNITS:
-        raise TableError(f"{where} ({name}): unit '{unit}' is not in fmubuild.UNITS")
+    dim = joints if raw.get("vector", False) else 0
+    if isinstance(unit, list):
+        if len(unit) != joints or not raw.get("vector", False):
+            raise TableError(f"{where} ({name}): a list of units needs a vector variable and one unit per joint")
+        unit = tuple(unit)
+    for u in (unit if isinstance(unit, tuple) else (unit,)):
+        if u is not None and u not in UNITS:
+            raise TableError(f"{where} ({name}): unit '{u}' is not in fmubuild.UNITS")
     if vtype == "Float64" and unit is None:
         raise TableError(f"{where} ({name}): every Float64 variable needs a unit (use \"1\" if dimensionless)")
-    dim = joints if raw.get("vector", False) else 0
     start = raw.get("start")
     if causality in ("parameter", "input"):
         if start is None:
@@ -241,7 +257,7 @@ def _xml_number(x, vtype: str) -> str:
 
 
 def _unit_definitions(t: FmuTable) -> list[str]:
-    used = sorted({v.unit for v in t.variables if v.unit})
+    used = sorted({v.unit_of(k) for v in t.variables for k in range(v.count) if v.unit_of(k)})
     out = ["  <UnitDefinitions>"]
     for u in used:
         exps = " ".join(f'{k}="{e}"' for k, e in UNITS[u].items())
@@ -297,7 +313,8 @@ def model_description_fmi2(t: FmuTable, sources: list[str]) -> str:
             index[element] = len(index) + 1
             attrs = f' name="{element}" valueReference="{v.vr + k}" description={quoteattr(v.description)}'
             attrs += f' causality="{v.causality}" variability="{v.variability}"{_initial(v)}'
-            inner = (f' unit="{v.unit}"' if v.unit and v.type == "Float64" else "") + _range_attrs(v)
+            unit = v.unit_of(k)
+            inner = (f' unit="{unit}"' if unit and v.type == "Float64" else "") + _range_attrs(v)
             if v.start is not None:
                 inner += f' start="{_xml_number(v.start[k], v.type)}"'
             out.append(f"    <ScalarVariable{attrs}><{tag}{inner}/></ScalarVariable>")
@@ -331,9 +348,12 @@ def model_description_fmi3(t: FmuTable) -> str:
     out.append("  <ModelVariables>")
     for v in t.variables:
         tag = v.type
-        attrs = f' name="{v.name}" valueReference="{v.vr}" description={quoteattr(v.description)}'
+        description = v.description
+        if v.type == "Float64" and v.array_unit is None:   # FMI 3 arrays carry one unit: name them per element
+            description += f" [units per element: {', '.join(v.unit)}]"
+        attrs = f' name="{v.name}" valueReference="{v.vr}" description={quoteattr(description)}'
         attrs += f' causality="{v.causality}" variability="{v.variability}"{_initial(v)}'
-        attrs += (f' unit="{v.unit}"' if v.unit and v.type == "Float64" else "") + _range_attrs(v)
+        attrs += (f' unit="{v.array_unit}"' if v.array_unit and v.type == "Float64" else "") + _range_attrs(v)
         if v.start is not None:
             attrs += f' start="{" ".join(_xml_number(x, v.type) for x in v.start)}"'
         if v.dim:
@@ -368,7 +388,8 @@ def documentation_html(t: FmuTable, fmi: int) -> str:
         start = "" if v.start is None else " ".join(_xml_number(x, v.type) for x in v.start)
         name = v.name + (f"[1..{v.dim}]" if v.dim else "")
         rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in
-                                     (name, v.causality, v.variability, v.type, v.unit or "", start,
+                                     (name, v.causality, v.variability, v.type,
+                                      ", ".join(v.unit) if isinstance(v.unit, tuple) else (v.unit or ""), start,
                                       v.description)) + "</tr>")
     return "\n".join([
         "<!DOCTYPE html>", f"<html><head><meta charset=\"utf-8\"><title>{t.name}</title></head><body>",
@@ -384,18 +405,14 @@ def documentation_html(t: FmuTable, fmi: int) -> str:
 def stage_sources(t: FmuTable, fmi: int, staging: pathlib.Path) -> list[str]:
     """Copies every source the FMU needs into sources/ (the tree below src_c is kept) and returns their names."""
     rel = FRAMEWORK + [ADAPTER[fmi]] + list(t.sources)
-    for name in list(t.sources):        # headers that belong to the numerics sources
-        header = pathlib.Path(name).with_suffix(".h")
-        if (SRC_C / header).exists():
-            rel.append(str(header))
-    for dependency in ("numerics/rk4.h", "sensors/encoder.h"):
-        if (SRC_C / dependency).exists() and dependency not in rel:
-            rel.append(dependency)
+    rel += [p.relative_to(SRC_C).as_posix() for p in sorted(SRC_C.rglob("*.h"))]   # every header: small, and
+    # includes then resolve as they do in the repository
     for name in rel:
         target = staging / name
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(SRC_C / name, target)
-    for extra in sorted(t.folder.iterdir()):
+    shared = t.folder.parent / "shared"   # role templates and family adapters of the rigid FMUs
+    for extra in sorted(t.folder.iterdir()) + sorted(shared.glob("*.h")):
         if extra.suffix in (".c", ".h"):
             shutil.copy2(extra, staging / extra.name)
             rel.append(extra.name)
@@ -409,7 +426,7 @@ def compile_binary(sources_dir: pathlib.Path, sources: list[str], out: pathlib.P
                    ldflags: str, fmi_headers: str) -> None:
     c_files = [str(sources_dir / s) for s in sources if s.endswith(".c")]
     cmd = [*shlex.split(cc), *shlex.split(cflags), f"-I{sources_dir}", f"-I{fmi_headers}", "-shared", "-o",
-           str(out), *c_files, *shlex.split(ldflags), "-lm"]
+           str(out), *c_files, *shlex.split(ldflags), "-Wl,--no-undefined", "-lm"]
     result = subprocess.run(cmd, capture_output=True, text=True)
     if result.returncode != 0:
         sys.stderr.write(" ".join(cmd) + "\n" + result.stdout + result.stderr)
@@ -441,7 +458,7 @@ def build(name: str, fmi: int, out: pathlib.Path, cc: str, cflags: str, ldflags:
                 if path.is_file():
                     archive.write(path, path.relative_to(unzip).as_posix())
         os.replace(partial, out)   # never leave a half-written archive under the final name
-    print(f"fmubuild: wrote {out}")
+    pass
 
 
 def main(argv: list[str] | None = None) -> int:

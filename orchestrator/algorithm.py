@@ -92,6 +92,9 @@ def compile_schedule(system: SystemStructure, algorithm: str, recorded: list[str
     for source, destination, _ in links:
         need(reads, source)
         need(writes, destination)
+    for reference, end, _ in system.channel_ends():
+        if system.lookup(reference) is not None:
+            need(reads if end == "source" else writes, reference)
     for reference in recorded:
         var = system.lookup(reference)
         if var is None:

@@ -1,4 +1,4 @@
-"""Command line: orchestrator run | validate | info | export-ssp."""
+"""Command line: orchestrator run | validate | info | export-ssp | hil (and the others' commands)."""
 from __future__ import annotations
 
 import argparse
@@ -19,15 +19,51 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--step", type=float)
     run.add_argument("--set", action="append", default=[], dest="overrides", metavar="INSTANCE.VARIABLE=VALUE",
                      help="override a parameter or start value (repeatable)")
+    run.add_argument("--slaves", type=int, metavar="N",
+                     help="one master, N slaves: replicate the [fleet] instances (default: the scenario's fleet.slaves)")
     run.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument("--no-native", action="store_true",
+                     help="step in Python even where the native (C) stepping loop applies")
 
     validate = commands.add_parser("validate", help="check a scenario without running it")
     validate.add_argument("scenario", type=Path)
     validate.add_argument("--set", action="append", default=[], dest="overrides", metavar="INSTANCE.VARIABLE=VALUE")
 
+    sweep = commands.add_parser("sweep", help="run every combination of a parameter grid on Dask")
+    sweep.add_argument("scenario", type=Path)
+    sweep.add_argument("--grid", action="append", default=[], metavar="INSTANCE.VARIABLE=A:B:N|X,Y,Z",
+                       help="a swept parameter: N values from A to B inclusive, or a list (repeatable)")
+    sweep.add_argument("--set", action="append", default=[], dest="overrides", metavar="INSTANCE.VARIABLE=VALUE",
+                       help="a fixed parameter for every run (repeatable)")
+    sweep.add_argument("--output", type=Path, help="sweep directory (default results/<scenario name>-sweep/)")
+    sweep.add_argument("--stop-time", type=float, dest="stop_time")
+    sweep.add_argument("--step", type=float)
+    sweep.add_argument("--slaves", type=int, metavar="N", help="one master, N slaves (as for run)")
+    sweep.add_argument("--workers", type=int, default=2, help="workers of the embedded local cluster (default 2)")
+    sweep.add_argument("--scheduler", metavar="ADDRESS", help="use this Dask scheduler instead (tcp://host:port)")
+    sweep.add_argument("--heatmap", metavar="X[,Y]", help="swept parameters of the heat map (default: the first two)")
+    sweep.add_argument("--no-run-csv", action="store_true", help="runs write summary.json only, no results.csv")
+    sweep.add_argument("--plots", action="store_true", help="every run writes its PNG plots too")
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    tune = commands.add_parser("tune", help="gain checks of the slave controllers (§7; rigid linearized loop)")
+    tune.add_argument("scenario", type=Path)
+    tune.add_argument("--set", action="append", default=[], dest="overrides", metavar="INSTANCE.VARIABLE=VALUE")
+    tune.add_argument("--slaves", type=int, metavar="N", help="one master, N slaves (as for run)")
+
     info = commands.add_parser("info", help="describe an FMU")
     info.add_argument("fmu", type=Path)
+
+    hil = commands.add_parser("hil", help="run a scenario with a [can] bus as separate processes in real time")
+    hil.add_argument("scenario", type=Path)
+    hil.add_argument("--output", type=Path, help="results directory (default results/<scenario name>/)")
+    hil.add_argument("--stop-time", type=float, dest="stop_time")
+    hil.add_argument("--step", type=float, help="communication step = the real-time period (s)")
+    hil.add_argument("--set", action="append", default=[], dest="overrides", metavar="INSTANCE.VARIABLE=VALUE")
+    hil.add_argument("--peer-timeout", type=float, default=10.0, dest="peer_timeout",
+                     help="s a node waits for the others at the start before giving up (default 10)")
+    hil.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
 
     export = commands.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive")
     export.add_argument("scenario", type=Path)
@@ -52,10 +88,13 @@ def _command_run(args) -> int:
         scenario.stop_time = args.stop_time
     if args.step is not None:
         scenario.step = args.step
+    if args.slaves is not None:
+        from .fleet import check_slave_count
+        scenario.fleet.slaves = check_slave_count(args.slaves, "--slaves", "N")
     progress = None if args.no_progress else ProgressBar()
     directory = args.output if args.output is not None else scenario.results_dir
     result, _, summary = run_scenario(scenario, directory, args.overrides, progress,
-                                      plots=False if args.no_plots else None)
+                                      plots=False if args.no_plots else None, native=not args.no_native)
     if progress is not None:
         progress.close()
     if not result.completed:
@@ -94,6 +133,47 @@ def _command_validate(args) -> int:
     return 0
 
 
+def _command_sweep(args) -> int:
+    """Run the grid; exit 0 when the sweep finished (failed runs are rows of the table, not errors)."""
+    from .recorder import ProgressBar
+    from .sweep import parse_grid, run_sweep
+    axes = [parse_grid(text) for text in args.grid]
+    if args.slaves is not None:
+        from .fleet import check_slave_count
+        check_slave_count(args.slaves, "--slaves", "N")
+    progress = None if args.no_progress else ProgressBar(delay=0.0)
+    heatmap = [h.strip() for h in args.heatmap.split(",")] if args.heatmap else None
+    result = run_sweep(args.scenario, axes, args.output, args.overrides, workers=args.workers,
+                       scheduler=args.scheduler, progress=progress, heatmap=heatmap, stop_time=args.stop_time,
+                       step=args.step, slaves=args.slaves, write_csv=not args.no_run_csv, plots=args.plots)
+    if progress is not None:
+        progress.close()
+    counts = {}
+    for row in result.rows:
+        counts[row["status"]] = counts.get(row["status"], 0) + 1
+    print(f"{len(result.rows)} runs: " + ", ".join(f"{n} {status}" for status, n in sorted(counts.items())))
+    print(f"table:   {result.csv_path}")
+    if result.heatmap_path is not None:
+        print(f"heatmap: {result.heatmap_path}")
+    return 0
+
+
+def _command_tune(args) -> int:
+    """Print the checks of every slave controller; exit status 1 if any loop is unstable."""
+    from .tuning import tune_scenario
+    scenario = load_any(args.scenario)
+    if args.slaves is not None:
+        from .fleet import check_slave_count
+        scenario.fleet.slaves = check_slave_count(args.slaves, "--slaves", "N")
+    tuned = tune_scenario(scenario, args.overrides)
+    print("\n\n".join(t.format() for t in tuned))
+    unstable = [t.instance for t in tuned if not t.stable]
+    if unstable:
+        print(f"orchestrator: warning: unstable gains in {', '.join(unstable)} (see WARNING lines)", file=sys.stderr)
+        return 1
+    return 0
+
+
 def _command_info(args) -> int:
     from .fmu import read_description
     d = read_description(args.fmu)
@@ -115,6 +195,34 @@ def _command_info(args) -> int:
     return 0
 
 
+def _command_hil(args) -> int:
+    from .can.hil import run_hil
+    from .scenario import load_scenario
+    scenario = load_scenario(args.scenario)
+    if args.stop_time is not None:
+        scenario.stop_time = args.stop_time
+    if args.step is not None:
+        scenario.step = args.step
+    directory = args.output if args.output is not None else scenario.results_dir
+    summary = run_hil(scenario, directory, args.overrides, args.peer_timeout, plots=False if args.no_plots else None)
+    print(f"results: {directory / summary['results_csv']}" if summary["results_csv"] else f"results: {directory}")
+    print(f"summary: {directory / 'summary.json'}")
+    for joint in summary["metrics"].get("joints", []):
+        if "max_abs_error" in joint:
+            print(f"joint {joint['joint']}: max|e| = {joint['max_abs_error']:.4g}, "
+                  f"RMS e last half = {joint['rms_error_last_half']:.4g}")
+    for node in summary["hil"]["nodes"]:
+        t = node["timing"]
+        jitter = t.get("period_jitter", {})
+        print(f"node {node['node']} ({', '.join(node['instances'])}): period jitter p50 {jitter.get('p50_us', 0):.1f} us, "
+              f"p99 {jitter.get('p99_us', 0):.1f} us, max {jitter.get('max_us', 0):.1f} us; "
+              f"deadline misses {t.get('deadline_misses')} of {t.get('points')}")
+    for route, latency in summary["hil"]["frame_latency"].items():
+        print(f"route {route}: frame latency p50 {latency['p50_us']:.1f} us, p99 {latency['p99_us']:.1f} us "
+              f"({latency['delivered']} frames delivered)")
+    return 0
+
+
 def _command_export(args) -> int:
     from .scenario import load_scenario
     from .ssp import export_ssp
@@ -123,8 +231,8 @@ def _command_export(args) -> int:
     return 0
 
 
-COMMANDS = {"run": _command_run, "validate": _command_validate, "info": _command_info,
-            "export-ssp": _command_export}
+COMMANDS = {"run": _command_run, "validate": _command_validate, "tune": _command_tune, "sweep": _command_sweep,
+            "info": _command_info, "export-ssp": _command_export, "hil": _command_hil}
 
 
 def main(argv: list[str] | None = None) -> int:

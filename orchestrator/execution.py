@@ -19,6 +19,7 @@ from .algorithm import CHANNEL, GAUSS_SEIDEL, Schedule, compile_schedule, steps_
 from .channels import Channel
 from .errors import ChannelError, InterruptedRun, OrchestratorError, ValidationError
 from .fmu import STEP_TERMINATED
+from .native import native_loop
 from .recorder import Observer
 from .system import Problem, SystemStructure
 
@@ -30,6 +31,7 @@ class RunSettings:
     start_time: float = 0.0
     algorithm: str = GAUSS_SEIDEL
     record_every: int = 1      # record every k-th communication point (the last one always)
+    native: bool = True        # step in C (orchestrator/native.py) where that applies
 
 
 @dataclass
@@ -42,6 +44,7 @@ class RunResult:
     error: OrchestratorError | None = None
     channel_statistics: list[dict] = field(default_factory=list)
     schedule: Schedule | None = None
+    stepping: str = "python"   # "native", or "python: <why not native>"
 
 
 def default_recorded(system: SystemStructure) -> list[str]:
@@ -63,6 +66,7 @@ class Execution:
         # initialization always resolves inputs in dependency order (same blocks, other order)
         self._init_schedule = compile_schedule(system, GAUSS_SEIDEL, self.recorded)
         self._order = [self.slaves[name] for name in self.schedule.instances]
+        self.stepping = "python"
 
     # ----- set-up
 
@@ -183,15 +187,20 @@ class Execution:
         t0, h, total, every = s.start_time, s.step, self.total_steps, max(1, s.record_every)
         started = wallclock.perf_counter()
         n = 0
+        native = None
         try:
             self._initialize()
             names = self.recorded + self._fault_names
             rows = total // every + 1 + (1 if total % every else 0)
             for observer in self.observers:
                 observer.start(names, rows)
+            native, self.stepping = native_loop(self)
+            if native is not None:
+                native.run(self.observers, self.progress, total, every)
+                n = total
             ops, steppers, progress = self._ops, self._steppers, self.progress
             progress_every = max(1, total // 200)
-            for n in range(total):
+            for n in (range(total) if native is None else ()):   # the Python loop
                 t = t0 + n * h
                 for operation in ops:
                     operation(n, t)
@@ -206,17 +215,19 @@ class Execution:
                     progress(n, total)
             n = total
             t = t0 + total * h
-            self._transfer(total, t)
+            if native is None:                    # (the native loop did the transfers at total)
+                self._transfer(total, t)
             self._record(total, t)
             for slave in self._order:
                 slave.terminate()
         except BaseException as e:  # keep what was recorded, then report (ours) or re-raise (a bug)
+            n = native.position if native is not None else n
             error = e if isinstance(e, OrchestratorError) else \
                 InterruptedRun("interrupted by the user") if isinstance(e, KeyboardInterrupt) else e
             for observer in self.observers:
                 observer.fail(n, t0 + n * h, str(error))
             result = RunResult(False, n, total, t0 + n * h, wallclock.perf_counter() - started, error,
-                               [ch.statistics() for ch in self.system.channels], self.schedule)
+                               [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping)
             self._close()
             if not isinstance(error, OrchestratorError):
                 raise
@@ -226,7 +237,7 @@ class Execution:
         if self.progress is not None:
             self.progress(total, total)
         result = RunResult(True, total, total, t0 + total * h, wallclock.perf_counter() - started, None,
-                           [ch.statistics() for ch in self.system.channels], self.schedule)
+                           [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping)
         self._close()
         return result
 
@@ -298,8 +309,10 @@ def load_slaves(system: SystemStructure) -> dict:
 
 
 def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] = (),
-                 progress=None, plots: bool | None = None):
+                 progress=None, plots: bool | None = None, native: bool = True):
     """Run a scenario end to end; returns (RunResult, MemoryRecorder, summary dict).
+
+    native=False steps in Python even where the native (C) stepping path applies.
 
     The result files are written to output_dir (default: scenario.results_dir).
     A failed run still writes summary.json (status "failed", where it stopped)
@@ -309,7 +322,9 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
     from .recorder import CsvRecorder, MemoryRecorder, SUMMARY_NAME, write_json_atomically
     from .summary import build_summary
     system, recorded, settings = prepare(scenario, overrides)
+    settings.native = native
     directory = Path(output_dir) if output_dir is not None else scenario.results_dir
+    scenario.output_dir = directory    # plug-ins resolve relative paths here (the CAN bus log)
     memory = MemoryRecorder()
     observers: list[Observer] = [memory]
     csv = CsvRecorder(directory) if scenario.write_csv else None

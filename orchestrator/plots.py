@@ -8,6 +8,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
 
+from .fleet import metric_groups  # noqa: E402
 from .metrics import joint_index  # noqa: E402
 
 
@@ -75,8 +76,10 @@ def write_plots(scenario, memory, directory: Path) -> list[Path]:
     directory = Path(directory)
     made = [
         plot_signals(memory, scenario.plot_positions, "Master and slave positions", "position", directory / "positions.png"),
-        plot_signals(memory, [scenario.error_signal], "Coordination error e = q_s - q_m", "e", directory / "error.png"),
-        plot_signals(memory, [scenario.torque_signal], "Slave torque", "torque [N.m]", directory / "torque.png"),
+        plot_signals(memory, [g[1] for g in metric_groups(scenario)], "Coordination error e = q_s - q_m", "e",
+                     directory / "error.png"),
+        plot_signals(memory, [g[2] for g in metric_groups(scenario)], "Slave torque", "torque [N.m]",
+                     directory / "torque.png"),
         plot_estimation_errors(memory, scenario.plot_estimates, directory / "estimation_errors.png"),
     ]
     return [p for p in made if p is not None]

@@ -14,6 +14,8 @@
                  csv = true, plots = true
     [metrics]    error = "controller.e", torque = "controller.tau"
     [plots]      positions = [...], estimation_errors = [["slave.q", "controller.q_hat"], ...]
+    [fleet]      slaves = N, replicate = ["slave", "controller"], [fleet.parameters.<replica>]
+                 (one master, N slaves: see orchestrator/fleet.py; `--slaves N` on the command line)
     [can]        opaque table handed to the channel hook registered for "can"
                  (orchestrator.channels.register_section_hook); an error if none is registered.
 
@@ -29,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import OrchestratorError, ScenarioError
+from .fleet import FleetSpec, expand_fleet, override_targets, read_fleet, split_overrides
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 CHANNEL_KINDS = ("direct", "delay", "scaled")
@@ -87,6 +90,7 @@ class Scenario:
     plot_positions: list[str] = field(default_factory=lambda: list(DEFAULT_POSITIONS))
     plot_estimates: list[tuple[str, str]] = field(default_factory=lambda: [tuple(p) for p in DEFAULT_ESTIMATES])
     extra_sections: dict[str, dict] = field(default_factory=dict)   # e.g. {"can": {...}}
+    fleet: FleetSpec = field(default_factory=FleetSpec)              # one master, N slaves
     raw: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -97,7 +101,7 @@ class Scenario:
 # ---------------------------------------------------------------- reading
 
 _TOP_KEYS = {"name", "description", "algorithm", "instances", "connections", "channels",
-             "recording", "metrics", "plots", "can"}
+             "recording", "metrics", "plots", "can", "fleet"}
 _OPAQUE_SECTIONS = ("can",)
 
 
@@ -195,6 +199,7 @@ def parse_scenario(data: dict, path: Path) -> Scenario:
     _read_metrics(scenario, _Reader(file, top.get("metrics", (dict,), {}), "metrics"))
     _read_plots(scenario, _Reader(file, top.get("plots", (dict,), {}), "plots"))
     scenario.extra_sections = {k: data[k] for k in _OPAQUE_SECTIONS if k in data}
+    scenario.fleet = read_fleet(file, top.get("fleet", (dict,)))
     top.finish()
     return scenario
 
@@ -321,12 +326,15 @@ def parse_value(text: str, where: str):
 
 
 def apply_overrides(scenario: Scenario, overrides: list[str]) -> None:
-    for text in overrides:
+    """Set parameters; with a fleet, `controller.k0=70` sets every replica, `controller3.k0=70` one."""
+    expand_fleet(scenario)
+    for text in split_overrides(overrides, scenario.fleet):
         instance, variable, value = parse_override(text)
-        if instance not in scenario.instances:
-            known = ", ".join(sorted(scenario.instances))
-            raise ScenarioError("--set", text, f"unknown instance '{instance}' (instances: {known})")
-        scenario.instances[instance].parameters[variable] = value
+        for target in override_targets(instance, scenario.fleet):
+            if target not in scenario.instances:
+                known = ", ".join(sorted(scenario.instances))
+                raise ScenarioError("--set", text, f"unknown instance '{instance}' (instances: {known})")
+            scenario.instances[target].parameters[variable] = value
 
 
 # ---------------------------------------------------------------- scenario -> system structure
@@ -342,6 +350,7 @@ def build_system(scenario: Scenario):
     from .system import Connection, Instance, Problem, SystemStructure
 
     file = str(scenario.file)
+    expand_fleet(scenario)
     problems: list[Problem] = []
     instances = {}
     for spec in scenario.instances.values():

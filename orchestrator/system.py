@@ -75,9 +75,26 @@ class SystemStructure:
             pairs += [(s, d, label) for s, d in zip(channel.sources, channel.destinations)]
         return pairs
 
+    def channel_ends(self) -> list[tuple[str, str, str]]:
+        """Channel ends without a partner in this system: (reference, "source" | "destination", where).
+
+        A channel pairs sources[i] with destinations[i]; what is left over is an end whose
+        other side is elsewhere (a bus adapter's sending or receiving side in one process of
+        `orchestrator hil`) or a destination the channel computes itself (a CAN fault flag).
+        """
+        ends = []
+        for i, channel in enumerate(self.channels):
+            label = f"channel {i} ({type(channel).__name__})"
+            paired = min(len(channel.sources), len(channel.destinations))
+            ends += [(s, "source", label) for s in channel.sources[paired:]]
+            ends += [(d, "destination", label) for d in channel.destinations[paired:]]
+        return ends
+
     def drivers(self) -> dict[str, str]:
-        """destination -> source."""
-        return {d: s for s, d, _ in self.links()}
+        """destination -> source (or the channel, for a channel's unpaired destination)."""
+        drivers = {d: s for s, d, _ in self.links()}
+        drivers.update({r: where for r, end, where in self.channel_ends() if end == "destination"})
+        return drivers
 
 
 # ---------------------------------------------------------------- validation
@@ -164,13 +181,23 @@ def _check_links(system: SystemStructure) -> list[Problem]:
             problems.append(Problem(where, f"type mismatch: '{source}' is {src.kind}, '{destination}' is {dst.kind}"))
         elif src.unit and dst.unit and src.unit != dst.unit:
             problems.append(Problem(where, f"unit mismatch: '{source}' is in {src.unit}, '{destination}' in {dst.unit}"))
+    for reference, end, where in system.channel_ends():
+        var = system.lookup(reference)
+        wanted = "output" if end == "source" else "input"
+        if var is None:
+            problems.append(Problem(where, _describe_missing(system, reference)))
+        elif var.causality != wanted:
+            problems.append(Problem(where, f"causality: {end} '{reference}' is {var.causality}, not an {wanted}"))
+        elif var.kind not in NUMERIC:
+            problems.append(Problem(where, f"type mismatch: a channel carries numbers, '{reference}' is {var.kind}"))
     return problems
 
 
 def _check_drivers(system: SystemStructure) -> list[Problem]:
     first: dict[str, tuple[str, str]] = {}
     problems = []
-    for source, destination, where in system.links():
+    unpaired = [(where, r, where) for r, end, where in system.channel_ends() if end == "destination"]
+    for source, destination, where in system.links() + unpaired:
         if destination in first:
             other_source, other_where = first[destination]
             problems.append(Problem(where, f"input '{destination}' has two drivers: "

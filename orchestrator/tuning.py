@@ -128,3 +128,339 @@ def format_flex_report(report: FlexReport) -> str:
         lines.append(f"  predicted ultimate amplitude of e (linear map -D/lambda): {report.ultimate_amplitude:.6g} rad")
     lines += [f"  WARNING: {w}" for w in report.warnings]
     return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- rigid joint (seed rigid_master_slave_coordination)
+#
+# Linearized closed loop of plant (1) (no friction), controller (2), observers (4), (6) and estimates (8)
+# around a configuration: slave at rest at q_s = q_m = q0, master at rest, the controller's model equal to
+# the plant. At rest C(q, .) terms are products of two small velocities (zero to first order) and g_s
+# cancels g exactly, so with M0 = M(q0) and deviations from the equilibrium, state
+#     x = [dq_s, dq_s', e_hat, ed_hat, dqs_hat, qsd_hat]      (6n, joint blocks of n)
+# and y = dq_s = e (q_m fixed), e~ = y - e_hat, e~q = y - qs_hat:
+#     e_hat'  = ed_hat + Lp1 e~
+#     ed_hat' = -M0^-1 (Kd ed_hat + Kp e_hat) + Lp2 e~
+#     qs_hat' = qsd_hat + Lp1 e~q
+#     qsd_hat'= -M0^-1 (Kd ed_hat + Kp y) + Lp2 e~q
+#     tau     = M0 qmdd_hat - Kd ed_hat - Kp y,   qmdd_hat = -(M0^-1 Kp + Lp2) e~ + Lp2 e~q
+#     M0 dq_s'' = tau
+# Sampled at the communication step h (as the FMUs do): tau computed at t_n and held, plant and observers
+# each advanced with RK4 (plant_substeps, controller_substeps steps), measurements held. Inside a step the
+# held g_s(q_s(t_n)) no longer cancels g(q(t)): with G = dg/dq(q0) the plant there is
+#     M0 dq'' = tau + G dq(t_n) - G dq(t)
+# (in continuous time G cancels exactly; at 2 kHz its effect on the map is ~1e-6, but it is there).
+
+
+@dataclasses.dataclass(frozen=True)
+class RigidGains:
+    Kp: tuple[float, ...]
+    Kd: tuple[float, ...]
+    Lp1: tuple[float, ...]
+    Lp2: tuple[float, ...]
+
+    @classmethod
+    def from_parameters(cls, values: dict[str, float], n: int) -> "RigidGains":
+        """From FMU parameter names Kp[i], Kd[i], Lp1[i], Lp2[i] (i = 1..n); every one must be there."""
+        def vector(name: str) -> tuple[float, ...]:
+            missing = [f"{name}[{i}]" for i in range(1, n + 1) if f"{name}[{i}]" not in values]
+            if missing:
+                raise KeyError(f"missing gain {missing[0]}")
+            return tuple(float(values[f"{name}[{i}]"]) for i in range(1, n + 1))
+        return cls(vector("Kp"), vector("Kd"), vector("Lp1"), vector("Lp2"))
+
+    @property
+    def n(self) -> int:
+        return len(self.Kp)
+
+
+def _controller_matrices(M0: np.ndarray, g: RigidGains):
+    """The linear controller: c' = Ac c + Bc y, tau = Cc c + Dc y, c = [e_hat, ed_hat, qs_hat, qsd_hat]."""
+    n = g.n
+    Minv = np.linalg.inv(M0)
+    Kp, Kd, L1, L2 = (np.diag(v) for v in (g.Kp, g.Kd, g.Lp1, g.Lp2))
+    I, Z = np.eye(n), np.zeros((n, n))
+    Ac = np.block([[-L1, I, Z, Z],
+                   [-Minv @ Kp - L2, -Minv @ Kd, Z, Z],
+                   [Z, Z, -L1, I],
+                   [Z, -Minv @ Kd, -L2, Z]])
+    Bc = np.vstack([L1, L2, L1, -Minv @ Kp + L2])
+    qmdd_c = np.hstack([Minv @ Kp + L2, Z, -L2, Z])        # qmdd_hat = qmdd_c c + qmdd_y y
+    qmdd_y = -(Minv @ Kp + L2) + L2
+    Cc = M0 @ qmdd_c - np.hstack([Z, Kd, Z, Z])
+    Dc = M0 @ qmdd_y - Kp
+    return Ac, Bc, Cc, Dc
+
+
+def _plant_matrices(M0: np.ndarray, G: np.ndarray | None = None):
+    """x_p = [dq, dq'], x_p' = Ap x_p + Bp u (C = 0 at rest); u = tau - g + g(q0), linearized: tau_lin - G dq."""
+    n = len(M0)
+    I, Z = np.eye(n), np.zeros((n, n))
+    Minv = np.linalg.inv(M0)
+    stiffness = Z if G is None else -Minv @ G
+    return np.block([[Z, I], [stiffness, Z]]), np.vstack([Z, Minv])
+
+
+def rigid_loop_matrix(M0: np.ndarray, g: RigidGains) -> np.ndarray:
+    """Continuous-time closed loop x' = A x, x = [dq_s, dq_s', e_hat, ed_hat, dqs_hat, qsd_hat]."""
+    M0 = np.asarray(M0, dtype=float)
+    Ac, Bc, Cc, Dc = _controller_matrices(M0, g)
+    Ap, Bp = _plant_matrices(M0)
+    n = g.n
+    S = np.hstack([np.eye(n), np.zeros((n, n))])               # y = dq_s
+    return np.block([[Ap + Bp @ Dc @ S, Bp @ Cc], [Bc @ S, Ac]])
+
+
+def rk4_hold_matrices(A: np.ndarray, B: np.ndarray, h: float, substeps: int = 1):
+    """RK4 for x' = A x + B u, u held over h, `substeps` steps: x(h) = Phi x(0) + Gamma u."""
+    d = h / substeps
+    Z = d * A
+    I = np.eye(len(A))
+    R = I + Z + Z @ Z / 2 + Z @ Z @ Z / 6 + Z @ Z @ Z @ Z / 24
+    P = I + Z / 2 + Z @ Z / 6 + Z @ Z @ Z / 24
+    Phi, Gamma = I, np.zeros_like(B, dtype=float)
+    for _ in range(substeps):
+        Phi, Gamma = R @ Phi, R @ Gamma + d * P @ B
+    return Phi, Gamma
+
+
+def rigid_sampled_map(M0: np.ndarray, g: RigidGains, h: float, plant_substeps: int = 1,
+                      controller_substeps: int = 1, G: np.ndarray | None = None) -> np.ndarray:
+    """x_{n+1} = F x_n over one communication step (tau and measurements held, RK4);
+    G = dg/dq at the configuration (None: gravity ignored inside the step)."""
+    M0 = np.asarray(M0, dtype=float)
+    n = g.n
+    G = np.zeros((n, n)) if G is None else np.asarray(G, dtype=float)
+    Ac, Bc, Cc, Dc = _controller_matrices(M0, g)
+    Ap, Bp = _plant_matrices(M0, G)
+    S = np.hstack([np.eye(n), np.zeros((n, n))])
+    Phi_p, Gamma_p = rk4_hold_matrices(Ap, Bp, h, plant_substeps)
+    Phi_c, Gamma_c = rk4_hold_matrices(Ac, Bc, h, controller_substeps)
+    return np.block([[Phi_p + Gamma_p @ (Dc + G) @ S, Gamma_p @ Cc], [Gamma_c @ S, Phi_c]])
+
+
+def dominant_joint(vector: np.ndarray, n: int) -> int:
+    """The joint (1..n) whose components (over the six state blocks) carry most of an eigenvector."""
+    weights = np.abs(np.asarray(vector).reshape(-1, n)) ** 2
+    return int(np.argmax(weights.sum(axis=0))) + 1
+
+
+@dataclasses.dataclass(frozen=True)
+class RigidReport:
+    family: str
+    configuration: tuple[float, ...]
+    gains: RigidGains
+    step: float
+    eigenvalues: np.ndarray              # of the continuous loop (6n)
+    joints: tuple[int, ...]              # dominant joint of each eigenvalue
+    spectral_radius: float               # of the sampled map at `step`
+    warnings: tuple[str, ...]
+
+    @property
+    def stable(self) -> bool:
+        return not self.warnings
+
+
+def rigid_report(M0: np.ndarray, g: RigidGains, h: float, configuration: Sequence[float], family: str = "rigid",
+                 plant_substeps: int = 1, controller_substeps: int = 1, G: np.ndarray | None = None) -> RigidReport:
+    values, vectors = np.linalg.eig(rigid_loop_matrix(M0, g))
+    joints = tuple(dominant_joint(vectors[:, i], g.n) for i in range(len(values)))
+    sampled = rigid_sampled_map(M0, g, h, plant_substeps, controller_substeps, G)
+    rho = float(np.max(np.abs(np.linalg.eigvals(sampled))))
+    warnings = []
+    if np.max(values.real) >= 0:
+        warnings.append(f"the linearized continuous loop is not stable: max Re(eigenvalue) = {np.max(values.real):.4g}")
+    if rho > 1.0:
+        warnings.append(f"the sampled loop at h = {h:g} s (RK4) is unstable: spectral radius {rho:.6g} > 1")
+    return RigidReport(family, tuple(float(x) for x in configuration), g, h, values, joints, rho, tuple(warnings))
+
+
+def format_rigid_report(report: RigidReport) -> str:
+    g = report.gains
+    lines = [f"Rigid slave controller (2), (4), (6), (8): {report.family}, linearized at rest at "
+             f"q_s = q_m = [{', '.join(f'{x:g}' for x in report.configuration)}]",
+             "  (master at rest, the controller's model taken as the plant, no friction)"]
+    for name in ("Kp", "Kd", "Lp1", "Lp2"):
+        lines.append(f"  {name:<4} = [{', '.join(f'{x:g}' for x in getattr(g, name))}]")
+    lines.append("  joint        Re            Im   (continuous-time eigenvalues of the loop)")
+    order = sorted(range(len(report.eigenvalues)),
+                   key=lambda i: (report.joints[i], report.eigenvalues[i].real, report.eigenvalues[i].imag))
+    for i in order:
+        z = report.eigenvalues[i]
+        lines.append(f"  {report.joints[i]:>5} {z.real:+13.6g} {z.imag:+13.6g}j")
+    lines.append(f"  spectral radius of the sampled loop (h = {report.step:g} s, RK4): {report.spectral_radius:.9f}")
+    lines += [f"  WARNING: {w}" for w in report.warnings]
+    return "\n".join(lines)
+
+
+def arm2_mass_matrix(p: dict[str, float], q: Sequence[float]) -> np.ndarray:
+    """M(q) of the planar 2-link arm (robots.md), parameters m1, m2, l1, lc1, lc2, I1, I2."""
+    a1 = p["m1"] * p["lc1"] ** 2 + p["m2"] * (p["l1"] ** 2 + p["lc2"] ** 2) + p["I1"] + p["I2"]
+    a2 = p["m2"] * p["l1"] * p["lc2"]
+    a3 = p["m2"] * p["lc2"] ** 2 + p["I2"]
+    c2 = np.cos(q[1])
+    return np.array([[a1 + 2 * a2 * c2, a3 + a2 * c2], [a3 + a2 * c2, a3]])
+
+
+def arm2_gravity_jacobian(p: dict[str, float], q: Sequence[float]) -> np.ndarray:
+    """dg/dq of the planar 2-link arm (robots.md)."""
+    a = (p["m1"] * p["lc1"] + p["m2"] * p["l1"]) * p["g0"]
+    b = p["m2"] * p["lc2"] * p["g0"]
+    s1, s12 = np.sin(q[0]), np.sin(q[0] + q[1])
+    return np.array([[-a * s1 - b * s12, -b * s12], [-b * s12, -b * s12]])
+
+
+def _rotation_z(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rotation_minus_y(a: float) -> np.ndarray:
+    """Rotation by a about -y: x -> (cos a, 0, sin a) (a > 0 lifts the arm)."""
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
+
+
+def _cft4_bodies(p: dict[str, float], q: Sequence[float]):
+    """(mass, centre of mass in the world, rotation body -> world, body inertia, angular-velocity Jacobian)
+    of the carriage (q1 along x), turret (q2 about z), upper arm (q4 about -y) and forearm + tool (q5)."""
+    q1, q2, q4, q5 = q
+    base = np.array([q1, 0.0, p["shoulder_height"]])
+    r2, r4 = _rotation_z(q2), _rotation_z(q2) @ _rotation_minus_y(q4)
+    r5 = r4 @ _rotation_minus_y(q5)
+    m5t = p["m5"] + p["m_tool"]
+    c5t = (p["m5"] * p["c5"] + p["m_tool"] * p["l5"]) / m5t
+    i5t = p["I5"] + p["m5"] * (p["c5"] - c5t) ** 2 + p["m_tool"] * (p["l5"] - c5t) ** 2
+    z_axis, bend_axis = np.array([0.0, 0.0, 1.0]), r2 @ np.array([0.0, -1.0, 0.0])
+    none = np.zeros(3)
+    elbow = base + r4 @ np.array([p["l4"], 0.0, 0.0])
+    return [
+        (p["m1"], np.array([q1, 0.0, 0.0]), np.eye(3), np.zeros(3), np.column_stack([none] * 4)),
+        (p["m2"], base + r2 @ np.array([p["c2"], 0.0, 0.0]), r2, np.full(3, p["I2"]),
+         np.column_stack([none, z_axis, none, none])),
+        (p["m4"], base + r4 @ np.array([p["c4"], 0.0, 0.0]), r4, np.array([0.0, p["I4"], p["I4"]]),
+         np.column_stack([none, z_axis, bend_axis, none])),
+        (m5t, elbow + r5 @ np.array([c5t, 0.0, 0.0]), r5, np.array([0.0, i5t, i5t]),
+         np.column_stack([none, z_axis, bend_axis, bend_axis])),
+    ]
+
+
+def _numerical_jacobian(function, q: Sequence[float], eps: float = 1e-6) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    columns = []
+    for i in range(len(q)):
+        dq = np.zeros_like(q)
+        dq[i] = eps
+        columns.append((np.asarray(function(q + dq)) - np.asarray(function(q - dq))) / (2 * eps))
+    return np.array(columns).T
+
+
+def cft4_mass_matrix(p: dict[str, float], q: Sequence[float]) -> np.ndarray:
+    """M(q) of the cft4 surrogate: sum over bodies of m Jv^T Jv + Jw^T R I R^T Jw, plus the reflected
+    rotor inertias motor_inertia[i] gear_ratio[i]^2 on the diagonal (velocity Jacobians by central differences)."""
+    M = np.diag([p[f"motor_inertia[{i}]"] * p[f"gear_ratio[{i}]"] ** 2 for i in range(1, 5)])
+    for k, (mass, _, rotation, inertia, jw) in enumerate(_cft4_bodies(p, q)):
+        jv = _numerical_jacobian(lambda x, k=k: _cft4_bodies(p, x)[k][1], q)
+        M += mass * jv.T @ jv + jw.T @ rotation @ np.diag(inertia) @ rotation.T @ jw
+    return M
+
+
+def cft4_gravity(p: dict[str, float], q: Sequence[float]) -> np.ndarray:
+    """g(q) = dV/dq, V = sum of m g0 z_com."""
+    return _numerical_jacobian(lambda x: [sum(m * p["g0"] * c[2] for m, c, *_ in _cft4_bodies(p, x))], q)[0]
+
+
+def cft4_gravity_jacobian(p: dict[str, float], q: Sequence[float]) -> np.ndarray:
+    return _numerical_jacobian(lambda x: cft4_gravity(p, x), q, eps=1e-5)
+
+
+# model identifier of a rigid slave controller -> (joints, M(q), dg/dq(q)) from its parameters
+RIGID_CONTROLLERS = {"Arm2SlaveController": (2, arm2_mass_matrix, arm2_gravity_jacobian),
+                     "Cft4SlaveController": (4, cft4_mass_matrix, cft4_gravity_jacobian)}
+FLEX_CONTROLLERS = ("Flex1SlaveController",)
+
+
+# ---------------------------------------------------------------- from a scenario (`orchestrator tune`)
+
+@dataclasses.dataclass(frozen=True)
+class TunedInstance:
+    instance: str
+    model: str
+    report: FlexReport | RigidReport
+
+    @property
+    def stable(self) -> bool:
+        return self.report.hurwitz if isinstance(self.report, FlexReport) else self.report.stable
+
+    def format(self) -> str:
+        body = format_flex_report(self.report) if isinstance(self.report, FlexReport) \
+            else format_rigid_report(self.report)
+        return f"[{self.instance}] {self.model}\n{body}"
+
+
+def merged_parameters(instance) -> dict[str, object]:
+    """The FMU's start values of its parameters, overwritten by the scenario's values."""
+    values = {v.name: v.start for v in instance.description.variables.values()
+              if v.causality == "parameter" and v.start is not None}
+    values.update(instance.parameters)
+    return values
+
+
+def tune_scenario(scenario, overrides: Sequence[str] = ()) -> list[TunedInstance]:
+    """Every slave controller of the scenario (found by FMU model name) checked with its merged parameters."""
+    from .errors import ScenarioError, ValidationError
+    from .scenario import apply_overrides, build_system
+    apply_overrides(scenario, list(overrides))
+    system, problems = build_system(scenario)
+    if problems:
+        raise ValidationError(problems)
+    step = scenario.step
+    tuned = []
+    for inst in system.instances.values():
+        model = inst.description.model_identifier
+        if model in FLEX_CONTROLLERS:
+            tuned.append(TunedInstance(inst.name, model, _flex_instance_report(system, inst)))
+        elif model in RIGID_CONTROLLERS:
+            tuned.append(TunedInstance(inst.name, model, _rigid_instance_report(system, inst, step, scenario.file)))
+    if not tuned:
+        known = ", ".join([*FLEX_CONTROLLERS, *RIGID_CONTROLLERS])
+        raise ScenarioError(str(scenario.file), "instances", f"no slave controller to tune (looked for FMUs {known})")
+    return tuned
+
+
+def _driver_instance(system, destination: str):
+    source = system.drivers().get(destination)
+    return system.instances[source.partition(".")[0]] if source else None
+
+
+def _flex_instance_report(system, inst) -> FlexReport:
+    values = merged_parameters(inst)
+    gains = FlexGains.from_parameters({k: float(values[k]) for k in (*(f"k{i}" for i in range(4)),
+                                                                      *(f"gamma{i}" for i in range(1, 5)))
+                                       if k in values})
+    master = _driver_instance(system, f"{inst.name}.q_m[1]")
+    amplitude, omega = 0.5, 1.0
+    if master is not None:
+        master_values = merged_parameters(master)
+        amplitude = float(master_values.get("q_d_amplitude", amplitude))
+        omega = float(master_values.get("q_d_omega", omega))
+    return flex_report(gains, amplitude, omega)
+
+
+def _rigid_instance_report(system, inst, step: float, file) -> RigidReport:
+    from .errors import ScenarioError
+    n, mass_matrix, gravity_jacobian = RIGID_CONTROLLERS[inst.description.model_identifier]
+    values = merged_parameters(inst)
+    try:
+        gains = RigidGains.from_parameters(values, n)
+    except KeyError as e:
+        raise ScenarioError(str(file), f"instances.{inst.name}", f"cannot tune: {e.args[0]}") from None
+    plant = _driver_instance(system, f"{inst.name}.q_s[1]")
+    if plant is None:
+        raise ScenarioError(str(file), f"instances.{inst.name}",
+                            "cannot tune: no plant drives q_s (the configuration q0 is the plant's)")
+    plant_values = merged_parameters(plant)
+    q0 = [float(plant_values[f"q0[{i}]"]) for i in range(1, n + 1)]
+    model = {k: float(v) for k, v in values.items() if not isinstance(v, bool)}
+    return rigid_report(mass_matrix(model, q0), gains, step, q0, inst.description.model_identifier,
+                        int(plant_values.get("n_substeps", 1)), int(values.get("n_substeps", 1)),
+                        gravity_jacobian(model, q0))

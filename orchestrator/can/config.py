@@ -16,7 +16,9 @@
     frame_id = 0x101             # > 0x7FF means a 29-bit identifier
     sources = ["master.count[1]"]          # outputs sampled at each period
     destinations = ["controller.q_m[1]"]   # inputs receiving count * scale
-    scale = [0.0015707963267948967]        # counts -> rad or m, per signal (the DBC factor)
+    scale = [0.0015707963267948967]        # counts -> rad or m, per signal (the DBC factor); in a
+                                 # scenario it may be left out for "inst.count[i]" sources: it is then
+                                 # inst.encoder_resolution[i] (orchestrator/can/integration.py)
     encoding = "counts"          # "counts": sources are integer counts; "fixed": real values, sent as round(v/scale)
     fd = <[can].fd>              # this route's frame: CAN FD (needs fd = true on the bus) or classic
     period = <step>              # s, a multiple of the communication step
@@ -31,7 +33,8 @@
     timeout = <10 periods>       # s without a fresh valid frame -> fault flag raised
     max_age = <timeout>          # s: a frame older than this when it arrives is `late`, never delivered
     recovery_frames = 1          # consecutive valid frames that clear the fault flag
-    fault_flag = ""              # optional input ("controller.sensor_fault") receiving the flag (0/1)
+    fault_flag = ""              # optional input ("controller.sensor_fault") receiving the flag (0/1);
+                                 # routes naming the same input share it: raised while any of them is faulty
 
 Classic frames hold 2 joints (24-bit counts), CAN FD frames up to 15 (32-bit): more joints
 need more routes or fd = true. `validate(section, step)` returns every problem as (key,
@@ -218,6 +221,7 @@ def validate(section: object, step: float | None = None) -> list[Problem]:
     ids: dict[int, str] = {}
     names: set[str] = set()
     destinations: dict[str, str] = {}
+    flags: dict[str, list[str]] = {}
     for i, route in enumerate(routes):
         key = f"can.route[{i}]"
         problems += _check_route(route, key, bus_fd, step)
@@ -235,12 +239,17 @@ def validate(section: object, step: float | None = None) -> list[Problem]:
                 problems.append(Problem(f"{key}.frame_id", "collides with can.barrier_id"))
             ids[frame_id] = str(name)
         targets = list(route.get("destinations", []) if _strings(route.get("destinations", [])) else [])
-        if isinstance(route.get("fault_flag"), str) and route.get("fault_flag"):
-            targets.append(route["fault_flag"])
         for target in targets:
             if target in destinations:
                 problems.append(Problem(f"{key}.destinations", f"{target} is already fed by route {destinations[target]!r}"))
             destinations[target] = str(name)
+        flag = route.get("fault_flag")
+        if isinstance(flag, str) and flag:
+            flags.setdefault(flag, []).append(key)
+    for flag, keys in flags.items():   # several routes may share a flag (raised while any is faulty)
+        if flag in destinations:
+            problems.append(Problem(f"{keys[0]}.fault_flag", f"{flag} is a data destination of route "
+                                    f"{destinations[flag]!r}"))
     return problems
 
 

@@ -1,8 +1,10 @@
-"""Typed exceptions of the CAN adapter (one tree, python-can style)."""
+"""Typed exceptions of the CAN adapter (one tree, under the orchestrator's OrchestratorError)."""
 from __future__ import annotations
 
+from orchestrator.errors import OrchestratorError
 
-class CanAdapterError(Exception):
+
+class CanAdapterError(OrchestratorError):
     """Base of every error the CAN adapter raises."""
 
 
@@ -59,3 +61,7 @@ class EncodeRangeError(CanAdapterError):
 
 class LsBusError(CanAdapterError):
     """An FMI-LS-BUS operation buffer is malformed."""
+
+
+class HilError(CanAdapterError):
+    """`orchestrator hil` cannot run or a node process failed (which node, why)."""

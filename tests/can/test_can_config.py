@@ -67,3 +67,13 @@ def test_four_joints_fit_an_fd_frame():
     sources = [f"master.count[{j}]" for j in range(1, 5)]
     dests = [f"controller.q_m[{j}]" for j in range(1, 5)]
     assert validate({"fd": True, "route": [route(sources=sources, destinations=dests, scale=[1.0] * 4)]}, H) == []
+
+
+def test_routes_may_share_a_fault_flag_but_not_with_a_data_destination():
+    shared = {"route": [route(fault_flag="controller.sensor_fault"),
+                        route(name="other", frame_id=0x102, destinations=["controller.q_s[1]"],
+                              fault_flag="controller.sensor_fault")]}
+    assert validate(shared, H) == []
+    clash = {"route": [route(fault_flag="controller.q_s[1]"),
+                       route(name="other", frame_id=0x102, destinations=["controller.q_s[1]"])]}
+    assert "can.route[0].fault_flag" in keys_of(clash)

@@ -1,7 +1,8 @@
-"""Drives one FMU through one bad-input case and prints {"status", "messages"} as JSON.
+"""Drives one FMU through bad-input cases, each on a fresh instance, and prints one JSON line per case:
+{"case": [...], "status": int, "messages": [...]}.
 
 Run in a subprocess by test_fmu_conformance.py, so that a crash shows as a signal instead of killing pytest.
-    python -m tests.fmu.bad_input ARCHIVE CASE [VARIABLE VALUE]"""
+    python -m tests.fmu.bad_input ARCHIVE CASES_JSON       (a list of [CASE, ARG...] lists)"""
 import json
 import pathlib
 import sys
@@ -43,21 +44,25 @@ def run_case(f: Fmu, case: str, args: list[str]) -> None:
         raise SystemExit(f"unknown case {case}")
 
 
+def run_one(path: pathlib.Path, case: str, args: list[str], tmp: pathlib.Path) -> dict:
+    f = Fmu(path, "bad", tmp)
+    status = 0
+    try:
+        run_case(f, case, args)
+    except FMICallException as exc:
+        status = exc.status
+    last = f.messages[-1][0] if f.messages else 0
+    if status == 0 and last == 1:        # fmpy raises only above Warning: a Warning shows in the log
+        status = 1
+    f.slave.freeInstance()
+    return {"case": [case, *args], "status": status, "messages": [m for _, m in f.messages]}
+
+
 def main() -> int:
-    path, case, args = pathlib.Path(sys.argv[1]), sys.argv[2], sys.argv[3:]
-    with tempfile.TemporaryDirectory() as tmp:
-        f = Fmu(path, "bad", pathlib.Path(tmp))
-        status = 0
-        try:
-            run_case(f, case, args)
-        except FMICallException as exc:
-            status = exc.status
-        last = f.messages[-1][0] if f.messages else 0
-        # fmpy raises only above Warning: a Warning shows in the logged status
-        if status == 0 and last == 1:
-            status = 1
-        print(json.dumps({"status": status, "messages": [m for _, m in f.messages]}))
-        f.slave.freeInstance()
+    path, cases = pathlib.Path(sys.argv[1]), json.loads(sys.argv[2])
+    for case, *args in cases:
+        with tempfile.TemporaryDirectory() as tmp:
+            print(json.dumps(run_one(path, case, [str(a) for a in args], pathlib.Path(tmp))), flush=True)
     return 0
 
 

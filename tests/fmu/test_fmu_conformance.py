@@ -31,15 +31,42 @@ def test_every_physical_variable_has_unit_and_description(name, fmi):
     for v in md.modelVariables:
         assert v.description, v.name
         if v.type in ("Real", "Float64"):
-            assert v.unit or (v.declaredType and v.declaredType.unit), v.name
+            # an FMI 3 array has one unit attribute: arrays over joints of different kinds (prismatic and
+            # revolute) name their units per element in the description instead
+            per_element = fmi == 3 and v.dimensions and "[units per element:" in v.description
+            assert v.unit or (v.declaredType and v.declaredType.unit) or per_element, v.name
     assert float(md.defaultExperiment.stepSize) == pytest.approx(5e-4)
 
 
+def bad_input_cases(name: str) -> list[list]:
+    """Every bad-input case of one FMU (its table says which inputs and positive parameters it has)."""
+    target = fmus.float_inputs(name)[0]
+    cases = [["step_before_init"], ["set_after_terminate", target]]
+    cases += [["set_input", target, v] for v in ("nan", "inf", "-inf")]
+    cases += [["step_size", h] for h in (0.0, -1e-3, "nan")]
+    for v in fmus.variables(name, "parameter"):
+        if v.get("positive"):
+            cases += [["set_parameter", fmus.scalar_names(name, v)[0], x] for x in (-1.0, 0.0)]
+    if name == "Flex1SlaveController":
+        cases += [["parameter_then_init", "k0", 1e6], ["parameter_then_init", "k0", 65.0]]
+    return cases
+
+
+_REPORTS: dict = {}
+
+
 def bad_input(name: str, fmi: int, case: str, *args) -> dict:
-    result = subprocess.run([sys.executable, "-m", "tests.fmu.bad_input", str(fmus.archive(name, fmi)), case,
-                             *map(str, args)], cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, f"crashed (exit {result.returncode}): {result.stderr[-2000:]}"
-    return json.loads(result.stdout.strip().splitlines()[-1])
+    """The report of one case. All cases of an archive run in one subprocess (each on a fresh instance), so a
+    crash anywhere shows as a non-zero exit of that subprocess."""
+    if (name, fmi) not in _REPORTS:
+        cases = bad_input_cases(name)
+        result = subprocess.run([sys.executable, "-m", "tests.fmu.bad_input", str(fmus.archive(name, fmi)),
+                                 json.dumps(cases)], cwd=ROOT, capture_output=True, text=True, timeout=600)
+        lines = [json.loads(line) for line in result.stdout.splitlines() if line.startswith("{")]
+        _REPORTS[(name, fmi)] = (result.returncode, result.stderr, {tuple(map(str, r["case"])): r for r in lines})
+    returncode, stderr, reports = _REPORTS[(name, fmi)]
+    assert returncode == 0, f"crashed (exit {returncode}): {stderr[-2000:]}"
+    return reports[(case, *map(str, args))]
 
 
 def assert_error_naming(report: dict, *words: str, status: int = 3):
@@ -93,7 +120,7 @@ def test_non_hurwitz_gains_give_a_warning_not_a_refusal(fmi):
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_paper_gains_give_no_warning(fmi):
     report = bad_input("Flex1SlaveController", fmi, "parameter_then_init", "k0", 65.0)
-    assert report == {"status": 0, "messages": []}
+    assert (report["status"], report["messages"]) == (0, [])
 
 
 def drive(f: Fmu, steps: int, t0: float) -> list[list[float]]:

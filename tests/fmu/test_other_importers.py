@@ -92,5 +92,9 @@ def test_libcosimpy_gives_the_same_outputs_as_fmpy(name):
     got = dict(zip(names, values))
     expected = fmpy_reference(name, 2)
     assert got.keys() == expected.keys()
+    # libcosim's states agree with fmpy's to the last bit or one ulp (ecos's are identical); feedthrough estimates
+    # such as qmdd_hat of (8) are differences of terms as large as the FMU's largest outputs, so the tolerance is
+    # round-off relative to that scale
+    scale = 1.0 + max(abs(x) for x in expected.values())
     for key in names:
-        assert got[key] == pytest.approx(expected[key], rel=1e-12, abs=1e-14), key
+        assert got[key] == pytest.approx(expected[key], rel=1e-12, abs=1e-12 * scale), key

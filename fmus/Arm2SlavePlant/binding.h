@@ -1,0 +1,2 @@
+/* Private state: see shared/rigid_plant_state.h. */
+#include "rigid_plant_state.h"

@@ -1,0 +1,27 @@
+/* Arm2 family adapter: the robot parameters of an Arm2 variable table -> RigidModel (robots.md arm2).
+ * Plants add the friction (14) parameters of their tables (shared/rigid_plant_role.h). */
+#ifndef ARM2_FAMILY_H
+#define ARM2_FAMILY_H
+#include <string.h>
+#include "rigid/robots.h"
+#include "rigid/sampled.h"
+#include "sensors/encoder.h"
+
+#define N 2
+
+static Arm2Params arm2_params_of(const ModelData *d)
+{
+    Arm2Params p;
+    memset(&p, 0, sizeof p);
+    p.m1 = d->m1; p.m2 = d->m2; p.l1 = d->l1; p.lc1 = d->lc1; p.lc2 = d->lc2; p.I1 = d->I1; p.I2 = d->I2;
+    p.g0 = d->g0;
+    return p;
+}
+
+static RigidStatus model_of(const ModelData *d, RigidModel *model)
+{
+    Arm2Params p = arm2_params_of(d);
+    return rigid_model_arm2(&p, model);
+}
+
+#endif

@@ -1,0 +1,34 @@
+/* Cft4 family adapter: the robot parameters of a Cft4 variable table -> RigidModel of the CFT surrogate
+ * (docs/cft4_surrogate.md).
+ * Plants add the friction (14) parameters of their tables (shared/rigid_plant_role.h). */
+#ifndef CFT4_FAMILY_H
+#define CFT4_FAMILY_H
+#include <string.h>
+#include "rigid/robots.h"
+#include "rigid/sampled.h"
+#include "sensors/encoder.h"
+
+#define N 4
+
+static Cft4Params cft4_params_of(const ModelData *d)
+{
+    Cft4Params p;
+    int i;
+    memset(&p, 0, sizeof p);
+    p.l4 = d->l4; p.l5 = d->l5; p.shoulder_height = d->shoulder_height;
+    p.m1 = d->m1; p.m2 = d->m2; p.c2 = d->c2; p.I2 = d->I2; p.m4 = d->m4; p.c4 = d->c4; p.I4 = d->I4;
+    p.m5 = d->m5; p.c5 = d->c5; p.I5 = d->I5; p.m_tool = d->m_tool; p.g0 = d->g0;
+    for (i = 0; i < N; i++) {
+        p.motor_inertia[i] = d->motor_inertia[i];
+        p.gear_ratio[i] = d->gear_ratio[i];
+    }
+    return p;
+}
+
+static RigidStatus model_of(const ModelData *d, RigidModel *model)
+{
+    Cft4Params p = cft4_params_of(d);
+    return rigid_model_cft4(&p, model);
+}
+
+#endif

@@ -1,0 +1,11 @@
+/* Private state of the rigid slave-controller FMUs (binding.h of each includes it). */
+#ifndef RIGID_CONTROLLER_STATE_H
+#define RIGID_CONTROLLER_STATE_H
+#include "rigid/slave_controller.h"
+typedef struct {
+    double z[4 * RIGID_MAX_DOF];          /* e_hat, ed_hat, qs_hat, qsd_hat */
+    double tau_last_valid[RIGID_MAX_DOF]; /* torque at the last communication point with valid measurements */
+    double fault_elapsed;                 /* time spent in the safe behaviour */
+    int status;                           /* RigidStatus of the last evaluation */
+} ModelInternal;
+#endif

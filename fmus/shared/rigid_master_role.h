@@ -1,0 +1,80 @@
+/* The master-robot role of the rigid families: the plant role driven by an independent joint PID sampled at the
+ * communication step (torque held over the step), tracking q_d(t). Included by a binding.c that defines N,
+ * plant_of(d, model, friction), desired(d, t, q, qd, qdd) -> RigidStatus and check_trajectory(inst).
+ * The PID uses the measured (encoder-quantized) position and the true velocity. */
+#ifndef RIGID_MASTER_ROLE_H
+#define RIGID_MASTER_ROLE_H
+#include "rigid_plant_role.h"
+#include "rigid/pid.h"
+
+static PidGains pid_of(const ModelData *d)
+{
+    PidGains g;
+    int i;
+    memset(&g, 0, sizeof g);
+    g.n = N;
+    for (i = 0; i < N; i++) {
+        g.Kp[i] = d->Kp[i];
+        g.Kd[i] = d->Kd[i];
+        g.Ki[i] = d->Ki[i];
+        g.tau_max[i] = d->tau_max[i];
+        g.integral_max[i] = d->integral_max[i];
+    }
+    return g;
+}
+
+/* PID torque at time t and the integral state after the sample of length h. */
+static RigidStatus pid_torque(const ModelData *d, double t, double h, double *q_d, double *tau, PidState *next)
+{
+    double qd_d[RIGID_MAX_DOF], qdd_d[RIGID_MAX_DOF], e[RIGID_MAX_DOF], ed[RIGID_MAX_DOF];
+    PidGains g = pid_of(d);
+    RigidStatus s = desired(d, t, q_d, qd_d, qdd_d);
+    int i;
+    if (s != RIGID_OK) return s;
+    for (i = 0; i < N; i++) {
+        e[i] = q_d[i] - encoder_measure(d->internal.q[i], d->encoder_resolution[i]);
+        ed[i] = qd_d[i] - d->internal.qd[i];
+    }
+    pid_step(&g, &d->internal.pid, e, ed, h, tau, next);
+    return RIGID_OK;
+}
+
+Status model_check_parameters(ModelInstance *inst)
+{
+    Status s = check_plant(inst);
+    return s >= STATUS_ERROR ? s : check_trajectory(inst);
+}
+
+void model_initialize(ModelInstance *inst)
+{
+    ModelData *d = fmu_data(inst);
+    initialize_plant(d);
+    d->internal.pid = pid_state_zero();
+}
+
+void model_update_outputs(ModelInstance *inst)
+{
+    ModelData *d = fmu_data(inst);
+    PidState unused;
+    plant_outputs(d);
+    (void)pid_torque(d, d->time, 0.0, d->q_ref, d->tau, &unused);   /* failures are reported by doStep */
+}
+
+Status model_do_step(ModelInstance *inst, double t, double h)
+{
+    ModelData *d = fmu_data(inst);
+    double q_d[RIGID_MAX_DOF], tau[RIGID_MAX_DOF];
+    PidState next;
+    Status status;
+    RigidStatus s = pid_torque(d, t, h, q_d, tau, &next);
+    int i;
+    if (s != RIGID_OK) {
+        fmu_log_error(inst, "doStep at t = %g: desired trajectory: %s", t, rigid_status_message(s));
+        return STATUS_ERROR;
+    }
+    for (i = 0; i < N; i++) tau[i] += d->tau_ext[i];
+    status = step_plant(inst, t, h, tau);
+    if (status < STATUS_ERROR) d->internal.pid = next;
+    return status;
+}
+#endif

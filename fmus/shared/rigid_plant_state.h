@@ -1,0 +1,9 @@
+/* Private state of the rigid plant and master FMUs (binding.h of each includes it). */
+#ifndef RIGID_PLANT_STATE_H
+#define RIGID_PLANT_STATE_H
+#include "rigid/pid.h"
+typedef struct {
+    double q[RIGID_MAX_DOF], qd[RIGID_MAX_DOF];   /* plant state */
+    PidState pid;                                 /* master only: integral of the tracking error */
+} ModelInternal;
+#endif

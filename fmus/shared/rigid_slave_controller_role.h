@@ -1,0 +1,123 @@
+/* The slave-controller role shared by the rigid families (Arm2, Cft4): FMI glue of (2), (4), (6), (8).
+ * Included after a family adapter that defines N and model_of(d, model) (here: the controller's own model of
+ * the slave). The variable names (q_m, q_s, tau, e, e_hat, ..., Kp, e_hat0, ...) are the same in both families'
+ * variable tables. */
+#ifndef RIGID_SLAVE_CONTROLLER_ROLE_H
+#define RIGID_SLAVE_CONTROLLER_ROLE_H
+
+static RigidSlaveGains gains_of(const ModelData *d)
+{
+    RigidSlaveGains g;
+    int i;
+    memset(&g, 0, sizeof g);
+    for (i = 0; i < N; i++) {
+        g.Kp[i] = d->Kp[i];
+        g.Kd[i] = d->Kd[i];
+        g.Lp1[i] = d->Lp1[i];
+        g.Lp2[i] = d->Lp2[i];
+    }
+    return g;
+}
+
+Status model_check_parameters(ModelInstance *inst)
+{
+    ModelData *d = fmu_data(inst);
+    RigidModel model;
+    RigidStatus s = model_of(d, &model);
+    int i;
+    if (s == RIGID_OK) s = rigid_model_check(&model);
+    if (s != RIGID_OK) {
+        fmu_log_error(inst, "controller's model of the slave: %s", rigid_status_message(s));
+        return STATUS_ERROR;
+    }
+    for (i = 0; i < N; i++) {
+        if (!(d->Kp[i] > 0 && d->Kd[i] > 0 && d->Lp1[i] > 0 && d->Lp2[i] > 0)) {
+            fmu_log_warning(inst, "Kp[%d], Kd[%d], Lp1[%d], Lp2[%d] = %g, %g, %g, %g: Assumption 1 needs positive "
+                                  "gains; the coordination error may not stay bounded", i + 1, i + 1, i + 1, i + 1,
+                            d->Kp[i], d->Kd[i], d->Lp1[i], d->Lp2[i]);
+            return STATUS_WARNING;
+        }
+    }
+    return STATUS_OK;
+}
+
+void model_initialize(ModelInstance *inst)
+{
+    ModelData *d = fmu_data(inst);
+    double *z = d->internal.z;
+    int i;
+    for (i = 0; i < N; i++) {
+        z[i] = d->e_hat0[i];
+        z[N + i] = d->ed_hat0[i];
+        z[2 * N + i] = d->qs_hat0[i];
+        z[3 * N + i] = d->qsd_hat0[i];
+        d->internal.tau_last_valid[i] = 0.0;
+    }
+    d->internal.fault_elapsed = 0.0;
+    d->internal.status = RIGID_OK;
+}
+
+/* Safe behaviour: linear ramp from the last valid torque to gravity compensation at the held estimate. */
+static void safe_torque(ModelData *d, const RigidModel *model)
+{
+    double g[RIGID_MAX_DOF], s = d->internal.fault_elapsed / d->fault_ramp_time;
+    int i;
+    rigid_gravity(model, d->internal.z + 2 * N, g);
+    if (s > 1.0) s = 1.0;
+    for (i = 0; i < N; i++) d->tau[i] = d->internal.tau_last_valid[i] + (g[i] - d->internal.tau_last_valid[i]) * s;
+}
+
+void model_update_outputs(ModelInstance *inst)
+{
+    ModelData *d = fmu_data(inst);
+    const double *z = d->internal.z;
+    RigidModel model;
+    RigidSlaveGains gains = gains_of(d);
+    RigidSlaveOutput out;
+    int i;
+    d->internal.status = model_of(d, &model);
+    if (d->internal.status == RIGID_OK && d->sensor_fault) {
+        safe_torque(d, &model);
+    } else if (d->internal.status == RIGID_OK) {
+        d->internal.status = rigid_slave_evaluate(&model, &gains, z, d->q_m, d->q_s, &out);
+        for (i = 0; i < N && d->internal.status == RIGID_OK; i++) {
+            d->tau[i] = out.tau[i];
+            d->qmd_hat[i] = out.qmd[i];
+            d->qmdd_hat[i] = out.qmdd[i];
+        }
+    }
+    d->safe_mode = d->sensor_fault ? 1 : 0;
+    for (i = 0; i < N; i++) {
+        d->e[i] = d->q_s[i] - d->q_m[i];
+        d->e_hat[i] = z[i];
+        d->ed_hat[i] = z[N + i];
+        d->qs_hat[i] = z[2 * N + i];
+        d->qsd_hat[i] = z[3 * N + i];
+    }
+}
+
+Status model_do_step(ModelInstance *inst, double t, double h)
+{
+    ModelData *d = fmu_data(inst);
+    RigidModel model;
+    RigidSlaveGains gains = gains_of(d);
+    Rk4Workspace w;
+    RigidStatus s = (RigidStatus)d->internal.status;
+    int i;
+    if (s == RIGID_OK) s = model_of(d, &model);
+    if (s == RIGID_OK && d->sensor_fault) {   /* observers held, torque ramping (model_update_outputs) */
+        d->internal.fault_elapsed += h;
+        return STATUS_OK;
+    }
+    if (s == RIGID_OK) {
+        for (i = 0; i < N; i++) d->internal.tau_last_valid[i] = d->tau[i];
+        d->internal.fault_elapsed = 0.0;
+        s = rigid_slave_step(&model, &gains, d->internal.z, d->q_m, d->q_s, h, d->n_substeps, &w);
+    }
+    if (s != RIGID_OK) {
+        fmu_log_error(inst, "doStep at t = %g: the controller's model failed: %s", t, rigid_status_message(s));
+        return STATUS_ERROR;
+    }
+    return STATUS_OK;
+}
+#endif

@@ -1,0 +1,226 @@
+"""`orchestrator hil SCENARIO`: the scenario's instances as separate processes talking over the bus.
+
+Nodes: the instances linked by direct connections (after the [can] routes replaced theirs)
+stay together; each connected group is one node process (flex1: node 1 = master, node 2 =
+slave + controller). Each node runs the orchestrator's own pipeline on its sub-system
+(run_scenario), paced by the wall clock (realtime.Pacer), and records its own results in
+OUTPUT/nodes/node<k>/. The parent waits for them (always reaping them), merges the results
+by step index into OUTPUT/results.csv, writes summary.json (metrics of the merged run, the
+routes' counters, and under "hil" each node's timing and each route's frame latency), and
+the usual plots. A node that hears no peer within --peer-timeout fails with that message.
+
+Run a node by hand: python -m orchestrator.can.hil OUTPUT/nodes/node<k>/spec.json
+"""
+from __future__ import annotations
+
+import copy
+import functools
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from orchestrator.channels import register_section_hook
+from orchestrator.errors import OrchestratorError
+
+from .errors import HilError
+from .integration import FaultFlagChannel, NodeLayout, RouteChannel, resolve_section, section_hook
+
+TIMING_NAME = "timing.json"
+NODE_LOG = "node.log"
+
+
+# ---------------------------------------------------------------- layout
+
+def plan_nodes(system) -> dict[int, tuple[str, ...]]:
+    """Groups of instances linked directly (connections, non-CAN channels); node ids from 1."""
+    group = {name: name for name in system.instances}
+
+    def find(name: str) -> str:
+        while group[name] != name:
+            group[name] = group[group[name]]
+            name = group[name]
+        return name
+
+    pairs = [(c.source, c.destination) for c in system.connections]
+    pairs += [(s, d) for ch in system.channels if not isinstance(ch, (RouteChannel, FaultFlagChannel))
+              for s in ch.sources for d in ch.destinations]
+    for source, destination in pairs:
+        group[find(source.split(".", 1)[0])] = find(destination.split(".", 1)[0])
+    nodes: dict[str, list[str]] = {}
+    for name in system.instances:
+        nodes.setdefault(find(name), []).append(name)
+    return {k + 1: tuple(members) for k, members in enumerate(nodes.values())}
+
+
+def _layout_problems(config_table: dict, nodes: dict[int, tuple[str, ...]]) -> list[str]:
+    where = {name: k for k, members in nodes.items() for name in members}
+    problems = []
+    if len(nodes) < 2:
+        problems.append("every instance is linked to the others by direct connections: nothing travels "
+                        "only over the bus, so there is nothing to split into processes")
+    for i, route in enumerate(config_table["route"]):
+        ends = [r.split(".", 1)[0] for r in route["sources"]], \
+            [r.split(".", 1)[0] for r in route["destinations"] + ([route["fault_flag"]] if route.get("fault_flag") else [])]
+        for label, instances in zip(("sources", "destinations and fault_flag"), ends):
+            if len({where[name] for name in instances}) > 1:
+                problems.append(f"can.route[{i}]: its {label} live in different processes")
+    return problems
+
+
+def prepare_hil(scenario, overrides: list[str]):
+    """Check the scenario for hil; returns (system, recorded, settings, nodes, resolved [can] table)."""
+    from orchestrator.execution import prepare
+    if "can" not in scenario.extra_sections:
+        raise HilError(f"{scenario.file}: orchestrator hil needs a [can] section (the processes talk only over the bus)")
+    system, recorded, settings = prepare(scenario, overrides)
+    table = scenario.extra_sections["can"]
+    if table.get("mode", "lockstep") != "realtime":
+        raise HilError(f"{scenario.file}: can.mode: orchestrator hil paces the processes by the wall clock; "
+                       f"set mode = \"realtime\" (got {table.get('mode', 'lockstep')!r})")
+    if table.get("interface", "virtual") == "virtual":
+        raise HilError(f"{scenario.file}: can.interface: 'virtual' works inside one process only; "
+                       f"use a bus between processes (udp_multicast, socketcan, ...)")
+    resolved, problems = resolve_section(table, system, str(scenario.file))
+    nodes = plan_nodes(system)
+    reasons = [str(p) for p in problems] + _layout_problems(resolved, nodes)
+    if reasons:
+        raise HilError(f"{scenario.file}: cannot run as separate processes: " + "; ".join(reasons))
+    return system, recorded, settings, nodes, resolved
+
+
+# ---------------------------------------------------------------- one node process
+
+def node_scenario(scenario, hosted: tuple[str, ...], output: Path):
+    """The part of `scenario` hosted by one node (its instances, their links, its recording)."""
+    sub = copy.deepcopy(scenario)
+    inside = set(hosted)
+
+    def here(reference: str) -> bool:
+        return reference.split(".", 1)[0] in inside
+
+    sub.instances = {name: spec for name, spec in sub.instances.items() if name in inside}
+    sub.connections = [c for c in sub.connections if here(c.source) and here(c.destination)]
+    sub.channels = [c for c in sub.channels if all(map(here, c.sources + c.destinations))]
+    if sub.record is not None:
+        sub.record = [r for r in sub.record if here(r)]
+    sub.metrics_explicit = False
+    sub.write_csv, sub.write_plots = True, False
+    sub.output_dir = output
+    return sub
+
+
+def run_node(spec: dict) -> int:
+    """Body of a node process; returns its exit status."""
+    from orchestrator.execution import run_scenario
+    from orchestrator.recorder import write_json_atomically
+    from orchestrator.scenario import apply_overrides, load_scenario
+    scenario = load_scenario(spec["scenario"])
+    scenario.stop_time, scenario.step = spec["stop_time"], spec["step"]
+    apply_overrides(scenario, spec["overrides"])
+    nodes = {int(k): tuple(v) for k, v in spec["nodes"].items()}
+    node, output = int(spec["node"]), Path(spec["output"])
+    layout = NodeLayout(nodes, node, spec["can"], spec["peer_timeout"])
+    register_section_hook("can", functools.partial(section_hook, layout=layout))
+    result, _, _ = run_scenario(node_scenario(scenario, nodes[node], output), output, [], plots=False)
+    timing = {"node": node, "instances": list(nodes[node]), "completed": result.completed,
+              "error": None if result.error is None else str(result.error)}
+    if layout.session is not None and layout.session.pacer is not None:
+        timing.update(layout.session.pacer.statistics())
+    write_json_atomically(output / TIMING_NAME, timing)
+    if not result.completed:
+        print(f"node {node}: error: {result.error}", file=sys.stderr)
+        return getattr(result.error, "exit_code", 1) or 1
+    return 0
+
+
+def _node_main(argv: list[str]) -> int:
+    if len(argv) != 1:
+        print("usage: python -m orchestrator.can.hil SPEC.json", file=sys.stderr)
+        return 2
+    try:
+        return run_node(json.loads(Path(argv[0]).read_text(encoding="utf-8")))
+    except OrchestratorError as e:
+        print(f"orchestrator hil node: error: {e}", file=sys.stderr)
+        return e.exit_code or 1
+    except KeyboardInterrupt:
+        return 130
+
+
+# ---------------------------------------------------------------- the parent
+
+def _spawn(specs: list[dict]) -> list[tuple[dict, subprocess.Popen]]:
+    children = []
+    for spec in specs:
+        directory = Path(spec["output"])
+        directory.mkdir(parents=True, exist_ok=True)
+        spec_path = directory / "spec.json"
+        spec_path.write_text(json.dumps(spec, indent=2), encoding="utf-8")
+        log = open(directory / NODE_LOG, "w", encoding="utf-8")
+        try:
+            process = subprocess.Popen([sys.executable, "-m", "orchestrator.can.hil", str(spec_path)],
+                                       stdout=log, stderr=subprocess.STDOUT)
+        finally:
+            log.close()
+        children.append((spec, process))
+    return children
+
+
+def _wait_all(children, budget: float) -> None:
+    deadline = time.monotonic() + budget
+    try:
+        while any(p.poll() is None for _, p in children):
+            if time.monotonic() > deadline:
+                raise HilError(f"the node processes did not finish within {budget:.0f} s; stopped them")
+            time.sleep(0.05)
+    finally:
+        for _, process in children:          # always reap, also on Ctrl-C or an error
+            if process.poll() is None:
+                process.kill()
+            process.wait()
+
+
+def _node_failure(spec: dict, process: subprocess.Popen) -> str:
+    log = Path(spec["output"]) / NODE_LOG
+    lines = [line for line in log.read_text(encoding="utf-8", errors="replace").splitlines() if line.strip()] \
+        if log.is_file() else []
+    last = lines[-1] if lines else "no output"
+    return f"node {spec['node']} ({', '.join(spec['nodes'][str(spec['node'])])}) exited with {process.returncode}: {last}"
+
+
+def run_hil(scenario, output_dir: Path | None = None, overrides: list[str] = (), peer_timeout: float = 10.0,
+            plots: bool | None = None) -> dict:
+    """Run the scenario as node processes, merge, write results; returns the summary."""
+    from orchestrator.recorder import SUMMARY_NAME, write_json_atomically
+    system, recorded, settings, nodes, table = prepare_hil(scenario, list(overrides))
+    directory = Path(output_dir) if output_dir is not None else scenario.results_dir
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / SUMMARY_NAME).unlink(missing_ok=True)
+    specs = [{"scenario": str(Path(scenario.file).resolve()), "stop_time": settings.stop_time,
+              "step": settings.step, "overrides": list(overrides), "node": k,
+              "nodes": {str(j): list(v) for j, v in nodes.items()}, "can": table, "peer_timeout": peer_timeout,
+              "output": str((directory / "nodes" / f"node{k}").resolve())} for k in nodes]
+    started = time.monotonic()
+    children = _spawn(specs)
+    _wait_all(children, 2 * peer_timeout + 3 * (settings.stop_time - settings.start_time) + 60)
+    wall = time.monotonic() - started
+    failures = [_node_failure(spec, p) for spec, p in children if p.returncode != 0]
+    from .merge import merge_nodes
+    try:
+        summary = merge_nodes(scenario, system, recorded, settings, specs, directory, wall, failures, plots)
+    except HilError:
+        if not failures:
+            raise
+        summary = {}                         # a node died before recording: its failure says why
+    if summary:
+        write_json_atomically(directory / SUMMARY_NAME, summary)
+    if failures:
+        raise HilError("; ".join(failures) + f" (node results and logs in {directory / 'nodes'})")
+    return summary
+
+
+if __name__ == "__main__":
+    sys.exit(_node_main(sys.argv[1:]))

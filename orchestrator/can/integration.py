@@ -1,0 +1,345 @@
+"""The `[can]` section inside the orchestrator: each route becomes a channel of the system.
+
+Registered on import of `orchestrator.can` as the hook of the `[can]` section. It
+
+- expands vector references (`"master.count"` -> `master.count[1]`, ...) and fills a route's
+  `scale` left out for `inst.count[i]` sources with `inst.encoder_resolution[i]` (a given
+  scale must equal it: a wrong factor would silently scale the positions);
+- turns every problem (the [can] schema, unknown or wrong-causality variables) into one
+  ValidationError naming `file: can.route[i].key`;
+- replaces the direct `[[connections]]` feeding a route's destination or fault flag;
+- opens the bus at the first communication point, so `orchestrator validate` opens nothing;
+  a relative `log` path is resolved against the run's output directory and the routes' DBC
+  is written next to the log;
+- fault flags: each receiving route records column `can.<route>.fault`; a FaultFlagChannel per
+  `fault_flag` input writes 1/0 at every communication point, after its routes received:
+  raised while any route naming that input is faulty;
+- after every communication point: `finish_step()`, and in `orchestrator hil` the real-time
+  pacing of `realtime.Pacer` (mode = "realtime" in a one-process `orchestrator run` runs on
+  simulation time like lockstep, the receivers tolerating frames one period early).
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import re
+from collections.abc import Mapping
+from pathlib import Path
+
+from orchestrator.channels import Channel, SectionChannels, register_section_hook
+from orchestrator.errors import ChannelError, ValidationError
+from orchestrator.system import Problem
+
+from .config import CanConfig, parse
+from .errors import CanConfigError
+from .route import CanChannel, build_channels, finish_step, routes_dbc
+
+COUNT_SOURCE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.count\[([0-9]+)\]$")
+
+
+@dataclasses.dataclass
+class NodeLayout:
+    """This process's part of an `orchestrator hil` run (set by orchestrator.can.hil)."""
+    nodes: Mapping[int, tuple[str, ...]]   # node id -> instances it hosts
+    node: int                              # this process
+    table: dict                            # the [can] section resolved in the parent (scales, vectors)
+    peer_timeout: float = 10.0             # s to wait for the other nodes at the start
+    session: "CanSession | None" = None    # filled by the hook
+
+
+# ---------------------------------------------------------------- resolving the section
+
+def _start_value(system, reference: str):
+    instance, _, variable = reference.partition(".")
+    inst = system.instances[instance]
+    if variable in inst.parameters:
+        return inst.parameters[variable]
+    var = inst.description.variables.get(variable)
+    return var.start if var is not None else None
+
+
+def _expand(system, references) -> list:
+    from orchestrator.scenario import expand_reference
+    if not isinstance(references, list) or not all(isinstance(r, str) for r in references):
+        return references                      # left for the schema check to report
+    return [name for reference in references for name in expand_reference(system, reference)]
+
+
+def _derived_scale(system, sources: list[str], key: str) -> tuple[list[float] | None, list[Problem]]:
+    scales, problems = [], []
+    for source in sources:
+        match = COUNT_SOURCE.match(source)
+        if match is None or match.group(1) not in system.instances:
+            problems.append(Problem(key, f"not given, and it can only be derived for sources "
+                                         f"'<instance>.count[i]' (got '{source}')"))
+            continue
+        resolution_name = f"{match.group(1)}.encoder_resolution[{match.group(2)}]"
+        resolution = _start_value(system, resolution_name) if system.lookup(resolution_name) else None
+        if not isinstance(resolution, (int, float)) or not resolution > 0:
+            problems.append(Problem(key, f"not given, and {resolution_name} is {resolution!r} (an ideal sensor "
+                                         f"sends no counts): set the resolution or give scale"))
+            continue
+        scales.append(float(resolution))
+    return (scales if not problems else None), problems
+
+
+def _check_scale(system, sources: list[str], scale: list, key: str) -> list[Problem]:
+    problems = []
+    for source, factor in zip(sources, scale):
+        match = COUNT_SOURCE.match(source)
+        if match is None or match.group(1) not in system.instances:
+            continue
+        resolution_name = f"{match.group(1)}.encoder_resolution[{match.group(2)}]"
+        resolution = _start_value(system, resolution_name) if system.lookup(resolution_name) else None
+        if isinstance(resolution, (int, float)) and resolution > 0 and factor != resolution:
+            problems.append(Problem(key, f"{factor!r} for '{source}' differs from {resolution_name} = "
+                                         f"{resolution!r} (leave scale out to use the resolution)"))
+    return problems
+
+
+def resolve_section(table: dict, system, file: str) -> tuple[dict, list[Problem]]:
+    """A copy of the [can] table with vector references expanded and scales filled in."""
+    table = copy.deepcopy(table)
+    problems: list[Problem] = []
+    routes = table.get("route")
+    if not isinstance(routes, list):
+        return table, problems
+    for i, route in enumerate(routes):
+        if not isinstance(route, dict):
+            continue
+        key = f"{file}: can.route[{i}].scale"
+        for field in ("sources", "destinations"):
+            if field in route:
+                route[field] = _expand(system, route[field])
+        sources = route.get("sources")
+        if not isinstance(sources, list) or route.get("encoding", "counts") != "counts":
+            continue
+        if "scale" not in route:
+            scale, found = _derived_scale(system, sources, key)
+            problems += found
+            if scale is not None:
+                route["scale"] = scale
+        elif isinstance(route["scale"], list):
+            problems += _check_scale(system, sources, route["scale"], key)
+    return table, problems
+
+
+def _reference_problems(config: CanConfig, system, file: str, hosted: set[str] | None) -> list[Problem]:
+    """Route variables this system must have: sources (outputs) and destinations (inputs)."""
+    problems = []
+
+    def here(reference: str) -> bool:
+        return hosted is None or reference.split(".", 1)[0] in hosted
+
+    for i, route in enumerate(config.routes):
+        checks = [("sources", s, "output") for s in route.sources] + \
+                 [("destinations", d, "input") for d in route.destinations]
+        if route.fault_flag:
+            checks.append(("fault_flag", route.fault_flag, "input"))
+        for field, reference, causality in checks:
+            if not here(reference):
+                continue
+            var = system.lookup(reference)
+            key = f"{file}: can.route[{i}].{field}"
+            if var is None:
+                problems.append(Problem(key, f"unknown variable '{reference}'"))
+            elif var.causality != causality:
+                problems.append(Problem(key, f"'{reference}' is {var.causality}, not an {causality}"))
+    return problems
+
+
+# ---------------------------------------------------------------- the bus of one process
+
+class CanSession:
+    """The bus of one [can] section in one process, opened at first use, shared by its routes."""
+
+    def __init__(self, config: CanConfig, step: float, start_time: float, scenario,
+                 layout: NodeLayout | None = None, pacer=None) -> None:
+        self.config, self.step, self.start_time = config, step, start_time
+        self.scenario, self.layout, self.pacer = scenario, layout, pacer
+        self.channels: list[CanChannel] | None = None
+        self.users = 0
+        self.closed = False
+        self.log_path: Path | None = None
+
+    def _resolve_log(self) -> Path | None:
+        if not self.config.log:
+            return None
+        path = Path(self.config.log)
+        if not path.is_absolute():
+            path = Path(self.scenario.results_dir) / path
+        if self.layout is not None:                 # one log per node process
+            path = path.with_name(f"{path.stem}.node{self.layout.node}{path.suffix}")
+        return path
+
+    def open(self) -> list[CanChannel]:
+        if self.channels is not None:
+            return self.channels
+        if self.closed:
+            raise ChannelError("the CAN bus of this run was already closed")
+        self.log_path = self._resolve_log()
+        clock = None
+        if self.pacer is not None:
+            start = self.start_time
+            clock = lambda: self.pacer.clock() + start  # noqa: E731  (wall clock of the run)
+        nodes = None if self.layout is None else self.layout.nodes
+        node = None if self.layout is None else self.layout.node
+        self.channels = build_channels(self.config, self.step, self.start_time, nodes=nodes, node=node,
+                                       clock=clock, log_path=str(self.log_path) if self.log_path else None)
+        if self.log_path is not None:
+            self.log_path.with_suffix(".dbc").write_text(routes_dbc(self.config, self.step), encoding="utf-8")
+        if self.pacer is not None:
+            try:
+                self.pacer.start(self.channels[0].transport.bus)
+            except BaseException:
+                self._close_all()
+                raise
+        return self.channels
+
+    def after_transfer(self, step: int, time: float) -> None:
+        if self.channels is None:
+            return
+        finish_step(self.channels, step, time)
+        if self.pacer is not None:
+            self.pacer.wait(step)
+
+    def release(self) -> None:
+        self.users -= 1
+        if self.users <= 0:
+            self._close_all()
+
+    def _close_all(self) -> None:
+        self.closed = True
+        for channel in self.channels or ():
+            channel.close()
+
+
+class RouteChannel(Channel):
+    """One route as seen by the orchestrator (the sending and/or receiving end hosted here)."""
+
+    def __init__(self, session: CanSession, index: int, sends: bool, receives: bool) -> None:
+        route = session.config.routes[index]
+        self.session, self.index, self.route = session, index, route
+        self.name = route.name
+        self.sends, self.receives = sends, receives
+        self.fault_key = f"can.{route.name}.fault"
+        self.sources = route.sources if sends else ()
+        self.destinations = route.destinations if receives else ()
+        self._inner: CanChannel | None = None
+        self._released = False
+        session.users += 1
+
+    def _open(self) -> CanChannel:
+        self._inner = self.session.open()[self.index]
+        return self._inner
+
+    @property
+    def faulty(self) -> bool:
+        return self._inner is not None and self._inner.receiver is not None and self._inner.receiver.fault
+
+    def send(self, step, time, values):
+        inner = self._inner or self._open()
+        inner.send(step, time, values)
+
+    def receive(self, step, time):
+        if not self.receives:
+            return None
+        inner = self._inner or self._open()
+        return inner.receive(step, time)
+
+    def fault_outputs(self):
+        if not self.receives:
+            return {}
+        return {self.fault_key: 1.0 if self.faulty else 0.0}
+
+    def statistics(self):
+        stats = {"kind": "can", "route": self.name}
+        if self.session.layout is not None:
+            stats["node"] = self.session.layout.node
+        if self._inner is None:
+            return {**stats, "opened": False}
+        return {**stats, **self._inner.statistics(), "bus": dict(self._inner.transport.counts)}
+
+    def close(self):
+        if not self._released:
+            self._released = True
+            self.session.release()
+
+
+class FaultFlagChannel(Channel):
+    """Writes a fault flag input: 1 while any of its routes is faulty, else 0.
+
+    Its sources are those of its routes (read, not used), so the schedule runs it after
+    them: channels that become ready together run in list order, and it comes last."""
+
+    def __init__(self, flag: str, routes: list[RouteChannel]) -> None:
+        self.flag, self.routes = flag, routes
+        self.sources = tuple(dict.fromkeys(s for r in routes for s in r.sources))
+        self.destinations = (flag,)
+        self._value = [0]
+
+    def send(self, step, time, values):
+        pass
+
+    def receive(self, step, time):
+        self._value[0] = 1 if any(route.faulty for route in self.routes) else 0
+        return self._value
+
+
+# ---------------------------------------------------------------- the hook
+
+def _replace_connections(system, config: CanConfig) -> None:
+    routed = {d for r in config.routes for d in r.destinations}
+    routed |= {r.fault_flag for r in config.routes if r.fault_flag}
+    system.connections[:] = [c for c in system.connections if c.destination not in routed]
+
+
+def _route_channels(session: CanSession, hosted: set[str] | None) -> list[Channel]:
+    """The routes involved here, then one FaultFlagChannel per fault flag input hosted here."""
+    def here(reference: str) -> bool:
+        return hosted is None or reference.split(".", 1)[0] in hosted
+
+    routes: list[RouteChannel] = []
+    flags: dict[str, list[RouteChannel]] = {}
+    for index, route in enumerate(session.config.routes):
+        sends, receives = here(route.sources[0]), here(route.destinations[0])
+        if not (sends or receives):
+            continue
+        channel = RouteChannel(session, index, sends, receives)
+        routes.append(channel)
+        if route.fault_flag and receives and here(route.fault_flag):
+            flags.setdefault(route.fault_flag, []).append(channel)
+    return routes + [FaultFlagChannel(flag, members) for flag, members in flags.items()]
+
+
+def section_hook(table: dict, system, scenario, layout: NodeLayout | None = None) -> SectionChannels:
+    """The `[can]` section of `scenario` -> SectionChannels (routes, finish_step / pacing)."""
+    file = str(scenario.file)
+    step = scenario.step
+    if layout is None:
+        table, problems = resolve_section(table, system, file)
+    else:
+        table, problems = layout.table, []
+    try:
+        config = parse(table, step, source=file)
+    except CanConfigError as error:
+        raise ValidationError(problems + [Problem(f"{file}: {key}", reason) for key, reason in error.problems]) from None
+    hosted = None if layout is None else set(layout.nodes[layout.node])
+    problems += _reference_problems(config, system, file, hosted)
+    if problems:
+        raise ValidationError(problems)
+    _replace_connections(system, config)
+    pacer = None
+    if layout is not None and config.mode == "realtime":
+        from .realtime import Pacer
+        from orchestrator.algorithm import steps_between
+        pacer = Pacer(step, steps_between(scenario.start_time, scenario.stop_time, step), layout.node,
+                      tuple(layout.nodes), config.barrier_id, layout.peer_timeout)
+    session = CanSession(config, step, scenario.start_time, scenario, layout, pacer)
+    if layout is not None:
+        layout.session = session
+    return SectionChannels(_route_channels(session, hosted), session.after_transfer)
+
+
+def register() -> None:
+    register_section_hook("can", section_hook)

@@ -1,0 +1,270 @@
+"""Native stepping path: the fixed-step loop of `Execution.run` handed to a small C library.
+
+`orchestrator/native/stepper.c`, built by `make native` into `build/native/libstepper.so`, is given the
+FMI function pointers of the FMUs fmpy loaded, their instance pointers, the value buffers of the
+execution's own IoBlocks and the compiled schedule (`algorithm.native_plan`). It steps until the next
+point where Python must act (a recording point, a progress report, the end) and returns; Python records
+from the same buffers with its own recorder and calls again. The C loop makes the same calls in the
+same order with the same arithmetic as the Python loop, so results are bit-identical.
+
+It applies to systems of FmuSlave instances whose connections are all direct. Anything else
+(channels such as CAN routes, delays, scaling; after-transfer hooks; fake slaves; the library not built)
+steps in Python; `why_not_native` says why.
+"""
+from __future__ import annotations
+
+import ctypes
+import sys
+from functools import lru_cache
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .errors import OrchestratorError
+
+ROOT = Path(__file__).resolve().parents[1]
+LIBRARY = ROOT / "build" / "native" / "libstepper.so"
+KINDS = {"real": 0, "int": 1, "bool": 2}
+FAILED_TRANSFER, FAILED_STEP = 1, 2
+
+
+class NativeError(OrchestratorError):
+    """The native stepping library does not match this orchestrator (rebuild it with `make native`)."""
+
+
+# ---------------------------------------------------------------- C structures (stepper.c)
+
+class _Block(ctypes.Structure):
+    _fields_ = [("fmi_version", ctypes.c_int32), ("kind", ctypes.c_int32), ("is_input", ctypes.c_int32),
+                ("instance", ctypes.c_int32), ("component", ctypes.c_void_p), ("function", ctypes.c_void_p),
+                ("vrs", ctypes.POINTER(ctypes.c_uint32)), ("n_vrs", ctypes.c_size_t),
+                ("values", ctypes.c_void_p), ("n_values", ctypes.c_size_t)]
+
+
+class _Copy(ctypes.Structure):
+    _fields_ = [("source_block", ctypes.c_int32), ("source_offset", ctypes.c_int32),
+                ("destination_block", ctypes.c_int32), ("destination_offset", ctypes.c_int32)]
+
+
+class _Operation(ctypes.Structure):
+    _fields_ = [("instance", ctypes.c_int32), ("every", ctypes.c_int32), ("first_block", ctypes.c_int32),
+                ("n_blocks", ctypes.c_int32), ("first_copy", ctypes.c_int32), ("n_copies", ctypes.c_int32)]
+
+
+class _Instance(ctypes.Structure):
+    _fields_ = [("fmi_version", ctypes.c_int32), ("step_multiple", ctypes.c_int32),
+                ("component", ctypes.c_void_p), ("do_step", ctypes.c_void_p)]
+
+
+class _Failure(ctypes.Structure):
+    _fields_ = [("step", ctypes.c_int64), ("where", ctypes.c_int32), ("status", ctypes.c_int32),
+                ("instance", ctypes.c_int32), ("block", ctypes.c_int32), ("terminated", ctypes.c_int32)]
+
+
+class _Probe(ctypes.Structure):
+    _fields_ = [("block", ctypes.c_int32), ("offset", ctypes.c_int32)]
+
+
+class _System(ctypes.Structure):
+    _fields_ = [("t0", ctypes.c_double), ("h", ctypes.c_double), ("total_steps", ctypes.c_int64),
+                ("record_every", ctypes.c_int64), ("probes", ctypes.POINTER(_Probe)), ("n_probes", ctypes.c_int32),
+                ("rows", ctypes.POINTER(ctypes.c_double)), ("row_capacity", ctypes.c_int64),
+                ("n_rows", ctypes.c_int64),
+                ("instances", ctypes.POINTER(_Instance)), ("n_instances", ctypes.c_int32),
+                ("blocks", ctypes.POINTER(_Block)), ("n_blocks", ctypes.c_int32),
+                ("operations", ctypes.POINTER(_Operation)), ("n_operations", ctypes.c_int32),
+                ("operation_blocks", ctypes.POINTER(ctypes.c_int32)), ("copies", ctypes.POINTER(_Copy)),
+                ("failure", _Failure)]
+
+
+_STRUCTS = (_System, _Instance, _Block, _Operation, _Copy, _Probe, _Failure)
+ROW_CAPACITY = 512        # rows handed to the observers per call (bounds the time between two returns)
+
+
+# ---------------------------------------------------------------- the library
+
+@lru_cache(maxsize=1)
+def load_library(path: Path = LIBRARY) -> ctypes.CDLL | None:
+    """The stepping library, or None (with a one-line notice on stderr) if it is not built."""
+    if not path.is_file():
+        sys.stderr.write(f"orchestrator: note: {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path} "
+                         f"not built (`make native`): stepping in Python\n")
+        return None
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as e:
+        raise NativeError(f"cannot load the native stepping library {path}: {e}") from e
+    lib.stepper_struct_size.restype = ctypes.c_size_t
+    lib.stepper_struct_size.argtypes = [ctypes.c_int32]
+    for which, struct in enumerate(_STRUCTS):
+        if lib.stepper_struct_size(which) != ctypes.sizeof(struct):
+            raise NativeError(f"{path}: {struct.__name__} is {lib.stepper_struct_size(which)} bytes in C, "
+                              f"{ctypes.sizeof(struct)} in Python: rebuild it with `make native`")
+    for name, extra in (("stepper_transfer", [ctypes.c_int64]),
+                        ("stepper_advance", [ctypes.c_int64, ctypes.c_int64])):
+        function = getattr(lib, name)
+        function.restype = ctypes.c_int
+        function.argtypes = [ctypes.POINTER(_System), *extra]
+    return lib
+
+
+def why_not_native(execution) -> str | None:
+    """None if `execution` can step natively, else the reason it steps in Python."""
+    from .fmu import FmuSlave
+    if not getattr(execution.settings, "native", True):
+        return "turned off"
+    if execution.system.channels:
+        return "the system has channels (CAN routes, delays, scaling): they act at every step in Python"
+    if execution.system.after_transfer:
+        return "the system has after-transfer hooks"
+    if getattr(execution, "_fault_names", None):
+        return "channels' fault outputs are recorded"
+    if not all(isinstance(slave, FmuSlave) for slave in execution._order):
+        return "not every instance is an FmuSlave"
+    if getattr(execution, "pacing", None) is not None:
+        return "real-time pacing acts at every step in Python"
+    return None
+
+
+# ---------------------------------------------------------------- one execution
+
+def _ctype_of(kind: str, fmi_version: int):
+    if kind == "real":
+        return ctypes.c_double
+    if kind == "int":
+        return ctypes.c_int32
+    return ctypes.c_int if fmi_version == 2 else ctypes.c_bool
+
+
+def _address(function) -> int:
+    return ctypes.cast(function, ctypes.c_void_p).value
+
+
+class NativeLoop:
+    """The C stepping loop of one Execution, after its runtime (IoBlocks) is built."""
+
+    def __init__(self, lib: ctypes.CDLL, execution):
+        from .algorithm import native_plan
+        from .fmu import _function_name
+        self.lib, self.execution = lib, execution
+        self.position = 0
+        plan = native_plan(execution.schedule, execution.system)
+        slaves = execution._order
+        self._keep: list = []
+        blocks = (_Block * len(plan["blocks"]))()
+        for i, (entry, io) in enumerate(zip(plan["blocks"], execution.blocks)):
+            self._fill_block(blocks[i], entry, io, slaves[entry["instance"]], _function_name)
+        instances = (_Instance * len(slaves))()
+        for i, (slave, k) in enumerate(zip(slaves, plan["step_multiples"])):
+            version = slave.description.fmi_version
+            instances[i].fmi_version, instances[i].step_multiple = version, k
+            instances[i].component = slave.fmu.component
+            instances[i].do_step = _address(getattr(slave.fmu.dll, slave.step_function))
+        operations, operation_blocks, copies = self._operations(plan["operations"])
+        probes = (_Probe * max(1, len(plan["recorded"])))(*(_Probe(*p) for p in plan["recorded"]))
+        self.rows = np.zeros((ROW_CAPACITY, len(plan["recorded"])))
+        s = execution.settings
+        self.system = _System(t0=s.start_time, h=s.step, total_steps=execution.total_steps,
+                              record_every=max(1, s.record_every), probes=probes, n_probes=len(plan["recorded"]),
+                              rows=self.rows.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+                              row_capacity=ROW_CAPACITY, n_rows=0,
+                              instances=instances, n_instances=len(slaves), blocks=blocks,
+                              n_blocks=len(blocks), operations=operations, n_operations=len(operations),
+                              operation_blocks=operation_blocks, copies=copies)
+        self._keep += [blocks, instances, operations, operation_blocks, copies, probes]
+        self._ref = ctypes.byref(self.system)
+
+    def _fill_block(self, block: _Block, entry: dict, io, slave, function_name) -> None:
+        version, kind = entry["fmi_version"], entry["kind"]
+        values = io.values
+        if not isinstance(values, ctypes.Array) or values._type_ is not _ctype_of(kind, version) \
+                or len(values) != entry["n_values"]:
+            raise NativeError(f"instance '{slave.instance_name}': a value block does not have the layout "
+                              f"the native path expects ({kind}, {entry['n_values']} values)")
+        vrs = (ctypes.c_uint32 * len(entry["vrs"]))(*entry["vrs"])
+        self._keep.append(vrs)
+        function = function_name(kind, version, "Set" if entry["input"] else "Get")
+        block.fmi_version, block.kind, block.is_input = version, KINDS[kind], int(entry["input"])
+        block.instance = entry["instance"]
+        block.component = slave.fmu.component
+        block.function = _address(getattr(slave.fmu.dll, function))
+        block.vrs, block.n_vrs = vrs, len(entry["vrs"])
+        block.values, block.n_values = ctypes.addressof(values), len(values)
+
+    @staticmethod
+    def _operations(entries: list[dict]):
+        if any(op["kind"] not in ("read", "write") for op in entries):
+            raise NativeError("the native path moves values only (a channel operation reached it)")
+        operations = (_Operation * len(entries))()
+        n_blocks = sum(len(op["blocks"]) for op in entries)
+        n_copies = sum(len(op["copies"]) for op in entries)
+        operation_blocks = (ctypes.c_int32 * max(1, n_blocks))()
+        copies = (_Copy * max(1, n_copies))()
+        b = c = 0
+        for op, entry in zip(operations, entries):
+            op.instance, op.every = entry["target"], entry["every"]
+            op.first_block, op.n_blocks, op.first_copy, op.n_copies = b, len(entry["blocks"]), c, len(entry["copies"])
+            for block in entry["blocks"]:
+                operation_blocks[b] = block
+                b += 1
+            for copy in entry["copies"]:
+                copies[c] = _Copy(*copy)
+                c += 1
+        return operations, operation_blocks, copies
+
+    # ----- stepping
+
+    def run(self, observers, progress: Callable[[int, int], None] | None, total: int, every: int) -> None:
+        """Transfers at 0, then steps 0 .. total-1 with every transfer, rows at n % every == 0 below total
+        handed to `observers`; `position` follows the communication point reached (the failing one on an error).
+        """
+        lib, ref = self.lib, self._ref
+        progress_every = max(1, total // 200) if progress is not None else total
+        self.position = 0
+        if lib.stepper_transfer(ref, 0):
+            self._raise()
+        n = 0
+        while n < total:
+            if progress is not None and n % progress_every == 0:
+                progress(n, total)
+            end = min(total, (n // every + ROW_CAPACITY) * every, (n // progress_every + 1) * progress_every)
+            failed = lib.stepper_advance(ref, n, end)
+            self._deliver(observers, -(-n // every) * every, every)
+            if failed:
+                self._raise()
+            n = self.position = end
+
+    def _deliver(self, observers, first: int, every: int) -> None:
+        """The rows of the last call (at first, first + every, ...) to the observers."""
+        t0, h = self.execution.settings.start_time, self.execution.settings.step
+        for r in range(self.system.n_rows):
+            n = first + r * every
+            t = t0 + n * h
+            row = self.rows[r]
+            for observer in observers:
+                observer.record(n, t, row)
+
+    def _raise(self) -> None:
+        from .fmu import STEP_TERMINATED
+        failure = self.system.failure
+        n = self.position = failure.step
+        s = self.execution.settings
+        t = s.start_time + n * s.step
+        slave = self.execution._order[failure.instance]
+        if failure.where == FAILED_TRANSFER:
+            raise slave.error(self.execution.blocks[failure.block].function, failure.status, t, n)
+        status = STEP_TERMINATED if failure.terminated else failure.status
+        raise slave.error(slave.step_function, status, t, n)
+
+
+def native_loop(execution) -> tuple[NativeLoop | None, str]:
+    """(the loop, "native") where the native path applies, else (None, "python: <reason>")."""
+    reason = why_not_native(execution)
+    if reason is None:
+        lib = load_library()
+        if lib is None:
+            reason = "the native library is not built"
+        else:
+            return NativeLoop(lib, execution), "native"
+    return None, f"python: {reason}"

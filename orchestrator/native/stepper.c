@@ -1,0 +1,250 @@
+/* stepper: the orchestrator's fixed-step stepping loop in C (loaded by orchestrator/native.py with ctypes).
+ *
+ * Python compiles the schedule (orchestrator/algorithm.py), loads the FMUs with fmpy and hands this library the
+ * FMI function pointers, the instances' component pointers and the value buffers of its own IoBlocks. The loop
+ * does exactly what Execution.run does in Python, in the same order and with the same arithmetic:
+ *   at communication point n (t = t0 + n*h):  every operation due at n (n % every == 0): copies, then its blocks
+ *   are moved (get for outputs, set for inputs); then every instance due at n steps over min(k, total - n) * h.
+ * Rows of the recorded values are written into a buffer Python owns, handed to its observers after each call.
+ * The library never allocates and never prints; on a status above Warning it stops at once and says where in
+ * NativeFailure, so Python can raise the error the Python loop would raise. */
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "fmi2FunctionTypes.h"
+#include "fmi3FunctionTypes.h"
+
+#define STEPPER_EXPORT __attribute__((visibility("default")))
+
+/* Any FMI function, stored untyped (converted back to its own type before the call; ISO C allows that). */
+typedef void (*AnyFunction)(void);
+
+enum { KIND_REAL = 0, KIND_INT = 1, KIND_BOOL = 2 };
+enum { FAILED_NOWHERE = 0, FAILED_TRANSFER = 1, FAILED_STEP = 2 };
+enum { STATUS_WARNING = 1 };
+
+/* One block: scalars of one kind of one instance, moved by one get or set call. */
+typedef struct {
+    int32_t fmi_version;     /* 2 or 3 */
+    int32_t kind;            /* KIND_REAL, KIND_INT or KIND_BOOL */
+    int32_t is_input;        /* 1: set (inputs), 0: get (outputs) */
+    int32_t instance;
+    void *component;         /* fmi2Component or fmi3Instance */
+    AnyFunction function;    /* fmi2Get/SetReal/Integer/Boolean or fmi3Get/SetFloat64/Int32/Boolean */
+    const uint32_t *vrs;
+    size_t n_vrs;
+    void *values;            /* the IoBlock's ctypes array: double, int32, int (FMI 2 bool) or bool (FMI 3) */
+    size_t n_values;
+} NativeBlock;
+
+/* destination value = source value (both blocks of the same kind; booleans may differ in C type) */
+typedef struct {
+    int32_t source_block, source_offset, destination_block, destination_offset;
+} NativeCopy;
+
+typedef struct {
+    int32_t instance;
+    int32_t every;           /* runs only when n % every == 0 (the instance's step multiple) */
+    int32_t first_block, n_blocks;   /* into NativeSystem.operation_blocks */
+    int32_t first_copy, n_copies;    /* into NativeSystem.copies */
+} NativeOperation;
+
+typedef struct {
+    int32_t fmi_version;
+    int32_t step_multiple;
+    void *component;
+    AnyFunction do_step;     /* fmi2DoStep or fmi3DoStep */
+} NativeInstance;
+
+typedef struct {
+    int64_t step;            /* communication point where the failing call was made */
+    int32_t where;           /* FAILED_NOWHERE, FAILED_TRANSFER or FAILED_STEP */
+    int32_t status;          /* the FMI status returned */
+    int32_t instance;
+    int32_t block;           /* FAILED_TRANSFER: the block moved */
+    int32_t terminated;      /* FAILED_STEP: an FMI 3 FMU asked to terminate (status <= Warning) */
+} NativeFailure;
+
+/* one recorded value: where it sits (a block and an offset into its values) */
+typedef struct {
+    int32_t block, offset;
+} NativeProbe;
+
+typedef struct {
+    double t0, h;
+    int64_t total_steps;
+    int64_t record_every;    /* a row of the probes at every n % record_every == 0 */
+    NativeProbe *probes;
+    int32_t n_probes;        /* row width */
+    double *rows;            /* row buffer, filled from row 0 by each stepper_advance call */
+    int64_t row_capacity;
+    int64_t n_rows;          /* rows filled by the last call */
+    NativeInstance *instances;
+    int32_t n_instances;
+    NativeBlock *blocks;
+    int32_t n_blocks;
+    NativeOperation *operations;
+    int32_t n_operations;
+    int32_t *operation_blocks;
+    NativeCopy *copies;
+    NativeFailure failure;
+} NativeSystem;
+
+/* ------------------------------------------------------------------------------------------- value moves */
+
+static int block_call(const NativeBlock *b)
+{
+    if (b->fmi_version == 2) {
+        fmi2Component c = b->component;
+        switch (b->kind * 2 + b->is_input) {
+        case KIND_REAL * 2: return ((fmi2GetRealTYPE *)b->function)(c, b->vrs, b->n_vrs, b->values);
+        case KIND_REAL * 2 + 1: return ((fmi2SetRealTYPE *)b->function)(c, b->vrs, b->n_vrs, b->values);
+        case KIND_INT * 2: return ((fmi2GetIntegerTYPE *)b->function)(c, b->vrs, b->n_vrs, b->values);
+        case KIND_INT * 2 + 1: return ((fmi2SetIntegerTYPE *)b->function)(c, b->vrs, b->n_vrs, b->values);
+        case KIND_BOOL * 2: return ((fmi2GetBooleanTYPE *)b->function)(c, b->vrs, b->n_vrs, b->values);
+        default: return ((fmi2SetBooleanTYPE *)b->function)(c, b->vrs, b->n_vrs, b->values);
+        }
+    }
+    fmi3Instance c = b->component;
+    switch (b->kind * 2 + b->is_input) {
+    case KIND_REAL * 2: return ((fmi3GetFloat64TYPE *)b->function)(c, b->vrs, b->n_vrs, b->values, b->n_values);
+    case KIND_REAL * 2 + 1: return ((fmi3SetFloat64TYPE *)b->function)(c, b->vrs, b->n_vrs, b->values, b->n_values);
+    case KIND_INT * 2: return ((fmi3GetInt32TYPE *)b->function)(c, b->vrs, b->n_vrs, b->values, b->n_values);
+    case KIND_INT * 2 + 1: return ((fmi3SetInt32TYPE *)b->function)(c, b->vrs, b->n_vrs, b->values, b->n_values);
+    case KIND_BOOL * 2: return ((fmi3GetBooleanTYPE *)b->function)(c, b->vrs, b->n_vrs, b->values, b->n_values);
+    default: return ((fmi3SetBooleanTYPE *)b->function)(c, b->vrs, b->n_vrs, b->values, b->n_values);
+    }
+}
+
+/* A boolean read as 0/1 from either FMI version's C type. */
+static int bool_at(const NativeBlock *b, int32_t offset)
+{
+    if (b->fmi_version == 2)
+        return ((const fmi2Boolean *)b->values)[offset] != 0;
+    return ((const fmi3Boolean *)b->values)[offset] ? 1 : 0;
+}
+
+static void copy_value(const NativeSystem *s, const NativeCopy *c)
+{
+    const NativeBlock *from = &s->blocks[c->source_block];
+    const NativeBlock *to = &s->blocks[c->destination_block];
+    if (to->kind == KIND_REAL) {
+        ((double *)to->values)[c->destination_offset] = ((const double *)from->values)[c->source_offset];
+    } else if (to->kind == KIND_INT) {
+        ((int32_t *)to->values)[c->destination_offset] = ((const int32_t *)from->values)[c->source_offset];
+    } else if (to->fmi_version == 2) {
+        ((fmi2Boolean *)to->values)[c->destination_offset] = bool_at(from, c->source_offset);
+    } else {
+        ((fmi3Boolean *)to->values)[c->destination_offset] = bool_at(from, c->source_offset) != 0;
+    }
+}
+
+static int fail(NativeSystem *s, int32_t where, int64_t n, int32_t instance, int32_t block, int status)
+{
+    s->failure.step = n;
+    s->failure.where = where;
+    s->failure.status = status;
+    s->failure.instance = instance;
+    s->failure.block = block;
+    return 1;
+}
+
+/* All operations due at communication point n. 0 on success, 1 on failure (NativeSystem.failure set). */
+STEPPER_EXPORT int stepper_transfer(NativeSystem *s, int64_t n)
+{
+    for (int32_t i = 0; i < s->n_operations; i++) {
+        const NativeOperation *op = &s->operations[i];
+        if (n % op->every)
+            continue;
+        for (int32_t c = 0; c < op->n_copies; c++)
+            copy_value(s, &s->copies[op->first_copy + c]);
+        for (int32_t j = 0; j < op->n_blocks; j++) {
+            int32_t b = s->operation_blocks[op->first_block + j];
+            int status = block_call(&s->blocks[b]);
+            if (status > STATUS_WARNING)
+                return fail(s, FAILED_TRANSFER, n, op->instance, b, status);
+        }
+    }
+    return 0;
+}
+
+/* -------------------------------------------------------------------------------------------- stepping */
+
+static int step_instance(NativeSystem *s, int32_t i, int64_t n)
+{
+    const NativeInstance *inst = &s->instances[i];
+    int64_t k = inst->step_multiple;
+    double t = s->t0 + (double)n * s->h;
+    double h = (double)(n + k <= s->total_steps ? k : s->total_steps - n) * s->h;
+    int status;
+    if (inst->fmi_version == 2) {
+        status = ((fmi2DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi2True);
+        return status > STATUS_WARNING ? fail(s, FAILED_STEP, n, i, -1, status) : 0;
+    }
+    fmi3Boolean event_needed = fmi3False, terminate = fmi3False, early_return = fmi3False;
+    fmi3Float64 last_time = 0.0;
+    status = ((fmi3DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi3True, &event_needed, &terminate,
+                                               &early_return, &last_time);
+    if (status > STATUS_WARNING)
+        return fail(s, FAILED_STEP, n, i, -1, status);
+    if (terminate) {
+        fail(s, FAILED_STEP, n, i, -1, status);
+        s->failure.terminated = 1;
+        return 1;
+    }
+    return 0;
+}
+
+/* A recorded value as a double, whatever the block's type (as numpy converts it in the Python recorder). */
+static double value_at(const NativeBlock *b, int32_t offset)
+{
+    if (b->kind == KIND_REAL)
+        return ((const double *)b->values)[offset];
+    if (b->kind == KIND_INT)
+        return (double)((const int32_t *)b->values)[offset];
+    return (double)bool_at(b, offset);
+}
+
+static void record_row(NativeSystem *s)
+{
+    double *row = s->rows + s->n_rows * s->n_probes;
+    for (int32_t i = 0; i < s->n_probes; i++)
+        row[i] = value_at(&s->blocks[s->probes[i].block], s->probes[i].offset);
+    s->n_rows++;
+}
+
+/* Communication points n_begin .. n_end-1: at each n, a row if n % record_every == 0, every due instance steps,
+ * then the operations due at n+1 run. The operations at n_begin must have run already (stepper_transfer, or the
+ * previous call). The caller keeps the rows due in [n_begin, n_end) within row_capacity. */
+STEPPER_EXPORT int stepper_advance(NativeSystem *s, int64_t n_begin, int64_t n_end)
+{
+    s->failure.where = FAILED_NOWHERE;
+    s->failure.terminated = 0;
+    s->n_rows = 0;
+    for (int64_t n = n_begin; n < n_end; n++) {
+        if (n % s->record_every == 0 && s->n_rows < s->row_capacity)
+            record_row(s);
+        for (int32_t i = 0; i < s->n_instances; i++) {
+            if (n % s->instances[i].step_multiple == 0 && step_instance(s, i, n))
+                return 1;
+        }
+        if (stepper_transfer(s, n + 1))
+            return 1;
+    }
+    return 0;
+}
+
+/* Layout check: Python compares these sizes with its ctypes.Structure definitions before the first call. */
+STEPPER_EXPORT size_t stepper_struct_size(int32_t which)
+{
+    switch (which) {
+    case 0: return sizeof(NativeSystem);
+    case 1: return sizeof(NativeInstance);
+    case 2: return sizeof(NativeBlock);
+    case 3: return sizeof(NativeOperation);
+    case 4: return sizeof(NativeCopy);
+    case 5: return sizeof(NativeProbe);
+    default: return sizeof(NativeFailure);
+    }
+}

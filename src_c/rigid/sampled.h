@@ -1,0 +1,16 @@
+/* Sampled-data stepping of the rigid robots over one communication step (no allocation, no I/O):
+ * the plant (13) under a torque held over the step, and the slave observers (4), (6) with held measurements. */
+#ifndef RIGID_SAMPLED_H
+#define RIGID_SAMPLED_H
+#include "numerics/rk4.h"
+#include "rigid/slave_controller.h"
+
+/* Plant (13): q, qd (n each) advanced over h with `substeps` RK4 steps, torque tau held. friction may be NULL.
+ * RIGID_ERR_NOT_SPD if M(q) stops being positive definite at some stage (the state is then left unchanged). */
+RigidStatus rigid_plant_step(const RigidModel *model, const RigidFriction *friction, double *q, double *qd,
+                             const double *tau, double h, int substeps, Rk4Workspace *w);
+
+/* Observers (4), (6): z (4n) advanced over one sampling period h, measurements q_m, q_s held. */
+RigidStatus rigid_slave_step(const RigidModel *model, const RigidSlaveGains *gains, double *z, const double *q_m,
+                             const double *q_s, double h, int substeps, Rk4Workspace *w);
+#endif
