@@ -237,29 +237,6 @@ def peak_rss_kb() -> int:
     return -1
 
 
-def share_fmu_libraries() -> None:
-    """Benchmark-only experiment (--share-libraries): every instance of one FMU file uses one unpacked copy,
-    hence one loaded shared library, as ecos and libcosim do. As shipped, orchestrator.fmu.FmuSlave unpacks
-    each instance into its own directory, so fmpy dlopens a separate copy of the code per instance."""
-    import atexit
-    import shutil
-    import types
-
-    import fmpy
-
-    import orchestrator.fmu as fmu_module
-    unpacked: dict[str, str] = {}
-    extract = fmpy.extract
-
-    def extract_once(path, *args, **kwargs):
-        if path not in unpacked:
-            unpacked[path] = extract(path, *args, **kwargs)
-        return unpacked[path]
-    fmpy.extract = extract_once
-    fmu_module.shutil = types.SimpleNamespace(rmtree=lambda *args, **kwargs: None)   # shared: removed at exit
-    atexit.register(lambda: [shutil.rmtree(d, ignore_errors=True) for d in unpacked.values()])
-
-
 def run(engine: str, stop_time: float, slaves: int) -> tuple[np.ndarray, dict]:
     if engine.startswith("orchestrator-"):
         algorithm = "jacobi" if engine.endswith("-jacobi") else "gauss-seidel"
@@ -275,11 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("output", type=Path, help="recorded rows (.npy)")
     parser.add_argument("--stop-time", type=float, default=300.0)
     parser.add_argument("--slaves", type=int, default=1)
-    parser.add_argument("--share-libraries", action="store_true",
-                        help="orchestrator: one unpacked copy (one loaded library) per FMU file, see share_fmu_libraries")
     args = parser.parse_args(argv)
-    if args.share_libraries:
-        share_fmu_libraries()
     try:
         rows, measured = run(args.engine, args.stop_time, args.slaves)
     except BenchmarkError as e:
@@ -288,8 +261,7 @@ def main(argv: list[str] | None = None) -> int:
     np.save(args.output, rows)
     measured.setdefault("maxrss_kb", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
     measured.setdefault("peak_rss_kb", peak_rss_kb())
-    print(json.dumps({"engine": args.engine, "slaves": args.slaves, "shared_libraries": args.share_libraries,
-                      **measured}))
+    print(json.dumps({"engine": args.engine, "slaves": args.slaves, **measured}))
     return 0
 
 

@@ -8,8 +8,7 @@ Per engine: wall time (best of --repeat runs), microseconds per communication st
 process doing the work) and the ratio to the orchestrator's native path; every engine's trajectory is checked
 against the orchestrator's (Gauss-Seidel engines bit for bit; ecospy and libcosimpy, which use a Jacobi-like
 fixed-step algorithm, against the orchestrator's Jacobi run). Then the cost per step for N = 1, 4, 16, 64
-slaves (stepping loop only, best of --fleet-repeat) with a linear fit, as shipped and with one loaded library
-per FMU file (see engines.share_fmu_libraries). Prints the tables, writes benchmarks/results.json; exits 1 if an engine fails or a
+slaves (stepping loop only, best of --fleet-repeat) with a linear fit. Prints the tables, writes benchmarks/results.json; exits 1 if an engine fails or a
 trajectory differs (targets missed are reported, and fail the run only with --strict).
 """
 from __future__ import annotations
@@ -113,8 +112,7 @@ def trajectory_checks(rows: dict[str, np.ndarray]) -> dict:
 
 # ---------------------------------------------------------------- N slaves
 
-FLEET_VARIANTS = {"native": ("orchestrator-native", ()), "python": ("orchestrator-python", ()),
-                  "native, one library per FMU file": ("orchestrator-native", ("--share-libraries",))}
+FLEET_VARIANTS = {"native": ("orchestrator-native", ()), "python": ("orchestrator-python", ())}
 
 
 def fleet(stop_time: float, repeat: int, directory: Path) -> dict:

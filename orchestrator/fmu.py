@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ctypes
 import shutil
+import threading
 import zipfile
 from collections import deque
 from dataclasses import dataclass, field
@@ -197,6 +198,37 @@ class IoBlock:
     function: str                  # FMI function name, for error messages
 
 
+class _UnpackedArchives:
+    """Each FMU archive is unpacked once and shared by all its instances (reference-counted), so the dynamic
+    loader maps one copy of its binary however many robots use it; removed when the last instance closes."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._dirs: dict[Path, tuple[str, int]] = {}
+
+    def acquire(self, path: Path) -> str:
+        import fmpy
+        key = Path(path).resolve()
+        with self._lock:
+            directory, users = self._dirs.get(key, (None, 0))
+            if directory is None:
+                directory = fmpy.extract(str(key))
+            self._dirs[key] = (directory, users + 1)
+            return directory
+
+    def release(self, path: Path) -> None:
+        key = Path(path).resolve()
+        with self._lock:
+            directory, users = self._dirs.pop(key, (None, 0))
+            if users > 1:
+                self._dirs[key] = (directory, users - 1)
+            elif directory:
+                shutil.rmtree(directory, ignore_errors=True)
+
+
+_UNPACKED = _UnpackedArchives()
+
+
 class FmuSlave:
     """One instance of an FMU, driven through fmpy's low-level slave classes."""
 
@@ -207,13 +239,14 @@ class FmuSlave:
         self.description = description
         self.instance_name = instance_name
         self.messages: deque[str] = deque(maxlen=8)
-        self._unzip_dir = fmpy.extract(str(description.path))
+        self._unzip_dir = _UNPACKED.acquire(description.path)
         cls = FMU2Slave if description.fmi_version == 2 else FMU3Slave
         try:
             self.fmu = cls(guid=description.guid, unzipDirectory=self._unzip_dir,
                            modelIdentifier=description.model_identifier, instanceName=instance_name)
         except Exception as e:  # fmpy raises plain Exception for a missing/unloadable binary
-            shutil.rmtree(self._unzip_dir, ignore_errors=True)
+            _UNPACKED.release(description.path)
+            self._unzip_dir = None
             raise FmuError(f"instance '{instance_name}' ({description.path.name})",
                            f"cannot load the FMU binary ({e})") from e
         self._instantiated = False
@@ -284,7 +317,7 @@ class FmuSlave:
             self._instantiated = False
             self.fmu.freeInstance()
         if self._unzip_dir:
-            shutil.rmtree(self._unzip_dir, ignore_errors=True)
+            _UNPACKED.release(self.description.path)
             self._unzip_dir = None
 
     # ----- slow access by name (parameters, tests, tools)

@@ -16,6 +16,7 @@ def build_summary(scenario, system, settings, result, metrics: dict, csv_path: P
                   "step_multiple": inst.step_multiple}
                  for inst in system.instances.values()],
         "algorithm": settings.algorithm,
+        "stepping": result.stepping,
         "step": settings.step,
         "start_time": settings.start_time,
         "stop_time": settings.stop_time,

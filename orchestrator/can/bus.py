@@ -25,9 +25,37 @@ MARKER = struct.Struct("<BBxxI")         # node id, kind, step
 STEP, HELLO, ACK = 0, 1, 2              # marker kinds
 
 
+ALLOW_HOST_MULTICAST = "ROBOSYNC_ALLOW_HOST_MULTICAST"
+
+
+def _require_loopback_only_namespace() -> None:
+    """udp_multicast is opened only in a network namespace whose only active interface is loopback (spec can.md:
+    `unshare --net sh -c 'ip link set lo up; ip route add 224.0.0.0/4 dev lo; ...'`), unless the user sets
+    ROBOSYNC_ALLOW_HOST_MULTICAST=1 deliberately."""
+    import socket
+    if os.environ.get(ALLOW_HOST_MULTICAST) == "1":
+        return
+    active = []
+    for _, name in socket.if_nameindex():
+        try:
+            with open(f"/sys/class/net/{name}/operstate") as f:
+                state = f.read().strip()
+        except OSError:
+            state = "unknown"
+        if name != "lo" and state != "down":
+            active.append(name)
+    if active:
+        raise BusOpenError(f"refusing to open udp_multicast: this network namespace has active interfaces "
+                           f"{', '.join(active)}; run inside a loopback-only namespace (unshare --net, see README) "
+                           f"or set {ALLOW_HOST_MULTICAST}=1")
+
+
 def open_bus(interface: str, channel: str, fd: bool, options: Mapping[str, object] | None = None) -> can.BusABC:
     """`can.Bus(interface=..., channel=..., fd=..., **options)`, with a clear error."""
     kwargs = dict(options or {})
+    if interface == "udp_multicast":
+        _require_loopback_only_namespace()
+        kwargs.setdefault("hop_limit", 0)                # frames never leave this host
     if interface == "virtual":
         kwargs.setdefault("receive_own_messages", True)  # in-process lockstep reads its own frames
         kwargs.setdefault("preserve_timestamps", True)   # keep the run's clock on the frames
