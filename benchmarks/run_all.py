@@ -181,11 +181,9 @@ def print_tables(report: dict) -> None:
     if "fleet" in report:
         f = report["fleet"]
         print(f"\none master, N slaves ({f['stop_time']:g} s simulated), us per communication step:")
-        print(f"{'N':>4}{'FMUs':>6}{'native':>10}{'python':>10}{'native, 1 lib/FMU':>19}  same trajectory")
-        for a, b, c, same in zip(f["native"]["points"], f["python"]["points"],
-                                 f["native, one library per FMU file"]["points"], f["identical_native_python"]):
-            print(f"{a['slaves']:>4}{a['fmus']:>6}{a['us_per_step']:>10.2f}{b['us_per_step']:>10.2f}"
-                  f"{c['us_per_step']:>19.2f}  {same}")
+        print(f"{'N':>4}{'FMUs':>6}{'native':>10}{'python':>10}  same trajectory")
+        for a, b, same in zip(f["native"]["points"], f["python"]["points"], f["identical_native_python"]):
+            print(f"{a['slaves']:>4}{a['fmus']:>6}{a['us_per_step']:>10.2f}{b['us_per_step']:>10.2f}  {same}")
         for key in FLEET_VARIANTS:
             fit = f[key]["fit"]
             print(f"  {key}: {fit['a_us']:.3f} + {fit['b_us_per_slave']:.3f} * N us/step, residuals "
