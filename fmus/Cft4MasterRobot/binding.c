@@ -33,7 +33,7 @@ static Status check_trajectory(ModelInstance *inst)
 {
     const ModelData *d = fmu_data(inst);
     double q[4], qd[4], qdd[4], sf_min = d->traj_sf[0], period;
-    int i, k, samples = 4000;
+    int i, k, samples = 500;   /* 20 ms apart over the 10 s period: (15) has no content above 1.6 Hz */
     for (i = 1; i < 4; i++) if (d->traj_sf[i] < sf_min) sf_min = d->traj_sf[i];
     period = (d->traj_omega_hz > 0 && sf_min > 0) ? 1.0 / (d->traj_omega_hz * sf_min) : 0.0;
     for (k = 0; k <= samples; k++) {
