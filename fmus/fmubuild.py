@@ -308,6 +308,8 @@ def model_description_fmi2(t: FmuTable, sources: list[str]) -> str:
     out.append("  <ModelVariables>")
     index: dict[str, int] = {}
     for v in t.variables:
+        if v.causality == "independent":
+            continue   # FMI 2 needs no time variable, and FMI Library (libcosim) rejects one without a start
         tag = TYPES[v.type][2]
         for k, element in enumerate(v.element_names()):
             index[element] = len(index) + 1
