@@ -87,6 +87,10 @@ void model_update_outputs(ModelInstance *inst)
         }
     }
     d->safe_mode = d->sensor_fault ? 1 : 0;
+    for (i = 0; i < N; i++) {   /* actuator limit (0: none) */
+        if (d->tau_max[i] > 0.0 && d->tau[i] > d->tau_max[i]) d->tau[i] = d->tau_max[i];
+        if (d->tau_max[i] > 0.0 && d->tau[i] < -d->tau_max[i]) d->tau[i] = -d->tau_max[i];
+    }
     for (i = 0; i < N; i++) {
         d->e[i] = d->q_s[i] - d->q_m[i];
         d->e_hat[i] = z[i];
