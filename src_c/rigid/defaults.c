@@ -3,53 +3,52 @@
 
 static void copy4(double *dst, const double src[4], int n) { memcpy(dst, src, (size_t)n * sizeof *dst); }
 
-PidGains cft4_master_pid_gains_default(void)
+static PidGains pid_gains(int n, const double Kp[4], const double Kd[4], const double Ki[4])
+{
+    PidGains g;
+    memset(&g, 0, sizeof g);
+    g.n = n;
+    copy4(g.Kp, Kp, n);
+    copy4(g.Kd, Kd, n);
+    copy4(g.Ki, Ki, n);
+    return g;
+}
+
+static RigidSlaveGains slave_gains(const double Kp[4], const double Kd[4], const double Lp1[4], const double Lp2[4])
+{
+    RigidSlaveGains g;
+    copy4(g.Kp, Kp, 4);
+    copy4(g.Kd, Kd, 4);
+    copy4(g.Lp1, Lp1, 4);
+    copy4(g.Lp2, Lp2, 4);
+    return g;
+}
+
+PidGains cft4_master_pid_gains_default(void)   /* Table 2 */
 {
     static const double Kp[4] = {11000, 10000, 40000, 40000}, Kd[4] = {50, 50, 600, 600};
     static const double Ki[4] = {2000, 1000, 1000, 1000};
-    PidGains g;
-    memset(&g, 0, sizeof g);
-    g.n = 4;
-    copy4(g.Kp, Kp, 4);
-    copy4(g.Kd, Kd, 4);
-    copy4(g.Ki, Ki, 4);
-    return g;
+    return pid_gains(4, Kp, Kd, Ki);
 }
 
-PidGains arm2_master_pid_gains_default(void)
+PidGains arm2_master_pid_gains_default(void)   /* robots.md */
 {
     static const double Kp[4] = {400, 300, 0, 0}, Kd[4] = {40, 30, 0, 0}, Ki[4] = {100, 80, 0, 0};
-    PidGains g;
-    memset(&g, 0, sizeof g);
-    g.n = 2;
-    copy4(g.Kp, Kp, 2);
-    copy4(g.Kd, Kd, 2);
-    copy4(g.Ki, Ki, 2);
-    return g;
+    return pid_gains(2, Kp, Kd, Ki);
 }
 
-RigidSlaveGains cft4_slave_gains_default(void)
+RigidSlaveGains cft4_slave_gains_default(void)   /* Table 3 */
 {
     static const double Kp[4] = {10000, 8000, 8000, 8000}, Kd[4] = {1200, 100, 100, 100};
     static const double Lp1[4] = {500, 500, 500, 500}, Lp2[4] = {100000, 100000, 100000, 100000};
-    RigidSlaveGains g;
-    copy4(g.Kp, Kp, 4);
-    copy4(g.Kd, Kd, 4);
-    copy4(g.Lp1, Lp1, 4);
-    copy4(g.Lp2, Lp2, 4);
-    return g;
+    return slave_gains(Kp, Kd, Lp1, Lp2);
 }
 
-RigidSlaveGains arm2_slave_gains_default(void)
+RigidSlaveGains arm2_slave_gains_default(void)   /* robots.md */
 {
     static const double Kp[4] = {400, 400, 0, 0}, Kd[4] = {40, 40, 0, 0};
     static const double Lp1[4] = {50, 50, 0, 0}, Lp2[4] = {2000, 2000, 0, 0};
-    RigidSlaveGains g;
-    copy4(g.Kp, Kp, 4);
-    copy4(g.Kd, Kd, 4);
-    copy4(g.Lp1, Lp1, 4);
-    copy4(g.Lp2, Lp2, 4);
-    return g;
+    return slave_gains(Kp, Kd, Lp1, Lp2);
 }
 
 void cft4_initial_positions(double q_master[4], double q_slave[4], double qs_hat[4])
