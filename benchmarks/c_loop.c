@@ -19,23 +19,24 @@
  * this program's own peak). Exit 0, or 1 with a message. */
 #define _POSIX_C_SOURCE 200809L
 
-#include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#ifndef _WIN32
 #include <sys/resource.h>
-#include <time.h>
+#endif
 
 #include "fmi2Functions.h"
+#include "portable.h"   /* tests/c/host: shared libraries and clock on POSIX and Windows */
 
 #define MAX_FMUS 16
 #define MAX_ITEMS 256
-#define TEXT 4096
+#define TEXT_MAX 4096
 
 typedef struct {
-    char library[TEXT], guid[TEXT], resources[TEXT], name[TEXT];
-    void *dll;
+    char library[TEXT_MAX], guid[TEXT_MAX], resources[TEXT_MAX], name[TEXT_MAX];
+    SharedLibrary dll;
     fmi2Component component;
     fmi2InstantiateTYPE *instantiate;
     fmi2SetupExperimentTYPE *setup_experiment;
@@ -146,7 +147,7 @@ static int read_plan(Plan *p, const char *path)
     FILE *file = fopen(path, "r");
     if (!file)
         return failed("cannot open plan %s", path);
-    char text[4 * TEXT + 64];
+    char text[4 * TEXT_MAX + 64];
     int line = 0, bad = 0;
     while (!bad && fgets(text, sizeof text, file))
         bad = parse_line(p, text, ++line);
@@ -162,7 +163,7 @@ static int read_plan(Plan *p, const char *path)
 
 static void *symbol(Fmu *f, const char *name, int *missing)
 {
-    void *address = dlsym(f->dll, name);
+    void *address = library_symbol(f->dll, name);
     if (!address) {
         failed("%s: no symbol %s", f->library, name);
         *missing = 1;
@@ -177,9 +178,9 @@ static void *symbol(Fmu *f, const char *name, int *missing)
 
 static int load(Fmu *f)
 {
-    f->dll = dlopen(f->library, RTLD_NOW | RTLD_LOCAL);
+    f->dll = library_open(f->library);
     if (!f->dll)
-        return failed("dlopen %s: %s", f->library, dlerror());
+        return failed("loading %s: %s", f->library, library_error());
     int missing = 0;
     RESOLVE(f, instantiate, "fmi2Instantiate", &missing);
     RESOLVE(f, setup_experiment, "fmi2SetupExperiment", &missing);
@@ -282,9 +283,7 @@ static int run(Plan *p, double *rows, long *n_rows)
 
 static double seconds(void)
 {
-    struct timespec now;
-    clock_gettime(CLOCK_MONOTONIC, &now);
-    return (double)now.tv_sec + 1e-9 * (double)now.tv_nsec;
+    return monotonic_seconds();
 }
 
 static int write_rows(const char *path, const double *rows, size_t count)
@@ -342,10 +341,13 @@ int main(int argc, char **argv)
     if (!bad)
         bad = write_rows(argv[2], rows, (size_t)n_rows * width);
     free(rows);
+    long maxrss_kb = -1;
+#ifndef _WIN32
     struct rusage usage;
     getrusage(RUSAGE_SELF, &usage);
+    maxrss_kb = usage.ru_maxrss;
+#endif
     if (!bad)
-        printf("wall_s %.9f steps %ld maxrss_kb %ld peak_rss_kb %ld\n", wall, plan.steps, usage.ru_maxrss,
-               peak_rss_kb());
+        printf("wall_s %.9f steps %ld maxrss_kb %ld peak_rss_kb %ld\n", wall, plan.steps, maxrss_kb, peak_rss_kb());
     return bad;
 }

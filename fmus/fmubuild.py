@@ -6,7 +6,8 @@ fmus/<Name>/variables.toml is the single source of truth: the value-reference en
 documentation are all generated from it. The archive ships binaries/, sources/ and documentation/.
 
     python fmus/fmubuild.py --name Flex1MasterRobot --fmi 2 --out fmus/dist/fmi2/Flex1MasterRobot.fmu \
-        --cc gcc --cflags "..." --fmi-headers DIR
+        --platform x86_64-linux=gcc --platform x86_64-windows=x86_64-w64-mingw32-gcc \
+        --platform aarch64-linux=aarch64-linux-gnu-gcc --cflags "..." --fmi-headers DIR
 """
 from __future__ import annotations
 
@@ -28,9 +29,26 @@ from xml.sax.saxutils import quoteattr
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 SRC_C = ROOT / "src_c"
-FRAMEWORK = ["fmi/fmu_model.h", "fmi/instance.h", "fmi/instance.c"]
+FRAMEWORK = ["fmi/fmu_model.h", "fmi/instance.h", "fmi/instance.c", "fmi/internal_rate.h", "fmi/internal_rate.c"]
 ADAPTER = {2: "fmi/fmi2Functions.c", 3: "fmi/fmi3Functions.c"}
-PLATFORM_DIR = {2: "linux64", 3: "x86_64-linux"}
+# Platforms: the FMI 3 platform tuple -> (FMI 2 binaries/ folder, shared-library suffix). FMI 2 standardizes only
+# the x86 names (linux64, win64); for any other platform FMI 2.0.4 refers to the FMI 3 tuple (aarch64-linux).
+PLATFORMS = {"x86_64-linux": ("linux64", ".so"), "x86_64-windows": ("win64", ".dll"),
+             "aarch64-linux": ("aarch64-linux", ".so")}
+HOST_PLATFORM = "x86_64-linux"
+
+
+def platform_dir(fmi: int, platform: str) -> str:
+    return PLATFORMS[platform][0] if fmi == 2 else platform
+
+
+def platform_flags(platform: str, cflags: str) -> list[str]:
+    """Per-platform flags: Windows DLLs are position independent anyway (no -fPIC) and use the C99 printf of
+    mingw-w64 (%zu); every platform contracts no a*b+c into an FMA, so all give the same IEEE operations."""
+    flags = shlex.split(cflags)
+    if platform.endswith("-windows"):
+        flags = [f for f in flags if f != "-fPIC"] + ["-D__USE_MINGW_ANSI_STDIO=1"]
+    return flags + ["-ffp-contract=off"]
 
 # SI base-unit exponents of every unit a variable table may use.
 UNITS: dict[str, dict[str, int]] = {
@@ -52,8 +70,23 @@ CAUSALITIES = {"parameter": "CAUSALITY_PARAMETER", "input": "CAUSALITY_INPUT", "
 VARIABILITIES = {"constant": "VARIABILITY_CONSTANT", "fixed": "VARIABILITY_FIXED", "tunable": "VARIABILITY_TUNABLE",
                  "discrete": "VARIABILITY_DISCRETE", "continuous": "VARIABILITY_CONTINUOUS"}
 VAR_KEYS = {"name", "causality", "type", "vector", "unit", "start", "min", "max", "positive", "tunable",
-            "description", "depends_on"}
-FMU_KEYS = {"name", "description", "joints", "default_step", "stop_time", "sources", "documentation"}
+            "description", "depends_on", "initial_depends_on"}
+FMU_KEYS = {"name", "description", "joints", "default_step", "stop_time", "sources", "documentation",
+            "stable_step_max"}
+
+# Internal rate (src_c/fmi/internal_rate.c): a parameter of one of these names makes the framework divide every
+# doStep into internal steps. servo_period: a sampled servo (PID, tracking law) runs at that period and the
+# communication step must be a whole multiple of it. max_step: a maximum internal integration step; the step is
+# divided into ceil(h / max_step) equal internal steps. A table of a *MasterRobot or *SlavePlant that declares
+# neither gets the default for its role (masters: servo_period, plants: max_step), 0.5 ms.
+INTERNAL_STEP_KINDS = {"servo_period": 1, "max_step": 2}
+ROLE_INTERNAL_STEP = {"MasterRobot": ("servo_period", "Period of the master's servo (sampled control law): doStep "
+                                      "runs the servo and the plant in whole periods; the communication step must "
+                                      "be a whole multiple of it"),
+                      "SlavePlant": ("max_step", "Maximum internal integration step: doStep divides the "
+                                     "communication step into ceil(h / max_step) equal internal steps, each "
+                                     "integrated with n_substeps RK4 steps")}
+DEFAULT_INTERNAL_STEP = 0.0005
 
 
 class TableError(Exception):
@@ -75,6 +108,7 @@ class Variable:
     description: str
     depends_on: tuple[str, ...]
     vr: int = 0
+    initial_depends_on: tuple[str, ...] | None = None   # None: not declared (depends on every known)
 
     @property
     def count(self) -> int:
@@ -106,6 +140,13 @@ class FmuTable:
     variables: tuple[Variable, ...]
     guid: str
     folder: pathlib.Path
+    stable_step_max: float = 0.0   # slave controllers: largest stable communication step of the default gains
+
+    @property
+    def internal_step(self) -> Variable | None:
+        """The internal-rate parameter (servo_period or max_step), or None."""
+        return next((v for v in self.variables if v.name in INTERNAL_STEP_KINDS and v.causality == "parameter"),
+                    None)
 
 
 def _variable(raw: dict, joints: int, where: str) -> Variable:
@@ -150,7 +191,8 @@ def _variable(raw: dict, joints: int, where: str) -> Variable:
     return Variable(name=name, causality=causality, type=vtype, dim=dim, unit=unit, start=start,
                     min=raw.get("min"), max=raw.get("max"), positive=bool(raw.get("positive", False)),
                     variability=variability, description=raw["description"],
-                    depends_on=tuple(raw.get("depends_on", ())))
+                    depends_on=tuple(raw.get("depends_on", ())),
+                    initial_depends_on=tuple(raw["initial_depends_on"]) if "initial_depends_on" in raw else None)
 
 
 def load_table(folder: pathlib.Path) -> FmuTable:
@@ -169,17 +211,41 @@ def load_table(folder: pathlib.Path) -> FmuTable:
                           "Simulation time", ())]
     for i, raw in enumerate(data.get("variable", [])):
         variables.append(_variable(raw, joints, f"{path}: variable #{i + 1}"))
+    declared = [v.name for v in variables if v.name in INTERNAL_STEP_KINDS]
+    if len(declared) > 1:
+        raise TableError(f"{path}: declares both {' and '.join(declared)}: an FMU has one internal rate")
+    role = next((r for r in ROLE_INTERNAL_STEP if str(fmu.get("name", "")).endswith(r)), None)
+    if not declared and role:
+        name, description = ROLE_INTERNAL_STEP[role]
+        variables.append(_variable({"name": name, "causality": "parameter", "unit": "s",
+                                    "start": DEFAULT_INTERNAL_STEP, "positive": True, "max": 1.0,
+                                    "description": description}, joints, f"{path}: default {name}"))
+    for v in variables:
+        if v.name in INTERNAL_STEP_KINDS and (v.causality != "parameter" or v.dim or v.type != "Float64"
+                                              or v.variability != "fixed"):
+            raise TableError(f"{path}: {v.name} must be a fixed (not tunable) scalar Float64 parameter")
     names = [v.name for v in variables]
     duplicates = {n for n in names if names.count(n) > 1}
     if duplicates:
         raise TableError(f"{path}: duplicate variable names {sorted(duplicates)}")
     by_name = {v.name: v for v in variables}
     for v in variables:
+        if (v.depends_on or v.initial_depends_on is not None) and v.causality != "output":
+            raise TableError(f"{path}: {v.name}: depends_on / initial_depends_on are only meaningful for outputs")
         for dep in v.depends_on:
-            if v.causality != "output":
-                raise TableError(f"{path}: {v.name}: depends_on is only meaningful for outputs")
-            if dep not in by_name or by_name[dep].causality != "input":
+            known = by_name.get(dep.removesuffix("[i]"))
+            if known is None or known.causality != "input":
                 raise TableError(f"{path}: {v.name}: depends_on '{dep}' is not an input")
+        for dep in v.initial_depends_on or ():
+            if dep == "*":
+                continue
+            known = by_name.get(dep.removeprefix("!").removesuffix("[i]"))
+            if known is None or known.causality not in ("input", "parameter"):
+                raise TableError(f"{path}: {v.name}: initial_depends_on '{dep}' is not an input or a parameter")
+        for dep in (*v.depends_on, *(v.initial_depends_on or ())):
+            known = by_name.get(dep.removeprefix("!").removesuffix("[i]"))
+            if dep.endswith("[i]") and (not v.dim or known.dim != v.dim):
+                raise TableError(f"{path}: {v.name}: '{dep}' (element i of element i) needs two vectors of one size")
     numbered, vr = [], 0
     for v in variables:           # each element takes one value reference; FMI 3 uses the first
         numbered.append(dataclasses.replace(v, vr=vr))
@@ -188,7 +254,8 @@ def load_table(folder: pathlib.Path) -> FmuTable:
     return FmuTable(name=fmu["name"], description=fmu["description"], joints=joints,
                     default_step=float(fmu["default_step"]), stop_time=float(fmu["stop_time"]),
                     sources=tuple(fmu.get("sources", ())), documentation=fmu.get("documentation", ""),
-                    variables=tuple(numbered), guid=guid, folder=folder)
+                    variables=tuple(numbered), guid=guid, folder=folder,
+                    stable_step_max=float(fmu.get("stable_step_max", 0.0)))
 
 
 # ---------------------------------------------------------------- C code
@@ -206,7 +273,12 @@ def generate_header(t: FmuTable) -> str:
              "#ifndef MODEL_VARIABLES_H", "#define MODEL_VARIABLES_H", "#include <stdint.h>", '#include "binding.h"',
              f'#define MODEL_NAME "{t.name}"', f'#define MODEL_GUID "{t.guid}"', f"#define MODEL_NUM_JOINTS {t.joints}",
              f"#define MODEL_NUM_VARIABLES {len(t.variables)}",
-             f"#define MODEL_NUM_VRS {t.variables[-1].vr + t.variables[-1].count}", "", "typedef enum {"]
+             f"#define MODEL_NUM_VRS {t.variables[-1].vr + t.variables[-1].count}"]
+    rate = t.internal_step   # src_c/fmi/internal_rate.c
+    lines += [f"#define MODEL_INTERNAL_STEP_KIND {INTERNAL_STEP_KINDS[rate.name] if rate else 0}",
+              f'#define MODEL_INTERNAL_STEP_NAME "{rate.name if rate else ""}"',
+              f"#define MODEL_INTERNAL_STEP(d) ({f'(d)->{rate.name}' if rate else '0.0'})",
+              f"#define MODEL_STABLE_STEP_MAX {t.stable_step_max!r}", "", "typedef enum {"]
     lines += [f"    VR_{v.name} = {v.vr}," for v in t.variables]
     lines += ["} ValueReference;", "", "typedef struct {"]
     for v in t.variables:
@@ -292,6 +364,51 @@ def _initial(v: Variable) -> str:
     return ""
 
 
+def _expand(t: FmuTable, deps: tuple[str, ...]) -> list[tuple[str, bool]]:
+    """Dependency names of a table -> (variable, diagonal) pairs. "*": every parameter, "!x": not x,
+    "x[i]": element i of x for element i of the output (else every element of x)."""
+    excluded = {d[1:].removesuffix("[i]") for d in deps if d.startswith("!")}
+    out: dict[str, bool] = {}
+    for d in deps:
+        if d == "*":
+            for v in t.variables:
+                if v.causality == "parameter" and v.name not in excluded:
+                    out.setdefault(v.name, False)
+        elif not d.startswith("!"):
+            out[d.removesuffix("[i]")] = d.endswith("[i]")
+    return list(out.items())
+
+
+def element_dependencies(t: FmuTable, v: Variable, k: int, initial: bool) -> list[str] | None:
+    """The scalar names (FMI 2 elements) element k of output v depends on; None: undeclared (every known)."""
+    deps = v.initial_depends_on if initial else v.depends_on
+    if deps is None:
+        return None
+    by_name = {x.name: x for x in t.variables}
+    names = []
+    for name, diagonal in _expand(t, deps):
+        elements = by_name[name].element_names()
+        names += [elements[k]] if diagonal else elements
+    return names
+
+
+def variable_dependencies(t: FmuTable, v: Variable, initial: bool) -> list[Variable] | None:
+    """The variables (FMI 3) output v depends on, by value reference; None: undeclared."""
+    deps = v.initial_depends_on if initial else v.depends_on
+    if deps is None:
+        return None
+    by_name = {x.name: x for x in t.variables}
+    return sorted((by_name[name] for name, _ in _expand(t, deps)), key=lambda x: x.vr)
+
+
+def _dependency_attrs(indices: list[int] | None) -> str:
+    if indices is None:
+        return ""
+    deps = " ".join(str(i) for i in sorted(set(indices)))
+    kinds = f' dependenciesKind="{" ".join("dependent" for _ in set(indices))}"' if indices else ""
+    return f' dependencies="{deps}"{kinds}'
+
+
 def model_description_fmi2(t: FmuTable, sources: list[str]) -> str:
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f'<fmiModelDescription fmiVersion="2.0" modelName="{t.name}" guid="{t.guid}" '
@@ -321,17 +438,14 @@ def model_description_fmi2(t: FmuTable, sources: list[str]) -> str:
                 inner += f' start="{_xml_number(v.start[k], v.type)}"'
             out.append(f"    <ScalarVariable{attrs}><{tag}{inner}/></ScalarVariable>")
     out += ["  </ModelVariables>", "  <ModelStructure>", "    <Outputs>"]
-    by_name = {v.name: v for v in t.variables}
     outputs = [v for v in t.variables if v.causality == "output"]
-    for v in outputs:
-        for element in v.element_names():
-            deps = " ".join(str(index[e]) for d in v.depends_on for e in by_name[d].element_names())
-            kinds = " ".join("dependent" for _ in deps.split()) if deps else ""
-            kind_attr = f' dependenciesKind="{kinds}"' if deps else ""
-            out.append(f'      <Unknown index="{index[element]}" dependencies="{deps}"{kind_attr}/>')
-    out += ["    </Outputs>", "    <InitialUnknowns>"]
-    for v in outputs:
-        out += [f'      <Unknown index="{index[e]}"/>' for e in v.element_names()]
+    for initial in (False, True):
+        for v in outputs:
+            for k, element in enumerate(v.element_names()):
+                deps = element_dependencies(t, v, k, initial)
+                indices = None if deps is None else [index[e] for e in deps]
+                out.append(f'      <Unknown index="{index[element]}"{_dependency_attrs(indices)}/>')
+        out += ["    </Outputs>", "    <InitialUnknowns>"] if not initial else []
     out += ["    </InitialUnknowns>", "  </ModelStructure>", "</fmiModelDescription>", ""]
     return "\n".join(out)
 
@@ -363,14 +477,12 @@ def model_description_fmi3(t: FmuTable) -> str:
         else:
             out.append(f"    <{tag}{attrs}/>")
     out += ["  </ModelVariables>", "  <ModelStructure>"]
-    by_name = {v.name: v for v in t.variables}
     outputs = [v for v in t.variables if v.causality == "output"]
-    for v in outputs:
-        deps = " ".join(str(by_name[d].vr) for d in v.depends_on)
-        kind_attr = f' dependenciesKind="{" ".join("dependent" for _ in v.depends_on)}"' if deps else ""
-        out.append(f'    <Output valueReference="{v.vr}" dependencies="{deps}"{kind_attr}/>')
-    for v in outputs:
-        out.append(f'    <InitialUnknown valueReference="{v.vr}"/>')
+    for tag, initial in (("Output", False), ("InitialUnknown", True)):
+        for v in outputs:
+            deps = variable_dependencies(t, v, initial)
+            attrs = _dependency_attrs(None if deps is None else [d.vr for d in deps])
+            out.append(f'    <{tag} valueReference="{v.vr}"{attrs}/>')
     out += ["  </ModelStructure>", "</fmiModelDescription>", ""]
     return "\n".join(out)
 
@@ -424,18 +536,30 @@ def stage_sources(t: FmuTable, fmi: int, staging: pathlib.Path) -> list[str]:
     return sorted(set(rel))
 
 
-def compile_binary(sources_dir: pathlib.Path, sources: list[str], out: pathlib.Path, cc: str, cflags: str,
-                   ldflags: str, fmi_headers: str) -> None:
+def compile_command(sources_dir: pathlib.Path, sources: list[str], out: pathlib.Path, cc: str, flags: list[str],
+                    ldflags: str, fmi_headers: str) -> list[str]:
     c_files = [str(sources_dir / s) for s in sources if s.endswith(".c")]
-    cmd = [*shlex.split(cc), *shlex.split(cflags), f"-I{sources_dir}", f"-I{fmi_headers}", "-shared", "-o",
-           str(out), *c_files, *shlex.split(ldflags), "-Wl,--no-undefined", "-lm"]
-    result = subprocess.run(cmd, capture_output=True, text=True)
-    if result.returncode != 0:
-        sys.stderr.write(" ".join(cmd) + "\n" + result.stdout + result.stderr)
-        raise SystemExit(f"fmubuild: compiling {out.name} failed")
+    return [*shlex.split(cc), *flags, f"-I{sources_dir}", f"-I{fmi_headers}", "-shared", "-o", str(out), *c_files,
+            *shlex.split(ldflags), "-Wl,--no-undefined", "-lm"]
 
 
-def build(name: str, fmi: int, out: pathlib.Path, cc: str, cflags: str, ldflags: str, fmi_headers: str) -> None:
+def compile_binaries(jobs: list[tuple[str, list[str]]]) -> None:
+    """Runs the compilers of every platform at once; any failure stops the build with the compiler's output."""
+    running = [(platform, cmd, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+               for platform, cmd in jobs]
+    failed = []
+    for platform, cmd, proc in running:
+        output, _ = proc.communicate()
+        if proc.returncode != 0:
+            sys.stderr.write(" ".join(cmd) + "\n" + output)
+            failed.append(platform)
+    if failed:
+        raise SystemExit(f"fmubuild: compiling for {', '.join(failed)} failed")
+
+
+def build(name: str, fmi: int, out: pathlib.Path, compilers: dict[str, str], cflags: str, ldflags: str,
+          fmi_headers: str) -> None:
+    """compilers: platform tuple -> C compiler (one binary each)."""
     table = load_table(ROOT / "fmus" / name)
     if table.name != name:
         raise TableError(f"fmus/{name}/variables.toml: [fmu] name is '{table.name}', expected '{name}'")
@@ -443,9 +567,14 @@ def build(name: str, fmi: int, out: pathlib.Path, cc: str, cflags: str, ldflags:
         unzip = pathlib.Path(tmp) / name
         sources_dir = unzip / "sources"
         sources = stage_sources(table, fmi, sources_dir)
-        binary_dir = unzip / "binaries" / PLATFORM_DIR[fmi]
-        binary_dir.mkdir(parents=True)
-        compile_binary(sources_dir, sources, binary_dir / f"{name}.so", cc, cflags, ldflags, fmi_headers)
+        jobs = []
+        for platform, cc in compilers.items():
+            binary_dir = unzip / "binaries" / platform_dir(fmi, platform)
+            binary_dir.mkdir(parents=True)
+            binary = binary_dir / f"{name}{PLATFORMS[platform][1]}"
+            jobs.append((platform, compile_command(sources_dir, sources, binary, cc, platform_flags(platform, cflags),
+                                                   ldflags, fmi_headers)))
+        compile_binaries(jobs)
         if fmi == 2:
             (unzip / "modelDescription.xml").write_text(model_description_fmi2(table, sources))
         else:
@@ -460,7 +589,13 @@ def build(name: str, fmi: int, out: pathlib.Path, cc: str, cflags: str, ldflags:
                 if path.is_file():
                     archive.write(path, path.relative_to(unzip).as_posix())
         os.replace(partial, out)   # never leave a half-written archive under the final name
-    pass
+
+
+def parse_platform(text: str) -> tuple[str, str]:
+    platform, _, cc = text.partition("=")
+    if platform not in PLATFORMS or not cc:
+        raise argparse.ArgumentTypeError(f"'{text}': expected TUPLE=COMPILER with TUPLE one of {sorted(PLATFORMS)}")
+    return platform, cc
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -468,13 +603,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--name", required=True)
     parser.add_argument("--fmi", type=int, choices=(2, 3), required=True)
     parser.add_argument("--out", type=pathlib.Path, required=True)
-    parser.add_argument("--cc", default="gcc")
+    parser.add_argument("--cc", default="gcc", help="compiler of the x86_64-linux binary when no --platform is given")
+    parser.add_argument("--platform", action="append", type=parse_platform, default=[], metavar="TUPLE=CC",
+                        help=f"build a binary for TUPLE ({', '.join(PLATFORMS)}) with compiler CC; repeatable")
     parser.add_argument("--cflags", default="-std=c99 -O2 -fPIC -Wall -Wextra -Wpedantic -Werror -fvisibility=hidden")
     parser.add_argument("--ldflags", default="")
     parser.add_argument("--fmi-headers", required=True)
     args = parser.parse_args(argv)
     try:
-        build(args.name, args.fmi, args.out, args.cc, args.cflags, args.ldflags, args.fmi_headers)
+        compilers = dict(args.platform) or {HOST_PLATFORM: args.cc}
+        build(args.name, args.fmi, args.out, compilers, args.cflags, args.ldflags, args.fmi_headers)
     except TableError as exc:
         print(f"fmubuild: {exc}", file=sys.stderr)
         return 2

@@ -11,6 +11,7 @@ Flexible joint (seed flexible_joint_synchronization):
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -462,5 +463,15 @@ def _rigid_instance_report(system, inst, step: float, file) -> RigidReport:
     q0 = [float(plant_values[f"q0[{i}]"]) for i in range(1, n + 1)]
     model = {k: float(v) for k, v in values.items() if not isinstance(v, bool)}
     return rigid_report(mass_matrix(model, q0), gains, step, q0, inst.description.model_identifier,
-                        int(plant_values.get("n_substeps", 1)), int(values.get("n_substeps", 1)),
+                        plant_rk4_steps(plant_values, step), int(values.get("n_substeps", 1)),
                         gravity_jacobian(model, q0))
+
+
+def plant_rk4_steps(plant_values: dict, step: float) -> int:
+    """RK4 steps of a plant per communication step: ceil(step / max_step) internal steps (the FMUs' internal
+    rate, none when the plant has no max_step) of n_substeps each."""
+    internal = 1
+    max_step = plant_values.get("max_step")
+    if isinstance(max_step, (int, float)) and max_step > 0:
+        internal = max(1, math.ceil(step / float(max_step) * (1 - 1e-9)))
+    return internal * int(plant_values.get("n_substeps", 1))

@@ -1,4 +1,5 @@
 #include "fmi/instance.h"
+#include "fmi/internal_rate.h"
 
 #include <math.h>
 #include <stdarg.h>
@@ -175,6 +176,7 @@ Status instance_do_step(ModelInstance *inst, double t, double h, const char *fun
     const VariableInfo *bad;
     unsigned element = 0;
     double tolerance;
+    int new_step_size;
     if (!isfinite(h) || !(h > 0.0)) {
         fmu_log_error(inst, "%s: communicationStepSize = %g must be positive and finite", function, h);
         return STATUS_ERROR;
@@ -185,13 +187,14 @@ Status instance_do_step(ModelInstance *inst, double t, double h, const char *fun
                       inst->s.time);
         return STATUS_ERROR;
     }
-    if (h != inst->s.step_size) {   /* a new step size starts a new drift-free grid at the current time */
+    new_step_size = h != inst->s.step_size;
+    if (new_step_size) {   /* a new step size starts a new drift-free grid at the current time */
         inst->s.step_origin = inst->s.time;
         inst->s.step_size = h;
         inst->s.step_count = 0;
     }
     refresh(inst);
-    status = model_do_step(inst, inst->s.time, h);
+    status = internal_rate_do_step(inst, h, new_step_size, function);   /* servo_period / max_step */
     if (status >= STATUS_ERROR) {
         inst->s.state = STATE_ERROR;
         return status;

@@ -27,3 +27,21 @@ def scalar_names(name: str, var: dict) -> list[str]:
 
 def float_inputs(name: str) -> list[str]:
     return [s for v in variables(name, "input") if v.get("type", "Float64") == "Float64" for s in scalar_names(name, v)]
+
+
+def fmubuild():
+    """fmus/fmubuild.py as a module: its load_table() gives the tables as built (defaults added)."""
+    import importlib.util
+    import sys
+    if "fmubuild" not in sys.modules:
+        spec = importlib.util.spec_from_file_location("fmubuild", ROOT / "fmus" / "fmubuild.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules["fmubuild"] = module
+        spec.loader.exec_module(module)
+    return sys.modules["fmubuild"]
+
+
+def built_tables() -> dict:
+    """Every FMU's table as fmubuild loads it (name -> fmubuild.FmuTable)."""
+    build = fmubuild()
+    return {p.parent.name: build.load_table(p.parent) for p in sorted((ROOT / "fmus").glob("*/variables.toml"))}

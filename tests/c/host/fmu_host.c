@@ -1,6 +1,6 @@
 /* fmu_host: a plain C importer for the FMI 2.0 / 3.0 Co-Simulation FMUs of this repository.
  *
- * It dlopens one FMU binary, resolves the FMI functions with dlsym and drives them. It knows nothing about any
+ * It loads one FMU binary (dlopen, or LoadLibrary on Windows: portable.h), resolves the FMI functions and drives them. It knows nothing about any
  * particular model: the value references, the GUID / instantiationToken and the step size come from the command
  * line (tests/fmu/test_sanitizers.py reads them from modelDescription.xml; this program never parses XML).
  *
@@ -33,17 +33,16 @@
  * reader gets the double back bit for bit. Exit status: 0 success, 1 a failed call or expectation, 2 usage. */
 #define _POSIX_C_SOURCE 200809L
 
-#include <dlfcn.h>
 #include <errno.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #include "fmi2FunctionTypes.h"
 #include "fmi3FunctionTypes.h"
+#include "portable.h"
 
 #define MAX_SPECS 256
 #define MAX_VALUES 64
@@ -101,14 +100,15 @@ static double parse_double(const char *s)
     return x;
 }
 
-static long parse_long(const char *s, long lo, long hi)
+/* long long: on Windows a long has 32 bits, too few for a value reference up to 4294967295. */
+static long long parse_long(const char *s, long long lo, long long hi)
 {
     char *end;
-    long x;
+    long long x;
     errno = 0;
-    x = strtol(s, &end, 10);
+    x = strtoll(s, &end, 10);
     if (end == s || *end || errno || x < lo || x > hi) {
-        fprintf(stderr, "fmu_host: not an integer in [%ld, %ld]: \"%s\"\n", lo, hi, s);
+        fprintf(stderr, "fmu_host: not an integer in [%lld, %lld]: \"%s\"\n", lo, hi, s);
         usage();
     }
     return x;
@@ -132,7 +132,7 @@ static Spec parse_spec(const char *text, int need_values)
     }
     colon = strchr(buffer, ':');
     if (colon) *colon = '\0';
-    s.vr = (unsigned)parse_long(buffer, 0, 4294967295L);
+    s.vr = (unsigned)parse_long(buffer, 0, 4294967295LL);
     s.n = colon ? (size_t)parse_long(colon + 1, 1, MAX_VALUES) : 0;
     if (eq) {
         for (tok = strtok_r(eq + 1, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
@@ -164,7 +164,7 @@ static void parse_options(int argc, char **argv, Options *o)
         if (i + 1 >= argc) usage();
         switch (opt[1]) {
         case 's': o->h = parse_double(argv[++i]); break;
-        case 'n': o->steps = parse_long(argv[++i], 0, 2000000000L); break;
+        case 'n': o->steps = (long)parse_long(argv[++i], 0, 2000000000L); break;
         case 't': o->t0 = parse_double(argv[++i]); break;
         case 'i':
             if (o->n_in >= MAX_SPECS) usage();
@@ -176,7 +176,7 @@ static void parse_options(int argc, char **argv, Options *o)
             break;
         case 'p': o->bad_param = parse_spec(argv[++i], 1); o->has_bad_param = 1; break;
         case 'f': o->fixed_param = parse_spec(argv[++i], 1); o->has_fixed_param = 1; break;
-        case 'u': o->unknown_vr = (unsigned)parse_long(argv[++i], 0, 4294967295L); o->has_unknown_vr = 1; break;
+        case 'u': o->unknown_vr = (unsigned)parse_long(argv[++i], 0, 4294967295LL); o->has_unknown_vr = 1; break;
         default: usage();
         }
     }
@@ -187,7 +187,7 @@ static void parse_options(int argc, char **argv, Options *o)
     o->mode = argv[i + 3];
     if (!strcmp(o->mode, "cycles") || !strcmp(o->mode, "loop")) {
         if (argc - i != 5) usage();
-        o->arg = parse_long(argv[i + 4], 1, 2000000000L);
+        o->arg = (long)parse_long(argv[i + 4], 1, 2000000000L);
     } else if (!strcmp(o->mode, "run") || !strcmp(o->mode, "abuse")) {
         if (argc - i != 4) usage();
     } else {
@@ -261,7 +261,7 @@ static void free2(void *p)
 
 typedef struct {
     int fmi;
-    void *lib;
+    SharedLibrary lib;
     const char *guid;
     char resource_uri[4200];    /* FMI 2: file URI of resources/ */
     char resource_path[4200];   /* FMI 3: path of resources/ with a trailing slash */
@@ -307,11 +307,11 @@ typedef struct {
 } Fmu;
 
 /* dlsym returns an object pointer; ISO C has no conversion to a function pointer, POSIX guarantees the copy. */
-static int resolve(void *lib, const char *name, void *fp, size_t fp_size)
+static int resolve(SharedLibrary lib, const char *name, void *fp, size_t fp_size)
 {
-    void *sym = dlsym(lib, name);
+    void *sym = library_symbol(lib, name);
     if (!sym) {
-        fprintf(stderr, "fmu_host: symbol %s not found: %s\n", name, dlerror());
+        fprintf(stderr, "fmu_host: symbol %s not found: %s\n", name, library_error());
         return 0;
     }
     if (fp_size != sizeof sym) return 0;
@@ -343,9 +343,9 @@ static int fmu_load(Fmu *f, const Options *o)
     f->fmi = o->fmi;
     f->guid = o->guid;
     resource_locations(f, o->library);
-    f->lib = dlopen(o->library, RTLD_NOW | RTLD_LOCAL);
+    f->lib = library_open(o->library);
     if (!f->lib) {
-        fprintf(stderr, "fmu_host: dlopen failed: %s\n", dlerror());
+        fprintf(stderr, "fmu_host: loading %s failed: %s\n", o->library, library_error());
         return 0;
     }
     f->callbacks.logger = logger2;
@@ -549,9 +549,7 @@ static void print_outputs(const Options *o, const double *values)
 
 static double now(void)
 {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+    return monotonic_seconds();
 }
 
 static int mode_run(Fmu *f, const Options *o, long n_steps, int timed)
@@ -1012,7 +1010,7 @@ int main(int argc, char **argv)
     parse_options(argc, argv, &o);
     g_verbose = o.verbose;
     if (!fmu_load(&f, &o)) {
-        if (f.lib) dlclose(f.lib);
+        if (f.lib) library_close(f.lib);
         return 1;
     }
     if (!strcmp(o.mode, "run")) ok = mode_run(&f, &o, o.steps, 0);
@@ -1022,6 +1020,6 @@ int main(int argc, char **argv)
     fflush(stdout);
     fprintf(stderr, "fmu_host: %s %s; messages: %ld OK, %ld Warning, %ld Discard, %ld Error, %ld Fatal\n", o.mode,
             ok ? "passed" : "FAILED", g_messages[0], g_messages[1], g_messages[2], g_messages[3], g_messages[4]);
-    if (!o.keep_loaded) dlclose(f.lib);
+    if (!o.keep_loaded) library_close(f.lib);
     return ok ? 0 : 1;
 }

@@ -1,0 +1,81 @@
+"""Internal rates independent of the communication step (src_c/fmi/internal_rate.c).
+
+Every FMU whose table has an internal-rate parameter (servo_period: sampled servo of the master robots;
+max_step: maximum integration step of the plants and the continuous-time Flex1 master), found by table
+discovery, runs alone under fmpy.simulate_fmu at h = 0.5, 1, 5, 10, 20 ms. Inside doStep the framework runs
+whole internal periods at the times start + k P of the FMU's own grid, so every h that is a whole multiple of
+P = 0.5 ms must give, at the common points (every 20 ms), the trajectory of stepping at P. Tolerance: 1e-12
+relative to max(1, |value|) (measured: bit-identical, differences 0)."""
+from __future__ import annotations
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+
+from .fmus import archive, built_tables
+
+TABLES = built_tables()
+RATED = sorted(name for name, t in TABLES.items() if t.internal_step is not None)
+MASTERS = [name for name in RATED if name.endswith("MasterRobot")]
+STEPS = (5e-4, 1e-3, 5e-3, 1e-2, 2e-2)
+COMMON = 2e-2
+TOLERANCE = 1e-12
+
+
+def _simulate(name: str, fmi: int, h: float, **kwargs):
+    return fmpy.simulate_fmu(str(archive(name, fmi)), stop_time=2.0, output_interval=h, **kwargs)
+
+
+def _at_common_points(result) -> tuple[np.ndarray, np.ndarray]:
+    k = result["time"] / COMMON
+    rows = np.abs(k - np.round(k)) < 1e-6
+    columns = [np.asarray(result[c][rows], dtype=float).reshape(int(rows.sum()), -1)
+               for c in result.dtype.names if c != "time"]
+    return result["time"][rows], np.hstack(columns)
+
+
+def test_every_master_and_plant_has_an_internal_rate():
+    for name, table in TABLES.items():
+        if name.endswith(("MasterRobot", "SlavePlant")):
+            rate = table.internal_step
+            assert rate is not None and rate.start == (5e-4,), name
+    assert {"Arm2MasterRobot", "Cft4MasterRobot", "Flex1MasterRobot"} <= set(MASTERS)
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+@pytest.mark.parametrize("name", RATED)
+def test_whole_multiples_of_the_internal_period_give_the_same_trajectory(name, fmi):
+    times, reference = _at_common_points(_simulate(name, fmi, STEPS[0]))
+    assert len(times) == 101 and np.all(np.isfinite(reference))
+    for h in STEPS[1:]:
+        t, values = _at_common_points(_simulate(name, fmi, h))
+        np.testing.assert_allclose(t, times, rtol=0, atol=1e-12)
+        scale = np.maximum(1.0, np.abs(reference))
+        worst = float(np.max(np.abs(values - reference) / scale))
+        assert worst <= TOLERANCE, f"{name} FMI {fmi} h = {h}: {worst:g}"
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+@pytest.mark.parametrize("name", [n for n in RATED if TABLES[n].internal_step.name == "servo_period"])
+def test_a_step_that_is_not_a_whole_multiple_of_the_servo_period_is_an_error(name, fmi, capsys):
+    with pytest.raises(FMICallException):
+        fmpy.simulate_fmu(str(archive(name, fmi)), stop_time=0.01, output_interval=7e-4)
+    out = capsys.readouterr().out
+    assert "is not a whole multiple of servo_period = 0.0005 s" in out, out
+
+
+@pytest.mark.parametrize("name", [n for n in RATED if TABLES[n].internal_step.name == "max_step"])
+def test_max_step_divides_any_step_into_equal_internal_steps(name):
+    """Documented behaviour for max_step: h = 0.7 ms runs as two internal steps of 0.35 ms. The trajectory
+    differs from the 0.5 ms one only by the RK4 error: at the common points (every 3.5 ms) within 1e-6 of
+    max(1, |value|)."""
+    a = _simulate(name, 2, 5e-4)
+    b = _simulate(name, 2, 7e-4)
+    ka, kb = np.round(a["time"] / 3.5e-3, 6), np.round(b["time"] / 3.5e-3, 6)
+    common = np.intersect1d(ka[ka == np.round(ka)], kb[kb == np.round(kb)])
+    assert len(common) > 500
+    for column in (c for c in a.dtype.names if c != "time" and a[c].dtype.kind == "f"):
+        x = a[column][np.isin(ka, common)]
+        y = b[column][np.isin(kb, common)]
+        assert np.max(np.abs(x - y) / np.maximum(1.0, np.abs(x))) < 1e-6, column
