@@ -495,6 +495,29 @@ def build_description_fmi3(t: FmuTable, sources: list[str]) -> str:
     return "\n".join(out)
 
 
+def _rate_html(t: FmuTable) -> list[str]:
+    """What the documentation says about communication steps (internal rate, stable range)."""
+    out = []
+    rate = t.internal_step
+    if rate is not None and rate.name == "servo_period":
+        out.append(f"<p>Internal rate: the servo runs at its own period servo_period (default {rate.start[0]} s), "
+                   "whatever the communication step h. h must be a whole multiple of servo_period (any other step "
+                   "is refused with an error); every whole multiple gives, at the common communication points, "
+                   "the same trajectory as stepping at servo_period (tested to 1e-12, measured bit-identical).</p>")
+    elif rate is not None:
+        out.append(f"<p>Internal rate: doStep integrates with internal steps no longer than max_step (default "
+                   f"{rate.start[0]} s): h is divided into ceil(h / max_step) equal internal steps, each with "
+                   "n_substeps RK4 steps. A whole multiple of max_step gives, at the common communication points, "
+                   "the same trajectory as stepping at max_step (tested to 1e-12, measured bit-identical); any "
+                   "other step runs with the shorter equal internal steps (differences of the RK4 error only).</p>")
+    if t.stable_step_max > 0:
+        out.append(f"<p>Communication step: this controller samples its inputs at the communication points. With "
+                   f"the default gains the sampled loop stays stable for h up to {t.stable_step_max} s "
+                   "(`orchestrator tune` computes the limit for other gains); a doStep with a larger h logs a "
+                   "warning and returns Warning. The shipped scenarios use 0.5 ms.</p>")
+    return out
+
+
 def documentation_html(t: FmuTable, fmi: int) -> str:
     doc = (t.folder / t.documentation).read_text() if t.documentation else ""
     rows = []
@@ -508,7 +531,7 @@ def documentation_html(t: FmuTable, fmi: int) -> str:
     return "\n".join([
         "<!DOCTYPE html>", f"<html><head><meta charset=\"utf-8\"><title>{t.name}</title></head><body>",
         f"<h1>{t.name}</h1>", f"<p>{html.escape(t.description)}</p>",
-        f"<p>FMI {fmi}.0 Co-Simulation. Default communication step {t.default_step} s.</p>",
+        f"<p>FMI {fmi}.0 Co-Simulation. Default communication step {t.default_step} s.</p>", *_rate_html(t),
         f"<pre>{html.escape(doc)}</pre>", "<h2>Variables</h2>",
         "<table border=\"1\"><tr><th>name</th><th>causality</th><th>variability</th><th>type</th><th>unit</th>"
         "<th>start</th><th>description</th></tr>", *rows, "</table>", "</body></html>", ""])

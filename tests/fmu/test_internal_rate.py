@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from .fmus import archive, built_tables
+from .fmus import ROOT, archive, built_tables, fmubuild
 
 TABLES = built_tables()
 RATED = sorted(name for name, t in TABLES.items() if t.internal_step is not None)
@@ -79,3 +79,58 @@ def test_max_step_divides_any_step_into_equal_internal_steps(name):
         x = a[column][np.isin(ka, common)]
         y = b[column][np.isin(kb, common)]
         assert np.max(np.abs(x - y) / np.maximum(1.0, np.abs(x))) < 1e-6, column
+
+
+CONTROLLERS = sorted(name for name, t in TABLES.items() if t.stable_step_max > 0)
+
+
+def test_every_slave_controller_documents_its_stable_step_range():
+    assert {n for n in TABLES if n.endswith("SlaveController")} == set(CONTROLLERS)
+    for name in CONTROLLERS:
+        assert f"up to {TABLES[name].stable_step_max} s" in "".join(fmubuild().documentation_html(TABLES[name], 2)
+                                                                     .splitlines())
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_a_step_above_the_stable_range_is_warned_through_the_logger(name, fmi, capsys):
+    limit = TABLES[name].stable_step_max
+    fmpy.simulate_fmu(str(archive(name, fmi)), stop_time=3 * limit, output_interval=limit)
+    assert "largest step at which the default gains" not in capsys.readouterr().out
+    fmpy.simulate_fmu(str(archive(name, fmi)), stop_time=3 * 1.5 * limit, output_interval=1.5 * limit)
+    out = capsys.readouterr().out
+    assert f"is above {limit:g} s, the largest step at which the default gains" in out, out
+
+
+@pytest.mark.parametrize("family", ["arm2", "cft4"])
+def test_rigid_stable_step_limit_is_the_tuned_spectral_radius_crossing(family):
+    """orchestrator tune's sampled loop (RK4, plant at its max_step) has spectral radius < 1 at the documented
+    limit and > 1 a tenth of a millisecond above it."""
+    from orchestrator.scenario import load_scenario
+    from orchestrator.tuning import tune_scenario
+    limit = TABLES[f"{family.capitalize()}SlaveController"].stable_step_max
+
+    def radius(h):
+        scenario = load_scenario(ROOT / "scenarios" / f"{family}.toml")
+        scenario.step = h
+        [tuned] = tune_scenario(scenario)
+        return tuned.report.spectral_radius
+    assert radius(limit) < 1.0 < radius(limit + 1e-4)
+
+
+def test_flex1_stable_step_limit_is_measured_on_the_loop(tmp_path):
+    """tune has no sampled model of the flexible loop: the limit is measured. At the documented step the flex1
+    loop stays bounded (max |e| over the last 10 of 30 s below 0.02, against 0.0078 at 0.5 ms); at twice that
+    step it diverges."""
+    from orchestrator.execution import run_scenario
+    from orchestrator.scenario import load_scenario
+    limit = TABLES["Flex1SlaveController"].stable_step_max
+    outcome = {}
+    for h in (limit, 2 * limit):
+        scenario = load_scenario(ROOT / "scenarios" / "flex1.toml")
+        scenario.write_csv = scenario.write_plots = False
+        scenario.step, scenario.stop_time, scenario.record_interval = h, 30.0, None
+        result, memory, _ = run_scenario(scenario, tmp_path / f"h{h}", [])
+        late = memory.time > 20.0
+        outcome[h] = float(np.max(np.abs(memory["controller.e[1]"][late]))) if result.completed else np.inf
+    assert outcome[limit] < 0.02 and not outcome[2 * limit] < 1.0, outcome
