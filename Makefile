@@ -31,7 +31,7 @@ FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
 ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
-.PHONY: all venv system-deps fmus asan-fmus ctests host cross-hosts native c-loop run test clean bench FORCE
+.PHONY: all venv system-deps fmus fmus-scalar asan-fmus ctests host cross-hosts native c-loop run test clean bench FORCE
 all: fmus
 
 venv: $(STAMP)
@@ -68,6 +68,12 @@ fmus/dist/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml $(PLAT
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ $(PLATFORM_ARGS) --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
 fmus/dist/fmi3/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml $(PLATFORM_STAMP)
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ $(PLATFORM_ARGS) --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
+
+# FMI 3 archives with scalar variables q[1], q[2], ... for importers without FMI 3 array support (README).
+FMI3_SCALAR_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3-scalar/%.fmu)
+fmus-scalar: $(FMI3_SCALAR_FMUS)
+fmus/dist/fmi3-scalar/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml $(PLATFORM_STAMP)
+	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --fmi3-scalar --out $@ $(PLATFORM_ARGS) --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
 
 # The same FMUs built with AddressSanitizer + UBSan, exercised by tests/c/host/fmu_host.c.
 asan-fmus: $(ASAN_FMUS)
@@ -119,7 +125,7 @@ build/ctests/%: tests/c/%.c $(NUMERIC_SRC) $(shell find src_c tests/c -name '*.h
 run: fmus native
 	$(VENV)/bin/orchestrator run scenarios/flex1.toml
 
-test: system-deps fmus asan-fmus ctests host cross-hosts native c-loop
+test: system-deps fmus fmus-scalar asan-fmus ctests host cross-hosts native c-loop
 	$(PY) -m pytest -q tests
 
 bench: system-deps fmus native c-loop

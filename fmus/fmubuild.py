@@ -17,6 +17,7 @@ import hashlib
 import html
 import os
 import pathlib
+import re
 import shlex
 import shutil
 import subprocess
@@ -192,7 +193,32 @@ def _variable(raw: dict, joints: int, where: str) -> Variable:
                     min=raw.get("min"), max=raw.get("max"), positive=bool(raw.get("positive", False)),
                     variability=variability, description=raw["description"],
                     depends_on=tuple(raw.get("depends_on", ())),
-                    initial_depends_on=tuple(raw["initial_depends_on"]) if "initial_depends_on" in raw else None)
+                    initial_depends_on=_initial_dependencies(raw, dim, where))
+
+
+def _initial_dependencies(raw: dict, dim: int, where: str):
+    """initial_depends_on: a list for every element, or a table {1 = [...], 2 = [...]} with one list per element."""
+    deps = raw.get("initial_depends_on")
+    if deps is None or isinstance(deps, list):
+        return None if deps is None else tuple(deps)
+    if not isinstance(deps, dict) or sorted(deps) != [str(k + 1) for k in range(dim or 1)]:
+        raise TableError(f"{where} ({raw['name']}): initial_depends_on must be a list or a table with keys 1..{dim}")
+    return tuple(tuple(deps[str(k + 1)]) for k in range(dim))
+
+
+def _names_of(deps) -> list[str]:
+    """Every dependency entry of a list, or of a per-element tuple of lists."""
+    if deps and isinstance(deps[0], tuple):
+        return [d for element in deps for d in element]
+    return list(deps or ())
+
+
+_ELEMENT = re.compile(r"^(.*)\[(i|\d+)\]$")
+
+
+def _base_name(entry: str) -> str:
+    m = _ELEMENT.match(entry.removeprefix("!"))
+    return m.group(1) if m else entry.removeprefix("!")
 
 
 def load_table(folder: pathlib.Path) -> FmuTable:
@@ -233,19 +259,22 @@ def load_table(folder: pathlib.Path) -> FmuTable:
         if (v.depends_on or v.initial_depends_on is not None) and v.causality != "output":
             raise TableError(f"{path}: {v.name}: depends_on / initial_depends_on are only meaningful for outputs")
         for dep in v.depends_on:
-            known = by_name.get(dep.removesuffix("[i]"))
+            known = by_name.get(_base_name(dep))
             if known is None or known.causality != "input":
                 raise TableError(f"{path}: {v.name}: depends_on '{dep}' is not an input")
-        for dep in v.initial_depends_on or ():
+        for dep in _names_of(v.initial_depends_on):
             if dep == "*":
                 continue
-            known = by_name.get(dep.removeprefix("!").removesuffix("[i]"))
+            known = by_name.get(_base_name(dep))
             if known is None or known.causality not in ("input", "parameter"):
                 raise TableError(f"{path}: {v.name}: initial_depends_on '{dep}' is not an input or a parameter")
-        for dep in (*v.depends_on, *(v.initial_depends_on or ())):
-            known = by_name.get(dep.removeprefix("!").removesuffix("[i]"))
-            if dep.endswith("[i]") and (not v.dim or known.dim != v.dim):
+        for dep in (*v.depends_on, *_names_of(v.initial_depends_on)):
+            m = _ELEMENT.match(dep.removeprefix("!"))
+            known = by_name.get(_base_name(dep))
+            if m and m.group(2) == "i" and (not v.dim or known.dim != v.dim):
                 raise TableError(f"{path}: {v.name}: '{dep}' (element i of element i) needs two vectors of one size")
+            if m and m.group(2) != "i" and not 1 <= int(m.group(2)) <= known.dim:
+                raise TableError(f"{path}: {v.name}: '{dep}': {known.name} has no such element")
     numbered, vr = [], 0
     for v in variables:           # each element takes one value reference; FMI 3 uses the first
         numbered.append(dataclasses.replace(v, vr=vr))
@@ -364,41 +393,50 @@ def _initial(v: Variable) -> str:
     return ""
 
 
-def _expand(t: FmuTable, deps: tuple[str, ...]) -> list[tuple[str, bool]]:
-    """Dependency names of a table -> (variable, diagonal) pairs. "*": every parameter, "!x": not x,
-    "x[i]": element i of x for element i of the output (else every element of x)."""
-    excluded = {d[1:].removesuffix("[i]") for d in deps if d.startswith("!")}
-    out: dict[str, bool] = {}
+def _expand(t: FmuTable, deps: tuple[str, ...]) -> list[tuple[str, str | None]]:
+    """Dependency entries of a table -> (variable, element) pairs. "*": every parameter, "!x": not x,
+    "x[i]": element i of x for element i of the output, "x[3]": element 3 of x, "x": every element of x."""
+    excluded = {_base_name(d) for d in deps if d.startswith("!")}
+    out: dict[tuple[str, str | None], None] = {}
     for d in deps:
         if d == "*":
             for v in t.variables:
                 if v.causality == "parameter" and v.name not in excluded:
-                    out.setdefault(v.name, False)
+                    out[(v.name, None)] = None
         elif not d.startswith("!"):
-            out[d.removesuffix("[i]")] = d.endswith("[i]")
-    return list(out.items())
+            m = _ELEMENT.match(d)
+            out[(m.group(1), m.group(2)) if m else (d, None)] = None
+    return list(out)
+
+
+def _element_deps(v: Variable, k: int, initial: bool):
+    deps = v.initial_depends_on if initial else v.depends_on
+    if deps is not None and deps and isinstance(deps[0], tuple):
+        return deps[k]
+    return deps
 
 
 def element_dependencies(t: FmuTable, v: Variable, k: int, initial: bool) -> list[str] | None:
     """The scalar names (FMI 2 elements) element k of output v depends on; None: undeclared (every known)."""
-    deps = v.initial_depends_on if initial else v.depends_on
+    deps = _element_deps(v, k, initial)
     if deps is None:
         return None
     by_name = {x.name: x for x in t.variables}
     names = []
-    for name, diagonal in _expand(t, deps):
+    for name, element in _expand(t, deps):
         elements = by_name[name].element_names()
-        names += [elements[k]] if diagonal else elements
+        names += elements if element is None else [elements[k]] if element == "i" else [elements[int(element) - 1]]
     return names
 
 
 def variable_dependencies(t: FmuTable, v: Variable, initial: bool) -> list[Variable] | None:
-    """The variables (FMI 3) output v depends on, by value reference; None: undeclared."""
-    deps = v.initial_depends_on if initial else v.depends_on
-    if deps is None:
+    """The variables (FMI 3 arrays as a whole) output v depends on, by value reference; None: undeclared."""
+    per_element = [_element_deps(v, k, initial) for k in range(v.count)]
+    if per_element[0] is None:
         return None
     by_name = {x.name: x for x in t.variables}
-    return sorted((by_name[name] for name, _ in _expand(t, deps)), key=lambda x: x.vr)
+    names = {name for deps in per_element for name, _ in _expand(t, deps)}
+    return sorted((by_name[name] for name in names), key=lambda x: x.vr)
 
 
 def _dependency_attrs(indices: list[int] | None) -> str:
@@ -450,7 +488,9 @@ def model_description_fmi2(t: FmuTable, sources: list[str]) -> str:
     return "\n".join(out)
 
 
-def model_description_fmi3(t: FmuTable) -> str:
+def model_description_fmi3(t: FmuTable, scalar: bool = False) -> str:
+    """scalar: every vector element is its own scalar variable q[1], q[2], ... (value reference vr + k, as in
+    FMI 2) for importers without FMI 3 array support; the binary is then built with FMI3_ARRAYS=0."""
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f'<fmiModelDescription fmiVersion="3.0" modelName="{t.name}" instantiationToken="{t.guid}" '
            f'description={quoteattr(t.description)} generationTool="robosync fmubuild" '
@@ -464,22 +504,33 @@ def model_description_fmi3(t: FmuTable) -> str:
     out.append("  <ModelVariables>")
     for v in t.variables:
         tag = v.type
-        description = v.description
-        if v.type == "Float64" and v.array_unit is None:   # FMI 3 arrays carry one unit: name them per element
-            description += f" [units per element: {', '.join(v.unit)}]"
-        attrs = f' name="{v.name}" valueReference="{v.vr}" description={quoteattr(description)}'
-        attrs += f' causality="{v.causality}" variability="{v.variability}"{_initial(v)}'
-        attrs += (f' unit="{v.array_unit}"' if v.array_unit and v.type == "Float64" else "") + _range_attrs(v)
-        if v.start is not None:
-            attrs += f' start="{" ".join(_xml_number(x, v.type) for x in v.start)}"'
-        if v.dim:
-            out.append(f'    <{tag}{attrs}><Dimension start="{v.dim}"/></{tag}>')
-        else:
-            out.append(f"    <{tag}{attrs}/>")
+        elements = list(enumerate(v.element_names())) if scalar else [(None, v.name)]
+        for k, name in elements:
+            description = v.description
+            unit = v.unit_of(k) if k is not None else v.array_unit
+            if v.type == "Float64" and unit is None:   # FMI 3 arrays carry one unit: name them per element
+                description += f" [units per element: {', '.join(v.unit)}]"
+            attrs = f' name="{name}" valueReference="{v.vr + (k or 0)}" description={quoteattr(description)}'
+            attrs += f' causality="{v.causality}" variability="{v.variability}"{_initial(v)}'
+            attrs += (f' unit="{unit}"' if unit and v.type == "Float64" else "") + _range_attrs(v)
+            if v.start is not None:
+                values = v.start if k is None else (v.start[k],)
+                attrs += f' start="{" ".join(_xml_number(x, v.type) for x in values)}"'
+            if v.dim and k is None:
+                out.append(f'    <{tag}{attrs}><Dimension start="{v.dim}"/></{tag}>')
+            else:
+                out.append(f"    <{tag}{attrs}/>")
     out += ["  </ModelVariables>", "  <ModelStructure>"]
     outputs = [v for v in t.variables if v.causality == "output"]
+    vr_of = {name: v.vr + k for v in t.variables for k, name in enumerate(v.element_names())}
     for tag, initial in (("Output", False), ("InitialUnknown", True)):
         for v in outputs:
+            if scalar:
+                for k, name in enumerate(v.element_names()):
+                    deps = element_dependencies(t, v, k, initial)
+                    attrs = _dependency_attrs(None if deps is None else [vr_of[d] for d in deps])
+                    out.append(f'    <{tag} valueReference="{v.vr + k}"{attrs}/>')
+                continue
             deps = variable_dependencies(t, v, initial)
             attrs = _dependency_attrs(None if deps is None else [d.vr for d in deps])
             out.append(f'    <{tag} valueReference="{v.vr}"{attrs}/>')
@@ -487,10 +538,11 @@ def model_description_fmi3(t: FmuTable) -> str:
     return "\n".join(out)
 
 
-def build_description_fmi3(t: FmuTable, sources: list[str]) -> str:
+def build_description_fmi3(t: FmuTable, sources: list[str], scalar: bool = False) -> str:
     out = ['<?xml version="1.0" encoding="UTF-8"?>', '<fmiBuildDescription fmiVersion="3.0">',
            f'  <BuildConfiguration modelIdentifier="{t.name}">', '    <SourceFileSet language="C99">']
     out += [f'      <SourceFile name="{s}"/>' for s in sources if s.endswith(".c")]
+    out += ['      <PreprocessorDefinition name="FMI3_ARRAYS" value="0"/>'] if scalar else []
     out += ["    </SourceFileSet>", "  </BuildConfiguration>", "</fmiBuildDescription>", ""]
     return "\n".join(out)
 
@@ -581,11 +633,14 @@ def compile_binaries(jobs: list[tuple[str, list[str]]]) -> None:
 
 
 def build(name: str, fmi: int, out: pathlib.Path, compilers: dict[str, str], cflags: str, ldflags: str,
-          fmi_headers: str) -> None:
-    """compilers: platform tuple -> C compiler (one binary each)."""
+          fmi_headers: str, scalar: bool = False) -> None:
+    """compilers: platform tuple -> C compiler (one binary each). scalar: FMI 3 with scalar variables."""
     table = load_table(ROOT / "fmus" / name)
     if table.name != name:
         raise TableError(f"fmus/{name}/variables.toml: [fmu] name is '{table.name}', expected '{name}'")
+    if scalar:   # another interface: another instantiation token
+        table = dataclasses.replace(table, guid="{" + str(uuid.uuid5(uuid.NAMESPACE_URL, table.guid + ":scalar")) + "}")
+        cflags += " -DFMI3_ARRAYS=0"
     with tempfile.TemporaryDirectory() as tmp:
         unzip = pathlib.Path(tmp) / name
         sources_dir = unzip / "sources"
@@ -601,8 +656,8 @@ def build(name: str, fmi: int, out: pathlib.Path, compilers: dict[str, str], cfl
         if fmi == 2:
             (unzip / "modelDescription.xml").write_text(model_description_fmi2(table, sources))
         else:
-            (unzip / "modelDescription.xml").write_text(model_description_fmi3(table))
-            (sources_dir / "buildDescription.xml").write_text(build_description_fmi3(table, sources))
+            (unzip / "modelDescription.xml").write_text(model_description_fmi3(table, scalar))
+            (sources_dir / "buildDescription.xml").write_text(build_description_fmi3(table, sources, scalar))
         (unzip / "documentation").mkdir()
         (unzip / "documentation" / "index.html").write_text(documentation_html(table, fmi))
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -631,11 +686,16 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"build a binary for TUPLE ({', '.join(PLATFORMS)}) with compiler CC; repeatable")
     parser.add_argument("--cflags", default="-std=c99 -O2 -fPIC -Wall -Wextra -Wpedantic -Werror -fvisibility=hidden")
     parser.add_argument("--ldflags", default="")
+    parser.add_argument("--fmi3-scalar", action="store_true",
+                        help="FMI 3 with scalar variables q[1], q[2], ... (importers without array support)")
     parser.add_argument("--fmi-headers", required=True)
     args = parser.parse_args(argv)
     try:
         compilers = dict(args.platform) or {HOST_PLATFORM: args.cc}
-        build(args.name, args.fmi, args.out, compilers, args.cflags, args.ldflags, args.fmi_headers)
+        if args.fmi3_scalar and args.fmi != 3:
+            parser.error("--fmi3-scalar needs --fmi 3")
+        build(args.name, args.fmi, args.out, compilers, args.cflags, args.ldflags, args.fmi_headers,
+              args.fmi3_scalar)
     except TableError as exc:
         print(f"fmubuild: {exc}", file=sys.stderr)
         return 2

@@ -14,6 +14,24 @@ typedef enum {
     F_Unsupported, F_COUNT
 } Fmi3Function;
 
+/* FMI3_ARRAYS 1 (default): vectors are FMI 3 arrays addressed by their first value reference. 0 (fmubuild
+ * --fmi3-scalar, for importers without array support): every element is a scalar variable q[1], q[2], ... with
+ * its own value reference, as in FMI 2; then each value reference takes exactly one value. */
+#ifndef FMI3_ARRAYS
+#define FMI3_ARRAYS 1
+#endif
+#if FMI3_ARRAYS
+#define SCALARS_MATCH(inst, nvr, nValues, function) 1
+#else
+#define SCALARS_MATCH(inst, nvr, nValues, function) scalars_match(inst, nvr, nValues, function)
+static int scalars_match(ModelInstance *inst, size_t nvr, size_t nValues, const char *function)
+{
+    if (nvr == nValues) return 1;
+    fmu_log_error(inst, "%s: %zu values given for %zu scalar value references", function, nValues, nvr);
+    return 0;
+}
+#endif
+
 #define ALL_BUT_FATAL (STATE_ANY & ~STATE_FATAL)
 #define VALUES_READABLE (STATE_INITIALIZATION | STATE_STEP | STATE_TERMINATED | STATE_ERROR)
 
@@ -203,28 +221,32 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
                           size_t nValues)
 {
     BEGIN(F_Get);
-    return to_fmi3(instance_get(inst, TYPE_FLOAT64, vr, nvr, values, nValues, 1, "fmi3GetFloat64"));
+    if (!SCALARS_MATCH(inst, nvr, nValues, "fmi3GetFloat64")) return fmi3Error;
+    return to_fmi3(instance_get(inst, TYPE_FLOAT64, vr, nvr, values, nValues, FMI3_ARRAYS, "fmi3GetFloat64"));
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Float64 values[], size_t nValues)
 {
     BEGIN(F_Set);
-    return to_fmi3(instance_set(inst, TYPE_FLOAT64, vr, nvr, values, nValues, 1, "fmi3SetFloat64"));
+    if (!SCALARS_MATCH(inst, nvr, nValues, "fmi3SetFloat64")) return fmi3Error;
+    return to_fmi3(instance_set(inst, TYPE_FLOAT64, vr, nvr, values, nValues, FMI3_ARRAYS, "fmi3SetFloat64"));
 }
 
 fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Int32 values[],
                         size_t nValues)
 {
     BEGIN(F_Get);
-    return to_fmi3(instance_get(inst, TYPE_INT32, vr, nvr, values, nValues, 1, "fmi3GetInt32"));
+    if (!SCALARS_MATCH(inst, nvr, nValues, "fmi3GetInt32")) return fmi3Error;
+    return to_fmi3(instance_get(inst, TYPE_INT32, vr, nvr, values, nValues, FMI3_ARRAYS, "fmi3GetInt32"));
 }
 
 fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 values[],
                         size_t nValues)
 {
     BEGIN(F_Set);
-    return to_fmi3(instance_set(inst, TYPE_INT32, vr, nvr, values, nValues, 1, "fmi3SetInt32"));
+    if (!SCALARS_MATCH(inst, nvr, nValues, "fmi3SetInt32")) return fmi3Error;
+    return to_fmi3(instance_set(inst, TYPE_INT32, vr, nvr, values, nValues, FMI3_ARRAYS, "fmi3SetInt32"));
 }
 
 /* fmi3Boolean is a C bool, the core exchanges int: convert one value reference at a time. */

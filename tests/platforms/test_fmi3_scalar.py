@@ -1,0 +1,49 @@
+"""The FMI 3 build with scalar variables (fmus/dist/fmi3-scalar, `make fmus-scalar`) for importers without FMI 3
+array support: the flex1, arm2 and cft4 loops through the orchestrator give the FMI 2 results. The numerics are the
+same C code behind another adapter, so the tolerance is 0 (bit-identical) over 2 s of every recorded signal."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+
+from ..fmu.fmus import NAMES, ROOT
+
+SCALAR = ROOT / "fmus" / "dist" / "fmi3-scalar"
+
+
+def _run(name: str, version: str, tmp_path):
+    from orchestrator.execution import run_scenario
+    from orchestrator.scenario import load_scenario
+    scenario = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+    scenario.write_csv = scenario.write_plots = False
+    scenario.record_interval, scenario.stop_time = None, 2.0
+    for spec in scenario.instances.values():
+        path = ROOT / "fmus" / "dist" / version / spec.fmu.name
+        if not path.is_file():
+            pytest.fail(f"{path.relative_to(ROOT)} is missing: run `make fmus fmus-scalar`")
+        spec.fmu = path
+    result, memory, summary = run_scenario(scenario, tmp_path / version, [])
+    assert result.completed, result.error
+    assert {f["fmi_version"][0] for f in summary["fmus"]} == {version[3]}, summary["fmus"]
+    return memory
+
+
+def test_scalar_archives_declare_scalars_only():
+    for name in NAMES:
+        md = read_model_description(str(SCALAR / f"{name}.fmu"))
+        assert md.fmiVersion.startswith("3")
+        assert all(not v.dimensions for v in md.modelVariables), name
+        vector = [v.name for v in md.modelVariables if v.name.endswith("[1]")]
+        assert vector, name
+
+
+@pytest.mark.parametrize("name", ["flex1", "arm2", "cft4"])
+def test_scalar_fmi3_loop_equals_fmi2(name, tmp_path):
+    fmi2 = _run(name, "fmi2", tmp_path)
+    scalar = _run(name, "fmi3-scalar", tmp_path)
+    columns = [c for c in fmi2.as_dict() if c != "time"]
+    assert len(columns) > 5 and len(fmi2.time) > 3000
+    np.testing.assert_array_equal(scalar.time, fmi2.time)
+    for column in columns:
+        np.testing.assert_array_equal(scalar[column], fmi2[column], err_msg=column)
