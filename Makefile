@@ -31,7 +31,7 @@ FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
 ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
-.PHONY: all venv system-deps fmus fmus-scalar asan-fmus ctests host cross-hosts native c-loop run test clean bench FORCE
+.PHONY: all venv system-deps fmus fmus-scalar cross-check asan-fmus ctests host cross-hosts native c-loop run test clean bench FORCE
 all: fmus
 
 venv: $(STAMP)
@@ -74,6 +74,10 @@ FMI3_SCALAR_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3-scalar/%.fmu)
 fmus-scalar: $(FMI3_SCALAR_FMUS)
 fmus/dist/fmi3-scalar/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml $(PLATFORM_STAMP)
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --fmi3-scalar --out $@ $(PLATFORM_ARGS) --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
+
+# The FMI Cross-Check repository layout with our reference results (not committed: build/cross-check).
+cross-check: fmus native
+	$(PY) fmus/crosscheck.py --out build/cross-check
 
 # The same FMUs built with AddressSanitizer + UBSan, exercised by tests/c/host/fmu_host.c.
 asan-fmus: $(ASAN_FMUS)

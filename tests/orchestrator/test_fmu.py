@@ -18,7 +18,7 @@ def test_description_flattens_vectors_and_reads_feedthrough(version):
     assert d.expand("q_m") == ("q_m[1]",) and d.expand("k0") == ("k0",) and d.expand("nope") is None
     q_m = d.variables["q_m[1]"]
     assert (q_m.kind, q_m.causality, q_m.unit, q_m.start) == ("real", "input", "rad", 0.0)
-    assert d.feedthrough["tau[1]"] == {"q_m[1]", "q_s[1]"} and d.feedthrough["e_hat[1]"] == frozenset()
+    assert d.feedthrough["tau[1]"] == {"q_m[1]", "q_s[1]", "sensor_fault"} and d.feedthrough["e_hat[1]"] == frozenset()
     assert d.variables["observer_held_torque"].kind == "bool"
     assert d.variables["n_substeps"].kind == "int"
     plant = read_description(fmu_path(version, "Flex1SlavePlant"))
