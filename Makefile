@@ -58,7 +58,7 @@ system-deps:
 	fi
 
 fmus: $(FMI2_FMUS) $(FMI3_FMUS)
-	@echo "FMU binaries for: $(strip $(FMU_PLATFORMS))$(if $(filter-out $(FMU_PLATFORMS),x86_64-windows aarch64-linux), (not built: $(filter-out $(FMU_PLATFORMS),x86_64-windows aarch64-linux): no cross compiler, see make system-deps))"
+	@echo "FMU binaries for: $(strip $(FMU_PLATFORMS))$(if $(filter-out $(FMU_PLATFORMS),x86_64-windows aarch64-linux), (not built: $(filter-out $(FMU_PLATFORMS),x86_64-windows aarch64-linux); the cross compilers come with make system-deps))"
 
 # Rewritten only when the platform list changes, so that a new cross compiler rebuilds the archives.
 $(PLATFORM_STAMP): FORCE

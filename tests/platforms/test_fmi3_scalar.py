@@ -29,8 +29,10 @@ def _run(name: str, version: str, tmp_path):
     return memory
 
 
-def test_scalar_archives_declare_scalars_only():
+def test_scalar_archives_validate_and_declare_scalars_only():
+    from fmpy.validation import validate_fmu
     for name in NAMES:
+        assert validate_fmu(str(SCALAR / f"{name}.fmu")) == [], name
         md = read_model_description(str(SCALAR / f"{name}.fmu"))
         assert md.fmiVersion.startswith("3")
         assert all(not v.dimensions for v in md.modelVariables), name
@@ -47,3 +49,26 @@ def test_scalar_fmi3_loop_equals_fmi2(name, tmp_path):
     np.testing.assert_array_equal(scalar.time, fmi2.time)
     for column in columns:
         np.testing.assert_array_equal(scalar[column], fmi2[column], err_msg=column)
+
+
+@pytest.mark.parametrize("name", [n for n in NAMES if not n.startswith("Flex1")])
+def test_ecospy_reads_every_element_of_the_scalar_fmi3_build(name):
+    """ecospy addresses FMI 3 arrays by their base name only, so the multi-joint FMUs' elements are out of its
+    reach in the array build; the scalar build gives it q[1], q[2], ... and fmpy's FMI 2 outputs, bit for bit."""
+    from ecospy import EcosSimulation, EcosSimulationStructure
+    from tests.fmu.test_other_importers import H, STEPS, fmpy_reference, input_values, outputs
+    structure = EcosSimulationStructure()
+    structure.add_model("fmu", str(SCALAR / f"{name}.fmu"))
+    sim = EcosSimulation(structure=structure, step_size=H)
+    try:
+        for _ in range(2):   # before init and again after (ecos applies them per step)
+            for key, value in input_values(name).items():
+                sim.set_real(f"fmu::{key}", value)
+            if _ == 0:
+                sim.init()
+        sim.step(STEPS)
+        got = {n: sim.get_real(f"fmu::{n}") for n in outputs(name)}
+    finally:
+        sim.terminate()
+        sim.free()
+    assert got == fmpy_reference(name, 2)
