@@ -68,14 +68,17 @@ def _parser() -> argparse.ArgumentParser:
     export = commands.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive")
     export.add_argument("scenario", type=Path)
     export.add_argument("output", type=Path)
+    for command in (run, validate, tune):   # issue 14: SSP component sources stay inside the archive by default
+        command.add_argument("--allow-outside-sources", action="store_true", dest="allow_outside_sources",
+                             help="an .ssp may name FMU files outside itself (absolute or '../' sources)")
     return parser
 
 
-def load_any(path: Path):
-    """A scenario from a .toml file or an .ssp archive."""
+def load_any(path: Path, allow_outside_sources: bool = False):
+    """A scenario from a .toml file or an .ssp archive (component sources confined unless allowed)."""
     if path.suffix.lower() == ".ssp":
         from .ssp import load_ssp
-        return load_ssp(path)
+        return load_ssp(path, allow_outside_sources)
     from .scenario import load_scenario
     return load_scenario(path)
 
@@ -83,7 +86,7 @@ def load_any(path: Path):
 def _command_run(args) -> int:
     from .execution import run_scenario
     from .recorder import ProgressBar
-    scenario = load_any(args.scenario)
+    scenario = load_any(args.scenario, args.allow_outside_sources)
     if args.stop_time is not None:
         scenario.stop_time = args.stop_time
     if args.step is not None:
@@ -118,7 +121,7 @@ def _command_run(args) -> int:
 def _command_validate(args) -> int:
     from .errors import ValidationError
     from .execution import prepare
-    scenario = load_any(args.scenario)
+    scenario = load_any(args.scenario, args.allow_outside_sources)
     try:
         system, recorded, settings = prepare(scenario, args.overrides)
     except ValidationError as e:
@@ -161,7 +164,7 @@ def _command_sweep(args) -> int:
 def _command_tune(args) -> int:
     """Print the checks of every slave controller; exit status 1 if any loop is unstable."""
     from .tuning import tune_scenario
-    scenario = load_any(args.scenario)
+    scenario = load_any(args.scenario, args.allow_outside_sources)
     if args.slaves is not None:
         from .fleet import check_slave_count
         scenario.fleet.slaves = check_slave_count(args.slaves, "--slaves", "N")

@@ -8,7 +8,6 @@ for the stepping loop: one raw C call per block, no per-step allocation.
 from __future__ import annotations
 
 import ctypes
-import shutil
 import threading
 import zipfile
 from collections import deque
@@ -17,6 +16,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Callable, Sequence
 
+from . import archive
 from .errors import FmuCallError, FmuError
 
 REAL, INT, BOOL, STRING = "real", "int", "bool", "string"
@@ -152,11 +152,36 @@ def _indexed_groups(variables: dict[str, Variable]) -> dict[str, tuple[str, ...]
     return {base: tuple(n for _, n in sorted(items)) for base, items in groups.items()}
 
 
+def _read_confined(path: Path):
+    """fmpy's ModelDescription of an FMU archive, read within the limits of orchestrator/archive.py."""
+    import tempfile
+    import fmpy
+    where = f"FMU file '{path}'"
+    try:
+        data = archive.read_member(path, "modelDescription.xml")   # checks every member of the archive first
+    except archive.ArchiveError as e:
+        raise FmuError(where, f"cannot read modelDescription.xml ({e.reason})") from None
+    try:
+        archive.check_xml_document(data, "modelDescription.xml")
+        with tempfile.TemporaryDirectory(prefix="orchestrator-md-") as folder:
+            xml = Path(folder) / "modelDescription.xml"
+            xml.write_bytes(data)
+            md = fmpy.read_model_description(str(xml), validate=False)
+        archive.check_model_description(md, "modelDescription.xml")
+        if md.coSimulation is not None:
+            archive.check_model_identifier(md.coSimulation.modelIdentifier, "modelDescription.xml")
+    except archive.ArchiveError as e:
+        reason = e.reason if e.where == str(path) else f"{e.where}: {e.reason}"
+        raise FmuError(where, reason) from None
+    return md
+
+
 @lru_cache(maxsize=64)
 def _cached_description(path: Path, mtime: float) -> FmuDescription:
-    import fmpy
     try:
-        md = fmpy.read_model_description(str(path), validate=False)
+        md = _read_confined(path)
+    except FmuError:
+        raise
     except (zipfile.BadZipFile, KeyError, OSError, ValueError) as e:
         raise FmuError(f"FMU file '{path}'", f"cannot read modelDescription.xml ({e})") from e
     except Exception as e:  # fmpy and lxml raise plain Exception subclasses: translate, never swallow
@@ -207,12 +232,14 @@ class _UnpackedArchives:
         self._dirs: dict[Path, tuple[str, int]] = {}
 
     def acquire(self, path: Path) -> str:
-        import fmpy
         key = Path(path).resolve()
         with self._lock:
             directory, users = self._dirs.get(key, (None, 0))
-            if directory is None:
-                directory = fmpy.extract(str(key))
+            if directory is None:   # confined, size-limited unpacking (orchestrator/archive.py)
+                try:
+                    directory = str(archive.extract(key, prefix="orchestrator-fmu-"))
+                except archive.ArchiveError as e:
+                    raise FmuError(f"FMU file '{key}'", e.reason) from None
             self._dirs[key] = (directory, users + 1)
             return directory
 
@@ -223,7 +250,7 @@ class _UnpackedArchives:
             if users > 1:
                 self._dirs[key] = (directory, users - 1)
             elif directory:
-                shutil.rmtree(directory, ignore_errors=True)
+                archive.remove(directory)
 
 
 _UNPACKED = _UnpackedArchives()
@@ -241,9 +268,15 @@ class FmuSlave:
         self.messages: deque[str] = deque(maxlen=8)
         self._unzip_dir = _UNPACKED.acquire(description.path)
         cls = FMU2Slave if description.fmi_version == 2 else FMU3Slave
-        try:
-            self.fmu = cls(guid=description.guid, unzipDirectory=self._unzip_dir,
+        try:   # only binaries/<platform>/<modelIdentifier> of the unpacked copy is ever loaded
+            library = archive.binary_path(self._unzip_dir, description.model_identifier, description.fmi_version,
+                                          f"FMU file '{description.path}'")
+            self.fmu = cls(guid=description.guid, unzipDirectory=self._unzip_dir, libraryPath=str(library),
                            modelIdentifier=description.model_identifier, instanceName=instance_name)
+        except archive.ArchiveError as e:
+            _UNPACKED.release(description.path)
+            self._unzip_dir = None
+            raise FmuError(f"instance '{instance_name}' ({description.path.name})", e.reason) from None
         except Exception as e:  # fmpy raises plain Exception for a missing/unloadable binary
             _UNPACKED.release(description.path)
             self._unzip_dir = None

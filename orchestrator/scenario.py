@@ -95,7 +95,12 @@ class Scenario:
 
     @property
     def results_dir(self) -> Path:
-        return self.output_dir if self.output_dir is not None else Path("results") / self.name
+        if self.output_dir is not None:
+            return self.output_dir
+        problem = name_problem(self.name)
+        if problem:     # results/<name> must stay inside results/
+            raise ScenarioError(str(self.file), "name", problem)
+        return Path("results") / self.name
 
 
 # ---------------------------------------------------------------- reading
@@ -181,14 +186,24 @@ def load_scenario(path: str | Path) -> Scenario:
     return parse_scenario(data, path)
 
 
+def name_problem(name: str) -> str | None:
+    """Why `name` cannot name a scenario (and its folder results/<name>), or None. Not starting with '.'
+    keeps '.' and '..' from writing outside results/."""
+    if not re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,99}", name):
+        return (f"must be letters, digits, '_', '-' or '.' (not first), at most 100 characters, "
+                f"got {name[:120]!r}")
+    return None
+
+
 def parse_scenario(data: dict, path: Path) -> Scenario:
     file = str(path)
     top = _Reader(file, data, "")
     for key in _OPAQUE_SECTIONS:
         top.get(key, (dict,))
     name = top.get("name", (str,), path.stem)
-    if not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
-        raise ScenarioError(file, "name", f"must be letters, digits, '_', '-' or '.', got {name!r}")
+    problem = name_problem(name)
+    if problem:
+        raise ScenarioError(file, "name", problem)
     scenario = Scenario(file=path, name=name, stop_time=0.0, instances={}, raw=data,
                         description=top.get("description", (str,), ""))
     _read_algorithm(scenario, _Reader(file, top.get("algorithm", (dict,), required=True), "algorithm"))

@@ -11,14 +11,13 @@ from __future__ import annotations
 
 import atexit
 import json
-import shutil
-import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+from . import archive as archives
 from .errors import SspError
-from .scenario import ConnectionSpec, InstanceSpec, Scenario
+from .scenario import ConnectionSpec, InstanceSpec, Scenario, name_problem
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -126,15 +125,35 @@ def _settings_annotation(scenario, system, settings, recorded) -> dict:
 
 # ---------------------------------------------------------------- import
 
-def load_ssp(path: Path) -> Scenario:
-    """An SSP archive (or a folder holding SystemStructure.ssd) as a Scenario."""
+def load_ssp(path: Path, allow_outside_sources: bool = False) -> Scenario:
+    """An SSP archive (or a folder holding SystemStructure.ssd) as a Scenario.
+
+    Component sources must lie inside the archive (or folder) unless `allow_outside_sources`
+    (CLI: --allow-outside-sources); an archive is unpacked within the limits of orchestrator/archive.py."""
     path = Path(path)
     base = _unpack(path)
+    try:
+        return _load_unpacked(path, base, allow_outside_sources)
+    except BaseException:
+        if base != path:
+            archives.remove(base)
+        raise
+
+
+def _load_unpacked(path: Path, base: Path, allow_outside_sources: bool) -> Scenario:
     ssd_path = base / "SystemStructure.ssd"
     if not ssd_path.is_file():
         raise SspError(f"{path}: no SystemStructure.ssd in the archive")
+    limit = archives.limits().max_xml_bytes
+    if ssd_path.stat().st_size > limit:
+        raise SspError(f"{path}: SystemStructure.ssd is larger than {limit} bytes "
+                       f"({archives.ENVIRONMENT['max_xml_bytes']})")
+    data = ssd_path.read_bytes()
     try:
-        root = ET.parse(ssd_path).getroot()
+        archives.check_xml_document(data, "SystemStructure.ssd")
+        root = ET.fromstring(data)
+    except archives.ArchiveError as e:
+        raise SspError(f"{path}: {e}") from None
     except ET.ParseError as e:
         raise SspError(f"{path}: SystemStructure.ssd: XML error: {e}") from None
     system = root.find(_q(SSD, "System"))
@@ -146,6 +165,8 @@ def load_ssp(path: Path) -> Scenario:
     if experiment is None or experiment.get("stopTime") is None:
         raise SspError(f"{path}: SystemStructure.ssd: DefaultExperiment with a stopTime is needed")
     name = root.get("name") or system.get("name") or path.stem
+    if name_problem(name):
+        raise SspError(f"{path}: SystemStructure.ssd: scenario name: {name_problem(name)}")
     scenario = Scenario(file=path, name=name, stop_time=float(experiment.get("stopTime")), instances={},
                         start_time=start, description=system.get("description", ""))
     scenario.step = settings.get("step", _osp_step(experiment))
@@ -155,7 +176,8 @@ def load_ssp(path: Path) -> Scenario:
         source = component.get("source")
         if not instance or not source:
             raise SspError(f"{path}: a ssd:Component lacks a name or a source")
-        scenario.instances[instance] = InstanceSpec(instance, base / source, source, int(multiples.get(instance, 1)),
+        scenario.instances[instance] = InstanceSpec(instance, _source(path, base, instance, source, allow_outside_sources),
+                                                    source, int(multiples.get(instance, 1)),
                                                     _parameters(path, component))
     for c in system.iter(_q(SSD, "Connection")):
         scenario.connections.append(ConnectionSpec(f"{c.get('startElement')}.{c.get('startConnector')}",
@@ -170,14 +192,25 @@ def _unpack(path: Path) -> Path:
         return path
     if not path.is_file():
         raise SspError(f"{path}: SSP archive not found")
-    directory = Path(tempfile.mkdtemp(prefix="orchestrator-ssp-"))
-    atexit.register(shutil.rmtree, directory, True)
-    try:
-        with zipfile.ZipFile(path) as archive:
-            archive.extractall(directory)
-    except zipfile.BadZipFile as e:
-        raise SspError(f"{path}: not a valid SSP (zip) archive ({e})") from None
+    try:   # confined, size-limited; nothing is left behind on an error
+        directory = archives.extract(path, prefix="orchestrator-ssp-")
+    except archives.ArchiveError as e:
+        raise SspError(str(e)) from None
+    atexit.register(archives.remove, directory)
     return directory
+
+
+def _source(path: Path, base: Path, instance: str, source: str, allow_outside: bool) -> Path:
+    """The FMU file of a component: inside the archive unless the user allowed outside paths."""
+    what = f"{path}: component '{instance}': source"
+    if source.startswith("file:"):
+        raise SspError(f"{what} {source!r}: only relative paths inside the archive are supported")
+    if allow_outside:
+        return base / source
+    try:
+        return archives.confined(base, source, what)
+    except archives.ArchiveError as e:
+        raise SspError(f"{e} (allow it with --allow-outside-sources)") from None
 
 
 def _our_settings(experiment) -> dict:
