@@ -331,6 +331,8 @@ def binary_path(unpacked: str | Path, identifier: str, fmi_version: int, where: 
 def parse_xml(data: bytes, what: str):
     """An lxml element tree root of `data`: no DTD, no entities, no network, libxml2's size guards on."""
     from lxml import etree
+    if re.search(rb"<!\s*DOCTYPE", data[:65536], re.IGNORECASE):   # before the root element only
+        raise ArchiveError(what, "a document type declaration (DTD) is not allowed")
     parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False, dtd_validation=False,
                              huge_tree=False, remove_comments=True, remove_pis=True)
     try:
@@ -374,7 +376,7 @@ def check_model_description(md, where: str, bounds: ArchiveLimits | None = None)
     if len(variables) > bounds.max_variables:
         raise ArchiveError(where, f"{len(variables)} model variables, more than the limit of "
                            f"{bounds.max_variables} ({ENVIRONMENT['max_variables']})")
-    for text, label in ((md.modelName, "modelName"), (md.guid, "guid"),
+    for text, label in ((md.modelName, "modelName"), (md.guid, "guid"), (md.description, "description"),
                         (getattr(md, "instantiationToken", None), "instantiationToken")):
         if text is not None and len(text) > bounds.max_string:
             raise ArchiveError(where, f"{label} longer than {bounds.max_string} characters")

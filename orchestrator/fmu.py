@@ -160,7 +160,8 @@ def _read_confined(path: Path):
     try:
         data = archive.read_member(path, "modelDescription.xml")   # checks every member of the archive first
     except archive.ArchiveError as e:
-        raise FmuError(where, f"cannot read modelDescription.xml ({e.reason})") from None
+        detail = e.reason if e.where == str(path) else f"{e.where}: {e.reason}"
+        raise FmuError(where, f"cannot read modelDescription.xml ({detail})") from None
     try:
         archive.check_xml_document(data, "modelDescription.xml")
         with tempfile.TemporaryDirectory(prefix="orchestrator-md-") as folder:
