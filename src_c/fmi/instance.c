@@ -372,6 +372,133 @@ Status instance_set(ModelInstance *inst, VariableType type, const unsigned *vr, 
     return STATUS_OK;
 }
 
+/* ---- Validation of a restored FMU state: the same rules as a set call, field by field (issue 14) ---- */
+
+#define STATE_RESTORABLE (STATE_ANY & ~STATE_FATAL)   /* the states GetFMUState may be called in */
+
+static int finite_field(ModelInstance *inst, double x, const char *field, const char *function)
+{
+    if (isfinite(x)) return 1;
+    fmu_log_error(inst, "%s: FMU state refused: %s = %g is not finite", function, field, x);
+    return 0;
+}
+
+/* Framework fields: a single known call-sequence state, finite times on the drift-free grid. */
+static int snapshot_frame_valid(ModelInstance *inst, const InstanceSnapshot *c, const char *function)
+{
+    double expected, tolerance;
+    if ((c->state & STATE_RESTORABLE) == 0 || (c->state & (c->state - 1u)) != 0) {
+        fmu_log_error(inst, "%s: FMU state refused: call-sequence state word 0x%x is not one state a saved FMU "
+                      "state can be in", function, c->state);
+        return 0;
+    }
+    if (!finite_field(inst, c->start_time, "start time", function) || !finite_field(inst, c->time, "time", function)
+        || !finite_field(inst, c->step_origin, "step origin", function)
+        || !finite_field(inst, c->step_size, "step size", function)
+        || !finite_field(inst, c->data.time, "time variable", function)) return 0;
+    if (c->step_size < 0.0 || (c->step_count > 0 && !(c->step_size > 0.0)) || c->step_count > (1ull << 53)) {
+        fmu_log_error(inst, "%s: FMU state refused: step size %g with %llu steps is not a valid grid", function,
+                      c->step_size, (unsigned long long)c->step_count);
+        return 0;
+    }
+    expected = c->step_origin + (double)c->step_count * c->step_size;
+    tolerance = 1e-9 * (fabs(expected) > 1.0 ? fabs(expected) : 1.0);
+    if (fabs(c->time - expected) > tolerance || c->step_origin < c->start_time - tolerance) {
+        fmu_log_error(inst, "%s: FMU state refused: time %.17g is not on its grid (origin %.17g, %llu steps of %g, "
+                      "start %.17g)", function, c->time, c->step_origin, (unsigned long long)c->step_count,
+                      c->step_size, c->start_time);
+        return 0;
+    }
+    if (c->outputs_dirty != 0 && c->outputs_dirty != 1) {
+        fmu_log_error(inst, "%s: FMU state refused: outputs flag %d is not 0 or 1", function, c->outputs_dirty);
+        return 0;
+    }
+    return 1;
+}
+
+/* Every variable of the table: parameters and inputs as a set call would check them (finite, in range),
+ * Booleans 0 or 1, every Float64 finite unless the state is Error (a diverged solution may be saved there). */
+static int snapshot_values_valid(ModelInstance *inst, const InstanceSnapshot *c, const char *function)
+{
+    int i;
+    unsigned k;
+    for (i = 0; i < MODEL_NUM_VARIABLES; i++) {
+        const VariableInfo *v = &model_variables[i];
+        const char *base = (const char *)&c->data + v->offset;
+        int checked = v->causality == CAUSALITY_PARAMETER || v->causality == CAUSALITY_INPUT;
+        for (k = 0; k < (v->dim ? v->dim : 1); k++) {
+            if (v->type == TYPE_BOOLEAN) {
+                int b = ((const int *)base)[k];
+                if (b != 0 && b != 1) {
+                    fmu_log_error(inst, "%s: FMU state refused: Boolean %s[%u] = %d is not 0 or 1", function, v->name,
+                                  k + 1, b);
+                    return 0;
+                }
+            } else if (v->type == TYPE_INT32) {
+                if (checked && !value_valid(inst, v, k, (double)((const int32_t *)base)[k], function)) return 0;
+            } else {
+                double x = ((const double *)base)[k];
+                if (checked && !value_valid(inst, v, k, x, function)) return 0;
+                if (!checked && !isfinite(x) && c->state != STATE_ERROR) {
+                    fmu_log_error(inst, "%s: FMU state refused: %s[%u] = %g is not finite", function, v->name, k + 1, x);
+                    return 0;
+                }
+            }
+        }
+    }
+    return 1;
+}
+
+/* The first output the scratch instance evaluates to non-finite, with its inputs as saved and with each Boolean
+ * input toggled (an importer may set any legal input next, e.g. a sensor fault flag selecting another path). */
+static const VariableInfo *trial_outputs(ModelInstance *scratch, unsigned *element)
+{
+    const VariableInfo *bad;
+    int i;
+    unsigned k;
+    scratch->s.outputs_dirty = 1;
+    refresh(scratch);
+    if ((bad = non_finite_output(scratch, element)) != NULL) return bad;
+    for (i = 0; i < MODEL_NUM_VARIABLES; i++) {
+        const VariableInfo *v = &model_variables[i];
+        int *flags = (int *)((char *)&scratch->s.data + v->offset);
+        if (v->type != TYPE_BOOLEAN || v->causality != CAUSALITY_INPUT) continue;
+        for (k = 0; k < (v->dim ? v->dim : 1); k++) flags[k] = !flags[k];
+        scratch->s.outputs_dirty = 1;
+        refresh(scratch);
+        if ((bad = non_finite_output(scratch, element)) != NULL) return bad;
+        for (k = 0; k < (v->dim ? v->dim : 1); k++) flags[k] = !flags[k];
+    }
+    return NULL;
+}
+
+/* A state is restorable when its frame and values are valid, its parameters pass the model's cross checks (once
+ * accepted by exitInitializationMode) and it evaluates to finite outputs - tried on a scratch copy, so a refused
+ * state changes nothing. */
+static Status snapshot_valid(ModelInstance *inst, const InstanceSnapshot *candidate, const char *function)
+{
+    ModelInstance scratch;
+    const VariableInfo *bad;
+    unsigned element = 0;
+    if (!snapshot_frame_valid(inst, candidate, function) || !snapshot_values_valid(inst, candidate, function))
+        return STATUS_ERROR;
+    if (candidate->state == STATE_ERROR) return STATUS_OK;   /* only reset, free and get are allowed there */
+    scratch = *inst;
+    scratch.s = *candidate;
+    scratch.logging_on = 0;
+    if ((candidate->state & (STATE_STEP | STATE_TERMINATED)) && model_check_parameters(&scratch) >= STATUS_ERROR) {
+        fmu_log_error(inst, "%s: FMU state refused: its parameters fail the model's checks", function);
+        return STATUS_ERROR;
+    }
+    bad = trial_outputs(&scratch, &element);
+    if (bad) {
+        fmu_log_error(inst, "%s: FMU state refused: it gives a non-finite output %s[%u]", function, bad->name,
+                      element + 1);
+        return STATUS_ERROR;
+    }
+    return STATUS_OK;
+}
+
 Status instance_get_state(ModelInstance *inst, void **state)
 {
     SavedState *saved;
@@ -400,6 +527,7 @@ Status instance_set_state(ModelInstance *inst, const void *state, const char *fu
         fmu_log_error(inst, "%s: the given FMU state is NULL or was not created by this FMU", function);
         return STATUS_ERROR;
     }
+    if (snapshot_valid(inst, &saved->s, function) >= STATUS_ERROR) return STATUS_ERROR;
     inst->s = saved->s;
     return STATUS_OK;
 }
@@ -446,6 +574,7 @@ Status instance_deserialize(ModelInstance *inst, const unsigned char *buffer, si
 {
     SerialHeader header;
     SavedState *saved;
+    InstanceSnapshot candidate;
     if (!buffer || !state || size != instance_serialized_size()) {
         fmu_log_error(inst, "%s: serialized state has %zu bytes, expected %zu", function, size,
                       instance_serialized_size());
@@ -458,14 +587,20 @@ Status instance_deserialize(ModelInstance *inst, const unsigned char *buffer, si
         fmu_log_error(inst, "%s: serialized state belongs to another FMU or version", function);
         return STATUS_ERROR;
     }
+    memcpy(&candidate, buffer + sizeof header, sizeof candidate);
+    if (snapshot_valid(inst, &candidate, function) >= STATUS_ERROR) return STATUS_ERROR;   /* nothing allocated */
     saved = (SavedState *)*state;
+    if (saved && saved->magic != STATE_MAGIC) {
+        fmu_log_error(inst, "%s: the given FMU state was not created by this FMU", function);
+        return STATUS_ERROR;
+    }
     if (!saved) saved = (SavedState *)inst->alloc(inst, sizeof *saved);
     if (!saved) {
         fmu_log_error(inst, "%s: out of memory", function);
         return STATUS_ERROR;
     }
     saved->magic = STATE_MAGIC;
-    memcpy(&saved->s, buffer + sizeof header, sizeof saved->s);
+    saved->s = candidate;
     *state = saved;
     return STATUS_OK;
 }

@@ -3,8 +3,10 @@
 
 int32_t encoder_count(double x, double resolution)
 {
-    if (!(resolution > 0.0)) return 0;
-    double c = floor(x / resolution + 0.5);
+    double c;
+    if (!(resolution > 0.0) || !isfinite(resolution)) return 0;
+    c = floor(x / resolution + 0.5);
+    if (isnan(c)) return 0;          /* never converted: NaN has no int value (the caller reports it) */
     if (c > 2147483647.0) return INT32_MAX;
     if (c < -2147483648.0) return INT32_MIN;
     return (int32_t)c;
@@ -12,7 +14,8 @@ int32_t encoder_count(double x, double resolution)
 
 double encoder_measure(double x, double resolution)
 {
-    if (!(resolution > 0.0)) return x;
+    if (!(resolution > 0.0) || !isfinite(resolution)) return x;
+    if (!isfinite(x)) return x;       /* a non-finite position stays visible as such (divergence check) */
     return (double)encoder_count(x, resolution) * resolution;
 }
 

@@ -4,7 +4,8 @@
 #include <stdint.h>
 
 /* Encoder counts for position x with `resolution` units per count; 0 when resolution <= 0 (ideal sensor).
- * Counts saturate at the int32 range. */
+ * Counts saturate at the int32 range; a NaN position gives 0 and is never converted to int (encoder_measure
+ * returns it unchanged, so the FMU's divergence check reports it). */
 int32_t encoder_count(double x, double resolution);
 
 /* The measured position: count * resolution, or x itself for an ideal sensor (resolution <= 0). */

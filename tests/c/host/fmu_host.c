@@ -848,6 +848,20 @@ static int mode_abuse(Fmu *f, const Options *o)
         EXPECT("doStep after reset", 0, 0, fmu_step(f, c, o->t0, o->h));
     }
 
+    /* Huge but legal step sizes: the solution may diverge (Error), but a NaN position must never reach a
+     * float-to-int conversion (UBSan watches) and the instance stays usable after reset. */
+    {
+        const double huge[] = {1e3, 1e30, 1e300};
+        for (k = 0; k < 3; k++) {
+            WITH_FRESH(STAGE_STEP) {
+                int st = fmu_step(f, c, t1, huge[k]);
+                snprintf(what, sizeof what, "doStep with h = %g returns OK, Warning or Error (got %d)", huge[k], st);
+                check_true(what, st == 0 || st == 1 || st == 3);
+                EXPECT("reset after the huge step", 0, 0, fmu_reset(f, c));
+            }
+        }
+    }
+
     /* Unknown value references and wrong types */
     {
         unsigned unknown[2];
