@@ -85,10 +85,48 @@ build/ctests/%: tests/c/%.c $(NUMERIC_SRC) $(shell find src_c tests/c -name '*.h
 	@mkdir -p $(@D)
 	$(CC) -std=c99 -O1 -g $(WARN) -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=float-cast-overflow -fno-omit-frame-pointer -Isrc_c -Itests/c -o $@ $< $(NUMERIC_SRC) -lm
 
+# ---- Fuzzing (issue 14): libFuzzer harnesses on Debian's clang; `make fuzz` builds them, `make test` runs each
+# for a short bounded time (tests/fuzz/), `make fuzz-long FUZZ_TIME=3600` runs them longer. See fuzz/README.md.
+FUZZ_CC   := clang
+FUZZ_SAN  := -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all
+FUZZ_COV  := -fsanitize-coverage=inline-8bit-counters,pc-table,trace-cmp
+FUZZ_FMU_CFLAGS := -std=c99 -O1 -g -fPIC $(WARN) -fvisibility=hidden -fno-omit-frame-pointer $(FUZZ_SAN) $(FUZZ_COV) -shared-libasan
+FUZZ_RT    = $(shell $(FUZZ_CC) -print-resource-dir)/lib/linux
+FUZZ_TIME ?= 600
+FUZZ_UNPACKED := $(FMU_NAMES:%=build/fuzz/fmi2/%/modelDescription.xml) $(FMU_NAMES:%=build/fuzz/fmi3/%/modelDescription.xml)
+.PHONY: fuzz fuzz-deps fuzz-long
+
+# clang, and its sanitizer + libFuzzer runtime (libclang-rt-14-dev), from Debian
+fuzz-deps:
+	@missing=""; \
+	command -v $(FUZZ_CC) >/dev/null || missing="$$missing clang"; \
+	test -f "$$($(FUZZ_CC) -print-resource-dir 2>/dev/null)/lib/linux/libclang_rt.fuzzer-x86_64.a" || missing="$$missing libclang-rt-14-dev"; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
+	fi
+
+fuzz: fuzz-deps $(STAMP) build/fuzz/fmi2_fuzz build/fuzz/fmi3_fuzz $(FUZZ_UNPACKED)
+
+build/fuzz/fmi%_fuzz: fuzz/fmi_fuzz.c $(STAMP) | fuzz-deps
+	@mkdir -p $(@D)
+	$(FUZZ_CC) -std=c99 -O1 -g $(WARN) -DFUZZ_FMI=$* -I"$(FMI_HEADERS)" -fsanitize=fuzzer $(FUZZ_SAN) -shared-libasan \
+	  -Wl,-rpath,$(FUZZ_RT) -Wl,--export-dynamic -o $@ $< -ldl -lm
+
+build/fuzz/fmi2/%/modelDescription.xml: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml | fuzz-deps
+	@echo "  FUZZ FMU $*"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out build/fuzz/archives/fmi2/$*.fmu --cc "$(FUZZ_CC)" --cflags "$(FUZZ_FMU_CFLAGS)" --ldflags "-shared-libasan $(FUZZ_SAN)" --fmi-headers "$(FMI_HEADERS)"
+	@rm -rf $(@D) && $(PY) -m zipfile -e build/fuzz/archives/fmi2/$*.fmu $(@D) && touch $@
+build/fuzz/fmi3/%/modelDescription.xml: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml | fuzz-deps
+	@echo "  FUZZ FMU $*"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out build/fuzz/archives/fmi3/$*.fmu --cc "$(FUZZ_CC)" --cflags "$(FUZZ_FMU_CFLAGS)" --ldflags "-shared-libasan $(FUZZ_SAN)" --fmi-headers "$(FMI_HEADERS)"
+	@rm -rf $(@D) && $(PY) -m zipfile -e build/fuzz/archives/fmi3/$*.fmu $(@D) && touch $@
+
+fuzz-long: fuzz
+	FUZZ_TIME=$(FUZZ_TIME) $(PY) -m fuzz.run all
+
 run: fmus native
 	$(VENV)/bin/orchestrator run scenarios/flex1.toml
 
-test: system-deps fmus asan-fmus ctests host native c-loop
+test: system-deps fmus asan-fmus ctests host native c-loop fuzz
 	$(PY) -m pytest -q tests
 
 bench: system-deps fmus native c-loop

@@ -156,12 +156,14 @@ def decode(buffer: bytes, offset: int = 0) -> tuple[Operation, int]:
             data = body[_TRANSMIT.size:]
             if len(data) != length or length > 8:
                 raise LsBusError(f"offset {offset}: CAN Transmit DataLength {length}, {len(data)} data bytes")
+            _check_id(op_id, _bool(ide, "Ide", offset))   # found by fuzz/can_fuzz.py: decode what encode accepts
             return CanTransmit(op_id, data, _bool(ide, "Ide", offset), _bool(rtr, "Rtr", offset)), end
         if code == OpCode.CAN_FD_TRANSMIT:
             op_id, ide, brs, esi, length = fixed(_FD_TRANSMIT, "CAN FD Transmit")
             data = body[_FD_TRANSMIT.size:]
             if len(data) != length or length not in FD_LENGTHS:
                 raise LsBusError(f"offset {offset}: CAN FD Transmit DataLength {length}, {len(data)} data bytes")
+            _check_id(op_id, _bool(ide, "Ide", offset))
             return CanFdTransmit(op_id, data, _bool(ide, "Ide", offset), _bool(brs, "Brs", offset),
                                  _bool(esi, "Esi", offset)), end
         if code == OpCode.CONFIRM:
