@@ -21,13 +21,14 @@ FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
 ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
-.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench
+.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench dist docs
 all: fmus
 
 venv: $(STAMP)
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
+	@$(PY) -m pip uninstall -q -y robosync-orchestrator 2>/dev/null || true   # the distribution's old name
 	$(PY) -m pip install -q -e '.[test]'
 	@touch $@
 
@@ -94,5 +95,17 @@ test: system-deps fmus asan-fmus ctests host native c-loop
 bench: system-deps fmus native c-loop
 	$(PY) benchmarks/run_all.py
 
+# ---- the installable package and its API reference (issue 15)
+# dist/robosync-<version>.tar.gz and dist/robosync-<version>-py3-none-<platform>.whl, with the FMUs (every platform
+# binary fmus/dist holds), the scenarios and the native library staged by setup.py; `make docs`: build/docs/.
+dist: fmus native
+	rm -rf dist
+	@mkdir -p build
+	@$(PY) -m build --outdir dist . > build/dist.log 2>&1 || { tail -30 build/dist.log; exit 1; }
+	@ls dist/*.whl dist/*.tar.gz
+
+docs: $(STAMP)
+	$(PY) docs/build_api.py build/docs
+
 clean:
-	rm -rf build fmus/dist results
+	rm -rf build fmus/dist results dist

@@ -52,8 +52,7 @@ def _parser() -> argparse.ArgumentParser:
     tune.add_argument("--set", action="append", default=[], dest="overrides", metavar="INSTANCE.VARIABLE=VALUE")
     tune.add_argument("--slaves", type=int, metavar="N", help="one master, N slaves (as for run)")
 
-    info = commands.add_parser("info", help="describe an FMU")
-    info.add_argument("fmu", type=Path)
+    info = commands.add_parser("info", help="describe an FMU (a file or a built FMU's name); no FMU: the installation")
 
     hil = commands.add_parser("hil", help="run a scenario with a [can] bus as separate processes in real time")
     hil.add_argument("scenario", type=Path)
@@ -68,6 +67,7 @@ def _parser() -> argparse.ArgumentParser:
     export = commands.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive")
     export.add_argument("scenario", type=Path)
     export.add_argument("output", type=Path)
+    _add_package_commands(parser, commands, info)
     return parser
 
 
@@ -231,12 +231,68 @@ def _command_export(args) -> int:
     return 0
 
 
+# ---------------------------------------------------------------- the installed package (issue 15)
+# --version, `fmus`, `info` without an FMU, names of shipped scenarios and FMUs (orchestrator/resources.py).
+
+def _add_package_commands(parser: argparse.ArgumentParser, commands, info: argparse.ArgumentParser) -> None:
+    from . import __version__
+    parser.add_argument("--version", action="version", version=f"orchestrator (robosync) {__version__}")
+    info.add_argument("fmu", type=Path, nargs="?",
+                      help="an .fmu file, or a built FMU's name (Flex1SlaveController, fmi3/Flex1SlaveController)")
+    fmus = commands.add_parser("fmus", help="list the built FMUs, or copy them out with --out DIR")
+    fmus.add_argument("--out", type=Path, metavar="DIR", help="copy them into DIR/fmi2/ and DIR/fmi3/")
+    fmus.add_argument("--fmi", choices=("2", "3"), action="append", dest="versions",
+                      help="only this FMI version (repeatable; default both)")
+
+
+def _resolve_names(args) -> None:
+    """A shipped scenario's or FMU's name in place of a path (`orchestrator run flex1`)."""
+    from .resources import find_fmu, find_scenario
+    if getattr(args, "scenario", None) is not None:
+        args.scenario = find_scenario(args.scenario)
+    if getattr(args, "fmu", None) is not None:
+        args.fmu = find_fmu(args.fmu)
+
+
+def _command_fmus(args) -> int:
+    from .resources import copy_fmus, fmu_files, fmus_dir
+    versions = tuple(f"fmi{v}" for v in (args.versions or ("2", "3")))
+    if args.out is not None:
+        for path in copy_fmus(args.out, versions):
+            print(path)
+        return 0
+    files = [f for f in fmu_files() if f.parent.name in versions]
+    if not files:
+        print(f"orchestrator: error: no built FMUs in {fmus_dir()} (in a clone: `make fmus`)", file=sys.stderr)
+        return 2
+    for path in files:
+        print(path)
+    return 0
+
+
+def _command_installation(args) -> int:
+    from . import __version__
+    from .resources import data_root, fmu_files, is_installed, native_library_path, scenario_names
+    native = native_library_path()
+    print(f"robosync {__version__} ({'installed package' if is_installed() else 'repository'}: {data_root()})")
+    print(f"scenarios: {', '.join(scenario_names()) or '(none)'}")
+    print(f"FMUs: {len(fmu_files())} ({', '.join(sorted({f.stem for f in fmu_files()})) or 'none: make fmus'})")
+    print(f"native stepping library: {native if native.is_file() else 'not built (stepping in Python)'}")
+    return 0
+
+
+def _command_info_or_installation(args) -> int:
+    return _command_info(args) if args.fmu is not None else _command_installation(args)
+
+
 COMMANDS = {"run": _command_run, "validate": _command_validate, "tune": _command_tune, "sweep": _command_sweep,
-            "info": _command_info, "export-ssp": _command_export, "hil": _command_hil}
+            "info": _command_info_or_installation, "export-ssp": _command_export, "hil": _command_hil,
+            "fmus": _command_fmus}
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    _resolve_names(args)
     try:
         return COMMANDS[args.command](args)
     except OrchestratorError as e:

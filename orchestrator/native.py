@@ -22,9 +22,10 @@ from typing import Callable
 import numpy as np
 
 from .errors import OrchestratorError
+from .resources import data_root, native_library_path
 
-ROOT = Path(__file__).resolve().parents[1]
-LIBRARY = ROOT / "build" / "native" / "libstepper.so"
+ROOT = data_root()                    # the repository, or the installed package's data (resources.py)
+LIBRARY = native_library_path()
 KINDS = {"real": 0, "int": 1, "bool": 2}
 FAILED_TRANSFER, FAILED_STEP = 1, 2
 
