@@ -279,6 +279,13 @@ class Simulation:
         later = self.time >= after - _TIME_EPS
         return {j.joint: _max_abs(self[j.error][later]) for j in self.joints if j.error}
 
+    def intervals(self, name: str) -> list[tuple[float, float | None]]:
+        """Where the 0/1 signal `name` is raised: [(first sample at 1, first sample back at 0 or None)]."""
+        raised = self[name] > 0.5
+        edges = np.flatnonzero(np.diff(np.concatenate([[False], raised, [False]]).astype(np.int8)))
+        time = self.time
+        return [(float(time[a]), float(time[b]) if b < len(time) else None) for a, b in zip(edges[::2], edges[1::2])]
+
     def channel(self, route: str) -> dict:
         """The statistics of a CAN route (summary.json `channels`): sender, receiver counters, injected."""
         for entry in self.summary.get("channels", []):
@@ -346,8 +353,13 @@ def simulate(scenario, overrides: Mapping[str, object] | Sequence[str] | None = 
 
 # ---------------------------------------------------------------- assertions
 
-def _joint_lines(sim: Simulation, values: dict[int, float], bound: float, what: str) -> list[str]:
-    return [f"joint {j}: {what} = {v:.6g} {'>' if not v <= bound else '<='} {bound:.6g}" for j, v in values.items()]
+def _joint_lines(values: dict[int, float], bound: float, what: str, strict: bool = True) -> list[str]:
+    """One line per joint: the value, the comparison as it came out, the bound."""
+    def relation(v: float) -> str:
+        if strict:
+            return "<" if v < bound else ">="
+        return "<=" if v <= bound else ">"
+    return [f"joint {j}: {what} = {v:.6g} {relation(v)} {bound:.6g}" for j, v in values.items()]
 
 
 def assert_completed(sim: Simulation) -> None:
@@ -376,7 +388,7 @@ def assert_coordinated(sim: Simulation, tolerance: float, *, after: float | None
     after = sim.summary["metrics"].get("last_half_from", 0.0) if after is None else after
     values = _error_metrics(sim, after)
     infinite = [j.joint for j in sim.joints if j.error and not np.all(np.isfinite(sim[j.error]))]
-    lines = _joint_lines(sim, values, tolerance, f"max |e| for t >= {after:g} s")
+    lines = _joint_lines(values, tolerance, f"max |e| for t >= {after:g} s", strict=False)
     if infinite or not all(v <= tolerance for v in values.values()):
         extra = [f"joint {j}: non-finite error samples" for j in infinite]
         raise AssertionError("not coordinated:\n  " + "\n  ".join(lines + extra))
@@ -393,7 +405,7 @@ def assert_ultimate_error_below(sim: Simulation, bound: float, *, after: float |
         after = time[0] + 0.9 * (time[-1] - time[0]) if len(time) else 0.0
     values = _error_metrics(sim, after)
     if not all(v < bound for v in values.values()):
-        lines = _joint_lines(sim, values, bound, f"max |e| for t >= {after:g} s")
+        lines = _joint_lines(values, bound, f"max |e| for t >= {after:g} s")
         overall = ", ".join(f"joint {j.joint}: {j.max_abs_error:.6g}" for j in sim.joints)
         raise AssertionError("ultimate error not below the bound:\n  " + "\n  ".join(lines)
                              + f"\n  (max |e| over the whole run: {overall})")
@@ -404,7 +416,7 @@ def assert_rms_error_below(sim: Simulation, bound: float) -> None:
     __tracebackhide__ = True
     values = {j.joint: j.rms_error_last_half for j in sim.joints if j.error}
     if not values or not all(v < bound for v in values.values()):
-        lines = _joint_lines(sim, values, bound, "RMS e over the last half") or ["no error signal recorded"]
+        lines = _joint_lines(values, bound, "RMS e over the last half") or ["no error signal recorded"]
         raise AssertionError("RMS error not below the bound:\n  " + "\n  ".join(lines))
 
 
@@ -413,7 +425,7 @@ def assert_torque_below(sim: Simulation, limit: float) -> None:
     __tracebackhide__ = True
     values = {j.joint: j.max_abs_torque for j in sim.joints if math.isfinite(j.max_abs_torque)}
     if not values or not all(v < limit for v in values.values()):
-        lines = _joint_lines(sim, values, limit, "max |tau|") or ["no torque signal recorded"]
+        lines = _joint_lines(values, limit, "max |tau|") or ["no torque signal recorded"]
         raise AssertionError("torque not below the limit:\n  " + "\n  ".join(lines))
 
 
