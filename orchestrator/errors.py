@@ -5,6 +5,9 @@ or instance and the reason; the CLI prints it and exits non-zero.
 """
 from __future__ import annotations
 
+__all__ = ["OrchestratorError", "ScenarioError", "ValidationError", "FmuError", "FmuCallError", "SspError",
+           "ChannelError", "InterruptedRun"]
+
 
 class OrchestratorError(Exception):
     """Base of every error the orchestrator raises on purpose."""

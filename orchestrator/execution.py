@@ -23,6 +23,8 @@ from .native import native_loop
 from .recorder import Observer
 from .system import Problem, SystemStructure
 
+__all__ = ["run_scenario", "prepare", "load_slaves", "RunResult", "RunSettings", "Execution", "default_recorded"]
+
 
 @dataclass
 class RunSettings:

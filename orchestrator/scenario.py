@@ -33,6 +33,9 @@ from typing import Any
 from .errors import OrchestratorError, ScenarioError
 from .fleet import FleetSpec, expand_fleet, override_targets, read_fleet, split_overrides
 
+__all__ = ["Scenario", "InstanceSpec", "ConnectionSpec", "ChannelSpec", "load_scenario", "parse_scenario",
+           "apply_overrides", "parse_override", "parse_value", "build_system", "expand_reference"]
+
 ALGORITHMS = ("gauss-seidel", "jacobi")
 CHANNEL_KINDS = ("direct", "delay", "scaled")
 DEFAULT_POSITIONS = ("master.q_ref", "master.q", "slave.q")
