@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .channels import Channel
 from .errors import OrchestratorError
 
 __all__ = ["Simulation", "JointMetrics", "simulate", "CanDropout", "CanCorruption", "CanFrame", "CanEvent",
@@ -142,57 +143,51 @@ class _CorruptingInjector:
         return getattr(self._injector, name)
 
 
-def _route_channel_class():
-    from .channels import Channel
+class _InjectingChannel(Channel):
+    """A route channel of the CAN adapter with the test's corruptions and extra frames."""
 
-    class InjectingChannel(Channel):
-        """A route channel of the CAN adapter with the test's corruptions and extra frames."""
+    def __init__(self, route_channel, events: Sequence[CanEvent]) -> None:
+        self.inner = route_channel
+        self.name = route_channel.name
+        self.sources, self.destinations = route_channel.sources, route_channel.destinations
+        self._frames = sorted((e for e in events if isinstance(e, CanFrame)), key=lambda e: e.time)
+        self._corruptions = [e for e in events if isinstance(e, CanCorruption)]
+        self._injector: _CorruptingInjector | None = None
+        self.frames_injected = 0
 
-        def __init__(self, route_channel, events: Sequence[CanEvent]) -> None:
-            self.inner = route_channel
-            self.name = route_channel.name
-            self.sources, self.destinations = route_channel.sources, route_channel.destinations
-            self._frames = sorted((e for e in events if isinstance(e, CanFrame)), key=lambda e: e.time)
-            self._corruptions = [e for e in events if isinstance(e, CanCorruption)]
-            self._injector: _CorruptingInjector | None = None
-            self.frames_injected = 0
+    def _can_channel(self):
+        return self.inner.session.open()[self.inner.index]
 
-        def _can_channel(self):
-            return self.inner.session.open()[self.inner.index]
+    def send(self, step, time, values):
+        channel = self._can_channel()
+        if self._corruptions and self._injector is None:
+            self._injector = channel.sender.injector = _CorruptingInjector(channel.sender.injector, self._corruptions)
+        while self._frames and self._frames[0].time <= time + _TIME_EPS:
+            self._transmit(channel, self._frames.pop(0), step, time)
+        self.inner.send(step, time, values)
 
-        def send(self, step, time, values):
-            channel = self._can_channel()
-            if self._corruptions and self._injector is None:
-                self._injector = channel.sender.injector = _CorruptingInjector(channel.sender.injector,
-                                                                               self._corruptions)
-            while self._frames and self._frames[0].time <= time + _TIME_EPS:
-                self._transmit(channel, self._frames.pop(0), step, time)
-            self.inner.send(step, time, values)
+    def _transmit(self, channel, event: CanFrame, step: int, time: float) -> None:
+        from .can.faults import WireFrame
+        data = event.data
+        if data is None:
+            sequence = event.sequence if event.sequence is not None else step // channel.timing.period_steps
+            data, _ = channel.codec.encode(list(event.counts), sequence % 256)
+        channel.transport.transmit([WireFrame(channel.route.frame_id, bytes(data), channel.route.fd, time)], time)
+        self.frames_injected += 1
 
-        def _transmit(self, channel, event: CanFrame, step: int, time: float) -> None:
-            from .can.faults import WireFrame
-            data = event.data
-            if data is None:
-                sequence = event.sequence if event.sequence is not None else step // channel.timing.period_steps
-                data, _ = channel.codec.encode(list(event.counts), sequence % 256)
-            channel.transport.transmit([WireFrame(channel.route.frame_id, bytes(data), channel.route.fd, time)], time)
-            self.frames_injected += 1
+    def receive(self, step, time):
+        return self.inner.receive(step, time)
 
-        def receive(self, step, time):
-            return self.inner.receive(step, time)
+    def fault_outputs(self):
+        return self.inner.fault_outputs()
 
-        def fault_outputs(self):
-            return self.inner.fault_outputs()
+    def statistics(self):
+        injected = {"frames": self.frames_injected,
+                    "corrupted": self._injector.corrupted_by_test if self._injector else 0}
+        return {**self.inner.statistics(), "injected_by_test": injected}
 
-        def statistics(self):
-            injected = {"frames": self.frames_injected,
-                        "corrupted": self._injector.corrupted_by_test if self._injector else 0}
-            return {**self.inner.statistics(), "injected_by_test": injected}
-
-        def close(self):
-            self.inner.close()
-
-    return InjectingChannel
+    def close(self):
+        self.inner.close()
 
 
 @contextlib.contextmanager
@@ -204,14 +199,13 @@ def _can_events_installed(events: Sequence[CanEvent]) -> Iterator[None]:
     import orchestrator.can  # noqa: F401  (registers the [can] section hook)
     from .channels import register_section_hook, section_hook
     original = section_hook("can")
-    injecting = _route_channel_class()
 
     def hook(table, system, scenario, *more):
         made = original(_with_dropouts(table, events), system, scenario, *more)
         for i, channel in enumerate(made.channels):
             mine = [e for e in events if e.route == getattr(channel, "name", None)]
             if mine and getattr(channel, "sends", False) and hasattr(channel, "session"):
-                made.channels[i] = injecting(channel, mine)
+                made.channels[i] = _InjectingChannel(channel, mine)
         return made
 
     register_section_hook("can", hook)

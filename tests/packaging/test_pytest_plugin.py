@@ -167,3 +167,13 @@ def test_fixtures_and_markers_in_a_users_test_file(tmp_path):
     markers = subprocess.run([sys.executable, "-m", "pytest", "--markers", "-p", "no:cacheprovider"],
                              cwd=tmp_path, capture_output=True, text=True, timeout=120).stdout
     assert "@pytest.mark.robosync_netns:" in markers and "@pytest.mark.robosync_native:" in markers
+
+
+def test_a_frame_that_does_not_fit_the_route_fails_the_run_with_a_message(tmp_path):
+    run = simulate("flex1_can", stop_time=0.1, output_dir=tmp_path,
+                   can_events=[CanFrame("master_encoders", 0.05, counts=(1, 2))])        # one joint per frame
+    assert not run.completed and run.summary["status"] == "failed"
+    assert run.result.time_reached == pytest.approx(0.05)
+    assert "2 counts for 1 joints" in str(run.result.error)
+    with pytest.raises(AssertionError, match="the run stopped at t = 0.05 s"):
+        assert_completed(run)
