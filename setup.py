@@ -36,7 +36,9 @@ def _artefacts(root: Path) -> list[Path]:
 
 
 def _stage(root: Path, target: Path) -> None:
-    for relative in _artefacts(root):
+    files = _artefacts(root)
+    shutil.rmtree(target, ignore_errors=True)       # nothing left over from an earlier build
+    for relative in files:
         destination = target / relative
         destination.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(root / relative, destination)

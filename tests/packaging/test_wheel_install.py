@@ -124,3 +124,16 @@ def test_the_example_suite_passes_with_the_installed_plugin(installed):
     expected = sum(1 for test in (ROOT / "examples" / "tests").glob("test_*.py")
                    for line in test.read_text().splitlines() if line.startswith("def test_"))
     assert f"{expected} passed" in proc.stdout and "failed" not in proc.stdout
+
+
+def test_building_without_the_built_artefacts_names_what_is_missing(tmp_path):
+    """A clone where `make fmus native` has not run: the wheel build stops and says what to do."""
+    source = tmp_path / "clone"
+    shutil.copytree(ROOT / "orchestrator", source / "orchestrator", ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(ROOT / "scenarios", source / "scenarios")
+    for name in ("pyproject.toml", "setup.py", "README.md"):
+        shutil.copy(ROOT / name, source / name)
+    proc = _run([sys.executable, "-m", "build", "--wheel", "--outdir", tmp_path / "dist", source], cwd=tmp_path)
+    assert proc.returncode != 0 and not list(tmp_path.glob("dist/*.whl"))
+    assert ("setup.py: nothing built at fmus/dist/fmi*/*.fmu, build/native/libstepper.so: run `make dist` "
+            "(or `make fmus native` first)") in proc.stdout + proc.stderr
