@@ -219,10 +219,14 @@ def _can_events_installed(events: Sequence[CanEvent]) -> Iterator[None]:
 
 @dataclasses.dataclass(frozen=True)
 class JointMetrics:
-    """The coordination metrics of one joint, as in summary.json (NaN where not recorded)."""
+    """The coordination metrics of one joint, as in summary.json (NaN where not recorded).
+
+    With one master and N slaves (a `[fleet]`) each value is the worst over the slaves and `errors`
+    names the error signal of every slave.
+    """
 
     joint: int
-    error: str                      # the recorded error signal, e.g. "controller.e[1]"
+    errors: tuple[str, ...]         # the recorded error signal(s), e.g. ("controller.e[1]",)
     max_abs_error: float
     max_abs_error_last_half: float
     rms_error_last_half: float
@@ -261,17 +265,21 @@ class Simulation:
 
     @property
     def joints(self) -> list[JointMetrics]:
-        """Per joint the coordination metrics of summary.json (whole run, last half)."""
+        """Per joint the coordination metrics of summary.json (whole run, last half; fleets: worst slave)."""
+        metrics = self.summary["metrics"]
+        per_slave = [metrics.get("joints", [])] if "slaves" not in metrics else \
+            [slave["joints"] for slave in metrics["slaves"]]
         nan = float("nan")
-        return [JointMetrics(j["joint"], j.get("error", ""), _num(j.get("max_abs_error", nan)),
-                             _num(j.get("max_abs_error_last_half", nan)), _num(j.get("rms_error_last_half", nan)),
-                             _num(j.get("max_abs_torque", nan)))
-                for j in self.summary["metrics"].get("joints", [])]
+        return [JointMetrics(j["joint"], tuple(e["error"] for joints in per_slave for e in joints
+                                               if e["joint"] == j["joint"] and "error" in e),
+                             _num(j.get("max_abs_error", nan)), _num(j.get("max_abs_error_last_half", nan)),
+                             _num(j.get("rms_error_last_half", nan)), _num(j.get("max_abs_torque", nan)))
+                for j in metrics.get("joints", [])]
 
     def max_abs_error_after(self, after: float) -> dict[int, float]:
-        """Per joint, max |e| over the samples at t >= after."""
+        """Per joint, max |e| over the samples at t >= after (fleets: over every slave)."""
         later = self.time >= after - _TIME_EPS
-        return {j.joint: _max_abs(self[j.error][later]) for j in self.joints if j.error}
+        return {j.joint: max(_max_abs(self[name][later]) for name in j.errors) for j in self.joints if j.errors}
 
     def intervals(self, name: str) -> list[tuple[float, float | None]]:
         """Where the 0/1 signal `name` is raised: [(first sample at 1, first sample back at 0 or None)]."""
@@ -381,7 +389,7 @@ def assert_coordinated(sim: Simulation, tolerance: float, *, after: float | None
     assert_completed(sim)
     after = sim.summary["metrics"].get("last_half_from", 0.0) if after is None else after
     values = _error_metrics(sim, after)
-    infinite = [j.joint for j in sim.joints if j.error and not np.all(np.isfinite(sim[j.error]))]
+    infinite = [j.joint for j in sim.joints if not all(np.all(np.isfinite(sim[name])) for name in j.errors)]
     lines = _joint_lines(values, tolerance, f"max |e| for t >= {after:g} s", strict=False)
     if infinite or not all(v <= tolerance for v in values.values()):
         extra = [f"joint {j}: non-finite error samples" for j in infinite]
@@ -408,7 +416,7 @@ def assert_ultimate_error_below(sim: Simulation, bound: float, *, after: float |
 def assert_rms_error_below(sim: Simulation, bound: float) -> None:
     """Per joint, the RMS of e over the last half of the run is below `bound`."""
     __tracebackhide__ = True
-    values = {j.joint: j.rms_error_last_half for j in sim.joints if j.error}
+    values = {j.joint: j.rms_error_last_half for j in sim.joints if j.errors}
     if not values or not all(v < bound for v in values.values()):
         lines = _joint_lines(values, bound, "RMS e over the last half") or ["no error signal recorded"]
         raise AssertionError("RMS error not below the bound:\n  " + "\n  ".join(lines))

@@ -41,7 +41,7 @@ def test_simulation_arrays_and_metrics_agree_with_the_summary(flex1_run):
     assert isinstance(e, np.ndarray) and e.shape == run.time.shape
     np.testing.assert_array_equal(e, run["slave.q[1]"] - run["master.q[1]"])          # e = q_s - q_m, connected
     joint, = run.joints
-    assert joint.joint == 1 and joint.error == "controller.e[1]"
+    assert joint.joint == 1 and joint.errors == ("controller.e[1]",)
     assert joint.max_abs_error == np.max(np.abs(e))
     late = run.time >= 2.0
     assert joint.max_abs_error_last_half == np.max(np.abs(e[late]))
@@ -177,3 +177,16 @@ def test_a_frame_that_does_not_fit_the_route_fails_the_run_with_a_message(tmp_pa
     assert "2 counts for 1 joints" in str(run.result.error)
     with pytest.raises(AssertionError, match="the run stopped at t = 0.05 s"):
         assert_completed(run)
+
+
+def test_fleet_metrics_are_the_worst_slave(tmp_path):
+    run = simulate("flex1_fleet", stop_time=0.5, output_dir=tmp_path)
+    joint, = run.joints
+    slaves = run.summary["metrics"]["slaves"]
+    assert joint.errors == tuple(f"controller{k}.e[1]" for k in range(1, len(slaves) + 1)) and len(slaves) > 1
+    late = run.time >= 0.4
+    worst = max(float(np.max(np.abs(run[name][late]))) for name in joint.errors)
+    assert run.max_abs_error_after(0.4) == {1: worst}
+    assert joint.max_abs_error == max(float(np.max(np.abs(run[name]))) for name in joint.errors)
+    with pytest.raises(AssertionError, match=rf"max \|e\| for t >= 0.4 s = {worst:.6g} >"):
+        assert_coordinated(run, tolerance=worst * 0.999, after=0.4)
