@@ -321,7 +321,7 @@ def _override_texts(overrides: Mapping[str, object] | Sequence[str] | None) -> l
     if overrides is None:
         return []
     if isinstance(overrides, Mapping):
-        return [f"{name}={str(value).lower() if isinstance(value, bool) else repr(value)}"
+        return [f"{name}={str(value).lower() if isinstance(value, (bool, np.bool_)) else str(value)}"
                 for name, value in overrides.items()]
     return list(overrides)
 

@@ -190,3 +190,13 @@ def test_fleet_metrics_are_the_worst_slave(tmp_path):
     assert joint.max_abs_error == max(float(np.max(np.abs(run[name]))) for name in joint.errors)
     with pytest.raises(AssertionError, match=rf"max \|e\| for t >= 0.4 s = {worst:.6g} >"):
         assert_coordinated(run, tolerance=worst * 0.999, after=0.4)
+
+
+def test_overrides_as_a_mapping_with_numpy_values_equal_the_command_line_form(tmp_path):
+    as_mapping = simulate("flex1", {"controller.k0": np.float64(60.0), "master.q_d_amplitude": np.int64(0)},
+                          stop_time=0.5, output_dir=tmp_path / "a")
+    as_text = simulate("flex1", ["controller.k0=60.0", "master.q_d_amplitude=0"], stop_time=0.5,
+                       output_dir=tmp_path / "b")
+    default = simulate("flex1", stop_time=0.5, output_dir=tmp_path / "c")
+    np.testing.assert_array_equal(as_mapping["controller.tau[1]"], as_text["controller.tau[1]"])
+    assert not np.array_equal(as_mapping["controller.tau[1]"], default["controller.tau[1]"])
