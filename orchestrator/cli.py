@@ -255,16 +255,12 @@ def _resolve_names(args) -> None:
 
 
 def _command_fmus(args) -> int:
-    from .resources import copy_fmus, fmu_files, fmus_dir
+    from .resources import ResourceError, copy_fmus, fmu_files, fmus_dir
     versions = tuple(f"fmi{v}" for v in (args.versions or ("2", "3")))
-    if args.out is not None:
-        for path in copy_fmus(args.out, versions):
-            print(path)
-        return 0
-    files = [f for f in fmu_files() if f.parent.name in versions]
+    files = copy_fmus(args.out, versions) if args.out is not None else \
+        [f for f in fmu_files() if f.parent.name in versions]
     if not files:
-        print(f"orchestrator: error: no built FMUs in {fmus_dir()} (in a clone: `make fmus`)", file=sys.stderr)
-        return 2
+        raise ResourceError(f"no built FMUs in {fmus_dir()} (in a clone: `make fmus`)")
     for path in files:
         print(path)
     return 0
