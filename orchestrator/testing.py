@@ -100,6 +100,8 @@ def _check_events(events: Sequence[CanEvent], table: dict | None, file: str) -> 
         raise InjectionError(f"{file}: CAN events need a scenario with a [can] section")
     routes = [r.get("name") for r in table.get("route", []) if isinstance(r, dict)]
     for event in events:
+        if not isinstance(event, (CanDropout, CanCorruption, CanFrame)):
+            raise InjectionError(f"a CAN event must be a CanDropout, CanCorruption or CanFrame, got {event!r}")
         if event.route not in routes:
             raise InjectionError(f"{file}: {type(event).__name__} names route '{event.route}', "
                                  f"the [can] section has {', '.join(map(str, routes)) or 'no routes'}")

@@ -122,6 +122,7 @@ def test_a_run_without_events_is_unchanged_by_the_injection_machinery(tmp_path):
     ("flex1", CanDropout("master_encoders", 0.1, 0.2), "CAN events need a scenario with a [can] section"),
     ("flex1_can", CanDropout("master_encoders", 0.2, 0.1), "end 0.1 must be after start 0.2"),
     ("flex1_can", CanFrame("master_encoders", 0.1), "give counts or data (one of them)"),
+    ("flex1_can", "drop master_encoders", "must be a CanDropout, CanCorruption or CanFrame, got 'drop master"),
 ])
 def test_bad_events_are_clear_errors(tmp_path, scenario, event, message):
     with pytest.raises(InjectionError) as error:
