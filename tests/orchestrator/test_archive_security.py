@@ -307,3 +307,19 @@ def test_scenario_named_dot_dot_cannot_write_outside_results(tmp_path):
     refused(cli("run", ssp, "--no-plots", "--no-progress", cwd=work), "scenario name")
     assert sorted(p.name for p in work.iterdir()) == ["...toml", "dots.ssp", "dots.toml", "tmpdir"]
     assert not (work / "results.csv").exists() and not (work / "summary.json").exists()
+
+
+def test_ssp_zip_bomb_and_bad_names_are_refused_before_writing(tmp_path):
+    base = export(tmp_path)
+    bomb = tmp_path / "bomb.ssp"
+    shutil.copy(base, bomb)
+    with zipfile.ZipFile(bomb, "a", zipfile.ZIP_DEFLATED) as z, z.open("resources/zeros", "w", force_zip64=True) as f:
+        block = bytes(1 << 20)
+        for _ in range(300):
+            f.write(block)
+    refused(cli("validate", bomb, cwd=tmp_path), "resources/zeros", "ORCHESTRATOR_ARCHIVE_MAX_FILE_BYTES")
+    collide = edit_ssd(base, tmp_path / "collide.ssp", lambda ssd: ssd)
+    with zipfile.ZipFile(collide, "a") as z:
+        z.writestr("resources/x", b"1")
+        z.writestr("resources/x/y", b"2")
+    refused(cli("run", collide, "--output", tmp_path / "out", cwd=tmp_path), "a file and also the folder")
