@@ -42,7 +42,7 @@ import tempfile
 import zipfile
 import zlib
 from dataclasses import dataclass, fields
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 
 from .errors import OrchestratorError
 
@@ -196,7 +196,7 @@ def _open(archive: Path) -> zipfile.ZipFile:
     try:
         return zipfile.ZipFile(archive)
     except FileNotFoundError:
-        raise ArchiveError(archive, f"not found") from None
+        raise ArchiveError(archive, "not found") from None
     except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, ValueError, EOFError) as e:
         raise ArchiveError(archive, f"not a valid zip archive ({e})") from None
 
@@ -322,7 +322,7 @@ def binary_path(unpacked: str | Path, identifier: str, fmi_version: int, where: 
         raise ArchiveError(where, f"no binary binaries/{folder}/{identifier}{sharedLibraryExtension} "
                            f"in the archive (this platform is not supported by the FMU)")
     if not path.resolve().is_relative_to(unpacked.resolve()):
-        raise ArchiveError(where, f"the binary points outside the archive")
+        raise ArchiveError(where, "the binary points outside the archive")
     return path
 
 
@@ -340,7 +340,7 @@ def parse_xml(data: bytes, what: str):
     except etree.XMLSyntaxError as e:
         raise ArchiveError(what, f"XML error: {e}") from None
     if tree.docinfo.doctype or tree.docinfo.internalDTD is not None:
-        raise ArchiveError(what, f"a document type declaration (DTD) is not allowed")
+        raise ArchiveError(what, "a document type declaration (DTD) is not allowed")
     return tree.getroot()
 
 

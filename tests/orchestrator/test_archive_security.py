@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, fmu_path
+from conftest import fmu_path
 from orchestrator import archive
 from orchestrator.archive import ArchiveError, ArchiveLimits
 
@@ -323,3 +323,20 @@ def test_ssp_zip_bomb_and_bad_names_are_refused_before_writing(tmp_path):
         z.writestr("resources/x", b"1")
         z.writestr("resources/x/y", b"2")
     refused(cli("run", collide, "--output", tmp_path / "out", cwd=tmp_path), "a file and also the folder")
+
+
+def test_the_byte_count_while_writing_stops_a_member_larger_than_declared():
+    """Defence in depth behind zipfile's own cap: a reader that returns more than the header declares."""
+    import io
+
+    class Liar:
+        def open(self, info):
+            return io.BytesIO(bytes(5000))
+
+    info = zipfile.ZipInfo("resources/big")
+    info.file_size = 1000
+    written = []
+    with pytest.raises(ArchiveError, match="more data than its header declares"):
+        archive._copy(Path("x.fmu"), Liar(), archive.Member(info, ("resources", "big"), False), written.append,
+                      budget=10_000)
+    assert sum(map(len, written)) <= 1000
