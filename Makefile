@@ -21,7 +21,7 @@ FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
 ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
-.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench
+.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench chain-bench
 all: fmus
 
 venv: $(STAMP)
@@ -93,6 +93,14 @@ test: system-deps fmus asan-fmus ctests host native c-loop
 
 bench: system-deps fmus native c-loop
 	$(PY) benchmarks/run_all.py
+
+# Cost per step of the generic rigid chain for n = 1..7 (benchmarks/chain_cost.c; prints a table).
+CHAIN_BENCH := build/bench/chain_cost
+chain-bench: $(CHAIN_BENCH)
+	$(CHAIN_BENCH)
+$(CHAIN_BENCH): benchmarks/chain_cost.c $(NUMERIC_SRC) $(shell find src_c -name '*.h')
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O2 $(WARN) -Isrc_c -Itests/c -o $@ $< $(NUMERIC_SRC) -lm
 
 clean:
 	rm -rf build fmus/dist results

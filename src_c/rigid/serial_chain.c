@@ -54,7 +54,7 @@ const char *rigid_status_message(RigidStatus status)
 {
     switch (status) {
     case RIGID_OK: return "ok";
-    case RIGID_ERR_DOF: return "number of joints must be between 1 and RIGID_MAX_DOF (4)";
+    case RIGID_ERR_DOF: return "number of joints must be between 1 and RIGID_MAX_DOF (7)";
     case RIGID_ERR_AXIS: return "joint axis must be a unit vector";
     case RIGID_ERR_MASS: return "link masses and rotor inertias must be finite and non-negative";
     case RIGID_ERR_NOT_SPD: return "mass matrix is not symmetric positive definite";
@@ -291,7 +291,7 @@ void rigid_gravity(const RigidModel *model, const double *q, double *g)
 
 void rigid_bias_k(const RigidModel *model, const RigidKinematics *kin, const double *v, double *c)
 {
-    double zero[RIGID_MAX_DOF] = {0, 0, 0, 0};
+    double zero[RIGID_MAX_DOF] = {0};
     rigid_inverse_dynamics_k(model, kin, v, zero, 0, c);
 }
 
@@ -305,7 +305,7 @@ void rigid_bias(const RigidModel *model, const double *q, const double *v, doubl
 void rigid_coriolis_product_k(const RigidModel *model, const RigidKinematics *kin, const double *x,
                               const double *y, double *out)
 {
-    double s[RIGID_MAX_DOF] = {0, 0, 0, 0}, d[RIGID_MAX_DOF] = {0, 0, 0, 0}, cs[RIGID_MAX_DOF], cd[RIGID_MAX_DOF];
+    double s[RIGID_MAX_DOF] = {0}, d[RIGID_MAX_DOF] = {0}, cs[RIGID_MAX_DOF], cd[RIGID_MAX_DOF];
     int i, n = model->n;
     for (i = 0; i < n; i++) {
         s[i] = x[i] + y[i];
@@ -327,7 +327,7 @@ void rigid_coriolis_product(const RigidModel *model, const double *q, const doub
 void rigid_coriolis_matrix(const RigidModel *model, const double *q, const double *qd, double *C)
 {
     RigidKinematics kin;
-    double e[RIGID_MAX_DOF] = {0, 0, 0, 0}, col[RIGID_MAX_DOF];
+    double e[RIGID_MAX_DOF] = {0}, col[RIGID_MAX_DOF];
     int n = model->n, i, j;
     rigid_kinematics(model, q, &kin);
     for (j = 0; j < n; j++) {
@@ -393,7 +393,7 @@ RigidStatus rigid_forward_dynamics(const RigidModel *model, const RigidFriction 
 {
     RigidKinematics kin;
     double M[RIGID_MAX_DOF * RIGID_MAX_DOF], L[RIGID_MAX_DOF * RIGID_MAX_DOF];
-    double zero[RIGID_MAX_DOF] = {0, 0, 0, 0}, h[RIGID_MAX_DOF], f[RIGID_MAX_DOF], rhs[RIGID_MAX_DOF];
+    double zero[RIGID_MAX_DOF] = {0}, h[RIGID_MAX_DOF], f[RIGID_MAX_DOF], rhs[RIGID_MAX_DOF];
     RigidStatus status;
     int i, n = model->n;
     rigid_kinematics(model, q, &kin);

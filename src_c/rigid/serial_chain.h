@@ -11,7 +11,7 @@
 #ifndef RIGID_SERIAL_CHAIN_H
 #define RIGID_SERIAL_CHAIN_H
 
-#define RIGID_MAX_DOF 4
+#define RIGID_MAX_DOF 7   /* every array is sized by this at compile time (URDF robots up to 7 joints) */
 
 typedef enum { RIGID_REVOLUTE = 0, RIGID_PRISMATIC = 1 } RigidJointType;
 

@@ -32,7 +32,7 @@ static RigidStatus slave_compute(const RigidModel *model, const RigidSlaveGains 
 {
     RigidKinematics kin;
     double M[RIGID_MAX_DOF * RIGID_MAX_DOF], L[RIGID_MAX_DOF * RIGID_MAX_DOF];
-    double C_ed[RIGID_MAX_DOF] = {0, 0, 0, 0}, rhs[RIGID_MAX_DOF] = {0, 0, 0, 0}, sol[RIGID_MAX_DOF];
+    double C_ed[RIGID_MAX_DOF] = {0}, rhs[RIGID_MAX_DOF] = {0}, sol[RIGID_MAX_DOF];
     SlaveSignals s;
     RigidStatus status;
     int n, i;

@@ -11,7 +11,7 @@
 
 /* ---- models under test: arm2, cft4 (without rotor inertia too), random chains ---- */
 
-static int model_count(void) { return 8; }
+static int model_count(void) { return 11; }
 
 static void model_by_index(int k, RigidModel *m)
 {
@@ -25,6 +25,7 @@ static void model_by_index(int k, RigidModel *m)
         rigid_model_cft4(&c, m);
         return;
     }
+    if (k >= 8) { random_chain(k - 3, m); return; }   /* 5, 6, 7 joints (RIGID_MAX_DOF) */
     random_chain(1 + (k - 3) % 4, m);
     if (k == 7) random_chain(4, m);
 }
@@ -416,7 +417,7 @@ static void test_model_check(void)
     double q[NMAX] = {0, 0, 0, 0}, qd[NMAX] = {0, 0, 0, 0}, tau[NMAX] = {0, 0, 0, 0}, qdd[NMAX];
     Arm2Params a = arm2_master_params_default();
     CHECK(rigid_model_arm2(&a, &m) == RIGID_OK);
-    m.n = 5;
+    m.n = RIGID_MAX_DOF + 1;
     CHECK(rigid_model_check(&m) == RIGID_ERR_DOF);
     m.n = 2;
     m.joint[1].axis[2] = 0.5;
