@@ -21,7 +21,7 @@ FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
 ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
-.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench chain-bench
+.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench chain-bench robots chain-lib
 all: fmus
 
 venv: $(STAMP)
@@ -88,11 +88,30 @@ build/ctests/%: tests/c/%.c $(NUMERIC_SRC) $(shell find src_c tests/c -name '*.h
 run: fmus native
 	$(VENV)/bin/orchestrator run scenarios/flex1.toml
 
-test: system-deps fmus asan-fmus ctests host native c-loop
+test: system-deps fmus asan-fmus ctests host native c-loop robots chain-lib
 	$(PY) -m pytest -q tests
 
 bench: system-deps fmus native c-loop
 	$(PY) benchmarks/run_all.py
+
+# Robots from a URDF (orchestrator robot build): Panda (7 joints, fingers locked) and UR5 (6) of the PyPI package
+# example-robot-data, FMI 2 and 3 into fmus/dist, sanitizer builds into build/asan; tables in build/robots/.
+# Scenarios scenarios/panda.toml, ur5.toml are committed (kept). build/robot/librigidchain.so: the C chain numerics
+# for ctypes (orchestrator/robot/chainlib.py: tune, pinocchio tests).
+ROBOT_BUILD = $(VENV)/bin/orchestrator robot build
+ROBOT_DEPS := $(STAMP) $(ALL_C) $(FMUBUILD) $(wildcard orchestrator/robot/*.py) $(wildcard fmus/Arm2*/variables.toml)
+robots: build/robots/.built build/robots/.built-asan
+build/robots/.built: $(ROBOT_DEPS)
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples ur5)" --name UR5
+	@touch $@
+build/robots/.built-asan: $(ROBOT_DEPS)
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8 --dist build/asan --scenario build/robots/asan_panda.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples ur5)" --name UR5 --dist build/asan --scenario build/robots/asan_ur5.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
+	@touch $@
+chain-lib: build/robot/librigidchain.so
+build/robot/librigidchain.so: src_c/rigid/serial_chain.c src_c/rigid/serial_chain.h $(STAMP)
+	$(PY) -c 'from orchestrator.robot.chainlib import build_library; build_library("$(CC)")'
 
 # Cost per step of the generic rigid chain for n = 1..7 (benchmarks/chain_cost.c; prints a table).
 CHAIN_BENCH := build/bench/chain_cost

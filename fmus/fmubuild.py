@@ -413,7 +413,7 @@ def stage_sources(t: FmuTable, fmi: int, staging: pathlib.Path) -> list[str]:
         target = staging / name
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(SRC_C / name, target)
-    shared = t.folder.parent / "shared"   # role templates and family adapters of the rigid FMUs
+    shared = ROOT / "fmus" / "shared"   # role templates and family adapters of the rigid FMUs
     for extra in sorted(t.folder.iterdir()) + sorted(shared.glob("*.h")):
         if extra.suffix in (".c", ".h"):
             shutil.copy2(extra, staging / extra.name)
@@ -435,10 +435,11 @@ def compile_binary(sources_dir: pathlib.Path, sources: list[str], out: pathlib.P
         raise SystemExit(f"fmubuild: compiling {out.name} failed")
 
 
-def build(name: str, fmi: int, out: pathlib.Path, cc: str, cflags: str, ldflags: str, fmi_headers: str) -> None:
-    table = load_table(ROOT / "fmus" / name)
+def build(name: str, fmi: int, out: pathlib.Path, cc: str, cflags: str, ldflags: str, fmi_headers: str,
+          table_dir: pathlib.Path | None = None) -> None:
+    table = load_table(table_dir or ROOT / "fmus" / name)   # table_dir: a generated table (orchestrator robot)
     if table.name != name:
-        raise TableError(f"fmus/{name}/variables.toml: [fmu] name is '{table.name}', expected '{name}'")
+        raise TableError(f"{table.folder}/variables.toml: [fmu] name is '{table.name}', expected '{name}'")
     with tempfile.TemporaryDirectory() as tmp:
         unzip = pathlib.Path(tmp) / name
         sources_dir = unzip / "sources"
@@ -472,9 +473,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cflags", default="-std=c99 -O2 -fPIC -Wall -Wextra -Wpedantic -Werror -fvisibility=hidden")
     parser.add_argument("--ldflags", default="")
     parser.add_argument("--fmi-headers", required=True)
+    parser.add_argument("--table", type=pathlib.Path, default=None,
+                        help="folder of a generated variables.toml (+ binding.c/.h, README.md); default fmus/NAME")
     args = parser.parse_args(argv)
     try:
-        build(args.name, args.fmi, args.out, args.cc, args.cflags, args.ldflags, args.fmi_headers)
+        build(args.name, args.fmi, args.out, args.cc, args.cflags, args.ldflags, args.fmi_headers, args.table)
     except TableError as exc:
         print(f"fmubuild: {exc}", file=sys.stderr)
         return 2

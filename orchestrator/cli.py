@@ -65,6 +65,24 @@ def _parser() -> argparse.ArgumentParser:
                      help="s a node waits for the others at the start before giving up (default 10)")
     hil.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
 
+    robot = commands.add_parser("robot", help="robots from a URDF: `robot build ROBOT.urdf --name Panda`")
+    robot_commands = robot.add_subparsers(dest="robot_command", required=True)
+    rbuild = robot_commands.add_parser("build", help="the three rigid FMUs and a scenario skeleton of a URDF chain")
+    rbuild.add_argument("urdf", type=Path)
+    rbuild.add_argument("--name", required=True, help="FMU name prefix, e.g. Panda -> PandaMasterRobot.fmu, ...")
+    rbuild.add_argument("--joints", help="comma-separated moving joints (the others are locked at 0)")
+    rbuild.add_argument("--tip", help="tip link of the chain (default: the last moving joint's child)")
+    rbuild.add_argument("--fmi", type=int, choices=(2, 3), action="append", help="FMI version (default: both)")
+    rbuild.add_argument("--step", type=float, default=0.0005, help="communication step for the gains (s)")
+    rbuild.add_argument("--slave-mass-scale", type=float, default=1.15, dest="slave_mass_scale",
+                        help="slave link masses and inertias = master's x this (default 1.15)")
+    rbuild.add_argument("--flexible", action="store_true", help="flexible-joint family (not available yet)")
+    rbuild.add_argument("--dist", type=Path, help="FMU output folder (default fmus/dist)")
+    rbuild.add_argument("--scenario", type=Path, help="scenario skeleton (default scenarios/<name>.toml)")
+    rbuild.add_argument("--force", action="store_true", help="overwrite an existing scenario skeleton")
+    rbuild.add_argument("--cflags", help="C flags of the FMU binaries (default: fmubuild's)")
+    rbuild.add_argument("--ldflags", default="")
+
     export = commands.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive")
     export.add_argument("scenario", type=Path)
     export.add_argument("output", type=Path)
@@ -231,7 +249,30 @@ def _command_export(args) -> int:
     return 0
 
 
-COMMANDS = {"run": _command_run, "validate": _command_validate, "tune": _command_tune, "sweep": _command_sweep,
+def _command_robot(args) -> int:
+    from .errors import RobotError
+    from .robot.build import DEFAULT_CFLAGS, BuildOptions, build_robot
+    if args.flexible:
+        raise RobotError(str(args.urdf), "--flexible: the flexible-joint family of generated robots is not "
+                                         "available yet (rigid only)")
+    options = BuildOptions(name=args.name, joints=tuple(j.strip() for j in args.joints.split(",") if j.strip())
+                           if args.joints else None, tip=args.tip, fmi=tuple(args.fmi or (2, 3)), step=args.step,
+                           slave_mass_scale=args.slave_mass_scale, scenario=args.scenario, force=args.force,
+                           cflags=args.cflags or DEFAULT_CFLAGS, ldflags=args.ldflags,
+                           **({"dist": args.dist} if args.dist else {}))
+    result = build_robot(args.urdf, options)
+    chain = result.chain
+    print(f"{args.urdf}: {chain.n} joints {chain.base} -> {chain.tip}: {', '.join(j.name for j in chain.joints)}"
+          + (f"; locked at 0: {', '.join(chain.locked)}" if chain.locked else ""))
+    for path in result.fmus:
+        print(f"fmu:      {path}")
+    print(f"scenario: {result.scenario}" + ("" if result.scenario_written else " (exists, kept; --force rewrites)"))
+    print(f"gains: spectral radius of the sampled slave loop at h = {options.step:g} s: {result.spectral_radius:.6f}")
+    print(f"build time: {result.seconds:.1f} s")
+    return 0
+
+
+COMMANDS = {"run": _command_run, "robot": _command_robot, "validate": _command_validate, "tune": _command_tune, "sweep": _command_sweep,
             "info": _command_info, "export-ssp": _command_export, "hil": _command_hil}
 
 

@@ -78,3 +78,13 @@ class InterruptedRun(OrchestratorError):
     """The user stopped the run (Ctrl-C); results so far are kept."""
 
     exit_code = 130
+
+
+class RobotError(OrchestratorError):
+    """A robot description (URDF) cannot become an FMU family: names the file, link or joint and the reason."""
+
+    exit_code = 6
+
+    def __init__(self, file: str, reason: str):
+        self.file, self.reason = file, reason
+        super().__init__(f"{file}: {reason}")

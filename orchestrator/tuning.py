@@ -419,12 +419,30 @@ def tune_scenario(scenario, overrides: Sequence[str] = ()) -> list[TunedInstance
         model = inst.description.model_identifier
         if model in FLEX_CONTROLLERS:
             tuned.append(TunedInstance(inst.name, model, _flex_instance_report(system, inst)))
-        elif model in RIGID_CONTROLLERS:
+        elif model in RIGID_CONTROLLERS or _is_chain_controller(inst):
             tuned.append(TunedInstance(inst.name, model, _rigid_instance_report(system, inst, step, scenario.file)))
     if not tuned:
         known = ", ".join([*FLEX_CONTROLLERS, *RIGID_CONTROLLERS])
         raise ScenarioError(str(scenario.file), "instances", f"no slave controller to tune (looked for FMUs {known})")
     return tuned
+
+
+def _is_chain_controller(inst) -> bool:
+    """A slave controller generated from a URDF (`orchestrator robot build`): it carries the chain parameters."""
+    return inst.description.model_identifier.endswith("SlaveController") and "joint_type[1]" in {
+        v.name for v in inst.description.variables.values()}
+
+
+def _chain_functions(values: dict[str, object]):
+    """(n, M(params, q), dg/dq(params, q)) of a generated controller's own model, from the C chain numerics."""
+    from .robot.chainlib import ChainModel
+    from .robot.tables import chain_values_from_parameters
+    chain = chain_values_from_parameters(values)
+    n = len(chain["mass"])
+
+    def model_of(p):
+        return ChainModel(chain_values_from_parameters(p), float(p.get("g0", 9.81)))
+    return n, lambda p, q: model_of(p).mass_matrix(q), lambda p, q: model_of(p).gravity_jacobian(q)
 
 
 def _driver_instance(system, destination: str):
@@ -448,8 +466,9 @@ def _flex_instance_report(system, inst) -> FlexReport:
 
 def _rigid_instance_report(system, inst, step: float, file) -> RigidReport:
     from .errors import ScenarioError
-    n, mass_matrix, gravity_jacobian = RIGID_CONTROLLERS[inst.description.model_identifier]
     values = merged_parameters(inst)
+    n, mass_matrix, gravity_jacobian = RIGID_CONTROLLERS.get(inst.description.model_identifier) \
+        or _chain_functions(values)
     try:
         gains = RigidGains.from_parameters(values, n)
     except KeyError as e:
@@ -464,3 +483,33 @@ def _rigid_instance_report(system, inst, step: float, file) -> RigidReport:
     return rigid_report(mass_matrix(model, q0), gains, step, q0, inst.description.model_identifier,
                         int(plant_values.get("n_substeps", 1)), int(values.get("n_substeps", 1)),
                         gravity_jacobian(model, q0))
+
+
+# ---------------------------------------------------------------- proposed gains (generated robots)
+
+def propose_rigid_gains(M0: np.ndarray, h: float, G: np.ndarray | None = None, omega: float = 20.0,
+                        observer_ratio: float = 2.0, plant_substeps: int = 1) -> tuple[RigidGains, RigidReport]:
+    """Gains (2), (4), (6) for a robot with mass matrix M0 (and dg/dq G) at rest, per joint from the diagonal:
+    Kp = M_ii omega^2, Kd = 2 M_ii omega (critically damped joint), observers Lp1 = 2 w_o, Lp2 = w_o^2 with
+    w_o = observer_ratio * omega. omega is halved until the sampled linearized loop at step h (RK4) has spectral
+    radius < 1 and the continuous loop is stable; the report of the accepted gains is returned with them."""
+    M0 = np.asarray(M0, dtype=float)
+    diag = np.diag(M0)
+    q0 = tuple(0.0 for _ in diag)
+    for _ in range(30):
+        w_o = observer_ratio * omega
+        gains = RigidGains(tuple(float(x) for x in diag * omega ** 2), tuple(float(x) for x in 2 * diag * omega),
+                           tuple(2 * w_o for _ in diag), tuple(w_o ** 2 for _ in diag))
+        report = rigid_report(M0, gains, h, q0, "proposed", plant_substeps, 1, G)
+        if report.stable:
+            return gains, report
+        omega /= 2
+    raise ValueError("no stable gains found (the mass matrix may be badly conditioned)")
+
+
+def propose_pid_gains(M0: np.ndarray, omega: float = 30.0) -> dict[str, tuple[float, ...]]:
+    """Master joint PID per joint placing the poles of M_ii s^3 + Kd s^2 + Kp s + Ki at -omega, -omega,
+    -omega/2: Kd = 2.5 M_ii omega, Kp = 2 M_ii omega^2, Ki = 0.5 M_ii omega^3."""
+    diag = np.diag(np.asarray(M0, dtype=float))
+    return {"Kp": tuple(float(x) for x in 2 * diag * omega ** 2), "Kd": tuple(float(x) for x in 2.5 * diag * omega),
+            "Ki": tuple(float(x) for x in 0.5 * diag * omega ** 3)}

@@ -122,3 +122,34 @@ void arm2_desired_joint(double omega, double t, double q[2], double qd[2], doubl
     qdd[0] = -w2 * (0.4 * s1 + 0.4 * s2);
     qdd[1] = -w2 * (0.3 * s1 - 0.9 * s3);
 }
+
+void joint_harmonic_desired(const JointHarmonicTrajectory *traj, double t, double *q, double *qd, double *qdd)
+{
+    int j, k;
+    for (j = 0; j < traj->n; j++) {
+        q[j] = traj->offset[j];
+        qd[j] = qdd[j] = 0.0;
+        for (k = 1; k <= JOINT_HARMONICS; k++) {
+            double w = k * traj->omega, a = traj->a[k - 1][j];
+            q[j] += a * sin(w * t);
+            qd[j] += a * w * cos(w * t);
+            qdd[j] -= a * w * w * sin(w * t);
+        }
+    }
+}
+
+int joint_harmonic_violation(const JointHarmonicTrajectory *traj, const double *lower, const double *upper,
+                             const double *velocity_max)
+{
+    int j, k;
+    for (j = 0; j < traj->n; j++) {
+        double amplitude = 0.0, speed = 0.0;
+        for (k = 1; k <= JOINT_HARMONICS; k++) {
+            amplitude += fabs(traj->a[k - 1][j]);
+            speed += k * fabs(traj->omega) * fabs(traj->a[k - 1][j]);
+        }
+        if (!(traj->offset[j] - amplitude >= lower[j] && traj->offset[j] + amplitude <= upper[j])) return j;
+        if (velocity_max[j] > 0.0 && !(speed <= velocity_max[j])) return j;
+    }
+    return -1;
+}

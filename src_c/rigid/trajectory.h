@@ -34,4 +34,21 @@ RigidStatus cft4_desired_joint(const Cft4Trajectory *traj, const Cft4Kinematics 
                                double qd[4], double qdd[4]);
 
 void arm2_desired_joint(double omega, double t, double q[2], double qd[2], double qdd[2]);
+
+/* Generated (URDF) robots: per joint q_d,j(t) = offset_j + sum_{k=1..3} a_k,j sin(k omega t), like (15) in joint
+ * space. */
+#define JOINT_HARMONICS 3
+typedef struct {
+    int n;
+    double offset[RIGID_MAX_DOF];
+    double a[JOINT_HARMONICS][RIGID_MAX_DOF];
+    double omega;   /* rad/s */
+} JointHarmonicTrajectory;
+
+void joint_harmonic_desired(const JointHarmonicTrajectory *traj, double t, double *q, double *qd, double *qdd);
+/* The limit check, exact for every t: |q_d - offset| <= sum |a_k|, |q_d'| <= omega sum k |a_k|.
+ * Returns the first joint (0-based) whose bound leaves [lower, upper] or exceeds velocity_max (<= 0: no
+ * velocity limit), -1 when all are inside. */
+int joint_harmonic_violation(const JointHarmonicTrajectory *traj, const double *lower, const double *upper,
+                             const double *velocity_max);
 #endif

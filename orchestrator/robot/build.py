@@ -1,0 +1,164 @@
+"""`orchestrator robot build ROBOT.urdf --name Panda`: a URDF -> the three FMUs (master robot, slave plant, slave
+controller, rigid: (2), (4), (6), (8)) and a scenario skeleton.
+
+Gains: the master PID from propose_pid_gains at the master's start, the slave controller's from
+propose_rigid_gains (stable sampled linearized loop at the chosen step, orchestrator.tuning). The slave is a copy
+of the master with every link mass and inertia scaled by slave_mass_scale (default 1.15), the controller's own
+model = the slave's true parameters. Nothing is written when the URDF is rejected."""
+from __future__ import annotations
+
+import dataclasses
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import RobotError
+from .tables import ROLES, chain_values, default_trajectory, write_tables
+from .urdf import Chain, load_chain
+
+ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_CFLAGS = "-std=c99 -O2 -fPIC -Wall -Wextra -Wpedantic -Werror -fvisibility=hidden"
+SLAVE_OFFSET = 0.05   # slave start = master start + 0.05 rad (0.01 m) per joint, inside the limits
+
+
+@dataclasses.dataclass(frozen=True)
+class BuildOptions:
+    name: str
+    joints: tuple[str, ...] | None = None
+    tip: str | None = None
+    fmi: tuple[int, ...] = (2, 3)
+    step: float = 0.0005
+    slave_mass_scale: float = 1.15
+    dist: Path = ROOT / "fmus" / "dist"
+    tables: Path = ROOT / "build" / "robots"
+    scenario: Path | None = None          # default scenarios/<name>.toml; never overwritten without force
+    force: bool = False
+    cc: str = "gcc"
+    cflags: str = DEFAULT_CFLAGS
+    ldflags: str = ""
+
+
+@dataclasses.dataclass(frozen=True)
+class BuildResult:
+    chain: Chain
+    fmus: tuple[Path, ...]
+    scenario: Path | None
+    scenario_written: bool
+    seconds: float
+    spectral_radius: float
+
+
+def _slave_start(chain: Chain, q0: list[float]) -> list[float]:
+    out = []
+    for j, q in zip(chain.joints, q0):
+        d = 0.01 if j.prismatic else SLAVE_OFFSET
+        if j.upper is not None and q + d > j.upper:
+            d = -d
+        out.append(q + d)
+    return out
+
+
+def _gains(chain: Chain, options: BuildOptions, q0_master: list[float], q0_slave: list[float]):
+    from ..tuning import propose_pid_gains, propose_rigid_gains
+    from .chainlib import ChainModel
+    master = ChainModel(chain_values(chain), -chain.gravity[2])
+    slave = ChainModel(chain_values(chain, options.slave_mass_scale), -chain.gravity[2])
+    pid = propose_pid_gains(master.mass_matrix(q0_master))
+    rigid, report = propose_rigid_gains(slave.mass_matrix(q0_slave), options.step, slave.gravity_jacobian(q0_slave))
+    gains = {"MasterRobot": {k: list(v) for k, v in pid.items()},
+             "SlaveController": {k: list(getattr(rigid, k)) for k in ("Kp", "Kd", "Lp1", "Lp2")}}
+    return gains, report.spectral_radius
+
+
+def _fmi_headers() -> str:
+    import fmpy
+    return str(Path(fmpy.__file__).parent / "c-code")
+
+
+def scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: float) -> str:
+    fmus = f"../fmus/dist/fmi{fmi}"
+    n = chain.n
+    return f'''# Rigid master-slave coordination (seed "rigid_master_slave_coordination") on the {n}-joint robot
+# '{chain.robot}' generated from {Path(chain.file).name} by `orchestrator robot build --name {name}`
+# (chain {chain.base} -> {chain.tip}). Master under its sampled joint PID tracking q_d = offset + sum a_k sin(k w t);
+# slave = the same robot with link masses and inertias x {scale:g}; slave controller (2), (4), (6), (8) with its
+# model = the slave's parameters and the gains proposed by `orchestrator tune` at the step below.
+name = "{name.lower()}"
+description = "{name}: generated {n}-joint robot, slave coordinated with the master from position measurements only"
+
+[algorithm]
+kind = "gauss-seidel"
+step = {step!r}
+start_time = 0.0
+stop_time = 20.0
+
+[instances.master]
+fmu = "{fmus}/{name}MasterRobot.fmu"
+
+[instances.slave]
+fmu = "{fmus}/{name}SlavePlant.fmu"
+
+[instances.controller]
+fmu = "{fmus}/{name}SlaveController.fmu"
+
+[[connections]]
+from = "master.q"
+to = "controller.q_m"
+
+[[connections]]
+from = "slave.q"
+to = "controller.q_s"
+
+[[connections]]
+from = "controller.tau"
+to = "slave.tau"
+
+[recording]
+interval = 0.001
+variables = ["master.q_ref", "master.q", "master.tau", "slave.q", "controller.e", "controller.tau",
+             "controller.e_hat", "controller.qs_hat"]
+
+[metrics]
+error = "controller.e"
+torque = "controller.tau"
+'''
+
+
+def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
+    start = time.perf_counter()
+    if not re.fullmatch(r"[A-Z][A-Za-z0-9]{0,39}", options.name):
+        raise RobotError(str(urdf), f"--name '{options.name}': a C identifier starting with a capital letter "
+                                    "(letters and digits, at most 40)")
+    if not options.step > 0 or not np.isfinite(options.step):
+        raise RobotError(str(urdf), f"--step {options.step}: must be a positive number of seconds")
+    chain = load_chain(Path(urdf), options.joints, options.tip)      # every rejection happens before writing
+    traj = default_trajectory(chain)
+    q0_master = list(traj["traj_offset"])
+    q0_slave = _slave_start(chain, q0_master)
+    gains, rho = _gains(chain, options, q0_master, q0_slave)
+    folders = write_tables(chain, options.name, options.tables / options.name, gains, q0_master, q0_slave,
+                           options.step, options.slave_mass_scale)
+    built = []
+    for fmi in options.fmi:
+        for role in ROLES:
+            fmu_name = f"{options.name}{role}"
+            out = options.dist / f"fmi{fmi}" / f"{fmu_name}.fmu"
+            cmd = [sys.executable, str(ROOT / "fmus" / "fmubuild.py"), "--name", fmu_name, "--fmi", str(fmi),
+                   "--out", str(out), "--table", str(folders[role]), "--cc", options.cc, "--cflags", options.cflags,
+                   f"--ldflags={options.ldflags}", "--fmi-headers", _fmi_headers()]
+            result = subprocess.run(cmd, capture_output=True, text=True)
+            if result.returncode != 0:
+                raise RobotError(str(urdf), f"building {fmu_name} (FMI {fmi}) failed:\n"
+                                            f"{(result.stdout + result.stderr).strip()[-2000:]}")
+            built.append(out)
+    scenario = options.scenario or ROOT / "scenarios" / f"{options.name.lower()}.toml"
+    written = options.force or not scenario.exists()
+    if written:
+        scenario.parent.mkdir(parents=True, exist_ok=True)
+        scenario.write_text(scenario_text(chain, options.name, options.fmi[0], options.step,
+                                          options.slave_mass_scale))
+    return BuildResult(chain, tuple(built), scenario, written, time.perf_counter() - start, rho)
