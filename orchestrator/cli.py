@@ -51,6 +51,8 @@ def _parser() -> argparse.ArgumentParser:
     tune.add_argument("scenario", type=Path)
     tune.add_argument("--set", action="append", default=[], dest="overrides", metavar="INSTANCE.VARIABLE=VALUE")
     tune.add_argument("--slaves", type=int, metavar="N", help="one master, N slaves (as for run)")
+    tune.add_argument("--propose", action="store_true",
+                      help="rigid controllers: propose stable gains (2), (4), (6) at the scenario's step")
 
     info = commands.add_parser("info", help="describe an FMU")
     info.add_argument("fmu", type=Path)
@@ -183,8 +185,13 @@ def _command_tune(args) -> int:
     if args.slaves is not None:
         from .fleet import check_slave_count
         scenario.fleet.slaves = check_slave_count(args.slaves, "--slaves", "N")
-    tuned = tune_scenario(scenario, args.overrides)
+    tuned = tune_scenario(scenario, args.overrides, propose=args.propose)
     print("\n\n".join(t.format() for t in tuned))
+    for t in tuned if args.propose else ():
+        if hasattr(t.report, "gains"):
+            print(f"[{t.instance}] proposed: " + " ".join(
+                f"--set {t.instance}.{k}[{i + 1}]={x:.6g}" for k in ("Kp", "Kd", "Lp1", "Lp2")
+                for i, x in enumerate(getattr(t.report.gains, k))))
     unstable = [t.instance for t in tuned if not t.stable]
     if unstable:
         print(f"orchestrator: warning: unstable gains in {', '.join(unstable)} (see WARNING lines)", file=sys.stderr)

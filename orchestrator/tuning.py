@@ -405,8 +405,9 @@ def merged_parameters(instance) -> dict[str, object]:
     return values
 
 
-def tune_scenario(scenario, overrides: Sequence[str] = ()) -> list[TunedInstance]:
-    """Every slave controller of the scenario (found by FMU model name) checked with its merged parameters."""
+def tune_scenario(scenario, overrides: Sequence[str] = (), propose: bool = False) -> list[TunedInstance]:
+    """Every slave controller of the scenario (found by FMU model name) checked with its merged parameters;
+    propose: rigid controllers get proposed gains (propose_rigid_gains) instead of their own, checked alike."""
     from .errors import ScenarioError, ValidationError
     from .scenario import apply_overrides, build_system
     apply_overrides(scenario, list(overrides))
@@ -420,7 +421,8 @@ def tune_scenario(scenario, overrides: Sequence[str] = ()) -> list[TunedInstance
         if model in FLEX_CONTROLLERS:
             tuned.append(TunedInstance(inst.name, model, _flex_instance_report(system, inst)))
         elif model in RIGID_CONTROLLERS or _is_chain_controller(inst):
-            tuned.append(TunedInstance(inst.name, model, _rigid_instance_report(system, inst, step, scenario.file)))
+            tuned.append(TunedInstance(inst.name, model, _rigid_instance_report(system, inst, step, scenario.file,
+                                                                                propose)))
     if not tuned:
         known = ", ".join([*FLEX_CONTROLLERS, *RIGID_CONTROLLERS])
         raise ScenarioError(str(scenario.file), "instances", f"no slave controller to tune (looked for FMUs {known})")
@@ -464,7 +466,7 @@ def _flex_instance_report(system, inst) -> FlexReport:
     return flex_report(gains, amplitude, omega)
 
 
-def _rigid_instance_report(system, inst, step: float, file) -> RigidReport:
+def _rigid_instance_report(system, inst, step: float, file, propose: bool = False) -> RigidReport:
     from .errors import ScenarioError
     values = merged_parameters(inst)
     n, mass_matrix, gravity_jacobian = RIGID_CONTROLLERS.get(inst.description.model_identifier) \
@@ -480,6 +482,10 @@ def _rigid_instance_report(system, inst, step: float, file) -> RigidReport:
     plant_values = merged_parameters(plant)
     q0 = [float(plant_values[f"q0[{i}]"]) for i in range(1, n + 1)]
     model = {k: float(v) for k, v in values.items() if not isinstance(v, bool)}
+    if propose:   # the proposal's own report, linearized at the same configuration
+        plant_substeps = int(plant_values.get("n_substeps", 1))
+        gains, _ = propose_rigid_gains(mass_matrix(model, q0), step, gravity_jacobian(model, q0),
+                                       plant_substeps=plant_substeps)
     return rigid_report(mass_matrix(model, q0), gains, step, q0, inst.description.model_identifier,
                         int(plant_values.get("n_substeps", 1)), int(values.get("n_substeps", 1)),
                         gravity_jacobian(model, q0))

@@ -3,7 +3,15 @@ import pathlib
 import tomllib
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
-TABLES = {p.parent.name: tomllib.loads(p.read_text()) for p in sorted((ROOT / "fmus").glob("*/variables.toml"))}
+# Hand-written tables, plus the tables `make robots` generates from URDFs (build/robots/<Robot>/<Name>/) of
+# SUITE_ROBOTS: the Panda, the largest (7 joints); the UR5's FMUs come from the same code with other data and are
+# checked by tests/robot (pinocchio free fall), which keeps the valgrind runs of this suite modest.
+SUITE_ROBOTS = ("Panda",)
+GENERATED = sorted((ROOT / "build" / "robots").glob("*/*/variables.toml"))
+TABLE_FILES = sorted((ROOT / "fmus").glob("*/variables.toml")) + [p for p in GENERATED
+                                                                  if p.parent.parent.name in SUITE_ROBOTS]
+TABLES = {p.parent.name: tomllib.loads(p.read_text()) for p in TABLE_FILES}
+NOT_IN_SUITE = {p.parent.name for p in GENERATED if p.parent.parent.name not in SUITE_ROBOTS}
 NAMES = sorted(TABLES)
 ARCHIVES = [(name, fmi) for name in NAMES for fmi in (2, 3)]
 ARCHIVE_IDS = [f"{name}-fmi{fmi}" for name, fmi in ARCHIVES]

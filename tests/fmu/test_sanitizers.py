@@ -49,7 +49,7 @@ VALGRIND = ["valgrind", "--leak-check=full", "--errors-for-leak-kinds=definite,i
 
 def archives(dist: pathlib.Path) -> list[tuple[str, int]]:
     """Every FMU expected from fmus/*/variables.toml, plus any other archive present in dist."""
-    found = {(p.stem, int(p.parent.name[3:])) for p in dist.glob("fmi[23]/*.fmu")}
+    found = {(p.stem, int(p.parent.name[3:])) for p in dist.glob("fmi[23]/*.fmu") if p.stem not in fmus.NOT_IN_SUITE}
     return sorted(set(fmus.ARCHIVES) | found)
 
 

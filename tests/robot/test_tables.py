@@ -1,0 +1,72 @@
+"""Generated FMUs have the interface of the hand-written rigid ones, take their data from the URDF, and the
+generated master checks its trajectory against the URDF limits."""
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+
+from orchestrator.robot.build import scenario_text
+from orchestrator.robot.examples import example_urdf
+from orchestrator.robot.tables import ARM2_ROBOT, ROLES
+from orchestrator.robot.urdf import load_chain
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def table(name: str) -> dict:
+    return {v["name"]: v for v in tomllib.loads((ROOT / "fmus" / name / "variables.toml").read_text())["variable"]}
+
+
+def generated(robot: str, role: str) -> dict:
+    path = ROOT / "build" / "robots" / robot / f"{robot}{role}" / "variables.toml"
+    if not path.is_file():
+        pytest.fail(f"{path.relative_to(ROOT)} is missing: run `make robots`")
+    return {v["name"]: v for v in tomllib.loads(path.read_text())["variable"]}
+
+
+@pytest.mark.parametrize("role", ROLES)
+@pytest.mark.parametrize("robot", ["Panda", "UR5"])
+def test_generated_interface_is_the_hand_written_one(robot, role):
+    hand, gen = table(f"Arm2{role}"), generated(robot, role)
+    for name, v in hand.items():
+        if name in ARM2_ROBOT:
+            continue
+        assert name in gen, name
+        for key in ("causality", "type", "vector", "unit"):
+            assert gen[name].get(key) == v.get(key), (name, key)
+
+
+def test_panda_data_comes_from_the_urdf():
+    chain = load_chain(example_urdf("panda"), tip="panda_link8")
+    plant, controller = generated("Panda", "SlavePlant"), generated("Panda", "SlaveController")
+    master = generated("Panda", "MasterRobot")
+    assert np.allclose(master["mass"]["start"], [j.mass for j in chain.joints])
+    assert np.allclose(plant["mass"]["start"], 1.15 * np.array(master["mass"]["start"]))
+    assert controller["mass"]["start"] == plant["mass"]["start"]
+    assert master["tau_max"]["start"] == [87.0] * 4 + [12.0] * 3            # <limit effort>
+    assert master["q_min"]["start"][3] == -3.0718 and master["q_max"]["start"][5] == 3.7525
+    assert plant["Bv"]["start"] == [0.003] * 7                              # <dynamics damping>
+    assert master["q0"]["start"] == master["traj_offset"]["start"]
+
+
+def test_committed_scenarios_are_the_generated_skeletons():
+    for name, robot, kwargs in (("Panda", "panda", {"tip": "panda_link8"}), ("UR5", "ur5", {})):
+        chain = load_chain(example_urdf(robot), **kwargs)
+        committed = (ROOT / "scenarios" / f"{name.lower()}.toml").read_text()
+        assert committed == scenario_text(chain, name, 2, 0.0005, 1.15)
+
+
+def test_master_rejects_a_trajectory_outside_the_limits():
+    path = ROOT / "fmus" / "dist" / "fmi2" / "PandaMasterRobot.fmu"
+    # joint 4 in [-3.0718, -0.0698], offset -1.5708: an amplitude of 1.6 leaves the range
+    messages = []
+    with pytest.raises(Exception, match="ExitInitializationMode"):
+        simulate_fmu(str(path), stop_time=0.01, step_size=0.001, start_values={"traj_a1[4]": 1.6},
+                     logger=lambda *args: messages.append(args[-1].decode()))
+    assert any("trajectory of joint 4 leaves the joint limits" in m for m in messages), messages
+    ok = simulate_fmu(str(path), stop_time=0.01, step_size=0.001, start_values={"traj_a1[4]": 1.4})
+    assert len(ok["time"]) > 1
