@@ -1,8 +1,2 @@
-/* Private state of Flex1MasterRobot. */
-#ifndef BINDING_H
-#define BINDING_H
-#include "flex/flexible_joint.h"
-typedef struct {
-    double x[FLEX_NX];   /* q, q', theta, theta' */
-} ModelInternal;
-#endif
+/* Private state: see shared/flex_plant_state.h. */
+#include "flex_plant_state.h"
