@@ -78,7 +78,10 @@ def _parser() -> argparse.ArgumentParser:
     rbuild.add_argument("--step", type=float, default=0.0005, help="communication step for the gains (s)")
     rbuild.add_argument("--slave-mass-scale", type=float, default=1.15, dest="slave_mass_scale",
                         help="slave link masses and inertias = master's x this (default 1.15)")
-    rbuild.add_argument("--flexible", action="store_true", help="flexible-joint family (not available yet)")
+    rbuild.add_argument("--flexible", action="store_true",
+                        help="flexible-joint family: controller (17)-(24) (K, J, B from --flex-params)")
+    rbuild.add_argument("--flex-params", type=Path, dest="flex_params",
+                        help="TOML with K, J, B per joint (default: <urdf>.flex.toml next to the URDF)")
     rbuild.add_argument("--dist", type=Path, help="FMU output folder (default fmus/dist)")
     rbuild.add_argument("--scenario", type=Path, help="scenario skeleton (default scenarios/<name>.toml)")
     rbuild.add_argument("--force", action="store_true", help="overwrite an existing scenario skeleton")
@@ -257,14 +260,11 @@ def _command_export(args) -> int:
 
 
 def _command_robot(args) -> int:
-    from .errors import RobotError
     from .robot.build import DEFAULT_CFLAGS, BuildOptions, build_robot
-    if args.flexible:
-        raise RobotError(str(args.urdf), "--flexible: the flexible-joint family of generated robots is not "
-                                         "available yet (rigid only)")
     options = BuildOptions(name=args.name, joints=tuple(j.strip() for j in args.joints.split(",") if j.strip())
                            if args.joints else None, tip=args.tip, fmi=tuple(args.fmi or (2, 3)), step=args.step,
                            slave_mass_scale=args.slave_mass_scale, scenario=args.scenario, force=args.force,
+                           flexible=args.flexible, flex_params=args.flex_params,
                            cflags=args.cflags or DEFAULT_CFLAGS, ldflags=args.ldflags,
                            **({"dist": args.dist} if args.dist else {}))
     result = build_robot(args.urdf, options)
@@ -274,7 +274,9 @@ def _command_robot(args) -> int:
     for path in result.fmus:
         print(f"fmu:      {path}")
     print(f"scenario: {result.scenario}" + ("" if result.scenario_written else " (exists, kept; --force rewrites)"))
-    print(f"gains: spectral radius of the sampled slave loop at h = {options.step:g} s: {result.spectral_radius:.6f}")
+    if not options.flexible:
+        print(f"gains: spectral radius of the sampled slave loop at h = {options.step:g} s: "
+              f"{result.spectral_radius:.6f}")
     print(f"build time: {result.seconds:.1f} s")
     return 0
 

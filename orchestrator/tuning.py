@@ -418,7 +418,7 @@ def tune_scenario(scenario, overrides: Sequence[str] = (), propose: bool = False
     tuned = []
     for inst in system.instances.values():
         model = inst.description.model_identifier
-        if model in FLEX_CONTROLLERS:
+        if model in FLEX_CONTROLLERS or (_is_chain_controller(inst) and "gamma1" in inst.description.variables):
             tuned.append(TunedInstance(inst.name, model, _flex_instance_report(system, inst)))
         elif model in RIGID_CONTROLLERS or _is_chain_controller(inst):
             tuned.append(TunedInstance(inst.name, model, _rigid_instance_report(system, inst, step, scenario.file,
@@ -463,6 +463,10 @@ def _flex_instance_report(system, inst) -> FlexReport:
         master_values = merged_parameters(master)
         amplitude = float(master_values.get("q_d_amplitude", amplitude))
         omega = float(master_values.get("q_d_omega", omega))
+        joints = [k for k in master_values if k.startswith("q_d_amplitude[")]   # generated: one per joint
+        if joints:   # the largest predicted amplitude over the joints
+            pairs = [(float(master_values[k]), float(master_values[k.replace("amplitude", "omega")])) for k in joints]
+            amplitude, omega = max(pairs, key=lambda p: p[0] * p[1] ** 4)
     return flex_report(gains, amplitude, omega)
 
 

@@ -37,6 +37,8 @@ class BuildOptions:
     tables: Path = ROOT / "build" / "robots"
     scenario: Path | None = None          # default scenarios/<name>.toml; never overwritten without force
     force: bool = False
+    flexible: bool = False                # flexible-joint family (17)-(24) instead of the rigid (2)-(8)
+    flex_params: Path | None = None       # K, J, B per joint (orchestrator.robot.flex)
     cc: str = "gcc"
     cflags: str = DEFAULT_CFLAGS
     ldflags: str = ""
@@ -74,9 +76,66 @@ def _gains(chain: Chain, options: BuildOptions, q0_master: list[float], q0_slave
     return gains, report.spectral_radius
 
 
+def _flex_tables(chain: Chain, options: BuildOptions, q0_master: list[float], q0_slave: list[float]):
+    """The flexible family's tables: rotors start where the springs hold the links at rest,
+    theta(0) = q(0) + K^-1 g(q(0)) (master with its masses, slave with its own), observers at the slave's start."""
+    from .chainlib import ChainModel
+    from .flex import FLEX_BINDING, flex_role_table, load_flex_params
+    from .tables import readme, write_role
+    flex = load_flex_params(chain, options.flex_params)
+    source = str(options.flex_params) if options.flex_params else (
+        "the URDF's <dynamics K> with the TOML next to it" if Path(chain.file).with_suffix(".flex.toml").is_file()
+        else "the URDF's <dynamics K>")
+    K = np.array(flex["K"])
+    g_master = ChainModel(chain_values(chain), -chain.gravity[2]).gravity(q0_master)
+    g_slave = ChainModel(chain_values(chain, options.slave_mass_scale), -chain.gravity[2]).gravity(q0_slave)
+    theta_master = list(np.array(q0_master) + g_master / K)
+    theta_slave = list(np.array(q0_slave) + g_slave / K)
+    starts = {"MasterRobot": {"q0": q0_master, "theta0": theta_master},
+              "SlavePlant": {"q0": q0_slave, "theta0": theta_slave},
+              "SlaveController": {"q_hat0": q0_slave, "theta_hat0": theta_slave}}
+    folders = {}
+    for role in ROLES:
+        table = flex_role_table(chain, options.name, role, flex, starts[role], options.step,
+                                options.slave_mass_scale)
+        text = readme(chain, role) + f"Flexible joints (1)-(3): K = {flex['K']}, J = {flex['J']}, B = {flex['B']} " \
+                                     f"(from {source}).\n"
+        folders[role] = write_role(options.tables / options.name, f"{options.name}{role}", table, FLEX_BINDING[role],
+                                   text)
+    return folders, source
+
+
 def _fmi_headers() -> str:
     import fmpy
     return str(Path(fmpy.__file__).parent / "c-code")
+
+
+def scenario_name(name: str) -> str:
+    """Panda -> panda, UR5 -> ur5, PandaFlex -> panda_flex."""
+    return re.sub(r"(?<=[a-z0-9])(?=[A-Z][a-z])", "_", name).lower()
+
+
+FLEX_RECORDING = '''[recording]
+interval = 0.001
+variables = ["master.q_ref", "master.q", "master.tau", "slave.q", "slave.theta", "controller.e", "controller.tau",
+             "controller.e_hat", "controller.q_hat", "controller.theta_hat"]
+'''
+
+
+def flex_scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: float, flex_source: str) -> str:
+    text = scenario_text(chain, name, fmi, step, scale)
+    head, _, rest = text.partition("name = ")
+    head = (f"# Flexible-joint synchronization (seed \"flexible_joint_synchronization\") on the {chain.n}-joint robot\n"
+            f"# '{chain.robot}' with elastic joints, generated from {Path(chain.file).name} by `orchestrator robot build "
+            f"--name {name} --flexible`\n# (chain {chain.base} -> {chain.tip}; K, J, B: {flex_source}). Master: feedback "
+            f"linearization (9)-(12) and tracking (15);\n# slave = the same robot with link masses and inertias x "
+            f"{scale:g}; slave controller (17)-(24) with the gains of §8.\n")
+    rest = rest.replace("rigid master-slave", "flexible-joint").replace("coordinated with the master",
+                                                                           "synchronized with the master")
+    body = "name = " + rest
+    start = body.index("[recording]")
+    end = body.index("[metrics]")
+    return head + body[:start] + FLEX_RECORDING + "\n" + body[end:]
 
 
 def scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: float) -> str:
@@ -87,7 +146,7 @@ def scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: float) 
 # (chain {chain.base} -> {chain.tip}). Master under its sampled joint PID tracking q_d = offset + sum a_k sin(k w t);
 # slave = the same robot with link masses and inertias x {scale:g}; slave controller (2), (4), (6), (8) with its
 # model = the slave's parameters and the gains proposed by `orchestrator tune` at the step below.
-name = "{name.lower()}"
+name = "{scenario_name(name)}"
 description = "{name}: generated {n}-joint robot, slave coordinated with the master from position measurements only"
 
 [algorithm]
@@ -139,9 +198,13 @@ def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
     traj = default_trajectory(chain)
     q0_master = list(traj["traj_offset"])
     q0_slave = _slave_start(chain, q0_master)
-    gains, rho = _gains(chain, options, q0_master, q0_slave)
-    folders = write_tables(chain, options.name, options.tables / options.name, gains, q0_master, q0_slave,
-                           options.step, options.slave_mass_scale)
+    if options.flexible:
+        folders, flex_source = _flex_tables(chain, options, q0_master, q0_slave)
+        rho = float("nan")
+    else:
+        gains, rho = _gains(chain, options, q0_master, q0_slave)
+        folders = write_tables(chain, options.name, options.tables / options.name, gains, q0_master, q0_slave,
+                               options.step, options.slave_mass_scale)
     built = []
     for fmi in options.fmi:
         for role in ROLES:
@@ -155,10 +218,12 @@ def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
                 raise RobotError(str(urdf), f"building {fmu_name} (FMI {fmi}) failed:\n"
                                             f"{(result.stdout + result.stderr).strip()[-2000:]}")
             built.append(out)
-    scenario = options.scenario or ROOT / "scenarios" / f"{options.name.lower()}.toml"
+    scenario = options.scenario or ROOT / "scenarios" / f"{scenario_name(options.name)}.toml"
     written = options.force or not scenario.exists()
     if written:
         scenario.parent.mkdir(parents=True, exist_ok=True)
-        scenario.write_text(scenario_text(chain, options.name, options.fmi[0], options.step,
+        scenario.write_text(flex_scenario_text(chain, options.name, options.fmi[0], options.step,
+                                               options.slave_mass_scale, flex_source) if options.flexible else
+                            scenario_text(chain, options.name, options.fmi[0], options.step,
                                           options.slave_mass_scale))
     return BuildResult(chain, tuple(built), scenario, written, time.perf_counter() - start, rho)

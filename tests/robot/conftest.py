@@ -24,3 +24,21 @@ def pinocchio_model(path, locked_names=(), mass_scale: float = 1.0):
             full.inertias[i] = pin.Inertia(inertia.mass * mass_scale, inertia.lever,
                                            np.asarray(inertia.inertia) * mass_scale)
     return full
+
+
+def run_generated(robot: str, scenario_name: str, out, overrides=()):
+    """Runs scenarios/<scenario_name>.toml of a generated robot (no CSV, no plots); (memory, summary)."""
+    from pathlib import Path
+
+    from orchestrator.execution import run_scenario
+    from orchestrator.scenario import load_scenario
+    root = Path(__file__).resolve().parents[2]
+    for role in ("MasterRobot", "SlavePlant", "SlaveController"):
+        if not (root / "fmus" / "dist" / "fmi2" / f"{robot}{role}.fmu").is_file():
+            pytest.fail(f"the {robot} FMUs are missing: run `make robots`")
+    scenario = load_scenario(root / "scenarios" / f"{scenario_name}.toml")
+    scenario.write_csv = False
+    scenario.write_plots = False
+    result, memory, summary = run_scenario(scenario, out, list(overrides))
+    assert result.completed, result.error
+    return memory, summary

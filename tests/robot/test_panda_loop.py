@@ -8,23 +8,15 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
-import pytest
+
+from tests.robot.conftest import run_generated
 
 ROOT = Path(__file__).resolve().parents[2]
 JOINTS = 7
 
 
 def run(out: Path, overrides=()):
-    from orchestrator.execution import run_scenario
-    from orchestrator.scenario import load_scenario
-    for role in ("MasterRobot", "SlavePlant", "SlaveController"):
-        if not (ROOT / "fmus" / "dist" / "fmi2" / f"Panda{role}.fmu").is_file():
-            pytest.fail("the Panda FMUs are missing: run `make robots`")
-    scenario = load_scenario(ROOT / "scenarios" / "panda.toml")
-    scenario.write_csv = False
-    scenario.write_plots = False
-    result, memory, summary = run_scenario(scenario, out, list(overrides))
-    assert result.completed, result.error
+    memory, summary = run_generated("Panda", "panda", out, overrides)
     return memory, [j["max_abs_error_last_half"] for j in summary["metrics"]["joints"]]
 
 

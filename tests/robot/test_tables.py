@@ -70,3 +70,35 @@ def test_master_rejects_a_trajectory_outside_the_limits():
     assert any("trajectory of joint 4 leaves the joint limits" in m for m in messages), messages
     ok = simulate_fmu(str(path), stop_time=0.01, step_size=0.001, start_values={"traj_a1[4]": 1.4})
     assert len(ok["time"]) > 1
+
+
+@pytest.mark.parametrize("role", ROLES)
+def test_generated_flexible_interface_is_the_flex1_one(role):
+    from orchestrator.robot.flex import FLEX1_ROBOT
+    hand, gen = table(f"Flex1{role}"), generated("PandaFlex", role)
+    for name, v in hand.items():
+        if name in FLEX1_ROBOT:
+            continue
+        assert name in gen, name
+        for key in ("causality", "type", "vector", "unit"):
+            assert gen[name].get(key) == v.get(key), (name, key)
+    assert gen["K"]["start"] == [7000.0] * 7
+
+
+def test_committed_flexible_scenario_is_the_generated_skeleton():
+    from orchestrator.robot.build import flex_scenario_text
+    chain = load_chain(example_urdf("panda"), tip="panda_link8")
+    committed = (ROOT / "scenarios" / "panda_flex.toml").read_text()
+    assert committed == flex_scenario_text(chain, "PandaFlex", 2, 0.0005, 1.15, "robots/panda.flex.toml")
+
+
+def test_flexible_rotors_start_where_the_springs_hold_gravity():
+    """theta0 = q0 + K^-1 g(q0) with pinocchio's g of the slave (masses x 1.15)."""
+    import pinocchio as pin
+    from tests.robot.conftest import pinocchio_model
+    chain = load_chain(example_urdf("panda"), tip="panda_link8")
+    plant = generated("PandaFlex", "SlavePlant")
+    model = pinocchio_model(example_urdf("panda"), chain.locked, 1.15)
+    q0 = np.array(plant["q0"]["start"])
+    g = pin.computeGeneralizedGravity(model, model.createData(), q0)
+    assert np.allclose(plant["theta0"]["start"], q0 + g / 7000.0, rtol=0, atol=1e-12)

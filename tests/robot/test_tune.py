@@ -41,3 +41,13 @@ def test_proposal_backs_off_at_a_long_step(capsys):
     assert proposed.stable and proposed.report.spectral_radius < 1.0
     assert main(["tune", str(ROOT / "scenarios" / "panda.toml"), "--propose"]) == 0
     assert "--set controller.Kp[7]=" in capsys.readouterr().out
+
+
+def test_tune_checks_the_generated_flexible_controller():
+    """§7 checks for the elastic Panda: lambda(s) Hurwitz with the §8 gains, the predicted amplitude taken for
+    the joint with the largest a w^4 (0.2 rad at 2 pi 0.2 rad/s)."""
+    from orchestrator.tuning import FlexGains, flex_ultimate_amplitude
+    [tuned] = tune_scenario(load_scenario(ROOT / "scenarios" / "panda_flex.toml"))
+    assert tuned.stable and tuned.report.hurwitz
+    expected = flex_ultimate_amplitude(FlexGains.from_parameters({}), 0.2, 2 * np.pi * 0.2)
+    assert tuned.format().count(f"{expected:.6g}") == 1

@@ -72,13 +72,40 @@ def test_cli_exits_nonzero_and_writes_nothing(case, tmp_path, capsys):
     assert not dist.exists() and not scenario.exists()
 
 
-def test_not_a_urdf_and_flexible_are_clear_errors(tmp_path, capsys):
+def test_not_a_urdf_and_a_bad_name_are_clear_errors(tmp_path, capsys):
     bad = tmp_path / "bad.urdf"
     bad.write_text("<robot name='x'><link name='a'>")
     assert main(["robot", "build", str(bad), "--name", "Bad", "--dist", str(tmp_path / "d")]) == RobotError.exit_code
     assert "not a readable URDF" in capsys.readouterr().err
     good = urdfs.write(tmp_path / "good.urdf", BASE)
-    assert main(["robot", "build", str(good), "--name", "Bad", "--flexible", "--dist", str(tmp_path / "d")]) != 0
-    assert "--flexible" in capsys.readouterr().err
     assert main(["robot", "build", str(good), "--name", "bad name", "--dist", str(tmp_path / "d")]) != 0
     assert not (tmp_path / "d").exists()
+
+
+@pytest.mark.parametrize("text, words", [
+    ("[default]\nK = 100.0\nB = 1.0\n", ["joint 'j1'", "no J"]),
+    ("[default]\nK = 100.0\nJ = -1.0\nB = 1.0\n", ["joint 'j1'", "J = -1.0"]),
+    ("[default]\nK = 100.0\nJ = 1.0\nB = 1.0\n[joints.elbow]\nJ = 2.0\n", ["[joints.elbow]", "not a moving joint"]),
+    ("[default]\nK = 100.0\nJ = 1.0\nB = 1.0\nstiffness = 3\n", ["unknown keys", "stiffness"]),
+    ("[default\n", ["flexible-joint parameters"]),
+], ids=["missing-J", "negative-J", "unknown-joint", "unknown-key", "bad-toml"])
+def test_bad_flexible_parameters_are_rejected(text, words, tmp_path):
+    from orchestrator.robot.flex import load_flex_params
+    params = tmp_path / "flex.toml"
+    params.write_text(text)
+    chain = load_chain(urdfs.write(tmp_path / "ok.urdf", BASE))
+    with pytest.raises(RobotError) as info:
+        load_flex_params(chain, params)
+    assert str(params) in str(info.value)
+    for word in words:
+        assert word in str(info.value), (word, str(info.value))
+
+
+def test_flexible_without_stiffness_names_the_joint_and_writes_nothing(tmp_path, capsys):
+    good = urdfs.write(tmp_path / "good.urdf", BASE)   # no <dynamics K>, no good.flex.toml
+    argv = ["robot", "build", str(good), "--name", "Bad", "--flexible", "--dist", str(tmp_path / "d"),
+            "--scenario", str(tmp_path / "s.toml")]
+    assert main(argv) == RobotError.exit_code
+    err = capsys.readouterr().err
+    assert "joint 'j1': no K" in err and "Traceback" not in err
+    assert not (tmp_path / "d").exists() and not (tmp_path / "s.toml").exists()
