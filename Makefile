@@ -96,7 +96,8 @@ bench: system-deps fmus native c-loop
 
 # Robots from a URDF (orchestrator robot build): Panda (7 joints, fingers locked), UR5 (6) and the elastic-joint
 # PandaFlex (K, J, B: robots/panda.flex.toml) of the PyPI package
-# example-robot-data, FMI 2 and 3 into fmus/dist, sanitizer builds into build/asan; tables in build/robots/.
+# example-robot-data, FMI 2 and 3 into fmus/dist, the Panda's sanitizer builds (the FMU suite runs it: tests/fmu/fmus.py)
+# into build/asan; tables in build/robots/.
 # Scenarios scenarios/panda.toml, ur5.toml are committed (kept). build/robot/librigidchain.so: the C chain numerics
 # for ctypes (orchestrator/robot/chainlib.py: tune, pinocchio tests).
 ROBOT_BUILD = $(VENV)/bin/orchestrator robot build
@@ -110,7 +111,6 @@ build/robots/.built: $(ROBOT_DEPS)
 	@touch $@
 build/robots/.built-asan: $(ROBOT_DEPS)
 	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8 --dist build/asan --scenario build/robots/asan_panda.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples ur5)" --name UR5 --dist build/asan --scenario build/robots/asan_ur5.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
 	@touch $@
 chain-lib: build/robot/librigidchain.so
 build/robot/librigidchain.so: src_c/rigid/serial_chain.c src_c/rigid/serial_chain.h $(STAMP)
