@@ -54,8 +54,7 @@ def _parser() -> argparse.ArgumentParser:
     tune.add_argument("--propose", action="store_true",
                       help="rigid controllers: propose stable gains (2), (4), (6) at the scenario's step")
 
-    info = commands.add_parser("info", help="describe an FMU")
-    info.add_argument("fmu", type=Path)
+    info = commands.add_parser("info", help="describe an FMU (a file or a built FMU's name); no FMU: the installation")
 
     hil = commands.add_parser("hil", help="run a scenario with a [can] bus as separate processes in real time")
     hil.add_argument("scenario", type=Path)
@@ -83,7 +82,8 @@ def _parser() -> argparse.ArgumentParser:
     rbuild.add_argument("--flex-params", type=Path, dest="flex_params",
                         help="TOML with K, J, B per joint (default: <urdf>.flex.toml next to the URDF)")
     rbuild.add_argument("--dist", type=Path, help="FMU output folder (default fmus/dist)")
-    rbuild.add_argument("--scenario", type=Path, help="scenario skeleton (default scenarios/<name>.toml)")
+    rbuild.add_argument("--scenario", type=Path, dest="skeleton",
+                        help="scenario skeleton to write (default scenarios/<name>.toml)")
     rbuild.add_argument("--force", action="store_true", help="overwrite an existing scenario skeleton")
     rbuild.add_argument("--cflags", help="C flags of the FMU binaries (default: fmubuild's)")
     rbuild.add_argument("--ldflags", default="")
@@ -91,6 +91,7 @@ def _parser() -> argparse.ArgumentParser:
     export = commands.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive")
     export.add_argument("scenario", type=Path)
     export.add_argument("output", type=Path)
+    _add_package_commands(parser, commands, info)
     return parser
 
 
@@ -263,7 +264,7 @@ def _command_robot(args) -> int:
     from .robot.build import DEFAULT_CFLAGS, BuildOptions, build_robot
     options = BuildOptions(name=args.name, joints=tuple(j.strip() for j in args.joints.split(",") if j.strip())
                            if args.joints else None, tip=args.tip, fmi=tuple(args.fmi or (2, 3)), step=args.step,
-                           slave_mass_scale=args.slave_mass_scale, scenario=args.scenario, force=args.force,
+                           slave_mass_scale=args.slave_mass_scale, scenario=args.skeleton, force=args.force,
                            flexible=args.flexible, flex_params=args.flex_params,
                            cflags=args.cflags or DEFAULT_CFLAGS, ldflags=args.ldflags,
                            **({"dist": args.dist} if args.dist else {}))
@@ -281,12 +282,64 @@ def _command_robot(args) -> int:
     return 0
 
 
-COMMANDS = {"run": _command_run, "robot": _command_robot, "validate": _command_validate, "tune": _command_tune, "sweep": _command_sweep,
-            "info": _command_info, "export-ssp": _command_export, "hil": _command_hil}
+# ---------------------------------------------------------------- the installed package (issue 15)
+# --version, `fmus`, `info` without an FMU, names of shipped scenarios and FMUs (orchestrator/resources.py).
+
+def _add_package_commands(parser: argparse.ArgumentParser, commands, info: argparse.ArgumentParser) -> None:
+    from . import __version__
+    parser.add_argument("--version", action="version", version=f"orchestrator (robosync) {__version__}")
+    info.add_argument("fmu", type=Path, nargs="?",
+                      help="an .fmu file, or a built FMU's name (Flex1SlaveController, fmi3/Flex1SlaveController)")
+    fmus = commands.add_parser("fmus", help="list the built FMUs, or copy them out with --out DIR")
+    fmus.add_argument("--out", type=Path, metavar="DIR", help="copy them into DIR/fmi2/ and DIR/fmi3/")
+    fmus.add_argument("--fmi", choices=("2", "3"), action="append", dest="versions",
+                      help="only this FMI version (repeatable; default both)")
+
+
+def _resolve_names(args) -> None:
+    """A shipped scenario's or FMU's name in place of a path (`orchestrator run flex1`)."""
+    from .resources import find_fmu, find_scenario
+    if getattr(args, "scenario", None) is not None:
+        args.scenario = find_scenario(args.scenario)
+    if getattr(args, "fmu", None) is not None:
+        args.fmu = find_fmu(args.fmu)
+
+
+def _command_fmus(args) -> int:
+    from .resources import ResourceError, copy_fmus, fmu_files, fmus_dir
+    versions = tuple(f"fmi{v}" for v in (args.versions or ("2", "3")))
+    files = copy_fmus(args.out, versions) if args.out is not None else \
+        [f for f in fmu_files() if f.parent.name in versions]
+    if not files:
+        raise ResourceError(f"no built FMUs in {fmus_dir()} (in a clone: `make fmus`)")
+    for path in files:
+        print(path)
+    return 0
+
+
+def _command_installation(args) -> int:
+    from . import __version__
+    from .resources import data_root, fmu_files, is_installed, native_library_path, scenario_names
+    native = native_library_path()
+    print(f"robosync {__version__} ({'installed package' if is_installed() else 'repository'}: {data_root()})")
+    print(f"scenarios: {', '.join(scenario_names()) or '(none)'}")
+    print(f"FMUs: {len(fmu_files())} ({', '.join(sorted({f.stem for f in fmu_files()})) or 'none: make fmus'})")
+    print(f"native stepping library: {native if native.is_file() else 'not built (stepping in Python)'}")
+    return 0
+
+
+def _command_info_or_installation(args) -> int:
+    return _command_info(args) if args.fmu is not None else _command_installation(args)
+
+
+COMMANDS = {"run": _command_run, "validate": _command_validate, "tune": _command_tune, "sweep": _command_sweep,
+            "info": _command_info_or_installation, "export-ssp": _command_export, "hil": _command_hil,
+            "fmus": _command_fmus, "robot": _command_robot}
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    _resolve_names(args)
     try:
         return COMMANDS[args.command](args)
     except OrchestratorError as e:
