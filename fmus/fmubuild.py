@@ -601,7 +601,7 @@ def stage_sources(t: FmuTable, fmi: int, staging: pathlib.Path, scalar: bool = F
         target = staging / name
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(SRC_C / name, target)
-    shared = t.folder.parent / "shared"   # role templates and family adapters of the rigid FMUs
+    shared = ROOT / "fmus" / "shared"   # role templates and family adapters of the rigid FMUs
     for extra in sorted(t.folder.iterdir()) + sorted(shared.glob("*.h")):
         if extra.suffix in (".c", ".h"):
             shutil.copy2(extra, staging / extra.name)
@@ -634,11 +634,12 @@ def compile_binaries(jobs: list[tuple[str, list[str]]]) -> None:
 
 
 def build(name: str, fmi: int, out: pathlib.Path, compilers: dict[str, str], cflags: str, ldflags: str,
-          fmi_headers: str, scalar: bool = False) -> None:
-    """compilers: platform tuple -> C compiler (one binary each). scalar: FMI 3 with scalar variables."""
-    table = load_table(ROOT / "fmus" / name)
+          fmi_headers: str, scalar: bool = False, table_dir: pathlib.Path | None = None) -> None:
+    """compilers: platform tuple -> C compiler (one binary each). scalar: FMI 3 with scalar variables.
+    table_dir: a generated table (orchestrator robot); default fmus/NAME."""
+    table = load_table(table_dir or ROOT / "fmus" / name)
     if table.name != name:
-        raise TableError(f"fmus/{name}/variables.toml: [fmu] name is '{table.name}', expected '{name}'")
+        raise TableError(f"{table.folder}/variables.toml: [fmu] name is '{table.name}', expected '{name}'")
     if scalar:   # another interface: another instantiation token
         table = dataclasses.replace(table, guid="{" + str(uuid.uuid5(uuid.NAMESPACE_URL, table.guid + ":scalar")) + "}")
     with tempfile.TemporaryDirectory() as tmp:
@@ -689,13 +690,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fmi3-scalar", action="store_true",
                         help="FMI 3 with scalar variables q[1], q[2], ... (importers without array support)")
     parser.add_argument("--fmi-headers", required=True)
+    parser.add_argument("--table", type=pathlib.Path, default=None,
+                        help="folder of a generated variables.toml (+ binding.c/.h, README.md); default fmus/NAME")
     args = parser.parse_args(argv)
     try:
         compilers = dict(args.platform) or {HOST_PLATFORM: args.cc}
         if args.fmi3_scalar and args.fmi != 3:
             parser.error("--fmi3-scalar needs --fmi 3")
         build(args.name, args.fmi, args.out, compilers, args.cflags, args.ldflags, args.fmi_headers,
-              args.fmi3_scalar)
+              args.fmi3_scalar, args.table)
     except TableError as exc:
         print(f"fmubuild: {exc}", file=sys.stderr)
         return 2

@@ -51,9 +51,10 @@ def _parser() -> argparse.ArgumentParser:
     tune.add_argument("scenario", type=Path)
     tune.add_argument("--set", action="append", default=[], dest="overrides", metavar="INSTANCE.VARIABLE=VALUE")
     tune.add_argument("--slaves", type=int, metavar="N", help="one master, N slaves (as for run)")
+    tune.add_argument("--propose", action="store_true",
+                      help="rigid controllers: propose stable gains (2), (4), (6) at the scenario's step")
 
-    info = commands.add_parser("info", help="describe an FMU")
-    info.add_argument("fmu", type=Path)
+    info = commands.add_parser("info", help="describe an FMU (a file or a built FMU's name); no FMU: the installation")
 
     hil = commands.add_parser("hil", help="run a scenario with a [can] bus as separate processes in real time")
     hil.add_argument("scenario", type=Path)
@@ -65,17 +66,43 @@ def _parser() -> argparse.ArgumentParser:
                      help="s a node waits for the others at the start before giving up (default 10)")
     hil.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
 
+    robot = commands.add_parser("robot", help="robots from a URDF: `robot build ROBOT.urdf --name Panda`")
+    robot_commands = robot.add_subparsers(dest="robot_command", required=True)
+    rbuild = robot_commands.add_parser("build", help="the three rigid FMUs and a scenario skeleton of a URDF chain")
+    rbuild.add_argument("urdf", type=Path)
+    rbuild.add_argument("--name", required=True, help="FMU name prefix, e.g. Panda -> PandaMasterRobot.fmu, ...")
+    rbuild.add_argument("--joints", help="comma-separated moving joints (the others are locked at 0)")
+    rbuild.add_argument("--tip", help="tip link of the chain (default: the last moving joint's child)")
+    rbuild.add_argument("--fmi", type=int, choices=(2, 3), action="append", help="FMI version (default: both)")
+    rbuild.add_argument("--step", type=float, default=0.0005, help="communication step for the gains (s)")
+    rbuild.add_argument("--slave-mass-scale", type=float, default=1.15, dest="slave_mass_scale",
+                        help="slave link masses and inertias = master's x this (default 1.15)")
+    rbuild.add_argument("--flexible", action="store_true",
+                        help="flexible-joint family: controller (17)-(24) (K, J, B from --flex-params)")
+    rbuild.add_argument("--flex-params", type=Path, dest="flex_params",
+                        help="TOML with K, J, B per joint (default: <urdf>.flex.toml next to the URDF)")
+    rbuild.add_argument("--dist", type=Path, help="FMU output folder (default fmus/dist)")
+    rbuild.add_argument("--scenario", type=Path, dest="skeleton",
+                        help="scenario skeleton to write (default scenarios/<name>.toml)")
+    rbuild.add_argument("--force", action="store_true", help="overwrite an existing scenario skeleton")
+    rbuild.add_argument("--cflags", help="C flags of the FMU binaries (default: fmubuild's)")
+    rbuild.add_argument("--ldflags", default="")
+
     export = commands.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive")
     export.add_argument("scenario", type=Path)
     export.add_argument("output", type=Path)
+    for command in (run, validate, tune):   # issue 14: SSP component sources stay inside the archive by default
+        command.add_argument("--allow-outside-sources", action="store_true", dest="allow_outside_sources",
+                             help="an .ssp may name FMU files outside itself (absolute or '../' sources)")
+    _add_package_commands(parser, commands, info)
     return parser
 
 
-def load_any(path: Path):
-    """A scenario from a .toml file or an .ssp archive."""
+def load_any(path: Path, allow_outside_sources: bool = False):
+    """A scenario from a .toml file or an .ssp archive (component sources confined unless allowed)."""
     if path.suffix.lower() == ".ssp":
         from .ssp import load_ssp
-        return load_ssp(path)
+        return load_ssp(path, allow_outside_sources)
     from .scenario import load_scenario
     return load_scenario(path)
 
@@ -83,7 +110,7 @@ def load_any(path: Path):
 def _command_run(args) -> int:
     from .execution import run_scenario
     from .recorder import ProgressBar
-    scenario = load_any(args.scenario)
+    scenario = load_any(args.scenario, args.allow_outside_sources)
     if args.stop_time is not None:
         scenario.stop_time = args.stop_time
     if args.step is not None:
@@ -118,7 +145,7 @@ def _command_run(args) -> int:
 def _command_validate(args) -> int:
     from .errors import ValidationError
     from .execution import prepare
-    scenario = load_any(args.scenario)
+    scenario = load_any(args.scenario, args.allow_outside_sources)
     try:
         system, recorded, settings = prepare(scenario, args.overrides)
     except ValidationError as e:
@@ -161,12 +188,17 @@ def _command_sweep(args) -> int:
 def _command_tune(args) -> int:
     """Print the checks of every slave controller; exit status 1 if any loop is unstable."""
     from .tuning import tune_scenario
-    scenario = load_any(args.scenario)
+    scenario = load_any(args.scenario, args.allow_outside_sources)
     if args.slaves is not None:
         from .fleet import check_slave_count
         scenario.fleet.slaves = check_slave_count(args.slaves, "--slaves", "N")
-    tuned = tune_scenario(scenario, args.overrides)
+    tuned = tune_scenario(scenario, args.overrides, propose=args.propose)
     print("\n\n".join(t.format() for t in tuned))
+    for t in tuned if args.propose else ():
+        if hasattr(t.report, "gains"):
+            print(f"[{t.instance}] proposed: " + " ".join(
+                f"--set {t.instance}.{k}[{i + 1}]={x:.6g}" for k in ("Kp", "Kd", "Lp1", "Lp2")
+                for i, x in enumerate(getattr(t.report.gains, k))))
     unstable = [t.instance for t in tuned if not t.stable]
     if unstable:
         print(f"orchestrator: warning: unstable gains in {', '.join(unstable)} (see WARNING lines)", file=sys.stderr)
@@ -231,12 +263,86 @@ def _command_export(args) -> int:
     return 0
 
 
+def _command_robot(args) -> int:
+    from .robot.build import DEFAULT_CFLAGS, BuildOptions, build_robot
+    options = BuildOptions(name=args.name, joints=tuple(j.strip() for j in args.joints.split(",") if j.strip())
+                           if args.joints else None, tip=args.tip, fmi=tuple(args.fmi or (2, 3)), step=args.step,
+                           slave_mass_scale=args.slave_mass_scale, scenario=args.skeleton, force=args.force,
+                           flexible=args.flexible, flex_params=args.flex_params,
+                           cflags=args.cflags or DEFAULT_CFLAGS, ldflags=args.ldflags,
+                           **({"dist": args.dist} if args.dist else {}))
+    result = build_robot(args.urdf, options)
+    chain = result.chain
+    print(f"{args.urdf}: {chain.n} joints {chain.base} -> {chain.tip}: {', '.join(j.name for j in chain.joints)}"
+          + (f"; locked at 0: {', '.join(chain.locked)}" if chain.locked else ""))
+    for path in result.fmus:
+        print(f"fmu:      {path}")
+    print(f"scenario: {result.scenario}" + ("" if result.scenario_written else " (exists, kept; --force rewrites)"))
+    if not options.flexible:
+        print(f"gains: spectral radius of the sampled slave loop at h = {options.step:g} s: "
+              f"{result.spectral_radius:.6f}")
+    print(f"build time: {result.seconds:.1f} s")
+    return 0
+
+
+# ---------------------------------------------------------------- the installed package (issue 15)
+# --version, `fmus`, `info` without an FMU, names of shipped scenarios and FMUs (orchestrator/resources.py).
+
+def _add_package_commands(parser: argparse.ArgumentParser, commands, info: argparse.ArgumentParser) -> None:
+    from . import __version__
+    parser.add_argument("--version", action="version", version=f"orchestrator (robosync) {__version__}")
+    info.add_argument("fmu", type=Path, nargs="?",
+                      help="an .fmu file, or a built FMU's name (Flex1SlaveController, fmi3/Flex1SlaveController)")
+    fmus = commands.add_parser("fmus", help="list the built FMUs, or copy them out with --out DIR")
+    fmus.add_argument("--out", type=Path, metavar="DIR", help="copy them into DIR/fmi2/ and DIR/fmi3/")
+    fmus.add_argument("--fmi", choices=("2", "3"), action="append", dest="versions",
+                      help="only this FMI version (repeatable; default both)")
+
+
+def _resolve_names(args) -> None:
+    """A shipped scenario's or FMU's name in place of a path (`orchestrator run flex1`)."""
+    from .resources import find_fmu, find_scenario
+    if getattr(args, "scenario", None) is not None:
+        args.scenario = find_scenario(args.scenario)
+    if getattr(args, "fmu", None) is not None:
+        args.fmu = find_fmu(args.fmu)
+
+
+def _command_fmus(args) -> int:
+    from .resources import ResourceError, copy_fmus, fmu_files, fmus_dir
+    versions = tuple(f"fmi{v}" for v in (args.versions or ("2", "3")))
+    files = copy_fmus(args.out, versions) if args.out is not None else \
+        [f for f in fmu_files() if f.parent.name in versions]
+    if not files:
+        raise ResourceError(f"no built FMUs in {fmus_dir()} (in a clone: `make fmus`)")
+    for path in files:
+        print(path)
+    return 0
+
+
+def _command_installation(args) -> int:
+    from . import __version__
+    from .resources import data_root, fmu_files, is_installed, native_library_path, scenario_names
+    native = native_library_path()
+    print(f"robosync {__version__} ({'installed package' if is_installed() else 'repository'}: {data_root()})")
+    print(f"scenarios: {', '.join(scenario_names()) or '(none)'}")
+    print(f"FMUs: {len(fmu_files())} ({', '.join(sorted({f.stem for f in fmu_files()})) or 'none: make fmus'})")
+    print(f"native stepping library: {native if native.is_file() else 'not built (stepping in Python)'}")
+    return 0
+
+
+def _command_info_or_installation(args) -> int:
+    return _command_info(args) if args.fmu is not None else _command_installation(args)
+
+
 COMMANDS = {"run": _command_run, "validate": _command_validate, "tune": _command_tune, "sweep": _command_sweep,
-            "info": _command_info, "export-ssp": _command_export, "hil": _command_hil}
+            "info": _command_info_or_installation, "export-ssp": _command_export, "hil": _command_hil,
+            "fmus": _command_fmus, "robot": _command_robot}
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    _resolve_names(args)
     try:
         return COMMANDS[args.command](args)
     except OrchestratorError as e:

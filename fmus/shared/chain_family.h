@@ -1,0 +1,16 @@
+/* Generic-chain family adapter (robots from a URDF, `orchestrator robot build`): the chain parameters of a
+ * generated variable table (shared/chain_links.h) -> RigidModel, so generated and hand-written robots differ only
+ * in data. Plants add the friction (14) parameters of their tables (shared/rigid_plant_role.h). */
+#ifndef CHAIN_FAMILY_H
+#define CHAIN_FAMILY_H
+#include "chain_links.h"
+#include "rigid/sampled.h"
+#include "sensors/encoder.h"
+
+static RigidStatus model_of(const ModelData *d, RigidModel *model)
+{
+    chain_links_of(d, model);
+    return rigid_model_check(model);
+}
+
+#endif
