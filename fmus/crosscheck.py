@@ -33,7 +33,8 @@ TOOL = "robosync"
 
 
 def version() -> str:
-    return tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    import orchestrator
+    return orchestrator.__version__
 
 
 def platforms_of(fmu: pathlib.Path) -> list[str]:

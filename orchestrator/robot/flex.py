@@ -99,6 +99,7 @@ def flex_role_table(chain: Chain, name: str, role: str, flex: dict[str, list[flo
         if v["name"] in FLEX1_ROBOT:
             continue
         v = dict(v)
+        v.pop("initial_depends_on", None)   # names the hand-written robot's parameters: undeclared here
         if v.get("vector"):
             if "start" in v:
                 v["start"] = list(starts.get(v["name"], [0.0] * chain.n))

@@ -143,6 +143,7 @@ def role_table(chain: Chain, name: str, role: str, gains: dict[str, list[float]]
         if raw["name"] in ARM2_ROBOT:
             continue
         v = dict(raw)
+        v.pop("initial_depends_on", None)   # names the hand-written robot's parameters: undeclared here
         if v.get("vector"):
             if "start" in v:
                 v["start"] = _vector_start(chain, v["name"], gains, q0, role)

@@ -13,6 +13,8 @@ TABLE_FILES = sorted((ROOT / "fmus").glob("*/variables.toml")) + [p for p in GEN
 TABLES = {p.parent.name: tomllib.loads(p.read_text()) for p in TABLE_FILES}
 NOT_IN_SUITE = {p.parent.name for p in GENERATED if p.parent.parent.name not in SUITE_ROBOTS}
 NAMES = sorted(TABLES)
+# The FMUs of `make fmus` (hand-written tables): every platform, the scalar FMI 3 build and the cross-check layout.
+HANDWRITTEN = sorted(p.parent.name for p in (ROOT / "fmus").glob("*/variables.toml"))
 ARCHIVES = [(name, fmi) for name in NAMES for fmi in (2, 3)]
 ARCHIVE_IDS = [f"{name}-fmi{fmi}" for name, fmi in ARCHIVES]
 

@@ -11,7 +11,8 @@ behind a product with zero - each input and parameter element in turn is perturb
 the outputs read; an output depends on a known when any of its values changes by more than 1e-10 of
 max(1, |value|) (Int32 and Boolean: any change). The threshold separates the dependencies (changes of order
 1e-3) from round-off: M(q) M(q)^-1 Kp e is computed through a Cholesky solve, so Kp[1] moves tau[2] by 1e-16. In Step Mode,
-after three steps, each input element is perturbed the same way (direct feedthrough at a communication point).
+after three steps, each input element is perturbed the same way (direct feedthrough at a communication point;
+from the start values when the FMU refuses the generic point at exitInitializationMode).
 Perturbation: + 1.234567e-3 max(1, |x|) for Float64 (the other side when that leaves the range; not a round
 number, so that no encoder resolution divides a position), +-1 for Int32, negation for Boolean. Undeclared lists (no attribute,
 "depends on every known") are allowed only for FMUs not in CORE."""
@@ -21,10 +22,11 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
-from .fmus import ARCHIVE_IDS, ARCHIVES, NAMES, ROOT, archive
+from .fmus import ARCHIVE_IDS, ARCHIVES, HANDWRITTEN, ROOT, archive
 
 CORE = {f"{family}{role}" for family in ("Flex1", "Arm2", "Cft4")
         for role in ("MasterRobot", "SlavePlant", "SlaveController")}
@@ -103,7 +105,10 @@ class Probe:
             self.fmu.doStep(currentCommunicationPoint=START + k * H, communicationStepSize=H)
 
     def free(self):
-        self.fmu.terminate()
+        try:
+            self.fmu.terminate()
+        except FMICallException:
+            pass                   # not in Step Mode (a refused initialization): only free
         self.fmu.freeInstance()
 
 
@@ -140,10 +145,10 @@ def probed(probe: Probe, knowns) -> dict:
 
 
 CASES = [(name, fmi, archive(name, fmi)) for name, fmi in ARCHIVES] + \
-        [(name, "3-scalar", ROOT / "fmus" / "dist" / "fmi3-scalar" / f"{name}.fmu") for name in NAMES]
+        [(name, "3-scalar", ROOT / "fmus" / "dist" / "fmi3-scalar" / f"{name}.fmu") for name in HANDWRITTEN]
 
 
-@pytest.mark.parametrize("name, fmi, path", CASES, ids=ARCHIVE_IDS + [f"{n}-fmi3-scalar" for n in NAMES])
+@pytest.mark.parametrize("name, fmi, path", CASES, ids=ARCHIVE_IDS + [f"{n}-fmi3-scalar" for n in HANDWRITTEN])
 def test_declared_dependencies_equal_the_probe(name, fmi, path, tmp_path):
     if not path.is_file():
         pytest.fail(f"{path} is missing: run `make fmus fmus-scalar`")
@@ -154,7 +159,13 @@ def test_declared_dependencies_equal_the_probe(name, fmi, path, tmp_path):
     try:
         probe.initialize(knowns)
         initial = probed(probe, knowns)
-        probe.to_step_mode()
+        try:
+            probe.to_step_mode()
+        except FMICallException:   # the generic point is refused by the FMU's checks (e.g. joint limits of the
+            probe.free()           # URDF robots): the Step Mode probe then starts from the start values
+            probe = Probe(path, tmp_path / "at-start")
+            probe.initialize([])
+            probe.to_step_mode()
         step = probed(probe, inputs)
     finally:
         probe.free()

@@ -21,7 +21,7 @@ from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
-from ..fmu.fmus import NAMES, ROOT
+from ..fmu.fmus import HANDWRITTEN as NAMES, ROOT
 
 PLATFORMS = {"2.0": {"linux64", "win64", "aarch64-linux"},
              "3.0": {"x86_64-linux", "x86_64-windows", "aarch64-linux"}}

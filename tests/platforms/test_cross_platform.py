@@ -22,7 +22,9 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from ..fmu.fmus import ARCHIVES, ROOT, archive
+from ..fmu.fmus import HANDWRITTEN, ROOT, archive
+
+ARCHIVES = [(name, fmi) for name in HANDWRITTEN for fmi in (2, 3)]
 
 HOST = ROOT / "build" / "host" / "fmu_host"
 LOOP = ROOT / "build" / "bench" / "c_loop"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from ..fmu.fmus import NAMES, ROOT
+from ..fmu.fmus import HANDWRITTEN as NAMES, ROOT
 
 SCALAR = ROOT / "fmus" / "dist" / "fmi3-scalar"
 
