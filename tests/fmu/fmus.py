@@ -27,3 +27,42 @@ def scalar_names(name: str, var: dict) -> list[str]:
 
 def float_inputs(name: str) -> list[str]:
     return [s for v in variables(name, "input") if v.get("type", "Float64") == "Float64" for s in scalar_names(name, v)]
+
+
+def _start(name: str, var: str) -> list[float]:
+    start = next(v for v in variables(name) if v["name"] == var)["start"]
+    return list(start) if isinstance(start, list) else [start] * joints(name)
+
+
+def nonlinear_flex_controller(name: str) -> bool:
+    """A flexible-joint slave controller of a chain with n > 1 (M(q), Coriolis terms): run open loop (measurements
+    held constant, no plant) its observers simulate the plant under its own law and run away, within a second when
+    the held positions disagree with the observers and gravity pulls; open-loop tests hold it near equilibrium."""
+    return any(v["name"] == "gamma1" for v in variables(name)) and joints(name) > 1
+
+
+def open_loop_inputs(name: str) -> dict[str, float]:
+    """Constant inputs for the tests that step one FMU alone: 1.0, 0.5, 0.0, ... in table order (Flex1: q_m = 1,
+    q_s = 0.5 as at the start of §8), a 1e-3 scale for the masters' disturbance tau_ext (feedback linearization
+    with the paper's slow tracking gains does not reject a disturbance: 1 N.m spins the Flex2 arm up until the
+    integration diverges within 1 s), and positions 0.01 apart at the observers' start for the nonlinear
+    flexible controllers."""
+    values = {}
+    for i, s in enumerate(float_inputs(name)):
+        values[s] = (1e-3 if s.startswith("tau_ext") else 1.0) * (1.0 - 0.5 * i)
+    if nonlinear_flex_controller(name):
+        q_hat0 = _start(name, "q_hat0")
+        for j in range(joints(name)):
+            values[f"q_m[{j + 1}]"] = q_hat0[j] + 0.01
+            values[f"q_s[{j + 1}]"] = q_hat0[j]
+    return values
+
+
+def open_loop_parameters(name: str) -> dict[str, float]:
+    """Parameters set before initialization for the same tests (see nonlinear_flex_controller)."""
+    if not nonlinear_flex_controller(name):
+        return {}
+    values = {"g0": 0.0}
+    values.update({f"e_hat0[{j + 1}]": 0.0 for j in range(joints(name))})
+    values.update({f"theta_hat0[{j + 1}]": q for j, q in enumerate(_start(name, "q_hat0"))})
+    return values

@@ -132,20 +132,21 @@ def drive(f: Fmu, steps: int, t0: float) -> list[list[float]]:
     return rows
 
 
-def excite(f: Fmu) -> None:
-    """Non-trivial inputs so that the state moves."""
-    for i, name in enumerate(f.names("input")):
-        if f._ref(name)[0].type in ("Real", "Float64"):
-            f.set(name, 1.0 - 0.5 * i)   # Flex1: q_m = 1, q_s = 0.5 as in §8; tau = 1
+def excite(f: Fmu, name: str) -> None:
+    """Non-trivial inputs so that the state moves (fmus.open_loop_inputs)."""
+    for key, value in fmus.open_loop_inputs(name).items():
+        f.set(key, value)
 
 
 @pytest.mark.parametrize("name,fmi", fmus.ARCHIVES, ids=fmus.ARCHIVE_IDS)
 def test_fmu_state_restore_and_serialize_are_bit_identical(name, fmi):
     with tempfile.TemporaryDirectory() as tmp:
         f = Fmu(fmus.archive(name, fmi), "state", pathlib.Path(tmp))
+        for key, value in fmus.open_loop_parameters(name).items():
+            f.set(key, value)
         f.enter_init()
         f.slave.exitInitializationMode()
-        excite(f)
+        excite(f, name)
         n = int(round(1.0 / H))
         drive(f, n, 0.0)                               # to t = 1 s
         state = f.slave.getFMUState()

@@ -14,8 +14,8 @@ STEPS = 2000   # 1 s
 
 
 def input_values(name: str) -> dict[str, float]:
-    """Constant inputs: 1.0, 0.5, 0.0, ... in table order (Flex1: q_m = 1, q_s = 0.5 as at the start of §8)."""
-    return {s: 1.0 - 0.5 * i for i, s in enumerate(fmus.float_inputs(name))}
+    """Constant inputs (fmus.open_loop_inputs) and the parameters set before initialization."""
+    return {**fmus.open_loop_parameters(name), **fmus.open_loop_inputs(name)}
 
 
 def outputs(name: str) -> list[str]:

@@ -1,0 +1,5 @@
+/* Flex2SlaveController: observers (21), (23)-(24) and control law (17)-(20) for the two-link flexible-joint arm,
+ * with M', M'', N', N'' of the controller's model along the estimated motion (shared/flex_slave_controller_role.h). */
+#include "fmi/fmu_model.h"
+#include "flex2_family.h"
+#include "flex_slave_controller_role.h"
