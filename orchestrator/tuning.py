@@ -92,11 +92,23 @@ class FlexReport:
     roots: np.ndarray
     hurwitz: bool
     k0_limit: float | None
-    ultimate_amplitude: float | None
+    ultimate_amplitude: float | None              # joint 1 (the 1-DOF figure)
     warnings: tuple[str, ...]
+    ultimate_amplitudes: tuple[float | None, ...] = ()   # per joint (n joints, Assumption 4: same lambda(s))
+    note: str | None = None                       # where the linear map of the 1-DOF analysis does not apply
 
 
-def flex_report(g: FlexGains, amplitude: float = 0.5, omega: float = 1.0) -> FlexReport:
+LINEAR_MAP_NOTE_N = ("n > 1: lambda(s) is the same for every joint (gains k I, gamma I, Assumption 4), but the slave "
+                     "observer (23)-(24) evaluates M and N at q_s, not at q^, so its error dynamics are not linear "
+                     "and the map -D/lambda from the master's fourth derivative to e is an approximation per joint, "
+                     "not a bound (flex2 defaults: measured ultimate amplitudes within 10 % of it)")
+
+
+def flex_report(g: FlexGains, amplitude: float | Sequence[float] = 0.5, omega: float | Sequence[float] = 1.0,
+                joints: int = 1) -> FlexReport:
+    """§7 checks; amplitude, omega per joint of the master's q_d,j = offset_j + a_j sin(w_j t) (scalars: all)."""
+    amplitudes = [float(a) for a in np.broadcast_to(np.asarray(amplitude, dtype=float), (joints,))]
+    omegas = [float(w) for w in np.broadcast_to(np.asarray(omega, dtype=float), (joints,))]
     roots = np.roots(flex_lambda(g))
     hurwitz = bool(np.max(roots.real) < 0)
     warnings: list[str] = []
@@ -108,9 +120,10 @@ def flex_report(g: FlexGains, amplitude: float = 0.5, omega: float = 1.0) -> Fle
                         "the synchronization error diverges")
     if spectral_abscissa(flex_observer_polynomial(g)) >= 0:
         warnings.append("D(s) = s^4 + g1 s^3 + g2 s^2 + g3 s + g4 is not Hurwitz: observer (21) alone is unstable")
+    per_joint = tuple(flex_ultimate_amplitude(g, a, w) if hurwitz else None for a, w in zip(amplitudes, omegas))
     return FlexReport(gains=g, roots=roots, hurwitz=hurwitz, k0_limit=limit,
-                      ultimate_amplitude=flex_ultimate_amplitude(g, amplitude, omega) if hurwitz else None,
-                      warnings=tuple(warnings))
+                      ultimate_amplitude=per_joint[0], warnings=tuple(warnings), ultimate_amplitudes=per_joint,
+                      note=LINEAR_MAP_NOTE_N if joints > 1 else None)
 
 
 def format_flex_report(report: FlexReport) -> str:
@@ -124,8 +137,14 @@ def format_flex_report(report: FlexReport) -> str:
     lines.append(f"  Hurwitz    {'yes' if report.hurwitz else 'NO'}")
     if report.k0_limit is not None:
         lines.append(f"  stability limit in k0 (other gains fixed): k0 < {report.k0_limit:.6g}")
-    if report.ultimate_amplitude is not None:
+    if len(report.ultimate_amplitudes) > 1:
+        for j, a in enumerate(report.ultimate_amplitudes, start=1):
+            if a is not None:
+                lines.append(f"  joint {j}: predicted ultimate amplitude of e (linear map -D/lambda): {a:.6g} rad")
+    elif report.ultimate_amplitude is not None:
         lines.append(f"  predicted ultimate amplitude of e (linear map -D/lambda): {report.ultimate_amplitude:.6g} rad")
+    if report.note:
+        lines.append(f"  NOTE: {report.note}")
     lines += [f"  WARNING: {w}" for w in report.warnings]
     return "\n".join(lines)
 
@@ -376,7 +395,7 @@ def cft4_gravity_jacobian(p: dict[str, float], q: Sequence[float]) -> np.ndarray
 # model identifier of a rigid slave controller -> (joints, M(q), dg/dq(q)) from its parameters
 RIGID_CONTROLLERS = {"Arm2SlaveController": (2, arm2_mass_matrix, arm2_gravity_jacobian),
                      "Cft4SlaveController": (4, cft4_mass_matrix, cft4_gravity_jacobian)}
-FLEX_CONTROLLERS = ("Flex1SlaveController",)
+FLEX_CONTROLLERS = ("Flex1SlaveController", "Flex2SlaveController", "Cft4FlexSlaveController")
 
 
 # ---------------------------------------------------------------- from a scenario (`orchestrator tune`)
@@ -432,18 +451,27 @@ def _driver_instance(system, destination: str):
     return system.instances[source.partition(".")[0]] if source else None
 
 
+def _joint_value(values: dict, name: str, j: int, default: float) -> float:
+    """Element j (1-based) of a vector parameter: FMI 2 scalar name `name[j]`, a scenario list, or a scalar."""
+    if f"{name}[{j}]" in values:
+        return float(values[f"{name}[{j}]"])
+    value = values.get(name, default)
+    return float(value[j - 1]) if isinstance(value, (list, tuple)) else float(value)
+
+
 def _flex_instance_report(system, inst) -> FlexReport:
     values = merged_parameters(inst)
     gains = FlexGains.from_parameters({k: float(values[k]) for k in (*(f"k{i}" for i in range(4)),
                                                                       *(f"gamma{i}" for i in range(1, 5)))
                                        if k in values})
+    joints = sum(1 for v in inst.description.variables if v.startswith("q_m[")) or 1
     master = _driver_instance(system, f"{inst.name}.q_m[1]")
-    amplitude, omega = 0.5, 1.0
+    amplitudes, omegas = [0.5] * joints, [1.0] * joints
     if master is not None:
         master_values = merged_parameters(master)
-        amplitude = float(master_values.get("q_d_amplitude", amplitude))
-        omega = float(master_values.get("q_d_omega", omega))
-    return flex_report(gains, amplitude, omega)
+        amplitudes = [_joint_value(master_values, "q_d_amplitude", j, 0.5) for j in range(1, joints + 1)]
+        omegas = [_joint_value(master_values, "q_d_omega", j, 1.0) for j in range(1, joints + 1)]
+    return flex_report(gains, amplitudes, omegas, joints)
 
 
 def _rigid_instance_report(system, inst, step: float, file) -> RigidReport:
