@@ -45,7 +45,7 @@ def open_loop_inputs(name: str) -> dict[str, float]:
     """Constant inputs for the tests that step one FMU alone: 1.0, 0.5, 0.0, ... in table order (Flex1: q_m = 1,
     q_s = 0.5 as at the start of §8), a 1e-3 scale for the masters' disturbance tau_ext (feedback linearization
     with the paper's slow tracking gains does not reject a disturbance: 1 N.m spins the Flex2 arm up until the
-    integration diverges within 1 s), and positions 0.01 apart at the observers' start for the nonlinear
+    integration diverges within 1 s), and positions 1e-4 apart at the observers' start for the nonlinear
     flexible controllers."""
     values = {}
     for i, s in enumerate(float_inputs(name)):
@@ -53,7 +53,7 @@ def open_loop_inputs(name: str) -> dict[str, float]:
     if nonlinear_flex_controller(name):
         q_hat0 = _start(name, "q_hat0")
         for j in range(joints(name)):
-            values[f"q_m[{j + 1}]"] = q_hat0[j] + 0.01
+            values[f"q_m[{j + 1}]"] = q_hat0[j] + 1e-4
             values[f"q_s[{j + 1}]"] = q_hat0[j]
     return values
 

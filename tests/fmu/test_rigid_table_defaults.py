@@ -52,7 +52,7 @@ def expected(name: str, d: dict) -> dict:
     return out
 
 
-RIGID = [n for n in fmus.NAMES if n.startswith(("Arm2", "Cft4"))]
+RIGID = [n for n in fmus.NAMES if n.startswith(("Arm2", "Cft4")) and not n.startswith("Cft4Flex")]
 
 
 @pytest.mark.parametrize("name", RIGID)

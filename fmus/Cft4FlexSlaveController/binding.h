@@ -1,0 +1,2 @@
+/* Private state: see shared/flex_controller_state.h. */
+#include "flex_controller_state.h"
