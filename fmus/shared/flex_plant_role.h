@@ -57,9 +57,12 @@ static void flex_plant_rhs(const void *ctx, double t, const double *x, double *d
     double tau[FLEX_MAX_DOF] = {0.0};
     FlexStatus s = FLEX_OK;
     int i;
-    if (c->master != NULL) s = flex_master_torque(c->master, c->ws, t, x, tau);
-    for (i = 0; i < N; i++) tau[i] += c->tau[i];
-    if (s == FLEX_OK) s = flex_plant_derivatives(c->model, c->ws, x, tau, dx);
+    if (c->master != NULL) {
+        s = flex_master_derivatives(c->master, c->ws, t, x, c->tau, dx);
+    } else {
+        for (i = 0; i < N; i++) tau[i] = c->tau[i];
+        s = flex_plant_derivatives(c->model, c->ws, x, tau, dx);
+    }
     if (s != FLEX_OK) {
         for (i = 0; i < 4 * N; i++) dx[i] = 0.0;
         if (*c->status == FLEX_OK) *c->status = s;

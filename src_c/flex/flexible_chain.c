@@ -366,28 +366,54 @@ void flex_trajectory(const FlexTrajectory *traj, double t, double d[5])
     d[4] = a * w * w * w * w * s;
 }
 
-FlexStatus flex_master_torque(const FlexMaster *master, FlexWorkspace *ws, double t, const double *x, double *tau)
+/* (15) then (9); fb receives q'' of (11) as well. */
+static FlexStatus master_torque(const FlexMaster *master, FlexWorkspace *ws, double t, const double *x, double *tau,
+                                FlexFeedback *out)
 {
     const FlexModel *p = &master->plant;
     int n = p->links.n, i;
     const double *q = x, *qd = x + n, *theta = x + 2 * n, *thetad = x + 3 * n;
     double spring[FLEX_MAX_DOF] = {0.0}, spring_rate[FLEX_MAX_DOF] = {0.0}, v[FLEX_MAX_DOF] = {0.0};
-    FlexFeedback fb;
     FlexStatus s;
     for (i = 0; i < n; i++) {
         spring[i] = q[i] - theta[i];
         spring_rate[i] = qd[i] - thetad[i];
     }
-    s = flex_feedback_terms(p, ws, q, qd, spring, spring_rate, &fb);
+    s = flex_feedback_terms(p, ws, q, qd, spring, spring_rate, out);
     if (s != FLEX_OK) return s;
     for (i = 0; i < n; i++) {
         const double *k = master->k[i];
         double d[5];
         flex_trajectory(&master->traj[i], t, d);
-        v[i] = d[4] - k[3] * (fb.qddd[i] - d[3]) - k[2] * (fb.qdd[i] - d[2]) - k[1] * (qd[i] - d[1])
+        v[i] = d[4] - k[3] * (out->qddd[i] - d[3]) - k[2] * (out->qdd[i] - d[2]) - k[1] * (qd[i] - d[1])
              - k[0] * (q[i] - d[0]);   /* (15) */
     }
-    flex_linearizing_torque(p, &fb, spring, thetad, v, tau);   /* (9) */
+    flex_linearizing_torque(p, out, spring, thetad, v, tau);   /* (9) */
+    return FLEX_OK;
+}
+
+FlexStatus flex_master_torque(const FlexMaster *master, FlexWorkspace *ws, double t, const double *x, double *tau)
+{
+    FlexFeedback fb;
+    return master_torque(master, ws, t, x, tau, &fb);
+}
+
+FlexStatus flex_master_derivatives(const FlexMaster *master, FlexWorkspace *ws, double t, const double *x,
+                                   const double *tau_ext, double *dx)
+{
+    const FlexModel *p = &master->plant;
+    int n = p->links.n, i;
+    double tau[FLEX_MAX_DOF];
+    FlexFeedback fb;
+    FlexStatus s = master_torque(master, ws, t, x, tau, &fb);
+    if (s != FLEX_OK) return s;
+    for (i = 0; i < n; i++) {   /* (1) with q'' of (11); (2) */
+        double spring_torque = p->K[i] * (x[2 * n + i] - x[i]);
+        dx[i] = x[n + i];
+        dx[n + i] = fb.qdd[i];
+        dx[2 * n + i] = x[3 * n + i];
+        dx[3 * n + i] = (tau[i] + tau_ext[i] - spring_torque - p->B[i] * x[3 * n + i]) / p->J[i];
+    }
     return FLEX_OK;
 }
 
@@ -409,8 +435,9 @@ void flex_slave_outer_input(const FlexSlaveController *c, const double *z, const
     }
 }
 
-FlexStatus flex_slave_torque(const FlexSlaveController *c, FlexWorkspace *ws, const double *z, const double *q_m,
-                             const double *q_s, double *tau)
+/* (17)-(18); also returns q''^ of (18), which is the q^d' of (23) without its correction term. */
+static FlexStatus slave_torque_and_accel(const FlexSlaveController *c, FlexWorkspace *ws, const double *z,
+                                         const double *q_m, const double *q_s, double *tau, double *qdd_hat)
 {
     int n = c->model.links.n, i;
     const double *q_hat = ZB(z, FLEX_Z_Q_HAT, n), *qd_hat = ZB(z, FLEX_Z_QD_HAT, n);
@@ -427,7 +454,37 @@ FlexStatus flex_slave_torque(const FlexSlaveController *c, FlexWorkspace *ws, co
     if (s != FLEX_OK) return s;
     flex_slave_outer_input(c, z, q_m, q_s, v);
     flex_linearizing_torque(&c->model, &fb, spring, thetad_hat, v, tau);   /* (17) */
+    if (qdd_hat != NULL) memcpy(qdd_hat, fb.qdd, (size_t)n * sizeof *qdd_hat);
     return FLEX_OK;
+}
+
+FlexStatus flex_slave_torque(const FlexSlaveController *c, FlexWorkspace *ws, const double *z, const double *q_m,
+                             const double *q_s, double *tau)
+{
+    return slave_torque_and_accel(c, ws, z, q_m, q_s, tau, NULL);
+}
+
+/* (21), (23)-(24) given q''^ = -M^-1(q_s) (N(q_s, q^d) + K (q^ - theta^)). */
+static void observer_derivatives(const FlexSlaveController *c, const double *z, const double *q_m,
+                                 const double *q_s, const double *tau, const double *qdd_hat, double *dz)
+{
+    const FlexModel *p = &c->model;
+    int n = p->links.n, i;
+    for (i = 0; i < n; i++) {
+        const FlexSlaveGains *g = &c->gain[i];
+        double e_tilde = (q_s[i] - q_m[i]) - ZB(z, FLEX_Z_E_HAT, n)[i];
+        double q_tilde = q_s[i] - ZB(z, FLEX_Z_Q_HAT, n)[i];
+        double spring_torque = p->K[i] * (ZB(z, FLEX_Z_THETA_HAT, n)[i] - ZB(z, FLEX_Z_Q_HAT, n)[i]);
+        ZB(dz, FLEX_Z_E_HAT, n)[i] = ZB(z, FLEX_Z_W1, n)[i] + g->gamma[0] * e_tilde;   /* (21) */
+        ZB(dz, FLEX_Z_W1, n)[i] = ZB(z, FLEX_Z_W2, n)[i] + g->gamma[1] * e_tilde;
+        ZB(dz, FLEX_Z_W2, n)[i] = ZB(z, FLEX_Z_W3, n)[i] + g->gamma[2] * e_tilde;
+        ZB(dz, FLEX_Z_W3, n)[i] = g->gamma[3] * e_tilde;
+        ZB(dz, FLEX_Z_Q_HAT, n)[i] = ZB(z, FLEX_Z_QD_HAT, n)[i] + g->mu[0] * q_tilde;   /* (23) */
+        ZB(dz, FLEX_Z_QD_HAT, n)[i] = qdd_hat[i] + g->mu[1] * q_tilde;
+        ZB(dz, FLEX_Z_THETA_HAT, n)[i] = ZB(z, FLEX_Z_THETAD_HAT, n)[i] + g->mu[2] * q_tilde;   /* (24) */
+        ZB(dz, FLEX_Z_THETAD_HAT, n)[i] =
+            (tau[i] - spring_torque - p->B[i] * ZB(z, FLEX_Z_THETAD_HAT, n)[i]) / p->J[i] + g->mu[3] * q_tilde;
+    }
 }
 
 FlexStatus flex_slave_observer_derivatives(const FlexSlaveController *c, FlexWorkspace *ws, const double *z,
@@ -442,20 +499,7 @@ FlexStatus flex_slave_observer_derivatives(const FlexSlaveController *c, FlexWor
     /* (23): -M^-1(q_s) (N(q_s, q^d) + K (q^ - theta^)) */
     if (rigid_forward_dynamics(&p->links, NULL, q_s, ZB(z, FLEX_Z_QD_HAT, n), spring_torque, qdd_hat) != RIGID_OK)
         return FLEX_ERR_NOT_SPD;
-    for (i = 0; i < n; i++) {
-        const FlexSlaveGains *g = &c->gain[i];
-        double e_tilde = (q_s[i] - q_m[i]) - ZB(z, FLEX_Z_E_HAT, n)[i];
-        double q_tilde = q_s[i] - ZB(z, FLEX_Z_Q_HAT, n)[i];
-        ZB(dz, FLEX_Z_E_HAT, n)[i] = ZB(z, FLEX_Z_W1, n)[i] + g->gamma[0] * e_tilde;   /* (21) */
-        ZB(dz, FLEX_Z_W1, n)[i] = ZB(z, FLEX_Z_W2, n)[i] + g->gamma[1] * e_tilde;
-        ZB(dz, FLEX_Z_W2, n)[i] = ZB(z, FLEX_Z_W3, n)[i] + g->gamma[2] * e_tilde;
-        ZB(dz, FLEX_Z_W3, n)[i] = g->gamma[3] * e_tilde;
-        ZB(dz, FLEX_Z_Q_HAT, n)[i] = ZB(z, FLEX_Z_QD_HAT, n)[i] + g->mu[0] * q_tilde;   /* (23) */
-        ZB(dz, FLEX_Z_QD_HAT, n)[i] = qdd_hat[i] + g->mu[1] * q_tilde;
-        ZB(dz, FLEX_Z_THETA_HAT, n)[i] = ZB(z, FLEX_Z_THETAD_HAT, n)[i] + g->mu[2] * q_tilde;   /* (24) */
-        ZB(dz, FLEX_Z_THETAD_HAT, n)[i] =
-            (tau[i] - spring_torque[i] - p->B[i] * ZB(z, FLEX_Z_THETAD_HAT, n)[i]) / p->J[i] + g->mu[3] * q_tilde;
-    }
+    observer_derivatives(c, z, q_m, q_s, tau, qdd_hat, dz);
     return FLEX_OK;
 }
 
@@ -475,11 +519,14 @@ static void slave_rhs(const void *ctx, double t, const double *z, double *dz)
     FlexStatus st = FLEX_OK;
     int i;
     (void)t;
-    if (!s->held_torque) {
-        st = flex_slave_torque(s->c, s->ws, z, s->q_m, s->q_s, tau);
+    if (!s->held_torque) {   /* continuous-time design: tau_s of this stage; its q''^ serves (23) too */
+        double qdd_hat[FLEX_MAX_DOF];
+        st = slave_torque_and_accel(s->c, s->ws, z, s->q_m, s->q_s, tau, qdd_hat);
         applied = tau;
+        if (st == FLEX_OK) observer_derivatives(s->c, z, s->q_m, s->q_s, applied, qdd_hat, dz);
+    } else {
+        st = flex_slave_observer_derivatives(s->c, s->ws, z, s->q_m, s->q_s, applied, dz);
     }
-    if (st == FLEX_OK) st = flex_slave_observer_derivatives(s->c, s->ws, z, s->q_m, s->q_s, applied, dz);
     if (st != FLEX_OK) {
         for (i = 0; i < FLEX_Z_BLOCKS * s->c->model.links.n; i++) dz[i] = 0.0;
         if (*s->status == FLEX_OK) *s->status = st;

@@ -107,6 +107,9 @@ typedef struct {
 
 /* (15) then (9): the master's torque from its true state x at time t. */
 FlexStatus flex_master_torque(const FlexMaster *master, FlexWorkspace *ws, double t, const double *x, double *tau);
+/* (1)-(2) of the master under (9), (15), with tau_ext added to the motor torque: one evaluation of (10)-(12). */
+FlexStatus flex_master_derivatives(const FlexMaster *master, FlexWorkspace *ws, double t, const double *x,
+                                   const double *tau_ext, double *dx);
 
 /* ---- slave controller: observers (21), (23)-(24), control (17)-(20) ----
  * Observer state z, 8n entries in blocks of n: e^, w1, w2, w3 (21), q^, q^d, theta^, theta^d (23)-(24). */
