@@ -315,32 +315,43 @@ static void mat_vec_n(int n, const double *A, const double *x, double *y)
     }
 }
 
+/* Jets of the generalized force along the motion, tau(t) = M(q(t)) a(t) + N(q(t), q'(t)), with the kinematics of
+ * q(t) = q + qd t + qdd t^2/2 already in ws->kin, q'(t) = qd + qdd t + qddd t^2/2, a(t) = a0 + a1 t. */
+static void force_jets(const FlexModel *model, FlexWorkspace *ws, const double *qd, const double *qdd,
+                       const double *qddd, const double *a0, const double *a1, Jet *tau)
+{
+    Jet qdj[FLEX_MAX_DOF], aj[FLEX_MAX_DOF];
+    int n = model->links.n, i;
+    motion_jets(n, qd, qdd, qddd, qdj);
+    for (i = 0; i < FLEX_MAX_DOF; i++) aj[i] = jet_const(0.0);
+    motion_jets(n, a0, a1, NULL, aj);
+    jet_inverse_dynamics(&model->links, &ws->kin, qdj, aj, 1, tau);
+}
+
 FlexStatus flex_feedback_terms(const FlexModel *model, FlexWorkspace *ws, const double *q, const double *qd,
                                const double *spring, const double *spring_rate, FlexFeedback *out)
 {
     int n = model->links.n, i;
-    double N[3][FLEX_MAX_DOF], Mdot[3][FLEX_MAX_DOF * FLEX_MAX_DOF], rhs[FLEX_MAX_DOF], a[FLEX_MAX_DOF];
-    double zero[FLEX_MAX_DOF] = {0.0};
+    double N0[FLEX_MAX_DOF], rhs[FLEX_MAX_DOF], zero[FLEX_MAX_DOF] = {0.0};
+    Jet qj[FLEX_MAX_DOF], tau[FLEX_MAX_DOF];
     /* (11): q'' = -M^-1 (N(q, q') + K (q - theta)), with the rigid chain's M(q) and N */
     rigid_kinematics(&model->links, q, &ws->rigid_kin);
     rigid_mass_matrix_k(&model->links, &ws->rigid_kin, out->M);
     if (rigid_cholesky(n, out->M, ws->L) != RIGID_OK) return FLEX_ERR_NOT_SPD;
-    rigid_inverse_dynamics_k(&model->links, &ws->rigid_kin, qd, zero, 1, N[0]);
-    for (i = 0; i < n; i++) rhs[i] = -(N[0][i] + model->K[i] * spring[i]);
+    rigid_inverse_dynamics_k(&model->links, &ws->rigid_kin, qd, zero, 1, N0);
+    for (i = 0; i < n; i++) rhs[i] = -(N0[i] + model->K[i] * spring[i]);
     rigid_cholesky_solve(n, ws->L, rhs, out->qdd);
-    /* M', M'' along (q, q', q''); N' needs q'' only: N jets with q''' = 0 first */
-    flex_mass_derivatives(model, ws, q, qd, out->qdd, Mdot);
-    bias_jets(model, ws, qd, out->qdd, zero, N);
-    /* (12): q''' = -M^-1 (M' q'' + N' + K (q' - theta')) */
-    mat_vec_n(n, Mdot[1], out->qdd, a);
-    for (i = 0; i < n; i++) rhs[i] = -(a[i] + N[1][i] + model->K[i] * spring_rate[i]);
+    /* Along the motion, M(q) q'' + N = -K (q - theta). With a(t) = q'' held: d/dt [M a + N] = M' q'' + N'
+     * (q''' does not enter), so (12): q''' = -M^-1 (M' q'' + N' + K (q' - theta')). */
+    motion_jets(n, q, qd, out->qdd, qj);
+    jet_kinematics(&model->links, qj, &ws->kin);
+    force_jets(model, ws, qd, out->qdd, zero, out->qdd, zero, tau);
+    for (i = 0; i < n; i++) rhs[i] = -(tau[i].c[1] + model->K[i] * spring_rate[i]);
     rigid_cholesky_solve(n, ws->L, rhs, out->qddd);
-    /* N'' along (q, q', q'', q''') */
-    bias_jets(model, ws, qd, out->qdd, out->qddd, N);
-    /* (10): alpha = 2 M' q''' + (M'' + K) q'' + N'' */
-    mat_vec_n(n, Mdot[1], out->qddd, a);
-    mat_vec_n(n, Mdot[2], out->qdd, rhs);
-    for (i = 0; i < n; i++) out->alpha[i] = 2.0 * a[i] + rhs[i] + model->K[i] * out->qdd[i] + N[2][i];
+    /* With a(t) = q'' + q''' t: d2/dt2 [M a + N] = M'' q'' + 2 M' q''' + N'' (a'' = 0), so
+     * (10): alpha = 2 M' q''' + (M'' + K) q'' + N'' = 2 c2 + K q''. */
+    force_jets(model, ws, qd, out->qdd, out->qddd, out->qdd, out->qddd, tau);
+    for (i = 0; i < n; i++) out->alpha[i] = 2.0 * tau[i].c[2] + model->K[i] * out->qdd[i];
     return FLEX_OK;
 }
 

@@ -143,6 +143,42 @@ static void test_derivatives_against_finite_differences(void)
     }
 }
 
+/* flex_feedback_terms computes (12) and (10) from jets of M(q) a + N along the motion (two recursions);
+ * the same from the explicit M', M'', N', N'' of flex_derivatives (column recursions), on random chains. */
+static void test_feedback_terms_equal_the_explicit_derivatives(void)
+{
+    int n, trial, i, j;
+    for (n = 1; n <= RIGID_MAX_DOF; n++) {
+        for (trial = 0; trial < 5; trial++) {
+            FlexModel m;
+            FlexWorkspace ws;
+            FlexFeedback fb;
+            FlexDerivatives d;
+            double q[FLEX_MAX_DOF], qd[FLEX_MAX_DOF], s[FLEX_MAX_DOF], r[FLEX_MAX_DOF], scale = 1.0;
+            random_model(n, &m);
+            random_vec(n, -2, 2, q);
+            random_vec(n, -2, 2, qd);
+            random_vec(n, -0.05, 0.05, s);
+            random_vec(n, -0.5, 0.5, r);
+            CHECK(flex_feedback_terms(&m, &ws, q, qd, s, r, &fb) == FLEX_OK);
+            flex_derivatives(&m, &ws, q, qd, fb.qdd, fb.qddd, &d);
+            for (i = 0; i < n; i++) {
+                double lhs = d.N[0][i] + m.K[i] * s[i], jerk = d.N[1][i] + m.K[i] * r[i], alpha = d.N[2][i];
+                alpha += m.K[i] * fb.qdd[i];
+                for (j = 0; j < n; j++) {
+                    lhs += d.M[0][i * n + j] * fb.qdd[j];                                   /* (11) */
+                    jerk += d.M[1][i * n + j] * fb.qdd[j] + d.M[0][i * n + j] * fb.qddd[j];   /* (12) */
+                    alpha += 2.0 * d.M[1][i * n + j] * fb.qddd[j] + d.M[2][i * n + j] * fb.qdd[j];   /* (10) */
+                }
+                scale = fmax(scale, fabs(fb.alpha[i]));
+                CHECK_CLOSE(lhs, 0.0, 1e-10 * (1.0 + fabs(d.N[0][i]) + m.K[i] * fabs(s[i])));
+                CHECK_CLOSE(jerk, 0.0, 1e-9 * (1.0 + fabs(d.N[1][i]) + m.K[i] * fabs(r[i])));
+                CHECK_CLOSE(fb.alpha[i], alpha, 1e-10 * scale);
+            }
+        }
+    }
+}
+
 typedef struct { const FlexModel *m; FlexWorkspace *ws; const double *v; } LinearizedContext;
 
 static void linearized_rhs(const void *ctx, double t, const double *x, double *dx)
@@ -314,6 +350,7 @@ int main(void)
 {
     test_jet_sincos();
     test_derivatives_against_finite_differences();
+    test_feedback_terms_equal_the_explicit_derivatives();
     test_feedback_linearization();
     test_energy_conservation();
     test_rest_and_holding();
