@@ -218,9 +218,19 @@ def system_name(system: SystemStructure, node: tuple[str, int]) -> str:
     return f"{kind} {list(system.instances)[target]}"
 
 
+MAX_STEPS = 1_000_000_000   # communication steps of one run (documented in README: `orchestrator run`)
+
+
 def steps_between(start: float, stop: float, step: float, where: str = "algorithm") -> int:
-    """Number of communication steps; the span must be a whole number of steps (1e-9 relative)."""
-    count = round((stop - start) / step)
+    """Number of communication steps; the span must be a whole number of steps (1e-9 relative),
+    at most MAX_STEPS."""
+    import math
+    ratio = (stop - start) / step if step > 0 else math.inf
+    if not math.isfinite(ratio) or ratio > MAX_STEPS + 0.5:
+        raise ValidationError([Problem(where, f"stop_time - start_time = {stop - start:g} s is more than "
+                                              f"{MAX_STEPS:.0e} communication steps of {step:g} s "
+                                              f"(the maximum number of steps of a run)")])
+    count = round(ratio)
     if count < 1 or abs(count * step - (stop - start)) > 1e-9 * max(abs(stop - start), step):
         raise ValidationError([Problem(where, f"stop_time - start_time = {stop - start:g} s is not a whole "
                                               f"number of communication steps of {step:g} s")])

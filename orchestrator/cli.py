@@ -2,23 +2,52 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
 from .errors import OrchestratorError
 
+DEBUG_HINT = "run again with --debug (or ORCHESTRATOR_DEBUG=1) for the Python traceback"
+INTERNAL_ERROR_EXIT = 70
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: 'orchestrator: error: orchestrator run: argument --step: ...'."""
+
+    def error(self, message):
+        self.exit(2, f"orchestrator: error: {self.prog}: {message} (see '{self.prog} --help')\n")
+
+
+def _common_options() -> argparse.ArgumentParser:
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", help="show the Python traceback of an unexpected error")
+    return common
+
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="orchestrator", description="FMI co-simulation master (fmpy based)")
-    commands = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="orchestrator", description="FMI co-simulation master (fmpy based)",
+                     parents=[_common_options()])
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_commands(commands, _common_options())
+    return parser
 
-    run = commands.add_parser("run", help="run a scenario (.toml) or an SSP archive (.ssp)")
+
+SET_HELP = ("set a value (repeatable): INSTANCE.VARIABLE=VALUE (a parameter or start value) or any scenario key "
+            "by its dotted TOML path, e.g. algorithm.step=0.001, recording.interval=0.01, "
+            "can.route.master_encoders.drop=0.1")
+
+
+def _add_commands(commands, common: argparse.ArgumentParser) -> None:
+    def add(name: str, **kwargs) -> argparse.ArgumentParser:
+        return commands.add_parser(name, parents=[common], **kwargs)
+
+    run = add("run", help="run a scenario (.toml) or an SSP archive (.ssp)")
     run.add_argument("scenario", type=Path)
     run.add_argument("--output", type=Path, help="results directory (default results/<scenario name>/)")
     run.add_argument("--stop-time", type=float, dest="stop_time")
     run.add_argument("--step", type=float)
-    run.add_argument("--set", action="append", default=[], dest="overrides", metavar="INSTANCE.VARIABLE=VALUE",
-                     help="override a parameter or start value (repeatable)")
+    run.add_argument("--set", action="append", default=[], dest="overrides", metavar="PATH=VALUE", help=SET_HELP)
     run.add_argument("--slaves", type=int, metavar="N",
                      help="one master, N slaves: replicate the [fleet] instances (default: the scenario's fleet.slaves)")
     run.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
@@ -26,11 +55,14 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-native", action="store_true",
                      help="step in Python even where the native (C) stepping loop applies")
 
-    validate = commands.add_parser("validate", help="check a scenario without running it")
+    validate = add("validate", help="check a scenario without running it")
     validate.add_argument("scenario", type=Path)
-    validate.add_argument("--set", action="append", default=[], dest="overrides", metavar="INSTANCE.VARIABLE=VALUE")
+    validate.add_argument("--set", action="append", default=[], dest="overrides", metavar="PATH=VALUE", help=SET_HELP)
+    validate.add_argument("--stop-time", type=float, dest="stop_time")
+    validate.add_argument("--step", type=float)
+    validate.add_argument("--slaves", type=int, metavar="N", help="one master, N slaves (as for run)")
 
-    sweep = commands.add_parser("sweep", help="run every combination of a parameter grid on Dask")
+    sweep = add("sweep", help="run every combination of a parameter grid on Dask")
     sweep.add_argument("scenario", type=Path)
     sweep.add_argument("--grid", action="append", default=[], metavar="INSTANCE.VARIABLE=A:B:N|X,Y,Z",
                        help="a swept parameter: N values from A to B inclusive, or a list (repeatable)")
@@ -47,15 +79,15 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--plots", action="store_true", help="every run writes its PNG plots too")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    tune = commands.add_parser("tune", help="gain checks of the slave controllers (§7; rigid linearized loop)")
+    tune = add("tune", help="gain checks of the slave controllers (§7; rigid linearized loop)")
     tune.add_argument("scenario", type=Path)
     tune.add_argument("--set", action="append", default=[], dest="overrides", metavar="INSTANCE.VARIABLE=VALUE")
     tune.add_argument("--slaves", type=int, metavar="N", help="one master, N slaves (as for run)")
 
-    info = commands.add_parser("info", help="describe an FMU")
+    info = add("info", help="describe an FMU")
     info.add_argument("fmu", type=Path)
 
-    hil = commands.add_parser("hil", help="run a scenario with a [can] bus as separate processes in real time")
+    hil = add("hil", help="run a scenario with a [can] bus as separate processes in real time")
     hil.add_argument("scenario", type=Path)
     hil.add_argument("--output", type=Path, help="results directory (default results/<scenario name>/)")
     hil.add_argument("--stop-time", type=float, dest="stop_time")
@@ -65,10 +97,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="s a node waits for the others at the start before giving up (default 10)")
     hil.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
 
-    export = commands.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive")
+    export = add("export-ssp", help="write a scenario as an SSP 1.0 archive")
     export.add_argument("scenario", type=Path)
     export.add_argument("output", type=Path)
-    return parser
 
 
 def load_any(path: Path):
@@ -80,20 +111,35 @@ def load_any(path: Path):
     return load_scenario(path)
 
 
+def option_overrides(args) -> list:
+    """--stop-time, --step and every --set as Overrides, in that order (validated like the file)."""
+    from .scenario import Override, parse_override
+    overrides = []
+    for option, key in (("stop_time", "algorithm.stop_time"), ("step", "algorithm.step")):
+        value = getattr(args, option, None)
+        if value is not None:
+            overrides.append(Override(key, value, "--" + option.replace("_", "-"), show_key=False))
+    return overrides + [parse_override(text) for text in getattr(args, "overrides", [])]
+
+
+def load_with_options(args):
+    """The scenario of `args.scenario` with --slaves, --stop-time, --step and --set applied and checked."""
+    from .scenario import apply_overrides
+    scenario = load_any(args.scenario)
+    if getattr(args, "slaves", None) is not None:
+        from .fleet import check_slave_count
+        scenario.fleet.slaves = check_slave_count(args.slaves, "--slaves", "N")
+    apply_overrides(scenario, option_overrides(args))
+    return scenario
+
+
 def _command_run(args) -> int:
     from .execution import run_scenario
     from .recorder import ProgressBar
-    scenario = load_any(args.scenario)
-    if args.stop_time is not None:
-        scenario.stop_time = args.stop_time
-    if args.step is not None:
-        scenario.step = args.step
-    if args.slaves is not None:
-        from .fleet import check_slave_count
-        scenario.fleet.slaves = check_slave_count(args.slaves, "--slaves", "N")
+    scenario = load_with_options(args)
     progress = None if args.no_progress else ProgressBar()
     directory = args.output if args.output is not None else scenario.results_dir
-    result, _, summary = run_scenario(scenario, directory, args.overrides, progress,
+    result, _, summary = run_scenario(scenario, directory, [], progress,
                                       plots=False if args.no_plots else None, native=not args.no_native)
     if progress is not None:
         progress.close()
@@ -118,9 +164,9 @@ def _command_run(args) -> int:
 def _command_validate(args) -> int:
     from .errors import ValidationError
     from .execution import prepare
-    scenario = load_any(args.scenario)
+    scenario = load_with_options(args)
     try:
-        system, recorded, settings = prepare(scenario, args.overrides)
+        system, recorded, settings = prepare(scenario, [])
     except ValidationError as e:
         if len(e.problems) < 2:
             raise
@@ -161,11 +207,8 @@ def _command_sweep(args) -> int:
 def _command_tune(args) -> int:
     """Print the checks of every slave controller; exit status 1 if any loop is unstable."""
     from .tuning import tune_scenario
-    scenario = load_any(args.scenario)
-    if args.slaves is not None:
-        from .fleet import check_slave_count
-        scenario.fleet.slaves = check_slave_count(args.slaves, "--slaves", "N")
-    tuned = tune_scenario(scenario, args.overrides)
+    scenario = load_with_options(args)
+    tuned = tune_scenario(scenario, [])
     print("\n\n".join(t.format() for t in tuned))
     unstable = [t.instance for t in tuned if not t.stable]
     if unstable:
@@ -226,7 +269,13 @@ def _command_hil(args) -> int:
 def _command_export(args) -> int:
     from .scenario import load_scenario
     from .ssp import export_ssp
-    path = export_ssp(load_scenario(args.scenario), args.output)
+    scenario = load_scenario(args.scenario)
+    try:
+        path = export_ssp(scenario, args.output)
+    except OSError as e:
+        from .errors import OutputError
+        from .outputs import os_error_reason
+        raise OutputError(f"{args.output}: cannot write the SSP archive: {os_error_reason(e)}") from None
     print(f"SSP archive: {path}")
     return 0
 
@@ -237,6 +286,7 @@ COMMANDS = {"run": _command_run, "validate": _command_validate, "tune": _command
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    debug = args.debug or os.environ.get("ORCHESTRATOR_DEBUG", "") not in ("", "0")
     try:
         return COMMANDS[args.command](args)
     except OrchestratorError as e:
@@ -248,6 +298,18 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:   # output piped into `head` and the like
         sys.stderr.close()
         return 0
+    except OSError as e:      # a file or directory the user named (output path, ...)
+        if debug:
+            raise
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"orchestrator: error: {where}{e.strerror or e} ({DEBUG_HINT})", file=sys.stderr)
+        return 1
+    except Exception as e:  # noqa: BLE001  (the top-level handler: a bug, never a traceback for the user)
+        if debug:
+            raise
+        text = " ".join(str(e).split())[:300]
+        print(f"orchestrator: error: internal error: {type(e).__name__}: {text} ({DEBUG_HINT})", file=sys.stderr)
+        return INTERNAL_ERROR_EXIT
 
 
 if __name__ == "__main__":

@@ -70,6 +70,12 @@ class SspError(OrchestratorError):
     exit_code = 5
 
 
+class OutputError(OrchestratorError):
+    """The results directory cannot be used (a file, not writable, someone else's files)."""
+
+    exit_code = 6
+
+
 class ChannelError(OrchestratorError):
     """A channel was set up wrongly or failed during the run."""
 

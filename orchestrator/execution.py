@@ -260,34 +260,55 @@ def _numpy_view(values) -> np.ndarray:
 def prepare(scenario, overrides: list[str] = ()):
     """Scenario -> (system, recorded names, settings); raises on any problem found before running."""
     from .metrics import metric_signals
-    from .scenario import apply_overrides, build_system, expand_reference
+    from .errors import ScenarioError
+    from .scenario import _blame, apply_overrides, blame_problems, build_system, expand_reference, override_origin
     from .system import validate
     apply_overrides(scenario, list(overrides))
-    system, problems = build_system(scenario)
+    try:
+        system, problems = build_system(scenario)
+    except ValidationError as e:
+        raise ValidationError(blame_problems(scenario, e.problems), e.source) from None
+    except ScenarioError as e:
+        raise _blame(e, scenario.origins) from None
     problems += validate(system)
     step = scenario.step if scenario.step is not None else _default_step(system)
     if step is None:
-        problems.append(Problem(f"{scenario.file}: algorithm.step", "not given and no FMU has a default step"))
+        problems.append(Problem(override_origin(scenario, "algorithm.step"), "not given and no FMU has a default step"))
     recorded = default_recorded(system)
     if scenario.record is not None:
         recorded = [r for ref in scenario.record for r in expand_reference(system, ref)]
         for reference in recorded:
             if system.lookup(reference) is None:
-                problems.append(Problem(f"{scenario.file}: recording.variables", f"unknown variable '{reference}'"))
+                problems.append(Problem(f"{scenario.file}: recording.variables",
+                                        f"unknown variable '{reference}'" + _close_reference(system, reference)))
     signals, metric_problems = metric_signals(scenario, system)
     problems += metric_problems
     recorded += [n for names in signals.values() for n in names if n not in recorded]
     if problems:
-        raise ValidationError(problems)
+        raise ValidationError(blame_problems(scenario, problems))
     every = 1
     if scenario.record_interval is not None:
         every = round(scenario.record_interval / step)
         if every < 1 or abs(every * step - scenario.record_interval) > 1e-9 * scenario.record_interval:
-            raise ValidationError([Problem(f"{scenario.file}: recording.interval",
-                                           f"{scenario.record_interval:g} s is not a multiple of the step {step:g} s")])
-    steps_between(scenario.start_time, scenario.stop_time, step, f"{scenario.file}: algorithm.stop_time")
+            where = override_origin(scenario, "recording.interval")
+            if "recording.interval" not in scenario.origins and "algorithm.step" in scenario.origins:
+                where = override_origin(scenario, "algorithm.step") + ": recording.interval"
+            raise ValidationError([Problem(where, f"{scenario.record_interval:g} s is not a "
+                                                  f"multiple of the step {step:g} s")])
+    where = override_origin(scenario, "algorithm.stop_time")
+    if "algorithm.stop_time" not in scenario.origins and "algorithm.step" in scenario.origins:
+        where = override_origin(scenario, "algorithm.step")
+    steps_between(scenario.start_time, scenario.stop_time, step, where)
     settings = RunSettings(scenario.stop_time, step, scenario.start_time, scenario.algorithm, every)
     return system, recorded, settings
+
+
+def _close_reference(system: SystemStructure, reference: str) -> str:
+    import difflib
+    names = [f"{i.name}.{n}" for i in system.instances.values()
+             for n in [*i.description.variables, *i.description.array_names]]
+    close = difflib.get_close_matches(reference, names, n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
 
 
 def _default_step(system: SystemStructure) -> float | None:
@@ -314,30 +335,56 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
 
     native=False steps in Python even where the native (C) stepping path applies.
 
-    The result files are written to output_dir (default: scenario.results_dir).
-    A failed run still writes summary.json (status "failed", where it stopped)
-    and results.partial.csv, then returns with result.completed False.
+    The result files are written to output_dir (default: scenario.results_dir) through a staging
+    directory (orchestrator/outputs.py): the previous results there stay whole until this run has
+    ended, and a directory holding someone else's files is refused before the run. A failed run
+    (also one failing before the first step) still writes summary.json (status "failed", where it
+    stopped) and results.partial.csv, then returns with result.completed False.
     """
     from .metrics import compute_metrics
+    from .outputs import ResultsDirectory
     from .recorder import CsvRecorder, MemoryRecorder, SUMMARY_NAME, write_json_atomically
     from .summary import build_summary
     system, recorded, settings = prepare(scenario, overrides)
     settings.native = native
     directory = Path(output_dir) if output_dir is not None else scenario.results_dir
-    scenario.output_dir = directory    # plug-ins resolve relative paths here (the CAN bus log)
-    memory = MemoryRecorder()
-    observers: list[Observer] = [memory]
-    csv = CsvRecorder(directory) if scenario.write_csv else None
-    if csv is not None:
-        observers.append(csv)
-    directory.mkdir(parents=True, exist_ok=True)
-    (directory / SUMMARY_NAME).unlink(missing_ok=True)
-    execution = Execution(system, load_slaves(system), settings, observers, recorded, progress)
-    result = execution.run()
-    metrics = compute_metrics(scenario, system, memory)
-    summary = build_summary(scenario, system, settings, result, metrics, csv.path if csv else None)
-    if result.completed and (scenario.write_plots if plots is None else plots):
-        from .plots import write_plots
-        summary["plots"] = [p.name for p in write_plots(scenario, memory, directory)]
-    write_json_atomically(directory / SUMMARY_NAME, summary)
+    results = ResultsDirectory(directory)
+    staging = results.open()
+    try:
+        scenario.output_dir = staging    # plug-ins resolve relative paths here (the CAN bus log)
+        memory = MemoryRecorder()
+        observers: list[Observer] = [memory]
+        csv = CsvRecorder(staging) if scenario.write_csv else None
+        if csv is not None:
+            observers.append(csv)
+        result = _run_loaded(system, settings, observers, recorded, progress)
+        metrics = compute_metrics(scenario, system, memory)
+        summary = build_summary(scenario, system, settings, result, metrics, csv.path if csv else None)
+        if result.completed and (scenario.write_plots if plots is None else plots):
+            from .plots import write_plots
+            summary["plots"] = [p.name for p in write_plots(scenario, memory, staging)]
+        summary["files"] = sorted({p.name for p in staging.iterdir()} | {SUMMARY_NAME})
+        write_json_atomically(staging / SUMMARY_NAME, summary)
+        results.commit()
+    finally:
+        results.abandon()
+        scenario.output_dir = directory
     return result, memory, summary
+
+
+def _run_loaded(system, settings: RunSettings, observers: list, recorded: list[str], progress) -> RunResult:
+    """Load the FMUs and run; an FMU that cannot be loaded is a failed run at step 0 (not an exception)."""
+    total = steps_between(settings.start_time, settings.stop_time, settings.step)
+    try:
+        slaves = load_slaves(system)
+    except OrchestratorError as e:
+        for observer in observers:
+            observer.fail(0, settings.start_time, str(e))
+        return RunResult(False, 0, total, settings.start_time, 0.0, e)
+    try:
+        execution = Execution(system, slaves, settings, observers, recorded, progress)
+    except BaseException:
+        for slave in slaves.values():
+            slave.close()
+        raise
+    return execution.run()

@@ -68,9 +68,12 @@ def read_fleet(file: str, table: dict | None) -> FleetSpec:
     return FleetSpec(slaves, tuple(replicate), {k: dict(v) for k, v in parameters.items()}, declared=True)
 
 
+MAX_SLAVES = 1000   # slaves of one fleet (each ~2 FMU instances; documented in README, `--slaves`)
+
+
 def check_slave_count(value, file: str, key: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ScenarioError(file, key, f"must be an integer >= 1, got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_SLAVES:
+        raise ScenarioError(file, key, f"must be an integer from 1 to {MAX_SLAVES}, got {value!r}")
     return value
 
 

@@ -39,6 +39,8 @@ class Variable:
     start: float | int | bool | str | None = None
     description: str = ""
     initial: str | None = None
+    minimum: float | int | None = None   # declared min/max (numbers only)
+    maximum: float | int | None = None
 
 
 @dataclass(frozen=True)
@@ -118,13 +120,28 @@ def _variables(md) -> tuple[dict[str, Variable], dict[str, tuple[str, ...]], dic
         names = _scalar_names(mv.name, sizes)
         starts = _parse_start(mv.start, kind, len(names)) if kind in (REAL, INT, BOOL, STRING) else [None] * len(names)
         unit = mv.unit or (mv.declaredType.unit if mv.declaredType is not None else None)
+        minimum, maximum = _declared_bound(mv, "min", kind), _declared_bound(mv, "max", kind)
         for i, name in enumerate(names):
             scalars[name] = Variable(name, kind, mv.causality, mv.variability, mv.valueReference, i,
-                                     len(names), unit, starts[i], mv.description or "", mv.initial)
+                                     len(names), unit, starts[i], mv.description or "", mv.initial,
+                                     minimum, maximum)
         if sizes:
             arrays[mv.name] = tuple(names)
         names_of[mv.name] = names
     return scalars, arrays, names_of
+
+
+def _declared_bound(mv, attribute: str, kind: str):
+    """min or max of a variable (or of its declared type), as a number; None if not declared."""
+    text = getattr(mv, attribute, None)
+    if text is None and mv.declaredType is not None:
+        text = getattr(mv.declaredType, attribute, None)
+    if text is None or kind not in (REAL, INT):
+        return None
+    try:
+        return int(text) if kind == INT else float(text)
+    except (TypeError, ValueError):
+        return None
 
 
 def _feedthrough(md, variables: dict[str, Variable], names_of: dict[str, list[str]]) -> dict[str, frozenset[str]]:

@@ -46,10 +46,13 @@ class MemoryRecorder(Observer):
         self._steps = np.empty(0, dtype=np.int64)
         self.rows = 0
 
+    INITIAL_ROWS = 1 << 16      # grown by doubling: nothing of the size of the whole run allocated up front
+
     def start(self, names, expected_rows):
         self.names = list(names)
-        self._data = np.empty((expected_rows, len(names) + 1))
-        self._steps = np.empty(expected_rows, dtype=np.int64)
+        rows = max(1, min(expected_rows, self.INITIAL_ROWS))
+        self._data = np.empty((rows, len(names) + 1))
+        self._steps = np.empty(rows, dtype=np.int64)
         self.rows = 0
 
     def record(self, step, time, row):

@@ -23,6 +23,7 @@ Errors name the file, the key and the reason (`ScenarioError`).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import tomllib
@@ -31,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import OrchestratorError, ScenarioError
-from .fleet import FleetSpec, expand_fleet, override_targets, read_fleet, split_overrides
+from .fleet import DEFAULT_REPLICATED, FleetSpec, expand_fleet, read_fleet
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 CHANNEL_KINDS = ("direct", "delay", "scaled")
@@ -92,6 +93,7 @@ class Scenario:
     extra_sections: dict[str, dict] = field(default_factory=dict)   # e.g. {"can": {...}}
     fleet: FleetSpec = field(default_factory=FleetSpec)              # one master, N slaves
     raw: dict = field(default_factory=dict, repr=False)
+    origins: dict = field(default_factory=dict, repr=False)          # key -> Override that set it
 
     @property
     def results_dir(self) -> Path:
@@ -108,10 +110,11 @@ _OPAQUE_SECTIONS = ("can",)
 class _Reader:
     """Typed access to one TOML table; every key taken is marked, the rest are unknown."""
 
-    def __init__(self, file: str, table: dict, where: str):
+    def __init__(self, file: str, table: dict, where: str, known: tuple[str, ...] = ()):
         if not isinstance(table, dict):
             raise ScenarioError(file, where, f"must be a table, got {type(table).__name__}")
         self.file, self.table, self.where, self.used = file, table, where, set()
+        self.known = known       # every key of this table (for "did you mean" before all are read)
 
     def key(self, name: str) -> str:
         return f"{self.where}.{name}" if self.where else name
@@ -120,6 +123,11 @@ class _Reader:
         self.used.add(name)
         if name not in self.table:
             if required:
+                import difflib
+                unknown = sorted(set(self.table) - self.used - set(self.known))
+                close = difflib.get_close_matches(name, unknown, n=1)
+                if close:       # a misspelled required key: name the misspelling
+                    raise ScenarioError(self.file, self.key(close[0]), f"unknown key (did you mean '{name}'?)")
                 raise ScenarioError(self.file, self.key(name), "missing required key")
             return default
         value = self.table[name]
@@ -133,7 +141,13 @@ class _Reader:
     def positive(self, name: str, default=None, required=False) -> float | None:
         value = self.get(name, (float,), default, required)
         if value is not None and not (math.isfinite(value) and value > 0):
-            raise ScenarioError(self.file, self.key(name), f"must be a positive number, got {value!r}")
+            raise ScenarioError(self.file, self.key(name), f"must be a positive finite number, got {value!r}")
+        return value
+
+    def finite(self, name: str, default=None, required=False) -> float | None:
+        value = self.get(name, (float,), default, required)
+        if value is not None and not math.isfinite(value):
+            raise ScenarioError(self.file, self.key(name), f"must be a finite number, got {value!r}")
         return value
 
     def strings(self, name: str, default=None) -> list[str] | None:
@@ -145,7 +159,8 @@ class _Reader:
     def finish(self) -> None:
         unknown = sorted(set(self.table) - self.used)
         if unknown:
-            raise ScenarioError(self.file, self.key(unknown[0]), "unknown key" + _suggest(unknown[0], self.used))
+            raise ScenarioError(self.file, self.key(unknown[0]),
+                                "unknown key" + _suggest(unknown[0], self.used | set(self.known)))
 
 
 def _type_name(kind) -> str:
@@ -153,14 +168,29 @@ def _type_name(kind) -> str:
             list: "an array", dict: "a table"}.get(kind, kind.__name__)
 
 
-def _suggest(key: str, known: set[str]) -> str:
+def _suggest(key: str, known: set[str], what: str = "keys") -> str:
     import difflib
     close = difflib.get_close_matches(key, sorted(known), n=1)
-    return f" (did you mean '{close[0]}'?)" if close else f" (known keys: {', '.join(sorted(known))})"
+    return f" (did you mean '{close[0]}'?)" if close else f" (known {what}: {', '.join(sorted(known)) or 'none'})"
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and check a scenario file (syntax and schema; not the FMUs)."""
+def did_you_mean(name: str, known, what: str = "names") -> str:
+    """' (did you mean 'x'?)' for the closest of `known`, else the list of them (at most 12)."""
+    import difflib
+    known = sorted(known)
+    close = difflib.get_close_matches(name, known, n=1)
+    if close:
+        return f" (did you mean '{close[0]}'?)"
+    shown = ", ".join(known[:12]) + (f", ... ({len(known)} in all)" if len(known) > 12 else "")
+    return f" ({what}: {shown or 'none'})"
+
+
+def load_scenario(path: str | Path, overrides=()) -> Scenario:
+    """Read and check a scenario file (syntax and schema; not the FMUs).
+
+    `overrides` ('PATH=VALUE' strings or `Override`s, see `apply_dotted_overrides`) are set in the raw
+    TOML before the check, so they are validated like the file (errors name the override).
+    """
     path = Path(path)
     file = str(path)
     try:
@@ -178,12 +208,26 @@ def load_scenario(path: str | Path) -> Scenario:
             line = max(1, len(text.splitlines()))
         reason = re.sub(r"\s*\(at (line \d+, column \d+|end of document)\)", "", str(e))
         raise ScenarioError(file, None, f"TOML syntax error: {reason}", line=line) from None
+    if overrides:
+        data, origins = apply_dotted_overrides(data, overrides)
+        return parse_scenario(data, path, origins)
     return parse_scenario(data, path)
 
 
-def parse_scenario(data: dict, path: Path) -> Scenario:
+def parse_scenario(data: dict, path: Path, origins: dict | None = None) -> Scenario:
+    """The scenario of a raw TOML dict; `origins` ({key: Override}, from `apply_dotted_overrides`) makes
+    errors about overridden values name the override instead of the file."""
+    try:
+        scenario = _parse_scenario(data, Path(path))
+    except ScenarioError as e:
+        raise _blame(e, origins or {}) from None
+    scenario.origins = dict(origins or {})
+    return scenario
+
+
+def _parse_scenario(data: dict, path: Path) -> Scenario:
     file = str(path)
-    top = _Reader(file, data, "")
+    top = _Reader(file, data, "", tuple(_TOP_KEYS))
     for key in _OPAQUE_SECTIONS:
         top.get(key, (dict,))
     name = top.get("name", (str,), path.stem)
@@ -191,7 +235,8 @@ def parse_scenario(data: dict, path: Path) -> Scenario:
         raise ScenarioError(file, "name", f"must be letters, digits, '_', '-' or '.', got {name!r}")
     scenario = Scenario(file=path, name=name, stop_time=0.0, instances={}, raw=data,
                         description=top.get("description", (str,), ""))
-    _read_algorithm(scenario, _Reader(file, top.get("algorithm", (dict,), required=True), "algorithm"))
+    _read_algorithm(scenario, _Reader(file, top.get("algorithm", (dict,), required=True), "algorithm",
+                                       ("kind", "step", "start_time", "stop_time")))
     _read_instances(scenario, file, top.get("instances", (dict,), required=True), path.parent)
     _read_connections(scenario, file, top.get("connections", (list,), []))
     _read_channels(scenario, file, top.get("channels", (list,), []))
@@ -210,8 +255,8 @@ def _read_algorithm(scenario: Scenario, r: _Reader) -> None:
         raise ScenarioError(r.file, r.key("kind"), f"must be one of {', '.join(ALGORITHMS)}, got {kind!r}")
     scenario.algorithm = kind
     scenario.step = r.positive("step")
-    scenario.start_time = r.get("start_time", (float,), 0.0)
-    scenario.stop_time = r.get("stop_time", (float,), required=True)
+    scenario.start_time = r.finite("start_time", 0.0)
+    scenario.stop_time = r.finite("stop_time", required=True)
     if not scenario.stop_time > scenario.start_time:
         raise ScenarioError(r.file, r.key("stop_time"),
                             f"must be after start_time ({scenario.start_time}), got {scenario.stop_time}")
@@ -225,29 +270,37 @@ def _read_instances(scenario: Scenario, file: str, table: dict, base: Path) -> N
         where = f"instances.{name}"
         if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
             raise ScenarioError(file, where, "an instance name must be an identifier (letters, digits, '_')")
-        r = _Reader(file, body, where)
+        r = _Reader(file, body, where, ("fmu", "step_multiple", "parameters"))
         fmu_text = r.get("fmu", (str,), required=True)
         step_multiple = r.get("step_multiple", (int,), 1)
         if step_multiple < 1:
             raise ScenarioError(file, r.key("step_multiple"), f"must be >= 1, got {step_multiple}")
         parameters = r.get("parameters", (dict,), {})
-        for key, value in parameters.items():
-            if not _is_parameter_value(value):
-                raise ScenarioError(file, f"{where}.parameters.{key}",
-                                    f"must be a number, a boolean or an array of them, got {value!r}")
+        _check_parameter_values(file, where, parameters)
         r.finish()
         scenario.instances[name] = InstanceSpec(name, (base / fmu_text), fmu_text, step_multiple, dict(parameters))
 
 
 def _is_parameter_value(value) -> bool:
     if isinstance(value, list):
-        return bool(value) and all(isinstance(v, (int, float, bool)) for v in value)
-    return isinstance(value, (int, float, bool))
+        return bool(value) and all(_is_scalar_value(v) for v in value)
+    return _is_scalar_value(value)
+
+
+def _is_scalar_value(value) -> bool:
+    return isinstance(value, (bool, int, str)) or (isinstance(value, float) and math.isfinite(value))
+
+
+def _check_parameter_values(file: str, where: str, parameters: dict) -> None:
+    for key, value in parameters.items():
+        if not _is_parameter_value(value):
+            raise ScenarioError(file, f"{where}.parameters.{key}",
+                                f"must be a finite number, a boolean, a string or an array of them, got {value!r}")
 
 
 def _read_connections(scenario: Scenario, file: str, items: list) -> None:
     for i, item in enumerate(items):
-        r = _Reader(file, item, f"connections[{i}]")
+        r = _Reader(file, item, f"connections[{i}]", ("from", "to"))
         source = r.get("from", (str,), required=True)
         destination = r.get("to", (str,), required=True)
         r.finish()
@@ -256,7 +309,7 @@ def _read_connections(scenario: Scenario, file: str, items: list) -> None:
 
 def _read_channels(scenario: Scenario, file: str, items: list) -> None:
     for i, item in enumerate(items):
-        r = _Reader(file, item, f"channels[{i}]")
+        r = _Reader(file, item, f"channels[{i}]", ("kind", "from", "to", "steps", "scale"))
         kind = r.get("kind", (str,), required=True)
         if kind not in CHANNEL_KINDS:
             raise ScenarioError(file, r.key("kind"), f"must be one of {', '.join(CHANNEL_KINDS)}, got {kind!r}")
@@ -301,16 +354,42 @@ def _read_plots(scenario: Scenario, r: _Reader) -> None:
 
 # ---------------------------------------------------------------- overrides
 
-def parse_override(text: str) -> tuple[str, str, object]:
-    """'--set instance.variable=value' -> (instance, variable, value)."""
-    reference, eq, value_text = text.partition("=")
-    instance, dot, variable = reference.strip().partition(".")
-    if not eq or not dot or not instance or not variable:
-        raise ScenarioError("--set", text, "expected instance.variable=value")
-    return instance, variable, parse_value(value_text.strip(), f"--set {text}")
+@dataclass(frozen=True)
+class Override:
+    """One value set from outside the file: `instance.variable=value` or a dotted TOML path
+    (`algorithm.step`, `recording.interval`, `can.route.master_encoders.drop`, `instances.slave.fmu`)."""
+    path: str              # as written: "controller.k0", "algorithm.step", "can.route[0].drop"
+    value: object
+    origin: str            # how the user gave it, for messages: "--set algorithm.step=0", "--step"
+    show_key: bool = True  # False for an option that is the key itself (--step, --stop-time)
+
+
+def parse_override(text: str, origin: str | None = None) -> Override:
+    """'--set PATH=VALUE' -> Override; VALUE is a TOML value (1, 2.5, true, "text", [1, 2]) or a bare word (a string)."""
+    path, eq, value_text = text.partition("=")
+    path = path.strip()
+    origin = origin or f"--set {text}"
+    if not eq or "." not in path or path.startswith(".") or path.endswith(".") or ".." in path:
+        raise ScenarioError(origin, None, "expected INSTANCE.VARIABLE=VALUE or a dotted scenario key "
+                                          "SECTION.KEY=VALUE (e.g. algorithm.step=0.001)")
+    value_text = value_text.strip()
+    if not value_text:
+        raise ScenarioError(origin, None, "no value after '='")
+    return Override(path, parse_override_value(value_text), origin)
+
+
+def parse_override_value(text: str):
+    """A TOML value (numbers, booleans, "strings", arrays; True/False too), else the text as a string."""
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    try:
+        return tomllib.loads(f"value = {text}")["value"]
+    except tomllib.TOMLDecodeError:
+        return text
 
 
 def parse_value(text: str, where: str):
+    """A number or a boolean (sweep grids); anything else is an error naming `where`."""
     lowered = text.lower()
     if lowered in ("true", "false"):
         return lowered == "true"
@@ -325,16 +404,239 @@ def parse_value(text: str, where: str):
     return value
 
 
-def apply_overrides(scenario: Scenario, overrides: list[str]) -> None:
-    """Set parameters; with a fleet, `controller.k0=70` sets every replica, `controller3.k0=70` one."""
+_PATH_PART = re.compile(r"([^.\[\]]+)((?:\[\d+\])*)")
+
+
+def _path_parts(override: Override) -> list[str | int]:
+    """'can.route[0].drop' -> ['can', 'route', 0, 'drop'] (a bracket after a name indexes an array)."""
+    parts: list[str | int] = []
+    for piece in override.path.split("."):
+        match = _PATH_PART.fullmatch(piece)
+        if not match:
+            raise ScenarioError(override.origin, None, f"cannot read the key {override.path!r}")
+        parts.append(match.group(1))
+        parts += [int(i) for i in re.findall(r"\[(\d+)\]", match.group(2))]
+    return parts
+
+
+def _as_toml_path(override: Override, data: dict) -> list[str | int]:
+    """The TOML path an override sets: `instance.variable` -> instances.<instance>.parameters.<variable>,
+    a fleet replica's -> fleet.parameters.<replica>.<variable>, a dotted section path as it is."""
+    first, _, rest = override.path.partition(".")
+    instances = data.get("instances") if isinstance(data.get("instances"), dict) else {}
+    if first in instances or (first not in _TOP_KEYS and not first.startswith("instances")):
+        if first not in instances:
+            fleet = data.get("fleet") if isinstance(data.get("fleet"), dict) else {}
+            base = re.fullmatch(r"(.*?)(\d+)", first)
+            replicas = fleet.get("replicate", list(DEFAULT_REPLICATED))
+            if base and base.group(1) in instances and base.group(1) in replicas:
+                return ["fleet", "parameters", first, rest]
+            raise ScenarioError(override.origin, None, f"unknown instance '{first}'"
+                                + did_you_mean(first, set(instances) | _TOP_KEYS, "instances and sections"))
+        return ["instances", first, "parameters", rest]    # the variable name as it is ("Kp[1]")
+    return _path_parts(override)
+
+
+def _set_path(data: dict, parts: list, override: Override) -> list[str]:
+    """Set data[parts...] = value (tables created as needed); returns the canonical keys of the value
+    ('can.route[0].drop') and of every table it created (errors about them name the override)."""
+    node, key_text, created = data, "", []
+    for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        if isinstance(node, list):
+            if isinstance(part, str):     # an array of tables selected by its `name` (can.route.<name>)
+                names = [t.get("name") for t in node if isinstance(t, dict)]
+                if part not in names:
+                    raise ScenarioError(override.origin, None, f"no element named '{part}' in {key_text}"
+                                        + did_you_mean(part, [n for n in names if isinstance(n, str)], "names"))
+                part = names.index(part)
+            if not 0 <= part < len(node):
+                raise ScenarioError(override.origin, None, f"{key_text} has {len(node)} elements, no [{part}]")
+            key_text += f"[{part}]"
+        elif isinstance(node, dict):
+            if isinstance(part, int):
+                raise ScenarioError(override.origin, None, f"{key_text} is a table, not an array")
+            key_text += f".{part}" if key_text else part
+        else:
+            raise ScenarioError(override.origin, None, f"{key_text} is a value, not a table")
+        if last:
+            node[part] = override.value
+        else:
+            if isinstance(node, dict) and part not in node:
+                node[part] = [] if isinstance(parts[depth + 1], int) else {}
+                created.append(key_text)
+            node = node[part]
+    return [key_text, *created]
+
+
+def apply_dotted_overrides(data: dict, overrides) -> tuple[dict, dict[str, Override]]:
+    """Apply overrides to a raw scenario dict (as read from TOML) before validation.
+
+    `overrides`: `Override`s or 'PATH=VALUE' strings. PATH is a dotted TOML path (`algorithm.step`,
+    `recording.interval`, `can.route.master_encoders.drop` - an array of tables by its `name` or `[index]`)
+    or `instance.variable` (= `instances.<instance>.parameters.<variable>`; for a fleet replica such as
+    `controller3.k0`, `fleet.parameters.controller3.k0`). Returns (a deep copy of data with the values set,
+    {canonical key: Override}); `parse_scenario(new_data, path, origins)` then validates exactly like the
+    file and names the command-line option in its errors. The input dict is not changed.
+    """
+    import copy
+    data = copy.deepcopy(data)
+    origins: dict[str, Override] = {}
+    set_paths = []
+    for item in overrides:
+        override = item if isinstance(item, Override) else parse_override(item)
+        parts = _as_toml_path(override, data)
+        if parts[0] != _path_parts(override)[0]:       # instance.variable: the key is the option itself
+            override = dataclasses.replace(override, show_key=False)
+        for key in _set_path(data, parts, override):
+            origins[key] = override
+        set_paths.append(parts)
+    _base_values_win_over_file_replicas(data, set_paths)
+    return data, origins
+
+
+def _base_values_win_over_file_replicas(data: dict, set_paths: list[list]) -> None:
+    """`--set controller.k0=70` sets every replica: the file's [fleet.parameters.controllerK] k0 gives way,
+    a replica's own override (`--set controller3.k0=75`) does not."""
+    replica_tables = (data.get("fleet") or {}).get("parameters") if isinstance(data.get("fleet"), dict) else None
+    if not isinstance(replica_tables, dict):
+        return
+    own = {(p[2], p[3]) for p in set_paths if p[:2] == ["fleet", "parameters"] and len(p) == 4}
+    for p in set_paths:
+        if p[0] == "instances" and len(p) == 4 and p[2] == "parameters":
+            for replica, table in replica_tables.items():
+                if re.fullmatch(re.escape(p[1]) + r"\d+", replica) and isinstance(table, dict) \
+                        and (replica, p[3]) not in own:
+                    table.pop(p[3], None)
+
+
+def _blame(error: ScenarioError, origins: dict[str, Override]) -> ScenarioError:
+    """A file error about a value an override set -> the same error naming the override."""
+    key = error.key or ""
+    for canonical, override in origins.items():
+        if key == canonical or key.startswith(canonical + ".") or key.startswith(canonical + "["):
+            return ScenarioError(override.origin, key if override.show_key else None, error.reason)
+    return error
+
+
+def blame_problems(scenario, problems: list) -> list:
+    """Problems at 'file: key' about a value an override set -> the same problems naming the override."""
+    from .system import Problem
+    origins = getattr(scenario, "origins", {})
+    if not origins:
+        return list(problems)
+    prefix, out = f"{scenario.file}: ", []
+    for problem in problems:
+        if problem.where.startswith(prefix):
+            blamed = _blame(ScenarioError(str(scenario.file), problem.where[len(prefix):], problem.reason), origins)
+            if blamed.file != str(scenario.file):
+                problem = Problem(blamed.file + (f": {blamed.key}" if blamed.key else ""), problem.reason)
+        out.append(problem)
+    return out
+
+
+def override_origin(scenario, key: str) -> str:
+    """Where to point a message about a scenario key: the override that set it, else 'file: key'."""
+    override = getattr(scenario, "origins", {}).get(key)
+    if override is not None:
+        return override.origin if not override.show_key else f"{override.origin}: {key}"
+    return f"{scenario.file}: {key}"
+
+
+def apply_overrides(scenario: Scenario, overrides) -> None:
+    """Apply --set values (and --stop-time/--step as Overrides) with the validation of the file, then
+    expand the fleet. With a fleet, `controller.k0=70` sets every replica, `controller3.k0=70` one.
+
+    The scenario is re-read from its raw TOML with the values set; fields a caller changed after loading
+    (fleet.slaves, write_csv, ...) keep the caller's value.
+    """
+    overrides = [o if isinstance(o, Override) else parse_override(o) for o in overrides]
+    if overrides:
+        if scenario.raw and not (scenario.fleet.expanded and scenario.fleet.active):
+            _reread_with(scenario, overrides)
+        else:           # not from TOML (SSP), or its fleet already replicated
+            _apply_to_fields(scenario, overrides)
     expand_fleet(scenario)
-    for text in split_overrides(overrides, scenario.fleet):
-        instance, variable, value = parse_override(text)
+
+
+def _reread_with(scenario: Scenario, overrides: list[Override]) -> None:
+    data, origins = apply_dotted_overrides(scenario.raw, overrides)
+    baseline = parse_scenario(scenario.raw, scenario.file)
+    fresh = parse_scenario(data, scenario.file, origins)
+    for f in dataclasses.fields(Scenario):
+        if f.name not in ("raw", "origins"):
+            setattr(scenario, f.name, _merge(getattr(scenario, f.name), getattr(baseline, f.name),
+                                             getattr(fresh, f.name)))
+    scenario.raw, scenario.origins = data, {**scenario.origins, **origins}
+
+
+def _merge(current, baseline, fresh):
+    """The re-read value `fresh`, except where a caller changed `current` away from `baseline` (the value as
+    read before): dataclass fields and dict entries are compared one by one, anything else as a whole."""
+    if current == baseline:
+        return fresh
+    if dataclasses.is_dataclass(current) and type(current) is type(baseline) is type(fresh):
+        for f in dataclasses.fields(current):
+            setattr(current, f.name, _merge(getattr(current, f.name), getattr(baseline, f.name),
+                                            getattr(fresh, f.name)))
+        return current
+    if isinstance(current, dict) and isinstance(baseline, dict) and isinstance(fresh, dict):
+        merged = {}
+        for key, value in fresh.items():
+            if key in current and key in baseline:
+                merged[key] = _merge(current[key], baseline[key], value)
+            elif key not in baseline:
+                merged[key] = value
+        merged.update({k: v for k, v in current.items() if k not in baseline and k not in fresh})
+        return merged
+    return current
+
+
+def _apply_to_fields(scenario: Scenario, overrides: list[Override]) -> None:
+    """Overrides set on the fields (an SSP scenario, or one whose fleet is replicated already):
+    instance parameters (every replica of a replicated base), [algorithm] and [recording]."""
+    from .fleet import override_targets
+    file = str(scenario.file)
+    algorithm = {"kind": scenario.algorithm, "start_time": scenario.start_time, "stop_time": scenario.stop_time}
+    if scenario.step is not None:
+        algorithm["step"] = scenario.step
+    recording = {} if scenario.record_interval is None else {"interval": scenario.record_interval}
+    sections = {"algorithm": algorithm, "recording": recording}
+    names = {re.sub(r"\d+$", "", n) for n in scenario.instances} | set(scenario.instances)
+    parameters: list[tuple[str, str, Override]] = []
+    section_overrides = []
+    for override in overrides:
+        instance, _, variable = override.path.partition(".")
+        if instance in names and instance not in _TOP_KEYS:
+            parameters.append((instance, variable, override))
+        elif instance in sections:
+            section_overrides.append(override)
+        else:
+            raise ScenarioError(override.origin, None, f"unknown instance '{instance}'"
+                                + did_you_mean(instance, set(scenario.instances), "instances")
+                                + ("" if instance not in _TOP_KEYS else
+                                   " (only [algorithm], [recording] and parameters can be set here)"))
+    data, origins = apply_dotted_overrides(sections, section_overrides)
+    try:
+        _read_algorithm(scenario, _Reader(file, data["algorithm"], "algorithm"))
+        r = _Reader(file, data["recording"], "recording")
+        scenario.record_interval = r.positive("interval")
+        r.finish()
+    except ScenarioError as e:
+        raise _blame(e, origins) from None
+    base_first = sorted(parameters, key=lambda p: p[0] not in scenario.fleet.replicate)
+    for instance, variable, override in base_first:
+        try:
+            _check_parameter_values(override.origin, "", {variable: override.value})
+        except ScenarioError as e:
+            raise ScenarioError(override.origin, None, e.reason) from None
         for target in override_targets(instance, scenario.fleet):
             if target not in scenario.instances:
-                known = ", ".join(sorted(scenario.instances))
-                raise ScenarioError("--set", text, f"unknown instance '{instance}' (instances: {known})")
-            scenario.instances[target].parameters[variable] = value
+                raise ScenarioError(override.origin, None, f"unknown instance '{instance}'"
+                                    + did_you_mean(instance, set(scenario.instances), "instances"))
+            scenario.instances[target].parameters[variable] = override.value
+            origins[f"instances.{target}.parameters.{variable}"] = override
+    scenario.origins = {**scenario.origins, **origins}
 
 
 # ---------------------------------------------------------------- scenario -> system structure
@@ -362,9 +664,12 @@ def build_system(scenario: Scenario):
         instance = Instance(spec.name, description, {}, spec.step_multiple, where, spec.fmu_text)
         for key, value in spec.parameters.items():
             expanded, problem = _expand_parameter(description, key, value)
+            origin = _parameter_origin(scenario, spec.name, key)
             if problem:
-                problems.append(Problem(f"{where}.parameters.{key}", problem))
+                problems.append(Problem(origin or f"{where}.parameters.{key}", problem))
             instance.parameters.update(expanded)
+            if origin:
+                instance.parameter_origins.update({name: origin for name in expanded})
         instances[spec.name] = instance
     system = SystemStructure(instances)
     if scenario.step is None:
@@ -383,6 +688,19 @@ def build_system(scenario: Scenario):
         if made.after_transfer is not None:
             system.after_transfer.append(made.after_transfer)
     return system, problems
+
+
+def _parameter_origin(scenario: Scenario, instance: str, key: str) -> str | None:
+    """The override that set this parameter (a fleet replica's own, or its base instance's), or None."""
+    candidates = [f"instances.{instance}.parameters.{key}", f"fleet.parameters.{instance}.{key}"]
+    base = re.fullmatch(r"(.*?)\d+", instance)
+    if scenario.fleet.active and base:
+        candidates.append(f"instances.{base.group(1)}.parameters.{key}")
+    for candidate in candidates:
+        override = scenario.origins.get(candidate)
+        if override is not None:
+            return override.origin
+    return None
 
 
 def expand_reference(system, reference: str) -> list[str]:

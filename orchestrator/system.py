@@ -32,6 +32,7 @@ class Instance:
     step_multiple: int = 1
     where: str = ""                                                # e.g. "instances.master"
     fmu_reference: str = ""                                        # path as written in the scenario
+    parameter_origins: dict[str, str] = field(default_factory=dict)  # scalar name -> the --set that gave it
 
     def __post_init__(self):
         self.where = self.where or f"instance '{self.name}'"
@@ -120,14 +121,16 @@ def _check_instances(system: SystemStructure) -> list[Problem]:
         for name, value in inst.parameters.items():
             problem = _check_parameter(inst, name, value)
             if problem:
-                problems.append(Problem(f"{inst.where}.parameters.{name}", problem))
+                where = inst.parameter_origins.get(name) or f"{inst.where}.parameters.{name}"
+                problems.append(Problem(where, problem))
     return problems
 
 
 def _check_parameter(inst: Instance, name: str, value) -> str | None:
     var = inst.description.variables.get(name)
     if var is None:
-        return f"'{inst.name}' ({inst.description.model_identifier}) has no variable '{name}'"
+        return f"'{inst.name}' ({inst.description.model_identifier}) has no variable '{name}'" + \
+            _close_variable(inst.description, name, SETTABLE_CAUSALITIES)
     if var.causality not in SETTABLE_CAUSALITIES:
         return f"'{name}' is {var.causality}: only parameters and inputs can be set"
     if var.variability == "constant":
@@ -145,6 +148,23 @@ def _value_type_problem(var: Variable, value) -> str | None:
         return f"type mismatch: '{var.name}' is a Boolean, got {value!r}"
     if var.kind not in NUMERIC:
         return f"'{var.name}' has type {var.kind}, which cannot be set from a scenario"
+    if var.kind == INT:
+        return integer_range_problem(var, value)
+    return None
+
+
+INT32_RANGE = (-2**31, 2**31 - 1)     # FMI 2 Integer and FMI 3 Int32 are C int32
+
+
+def integer_range_problem(var: Variable, value: int) -> str | None:
+    """An integer outside the C type or the declared min/max is refused (it would wrap or be rejected)."""
+    low, high = INT32_RANGE
+    if not low <= value <= high:
+        return f"{value} is outside the range of '{var.name}' (a 32-bit Integer: {low}..{high})"
+    minimum, maximum = var.minimum, var.maximum
+    if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
+        shown = f"{minimum if minimum is not None else '-inf'}..{maximum if maximum is not None else 'inf'}"
+        return f"{value} is outside the declared range of '{var.name}' ({shown})"
     return None
 
 
@@ -153,8 +173,18 @@ def _describe_missing(system: SystemStructure, reference: str) -> str:
     if instance not in system.instances:
         known = ", ".join(sorted(system.instances)) or "none"
         return f"unknown instance '{instance}' in '{reference}' (instances: {known})"
-    fmu = system.instances[instance].description.model_identifier
-    return f"unknown variable '{variable}' of instance '{instance}' ({fmu})"
+    description = system.instances[instance].description
+    return f"unknown variable '{variable}' of instance '{instance}' ({description.model_identifier})" + \
+        _close_variable(description, variable)
+
+
+def _close_variable(description: FmuDescription, name: str, causalities: Sequence[str] | None = None) -> str:
+    """' (did you mean 'x'?)' among the FMU's variable and vector names (of these causalities)."""
+    import difflib
+    names = {v.name for v in description.variables.values() if causalities is None or v.causality in causalities}
+    names |= {base for base, elements in description.array_names.items() if set(elements) & names}
+    close = difflib.get_close_matches(name, sorted(names), n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
 
 
 def _check_links(system: SystemStructure) -> list[Problem]:

@@ -85,7 +85,7 @@ def _write(tmp_path, flex1_path, extra: str, replace: tuple[str, str] | None = N
 
 
 @pytest.mark.parametrize("extra, key, reason", [
-    ("[fleet]\nslaves = 0\n", "fleet.slaves", "integer >= 1"),
+    ("[fleet]\nslaves = 0\n", "fleet.slaves", "integer from 1 to 1000"),
     ("[fleet]\nslave = 3\n", "fleet.slave", "unknown key"),
     ("[fleet]\nslaves = 2\nreplicate = [\"robot\"]\n", "fleet.replicate", "no instance 'robot'"),
     ("[fleet]\nslaves = 2\n[fleet.parameters.controller3]\nk0 = 70\n", "fleet.parameters.controller3",
@@ -114,7 +114,7 @@ def test_cli_rejects_bad_slave_count_and_loses_nothing(tmp_path, flex1_path):
     done = subprocess.run([sys.executable, "-m", "orchestrator", "run", str(flex1_path), "--slaves", "0",
                            "--output", str(out)], capture_output=True, text=True)
     assert done.returncode == 2
-    assert "--slaves" in done.stderr and "integer >= 1" in done.stderr
+    assert "--slaves" in done.stderr and "integer from 1 to 1000" in done.stderr
     assert not out.exists()
 
 

@@ -112,7 +112,8 @@ def test_type_mismatch(tmp_path, write):
 def test_type_mismatch_in_an_override(tmp_path, write):
     proc = orchestrator("run", write(scenario_text()), "--set", "controller.observer_held_torque=1.5", cwd=tmp_path)
     assert proc.returncode == 3
-    assert "observer_held_torque: type mismatch" in one_error_line(proc)
+    assert one_error_line(proc) == ("orchestrator: error: --set controller.observer_held_torque=1.5: type mismatch: "
+                                    "'observer_held_torque' is a Boolean, got 1.5")
 
 
 def test_fmu_error_mid_run_keeps_the_partial_results(tmp_path, write):

@@ -98,11 +98,13 @@ def test_missing_scenario_file(tmp_path):
 
 
 def test_override_parsing():
-    assert parse_override("controller.k0=70") == ("controller", "k0", 70)
-    assert parse_override("master.q0[1]=1.5") == ("master", "q0[1]", 1.5)
-    assert parse_override("controller.sensor_fault=true") == ("controller", "sensor_fault", True)
-    for bad in ("k0=1", "controller.k0", "controller.k0=abc", "controller.k0=nan"):
-        with pytest.raises(ScenarioError):
+    assert (parse_override("controller.k0=70").path, parse_override("controller.k0=70").value) == ("controller.k0", 70)
+    assert parse_override("master.q0[1]=1.5").value == 1.5
+    assert parse_override("controller.sensor_fault=true").value is True
+    assert parse_override("algorithm.kind=jacobi").value == "jacobi"          # a bare word is a string
+    assert parse_override('recording.variables=["master.q"]').value == ["master.q"]
+    for bad in ("k0=1", "controller.k0", "controller.k0=", "controller..k0=1"):
+        with pytest.raises(ScenarioError, match=r"^--set "):
             parse_override(bad)
 
 
