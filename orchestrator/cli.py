@@ -52,6 +52,11 @@ def _add_commands(commands, common: argparse.ArgumentParser) -> None:
                      help="one master, N slaves: replicate the [fleet] instances (default: the scenario's fleet.slaves)")
     run.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    loudness = run.add_mutually_exclusive_group()
+    loudness.add_argument("-v", "--verbose", action="store_true",
+                          help="also the FMUs' info messages on stderr (instantiated with logging on)")
+    loudness.add_argument("-q", "--quiet", action="store_true",
+                          help="no FMU messages and no progress bar on the console (fmu.log still has them)")
     run.add_argument("--no-native", action="store_true",
                      help="step in Python even where the native (C) stepping loop applies")
 
@@ -136,11 +141,13 @@ def load_with_options(args):
 def _command_run(args) -> int:
     from .execution import run_scenario
     from .recorder import ProgressBar
+    from .fmu import FmuMessages
     scenario = load_with_options(args)
-    progress = None if args.no_progress else ProgressBar()
+    progress = None if args.no_progress or args.quiet else ProgressBar()
     directory = args.output if args.output is not None else scenario.results_dir
-    result, _, summary = run_scenario(scenario, directory, [], progress,
-                                      plots=False if args.no_plots else None, native=not args.no_native)
+    messages = FmuMessages(None if args.quiet else "info" if args.verbose else "warning")
+    result, _, summary = run_scenario(scenario, directory, [], progress, plots=False if args.no_plots else None,
+                                      native=not args.no_native, messages=messages)
     if progress is not None:
         progress.close()
     if not result.completed:
@@ -240,12 +247,7 @@ def _command_info(args) -> int:
 
 def _command_hil(args) -> int:
     from .can.hil import run_hil
-    from .scenario import load_scenario
-    scenario = load_scenario(args.scenario)
-    if args.stop_time is not None:
-        scenario.stop_time = args.stop_time
-    if args.step is not None:
-        scenario.step = args.step
+    scenario = load_with_options(args)      # --stop-time, --step, --set checked like the file
     directory = args.output if args.output is not None else scenario.results_dir
     summary = run_hil(scenario, directory, args.overrides, args.peer_timeout, plots=False if args.no_plots else None)
     print(f"results: {directory / summary['results_csv']}" if summary["results_csv"] else f"results: {directory}")

@@ -316,12 +316,13 @@ def _default_step(system: SystemStructure) -> float | None:
     return min(steps) if steps else None
 
 
-def load_slaves(system: SystemStructure) -> dict:
+def load_slaves(system: SystemStructure, log=None) -> dict:
+    """One FmuSlave per instance; `log` (fmu.FmuMessages) receives their log messages."""
     from .fmu import FmuSlave
     slaves = {}
     try:
         for name, inst in system.instances.items():
-            slaves[name] = FmuSlave(inst.description, name)
+            slaves[name] = FmuSlave(inst.description, name, log)
     except OrchestratorError:
         for slave in slaves.values():
             slave.close()
@@ -330,10 +331,12 @@ def load_slaves(system: SystemStructure) -> dict:
 
 
 def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] = (),
-                 progress=None, plots: bool | None = None, native: bool = True):
+                 progress=None, plots: bool | None = None, native: bool = True, messages=None):
     """Run a scenario end to end; returns (RunResult, MemoryRecorder, summary dict).
 
     native=False steps in Python even where the native (C) stepping path applies.
+    messages: an fmu.FmuMessages for the FMUs' log messages (default: warnings and errors on stderr);
+    every message also goes to fmu.log, the counts to summary.json `fmu_messages`.
 
     The result files are written to output_dir (default: scenario.results_dir) through a staging
     directory (orchestrator/outputs.py): the previous results there stay whole until this run has
@@ -341,6 +344,7 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
     (also one failing before the first step) still writes summary.json (status "failed", where it
     stopped) and results.partial.csv, then returns with result.completed False.
     """
+    from .fmu import LOG_NAME, FmuMessages
     from .metrics import compute_metrics
     from .outputs import ResultsDirectory
     from .recorder import CsvRecorder, MemoryRecorder, SUMMARY_NAME, write_json_atomically
@@ -350,16 +354,20 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
     directory = Path(output_dir) if output_dir is not None else scenario.results_dir
     results = ResultsDirectory(directory)
     staging = results.open()
+    messages = messages if messages is not None else FmuMessages()
     try:
+        messages.open_log(staging / LOG_NAME)
         scenario.output_dir = staging    # plug-ins resolve relative paths here (the CAN bus log)
         memory = MemoryRecorder()
         observers: list[Observer] = [memory]
         csv = CsvRecorder(staging) if scenario.write_csv else None
         if csv is not None:
             observers.append(csv)
-        result = _run_loaded(system, settings, observers, recorded, progress)
+        result = _run_loaded(system, settings, observers, recorded, progress, messages)
+        messages.close()
         metrics = compute_metrics(scenario, system, memory)
         summary = build_summary(scenario, system, settings, result, metrics, csv.path if csv else None)
+        summary["fmu_messages"] = messages.summary()
         if result.completed and (scenario.write_plots if plots is None else plots):
             from .plots import write_plots
             summary["plots"] = [p.name for p in write_plots(scenario, memory, staging)]
@@ -367,16 +375,18 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
         write_json_atomically(staging / SUMMARY_NAME, summary)
         results.commit()
     finally:
+        messages.close()
         results.abandon()
         scenario.output_dir = directory
     return result, memory, summary
 
 
-def _run_loaded(system, settings: RunSettings, observers: list, recorded: list[str], progress) -> RunResult:
+def _run_loaded(system, settings: RunSettings, observers: list, recorded: list[str], progress,
+                messages=None) -> RunResult:
     """Load the FMUs and run; an FMU that cannot be loaded is a failed run at step 0 (not an exception)."""
     total = steps_between(settings.start_time, settings.stop_time, settings.step)
     try:
-        slaves = load_slaves(system)
+        slaves = load_slaves(system, messages)
     except OrchestratorError as e:
         for observer in observers:
             observer.fail(0, settings.start_time, str(e))

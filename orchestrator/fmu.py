@@ -23,6 +23,51 @@ REAL, INT, BOOL, STRING = "real", "int", "bool", "string"
 _KINDS = {"Real": REAL, "Float64": REAL, "Integer": INT, "Int32": INT, "Enumeration": INT,
           "Boolean": BOOL, "String": STRING}
 STEP_TERMINATED = -1  # stepper status: the FMU asked to terminate (FMI 3)
+LEVELS = {0: "info", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}   # fmi2Status/fmi3Status
+LOG_NAME = "fmu.log"
+
+
+class FmuMessages:
+    """The log messages of a run's FMUs: on stderr as they happen (`[instance] warning: text`; warnings and
+    worse by default, also info with console="info", nothing with console=None), every one into a log
+    file, and counted per instance and level (summary.json `fmu_messages`)."""
+
+    def __init__(self, console: str | None = "warning", stream=None):
+        if console not in (None, "info", "warning"):
+            raise ValueError(f"console must be None, 'info' or 'warning', got {console!r}")
+        self.console, self.stream = console, stream
+        self.counts: dict[str, dict[str, int]] = {}
+        self._file = None
+
+    @property
+    def wants_info(self) -> bool:
+        """Instantiate with loggingOn (FMUs then also send their info/debug messages)."""
+        return self.console == "info"
+
+    def open_log(self, path: Path) -> None:
+        self._file = open(path, "w", encoding="utf-8")
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def emit(self, instance: str, status: int, category: str, text: str) -> None:
+        import sys
+        level = LEVELS.get(status, f"status {status}")
+        per_instance = self.counts.setdefault(instance, {})
+        per_instance[level] = per_instance.get(level, 0) + 1
+        line = f"[{instance}] {level}: {text}"
+        if self._file is not None:
+            self._file.write(f"{line}  ({category})\n" if category else line + "\n")
+            self._file.flush()
+        if self.console is not None and (status >= 1 or self.console == "info"):
+            stream = self.stream if self.stream is not None else sys.stderr
+            stream.write(line + "\n")
+            stream.flush()
+
+    def summary(self) -> dict[str, dict[str, int]]:
+        return {name: dict(sorted(levels.items())) for name, levels in self.counts.items()}
 
 
 @dataclass(frozen=True)
@@ -249,12 +294,12 @@ _UNPACKED = _UnpackedArchives()
 class FmuSlave:
     """One instance of an FMU, driven through fmpy's low-level slave classes."""
 
-    def __init__(self, description: FmuDescription, instance_name: str):
-        import fmpy
+    def __init__(self, description: FmuDescription, instance_name: str, log: FmuMessages | None = None):
         from fmpy.fmi2 import FMU2Slave
         from fmpy.fmi3 import FMU3Slave
         self.description = description
         self.instance_name = instance_name
+        self.log = log
         self.messages: deque[str] = deque(maxlen=8)
         self._unzip_dir = _UNPACKED.acquire(description.path)
         cls = FMU2Slave if description.fmi_version == 2 else FMU3Slave
@@ -275,6 +320,8 @@ class FmuSlave:
         text = (message or b"").decode("utf-8", "replace")
         if status >= 1:
             self.messages.append(text)
+        if self.log is not None:
+            self.log.emit(self.instance_name, status, (category or b"").decode("utf-8", "replace"), text)
 
     def last_message(self) -> str:
         return self.messages[-1] if self.messages else ""
@@ -286,7 +333,8 @@ class FmuSlave:
 
     def instantiate(self) -> None:
         from fmpy import calloc, free
-        from fmpy import fmi2, fmi3
+        from fmpy import fmi2
+        logging_on = self.log is not None and self.log.wants_info
         try:
             if self.description.fmi_version == 2:
                 callbacks = fmi2.fmi2CallbackFunctions()
@@ -295,9 +343,9 @@ class FmuSlave:
                 callbacks.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(calloc)
                 callbacks.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(free)
                 self._keep.append(callbacks)
-                self.fmu.instantiate(callbacks=callbacks)
+                self.fmu.instantiate(callbacks=callbacks, loggingOn=logging_on)
             else:
-                self.fmu.instantiate(logMessage=lambda env, status, category, message:
+                self.fmu.instantiate(loggingOn=logging_on, logMessage=lambda env, status, category, message:
                                      self._log(status, category, message))
         except Exception as e:  # fmpy raises plain Exception when instantiation returns NULL
             raise FmuError(f"instance '{self.instance_name}'", f"instantiation failed ({e}) {self.last_message()}".strip()) from e

@@ -122,9 +122,9 @@ def test_fmu_error_mid_run_keeps_the_partial_results(tmp_path, write):
     out = tmp_path / "out"
     assert orchestrator("run", path, "--output", out, "--no-plots", cwd=tmp_path).returncode == 0
     assert (out / "results.csv").is_file()             # a previous complete run ...
-    proc = orchestrator("run", path, "--output", out, "--set", "controller.k0=1e5", cwd=tmp_path)
+    proc = orchestrator("run", path, "--output", out, "--set", "controller.k0=1e5", "--quiet", cwd=tmp_path)
     assert proc.returncode == 4
-    line = one_error_line(proc)
+    line = one_error_line(proc)              # --quiet: the FMU's own messages only in fmu.log
     assert "instance 'controller'" in line and "fmi2DoStep returned error" in line and "at t=" in line
     assert not (out / "results.csv").exists()          # ... is not left looking like this run's result
     assert not list(out.glob("*.tmp"))

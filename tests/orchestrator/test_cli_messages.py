@@ -239,7 +239,7 @@ def test_someone_elses_files_are_left_alone(capsys, tmp_path, scenario):
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "results.csv"]
     (out / "results.csv").unlink()
     assert cli.main(["run", str(scenario), "--output", str(out), "--no-plots", "--no-progress"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "results.csv", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["fmu.log", "notes.txt", "results.csv", "summary.json"]
     assert (out / "notes.txt").read_text() == "mine"
 
 
@@ -265,14 +265,16 @@ def test_a_run_failing_before_the_first_step_writes_a_failure_summary(capsys, tm
     assert earlier["status"] == "completed" and "positions.png" in earlier["files"]
     (out / "notes.txt").write_text("mine")
     capsys.readouterr()
-    status, line = error_of(capsys, "run", scenario, "--output", out, "--set", "slave.M=-1")
+    status, line = error_of(capsys, "run", scenario, "--output", out, "--set", "slave.M=-1", "--quiet")
     assert status == 4 and line == ("orchestrator: error: instance 'slave': fmi2SetReal returned error (3): "
                                     "fmi2SetReal: M = -1 rejected: it must be > 0")
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed" and summary["steps_done"] == 0
     assert summary["stopped_at"]["step"] == 0 and "M = -1 rejected" in summary["stopped_at"]["reason"]
-    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["fmu.log", "notes.txt", "summary.json"]
     assert (out / "notes.txt").read_text() == "mine"
+    assert summary["fmu_messages"] == {"slave": {"error": 1}}
+    assert (out / "fmu.log").read_text().startswith("[slave] error: fmi2SetReal: M = -1 rejected: it must be > 0")
 
 
 def test_a_validation_error_leaves_the_earlier_results_whole(capsys, tmp_path, scenario):
@@ -281,3 +283,23 @@ def test_a_validation_error_leaves_the_earlier_results_whole(capsys, tmp_path, s
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     error_of(capsys, "run", scenario, "--output", out, "--set", "controller.k0=abc")
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+# ---------------------------------------------------------------- FMU messages
+
+K0_WARNING = ("[controller] warning: k0..k3, gamma1..gamma4: lambda(s) of (39) is not Hurwitz (k0=-5, k1=40, k2=10, "
+              "k3=4, gamma1=40, gamma2=700, gamma3=4000, gamma4=1000): the synchronization error will not stay bounded")
+
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_the_fmus_warning_is_printed_counted_and_logged(tmp_path, scenario, quiet):
+    """k0 = -5: lambda(s) of (39) has a root in the right half plane (its constant coefficient is k0 < 0,
+    so not every coefficient is positive); the controller FMU says so in a warning."""
+    out = tmp_path / "out"
+    done = subprocess.run([sys.executable, "-m", "orchestrator", "run", str(scenario), "--set", "controller.k0=-5",
+                           "--output", str(out), "--no-plots", *(["--quiet"] if quiet else [])],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.splitlines() == ([] if quiet else [K0_WARNING])
+    assert json.loads((out / "summary.json").read_text())["fmu_messages"] == {"controller": {"warning": 1}}
+    assert (out / "fmu.log").read_text().splitlines() == [K0_WARNING + "  (logStatusWarning)"]
