@@ -155,6 +155,10 @@ def _command_run(args) -> int:
             if summary.get("results_csv") else ""
         print(f"orchestrator: error: {result.error}{kept}", file=sys.stderr)
         return getattr(result.error, "exit_code", 1)
+    if result.terminated:
+        ended = result.terminated
+        print(f"terminated: instance '{ended['instance']}' ended the simulation at t={ended['time']:.9g} s"
+              + (f": {ended['message']}" if ended["message"] else ""))
     print(f"results: {directory / summary['results_csv']}" if summary["results_csv"] else f"results: {directory}")
     print(f"summary: {directory / 'summary.json'}")
     for name in summary.get("plots", []):

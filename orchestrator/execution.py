@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-from .algorithm import CHANNEL, GAUSS_SEIDEL, Schedule, compile_schedule, steps_between
+from .algorithm import CHANNEL, GAUSS_SEIDEL, WRITE, Schedule, compile_schedule, steps_between
 from .channels import Channel
 from .errors import ChannelError, InterruptedRun, OrchestratorError, ValidationError
 from .fmu import STEP_TERMINATED
@@ -45,6 +45,7 @@ class RunResult:
     channel_statistics: list[dict] = field(default_factory=list)
     schedule: Schedule | None = None
     stepping: str = "python"   # "native", or "python: <why not native>"
+    terminated: dict | None = None   # an FMU ended the run early: {instance, time, step, message}
 
 
 def default_recorded(system: SystemStructure) -> list[str]:
@@ -110,12 +111,14 @@ class Execution:
         block = self.blocks[slot.block]
         return block.values, block.offsets[slot.slot]
 
-    def _compile_operation(self, op) -> Callable[[int, float], None]:
+    def _compile_operation(self, op, sets: bool = True) -> Callable[[int, float], None]:
+        """One operation as a closure (n, t); sets=False: inputs get their values but are not set
+        (the last point of a run an FMU ended: it takes no more inputs)."""
         if op.kind == CHANNEL:
             return self._channel_operation(op.target)
         slave = self._order[op.target]
         blocks = [self.blocks[b] for b in op.blocks]
-        transfers = [(b.transfer, b.function) for b in blocks]
+        transfers = [(b.transfer, b.function) for b in blocks] if sets or op.kind != WRITE else []
         copies = [(*self._value_slot(c.source), *self._value_slot(c.destination)) for c in op.copies]
         k = op.step_multiple
 
@@ -188,6 +191,7 @@ class Execution:
         started = wallclock.perf_counter()
         n = 0
         native = None
+        terminated = None
         try:
             self._initialize()
             names = self.recorded + self._fault_names
@@ -195,29 +199,39 @@ class Execution:
             for observer in self.observers:
                 observer.start(names, rows)
             native, self.stepping = native_loop(self)
-            if native is not None:
-                native.run(self.observers, self.progress, total, every)
-                n = total
             ops, steppers, progress = self._ops, self._steppers, self.progress
             progress_every = max(1, total // 200)
+            ended = None                          # (point, instance index, status) an FMU asked to end at
+            if native is not None:
+                ended = native.run(self.observers, self.progress, total, every)
+                n = total if ended is None else ended[0]
             for n in (range(total) if native is None else ()):   # the Python loop
                 t = t0 + n * h
                 for operation in ops:
                     operation(n, t)
                 if n % every == 0:
                     self._record(n, t)
-                for step, k, slave in steppers:
+                for i, (step, k, slave) in enumerate(steppers):
                     if n % k == 0:
                         status = step(t, (k if n + k <= total else total - n) * h)
                         if status > 1 or status == STEP_TERMINATED:
-                            raise slave.error(slave.step_function, status, t, n)
+                            if self._termination(slave, status, n) is None:
+                                raise slave.error(slave.step_function, status, t, n)
+                            ended = (n, i, status)
+                            break
+                if ended is not None:
+                    break
                 if progress is not None and n % progress_every == 0:
                     progress(n, total)
-            n = total
-            t = t0 + total * h
-            if native is None:                    # (the native loop did the transfers at total)
-                self._transfer(total, t)
-            self._record(total, t)
+            if ended is not None:
+                terminated = self._end_early(*ended)
+                n = ended[0] + 1
+            else:
+                n = total
+                t = t0 + total * h
+                if native is None:                    # (the native loop did the transfers at total)
+                    self._transfer(total, t)
+                self._record(total, t)
             for slave in self._order:
                 slave.terminate()
         except BaseException as e:  # keep what was recorded, then report (ours) or re-raise (a bug)
@@ -236,10 +250,42 @@ class Execution:
             observer.finish()
         if self.progress is not None:
             self.progress(total, total)
-        result = RunResult(True, total, total, t0 + total * h, wallclock.perf_counter() - started, None,
-                           [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping)
+        reached = t0 + total * h if terminated is None else terminated["time"]
+        result = RunResult(True, n, total, reached, wallclock.perf_counter() - started, None,
+                           [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping,
+                           terminated)
         self._close()
         return result
+
+    def _termination(self, slave, status: int, n: int) -> float | None:
+        """The time an FMU's results are valid for if its doStep status at point n asks to end the run."""
+        terminated_at = getattr(slave, "terminated_at", None)
+        if terminated_at is None:
+            return None
+        k = self.schedule.step_multiples[self._order.index(slave)]
+        h = (k if n + k <= self.total_steps else self.total_steps - n) * self.settings.step
+        return terminated_at(status, self.settings.start_time + n * self.settings.step, h)
+
+    def _end_early(self, n: int, index: int, status: int) -> dict:
+        """An FMU asked to end the run in its step at point n: the other instances due at n still step (so
+        every output is at the same point), then the outputs are read once more (inputs are not set) and
+        recorded as the last row, at the time the terminating FMU's results are valid for."""
+        s = self.settings
+        t = s.start_time + n * s.step
+        slave = self._order[index]
+        end_time = self._termination(slave, status, n)
+        for step, k, other in self._steppers[index + 1:]:
+            if n % k == 0:
+                other_status = step(t, (k if n + k <= self.total_steps else self.total_steps - n) * s.step)
+                if (other_status > 1 or other_status == STEP_TERMINATED) and \
+                        self._termination(other, other_status, n) is None:
+                    raise other.error(other.step_function, other_status, t, n)
+        for operation in [self._compile_operation(op, sets=False) for op in self.schedule.operations] + \
+                list(self.system.after_transfer):
+            operation(n + 1, end_time)
+        self._record(n + 1, end_time)
+        return {"instance": slave.instance_name, "time": end_time, "step": n,
+                "message": getattr(slave, "last_any_message", "")}
 
     def _close(self) -> None:
         for channel in self.system.channels:

@@ -300,7 +300,8 @@ class FmuSlave:
         self.description = description
         self.instance_name = instance_name
         self.log = log
-        self.messages: deque[str] = deque(maxlen=8)
+        self.messages: deque[str] = deque(maxlen=8)       # warnings and worse (error messages)
+        self.last_any_message = ""                          # of any level (a termination's reason)
         self._unzip_dir = _UNPACKED.acquire(description.path)
         cls = FMU2Slave if description.fmi_version == 2 else FMU3Slave
         try:
@@ -318,6 +319,7 @@ class FmuSlave:
 
     def _log(self, status: int, category: bytes | None, message: bytes | None) -> None:
         text = (message or b"").decode("utf-8", "replace")
+        self.last_any_message = text
         if status >= 1:
             self.messages.append(text)
         if self.log is not None:
@@ -469,10 +471,27 @@ class FmuSlave:
 
         def step(t, h, raw=raw, component=component, e=refs[0], s=refs[1], r=refs[2], l=refs[3]):
             status = raw(component, t, h, True, e, s, r, l)
-            if status <= 1 and terminate.value:
+            if status <= 2 and terminate.value:
                 return STEP_TERMINATED
             return status
         return step
+
+    def terminated_at(self, status: int, t: float, h: float) -> float | None:
+        """If a doStep(t, h) status means the FMU asked to end the simulation: the time its results are
+        valid for (FMI 3 terminateSimulation: t + h; FMI 2 fmi2Discard with fmi2Terminated: its
+        fmi2LastSuccessfulTime); otherwise None."""
+        if status == STEP_TERMINATED:
+            return t + h
+        if status != 2 or self.description.fmi_version != 2:
+            return None
+        from fmpy.fmi2 import fmi2Boolean, fmi2Real
+        flag, last = fmi2Boolean(), fmi2Real()
+        dll, component = self.fmu.dll, self.fmu.component
+        if dll.fmi2GetBooleanStatus(component, 3, ctypes.byref(flag)) > 1 or not flag.value:   # fmi2Terminated
+            return None
+        if dll.fmi2GetRealStatus(component, 2, ctypes.byref(last)) > 1:                     # fmi2LastSuccessfulTime
+            return t
+        return float(last.value)
 
     @property
     def step_function(self) -> str:

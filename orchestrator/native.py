@@ -215,9 +215,10 @@ class NativeLoop:
 
     # ----- stepping
 
-    def run(self, observers, progress: Callable[[int, int], None] | None, total: int, every: int) -> None:
+    def run(self, observers, progress: Callable[[int, int], None] | None, total: int, every: int):
         """Transfers at 0, then steps 0 .. total-1 with every transfer, rows at n % every == 0 below total
         handed to `observers`; `position` follows the communication point reached (the failing one on an error).
+        Returns None, or (point, instance index, status) when an FMU asked to end the run in its step there.
         """
         lib, ref = self.lib, self._ref
         progress_every = max(1, total // 200) if progress is not None else total
@@ -232,8 +233,25 @@ class NativeLoop:
             failed = lib.stepper_advance(ref, n, end)
             self._deliver(observers, -(-n // every) * every, every)
             if failed:
+                ended = self._ended()
+                if ended is not None:
+                    return ended
                 self._raise()
             n = self.position = end
+        return None
+
+    def _ended(self):
+        """(point, instance, status) if the failure is an FMU asking to end the run (Execution._end_early)."""
+        from .fmu import STEP_TERMINATED
+        failure = self.system.failure
+        if failure.where != FAILED_STEP or not (failure.terminated or failure.status == 2):
+            return None
+        status = STEP_TERMINATED if failure.terminated else failure.status
+        slave = self.execution._order[failure.instance]
+        if self.execution._termination(slave, status, failure.step) is None:
+            return None
+        self.position = failure.step
+        return failure.step, failure.instance, status
 
     def _deliver(self, observers, first: int, every: int) -> None:
         """The rows of the last call (at first, first + every, ...) to the observers."""

@@ -9,7 +9,7 @@ def build_summary(scenario, system, settings, result, metrics: dict, csv_path: P
     steps = max(result.steps_done, 1)
     summary = {
         "scenario": {"name": scenario.name, "file": str(scenario.file), "description": scenario.description},
-        "status": "completed" if result.completed else "failed",
+        "status": "failed" if not result.completed else "terminated" if result.terminated else "completed",
         "fmus": [{"instance": inst.name, "name": inst.description.model_identifier,
                   "fmi_version": inst.description.fmi_version_text, "guid": inst.description.guid,
                   "file": inst.fmu_reference or inst.description.path.name,
@@ -30,6 +30,8 @@ def build_summary(scenario, system, settings, result, metrics: dict, csv_path: P
     if not result.completed:
         summary["stopped_at"] = {"step": result.steps_done, "time": result.time_reached,
                                  "reason": str(result.error)}
+    if result.terminated:
+        summary["terminated"] = dict(result.terminated)
     if result.channel_statistics:
         summary["channels"] = result.channel_statistics
     return summary

@@ -22,7 +22,7 @@ typedef void (*AnyFunction)(void);
 
 enum { KIND_REAL = 0, KIND_INT = 1, KIND_BOOL = 2 };
 enum { FAILED_NOWHERE = 0, FAILED_TRANSFER = 1, FAILED_STEP = 2 };
-enum { STATUS_WARNING = 1 };
+enum { STATUS_WARNING = 1, STATUS_DISCARD = 2 };
 
 /* One block: scalars of one kind of one instance, moved by one get or set call. */
 typedef struct {
@@ -63,7 +63,7 @@ typedef struct {
     int32_t status;          /* the FMI status returned */
     int32_t instance;
     int32_t block;           /* FAILED_TRANSFER: the block moved */
-    int32_t terminated;      /* FAILED_STEP: an FMI 3 FMU asked to terminate (status <= Warning) */
+    int32_t terminated;      /* FAILED_STEP: an FMI 3 FMU asked to terminate (status <= Discard) */
 } NativeFailure;
 
 /* one recorded value: where it sits (a block and an offset into its values) */
@@ -186,7 +186,7 @@ static int step_instance(NativeSystem *s, int32_t i, int64_t n)
     fmi3Float64 last_time = 0.0;
     status = ((fmi3DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi3True, &event_needed, &terminate,
                                                &early_return, &last_time);
-    if (status > STATUS_WARNING)
+    if (status > STATUS_DISCARD || (status == STATUS_DISCARD && !terminate))
         return fail(s, FAILED_STEP, n, i, -1, status);
     if (terminate) {
         fail(s, FAILED_STEP, n, i, -1, status);

@@ -173,7 +173,8 @@ def test_a_get_failing_inside_the_c_loop_stops_it_there(monkeypatch):
 
 
 def test_an_fmi3_fmu_asking_to_terminate_stops_the_c_loop(monkeypatch):
-    """fmi3DoStep returning OK with terminateSimulation = true at point 40 is an FmuCallError, as in Python."""
+    """fmi3DoStep returning OK with terminateSimulation = true at point 40 ends the run there normally: the C
+    loop stops, the outputs are read at point 41 (where that step ended) and recorded as the last row."""
     calls = []
     init = native.NativeLoop.__init__
 
@@ -190,11 +191,12 @@ def test_an_fmi3_fmu_asking_to_terminate_stops_the_c_loop(monkeypatch):
         self._keep.append(callback)
         self.system.instances[2].do_step = ctypes.cast(callback, ctypes.c_void_p).value
     monkeypatch.setattr(native.NativeLoop, "__init__", init_with_terminating_step)
-    failed, partial = run(scenario(stop=1.0, versions=(2, 2, 3)), True)
-    assert not failed.completed and failed.steps_done == 40 and len(calls) == 41
-    assert "instance 'controller': fmi3DoStep returned ok (0): the FMU requested termination" in str(failed.error)
-    assert "(step 40)" in str(failed.error)
-    assert partial.steps[-1] == 40                 # the row at 40 was taken before the step failed
+    ended, memory = run(scenario(stop=1.0, versions=(2, 2, 3)), True)
+    assert ended.completed and ended.error is None and len(calls) == 41
+    assert ended.terminated["instance"] == "controller" and ended.terminated["step"] == 40
+    assert ended.steps_done == 41 and ended.time_reached == ended.terminated["time"] == pytest.approx(41 * 5e-4)
+    assert list(memory.steps[-3:]) == [38, 40, 41]      # every 2nd point (1 ms), then the last one
+    assert memory.time[-1] == pytest.approx(41 * 5e-4)
 
 
 # ---------------------------------------------------------------- where it does not apply
