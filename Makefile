@@ -21,7 +21,7 @@ FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
 ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
-.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench
+.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench test-fmus
 all: fmus
 
 venv: $(STAMP)
@@ -79,6 +79,14 @@ $(C_LOOP): benchmarks/c_loop.c $(STAMP)
 	@mkdir -p $(@D)
 	$(CC) -std=c99 -O2 $(WARN) -ffp-contract=off -I"$(FMI_HEADERS)" -o $@ $< -ldl
 
+# The orchestrator tests' own small FMUs (standalone C, tests/orchestrator/fmus/), FMI 2.0 and 3.0.
+TEST_FMU_DIR := tests/orchestrator/fmus
+TEST_FMU_STAMP := build/test_fmus/.built
+test-fmus: $(TEST_FMU_STAMP)
+$(TEST_FMU_STAMP): $(STAMP) $(wildcard $(TEST_FMU_DIR)/*.c $(TEST_FMU_DIR)/*.h $(TEST_FMU_DIR)/*.py $(TEST_FMU_DIR)/models/*.c)
+	$(PY) $(TEST_FMU_DIR)/build_test_fmus.py --out build/test_fmus --fmi-headers "$(FMI_HEADERS)" --cc "$(CC)"
+	@touch $@
+
 # Unit tests of the pure numerics in src_c/ (no FMI): one binary per tests/c/test_*.c.
 ctests: $(CTEST_BINS)
 build/ctests/%: tests/c/%.c $(NUMERIC_SRC) $(shell find src_c tests/c -name '*.h')
@@ -88,7 +96,7 @@ build/ctests/%: tests/c/%.c $(NUMERIC_SRC) $(shell find src_c tests/c -name '*.h
 run: fmus native
 	$(VENV)/bin/orchestrator run scenarios/flex1.toml
 
-test: system-deps fmus asan-fmus ctests host native c-loop
+test: system-deps fmus asan-fmus ctests host native c-loop test-fmus
 	$(PY) -m pytest -q tests
 
 bench: system-deps fmus native c-loop

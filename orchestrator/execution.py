@@ -263,8 +263,12 @@ class Execution:
         if terminated_at is None:
             return None
         k = self.schedule.step_multiples[self._order.index(slave)]
-        h = (k if n + k <= self.total_steps else self.total_steps - n) * self.settings.step
-        return terminated_at(status, self.settings.start_time + n * self.settings.step, h)
+        k = k if n + k <= self.total_steps else self.total_steps - n
+        s = self.settings
+        end = terminated_at(status, s.start_time + n * s.step, k * s.step)
+        if end is not None and status == STEP_TERMINATED:
+            return s.start_time + (n + k) * s.step          # the step was completed: its grid point
+        return end
 
     def _end_early(self, n: int, index: int, status: int) -> dict:
         """An FMU asked to end the run in its step at point n: the other instances due at n still step (so

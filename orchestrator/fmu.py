@@ -344,6 +344,8 @@ class FmuSlave:
                     lambda env, name, status, category, message: self._log(status, category, message))
                 callbacks.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(calloc)
                 callbacks.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(free)
+                from fmpy.logging import addLoggerProxy   # formats the message with its printf arguments
+                addLoggerProxy(ctypes.byref(callbacks))
                 self._keep.append(callbacks)
                 self.fmu.instantiate(callbacks=callbacks, loggingOn=logging_on)
             else:
