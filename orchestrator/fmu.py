@@ -8,6 +8,7 @@ for the stepping loop: one raw C call per block, no per-step allocation.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import shutil
 import threading
 import zipfile
@@ -289,6 +290,7 @@ class _UnpackedArchives:
 
 
 _UNPACKED = _UnpackedArchives()
+_ENVIRONMENTS = itertools.count(1)     # FMI 2 componentEnvironment of each instance (tells the log apart)
 
 
 class FmuSlave:
@@ -339,13 +341,18 @@ class FmuSlave:
         logging_on = self.log is not None and self.log.wants_info
         try:
             if self.description.fmi_version == 2:
+                from .native import fmi2_formatting_logger
                 callbacks = fmi2.fmi2CallbackFunctions()
-                callbacks.logger = fmi2.fmi2CallbackLoggerTYPE(
-                    lambda env, name, status, category, message: self._log(status, category, message))
+                self._log_environment = next(_ENVIRONMENTS)
+                proxy = fmi2_formatting_logger(self._log_environment, self._log)   # printf arguments formatted
+                if proxy is not None:
+                    callbacks.logger = ctypes.cast(proxy, fmi2.fmi2CallbackLoggerTYPE)
+                    callbacks.componentEnvironment = self._log_environment
+                else:
+                    callbacks.logger = fmi2.fmi2CallbackLoggerTYPE(
+                        lambda env, name, status, category, message: self._log(status, category, message))
                 callbacks.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(calloc)
                 callbacks.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(free)
-                from fmpy.logging import addLoggerProxy   # formats the message with its printf arguments
-                addLoggerProxy(ctypes.byref(callbacks))
                 self._keep.append(callbacks)
                 self.fmu.instantiate(callbacks=callbacks, loggingOn=logging_on)
             else:
@@ -385,6 +392,9 @@ class FmuSlave:
         if self._instantiated:
             self._instantiated = False
             self.fmu.freeInstance()
+        if getattr(self, "_log_environment", None):
+            from .native import forget_logger
+            forget_logger(self._log_environment)
         if self._unzip_dir:
             _UNPACKED.release(self.description.path)
             self._unzip_dir = None

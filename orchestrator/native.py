@@ -286,3 +286,44 @@ def native_loop(execution) -> tuple[NativeLoop | None, str]:
         else:
             return NativeLoop(lib, execution), "native"
     return None, f"python: {reason}"
+
+
+# ---------------------------------------------------------------- FMI 2 log messages
+
+_LOG_TARGETS: dict[int, Callable[[int, bytes | None, bytes | None], None]] = {}
+_LOG_SINK_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                                  ctypes.c_char_p)
+
+
+def _dispatch(environment, instance_name, status, category, message) -> None:
+    target = _LOG_TARGETS.get(environment or 0)
+    if target is not None:
+        target(status, category, message)
+
+
+_LOG_SINK = _LOG_SINK_TYPE(_dispatch)     # lives as long as the process (C keeps its address)
+
+
+@lru_cache(maxsize=1)
+def _fmi2_log_proxy() -> int | None:
+    lib = load_library()
+    if lib is None:
+        return None
+    lib.stepper_fmi2_log_proxy.restype = ctypes.c_void_p
+    lib.stepper_fmi2_log_proxy.argtypes = [_LOG_SINK_TYPE]
+    return lib.stepper_fmi2_log_proxy(_LOG_SINK)
+
+
+def fmi2_formatting_logger(environment: int, target: Callable[[int, bytes | None, bytes | None], None]) -> int | None:
+    """The address of a C logger that formats an FMI 2 message with its printf arguments and hands
+    (status, category, message) to `target`; the instance passes `environment` as its componentEnvironment.
+    None when the native library is not built (messages then arrive unformatted)."""
+    proxy = _fmi2_log_proxy()
+    if proxy is None:
+        return None
+    _LOG_TARGETS[environment] = target
+    return proxy
+
+
+def forget_logger(environment: int) -> None:
+    _LOG_TARGETS.pop(environment, None)

@@ -6,7 +6,8 @@
  *   at communication point n (t = t0 + n*h):  every operation due at n (n % every == 0): copies, then its blocks
  *   are moved (get for outputs, set for inputs); then every instance due at n steps over min(k, total - n) * h.
  * Rows of the recorded values are written into a buffer Python owns, handed to its observers after each call.
- * The library never allocates and never prints; on a status above Warning it stops at once and says where in
+ * The library never allocates and never prints (its FMI 2 logger proxy formats into a stack buffer); on a status
+ * above Warning it stops at once and says where in
  * NativeFailure, so Python can raise the error the Python loop would raise. */
 #include <stdbool.h>
 #include <stddef.h>
@@ -247,4 +248,34 @@ STEPPER_EXPORT size_t stepper_struct_size(int32_t which)
     case 5: return sizeof(NativeProbe);
     default: return sizeof(NativeFailure);
     }
+}
+
+/* -------------------------------------------------------------------------------------------- FMI 2 logger */
+
+/* FMI 2 hands its logger a printf format and arguments, which ctypes cannot pass on to Python: this proxy
+ * formats the message and calls one Python sink, which tells the instances apart by componentEnvironment. */
+#include <stdarg.h>
+#include <stdio.h>
+
+typedef void (*FormattedLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String);
+static FormattedLogger log_sink = NULL;
+
+static void log_proxy(fmi2ComponentEnvironment environment, fmi2String instance, fmi2Status status,
+                      fmi2String category, fmi2String format, ...)
+{
+    char message[4096];
+    va_list args;
+    if (!log_sink)
+        return;
+    va_start(args, format);
+    vsnprintf(message, sizeof message, format ? format : "", args);
+    va_end(args);
+    log_sink(environment, instance, status, category, message);
+}
+
+/* Sets the sink (once per process) and returns the proxy to put in fmi2CallbackFunctions.logger. */
+STEPPER_EXPORT fmi2CallbackLogger stepper_fmi2_log_proxy(FormattedLogger sink)
+{
+    log_sink = sink;
+    return log_proxy;
 }
