@@ -49,9 +49,14 @@ class RunResult:
 
 
 def default_recorded(system: SystemStructure) -> list[str]:
-    """Every output of every instance, in instance order."""
+    """Every output of every instance (but clocks), in instance order."""
+    from .fmu import CLOCK
     return [f"{inst.name}.{v.name}" for inst in system.instances.values()
-            for v in inst.description.with_causality("output")]
+            for v in inst.description.with_causality("output") if v.kind != CLOCK]
+
+
+# kinds recorded through a float64 view of their block (exact); the others as Python objects
+_FLOAT_VIEW_KINDS = ("real", "float32", "int8", "uint8", "int16", "uint16", "int", "uint32", "bool")
 
 
 class Execution:
@@ -105,7 +110,8 @@ class Execution:
         self._steppers = [(slave.stepper(), k, slave) for slave, k in zip(self._order, sched.step_multiples)]
         self._record_columns = self._recording_gathers()
         self._fault_names = [name for ch in self.system.channels for name in ch.fault_outputs()]
-        self.row = np.zeros(len(self.recorded) + len(self._fault_names))
+        self.object_columns = frozenset(column for column, _, _ in self._object_gathers)
+        self.row = np.zeros(len(self.recorded) + len(self._fault_names), dtype=object if self.object_columns else float)
 
     def _value_slot(self, slot):
         block = self.blocks[slot.block]
@@ -158,10 +164,18 @@ class Execution:
         return operation
 
     def _recording_gathers(self):
+        """(numpy view, sources, columns) per block recorded through a float view; the other recorded values
+        (64-bit integers, FMI 3 enumerations, strings, binaries) are read one by one into an object row."""
         by_block: dict[int, tuple[list[int], list[int]]] = {}
+        self._object_gathers = []
         for column, slot in enumerate(self.schedule.recorded):
+            block = self.blocks[slot.block]
+            offset = block.offsets[slot.slot]
+            if not _float_view(block):
+                self._object_gathers.append((column, block.values, offset))
+                continue
             sources, columns = by_block.setdefault(slot.block, ([], []))
-            sources.append(self.blocks[slot.block].offsets[slot.slot])
+            sources.append(offset)
             columns.append(column)
         gathers = []
         for b, (sources, columns) in by_block.items():
@@ -179,6 +193,8 @@ class Execution:
         row = self.row
         for view, sources, columns in self._record_columns:
             row[columns] = view[sources]
+        for column, values, offset in self._object_gathers:
+            row[column] = values[offset]
         if self._fault_names:
             faults = [v for ch in self.system.channels for v in ch.fault_outputs().values()]
             row[len(self.recorded):] = faults
@@ -197,6 +213,8 @@ class Execution:
             names = self.recorded + self._fault_names
             rows = total // every + 1 + (1 if total % every else 0)
             for observer in self.observers:
+                if self.object_columns:            # columns of Python objects (strings, bytes, 64-bit ints)
+                    observer.object_columns = self.object_columns
                 observer.start(names, rows)
             native, self.stepping = native_loop(self)
             ops, steppers, progress = self._ops, self._steppers, self.progress
@@ -298,6 +316,12 @@ class Execution:
             slave.close()
 
 
+def _float_view(block) -> bool:
+    """Whether a block's values are recorded exactly through a float64 numpy view."""
+    return isinstance(block.values, ctypes.Array) and block.kind in _FLOAT_VIEW_KINDS or \
+        not isinstance(block.values, ctypes.Array) and block.kind in ("real", "int", "bool")
+
+
 def _numpy_view(values) -> np.ndarray:
     if isinstance(values, ctypes.Array):
         view = np.ctypeslib.as_array(values)
@@ -328,9 +352,13 @@ def prepare(scenario, overrides: list[str] = ()):
     if scenario.record is not None:
         recorded = [r for ref in scenario.record for r in expand_reference(system, ref)]
         for reference in recorded:
-            if system.lookup(reference) is None:
+            var = system.lookup(reference)
+            if var is None:
                 problems.append(Problem(f"{scenario.file}: recording.variables",
                                         f"unknown variable '{reference}'" + _close_reference(system, reference)))
+            elif var.kind == "clock":
+                problems.append(Problem(f"{scenario.file}: recording.variables",
+                                        f"'{reference}' is a Clock: clocks are not supported"))
     signals, metric_problems = metric_signals(scenario, system)
     problems += metric_problems
     recorded += [n for names in signals.values() for n in names if n not in recorded]

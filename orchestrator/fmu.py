@@ -20,9 +20,21 @@ from typing import Callable, Sequence
 
 from .errors import FmuCallError, FmuError
 
-REAL, INT, BOOL, STRING = "real", "int", "bool", "string"
-_KINDS = {"Real": REAL, "Float64": REAL, "Integer": INT, "Int32": INT, "Enumeration": INT,
-          "Boolean": BOOL, "String": STRING}
+REAL, INT, BOOL, STRING = "real", "int", "bool", "string"        # FMI 2 Real/Integer/Boolean/String, FMI 3 same
+FLOAT32, BINARY, ENUM, CLOCK = "float32", "binary", "enum", "clock"
+INT8, UINT8, INT16, UINT16, UINT32, INT64, UINT64 = "int8", "uint8", "int16", "uint16", "uint32", "int64", "uint64"
+_KINDS = {"Real": REAL, "Float64": REAL, "Integer": INT, "Int32": INT, "Enumeration": ENUM, "Boolean": BOOL,
+          "String": STRING, "Float32": FLOAT32, "Int8": INT8, "UInt8": UINT8, "Int16": INT16, "UInt16": UINT16,
+          "UInt32": UINT32, "Int64": INT64, "UInt64": UINT64, "Binary": BINARY, "Clock": CLOCK}
+INTEGER_KINDS = {INT8: (-2**7, 2**7 - 1), UINT8: (0, 2**8 - 1), INT16: (-2**15, 2**15 - 1), UINT16: (0, 2**16 - 1),
+                 INT: (-2**31, 2**31 - 1), UINT32: (0, 2**32 - 1), INT64: (-2**63, 2**63 - 1),
+                 UINT64: (0, 2**64 - 1)}        # the C type's range (ENUM: Int32 in FMI 2, Int64 in FMI 3)
+FLOAT_KINDS = (REAL, FLOAT32)
+MOVABLE_KINDS = (REAL, FLOAT32, *INTEGER_KINDS, ENUM, BOOL, STRING, BINARY)   # every kind but clocks
+TYPE_NAMES = {REAL: "Float64/Real", FLOAT32: "Float32", INT: "Int32/Integer", ENUM: "Enumeration",
+              BOOL: "Boolean", STRING: "String", BINARY: "Binary", CLOCK: "Clock",
+              **{k: k.replace("uint", "UInt").replace("int", "Int") for k in (INT8, UINT8, INT16, UINT16, UINT32,
+                                                                              INT64, UINT64)}}
 STEP_TERMINATED = -1  # stepper status: the FMU asked to terminate (FMI 3)
 LEVELS = {0: "info", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}   # fmi2Status/fmi3Status
 LOG_NAME = "fmu.log"
@@ -122,13 +134,17 @@ class FmuDescription:
 def _parse_start(text: str | None, kind: str, count: int) -> list:
     if text is None:
         return [None] * count
-    parts = text.split() if count > 1 or kind != STRING else [text]
-    if kind == REAL:
+    if isinstance(text, (bytes, bytearray)):
+        return [bytes(text)] * count
+    parts = text.split() if count > 1 or kind not in (STRING, BINARY) else [text]
+    if kind in FLOAT_KINDS:
         values = [float(p) for p in parts]
-    elif kind == INT:
+    elif kind in INTEGER_KINDS or kind == ENUM:
         values = [int(p) for p in parts]
     elif kind == BOOL:
         values = [p.lower() in ("true", "1") for p in parts]
+    elif kind == BINARY:
+        values = [bytes.fromhex(p) for p in parts]
     else:
         values = parts
     if len(values) == 1 and count > 1:
@@ -164,7 +180,7 @@ def _variables(md) -> tuple[dict[str, Variable], dict[str, tuple[str, ...]], dic
         kind = _KINDS.get(mv.type, mv.type)
         sizes = _array_size(mv, by_vr) if mv.dimensions else []
         names = _scalar_names(mv.name, sizes)
-        starts = _parse_start(mv.start, kind, len(names)) if kind in (REAL, INT, BOOL, STRING) else [None] * len(names)
+        starts = _parse_start(mv.start, kind, len(names)) if kind in MOVABLE_KINDS else [None] * len(names)
         unit = mv.unit or (mv.declaredType.unit if mv.declaredType is not None else None)
         minimum, maximum = _declared_bound(mv, "min", kind), _declared_bound(mv, "max", kind)
         for i, name in enumerate(names):
@@ -182,10 +198,10 @@ def _declared_bound(mv, attribute: str, kind: str):
     text = getattr(mv, attribute, None)
     if text is None and mv.declaredType is not None:
         text = getattr(mv.declaredType, attribute, None)
-    if text is None or kind not in (REAL, INT):
+    if text is None or kind not in (*FLOAT_KINDS, *INTEGER_KINDS, ENUM):
         return None
     try:
-        return int(text) if kind == INT else float(text)
+        return float(text) if kind in FLOAT_KINDS else int(text)
     except (TypeError, ValueError):
         return None
 
@@ -437,15 +453,16 @@ class FmuSlave:
         """
         variables = self._vars(names)
         kinds = {v.kind for v in variables}
-        if len(kinds) != 1 or next(iter(kinds)) not in (REAL, INT, BOOL):
-            raise FmuError(f"instance '{self.instance_name}'",
-                           f"cannot move variables of types {sorted(kinds)} in one block")
+        if len(kinds) != 1 or next(iter(kinds)) not in MOVABLE_KINDS:
+            unsupported = sorted(v.name for v in variables if v.kind not in MOVABLE_KINDS)
+            reason = f"'{unsupported[0]}' is a Clock: clocks are not supported" if unsupported else \
+                f"cannot move variables of types {sorted(kinds)} in one block"
+            raise FmuError(f"instance '{self.instance_name}'", reason)
         kind = kinds.pop()
         vrs, offsets, total = block_layout(self.description, names)
         base = {vr: offset for vr, offset in zip(vrs, _array_starts(self.description, vrs))}
         version = self.description.fmi_version
-        ctype = _ctype(kind, version)
-        values = (ctype * total)()
+        values = value_array(kind, version, total)
         if for_input:
             for vr in vrs:
                 elements = [v for v in self.description.variables.values() if v.vr == vr]
@@ -457,6 +474,17 @@ class FmuSlave:
         raw = getattr(self.fmu.dll, function)
         component = self.fmu.component
         nvr = len(vrs)
+        if kind in (STRING, BINARY):
+            if kind == STRING:
+                arrays = (values.array,) if version == 2 else (values.array, total)
+            else:      # our own view of the binary arrays (void* values) for this instance's function object
+                raw.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t,
+                                ctypes.POINTER(ctypes.c_size_t), ctypes.POINTER(ctypes.c_void_p), ctypes.c_size_t]
+                arrays = (values.sizes, values.pointers, total)
+
+            def transfer(raw=raw, component=component, vr_array=vr_array, nvr=nvr, arrays=arrays):
+                return raw(component, vr_array, nvr, *arrays)
+            return IoBlock(tuple(names), kind, values, offsets, transfer, function)
         if version == 2:
             def transfer(raw=raw, component=component, vr_array=vr_array, nvr=nvr, values=values):
                 return raw(component, vr_array, nvr, values)
@@ -542,16 +570,75 @@ def _array_starts(description: FmuDescription, vrs: list[int]) -> list[int]:
     return starts
 
 
+_CTYPES = {REAL: ctypes.c_double, FLOAT32: ctypes.c_float, INT8: ctypes.c_int8, UINT8: ctypes.c_uint8,
+           INT16: ctypes.c_int16, UINT16: ctypes.c_uint16, INT: ctypes.c_int32, UINT32: ctypes.c_uint32,
+           INT64: ctypes.c_int64, UINT64: ctypes.c_uint64}
+
+
 def _ctype(kind: str, version: int):
-    if kind == REAL:
-        return ctypes.c_double
-    if kind == INT:
-        return ctypes.c_int32
+    if kind in _CTYPES:
+        return _CTYPES[kind]
+    if kind == ENUM:
+        return ctypes.c_int32 if version == 2 else ctypes.c_int64     # FMI 3: the Int64 functions
     return ctypes.c_int if version == 2 else ctypes.c_bool
 
 
 def _function_name(kind: str, version: int, verb: str) -> str:
-    names = {2: {REAL: "Real", INT: "Integer", BOOL: "Boolean"},
-             3: {REAL: "Float64", INT: "Int32", BOOL: "Boolean"}}
+    names = {2: {REAL: "Real", INT: "Integer", ENUM: "Integer", BOOL: "Boolean", STRING: "String"},
+             3: {REAL: "Float64", FLOAT32: "Float32", INT8: "Int8", UINT8: "UInt8", INT16: "Int16",
+                 UINT16: "UInt16", INT: "Int32", UINT32: "UInt32", INT64: "Int64", UINT64: "UInt64",
+                 ENUM: "Int64", BOOL: "Boolean", STRING: "String", BINARY: "Binary"}}
     return f"fmi{version}{verb}{names[version][kind]}"
+
+
+class TextValues:
+    """String values of a block: a C array of char* (what FMI moves) seen as Python str."""
+
+    def __init__(self, count: int):
+        self.array = (ctypes.c_char_p * count)()
+        self._keep = [b""] * count           # the bytes the pointers of set values point into
+
+    def __len__(self) -> int:
+        return len(self.array)
+
+    def __getitem__(self, i: int) -> str:
+        raw = self.array[i]
+        return raw.decode("utf-8", "replace") if raw is not None else ""
+
+    def __setitem__(self, i: int, value) -> None:
+        data = value.encode("utf-8") if isinstance(value, str) else bytes(value)
+        self._keep[i] = data
+        self.array[i] = data
+
+
+class BinaryValues:
+    """Binary values of a block: pointers and sizes (what fmi3Get/SetBinary move) seen as Python bytes."""
+
+    def __init__(self, count: int):
+        self.pointers = (ctypes.c_void_p * count)()
+        self.sizes = (ctypes.c_size_t * count)()
+        self._keep: list = [None] * count
+
+    def __len__(self) -> int:
+        return len(self.pointers)
+
+    def __getitem__(self, i: int) -> bytes:
+        pointer, size = self.pointers[i], self.sizes[i]
+        return ctypes.string_at(pointer, size) if pointer and size else b""
+
+    def __setitem__(self, i: int, value) -> None:
+        data = bytes.fromhex(value) if isinstance(value, str) else bytes(value)
+        buffer = ctypes.create_string_buffer(data, max(1, len(data)))
+        self._keep[i] = buffer
+        self.pointers[i] = ctypes.addressof(buffer)
+        self.sizes[i] = len(data)
+
+
+def value_array(kind: str, version: int, count: int):
+    """The value storage of a block: a ctypes array of the FMI type, or Text/BinaryValues."""
+    if kind == STRING:
+        return TextValues(count)
+    if kind == BINARY:
+        return BinaryValues(count)
+    return (_ctype(kind, version) * count)()
 

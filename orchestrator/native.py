@@ -122,6 +122,11 @@ def why_not_native(execution) -> str | None:
         return "channels' fault outputs are recorded"
     if not all(isinstance(slave, FmuSlave) for slave in execution._order):
         return "not every instance is an FmuSlave"
+    other = sorted({block.kind for block in execution.blocks} - set(KINDS))
+    if other:
+        return f"values of types {', '.join(other)} move (the native path moves real, int and bool)"
+    if getattr(execution, "object_columns", None):
+        return "values recorded as objects"
     if getattr(execution, "pacing", None) is not None:
         return "real-time pacing acts at every step in Python"
     return None

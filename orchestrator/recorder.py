@@ -21,7 +21,13 @@ SUMMARY_NAME = "summary.json"
 
 
 class Observer(abc.ABC):
-    """Sees every recorded row of a run."""
+    """Sees every recorded row of a run.
+
+    `object_columns` (set by the execution before `start` when there are any): columns whose values are
+    Python objects (str, bytes, exact 64-bit ints) in a row of dtype object; otherwise rows are float arrays.
+    """
+
+    object_columns: frozenset = frozenset()
 
     def start(self, names: list[str], expected_rows: int) -> None:
         """Before the first row: the column names (without time) and how many rows will come."""
@@ -42,6 +48,7 @@ class MemoryRecorder(Observer):
 
     def __init__(self):
         self.names: list[str] = []
+        self._objects: dict[int, list] = {}
         self._data = np.empty((0, 1))
         self._steps = np.empty(0, dtype=np.int64)
         self.rows = 0
@@ -54,13 +61,22 @@ class MemoryRecorder(Observer):
         self._data = np.empty((rows, len(names) + 1))
         self._steps = np.empty(rows, dtype=np.int64)
         self.rows = 0
+        self._objects = {column: [] for column in self.object_columns}
+        self._numeric = np.array([c for c in range(len(names)) if c not in self.object_columns], dtype=np.int64)
 
     def record(self, step, time, row):
         if self.rows == len(self._data):          # more rows than announced: grow
             self._data = np.concatenate([self._data, np.empty_like(self._data[: max(1, self.rows)])])
             self._steps = np.concatenate([self._steps, np.empty_like(self._steps[: max(1, self.rows)])])
         self._data[self.rows, 0] = time
-        self._data[self.rows, 1:] = row
+        if self._objects:
+            self._data[self.rows, 1 + self._numeric] = row[self._numeric]
+            for column, values in self._objects.items():
+                value = row[column]
+                values.append(value)
+                self._data[self.rows, 1 + column] = value if isinstance(value, (int, float)) else np.nan
+        else:
+            self._data[self.rows, 1:] = row
         self._steps[self.rows] = step
         self.rows += 1
 
@@ -76,9 +92,13 @@ class MemoryRecorder(Observer):
         if name == "time":
             return self.time
         try:
-            return self._data[: self.rows, 1 + self.names.index(name)]
+            column = self.names.index(name)
         except ValueError:
             raise KeyError(f"'{name}' was not recorded") from None
+        if column in self._objects:              # exact values: ints, str, bytes
+            return np.array(self._objects[column][: self.rows], dtype=object if
+                            any(isinstance(v, bytes) for v in self._objects[column][:1]) else None)
+        return self._data[: self.rows, 1 + column]
 
     def __contains__(self, name: str) -> bool:
         return name == "time" or name in self.names
@@ -107,10 +127,17 @@ class CsvRecorder(Observer):
         self._file.write(",".join(["time", *names]) + "\n")
         self._file.flush()
         self._buffer = np.empty((self.block_rows, len(names) + 1))
+        self._object_rows = [] if self.object_columns else None
         self._count = 0
         self._last_flush = wallclock.monotonic()
 
     def record(self, step, time, row):
+        if self._object_rows is not None:      # strings, binaries, 64-bit integers: formatted one by one
+            self._object_rows.append([time, *row])
+            if len(self._object_rows) == self.block_rows or \
+                    wallclock.monotonic() - self._last_flush > self.flush_seconds:
+                self._write_buffer()
+            return
         self._buffer[self._count, 0] = time
         self._buffer[self._count, 1:] = row
         self._count += 1
@@ -118,6 +145,9 @@ class CsvRecorder(Observer):
             self._write_buffer()
 
     def _write_buffer(self):
+        if self._object_rows:
+            self._file.write("".join(",".join(map(csv_field, r)) + "\n" for r in self._object_rows))
+            self._object_rows.clear()
         if self._count:
             np.savetxt(self._file, self._buffer[: self._count], delimiter=",", fmt="%.17g")
             self._count = 0
@@ -139,6 +169,19 @@ class CsvRecorder(Observer):
 
     def fail(self, step, time, reason):
         self._close(self.partial_path)
+
+
+def csv_field(value) -> str:
+    """One CSV field: numbers as numbers (%.17g, exact integers), booleans 0/1, strings quoted, bytes 0x-hex."""
+    if isinstance(value, (bool, np.bool_)):
+        return "1" if value else "0"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, str):
+        return '"' + value.replace('"', '""') + '"'
+    if isinstance(value, bytes):
+        return "0x" + value.hex()
+    return "%.17g" % value
 
 
 def write_json_atomically(path: Path, data: dict) -> None:

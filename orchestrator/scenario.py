@@ -382,6 +382,8 @@ def parse_override_value(text: str):
     """A TOML value (numbers, booleans, "strings", arrays; True/False too), else the text as a string."""
     if text.lower() in ("true", "false"):
         return text.lower() == "true"
+    if re.fullmatch(r"[+-]?\d+", text):          # any size (TOML integers stop at 64 bits signed: UInt64)
+        return int(text)
     try:
         return tomllib.loads(f"value = {text}")["value"]
     except tomllib.TOMLDecodeError:

@@ -26,7 +26,9 @@ SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 OUR_ANNOTATION = "org.robosync.orchestrator"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
-_SSV_TYPES = {"real": "Real", "int": "Integer", "bool": "Boolean"}
+_SSV_TYPES = {"real": "Real", "float32": "Real", "bool": "Boolean", "string": "String", "binary": "String",
+              **{k: "Integer" for k in ("int", "int8", "uint8", "int16", "uint16", "uint32", "int64", "uint64",
+                                        "enum")}}     # Binary values travel as hex strings
 
 for _prefix, _uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV), ("osp", OSP)):
     ET.register_namespace(_prefix, _uri)
@@ -110,8 +112,17 @@ def _component(parent, inst, source: str) -> None:
     for name, value in inst.parameters.items():
         kind = inst.description.variables[name].kind
         parameter = ET.SubElement(parameters, _q(SSV, "Parameter"), {"name": name})
-        text = ("true" if value else "false") if kind == "bool" else repr(int(value) if kind == "int" else float(value))
-        ET.SubElement(parameter, _q(SSV, _SSV_TYPES[kind]), {"value": text})
+        ET.SubElement(parameter, _q(SSV, _SSV_TYPES[kind]), {"value": _ssv_text(_SSV_TYPES[kind], value)})
+
+
+def _ssv_text(ssv_type: str, value) -> str:
+    if ssv_type == "Boolean":
+        return "true" if value else "false"
+    if ssv_type == "Integer":
+        return str(int(value))
+    if ssv_type == "String":
+        return value.hex() if isinstance(value, bytes) else str(value)
+    return repr(float(value))
 
 
 def _settings_annotation(scenario, system, settings, recorded) -> dict:
@@ -201,12 +212,13 @@ def _osp_step(experiment) -> float | None:
 def _parameters(path: Path, component) -> dict:
     values = {}
     for parameter in component.iter(_q(SSV, "Parameter")):
-        for kind in ("Real", "Integer", "Boolean"):
+        for kind in ("Real", "Integer", "Boolean", "String"):
             node = parameter.find(_q(SSV, kind))
             if node is not None:
                 text = node.get("value", "")
                 try:
                     values[parameter.get("name")] = (float(text) if kind == "Real" else int(text) if kind == "Integer"
+                                                     else text if kind == "String"
                                                      else text.strip().lower() in ("true", "1"))
                 except ValueError:
                     raise SspError(f"{path}: component '{component.get('name')}': parameter "

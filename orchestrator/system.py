@@ -9,7 +9,8 @@ from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
 from .channels import Channel
-from .fmu import BOOL, INT, REAL, FmuDescription, Variable
+from .fmu import (BINARY, BOOL, CLOCK, ENUM, FLOAT32, FLOAT_KINDS, INT, INT64, INTEGER_KINDS, MOVABLE_KINDS, REAL,
+                  STRING, TYPE_NAMES, FmuDescription, Variable)
 
 NUMERIC = (REAL, INT, BOOL)
 SETTABLE_CAUSALITIES = ("parameter", "structuralParameter", "input")
@@ -138,29 +139,61 @@ def _check_parameter(inst: Instance, name: str, value) -> str | None:
     return _value_type_problem(var, value)
 
 
+_ARTICLE = {REAL: "a Real", INT: "an Integer", BOOL: "a Boolean", STRING: "a String", ENUM: "an Enumeration",
+            BINARY: "a Binary", CLOCK: "a Clock"}
+FLOAT32_MAX = 3.4028234663852886e38
+
+
+def type_label(kind: str) -> str:
+    """'a Real', 'an Int8', ... for messages."""
+    if kind in _ARTICLE:
+        return _ARTICLE[kind]
+    name = TYPE_NAMES.get(kind, kind)
+    return ("an " if name[0] in "AEIOU" else "a ") + name
+
+
 def _value_type_problem(var: Variable, value) -> str | None:
-    is_bool = isinstance(value, bool)
-    if var.kind == REAL and (is_bool or not isinstance(value, (int, float))):
-        return f"type mismatch: '{var.name}' is a Real, got {value!r}"
-    if var.kind == INT and (is_bool or not isinstance(value, int)):
-        return f"type mismatch: '{var.name}' is an Integer, got {value!r}"
-    if var.kind == BOOL and not is_bool:
-        return f"type mismatch: '{var.name}' is a Boolean, got {value!r}"
-    if var.kind not in NUMERIC:
-        return f"'{var.name}' has type {var.kind}, which cannot be set from a scenario"
-    if var.kind == INT:
+    kind, is_bool = var.kind, isinstance(value, bool)
+    if kind not in MOVABLE_KINDS:
+        return f"'{var.name}' is {type_label(kind)}: " + \
+            ("clocks are not supported" if kind == CLOCK else "this type cannot be set from a scenario")
+    if kind in FLOAT_KINDS:
+        ok = not is_bool and isinstance(value, (int, float))
+    elif kind in INTEGER_KINDS or kind == ENUM:
+        ok = not is_bool and isinstance(value, int)
+    elif kind == BOOL:
+        ok = is_bool
+    elif kind == STRING:
+        ok = isinstance(value, str)
+    else:                                            # Binary: bytes, or a string of hex digits
+        ok = isinstance(value, bytes) or (isinstance(value, str) and _is_hex(value))
+    if not ok:
+        return f"type mismatch: '{var.name}' is {type_label(kind)}, got {value!r}" + \
+            (" (give a string of hex digits)" if kind == BINARY else "")
+    if kind in INTEGER_KINDS or kind == ENUM:
         return integer_range_problem(var, value)
+    if kind == FLOAT32 and abs(value) > FLOAT32_MAX:
+        return f"{value!r} is outside the range of '{var.name}' (a Float32: |x| <= {FLOAT32_MAX:.8g})"
     return None
 
 
-INT32_RANGE = (-2**31, 2**31 - 1)     # FMI 2 Integer and FMI 3 Int32 are C int32
+def _is_hex(text: str) -> bool:
+    try:
+        bytes.fromhex(text)
+    except ValueError:
+        return False
+    return True
+
+
+INT32_RANGE = INTEGER_KINDS[INT]     # FMI 2 Integer and FMI 3 Int32 are C int32
 
 
 def integer_range_problem(var: Variable, value: int) -> str | None:
     """An integer outside the C type or the declared min/max is refused (it would wrap or be rejected)."""
-    low, high = INT32_RANGE
+    low, high = INTEGER_KINDS.get(var.kind, INTEGER_KINDS[INT64])     # Enumeration: Int32 (FMI 2) or Int64
     if not low <= value <= high:
-        return f"{value} is outside the range of '{var.name}' (a 32-bit Integer: {low}..{high})"
+        what = "a 32-bit Integer" if var.kind == INT else TYPE_NAMES.get(var.kind, var.kind)
+        return f"{value} is outside the range of '{var.name}' ({what}: {low}..{high})"
     minimum, maximum = var.minimum, var.maximum
     if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
         shown = f"{minimum if minimum is not None else '-inf'}..{maximum if maximum is not None else 'inf'}"
@@ -202,13 +235,18 @@ def _check_links(system: SystemStructure) -> list[Problem]:
             problems.append(Problem(where, f"causality: source '{source}' is {src.causality}, not an output"))
         if dst.causality != "input":
             problems.append(Problem(where, f"causality: destination '{destination}' is {dst.causality}, not an input"))
+        if CLOCK in (src.kind, dst.kind):
+            clock = source if src.kind == CLOCK else destination
+            problems.append(Problem(where, f"'{clock}' is a Clock: clocks are not supported"))
+            continue
         through_channel = (source, destination) in channel_pairs
         if through_channel:
             if src.kind not in NUMERIC or dst.kind not in NUMERIC:
                 problems.append(Problem(where, f"type mismatch: a channel carries numbers, "
                                                f"'{source}' is {src.kind}, '{destination}' is {dst.kind}"))
         elif src.kind != dst.kind:
-            problems.append(Problem(where, f"type mismatch: '{source}' is {src.kind}, '{destination}' is {dst.kind}"))
+            problems.append(Problem(where, f"type mismatch: '{source}' is {src.kind}, '{destination}' is {dst.kind}"
+                                           " (a connection joins variables of the same type)"))
         elif src.unit and dst.unit and src.unit != dst.unit:
             problems.append(Problem(where, f"unit mismatch: '{source}' is in {src.unit}, '{destination}' in {dst.unit}"))
     for reference, end, where in system.channel_ends():

@@ -55,6 +55,21 @@ MODELS: dict[str, list[Var]] = {
     ],
 }
 
+ALL_TYPES = (("Float64", 1.5), ("Float32", 0.1), ("Int8", -100), ("UInt8", 200), ("Int16", -30000),
+             ("UInt16", 60000), ("Int32", -2000000000), ("UInt32", 4000000000), ("Int64", -9000000000000000001),
+             ("UInt64", 18000000000000000001), ("Boolean", True), ("String", 'h\u00e9llo, "world"'),
+             ("Binary", b"\x00\xffA"), ("Enumeration", 2))
+MODELS["AllTypes"] = [v for t, start in ALL_TYPES for v in (
+    Var(f"u_{t}", t, "input", start, None, f"an input of type {t}"),
+    Var(f"y_{t}", t, "output", "" if t == "String" else b"" if t == "Binary" else
+        (False if t == "Boolean" else 1 if t == "Enumeration" else 0), None, f"y_{t} = u_{t} (after each step)"))]
+MODELS["Strings"] = [
+    Var("greeting", "String", "parameter", "hello", "fixed", "the first word"),
+    Var("name", "String", "input", "world", None, "the second word"),
+    Var("message", "String", "output", "", None, "greeting + ', ' + name after each step"),
+    Var("length", "Int32", "output", 0, "discrete", "the number of bytes of message"),
+]
+
 FMI2_TYPE = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String",
              "Enumeration": "Enumeration"}
 C_FIELD = {"Float64": "real", "Float32": "real", "Boolean": "boolean", "String": "text", "Binary": "bytes",
