@@ -101,6 +101,7 @@ test: system-deps fmus asan-fmus ctests host native c-loop test-fmus
 
 bench: system-deps fmus native c-loop
 	$(PY) benchmarks/run_all.py
+	$(PY) benchmarks/bench_recording.py
 
 clean:
 	rm -rf build fmus/dist results

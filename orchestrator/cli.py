@@ -51,6 +51,9 @@ def _add_commands(commands, common: argparse.ArgumentParser) -> None:
     run.add_argument("--slaves", type=int, metavar="N",
                      help="one master, N slaves: replicate the [fleet] instances (default: the scenario's fleet.slaves)")
     run.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    run.add_argument("--format", action="append", dest="formats", choices=("parquet", "hdf5", "mat"),
+                     help="also write results.parquet / results.h5 / results.mat, the columns of results.csv "
+                          "(repeatable; = recording.formats)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     loudness = run.add_mutually_exclusive_group()
     loudness.add_argument("-v", "--verbose", action="store_true",
@@ -124,6 +127,8 @@ def option_overrides(args) -> list:
         value = getattr(args, option, None)
         if value is not None:
             overrides.append(Override(key, value, "--" + option.replace("_", "-"), show_key=False))
+    if getattr(args, "formats", None):
+        overrides.append(Override("recording.formats", list(args.formats), "--format", show_key=False))
     return overrides + [parse_override(text) for text in getattr(args, "overrides", [])]
 
 

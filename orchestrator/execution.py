@@ -394,6 +394,88 @@ def _default_step(system: SystemStructure) -> float | None:
     return min(steps) if steps else None
 
 
+MEMORY_ROWS = 200_000    # rows kept in memory for plots and metrics; longer runs keep a decimated copy (README)
+
+
+class StreamingMetrics(Observer):
+    """The metrics of metrics.compute_metrics accumulated row by row, so they stay exact when the in-memory
+    copy of a long run is decimated: per signal max |x| over the run and, from the half of the planned run
+    on, max |x|, the sum of x^2 and the row count (used when the run completed)."""
+
+    def __init__(self, signals: list[str], half: float):
+        self.signals, self.half = list(signals), half
+        self.columns: list[int] = []
+        self.max_abs = np.zeros(len(signals))
+        self.max_abs_last = np.full(len(signals), -np.inf)
+        self.nan_seen = np.zeros(len(signals), dtype=bool)        # a non-finite value is the worst
+        self.nan_seen_last = np.zeros(len(signals), dtype=bool)
+        self.sum_squares = np.zeros(len(signals))
+        self.count_last = 0
+
+    def start(self, names, expected_rows):
+        self.columns = [names.index(n) for n in self.signals]
+
+    def record(self, step, time, row):
+        self.record_block(None, np.array([time]), np.asarray(row)[None, :])
+
+    def record_block(self, steps, times, rows):
+        values = np.abs(np.asarray(rows)[:, self.columns].astype(float))
+        if not len(values):
+            return
+        self.max_abs = np.fmax(self.max_abs, np.max(values, axis=0))
+        self.nan_seen |= np.isnan(values).any(axis=0)
+        last = values[np.asarray(times) >= self.half]
+        if len(last):
+            self.max_abs_last = np.fmax(self.max_abs_last, np.max(last, axis=0))
+            self.nan_seen_last |= np.isnan(last).any(axis=0)
+            self.sum_squares += np.sum(last ** 2, axis=0)
+            self.count_last += len(last)
+
+    def joint_metrics(self, signals: dict[str, list[str]]) -> list[dict]:
+        from .metrics import joint_index
+        index = {name: i for i, name in enumerate(self.signals)}
+        whole = np.where(self.nan_seen, np.nan, self.max_abs)
+        last = np.where(self.nan_seen_last, np.nan, self.max_abs_last)
+        joints: dict[int, dict] = {}
+        for name in signals.get("error", []):
+            i = index[name]
+            joints.setdefault(joint_index(name), {}).update(
+                error=name, max_abs_error=float(whole[i]), max_abs_error_last_half=float(last[i]),
+                rms_error_last_half=float(np.sqrt(self.sum_squares[i] / max(1, self.count_last))))
+        for name in signals.get("torque", []):
+            joints.setdefault(joint_index(name), {}).update(torque=name, max_abs_torque=float(whole[index[name]]))
+        return [{"joint": j, **values} for j, values in sorted(joints.items())]
+
+
+def _streaming_metrics(scenario, system, settings: RunSettings, recorded: list[str]):
+    """A StreamingMetrics for the metric signals of the scenario (None if it has none)."""
+    from .metrics import metric_signals
+    signals, _ = metric_signals(scenario, system)
+    names = [n for role in ("error", "torque") for n in signals.get(role, []) if n in recorded]
+    if not names:
+        return None
+    total = steps_between(settings.start_time, settings.stop_time, settings.step)
+    end = settings.start_time + total * settings.step
+    return StreamingMetrics(names, settings.start_time + 0.5 * (end - settings.start_time))
+
+
+def _metrics_of(scenario, system, memory, streaming, result) -> dict:
+    """compute_metrics on the memory copy; for a decimated completed run the exact streamed values."""
+    from .metrics import _group_signals, compute_metrics, metric_groups, worst_over_slaves
+    if not memory.decimated or streaming is None or not result.completed or result.terminated:
+        metrics = compute_metrics(scenario, system, memory)
+        if memory.decimated:
+            metrics["from_decimated_record"] = True
+        return metrics
+    groups = metric_groups(scenario)
+    per_group = [(label, streaming.joint_metrics(_group_signals(scenario, system, error, torque)[0]))
+                 for label, error, torque in groups]
+    if groups[0][0] is None:
+        return {"last_half_from": streaming.half, "joints": per_group[0][1]}
+    slaves = [{"slave": label, "joints": joints} for label, joints in per_group]
+    return {"last_half_from": streaming.half, "joints": worst_over_slaves(slaves), "slaves": slaves}
+
+
 def load_slaves(system: SystemStructure, log=None) -> dict:
     """One FmuSlave per instance; `log` (fmu.FmuMessages) receives their log messages."""
     from .fmu import FmuSlave
@@ -423,9 +505,8 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
     stopped) and results.partial.csv, then returns with result.completed False.
     """
     from .fmu import LOG_NAME, FmuMessages
-    from .metrics import compute_metrics
     from .outputs import ResultsDirectory
-    from .recorder import CsvRecorder, MemoryRecorder, SUMMARY_NAME, write_json_atomically
+    from .recorder import BinaryRecorder, CsvRecorder, MemoryRecorder, SUMMARY_NAME, write_json_atomically
     from .summary import build_summary
     system, recorded, settings = prepare(scenario, overrides)
     settings.native = native
@@ -436,15 +517,20 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
     try:
         messages.open_log(staging / LOG_NAME)
         scenario.output_dir = staging    # plug-ins resolve relative paths here (the CAN bus log)
-        memory = MemoryRecorder()
-        observers: list[Observer] = [memory]
+        memory = MemoryRecorder(max_rows=MEMORY_ROWS)
+        streaming = _streaming_metrics(scenario, system, settings, recorded)
+        observers: list[Observer] = [memory] + ([streaming] if streaming is not None else [])
         csv = CsvRecorder(staging) if scenario.write_csv else None
         if csv is not None:
             observers.append(csv)
+        binary = [BinaryRecorder(staging, name) for name in getattr(scenario, "formats", [])]
+        observers += binary
         result = _run_loaded(system, settings, observers, recorded, progress, messages)
         messages.close()
-        metrics = compute_metrics(scenario, system, memory)
+        metrics = _metrics_of(scenario, system, memory, streaming, result)
         summary = build_summary(scenario, system, settings, result, metrics, csv.path if csv else None)
+        if binary:
+            summary["results_files"] = [b.path.name for b in binary if b.path is not None]
         summary["fmu_messages"] = messages.summary()
         if result.completed and (scenario.write_plots if plots is None else plots):
             from .plots import write_plots

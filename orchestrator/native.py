@@ -259,14 +259,21 @@ class NativeLoop:
         return failure.step, failure.instance, status
 
     def _deliver(self, observers, first: int, every: int) -> None:
-        """The rows of the last call (at first, first + every, ...) to the observers."""
+        """The rows of the last call (at first, first + every, ...) to the observers, as one block."""
+        count = self.system.n_rows
+        if not count:
+            return
         t0, h = self.execution.settings.start_time, self.execution.settings.step
-        for r in range(self.system.n_rows):
-            n = first + r * every
-            t = t0 + n * h
-            row = self.rows[r]
-            for observer in observers:
-                observer.record(n, t, row)
+        steps = first + every * np.arange(count, dtype=np.int64)
+        times = t0 + steps * h          # the same double arithmetic as t0 + n * h per row
+        rows = self.rows[:count]
+        for observer in observers:
+            record_block = getattr(observer, "record_block", None)
+            if record_block is not None:
+                record_block(steps, times, rows)
+            else:                              # a duck-typed observer: row by row
+                for n, t, row in zip(steps.tolist(), times.tolist(), rows):
+                    observer.record(n, t, row)
 
     def _raise(self) -> None:
         from .fmu import STEP_TERMINATED
@@ -328,6 +335,25 @@ def fmi2_formatting_logger(environment: int, target: Callable[[int, bytes | None
         return None
     _LOG_TARGETS[environment] = target
     return proxy
+
+
+@lru_cache(maxsize=1)
+def csv_formatter():
+    """format(rows: 2-D float64 array) -> bytes of CSV lines, each value as "%.17g" writes it (the native
+    library's stepper_format_csv); None when the library is not built."""
+    lib = load_library()
+    if lib is None:
+        return None
+    function = lib.stepper_format_csv
+    function.restype = ctypes.c_size_t
+    function.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int32, ctypes.c_char_p, ctypes.c_size_t]
+
+    def format_rows(rows: np.ndarray) -> bytes:
+        rows = np.ascontiguousarray(rows, dtype=np.float64)
+        buffer = ctypes.create_string_buffer(34 * rows.size + 64)
+        written = function(rows.ctypes.data, rows.shape[0], rows.shape[1], buffer, len(buffer))
+        return buffer.raw[:written]
+    return format_rows
 
 
 def forget_logger(environment: int) -> None:

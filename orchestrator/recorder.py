@@ -36,6 +36,11 @@ class Observer(abc.ABC):
     def record(self, step: int, time: float, row: np.ndarray) -> None:
         """A row of values at communication point `step` (the row buffer is reused: copy it)."""
 
+    def record_block(self, steps: np.ndarray, times: np.ndarray, rows: np.ndarray) -> None:
+        """Several rows at once (the native stepping path); the default records them one by one."""
+        for step, time, row in zip(steps, times, rows):
+            self.record(int(step), float(time), row)
+
     def finish(self) -> None:
         """The run completed."""
 
@@ -44,9 +49,16 @@ class Observer(abc.ABC):
 
 
 class MemoryRecorder(Observer):
-    """Keeps everything in a preallocated numpy array."""
+    """Keeps the rows in a numpy array grown by doubling. With `max_rows`, a long run is kept decimated:
+    when the array holds max_rows rows, every second one is dropped and from then on only every
+    `stride`-th row is kept (the last row of the run always), so memory stays bounded whatever the
+    stop time; `decimated` says so (plots use this copy; exact metrics come from execution.StreamingMetrics)."""
 
-    def __init__(self):
+    def __init__(self, max_rows: int | None = None):
+        self.max_rows = max_rows
+        self.stride = 1
+        self._seen = 0
+        self._last = None
         self.names: list[str] = []
         self._objects: dict[int, list] = {}
         self._data = np.empty((0, 1))
@@ -64,10 +76,65 @@ class MemoryRecorder(Observer):
         self._objects = {column: [] for column in self.object_columns}
         self._numeric = np.array([c for c in range(len(names)) if c not in self.object_columns], dtype=np.int64)
 
+    @property
+    def decimated(self) -> bool:
+        return self.stride > 1
+
+    def record_block(self, steps, times, rows):
+        if self._objects:
+            return super().record_block(steps, times, rows)
+        count = len(steps)
+        if self.max_rows is not None:
+            keep = np.nonzero((self._seen + np.arange(count)) % self.stride == 0)[0]
+            if self.rows + len(keep) > self.max_rows:      # a halving inside this block: row by row
+                return super().record_block(steps, times, rows)
+            self._seen += count
+            self._last = None if keep.size and keep[-1] == count - 1 else \
+                (int(steps[-1]), float(times[-1]), np.array(rows[-1], copy=True))
+            steps, times, rows, count = steps[keep], times[keep], rows[keep], len(keep)
+        while self.rows + count > len(self._data):
+            self._grow()
+        self._data[self.rows: self.rows + count, 0] = times
+        self._data[self.rows: self.rows + count, 1:] = rows
+        self._steps[self.rows: self.rows + count] = steps
+        self.rows += count
+
+    def _grow(self):
+        self._data = np.concatenate([self._data, np.empty_like(self._data[: max(1, self.rows)])])
+        self._steps = np.concatenate([self._steps, np.empty_like(self._steps[: max(1, self.rows)])])
+
     def record(self, step, time, row):
+        if self.max_rows is not None:
+            index, self._seen = self._seen, self._seen + 1
+            if index % self.stride:
+                self._last = (step, time, np.array(row, copy=True))   # kept only if it is the run's last
+                return
+            self._last = None
+            if self.rows >= self.max_rows:        # full: keep every second row, double the stride
+                self._data[: self.rows // 2 + self.rows % 2] = self._data[: self.rows: 2]
+                self._steps[: self.rows // 2 + self.rows % 2] = self._steps[: self.rows: 2]
+                self.rows = self.rows // 2 + self.rows % 2
+                self.stride *= 2
+                if index % self.stride:
+                    self._last = (step, time, np.array(row, copy=True))
+                    return
+        self._append(step, time, row)
+
+    def _flush_last(self):
+        if self._last is not None:
+            step, time, row = self._last
+            self._last = None
+            self._append(step, time, row)
+
+    def finish(self):
+        self._flush_last()
+
+    def fail(self, step, time, reason):
+        self._flush_last()
+
+    def _append(self, step, time, row):
         if self.rows == len(self._data):          # more rows than announced: grow
-            self._data = np.concatenate([self._data, np.empty_like(self._data[: max(1, self.rows)])])
-            self._steps = np.concatenate([self._steps, np.empty_like(self._steps[: max(1, self.rows)])])
+            self._grow()
         self._data[self.rows, 0] = time
         if self._objects:
             self._data[self.rows, 1 + self._numeric] = row[self._numeric]
@@ -123,8 +190,10 @@ class CsvRecorder(Observer):
         self.directory.mkdir(parents=True, exist_ok=True)
         for stale in (self.final_path, self.partial_path):
             stale.unlink(missing_ok=True)
-        self._file = open(self.temporary_path, "w", encoding="utf-8", newline="")
-        self._file.write(",".join(["time", *names]) + "\n")
+        from .native import csv_formatter
+        self._format = csv_formatter()       # native %.17g formatting (None: numpy.savetxt)
+        self._file = open(self.temporary_path, "wb")
+        self._file.write((",".join(["time", *names]) + "\n").encode("utf-8"))
         self._file.flush()
         self._buffer = np.empty((self.block_rows, len(names) + 1))
         self._object_rows = [] if self.object_columns else None
@@ -144,12 +213,29 @@ class CsvRecorder(Observer):
         if self._count == self.block_rows or wallclock.monotonic() - self._last_flush > self.flush_seconds:
             self._write_buffer()
 
+    def record_block(self, steps, times, rows):
+        if self._object_rows is not None:
+            return super().record_block(steps, times, rows)
+        done, count = 0, len(steps)
+        while done < count:
+            take = min(count - done, self.block_rows - self._count)
+            self._buffer[self._count: self._count + take, 0] = times[done: done + take]
+            self._buffer[self._count: self._count + take, 1:] = rows[done: done + take]
+            self._count += take
+            done += take
+            if self._count == self.block_rows or wallclock.monotonic() - self._last_flush > self.flush_seconds:
+                self._write_buffer()
+
     def _write_buffer(self):
         if self._object_rows:
-            self._file.write("".join(",".join(map(csv_field, r)) + "\n" for r in self._object_rows))
+            text = "".join(",".join(map(csv_field, r)) + "\n" for r in self._object_rows)
+            self._file.write(text.encode("utf-8"))
             self._object_rows.clear()
         if self._count:
-            np.savetxt(self._file, self._buffer[: self._count], delimiter=",", fmt="%.17g")
+            if self._format is not None:
+                self._file.write(self._format(self._buffer[: self._count]))
+            else:
+                np.savetxt(self._file, self._buffer[: self._count], delimiter=",", fmt="%.17g")
             self._count = 0
         self._file.flush()
         self._last_flush = wallclock.monotonic()
@@ -161,6 +247,108 @@ class CsvRecorder(Observer):
         os.fsync(self._file.fileno())
         self._file.close()
         self._file = None
+        os.replace(self.temporary_path, target)
+        self.path = target
+
+    def finish(self):
+        self._close(self.final_path)
+
+    def fail(self, step, time, reason):
+        self._close(self.partial_path)
+
+
+BINARY_FORMATS = {"parquet": "parquet", "hdf5": "h5", "mat": "mat"}     # --format name -> file suffix
+
+
+class BinaryRecorder(Observer):
+    """results.parquet (pyarrow), results.h5 (h5py: dataset "results", attribute "columns") or results.mat
+    (scipy.io: "columns" and "data"): the columns of results.csv, streamed block by block (MAT: through a raw
+    temporary file, written at the end); results.partial.<suffix> when the run fails."""
+
+    def __init__(self, directory: Path, format_name: str, block_rows: int = 4096):
+        if format_name not in BINARY_FORMATS:
+            raise ValueError(f"unknown format {format_name!r}")
+        self.format_name, self.block_rows = format_name, block_rows
+        suffix = BINARY_FORMATS[format_name]
+        self.directory = Path(directory)
+        self.final_path = self.directory / f"results.{suffix}"
+        self.partial_path = self.directory / f"results.partial.{suffix}"
+        self.temporary_path = self.directory / f"results.{suffix}.tmp"
+        self.path: Path | None = None
+        self._writer = None
+
+    def start(self, names, expected_rows):
+        from .errors import OutputError
+        if self.object_columns:
+            raise OutputError(f"--format {self.format_name}: the run records strings, binaries or 64-bit integers; "
+                              f"only results.csv holds those")
+        self.columns = ["time", *names]
+        self._buffer = np.empty((self.block_rows, len(self.columns)))
+        self._count, self.rows = 0, 0
+        if self.format_name == "parquet":
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+            self._schema = pa.schema([(c, pa.float64()) for c in self.columns])
+            self._writer = pq.ParquetWriter(self.temporary_path, self._schema)
+        elif self.format_name == "hdf5":
+            import h5py
+            self._writer = h5py.File(self.temporary_path, "w")
+            self._dataset = self._writer.create_dataset("results", shape=(0, len(self.columns)),
+                                                        maxshape=(None, len(self.columns)), dtype="f8",
+                                                        chunks=(self.block_rows, len(self.columns)))
+            self._dataset.attrs["columns"] = self.columns
+        else:
+            self._writer = open(self.temporary_path.with_suffix(".raw"), "wb")
+
+    def record(self, step, time, row):
+        self._buffer[self._count, 0] = time
+        self._buffer[self._count, 1:] = row
+        self._count += 1
+        if self._count == self.block_rows:
+            self._write_buffer()
+
+    def record_block(self, steps, times, rows):
+        done, count = 0, len(steps)
+        while done < count:
+            take = min(count - done, self.block_rows - self._count)
+            self._buffer[self._count: self._count + take, 0] = times[done: done + take]
+            self._buffer[self._count: self._count + take, 1:] = rows[done: done + take]
+            self._count += take
+            done += take
+            if self._count == self.block_rows:
+                self._write_buffer()
+
+    def _write_buffer(self):
+        block = self._buffer[: self._count]
+        if not len(block):
+            return
+        if self.format_name == "parquet":
+            import pyarrow as pa
+            self._writer.write_table(pa.Table.from_arrays([pa.array(block[:, i]) for i in range(block.shape[1])],
+                                                          schema=self._schema))
+        elif self.format_name == "hdf5":
+            self._dataset.resize(self.rows + len(block), axis=0)
+            self._dataset[self.rows:] = block
+        else:
+            self._writer.write(np.ascontiguousarray(block).tobytes())
+        self.rows += len(block)
+        self._count = 0
+
+    def _close(self, target: Path):
+        if self._writer is None:
+            return
+        self._write_buffer()
+        self._writer.close()
+        self._writer = None
+        if self.format_name == "mat":
+            import scipy.io
+            raw = self.temporary_path.with_suffix(".raw")
+            data = np.memmap(raw, dtype=np.float64, mode="r", shape=(self.rows, len(self.columns))) \
+                if self.rows else np.empty((0, len(self.columns)))
+            scipy.io.savemat(self.temporary_path, {"columns": np.array(self.columns, dtype=object), "data": data},
+                             do_compression=False)
+            del data
+            raw.unlink()
         os.replace(self.temporary_path, target)
         self.path = target
 

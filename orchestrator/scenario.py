@@ -11,7 +11,7 @@
                  from = [...], to = [...]       (replace direct connections)
     [recording]  variables = [...] (default: every output), interval (default: step),
                  output_dir (default "results/<name>", relative to the working directory),
-                 csv = true, plots = true
+                 csv = true, plots = true, formats = [] ("parquet", "hdf5", "mat": also results.<suffix>)
     [metrics]    error = "controller.e", torque = "controller.tau"
     [plots]      positions = [...], estimation_errors = [["slave.q", "controller.q_hat"], ...]
     [fleet]      slaves = N, replicate = ["slave", "controller"], [fleet.parameters.<replica>]
@@ -35,6 +35,7 @@ from .errors import OrchestratorError, ScenarioError
 from .fleet import DEFAULT_REPLICATED, FleetSpec, expand_fleet, read_fleet
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+RESULT_FORMATS = ("parquet", "hdf5", "mat")
 CHANNEL_KINDS = ("direct", "delay", "scaled")
 DEFAULT_POSITIONS = ("master.q_ref", "master.q", "slave.q")
 DEFAULT_ESTIMATES = (("controller.e", "controller.e_hat"), ("slave.q", "controller.q_hat"),
@@ -84,6 +85,7 @@ class Scenario:
     record_interval: float | None = None     # None = every communication step
     output_dir: Path | None = None
     write_csv: bool = True
+    formats: list[str] = field(default_factory=list)           # binary results besides CSV: parquet, hdf5, mat
     write_plots: bool = True
     error_signal: str = "controller.e"
     torque_signal: str = "controller.tau"
@@ -331,6 +333,12 @@ def _read_recording(scenario: Scenario, r: _Reader, base: Path) -> None:
     output_dir = r.get("output_dir", (str,))
     scenario.output_dir = Path(output_dir) if output_dir is not None else None
     scenario.write_csv = r.get("csv", (bool,), True)
+    formats = r.strings("formats", [])
+    unknown = [f for f in formats if f not in RESULT_FORMATS]
+    if unknown:
+        raise ScenarioError(r.file, r.key("formats"), f"unknown format {unknown[0]!r} (formats: "
+                                                      f"{', '.join(RESULT_FORMATS)})")
+    scenario.formats = list(dict.fromkeys(formats))
     scenario.write_plots = r.get("plots", (bool,), True)
     r.finish()
 

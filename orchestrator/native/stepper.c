@@ -279,3 +279,102 @@ STEPPER_EXPORT fmi2CallbackLogger stepper_fmi2_log_proxy(FormattedLogger sink)
     log_sink = sink;
     return log_proxy;
 }
+
+/* -------------------------------------------------------------------------------------------- CSV rows */
+
+/* Rows of doubles as CSV text, each value exactly as printf("%.17g") writes it (what numpy.savetxt with
+ * fmt="%.17g" writes, nan as "nan"), fast: the 17 significant digits come from one long double scaling
+ * (64-bit mantissa: about 0.02 units of error in the 17th digit); a value whose rounding that close to a
+ * half could go either way is formatted by snprintf itself. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+static size_t format_digits(char *out, int negative, uint64_t digits, int exponent)
+{
+    char d[17];
+    int n = 17;
+    size_t k = 0;
+    for (int i = 16; i >= 0; i--) { d[i] = (char)('0' + digits % 10); digits /= 10; }
+    while (n > 1 && d[n - 1] == '0') n--;                    /* %g drops trailing zeros */
+    if (negative) out[k++] = '-';
+    if (exponent < -4 || exponent >= 17) {                   /* d.ddde+XX */
+        int e = exponent < 0 ? -exponent : exponent;
+        out[k++] = d[0];
+        if (n > 1) { out[k++] = '.'; memcpy(out + k, d + 1, (size_t)(n - 1)); k += (size_t)(n - 1); }
+        out[k++] = 'e';
+        out[k++] = exponent < 0 ? '-' : '+';
+        if (e >= 100) out[k++] = (char)('0' + e / 100);
+        out[k++] = (char)('0' + e / 10 % 10);
+        out[k++] = (char)('0' + e % 10);
+    } else if (exponent >= 0) {                              /* ddd.ddd */
+        int whole = exponent + 1;
+        for (int i = 0; i < whole; i++) out[k++] = i < n ? d[i] : '0';
+        if (n > whole) { out[k++] = '.'; memcpy(out + k, d + whole, (size_t)(n - whole)); k += (size_t)(n - whole); }
+    } else {                                                 /* 0.000ddd */
+        out[k++] = '0'; out[k++] = '.';
+        for (int i = 0; i < -exponent - 1; i++) out[k++] = '0';
+        memcpy(out + k, d, (size_t)n); k += (size_t)n;
+    }
+    return k;
+}
+
+static long double power_of_ten(int n)     /* exact for 0 <= n <= 27 (5^27 < 2^64) */
+{
+    static long double table[28];
+    static int ready = 0;
+    if (!ready) {
+        long double p = 1.0L;
+        for (int i = 0; i < 28; i++) { table[i] = p; p *= 10.0L; }
+        ready = 1;
+    }
+    return n < 28 ? table[n] : powl(10.0L, (long double)n);
+}
+
+static size_t format_double(char *out, double v)
+{
+    if (isnan(v)) { memcpy(out, "nan", 3); return 3; }
+    if (isinf(v)) { if (v < 0) { memcpy(out, "-inf", 4); return 4; } memcpy(out, "inf", 3); return 3; }
+    if (v == 0.0) { if (signbit(v)) { memcpy(out, "-0", 2); return 2; } out[0] = '0'; return 1; }
+    {
+        long double x = fabsl((long double)v), scaled, fraction;
+        int exponent = (int)floor(log10(fabs(v)));
+        for (int attempt = 0; attempt < 3; attempt++) {
+            int shift = 16 - exponent;
+            scaled = shift >= 0 ? x * power_of_ten(shift) : x / power_of_ten(-shift);
+            if (scaled < 1e16L) { exponent--; continue; }
+            if (scaled >= 1e17L) { exponent++; continue; }
+            break;
+        }
+        fraction = scaled - floorl(scaled);
+        /* error of scaled: one rounding (2^-64 relative: < 0.006 units) with an exact power of ten, about
+         * three times that with powl's */
+        if (scaled < 1e16L || scaled >= 1e17L ||
+            fabsl(fraction - 0.5L) < (abs(16 - exponent) < 28 ? 0.01L : 0.03L)) {
+            int n = snprintf(out, 32, "%.17g", v);             /* the close cases: printf decides */
+            return n > 0 ? (size_t)n : 0;
+        }
+        {
+            uint64_t digits = (uint64_t)floorl(scaled + 0.5L);
+            if (digits >= 100000000000000000ULL) { digits /= 10; exponent++; }
+            return format_digits(out, signbit(v) != 0, digits, exponent);
+        }
+    }
+}
+
+/* Rows [n_rows][n_columns] as CSV lines into out (capacity bytes, 32 per value is always enough); returns
+ * the number of bytes written, 0 if out is too small. */
+STEPPER_EXPORT size_t stepper_format_csv(const double *rows, int64_t n_rows, int32_t n_columns, char *out,
+                                         size_t capacity)
+{
+    size_t k = 0;
+    for (int64_t r = 0; r < n_rows; r++) {
+        for (int32_t c = 0; c < n_columns; c++) {
+            if (capacity - k < 34)
+                return 0;
+            k += format_double(out + k, rows[r * n_columns + c]);
+            out[k++] = c + 1 < n_columns ? ',' : '\n';
+        }
+    }
+    return k;
+}
