@@ -174,7 +174,23 @@ class MemoryRecorder(Observer):
         return {"time": self.time, **{n: self[n] for n in self.names}}
 
 
-class CsvRecorder(Observer):
+class _ResultFile(Observer):
+    """A results file written to a temporary name: `final_path` when the run completes, `partial_path` if not."""
+
+    final_path: Path
+    partial_path: Path
+
+    def _close(self, target: Path) -> None:
+        raise NotImplementedError
+
+    def finish(self):
+        self._close(self.final_path)
+
+    def fail(self, step, time, reason):
+        self._close(self.partial_path)
+
+
+class CsvRecorder(_ResultFile):
     """results.csv: `time`, then one column per recorded variable; written incrementally."""
 
     def __init__(self, directory: Path, block_rows: int = 2000, flush_seconds: float = 1.0):
@@ -250,17 +266,11 @@ class CsvRecorder(Observer):
         os.replace(self.temporary_path, target)
         self.path = target
 
-    def finish(self):
-        self._close(self.final_path)
-
-    def fail(self, step, time, reason):
-        self._close(self.partial_path)
-
 
 BINARY_FORMATS = {"parquet": "parquet", "hdf5": "h5", "mat": "mat"}     # --format name -> file suffix
 
 
-class BinaryRecorder(Observer):
+class BinaryRecorder(_ResultFile):
     """results.parquet (pyarrow), results.h5 (h5py: dataset "results", attribute "columns") or results.mat
     (scipy.io: "columns" and "data"): the columns of results.csv, streamed block by block (MAT: through a raw
     temporary file, written at the end); results.partial.<suffix> when the run fails."""
@@ -351,12 +361,6 @@ class BinaryRecorder(Observer):
             raw.unlink()
         os.replace(self.temporary_path, target)
         self.path = target
-
-    def finish(self):
-        self._close(self.final_path)
-
-    def fail(self, step, time, reason):
-        self._close(self.partial_path)
 
 
 def csv_field(value) -> str:
