@@ -8,7 +8,7 @@ CC     := gcc
 
 WARN    := -Wall -Wextra -Wpedantic -Werror
 CFLAGS  := -std=c99 -O2 -fPIC $(WARN) -fvisibility=hidden
-SANFLAGS := -std=c99 -O1 -g -fPIC $(WARN) -fvisibility=hidden -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined
+SANFLAGS := -std=c99 -O1 -g -fPIC $(WARN) -fvisibility=hidden -fno-omit-frame-pointer -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=undefined,float-cast-overflow
 
 FMU_NAMES := $(patsubst fmus/%/variables.toml,%,$(wildcard fmus/*/variables.toml))
 NUMERIC_SRC := $(shell find src_c -name '*.c' -not -path 'src_c/fmi/*' | sort)
@@ -21,13 +21,15 @@ FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
 ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
-.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench test-fmus
+.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench dist docs chain-bench robots \
+        chain-lib test-fmus
 all: fmus
 
 venv: $(STAMP)
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
+	@$(PY) -m pip uninstall -q -y robosync-orchestrator 2>/dev/null || true   # the distribution's old name
 	$(PY) -m pip install -q -e '.[test]'
 	@touch $@
 
@@ -52,9 +54,9 @@ fmus/dist/fmi3/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
 # The same FMUs built with AddressSanitizer + UBSan, exercised by tests/c/host/fmu_host.c.
 asan-fmus: $(ASAN_FMUS)
 build/asan/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
-	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined --fmi-headers "$(FMI_HEADERS)"
+	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined,float-cast-overflow --fmi-headers "$(FMI_HEADERS)"
 build/asan/fmi3/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
-	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined --fmi-headers "$(FMI_HEADERS)"
+	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined,float-cast-overflow --fmi-headers "$(FMI_HEADERS)"
 
 # A plain C importer: loads an FMU binary with dlopen and drives it (sanitizer and valgrind runs, C floor benchmark).
 host: build/host/fmu_host build/host/fmu_host_asan
@@ -91,17 +93,97 @@ $(TEST_FMU_STAMP): $(STAMP) $(wildcard $(TEST_FMU_DIR)/*.c $(TEST_FMU_DIR)/*.h $
 ctests: $(CTEST_BINS)
 build/ctests/%: tests/c/%.c $(NUMERIC_SRC) $(shell find src_c tests/c -name '*.h')
 	@mkdir -p $(@D)
-	$(CC) -std=c99 -O1 -g $(WARN) -fsanitize=address,undefined -fno-omit-frame-pointer -Isrc_c -Itests/c -o $@ $< $(NUMERIC_SRC) -lm
+	$(CC) -std=c99 -O1 -g $(WARN) -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=float-cast-overflow -fno-omit-frame-pointer -Isrc_c -Itests/c -o $@ $< $(NUMERIC_SRC) -lm
+
+# ---- Fuzzing (issue 14): libFuzzer harnesses on Debian's clang; `make fuzz` builds them, `make test` runs each
+# for a short bounded time (tests/fuzz/), `make fuzz-long FUZZ_TIME=3600` runs them longer. See fuzz/README.md.
+FUZZ_CC   := clang
+FUZZ_SAN  := -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all
+FUZZ_COV  := -fsanitize-coverage=inline-8bit-counters,pc-table,trace-cmp
+FUZZ_FMU_CFLAGS := -std=c99 -O1 -g -fPIC $(WARN) -fvisibility=hidden -fno-omit-frame-pointer $(FUZZ_SAN) $(FUZZ_COV) -shared-libasan
+FUZZ_RT    = $(shell $(FUZZ_CC) -print-resource-dir)/lib/linux
+FUZZ_TIME ?= 600
+FUZZ_UNPACKED := $(FMU_NAMES:%=build/fuzz/fmi2/%/modelDescription.xml) $(FMU_NAMES:%=build/fuzz/fmi3/%/modelDescription.xml)
+.PHONY: fuzz fuzz-deps fuzz-long
+
+# clang, and its sanitizer + libFuzzer runtime (libclang-rt-14-dev), from Debian
+fuzz-deps:
+	@missing=""; \
+	command -v $(FUZZ_CC) >/dev/null || missing="$$missing clang"; \
+	test -f "$$($(FUZZ_CC) -print-resource-dir 2>/dev/null)/lib/linux/libclang_rt.fuzzer-x86_64.a" || missing="$$missing libclang-rt-14-dev"; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
+	fi
+
+fuzz: fuzz-deps $(STAMP) build/fuzz/fmi2_fuzz build/fuzz/fmi3_fuzz $(FUZZ_UNPACKED)
+
+build/fuzz/fmi%_fuzz: fuzz/fmi_fuzz.c $(STAMP) | fuzz-deps
+	@mkdir -p $(@D)
+	$(FUZZ_CC) -std=c99 -O1 -g $(WARN) -DFUZZ_FMI=$* -I"$(FMI_HEADERS)" -fsanitize=fuzzer $(FUZZ_SAN) -shared-libasan \
+	  -Wl,-rpath,$(FUZZ_RT) -Wl,--export-dynamic -o $@ $< -ldl -lm
+
+build/fuzz/fmi2/%/modelDescription.xml: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml | fuzz-deps
+	@echo "  FUZZ FMU $*"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out build/fuzz/archives/fmi2/$*.fmu --cc "$(FUZZ_CC)" --cflags "$(FUZZ_FMU_CFLAGS)" --ldflags "-shared-libasan $(FUZZ_SAN)" --fmi-headers "$(FMI_HEADERS)"
+	@rm -rf $(@D) && $(PY) -m zipfile -e build/fuzz/archives/fmi2/$*.fmu $(@D) && touch $@
+build/fuzz/fmi3/%/modelDescription.xml: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml | fuzz-deps
+	@echo "  FUZZ FMU $*"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out build/fuzz/archives/fmi3/$*.fmu --cc "$(FUZZ_CC)" --cflags "$(FUZZ_FMU_CFLAGS)" --ldflags "-shared-libasan $(FUZZ_SAN)" --fmi-headers "$(FMI_HEADERS)"
+	@rm -rf $(@D) && $(PY) -m zipfile -e build/fuzz/archives/fmi3/$*.fmu $(@D) && touch $@
+
+fuzz-long: fuzz
+	FUZZ_TIME=$(FUZZ_TIME) $(PY) -m fuzz.run all
 
 run: fmus native
 	$(VENV)/bin/orchestrator run scenarios/flex1.toml
 
-test: system-deps fmus asan-fmus ctests host native c-loop test-fmus
+test: system-deps fmus asan-fmus ctests host native c-loop robots chain-lib fuzz test-fmus
 	$(PY) -m pytest -q tests
 
 bench: system-deps fmus native c-loop
 	$(PY) benchmarks/run_all.py
 	$(PY) benchmarks/bench_recording.py
 
+# Robots from a URDF (orchestrator robot build): Panda (7 joints, fingers locked), UR5 (6) and the elastic-joint
+# PandaFlex (K, J, B: robots/panda.flex.toml) of the PyPI package
+# example-robot-data, FMI 2 and 3 into fmus/dist, the Panda's sanitizer builds (the FMU suite runs it: tests/fmu/fmus.py)
+# into build/asan; tables in build/robots/.
+# Scenarios scenarios/panda.toml, ur5.toml are committed (kept). build/robot/librigidchain.so: the C chain numerics
+# for ctypes (orchestrator/robot/chainlib.py: tune, pinocchio tests).
+ROBOT_BUILD = $(VENV)/bin/orchestrator robot build
+ROBOT_DEPS := $(STAMP) $(ALL_C) $(FMUBUILD) $(wildcard orchestrator/robot/*.py) $(wildcard fmus/Arm2*/variables.toml) \
+              $(wildcard fmus/Flex1*/variables.toml) robots/panda.flex.toml
+robots: build/robots/.built build/robots/.built-asan
+build/robots/.built: $(ROBOT_DEPS)
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples ur5)" --name UR5
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaFlex --tip panda_link8 --flexible --flex-params robots/panda.flex.toml
+	@touch $@
+build/robots/.built-asan: $(ROBOT_DEPS)
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8 --dist build/asan --scenario build/robots/asan_panda.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
+	@touch $@
+chain-lib: build/robot/librigidchain.so
+build/robot/librigidchain.so: src_c/rigid/serial_chain.c src_c/rigid/serial_chain.h $(STAMP)
+	$(PY) -c 'from orchestrator.robot.chainlib import build_library; build_library("$(CC)")'
+
+# Cost per step of the generic rigid chain for n = 1..7 (benchmarks/chain_cost.c; prints a table).
+CHAIN_BENCH := build/bench/chain_cost
+chain-bench: $(CHAIN_BENCH)
+	$(CHAIN_BENCH)
+$(CHAIN_BENCH): benchmarks/chain_cost.c $(NUMERIC_SRC) $(shell find src_c -name '*.h')
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O2 $(WARN) -Isrc_c -Itests/c -o $@ $< $(NUMERIC_SRC) -lm
+
+# ---- the installable package and its API reference (issue 15)
+# dist/robosync-<version>.tar.gz and dist/robosync-<version>-py3-none-<platform>.whl, with the FMUs (every platform
+# binary fmus/dist holds), the scenarios and the native library staged by setup.py; `make docs`: build/docs/.
+dist: fmus native
+	rm -rf dist
+	@mkdir -p build
+	@$(PY) -m build --outdir dist . > build/dist.log 2>&1 || { tail -30 build/dist.log; exit 1; }
+	@ls dist/*.whl dist/*.tar.gz
+
+docs: $(STAMP)
+	$(PY) docs/build_api.py build/docs
+
 clean:
-	rm -rf build fmus/dist results
+	rm -rf build fmus/dist results dist
