@@ -107,3 +107,10 @@ def test_an_unknown_format_is_one_line(tmp_path):
     assert done.returncode == 2 and done.stderr == ("orchestrator: error: --set recording.formats=[\"xlsx\"]: "
                                                     "recording.formats: unknown format 'xlsx' (formats: parquet, "
                                                     "hdf5, mat)\n")
+
+
+def test_nothing_of_the_size_of_the_run_is_allocated_up_front():
+    """stop_time = 1e5 at 0.5 ms recorded every 1 ms announces 1e8 rows: the recorder starts small."""
+    memory = MemoryRecorder(max_rows=execution.MEMORY_ROWS)
+    memory.start([f"x{i}" for i in range(18)], 100_000_001)
+    assert memory._data.nbytes <= MemoryRecorder.INITIAL_ROWS * 19 * 8
