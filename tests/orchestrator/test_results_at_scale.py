@@ -114,3 +114,4 @@ def test_nothing_of_the_size_of_the_run_is_allocated_up_front():
     memory = MemoryRecorder(max_rows=execution.MEMORY_ROWS)
     memory.start([f"x{i}" for i in range(18)], 100_000_001)
     assert memory._data.nbytes <= MemoryRecorder.INITIAL_ROWS * 19 * 8
+

@@ -196,3 +196,17 @@ def test_loop_broken_by_a_state_is_not_algebraic():
     system = SystemStructure({"plant": plant, "controller": controller},
                              [Connection("plant.y", "controller.u"), Connection("controller.y", "plant.u")])
     assert algebraic_loops(system) == []
+
+
+def test_clocks_are_refused_naming_the_variable():
+    from fakes import make_description
+    from orchestrator.execution import default_recorded
+    from orchestrator.system import Connection, Instance, SystemStructure, validate
+    source = make_description("Ticker", outputs=["tick", "y"], kinds={"tick": "clock"})
+    sink = make_description("Sink", inputs={"tick": None, "u": 0.0}, kinds={"tick": "clock"})
+    system = SystemStructure({"a": Instance("a", source), "b": Instance("b", sink, {"tick": True})},
+                             [Connection("a.tick", "b.tick", "connections[0]"), Connection("a.y", "b.u")])
+    problems = [str(p) for p in validate(system)]
+    assert "connections[0]: 'a.tick' is a Clock: clocks are not supported" in problems
+    assert "instance 'b'.parameters.tick: 'tick' is a Clock: clocks are not supported" in problems
+    assert default_recorded(system) == ["a.y"]           # the default recording leaves clocks out
