@@ -361,6 +361,12 @@ def prepare(scenario, overrides: list[str] = ()):
             elif var.kind == "clock":
                 problems.append(Problem(f"{scenario.file}: recording.variables",
                                         f"'{reference}' is a Clock: clocks are not supported"))
+    if getattr(scenario, "formats", None):
+        exact = [r for r in recorded if (v := system.lookup(r)) is not None and not _float_recorded(v, system, r)]
+        if exact:
+            problems.append(Problem(override_origin(scenario, "recording.formats"),
+                                    f"{', '.join(scenario.formats)}: '{exact[0]}' is {system.lookup(exact[0]).kind}"
+                                    f"; only results.csv holds strings, binaries and 64-bit integers"))
     signals, metric_problems = metric_signals(scenario, system)
     problems += metric_problems
     recorded += [n for names in signals.values() for n in names if n not in recorded]
@@ -381,6 +387,14 @@ def prepare(scenario, overrides: list[str] = ()):
     steps_between(scenario.start_time, scenario.stop_time, step, where)
     settings = RunSettings(scenario.stop_time, step, scenario.start_time, scenario.algorithm, every)
     return system, recorded, settings
+
+
+def _float_recorded(var, system: SystemStructure, reference: str) -> bool:
+    """Whether a variable is recorded as a float (every kind but strings, binaries, 64-bit integers and the
+    Int64 enumerations of FMI 3)."""
+    if var.kind == "enum":
+        return system.instances[reference.partition(".")[0]].description.fmi_version == 2
+    return var.kind in _FLOAT_VIEW_KINDS
 
 
 def _close_reference(system: SystemStructure, reference: str) -> str:

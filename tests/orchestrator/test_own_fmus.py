@@ -239,3 +239,12 @@ def test_ssp_round_trip_keeps_parameters_of_every_type(tmp_path):
     archive = export_ssp(load_scenario(path), tmp_path / "all.ssp")
     loaded = load_ssp(archive).instances["all"].parameters
     assert loaded == {name: value for name, value in values.items() if name != "u_UInt64"}
+
+
+def test_binary_formats_refuse_text_columns_in_validate(tmp_path):
+    path = one_instance(tmp_path, 3, "AllTypes", "all")
+    done = subprocess.run([sys.executable, "-m", "orchestrator", "validate", str(path), "--set",
+                           'recording.formats=["parquet"]'], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 3
+    assert done.stderr == ("orchestrator: error: --set recording.formats=[\"parquet\"]: recording.formats: parquet: "
+                           "'all.y_Int64' is int64; only results.csv holds strings, binaries and 64-bit integers\n")
