@@ -127,7 +127,8 @@ class Transport(abc.ABC):
     def transmit(self, frames: Iterable[WireFrame], now: float) -> None:
         for frame in frames:
             msg = can.Message(arbitration_id=frame.frame_id, data=frame.data, is_fd=frame.fd,
-                              bitrate_switch=frame.fd, is_extended_id=frame.frame_id > 0x7FF, timestamp=now)
+                              bitrate_switch=frame.fd, is_extended_id=frame.frame_id > 0x7FF, timestamp=now,
+                              is_rx=False)   # logged as transmitted (Tx in .asc, T in candump)
             try:
                 self.bus.send(msg)
             except can.CanError:

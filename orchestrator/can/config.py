@@ -19,6 +19,9 @@
     scale = [0.0015707963267948967]        # counts -> rad or m, per signal (the DBC factor); in a
                                  # scenario it may be left out for "inst.count[i]" sources: it is then
                                  # inst.encoder_resolution[i] (orchestrator/can/integration.py)
+    units = <destinations' units> # unit of each signal's scaled value (count * scale), written into the
+                                 # DBC ("rad", "m", "N.m"); in a scenario it defaults to the unit the
+                                 # destination input declares (orchestrator/can/integration.py)
     encoding = "counts"          # "counts": sources are integer counts; "fixed": real values, sent as round(v/scale)
     fd = <[can].fd>              # this route's frame: CAN FD (needs fd = true on the bus) or classic
     period = <step>              # s, a multiple of the communication step
@@ -79,6 +82,7 @@ class RouteConfig:
     recovery_frames: int = 1
     encoding: str = "counts"
     fault_flag: str = ""
+    units: tuple[str, ...] = ()    # unit of each signal's physical value (DBC), "" when unknown
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,7 +101,7 @@ class CanConfig:
 
 BUS_DEFAULTS = {"interface": "virtual", "channel": "robosync", "fd": False, "mode": "lockstep", "log": "",
                 "barrier": False, "barrier_id": 0x7FF, "barrier_timeout": 5.0, "bus_options": {}}
-ROUTE_DEFAULTS = {"encoding": "counts", "fd": None, "period": None, "latency": 0.0, "jitter": 0.0,
+ROUTE_DEFAULTS = {"units": [], "encoding": "counts", "fd": None, "period": None, "latency": 0.0, "jitter": 0.0,
                   "drop": 0.0, "duplicate": 0.0, "reorder": 0.0, "corrupt": 0.0, "seed": 1, "silent": [],
                   "timeout": None, "max_age": None, "recovery_frames": 1, "fault_flag": ""}
 ROUTE_REQUIRED = ("name", "frame_id", "sources", "destinations", "scale")
@@ -147,6 +151,11 @@ def _check_route(route: object, key: str, bus_fd: bool, step: float | None) -> l
             problems.append(Problem(f"{key}.scale", "must be a list of positive numbers (counts -> rad or m)"))
         elif n is not None and len(scale) != n:
             problems.append(Problem(f"{key}.scale", f"{len(scale)} entries for {n} sources"))
+    units = get("units", [])
+    if not _strings(units) or any('"' in u or len(u) > 32 for u in units):
+        problems.append(Problem(f"{key}.units", 'must be a list of unit strings (at most 32 characters, no ")'))
+    elif units and n is not None and len(units) != n:
+        problems.append(Problem(f"{key}.units", f"{len(units)} entries for {n} sources"))
     if get("encoding", "counts") not in ENCODINGS:
         problems.append(Problem(f"{key}.encoding", f"must be one of {', '.join(ENCODINGS)}"))
     fd = get("fd", bus_fd)
@@ -271,7 +280,7 @@ def parse(section: Mapping, step: float | None = None, source: str = "") -> CanC
             destinations=tuple(r["destinations"]), scale=tuple(float(s) for s in r["scale"]),
             fd=bus["fd"] if r["fd"] is None else r["fd"], period=r["period"], faults=faults,
             timeout=r["timeout"], max_age=r["max_age"], recovery_frames=int(r["recovery_frames"]),
-            encoding=r["encoding"], fault_flag=r["fault_flag"]))
+            encoding=r["encoding"], fault_flag=r["fault_flag"], units=tuple(r["units"])))
     return CanConfig(interface=bus["interface"], channel=bus["channel"], fd=bus["fd"], mode=bus["mode"],
                      log=bus["log"], barrier=bus["barrier"], barrier_id=int(bus["barrier_id"]),
                      barrier_timeout=float(bus["barrier_timeout"]), bus_options=dict(bus["bus_options"]),

@@ -2,8 +2,9 @@
 
 Registered on import of `orchestrator.can` as the hook of the `[can]` section. It
 
-- expands vector references (`"master.count"` -> `master.count[1]`, ...) and fills a route's
-  `scale` left out for `inst.count[i]` sources with `inst.encoder_resolution[i]` (a given
+- expands vector references (`"master.count"` -> `master.count[1]`, ...), fills a route's
+  `units` left out with the units its destination inputs declare (the DBC unit of the scaled
+  value: rad, m, N.m), and fills a route's `scale` left out for `inst.count[i]` sources with `inst.encoder_resolution[i]` (a given
   scale must equal it: a wrong factor would silently scale the positions);
 - turns every problem (the [can] schema, unknown or wrong-causality variables) into one
   ValidationError naming `file: can.route[i].key`;
@@ -65,6 +66,13 @@ def _expand(system, references) -> list:
     return [name for reference in references for name in expand_reference(system, reference)]
 
 
+def _declared_unit(system, reference: object) -> str:
+    """The unit the destination input declares (the unit of count * scale), "" when none."""
+    var = system.lookup(reference) if isinstance(reference, str) else None
+    unit = getattr(var, "unit", None)
+    return unit if isinstance(unit, str) and '"' not in unit and len(unit) <= 32 else ""
+
+
 def _derived_scale(system, sources: list[str], key: str) -> tuple[list[float] | None, list[Problem]]:
     scales, problems = [], []
     for source in sources:
@@ -111,6 +119,8 @@ def resolve_section(table: dict, system, file: str) -> tuple[dict, list[Problem]
         for field in ("sources", "destinations"):
             if field in route:
                 route[field] = _expand(system, route[field])
+        if "units" not in route and isinstance(route.get("destinations"), list):
+            route["units"] = [_declared_unit(system, d) for d in route["destinations"]]
         sources = route.get("sources")
         if not isinstance(sources, list) or route.get("encoding", "counts") != "counts":
             continue

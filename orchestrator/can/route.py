@@ -210,9 +210,11 @@ class RouteReceiver:
 
 
 def message_spec(route: RouteConfig, timing_period: float | None = None) -> MessageSpec:
-    units = ("count",) * len(route.scale) if route.encoding == "counts" else ()
+    units = route.units or ("",) * len(route.scale)
+    per = "count" if route.encoding == "counts" else "unit of the raw signal"
     return MessageSpec(route.name, route.frame_id, route.fd, route.scale, units=units,
-                       comments=tuple(f"{s} -> {d}" for s, d in zip(route.sources, route.destinations)),
+                       comments=tuple(f"{s} -> {d}; physical value = raw * factor {f!r} ({u or 'no unit'} per {per})"
+                                      for s, d, f, u in zip(route.sources, route.destinations, route.scale, units)),
                        comment=f"route {route.name}", sender=route.sources[0].split(".")[0].upper(),
                        receiver=route.destinations[0].split(".")[0].upper(),
                        cycle_time_ms=int(round(timing_period * 1000)) if timing_period else 0)
