@@ -88,26 +88,32 @@ class BusLog:
         self._writer.stop()
 
 
+FrameKey = tuple[int, bool]   # (arbitration id, extended): the identity frames are dispatched by
+
+
 @dataclasses.dataclass(frozen=True)
 class ReceivedFrame:
     frame_id: int
     data: bytes
     fd: bool
     receive_time: float
+    extended: bool = False
 
 
 class Transport(abc.ABC):
     """One bus shared by the routes of a process; dispatches received frames by id.
 
     Template method: `poll()` reads pending messages with `_collect()` (the subclass's
-    way of knowing it has everything for this step), logs and dispatches them.
+    way of knowing it has everything for this step), logs and dispatches them by
+    (id, extended flag): a 29-bit frame 0x101 is not the 11-bit route 0x101 (it is
+    `foreign`); the receiving route then checks the FD flag and the length.
     """
 
     def __init__(self, bus: can.BusABC, log: BusLog | None = None) -> None:
         self.bus = bus
         self.log = log
-        self._inboxes: dict[int, collections.deque[ReceivedFrame]] = {}
-        self._tx_ids: set[int] = set()
+        self._inboxes: dict[FrameKey, collections.deque[ReceivedFrame]] = {}
+        self._tx_ids: set[FrameKey] = set()
         self.counts = {"sent": 0, "received": 0, "foreign": 0, "send_errors": 0}
         self._users = 0
         self._closed = False
@@ -116,8 +122,8 @@ class Transport(abc.ABC):
         """One more user (a channel); `release()` by the last one closes the bus."""
         self._users += 1
 
-    def register(self, rx_id: int | None = None, tx_id: int | None = None) -> collections.deque[ReceivedFrame] | None:
-        """Register a route's ids; returns the inbox of `rx_id`."""
+    def register(self, rx_id: FrameKey | None = None, tx_id: FrameKey | None = None) -> collections.deque[ReceivedFrame] | None:
+        """Register a route's (id, extended) keys; returns the inbox of `rx_id`."""
         if tx_id is not None:
             self._tx_ids.add(tx_id)
         if rx_id is None:
@@ -127,7 +133,7 @@ class Transport(abc.ABC):
     def transmit(self, frames: Iterable[WireFrame], now: float) -> None:
         for frame in frames:
             msg = can.Message(arbitration_id=frame.frame_id, data=frame.data, is_fd=frame.fd,
-                              bitrate_switch=frame.fd, is_extended_id=frame.frame_id > 0x7FF, timestamp=now,
+                              bitrate_switch=frame.fd, is_extended_id=frame.extended, timestamp=now,
                               is_rx=False)   # logged as transmitted (Tx in .asc, T in candump)
             try:
                 self.bus.send(msg)
@@ -143,14 +149,15 @@ class Transport(abc.ABC):
             if msg.is_error_frame or msg.is_remote_frame:
                 self.counts["foreign"] += 1
                 continue
-            inbox = self._inboxes.get(msg.arbitration_id)
+            key = (msg.arbitration_id, bool(msg.is_extended_id))
+            inbox = self._inboxes.get(key)
             if inbox is None:
                 if not self._is_control(msg):
                     self.counts["foreign"] += 1
                 continue
             self.counts["received"] += 1
-            inbox.append(ReceivedFrame(msg.arbitration_id, bytes(msg.data), msg.is_fd, now))
-            if self.log is not None and msg.arbitration_id not in self._tx_ids:
+            inbox.append(ReceivedFrame(msg.arbitration_id, bytes(msg.data), bool(msg.is_fd), now, key[1]))
+            if self.log is not None and key not in self._tx_ids:
                 msg.timestamp = now
                 msg.is_rx = True
                 self.log.write(msg)
@@ -209,7 +216,7 @@ class BarrierTransport(Transport):
     the next polls, which makes the cut exact."""
 
     def __init__(self, bus: can.BusABC, log: BusLog | None = None, *, node: int, peers: Iterable[int],
-                 frame_owner: Mapping[int, int] | None = None, marker_id: int = 0x7FF,
+                 frame_owner: Mapping[FrameKey, int] | None = None, marker_id: int = 0x7FF,
                  timeout: float = 5.0) -> None:
         super().__init__(bus, log)
         self.node = node
@@ -287,7 +294,7 @@ class BarrierTransport(Transport):
         if marker:
             owner, kind, marked = MARKER.unpack(bytes(msg.data))
         else:
-            owner = self.frame_owner.get(msg.arbitration_id)
+            owner = self.frame_owner.get((msg.arbitration_id, bool(msg.is_extended_id)))
         if marker and kind != STEP:
             if kind == HELLO and owner != self.node:
                 self._send_marker(ACK)  # a late peer still shaking hands

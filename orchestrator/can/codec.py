@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import cantools
 
 from .crc import crc8_sae_j1850
-from .dbc import CRC_SIGNAL, SEQ_SIGNAL, load_database, render_dbc, MessageSpec
+from .dbc import CRC_SIGNAL, MAC_BYTE, MAC_BYTES, MAC_SIGNAL, SEQ_SIGNAL, load_database, render_dbc, MessageSpec
 from .errors import CountRangeError, CrcError, DbcLayoutError, EncodeRangeError, LengthError
 
 
@@ -52,8 +52,16 @@ class FrameCodec:
                 continue
             if (sig.start, sig.length, sig.byte_order, sig.is_signed) != (byte * 8, 8, "little_endian", False):
                 problems.append(f"{name} must be the unsigned byte {byte}")
+        try:
+            mac = message.get_signal_by_name(MAC_SIGNAL)
+        except KeyError:
+            mac = None
+        if mac is not None and (mac.start, mac.length, mac.byte_order, mac.is_signed) != \
+                (MAC_BYTE * 8, MAC_BYTES * 8, "little_endian", False):
+            problems.append(f"{MAC_SIGNAL} must be the unsigned bytes {MAC_BYTE}..{MAC_BYTE + MAC_BYTES - 1}")
         if problems:
             raise DbcLayoutError(f"message {message.name}: " + "; ".join(problems))
+        self.authenticated = mac is not None
         self.count_bits = joints[0].length
         self.count_max = (1 << (self.count_bits - 1)) - 1
         self.sentinel = -(1 << (self.count_bits - 1))
@@ -62,14 +70,21 @@ class FrameCodec:
         self.joints = len(joints)
 
     # -- sending ------------------------------------------------------------
-    def encode(self, counts: Sequence[int], seq: int, saturate: bool = True) -> tuple[bytes, int]:
+    def encode(self, counts: Sequence[int], seq: int, saturate: bool = True, authenticator=None,
+               freshness: int = 0) -> tuple[bytes, int]:
         """Frame bytes for `counts` with counter `seq`; returns (data, number of saturated counts).
 
         A count outside +-count_max is sent as the sentinel when `saturate`, else raises.
+        Authenticated layouts: `authenticator` (auth.FrameAuthenticator) writes the MAC over
+        `freshness` (the full sample index, seq = freshness mod 256) before the CRC.
         """
         if len(counts) != self.joints:
             raise EncodeRangeError(f"{self.message.name}: {len(counts)} counts for {self.joints} joints")
         values = {SEQ_SIGNAL: seq & 0xFF, CRC_SIGNAL: 0}
+        if self.authenticated:
+            if authenticator is None:
+                raise EncodeRangeError(f"{self.message.name}: an authenticated frame needs the key")
+            values[MAC_SIGNAL] = 0
         saturated = 0
         limit = self.count_max
         for name, count in zip(self.names, counts):
@@ -81,6 +96,8 @@ class FrameCodec:
                 saturated += 1
             values[name] = count
         data = bytearray(self.message.encode(values, scaling=False, padding=False, strict=False))
+        if self.authenticated:
+            authenticator.seal(freshness, data)
         data[-1] = crc8_sae_j1850(memoryview(data)[:-1])
         return bytes(data), saturated
 

@@ -10,10 +10,15 @@
     barrier_id = 0x7FF           # frame id of the step markers
     barrier_timeout = 5.0        # s to wait for a peer's marker
     bus_options = {}             # extra keyword arguments for can.Bus (bitrate, hop_limit, ...)
+    auth = "none"                # "hmac-sha256": every route's frames carry a truncated MAC (SecOC style,
+                                 # orchestrator/can/auth.py); needs fd = true (64-byte frames, <= 14 joints)
+    auth_key_env = ""            # the key: an environment variable holding hex digits, or
+    auth_key_file = ""           # a file (hex text or raw bytes; relative to the scenario file); never the key itself
 
     [[can.route]]                # one route = one frame id = one message
     name = "master_encoders"
-    frame_id = 0x101             # > 0x7FF means a 29-bit identifier
+    frame_id = 0x101             # > 0x7FF needs a 29-bit identifier
+    extended = <frame_id > 0x7FF> # 29-bit identifier; frames are matched by (id, extended, fd, length)
     sources = ["master.count[1]"]          # outputs sampled at each period
     destinations = ["controller.q_m[1]"]   # inputs receiving count * scale
     scale = [0.0015707963267948967]        # counts -> rad or m, per signal (the DBC factor); in a
@@ -36,6 +41,10 @@
     timeout = <10 periods>       # s without a fresh valid frame -> fault flag raised
     max_age = <timeout>          # s: a frame older than this when it arrives is `late`, never delivered
     recovery_frames = 1          # consecutive valid frames that clear the fault flag
+    max_velocity = []            # plausibility: per signal, the joint's velocity limit (rad/s or m/s, the
+                                 # unit of count * scale); a sample whose count moved more than
+                                 # max_velocity * (n - n_last) * period / scale + 1 counts from the last
+                                 # delivered sample n_last is `implausible`, never delivered ([] = no check)
     fault_flag = ""              # optional input ("controller.sensor_fault") receiving the flag (0/1);
                                  # routes naming the same input share it: raised while any of them is faulty
 
@@ -51,6 +60,7 @@ import re
 from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
+from .auth import ALGORITHMS
 from .bus import LOG_SUFFIXES
 from .dbc import layout_for
 from .errors import CanConfigError
@@ -83,6 +93,8 @@ class RouteConfig:
     encoding: str = "counts"
     fault_flag: str = ""
     units: tuple[str, ...] = ()    # unit of each signal's physical value (DBC), "" when unknown
+    extended: bool = False         # 29-bit identifier
+    max_velocity: tuple[float, ...] = ()   # plausibility limit per signal (unit of count * scale per s)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,11 +109,15 @@ class CanConfig:
     barrier_timeout: float
     bus_options: Mapping[str, object]
     routes: tuple[RouteConfig, ...]
+    auth: str = "none"
+    auth_key_env: str = ""
+    auth_key_file: str = ""
 
 
 BUS_DEFAULTS = {"interface": "virtual", "channel": "robosync", "fd": False, "mode": "lockstep", "log": "",
-                "barrier": False, "barrier_id": 0x7FF, "barrier_timeout": 5.0, "bus_options": {}}
-ROUTE_DEFAULTS = {"units": [], "encoding": "counts", "fd": None, "period": None, "latency": 0.0, "jitter": 0.0,
+                "barrier": False, "barrier_id": 0x7FF, "barrier_timeout": 5.0, "bus_options": {},
+                "auth": "none", "auth_key_env": "", "auth_key_file": ""}
+ROUTE_DEFAULTS = {"units": [], "extended": None, "max_velocity": [], "encoding": "counts", "fd": None, "period": None, "latency": 0.0, "jitter": 0.0,
                   "drop": 0.0, "duplicate": 0.0, "reorder": 0.0, "corrupt": 0.0, "seed": 1, "silent": [],
                   "timeout": None, "max_age": None, "recovery_frames": 1, "fault_flag": ""}
 ROUTE_REQUIRED = ("name", "frame_id", "sources", "destinations", "scale")
@@ -120,7 +136,7 @@ def _strings(value: object) -> bool:
     return isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value)
 
 
-def _check_route(route: object, key: str, bus_fd: bool, step: float | None) -> list[Problem]:
+def _check_route(route: object, key: str, bus_fd: bool, step: float | None, auth: bool = False) -> list[Problem]:
     if not isinstance(route, Mapping):
         return [Problem(key, "must be a table")]
     problems = [Problem(f"{key}.{k}", "unknown key") for k in route if k not in ROUTE_DEFAULTS
@@ -131,6 +147,11 @@ def _check_route(route: object, key: str, bus_fd: bool, step: float | None) -> l
         problems.append(Problem(f"{key}.name", "must be an identifier of at most 32 characters"))
     if "frame_id" in route and not (_is_int(get("frame_id")) and 0 <= get("frame_id") <= 0x1FFFFFFF):
         problems.append(Problem(f"{key}.frame_id", "must be an integer in 0 .. 0x1FFFFFFF"))
+    extended = get("extended")
+    if extended is not None and not isinstance(extended, bool):
+        problems.append(Problem(f"{key}.extended", "must be true or false"))
+    elif extended is False and _is_int(get("frame_id")) and get("frame_id") > 0x7FF:
+        problems.append(Problem(f"{key}.extended", f"false, but frame_id 0x{get('frame_id'):X} needs a 29-bit identifier"))
     n = None
     for field in ("sources", "destinations"):
         if field not in route:
@@ -163,9 +184,19 @@ def _check_route(route: object, key: str, bus_fd: bool, step: float | None) -> l
         problems.append(Problem(f"{key}.fd", "must be true or false"))
     elif fd and not bus_fd:
         problems.append(Problem(f"{key}.fd", "a CAN FD route needs fd = true in [can]"))
-    elif n is not None and n > layout_for(fd).capacity:
-        problems.append(Problem(f"{key}.sources", f"{n} signals: a {'CAN FD' if fd else 'classic CAN'} frame "
-                                f"carries at most {layout_for(fd).capacity}; split the route or use fd = true"))
+    elif auth and not fd:
+        problems.append(Problem(f"{key}.fd", "authenticated frames are CAN FD frames (room for the MAC): "
+                                "set fd = true in [can] and leave the route's fd out"))
+    elif n is not None and n > layout_for(fd, auth).capacity:
+        kind = "an authenticated CAN FD" if auth else ("a CAN FD" if fd else "a classic CAN")
+        problems.append(Problem(f"{key}.sources", f"{n} signals: {kind} frame carries at most "
+                                f"{layout_for(fd, auth).capacity}; split the route or use fd = true"))
+    limits = get("max_velocity", [])
+    if not (isinstance(limits, (list, tuple)) and all(_is_number(v) and v > 0 for v in limits)):
+        problems.append(Problem(f"{key}.max_velocity", "must be a list of positive velocity limits "
+                                "(unit of the scaled value per second)"))
+    elif limits and n is not None and len(limits) != n:
+        problems.append(Problem(f"{key}.max_velocity", f"{len(limits)} entries for {n} sources"))
     for field in ("period", "timeout", "max_age"):
         value = get(field)
         if value is not None and not (_is_number(value) and value > 0):
@@ -222,18 +253,34 @@ def validate(section: object, step: float | None = None) -> list[Problem]:
         problems.append(Problem("can.barrier_timeout", "must be a positive number of seconds"))
     if not isinstance(get("bus_options", {}), Mapping):
         problems.append(Problem("can.bus_options", "must be a table"))
+    auth = get("auth", "none")
+    if auth not in ALGORITHMS:
+        problems.append(Problem("can.auth", f"must be one of {', '.join(ALGORITHMS)}"))
+    key_sources = [k for k in ("auth_key_env", "auth_key_file") if get(k, "")]
+    for field in ("auth_key_env", "auth_key_file"):
+        if not isinstance(get(field, ""), str):
+            problems.append(Problem(f"can.{field}", "must be a string"))
+    if "auth_key" in section or "key" in section:
+        problems.append(Problem("can.auth_key", "the key is never written into a scenario: name an environment "
+                                "variable (auth_key_env) or a file (auth_key_file)"))
+    if auth not in ("none", None) and auth in ALGORITHMS and len(key_sources) != 1:
+        problems.append(Problem("can.auth_key_env", "authentication needs exactly one of auth_key_env "
+                                "(an environment variable) or auth_key_file (a file) naming the key"))
+    if auth == "none" and key_sources:
+        problems.append(Problem(f"can.{key_sources[0]}", 'a key is named but auth = "none"'))
     routes = get("route")
     if not isinstance(routes, (list, tuple)) or not routes:
         problems.append(Problem("can.route", "at least one [[can.route]] is required"))
         return problems
     bus_fd = get("fd", False) is True
-    ids: dict[int, str] = {}
+    authenticated = auth in ALGORITHMS and auth != "none"
+    ids: dict[tuple[int, bool], str] = {}
     names: set[str] = set()
     destinations: dict[str, str] = {}
     flags: dict[str, list[str]] = {}
     for i, route in enumerate(routes):
         key = f"can.route[{i}]"
-        problems += _check_route(route, key, bus_fd, step)
+        problems += _check_route(route, key, bus_fd, step, authenticated)
         if not isinstance(route, Mapping):
             continue
         name, frame_id = route.get("name"), route.get("frame_id")
@@ -242,11 +289,13 @@ def validate(section: object, step: float | None = None) -> list[Problem]:
                 problems.append(Problem(f"{key}.name", f"duplicate route name {name!r}"))
             names.add(name)
         if _is_int(frame_id):
-            if frame_id in ids:
-                problems.append(Problem(f"{key}.frame_id", f"0x{frame_id:X} is already used by route {ids[frame_id]!r}"))
+            extended = route.get("extended")
+            identity = (frame_id, extended if isinstance(extended, bool) else frame_id > 0x7FF)
+            if identity in ids:
+                problems.append(Problem(f"{key}.frame_id", f"0x{frame_id:X} is already used by route {ids[identity]!r}"))
             if get("barrier", False) and frame_id == barrier_id:
                 problems.append(Problem(f"{key}.frame_id", "collides with can.barrier_id"))
-            ids[frame_id] = str(name)
+            ids[identity] = str(name)
         targets = list(route.get("destinations", []) if _strings(route.get("destinations", [])) else [])
         for target in targets:
             if target in destinations:
@@ -280,8 +329,11 @@ def parse(section: Mapping, step: float | None = None, source: str = "") -> CanC
             destinations=tuple(r["destinations"]), scale=tuple(float(s) for s in r["scale"]),
             fd=bus["fd"] if r["fd"] is None else r["fd"], period=r["period"], faults=faults,
             timeout=r["timeout"], max_age=r["max_age"], recovery_frames=int(r["recovery_frames"]),
-            encoding=r["encoding"], fault_flag=r["fault_flag"], units=tuple(r["units"])))
+            encoding=r["encoding"], fault_flag=r["fault_flag"], units=tuple(r["units"]),
+            extended=int(r["frame_id"]) > 0x7FF if r["extended"] is None else bool(r["extended"]),
+            max_velocity=tuple(float(v) for v in r["max_velocity"])))
     return CanConfig(interface=bus["interface"], channel=bus["channel"], fd=bus["fd"], mode=bus["mode"],
                      log=bus["log"], barrier=bus["barrier"], barrier_id=int(bus["barrier_id"]),
                      barrier_timeout=float(bus["barrier_timeout"]), bus_options=dict(bus["bus_options"]),
-                     routes=tuple(routes))
+                     routes=tuple(routes), auth=bus["auth"], auth_key_env=bus["auth_key_env"],
+                     auth_key_file=bus["auth_key_file"])

@@ -15,6 +15,9 @@ classic CAN, L = 8:  two joints as *24-bit* signed counts (bytes 0-2, 3-5).
     delivers it.
 CAN FD, L = 64: up to 15 joints as 32-bit signed counts (bytes 0-59), bytes 60-61
     reserved; the sentinel is -2**31.
+CAN FD authenticated (SecOC style, orchestrator/can/auth.py), L = 64: up to 14 joints as
+    32-bit counts (bytes 0-55), `Mac` = the truncated 32-bit MAC in bytes 56-59, bytes
+    60-61 reserved; the CRC covers the MAC too.
 
 The DBC factor of each joint signal is the route's scale (counts -> rad or m), so a
 logged trace opens in the usual CAN tools with physical values. `python -m
@@ -33,6 +36,8 @@ from .errors import DbcLayoutError
 
 SEQ_SIGNAL = "Seq"
 CRC_SIGNAL = "Crc"
+MAC_SIGNAL = "Mac"
+MAC_BYTE, MAC_BYTES = 56, 4   # authenticated frames: truncated MAC in bytes 56..59
 EXTENDED_FLAG = 0x80000000  # DBC marks 29-bit identifiers with bit 31
 
 
@@ -44,6 +49,7 @@ class FrameLayout:
     length: int       # bytes
     count_bits: int   # width of each joint count
     capacity: int     # joints per frame
+    authenticated: bool = False   # carries the 32-bit MAC at MAC_BYTE
 
     @property
     def count_max(self) -> int:
@@ -56,9 +62,12 @@ class FrameLayout:
 
 CLASSIC = FrameLayout("classic", length=8, count_bits=24, capacity=2)
 FD = FrameLayout("fd", length=64, count_bits=32, capacity=15)
+FD_AUTH = FrameLayout("fd_auth", length=64, count_bits=32, capacity=14, authenticated=True)
 
 
-def layout_for(fd: bool) -> FrameLayout:
+def layout_for(fd: bool, authenticated: bool = False) -> FrameLayout:
+    if authenticated:
+        return FD_AUTH
     return FD if fd else CLASSIC
 
 
@@ -76,14 +85,20 @@ class MessageSpec:
     cycle_time_ms: int = 0
     sender: str = "SENDER"
     receiver: str = "RECEIVER"
+    extended: bool | None = None       # 29-bit identifier; None: frame_id > 0x7FF
+    authenticated: bool = False        # SecOC-style MAC (CAN FD only)
 
     @property
     def layout(self) -> FrameLayout:
-        return layout_for(self.fd)
+        return layout_for(self.fd, self.authenticated)
+
+    @property
+    def is_extended(self) -> bool:
+        return self.frame_id > 0x7FF if self.extended is None else self.extended
 
     @property
     def dbc_id(self) -> int:
-        return self.frame_id | EXTENDED_FLAG if self.frame_id > 0x7FF else self.frame_id
+        return self.frame_id | EXTENDED_FLAG if self.is_extended else self.frame_id
 
 
 def _quote(text: str) -> str:
@@ -107,6 +122,9 @@ def render_dbc(specs: Sequence[MessageSpec], header_comment: str = "") -> str:
             unit = spec.units[j] if j < len(spec.units) else ""
             out.append(f" SG_ Joint{j + 1} : {j * lay.count_bits}|{lay.count_bits}@1- ({scale!r},0) "
                        f"[{-lay.count_max * scale!r}|{lay.count_max * scale!r}] \"{_quote(unit)}\" {spec.receiver}")
+        if lay.authenticated:
+            out.append(f" SG_ {MAC_SIGNAL} : {MAC_BYTE * 8}|{MAC_BYTES * 8}@1+ (1,0) [0|{(1 << 8 * MAC_BYTES) - 1}] "
+                       f"\"\" {spec.receiver}")
         out.append(f" SG_ {SEQ_SIGNAL} : {(lay.length - 2) * 8}|8@1+ (1,0) [0|255] \"\" {spec.receiver}")
         out.append(f" SG_ {CRC_SIGNAL} : {(lay.length - 1) * 8}|8@1+ (1,0) [0|255] \"\" {spec.receiver}")
         out.append("")
@@ -114,6 +132,10 @@ def render_dbc(specs: Sequence[MessageSpec], header_comment: str = "") -> str:
             comments.append(f'CM_ BO_ {spec.dbc_id} "{_quote(spec.comment)}";')
         for j, text in enumerate(spec.comments):
             comments.append(f'CM_ SG_ {spec.dbc_id} Joint{j + 1} "{_quote(text)}";')
+        if lay.authenticated:
+            comments.append(f'CM_ SG_ {spec.dbc_id} {MAC_SIGNAL} "truncated MAC (SecOC style): first 4 bytes of '
+                            f'HMAC-SHA256 over identifier, full freshness counter and bytes 0..{MAC_BYTE - 1} '
+                            f'(orchestrator/can/auth.py)";')
         comments.append(f'CM_ SG_ {spec.dbc_id} {SEQ_SIGNAL} "rolling sequence counter, +1 per sample";')
         comments.append(f'CM_ SG_ {spec.dbc_id} {CRC_SIGNAL} "CRC-8 SAE J1850 (poly 0x1D, init 0xFF, '
                         f'xorout 0xFF) over bytes 0..{lay.length - 2}";')
@@ -124,7 +146,7 @@ def render_dbc(specs: Sequence[MessageSpec], header_comment: str = "") -> str:
             'BA_DEF_DEF_ "VFrameFormat" "StandardCAN";',
             'BA_DEF_DEF_ "GenMsgCycleTime" 0;']
     for spec in specs:
-        extended = spec.frame_id > 0x7FF
+        extended = spec.is_extended
         fmt = (15 if extended else 14) if spec.fd else (1 if extended else 0)
         out.append(f'BA_ "VFrameFormat" BO_ {spec.dbc_id} {fmt};')
         if spec.cycle_time_ms:

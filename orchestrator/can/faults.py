@@ -46,6 +46,7 @@ class WireFrame:
     data: bytes
     fd: bool
     sample_time: float
+    extended: bool = False   # 29-bit identifier
 
 
 class FaultInjector:

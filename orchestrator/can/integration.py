@@ -31,6 +31,7 @@ from orchestrator.channels import Channel, SectionChannels, register_section_hoo
 from orchestrator.errors import ChannelError, ValidationError
 from orchestrator.system import Problem
 
+from .auth import load_key
 from .config import CanConfig, parse
 from .errors import CanConfigError
 from .route import CanChannel, build_channels, finish_step, routes_dbc
@@ -109,6 +110,9 @@ def resolve_section(table: dict, system, file: str) -> tuple[dict, list[Problem]
     """A copy of the [can] table with vector references expanded and scales filled in."""
     table = copy.deepcopy(table)
     problems: list[Problem] = []
+    key_file = table.get("auth_key_file")
+    if isinstance(key_file, str) and key_file and not Path(key_file).is_absolute():
+        table["auth_key_file"] = str(Path(file).resolve().parent / key_file)   # relative to the scenario file
     routes = table.get("route")
     if not isinstance(routes, list):
         return table, problems
@@ -336,6 +340,11 @@ def section_hook(table: dict, system, scenario, layout: NodeLayout | None = None
         raise ValidationError(problems + [Problem(f"{file}: {key}", reason) for key, reason in error.problems]) from None
     hosted = None if layout is None else set(layout.nodes[layout.node])
     problems += _reference_problems(config, system, file, hosted)
+    if config.auth != "none":
+        try:
+            load_key(config.auth_key_env, config.auth_key_file)
+        except CanConfigError as error:
+            problems += [Problem(f"{file}: {key}", reason) for key, reason in error.problems]
     if problems:
         raise ValidationError(problems)
     _replace_connections(system, config)

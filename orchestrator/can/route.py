@@ -4,12 +4,23 @@ Sender: at every `period` (a multiple of the step, phase 0 at the start time) it
 the sources, encodes counts + counter n mod 256 + CRC, passes the frame through the
 route's FaultInjector and puts every frame whose due time has come on the bus.
 
-Receiver: drains the bus, then judges each frame of its id, counting it under exactly one
-reason, in this order, and delivering only fresh valid frames:
+Receiver: drains the bus, then judges each frame of its (id, extended flag), counting it
+under exactly one reason, in this order, and delivering only fresh valid frames:
 
+    format_errors                          a CAN FD frame on a classic route or the reverse
     length_errors, crc_errors, saturated   the frame itself is invalid
-    duplicates                             its sample was already seen
-    out_of_order                           older than the newest seen sample (stale)
+    auth_errors                            authenticated routes: the MAC does not verify with the
+                                           freshness rebuilt from the clock (forged, tampered, or
+                                           replayed later than the counter window), or it does
+                                           but its sample is not newer than an accepted one
+                                           (replayed; an injected duplicate or a held-back frame
+                                           alike): `auth_forged` + `auth_replayed` = auth_errors
+    duplicates                             its sample was already seen (routes without auth)
+    out_of_order                           older than the newest seen sample (stale; without auth)
+    implausible                            `max_velocity` given: a count moved more than
+                                           max_velocity * (n - m) * period / scale + 1 counts
+                                           from the last delivered sample m (its sample stays
+                                           unseen: the genuine frame of it may still come)
     late                                   older than max_age when it arrives
     delivered                              otherwise; the newest one of a drain is used
 
@@ -27,7 +38,8 @@ import collections
 import math
 from collections.abc import Callable, Collection, Mapping, Sequence
 
-from .bus import TRANSPORTS, BarrierTransport, BusLog, Transport, open_bus
+from .auth import FrameAuthenticator, load_key
+from .bus import TRANSPORTS, BarrierTransport, BusLog, ReceivedFrame, Transport, open_bus
 from .codec import FrameCodec, codec_for
 from .config import CanConfig, RouteConfig
 from .dbc import MessageSpec, render_dbc
@@ -83,14 +95,16 @@ class RouteTiming:
 
 
 class RouteSender:
-    def __init__(self, route: RouteConfig, codec: FrameCodec, transport: Transport, timing: RouteTiming) -> None:
+    def __init__(self, route: RouteConfig, codec: FrameCodec, transport: Transport, timing: RouteTiming,
+                 authenticator: FrameAuthenticator | None = None) -> None:
         self.route = route
         self.codec = codec
         self.transport = transport
         self.timing = timing
+        self.authenticator = authenticator
         self.injector = FaultInjector(route.faults)
         self.counts = {"samples": 0, "saturated": 0, "non_integer": 0}
-        transport.register(tx_id=route.frame_id)
+        transport.register(tx_id=(route.frame_id, route.extended))
 
     def send(self, step: int, now: float, values: Sequence[float]) -> None:
         if step % self.timing.period_steps == 0:
@@ -100,10 +114,12 @@ class RouteSender:
             else:
                 counts = [int(round(v)) for v in values]
                 self.counts["non_integer"] += sum(1 for v, c in zip(values, counts) if v != c)
-            data, saturated = self.codec.encode(counts, n % SEQ_MODULO)
+            data, saturated = self.codec.encode(counts, n % SEQ_MODULO, authenticator=self.authenticator,
+                                                freshness=n)
             self.counts["samples"] += 1
             self.counts["saturated"] += saturated
-            self.injector.submit(WireFrame(self.route.frame_id, data, self.route.fd, self.timing.sample_time(n)), now)
+            self.injector.submit(WireFrame(self.route.frame_id, data, self.route.fd, self.timing.sample_time(n),
+                                           self.route.extended), now)
         due = self.injector.release(now)
         if due:
             self.transport.transmit(due, now)
@@ -113,18 +129,24 @@ class RouteSender:
 
 
 class RouteReceiver:
-    COUNTERS = ("received", "delivered", "length_errors", "crc_errors", "saturated", "duplicates",
-                "out_of_order", "late", "missing", "timeouts")
+    COUNTERS = ("received", "delivered", "format_errors", "length_errors", "crc_errors", "saturated",
+                "auth_errors", "duplicates", "out_of_order", "implausible", "late", "missing", "timeouts")
 
     def __init__(self, route: RouteConfig, codec: FrameCodec, transport: Transport, timing: RouteTiming,
-                 slack_periods: int = 0) -> None:
+                 slack_periods: int = 0, authenticator: FrameAuthenticator | None = None) -> None:
         self.route = route
         self.codec = codec
         self.transport = transport
         self.timing = timing
         self.slack_periods = slack_periods
-        self.inbox = transport.register(rx_id=route.frame_id)
+        self.authenticator = authenticator
+        self.inbox = transport.register(rx_id=(route.frame_id, route.extended))
         self.counts = dict.fromkeys(self.COUNTERS, 0)
+        self.auth_counts = {"auth_forged": 0, "auth_replayed": 0}
+        # plausibility: counts per period each signal may move (max_velocity * period / scale)
+        self.count_rates = tuple(v * timing.period / s for v, s in zip(route.max_velocity, route.scale))
+        self.last_counts: tuple[int, ...] | None = None
+        self.last_delivered = -1
         self.last_n = -1
         self.last_fresh = timing.start_time   # sample time of the newest delivered frame
         self.fault = False
@@ -139,9 +161,28 @@ class RouteReceiver:
         newest = math.floor((now - self.timing.start_time) / self.timing.period + 1e-6) + self.slack_periods
         return newest - ((newest - seq) % SEQ_MODULO)
 
-    def _judge(self, data: bytes, now: float):
+    def _stale(self, counter: str) -> None:
+        if self.authenticator is None:
+            self.counts[counter] += 1
+        else:
+            self.counts["auth_errors"] += 1
+            self.auth_counts["auth_replayed"] += 1
+
+    def _implausible(self, counts: Sequence[int], n: int) -> bool:
+        if not self.count_rates or self.last_counts is None:
+            return False
+        periods = n - self.last_delivered
+        return any(abs(c - last) > rate * periods + 1
+                   for c, last, rate in zip(counts, self.last_counts, self.count_rates))
+
+    def _judge(self, received: ReceivedFrame, now: float):
         counts = self.counts
         counts["received"] += 1
+        data = received.data
+        if received.fd != self.route.fd:
+            counts["format_errors"] += 1
+            self.valid_run = 0
+            return None
         try:
             frame = self.codec.decode(data)
         except FrameError as err:
@@ -149,15 +190,24 @@ class RouteReceiver:
             self.valid_run = 0
             return None
         n = self._unwrap(frame.seq, now)
+        if self.authenticator is not None and not self.authenticator.verify(n, data):
+            counts["auth_errors"] += 1
+            self.auth_counts["auth_forged"] += 1
+            self.valid_run = 0
+            return None
         if n in self._seen:
-            counts["duplicates"] += 1
+            self._stale("duplicates")
             return None
         if n < self.last_n:
-            counts["out_of_order"] += 1
+            self._stale("out_of_order")
             self._seen.add(n)
             if n in self._gaps:
                 self._gaps.discard(n)
                 counts["missing"] -= 1
+            return None
+        if self._implausible(frame.counts, n):
+            counts["implausible"] += 1
+            self.valid_run = 0
             return None
         gap = n - self.last_n - 1
         if gap > 0:
@@ -176,6 +226,7 @@ class RouteReceiver:
             return None
         counts["delivered"] += 1
         self.valid_run += 1
+        self.last_counts, self.last_delivered = frame.counts, n
         self.last_fresh = self.timing.sample_time(n)
         self.ages.append(age)
         return frame
@@ -185,7 +236,7 @@ class RouteReceiver:
         newest = None
         inbox = self.inbox
         while inbox:
-            frame = self._judge(inbox.popleft().data, now)
+            frame = self._judge(inbox.popleft(), now)
             if frame is not None:
                 newest = frame
         if self.fault and self._prev_now is not None:
@@ -205,14 +256,16 @@ class RouteReceiver:
 
     def statistics(self) -> dict:
         age = percentiles(self.ages)
-        return {**self.counts, "fault": int(self.fault), "fault_time": self.fault_time,
+        extra = self.auth_counts if self.authenticator is not None else {}
+        return {**self.counts, **extra, "fault": int(self.fault), "fault_time": self.fault_time,
                 "age_p50": age["p50"], "age_p99": age["p99"], "age_max": age["max"]}
 
 
-def message_spec(route: RouteConfig, timing_period: float | None = None) -> MessageSpec:
+def message_spec(route: RouteConfig, timing_period: float | None = None, authenticated: bool = False) -> MessageSpec:
     units = route.units or ("",) * len(route.scale)
     per = "count" if route.encoding == "counts" else "unit of the raw signal"
-    return MessageSpec(route.name, route.frame_id, route.fd, route.scale, units=units,
+    return MessageSpec(route.name, route.frame_id, route.fd, route.scale, units=units, extended=route.extended,
+                       authenticated=authenticated,
                        comments=tuple(f"{s} -> {d}; physical value = raw * factor {f!r} ({u or 'no unit'} per {per})"
                                       for s, d, f, u in zip(route.sources, route.destinations, route.scale, units)),
                        comment=f"route {route.name}", sender=route.sources[0].split(".")[0].upper(),
@@ -225,7 +278,7 @@ class CanChannel(Channel):
 
     def __init__(self, route: RouteConfig, transport: Transport, *, step_size: float, start_time: float = 0.0,
                  sends: bool = True, receives: bool = True, clock: Callable[[], float] | None = None,
-                 slack_periods: int = 0) -> None:
+                 slack_periods: int = 0, key: bytes | None = None) -> None:
         self.route = route
         self.name = route.name
         self.sources = route.sources
@@ -233,11 +286,13 @@ class CanChannel(Channel):
         self.fault_destination = route.fault_flag or None
         self.fault_key = f"can.{route.name}.fault"
         self.timing = RouteTiming(route, step_size, start_time)
-        self.codec = codec_for(message_spec(route))
+        self.codec = codec_for(message_spec(route, authenticated=key is not None))
         self.transport = transport
         self.clock = clock
-        self.sender = RouteSender(route, self.codec, transport, self.timing) if sends else None
-        self.receiver = RouteReceiver(route, self.codec, transport, self.timing, slack_periods) if receives else None
+        authenticator = None if key is None else FrameAuthenticator(key, route.frame_id, route.extended)
+        self.sender = RouteSender(route, self.codec, transport, self.timing, authenticator) if sends else None
+        self.receiver = RouteReceiver(route, self.codec, transport, self.timing, slack_periods,
+                                      authenticator) if receives else None
         transport.acquire()
         self._closed = False
 
@@ -259,7 +314,8 @@ class CanChannel(Channel):
         return {self.fault_key: 1.0 if self.receiver.fault else 0.0}
 
     def statistics(self) -> dict:
-        stats: dict = {"frame_id": self.route.frame_id, "fd": self.route.fd, "period": self.timing.period}
+        stats: dict = {"frame_id": self.route.frame_id, "extended": self.route.extended, "fd": self.route.fd,
+                       "authenticated": self.codec.authenticated, "period": self.timing.period}
         if self.sender is not None:
             stats["sender"] = self.sender.statistics()
         if self.receiver is not None:
@@ -278,7 +334,7 @@ def instance_of(variable: str) -> str:
 
 def routes_dbc(config: CanConfig, step_size: float) -> str:
     """DBC text of every route of `config` (factor = the route's scale)."""
-    specs = [message_spec(r, RouteTiming(r, step_size, 0.0).period) for r in config.routes]
+    specs = [message_spec(r, RouteTiming(r, step_size, 0.0).period, config.auth != "none") for r in config.routes]
     return render_dbc(specs, "robosync CAN adapter routes (see orchestrator/can/dbc.py for the layout)")
 
 
@@ -291,6 +347,7 @@ def build_channels(config: CanConfig, step_size: float, start_time: float = 0.0,
     Several processes: `nodes` maps a node id to the instances it hosts and `node` is this
     process; a route sends where its sources live and receives where its destinations live.
     """
+    key = None if config.auth == "none" else load_key(config.auth_key_env, config.auth_key_file)
     log_file = config.log if log_path is None else log_path
     log = BusLog(log_file) if log_file else None
     bus = open_bus(config.interface, config.channel, config.fd, config.bus_options)
@@ -298,7 +355,7 @@ def build_channels(config: CanConfig, step_size: float, start_time: float = 0.0,
         if config.barrier:
             if nodes is None or node is None:
                 raise CanConfigError([("can.barrier", "needs the process layout (nodes, node)")])
-            owner = {r.frame_id: n for r in config.routes for n, hosted in nodes.items()
+            owner = {(r.frame_id, r.extended): n for r in config.routes for n, hosted in nodes.items()
                      if instance_of(r.sources[0]) in hosted}
             transport: Transport = BarrierTransport(bus, log, node=node, peers=nodes.keys(), frame_owner=owner,
                                                     marker_id=config.barrier_id, timeout=config.barrier_timeout)
@@ -312,7 +369,7 @@ def build_channels(config: CanConfig, step_size: float, start_time: float = 0.0,
             sends = hosted is None or instance_of(route.sources[0]) in hosted
             receives = hosted is None or instance_of(route.destinations[0]) in hosted
             channels.append(CanChannel(route, transport, step_size=step_size, start_time=start_time, sends=sends,
-                                       receives=receives, clock=clock, slack_periods=slack))
+                                       receives=receives, clock=clock, slack_periods=slack, key=key))
     except BaseException:
         bus.shutdown()
         if log is not None:
