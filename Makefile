@@ -68,9 +68,10 @@ build/host/fmu_host_asan: tests/c/host/fmu_host.c $(STAMP)
 # The orchestrator's native stepping loop (orchestrator/native.py loads it with ctypes).
 NATIVE_LIB := build/native/libstepper.so
 native: $(NATIVE_LIB)
-$(NATIVE_LIB): orchestrator/native/stepper.c $(STAMP)
+NATIVE_SRC := orchestrator/native/stepper.c orchestrator/native/can_channel.c
+$(NATIVE_LIB): $(NATIVE_SRC) orchestrator/native/can_channel.h $(STAMP)
 	@mkdir -p $(@D)
-	$(CC) -std=c99 -O2 -fPIC $(WARN) -ffp-contract=off -fvisibility=hidden -shared -I"$(FMI_HEADERS)" -o $@ $<
+	$(CC) -std=c99 -O2 -fPIC $(WARN) -ffp-contract=off -fvisibility=hidden -shared -I"$(FMI_HEADERS)" -o $@ $(NATIVE_SRC) -lm
 
 # The plain C floor of the benchmark: the flex1 FMUs wired and stepped by a C program.
 C_LOOP := build/bench/c_loop

@@ -105,11 +105,39 @@ def flex1_results(stop: float) -> dict:
     direct_c = _flex1_us_per_step(direct_path, stop, quantized, native=True)
     direct_py = _flex1_us_per_step(direct_path, stop, quantized, native=False)
     over_can = _flex1_us_per_step(can_path, stop, [], native=False)
+    over_native = _flex1_us_per_step(can_path, stop, [], native=True)
     return {"flex1 direct, native C loop [us/step]": direct_c,
             "flex1 direct, Python loop [us/step]": direct_py,
             "flex1 over CAN (2 classic routes, virtual, lockstep) [us/step]": over_can,
+            "flex1 over CAN, native CAN channel [us/step]": over_native,
             "flex1 over CAN: added vs direct Python loop [us/step]": over_can - direct_py,
             "flex1 over CAN: frames/s (2 frames per step)": 2e6 / over_can}
+
+
+def whole_process_seconds(scenario: str, stop: float, repeat: int = 3) -> float:
+    """CPU seconds (user + sys) of `orchestrator run SCENARIO` as a whole process, best of `repeat`."""
+    import resource
+    import subprocess
+    import tempfile
+    best = float("inf")
+    for _ in range(repeat):
+        with tempfile.TemporaryDirectory() as out:
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            subprocess.run([sys.executable, "-m", "orchestrator", "run", scenario, "--stop-time", repr(stop),
+                            "--no-plots", "--no-progress", "--output", out], check=True, stdout=subprocess.DEVNULL)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        best = min(best, after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    return best
+
+
+def process_ratio(stop: float = 30.0) -> dict:
+    """Issue 13 target: a 30 s flex1_can run costs at most 3x the direct native run (whole process)."""
+    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scenarios")
+    direct = whole_process_seconds(os.path.join(root, "flex1.toml"), stop)
+    over_can = whole_process_seconds(os.path.join(root, "flex1_can.toml"), stop)
+    return {f"flex1 {stop:g} s direct, whole process [CPU s]": direct,
+            f"flex1_can {stop:g} s (native CAN channel), whole process [CPU s]": over_can,
+            "flex1_can / flex1 whole process (target <= 3)": over_can / direct}
 
 
 def main(argv=None) -> dict:
@@ -133,6 +161,7 @@ def main(argv=None) -> dict:
     results["direct copy baseline [us/step]"] = direct
     if args.flex1_stop > 0:
         results.update(flex1_results(args.flex1_stop))
+        results.update(process_ratio())
     width = max(map(len, results))
     print(f"{'CAN adapter benchmark':<{width}}  value")
     for name, value in results.items():

@@ -7,9 +7,11 @@ point where Python must act (a recording point, a progress report, the end) and 
 from the same buffers with its own recorder and calls again. The C loop makes the same calls in the
 same order with the same arithmetic as the Python loop, so results are bit-identical.
 
-It applies to systems of FmuSlave instances whose connections are all direct. Anything else
-(channels such as CAN routes, delays, scaling; after-transfer hooks; fake slaves; the library not built)
-steps in Python; `why_not_native` says why.
+It applies to systems of FmuSlave instances whose connections are all direct, or go through CAN
+routes the native CAN channel can step (orchestrator/can/native_channel.py: one process, `virtual` bus,
+no log, no authentication; bit-identical to the python-can path). Anything else (other channels such
+as delays, scaling; other after-transfer hooks; fake slaves; the library not built) steps in Python;
+`why_not_native` says why.
 """
 from __future__ import annotations
 
@@ -26,7 +28,8 @@ from .errors import OrchestratorError
 ROOT = Path(__file__).resolve().parents[1]
 LIBRARY = ROOT / "build" / "native" / "libstepper.so"
 KINDS = {"real": 0, "int": 1, "bool": 2}
-FAILED_TRANSFER, FAILED_STEP = 1, 2
+FAILED_TRANSFER, FAILED_STEP, FAILED_CHANNEL = 1, 2, 3
+OPERATION_TRANSFER = 0
 
 
 class NativeError(OrchestratorError):
@@ -49,7 +52,8 @@ class _Copy(ctypes.Structure):
 
 class _Operation(ctypes.Structure):
     _fields_ = [("instance", ctypes.c_int32), ("every", ctypes.c_int32), ("first_block", ctypes.c_int32),
-                ("n_blocks", ctypes.c_int32), ("first_copy", ctypes.c_int32), ("n_copies", ctypes.c_int32)]
+                ("n_blocks", ctypes.c_int32), ("first_copy", ctypes.c_int32), ("n_copies", ctypes.c_int32),
+                ("kind", ctypes.c_int32), ("channel", ctypes.c_int32)]
 
 
 class _Instance(ctypes.Structure):
@@ -75,10 +79,17 @@ class _System(ctypes.Structure):
                 ("blocks", ctypes.POINTER(_Block)), ("n_blocks", ctypes.c_int32),
                 ("operations", ctypes.POINTER(_Operation)), ("n_operations", ctypes.c_int32),
                 ("operation_blocks", ctypes.POINTER(ctypes.c_int32)), ("copies", ctypes.POINTER(_Copy)),
-                ("failure", _Failure)]
+                ("failure", _Failure), ("routes", ctypes.c_void_p), ("n_routes", ctypes.c_int32),
+                ("n_flags", ctypes.c_int32), ("flags", ctypes.c_void_p),
+                ("fault_columns", ctypes.POINTER(ctypes.c_int32)), ("n_fault_columns", ctypes.c_int32)]
 
 
 _STRUCTS = (_System, _Instance, _Block, _Operation, _Copy, _Probe, _Failure)
+
+
+def _can_structs() -> tuple:
+    from .can.native_channel import STRUCTS
+    return STRUCTS
 ROW_CAPACITY = 512        # rows handed to the observers per call (bounds the time between two returns)
 
 
@@ -97,7 +108,7 @@ def load_library(path: Path = LIBRARY) -> ctypes.CDLL | None:
         raise NativeError(f"cannot load the native stepping library {path}: {e}") from e
     lib.stepper_struct_size.restype = ctypes.c_size_t
     lib.stepper_struct_size.argtypes = [ctypes.c_int32]
-    for which, struct in enumerate(_STRUCTS):
+    for which, struct in [*enumerate(_STRUCTS), *enumerate(_can_structs(), start=len(_STRUCTS))]:
         if lib.stepper_struct_size(which) != ctypes.sizeof(struct):
             raise NativeError(f"{path}: {struct.__name__} is {lib.stepper_struct_size(which)} bytes in C, "
                               f"{ctypes.sizeof(struct)} in Python: rebuild it with `make native`")
@@ -106,6 +117,8 @@ def load_library(path: Path = LIBRARY) -> ctypes.CDLL | None:
         function = getattr(lib, name)
         function.restype = ctypes.c_int
         function.argtypes = [ctypes.POINTER(_System), *extra]
+    lib.stepper_reset_routes.restype = None
+    lib.stepper_reset_routes.argtypes = [ctypes.POINTER(_System)]
     return lib
 
 
@@ -114,12 +127,17 @@ def why_not_native(execution) -> str | None:
     from .fmu import FmuSlave
     if not getattr(execution.settings, "native", True):
         return "turned off"
-    if execution.system.channels:
-        return "the system has channels (CAN routes, delays, scaling): they act at every step in Python"
-    if execution.system.after_transfer:
-        return "the system has after-transfer hooks"
-    if getattr(execution, "_fault_names", None):
-        return "channels' fault outputs are recorded"
+    for channel in execution.system.channels:
+        support = getattr(channel, "native_support", None)
+        if support is None:
+            return f"the system has channels ({type(channel).__name__}) that act at every step in Python"
+        reason = support()
+        if reason is not None:
+            return f"CAN routes step in Python: {reason}"
+    for hook in execution.system.after_transfer:
+        support = getattr(hook, "native_support", None)
+        if support is None or support() is not None:
+            return "the system has after-transfer hooks"
     if not all(isinstance(slave, FmuSlave) for slave in execution._order):
         return "not every instance is an FmuSlave"
     if getattr(execution, "pacing", None) is not None:
@@ -161,9 +179,15 @@ class NativeLoop:
             instances[i].fmi_version, instances[i].step_multiple = version, k
             instances[i].component = slave.fmu.component
             instances[i].do_step = _address(getattr(slave.fmu.dll, slave.step_function))
+        self.can = None
+        if execution.system.channels:
+            from .can.native_channel import NativeChannels
+            offsets = [b["offsets"] for b in plan["blocks"]]
+            self.can = NativeChannels(execution, lambda slot: (slot.block, offsets[slot.block][slot.slot]))
         operations, operation_blocks, copies = self._operations(plan["operations"])
         probes = (_Probe * max(1, len(plan["recorded"])))(*(_Probe(*p) for p in plan["recorded"]))
-        self.rows = np.zeros((ROW_CAPACITY, len(plan["recorded"])))
+        n_faults = self.can.n_fault_columns if self.can is not None else 0
+        self.rows = np.zeros((ROW_CAPACITY, len(plan["recorded"]) + n_faults))
         s = execution.settings
         self.system = _System(t0=s.start_time, h=s.step, total_steps=execution.total_steps,
                               record_every=max(1, s.record_every), probes=probes, n_probes=len(plan["recorded"]),
@@ -172,8 +196,14 @@ class NativeLoop:
                               instances=instances, n_instances=len(slaves), blocks=blocks,
                               n_blocks=len(blocks), operations=operations, n_operations=len(operations),
                               operation_blocks=operation_blocks, copies=copies)
+        if self.can is not None:
+            can = self.can
+            self.system.routes, self.system.n_routes = ctypes.addressof(can.routes), can.n_routes
+            self.system.flags, self.system.n_flags = ctypes.addressof(can.flags), can.n_flags
+            self.system.fault_columns, self.system.n_fault_columns = can.fault_columns, can.n_fault_columns
         self._keep += [blocks, instances, operations, operation_blocks, copies, probes]
         self._ref = ctypes.byref(self.system)
+        lib.stepper_reset_routes(self._ref)
 
     def _fill_block(self, block: _Block, entry: dict, io, slave, function_name) -> None:
         version, kind = entry["fmi_version"], entry["kind"]
@@ -192,9 +222,8 @@ class NativeLoop:
         block.vrs, block.n_vrs = vrs, len(entry["vrs"])
         block.values, block.n_values = ctypes.addressof(values), len(values)
 
-    @staticmethod
-    def _operations(entries: list[dict]):
-        if any(op["kind"] not in ("read", "write") for op in entries):
+    def _operations(self, entries: list[dict]):
+        if any(op["kind"] not in ("read", "write") for op in entries) and self.can is None:
             raise NativeError("the native path moves values only (a channel operation reached it)")
         operations = (_Operation * len(entries))()
         n_blocks = sum(len(op["blocks"]) for op in entries)
@@ -203,6 +232,11 @@ class NativeLoop:
         copies = (_Copy * max(1, n_copies))()
         b = c = 0
         for op, entry in zip(operations, entries):
+            if entry["kind"] == "channel":           # every point, as Execution._channel_operation
+                op.kind, op.channel = self.can.kinds[entry["target"]]
+                op.instance, op.every = -1, 1
+                continue
+            op.kind = OPERATION_TRANSFER
             op.instance, op.every = entry["target"], entry["every"]
             op.first_block, op.n_blocks, op.first_copy, op.n_copies = b, len(entry["blocks"]), c, len(entry["copies"])
             for block in entry["blocks"]:
@@ -221,15 +255,26 @@ class NativeLoop:
         """
         lib, ref = self.lib, self._ref
         progress_every = max(1, total // 200) if progress is not None else total
+        can = self.can
+        span = can.max_steps() if can is not None else total
         self.position = 0
-        if lib.stepper_transfer(ref, 0):
+        if can is not None:
+            can.before_call()
+        failed = lib.stepper_transfer(ref, 0)
+        if can is not None:
+            can.after_call()
+        if failed:
             self._raise()
         n = 0
         while n < total:
             if progress is not None and n % progress_every == 0:
                 progress(n, total)
-            end = min(total, (n // every + ROW_CAPACITY) * every, (n // progress_every + 1) * progress_every)
+            end = min(total, (n // every + ROW_CAPACITY) * every, (n // progress_every + 1) * progress_every, n + span)
+            if can is not None:
+                can.before_call()
             failed = lib.stepper_advance(ref, n, end)
+            if can is not None:
+                can.after_call()
             self._deliver(observers, -(-n // every) * every, every)
             if failed:
                 self._raise()
@@ -251,6 +296,12 @@ class NativeLoop:
         n = self.position = failure.step
         s = self.execution.settings
         t = s.start_time + n * s.step
+        if failure.where == FAILED_CHANNEL:
+            from .can.native_channel import STATUS
+            from .errors import ChannelError
+            route = self.can.states[failure.block].route.name
+            raise ChannelError(f"CAN route {route} (native channel) failed at step {n} (t={t:.9g} s): "
+                               f"{STATUS.get(failure.status, failure.status)}")
         slave = self.execution._order[failure.instance]
         if failure.where == FAILED_TRANSFER:
             raise slave.error(self.execution.blocks[failure.block].function, failure.status, t, n)

@@ -24,6 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 
 TIME_EPS = 1e-9  # s: a due time within this of a communication point counts as reached
+INJECTED = ("submitted", "dropped", "corrupted", "duplicated", "reordered", "silenced")   # FaultInjector.counts
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,8 +60,7 @@ class FaultInjector:
         self._order = 0
         self._held: WireFrame | None = None
         self._held_due = 0.0
-        self.counts = {"submitted": 0, "dropped": 0, "corrupted": 0, "duplicated": 0,
-                       "reordered": 0, "silenced": 0}
+        self.counts = dict.fromkeys(INJECTED, 0)
 
     def _push(self, due: float, frame: WireFrame) -> None:
         heapq.heappush(self._queue, (due, self._order, frame))

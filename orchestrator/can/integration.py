@@ -210,6 +210,21 @@ class CanSession:
                 raise
         return self.channels
 
+    def native_support(self) -> str | None:
+        """None if the native CAN channel (native_channel.py) can step this session's routes, else why not."""
+        config = self.config
+        if self.layout is not None or self.pacer is not None:
+            return "the routes run across processes (orchestrator hil)"
+        if config.interface != "virtual":
+            return f"CAN interface {config.interface!r} (the native channel stands in for 'virtual' only)"
+        if config.barrier:
+            return "can.barrier is set"
+        if config.log:
+            return "a bus log is written (can.log)"
+        if config.auth != "none":
+            return "frames are authenticated (can.auth)"
+        return None
+
     def after_transfer(self, step: int, time: float) -> None:
         if self.channels is None:
             return
@@ -240,8 +255,19 @@ class RouteChannel(Channel):
         self.sources = route.sources if sends else ()
         self.destinations = route.destinations if receives else ()
         self._inner: CanChannel | None = None
+        self._native = None          # native_channel.NativeChannels stepping this route in C
         self._released = False
         session.users += 1
+
+    def native_support(self) -> str | None:
+        reason = self.session.native_support()
+        if reason is None and not (self.sends and self.receives):
+            reason = f"route {self.name} is only half here"
+        return reason
+
+    def adopt_native(self, channels) -> None:
+        """This route is stepped by the native CAN channel: state and statistics come from there."""
+        self._native = channels
 
     def _open(self) -> CanChannel:
         self._inner = self.session.open()[self.index]
@@ -249,6 +275,8 @@ class RouteChannel(Channel):
 
     @property
     def faulty(self) -> bool:
+        if self._native is not None:
+            return self._native.state_of(self).fault
         return self._inner is not None and self._inner.receiver is not None and self._inner.receiver.fault
 
     def send(self, step, time, values):
@@ -270,6 +298,8 @@ class RouteChannel(Channel):
         stats = {"kind": "can", "route": self.name}
         if self.session.layout is not None:
             stats["node"] = self.session.layout.node
+        if self._native is not None:
+            return {**stats, **self._native.state_of(self).statistics(self._native.bus_frames())}
         if self._inner is None:
             return {**stats, "opened": False}
         return {**stats, **self._inner.statistics(), "bus": dict(self._inner.transport.counts)}
@@ -298,6 +328,12 @@ class FaultFlagChannel(Channel):
     def receive(self, step, time):
         self._value[0] = 1 if any(route.faulty for route in self.routes) else 0
         return self._value
+
+    def native_support(self) -> str | None:
+        reasons = [r for r in (route.native_support() for route in self.routes) if r]
+        if len(self.routes) > 16:
+            reasons.append("more than 16 routes share one fault flag")
+        return reasons[0] if reasons else None
 
 
 # ---------------------------------------------------------------- the hook
@@ -357,7 +393,21 @@ def section_hook(table: dict, system, scenario, layout: NodeLayout | None = None
     session = CanSession(config, step, scenario.start_time, scenario, layout, pacer)
     if layout is not None:
         layout.session = session
-    return SectionChannels(_route_channels(session, hosted), session.after_transfer)
+    return SectionChannels(_route_channels(session, hosted), AfterTransfer(session))
+
+
+class AfterTransfer:
+    """The section's after-transfer hook (finish_step, pacing); the native loop may skip it while the bus is
+    never opened (the native CAN channel steps the routes)."""
+
+    def __init__(self, session: CanSession) -> None:
+        self.session = session
+
+    def __call__(self, step: int, time: float) -> None:
+        self.session.after_transfer(step, time)
+
+    def native_support(self) -> str | None:
+        return self.session.native_support()
 
 
 def register() -> None:

@@ -74,6 +74,7 @@ except ModuleNotFoundError as missing:  # the orchestrator core may not exist ye
         def close(self) -> None: ...
 
 SEQ_MODULO = 256
+SENDER_COUNTS = ("samples", "saturated", "non_integer")
 
 
 class RouteTiming:
@@ -103,7 +104,7 @@ class RouteSender:
         self.timing = timing
         self.authenticator = authenticator
         self.injector = FaultInjector(route.faults)
-        self.counts = {"samples": 0, "saturated": 0, "non_integer": 0}
+        self.counts = dict.fromkeys(SENDER_COUNTS, 0)
         transport.register(tx_id=(route.frame_id, route.extended))
 
     def send(self, step: int, now: float, values: Sequence[float]) -> None:

@@ -6,6 +6,7 @@
  *   at communication point n (t = t0 + n*h):  every operation due at n (n % every == 0): copies, then its blocks
  *   are moved (get for outputs, set for inputs); then every instance due at n steps over min(k, total - n) * h.
  * Rows of the recorded values are written into a buffer Python owns, handed to its observers after each call.
+ * CAN routes of the adapter (virtual bus, lockstep) run as channel operations in can_channel.c.
  * The library never allocates and never prints; on a status above Warning it stops at once and says where in
  * NativeFailure, so Python can raise the error the Python loop would raise. */
 #include <stdbool.h>
@@ -15,13 +16,17 @@
 #include "fmi2FunctionTypes.h"
 #include "fmi3FunctionTypes.h"
 
+#include "can_channel.h"
+
 #define STEPPER_EXPORT __attribute__((visibility("default")))
 
 /* Any FMI function, stored untyped (converted back to its own type before the call; ISO C allows that). */
 typedef void (*AnyFunction)(void);
 
 enum { KIND_REAL = 0, KIND_INT = 1, KIND_BOOL = 2 };
-enum { FAILED_NOWHERE = 0, FAILED_TRANSFER = 1, FAILED_STEP = 2 };
+enum { FAILED_NOWHERE = 0, FAILED_TRANSFER = 1, FAILED_STEP = 2, FAILED_CHANNEL = 3 };
+enum { OPERATION_TRANSFER = 0, OPERATION_ROUTE = 1, OPERATION_FLAG = 2 };
+#define FLAG_MAX_ROUTES 16
 enum { STATUS_WARNING = 1 };
 
 /* One block: scalars of one kind of one instance, moved by one get or set call. */
@@ -48,7 +53,16 @@ typedef struct {
     int32_t every;           /* runs only when n % every == 0 (the instance's step multiple) */
     int32_t first_block, n_blocks;   /* into NativeSystem.operation_blocks */
     int32_t first_copy, n_copies;    /* into NativeSystem.copies */
+    int32_t kind;            /* OPERATION_TRANSFER, or a channel: OPERATION_ROUTE / OPERATION_FLAG */
+    int32_t channel;         /* index into NativeSystem.routes / flags */
 } NativeOperation;
+
+/* A fault flag input (integration.FaultFlagChannel): 1 while any of its routes is faulty, else 0. */
+typedef struct {
+    int32_t n_routes;
+    int32_t routes[FLAG_MAX_ROUTES];
+    int32_t block, offset;
+} NativeFlag;
 
 typedef struct {
     int32_t fmi_version;
@@ -89,6 +103,12 @@ typedef struct {
     int32_t *operation_blocks;
     NativeCopy *copies;
     NativeFailure failure;
+    NativeRoute *routes;     /* CAN routes stepped here (can_channel.c) */
+    int32_t n_routes;
+    int32_t n_flags;
+    NativeFlag *flags;
+    int32_t *fault_columns;  /* recorded after the probes: route index of each fault column */
+    int32_t n_fault_columns;
 } NativeSystem;
 
 /* ------------------------------------------------------------------------------------------- value moves */
@@ -140,6 +160,21 @@ static void copy_value(const NativeSystem *s, const NativeCopy *c)
     }
 }
 
+/* A value written into an input block from a double (as Python assigns into the IoBlock's ctypes array). */
+static void set_value(const NativeBlock *b, int32_t offset, double value)
+{
+    if (b->kind == KIND_REAL)
+        ((double *)b->values)[offset] = value;
+    else if (b->kind == KIND_INT)
+        ((int32_t *)b->values)[offset] = (int32_t)value;
+    else if (b->fmi_version == 2)
+        ((fmi2Boolean *)b->values)[offset] = value != 0.0;
+    else
+        ((fmi3Boolean *)b->values)[offset] = value != 0.0;
+}
+
+static double value_at(const NativeBlock *b, int32_t offset);
+
 static int fail(NativeSystem *s, int32_t where, int64_t n, int32_t instance, int32_t block, int status)
 {
     s->failure.step = n;
@@ -150,6 +185,32 @@ static int fail(NativeSystem *s, int32_t where, int64_t n, int32_t instance, int
     return 1;
 }
 
+/* A route's send + receive at point n (integration.RouteChannel through the Execution's channel operation). */
+static int route_operation(NativeSystem *s, int32_t index, int64_t n)
+{
+    NativeRoute *r = &s->routes[index];
+    double values[CAN_MAX_SIGNALS], positions[CAN_MAX_SIGNALS];
+    int delivered = 0;
+    for (int32_t j = 0; j < r->n_signals; j++)
+        values[j] = value_at(&s->blocks[r->source_block[j]], r->source_offset[j]);
+    int status = can_route_transfer(r, n, s->t0 + (double)n * s->h, values, positions, &delivered);
+    if (status != CAN_OK)
+        return fail(s, FAILED_CHANNEL, n, -1, index, status);
+    if (delivered)
+        for (int32_t j = 0; j < r->n_signals; j++)
+            set_value(&s->blocks[r->destination_block[j]], r->destination_offset[j], positions[j]);
+    return 0;
+}
+
+static void flag_operation(NativeSystem *s, int32_t index)
+{
+    const NativeFlag *f = &s->flags[index];
+    int raised = 0;
+    for (int32_t i = 0; i < f->n_routes; i++)
+        raised |= s->routes[f->routes[i]].fault;
+    set_value(&s->blocks[f->block], f->offset, raised ? 1.0 : 0.0);
+}
+
 /* All operations due at communication point n. 0 on success, 1 on failure (NativeSystem.failure set). */
 STEPPER_EXPORT int stepper_transfer(NativeSystem *s, int64_t n)
 {
@@ -157,6 +218,15 @@ STEPPER_EXPORT int stepper_transfer(NativeSystem *s, int64_t n)
         const NativeOperation *op = &s->operations[i];
         if (n % op->every)
             continue;
+        if (op->kind == OPERATION_ROUTE) {
+            if (route_operation(s, op->channel, n))
+                return 1;
+            continue;
+        }
+        if (op->kind == OPERATION_FLAG) {
+            flag_operation(s, op->channel);
+            continue;
+        }
         for (int32_t c = 0; c < op->n_copies; c++)
             copy_value(s, &s->copies[op->first_copy + c]);
         for (int32_t j = 0; j < op->n_blocks; j++) {
@@ -208,9 +278,11 @@ static double value_at(const NativeBlock *b, int32_t offset)
 
 static void record_row(NativeSystem *s)
 {
-    double *row = s->rows + s->n_rows * s->n_probes;
+    double *row = s->rows + s->n_rows * (s->n_probes + s->n_fault_columns);
     for (int32_t i = 0; i < s->n_probes; i++)
         row[i] = value_at(&s->blocks[s->probes[i].block], s->probes[i].offset);
+    for (int32_t i = 0; i < s->n_fault_columns; i++)       /* columns can.<route>.fault */
+        row[s->n_probes + i] = s->routes[s->fault_columns[i]].fault ? 1.0 : 0.0;
     s->n_rows++;
 }
 
@@ -235,6 +307,13 @@ STEPPER_EXPORT int stepper_advance(NativeSystem *s, int64_t n_begin, int64_t n_e
     return 0;
 }
 
+/* Fresh run state of every CAN route (before the first transfer). */
+STEPPER_EXPORT void stepper_reset_routes(NativeSystem *s)
+{
+    for (int32_t i = 0; i < s->n_routes; i++)
+        can_route_reset(&s->routes[i]);
+}
+
 /* Layout check: Python compares these sizes with its ctypes.Structure definitions before the first call. */
 STEPPER_EXPORT size_t stepper_struct_size(int32_t which)
 {
@@ -245,6 +324,9 @@ STEPPER_EXPORT size_t stepper_struct_size(int32_t which)
     case 3: return sizeof(NativeOperation);
     case 4: return sizeof(NativeCopy);
     case 5: return sizeof(NativeProbe);
+    case 7: return sizeof(NativeRoute);
+    case 8: return sizeof(NativeFlag);
+    case 9: return sizeof(CanQueued);
     default: return sizeof(NativeFailure);
     }
 }

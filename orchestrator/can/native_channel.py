@@ -1,0 +1,218 @@
+"""The native CAN channel: the routes of a one-process lockstep `[can]` section stepped in C.
+
+`orchestrator/native/can_channel.c` does per route what route.py, faults.py and codec.py do on the
+python-can `virtual` bus (same layout, same draws, same checks in the same order, same arithmetic),
+inside the native stepping loop (orchestrator/native.py), so the run is bit-identical and costs
+well under a microsecond per route and step instead of ~60 us. cantools stays the source of truth:
+each route's frame layout and factors are taken from the message cantools parsed out of the route's
+DBC text (`codec_for`), and precompiled into the C struct.
+
+It applies when every route sends and receives in this process on the `virtual` interface, with no
+barrier, no bus log and no authentication (those need python-can or Python's hmac); otherwise the
+run steps in Python and summary.json's `stepping` says why. The fault draws (six uniforms per
+submitted frame from numpy's default_rng(seed), as FaultInjector draws them) are generated here in
+blocks of DRAW_ROWS rows and handed to C between calls.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+
+import numpy as np
+
+from .dbc import layout_for
+from .faults import INJECTED, percentiles
+from .route import SENDER_COUNTS, RouteReceiver, RouteTiming, codec_for, message_spec
+
+MAX_SIGNALS = 15
+MAX_BYTES = 64
+SEQ_MODULO = 256
+FLAG_MAX_ROUTES = 16
+DRAW_ROWS = 4096                 # fault draw rows handed to C per call
+STATUS = {1: "more frames in flight than the native queue holds", 2: "fault draws ran out",
+          3: "a source value is not finite", 4: "the frame age buffer is full"}
+
+
+class Queued(ctypes.Structure):
+    _fields_ = [("due", ctypes.c_double), ("order", ctypes.c_int64), ("data", ctypes.c_uint8 * MAX_BYTES)]
+
+
+class Route(ctypes.Structure):
+    _fields_ = [("n_signals", ctypes.c_int32), ("length", ctypes.c_int32), ("count_bits", ctypes.c_int32),
+                ("encoding_fixed", ctypes.c_int32), ("period_steps", ctypes.c_int32),
+                ("slack_periods", ctypes.c_int32), ("recovery_frames", ctypes.c_int32),
+                ("n_silent", ctypes.c_int32), ("n_rates", ctypes.c_int32), ("queue_capacity", ctypes.c_int32),
+                ("start_time", ctypes.c_double), ("period", ctypes.c_double), ("timeout", ctypes.c_double),
+                ("max_age", ctypes.c_double), ("latency", ctypes.c_double), ("jitter", ctypes.c_double),
+                ("drop", ctypes.c_double), ("duplicate", ctypes.c_double), ("reorder", ctypes.c_double),
+                ("corrupt", ctypes.c_double), ("scales", ctypes.c_double * MAX_SIGNALS),
+                ("count_rates", ctypes.c_double * MAX_SIGNALS), ("silent", ctypes.POINTER(ctypes.c_double)),
+                ("source_block", ctypes.c_int32 * MAX_SIGNALS), ("source_offset", ctypes.c_int32 * MAX_SIGNALS),
+                ("destination_block", ctypes.c_int32 * MAX_SIGNALS),
+                ("destination_offset", ctypes.c_int32 * MAX_SIGNALS),
+                ("draws", ctypes.POINTER(ctypes.c_double)), ("n_draws", ctypes.c_int64), ("next_draw", ctypes.c_int64),
+                ("queue", ctypes.POINTER(Queued)), ("queue_length", ctypes.c_int32), ("held", ctypes.c_int32),
+                ("order", ctypes.c_int64), ("held_frame", Queued),
+                ("last_n", ctypes.c_int64), ("last_delivered", ctypes.c_int64), ("last_fresh", ctypes.c_double),
+                ("fault_time", ctypes.c_double), ("prev_now", ctypes.c_double), ("fault", ctypes.c_int32),
+                ("valid_run", ctypes.c_int32), ("has_prev", ctypes.c_int32), ("has_last_counts", ctypes.c_int32),
+                ("last_counts", ctypes.c_int32 * MAX_SIGNALS), ("seen", ctypes.c_int64 * SEQ_MODULO),
+                ("gaps", ctypes.c_int64 * SEQ_MODULO), ("ages", ctypes.POINTER(ctypes.c_double)),
+                ("ages_capacity", ctypes.c_int64), ("n_ages", ctypes.c_int64),
+                ("sender", ctypes.c_int64 * (len(SENDER_COUNTS) + len(INJECTED))),
+                ("receiver", ctypes.c_int64 * len(RouteReceiver.COUNTERS)), ("bus_frames", ctypes.c_int64)]
+
+
+class Flag(ctypes.Structure):
+    _fields_ = [("n_routes", ctypes.c_int32), ("routes", ctypes.c_int32 * FLAG_MAX_ROUTES),
+                ("block", ctypes.c_int32), ("offset", ctypes.c_int32)]
+
+
+STRUCTS = (Route, Flag, Queued)      # stepper_struct_size(7), (8), (9)
+
+
+class NativeRouteState:
+    """One route stepped in C: its configuration, fault draws, frame ages, and statistics like CanChannel's."""
+
+    def __init__(self, channel, struct: Route, step: float, start_time: float, slack: int) -> None:
+        route = channel.route
+        self.channel, self.route, self.struct = channel, route, struct
+        self.timing = RouteTiming(route, step, start_time)
+        codec = codec_for(message_spec(route))          # the layout as cantools reads it from the DBC
+        layout = layout_for(route.fd)
+        if (codec.length, codec.count_bits, codec.joints) != (layout.length, layout.count_bits, len(route.sources)):
+            raise ValueError(f"route {route.name}: the DBC message does not have the adapter layout")
+        self.codec = codec
+        self.rng = np.random.default_rng(route.faults.seed)
+        self.draws = np.zeros((DRAW_ROWS, 6))
+        faults = route.faults
+        in_flight = (faults.latency + faults.jitter) / self.timing.period
+        self.queue = (Queued * (2 * int(math.ceil(in_flight)) + 8))()
+        self.silent = (ctypes.c_double * max(1, 2 * len(faults.silent)))(*[t for w in faults.silent for t in w])
+        self.ages_buffer = np.zeros(2 * DRAW_ROWS + len(self.queue))
+        self.ages: list[np.ndarray] = []
+        s = struct
+        s.n_signals, s.length, s.count_bits = codec.joints, codec.length, codec.count_bits
+        s.encoding_fixed = int(route.encoding == "fixed")
+        s.period_steps, s.slack_periods, s.recovery_frames = self.timing.period_steps, slack, route.recovery_frames
+        s.n_silent, s.n_rates, s.queue_capacity = len(faults.silent), len(route.max_velocity), len(self.queue)
+        s.start_time, s.period, s.timeout, s.max_age = start_time, self.timing.period, self.timing.timeout, \
+            self.timing.max_age
+        s.latency, s.jitter, s.drop = faults.latency, faults.jitter, faults.drop
+        s.duplicate, s.reorder, s.corrupt = faults.duplicate, faults.reorder, faults.corrupt
+        for j, scale in enumerate(codec.scales):
+            s.scales[j] = scale
+        for j, (v, scale) in enumerate(zip(route.max_velocity, route.scale)):
+            s.count_rates[j] = v * self.timing.period / scale   # as RouteReceiver.count_rates
+        s.silent = ctypes.cast(self.silent, ctypes.POINTER(ctypes.c_double))
+        s.draws = self.draws.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        s.n_draws = s.next_draw = 0
+        s.queue = ctypes.cast(self.queue, ctypes.POINTER(Queued))
+        s.ages = self.ages_buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        s.ages_capacity = len(self.ages_buffer)
+
+    def connect(self, sources: list[tuple[int, int]], destinations: list[tuple[int, int]]) -> None:
+        for j, ((sb, so), (db, do)) in enumerate(zip(sources, destinations)):
+            self.struct.source_block[j], self.struct.source_offset[j] = sb, so
+            self.struct.destination_block[j], self.struct.destination_offset[j] = db, do
+
+    def max_steps(self) -> int:
+        """Steps one call may advance so that the draws handed over suffice."""
+        return (DRAW_ROWS - 1) * self.timing.period_steps
+
+    def refill(self) -> None:
+        """Before a call: unused draws to the front, new ones from the route's generator behind them."""
+        s = self.struct
+        left = s.n_draws - s.next_draw
+        if left:
+            self.draws[:left] = self.draws[s.next_draw:s.n_draws]
+        self.draws[left:] = self.rng.random((DRAW_ROWS - left, 6))
+        s.n_draws, s.next_draw = DRAW_ROWS, 0
+
+    def collect(self) -> None:
+        """After a call: keep the ages of the frames delivered."""
+        if self.struct.n_ages:
+            self.ages.append(self.ages_buffer[:self.struct.n_ages].copy())
+            self.struct.n_ages = 0
+
+    @property
+    def fault(self) -> bool:
+        return bool(self.struct.fault)
+
+    def statistics(self, bus_frames: int) -> dict:
+        s = self.struct
+        sender = dict(zip(SENDER_COUNTS + INJECTED, (int(v) for v in s.sender)))
+        ages = np.concatenate(self.ages) if self.ages else np.zeros(0)
+        age = percentiles(ages.tolist())
+        receiver = dict(zip(RouteReceiver.COUNTERS, (int(v) for v in s.receiver)))
+        return {"frame_id": self.route.frame_id, "extended": self.route.extended, "fd": self.route.fd,
+                "authenticated": False, "period": self.timing.period,
+                "sender": {**{k: sender[k] for k in SENDER_COUNTS}, "injected": {k: sender[k] for k in INJECTED},
+                           "in_flight": int(s.queue_length + s.held)},
+                "receiver": {**receiver, "fault": int(s.fault), "fault_time": s.fault_time,
+                             "age_p50": age["p50"], "age_p99": age["p99"], "age_max": age["max"]},
+                "bus": {"sent": bus_frames, "received": bus_frames, "foreign": 0, "send_errors": 0}}
+
+
+class NativeChannels:
+    """The routes and fault flags of a system, as C structs for the stepping loop.
+
+    `kinds[c]` = (operation kind, index) of system.channels[c] for the operations table."""
+
+    ROUTE, FLAG = 1, 2
+
+    def __init__(self, execution, slot) -> None:
+        from .integration import FaultFlagChannel, RouteChannel
+        system, schedule, settings = execution.system, execution.schedule, execution.settings
+        routes = [ch for ch in system.channels if isinstance(ch, RouteChannel)]
+        flags = [ch for ch in system.channels if isinstance(ch, FaultFlagChannel)]
+        self.routes = (Route * max(1, len(routes)))()
+        self.flags = (Flag * max(1, len(flags)))()
+        self.states: list[NativeRouteState] = []
+        self.kinds: dict[int, tuple[int, int]] = {}
+        route_index: dict[int, int] = {}
+        for c, channel in enumerate(system.channels):
+            if isinstance(channel, RouteChannel):
+                slack = 1 if channel.session.config.mode == "realtime" else 0
+                state = NativeRouteState(channel, self.routes[len(self.states)], settings.step,
+                                         settings.start_time, slack)
+                state.connect([slot(s) for s in schedule.channel_sources[c]],
+                              [slot(d) for d in schedule.channel_destinations[c]])
+                route_index[id(channel)] = len(self.states)
+                self.kinds[c] = (self.ROUTE, len(self.states))
+                self.states.append(state)
+        for c, channel in enumerate(system.channels):
+            if isinstance(channel, FaultFlagChannel):
+                flag = self.flags[len(self.kinds) - len(self.states)]
+                members = [route_index[id(r)] for r in channel.routes]
+                flag.n_routes = len(members)
+                for i, m in enumerate(members):
+                    flag.routes[i] = m
+                flag.block, flag.offset = slot(schedule.channel_destinations[c][0])
+                self.kinds[c] = (self.FLAG, len(self.kinds) - len(self.states))
+        self.fault_columns = (ctypes.c_int32 * max(1, len(routes)))()
+        self.n_fault_columns = 0
+        for channel in system.channels:                     # the order of Execution._fault_names
+            if isinstance(channel, RouteChannel) and channel.fault_outputs():
+                self.fault_columns[self.n_fault_columns] = route_index[id(channel)]
+                self.n_fault_columns += 1
+        self.n_routes, self.n_flags = len(routes), len(flags)
+        for state in self.states:
+            state.channel.adopt_native(self)
+
+    def max_steps(self) -> int:
+        return min((s.max_steps() for s in self.states), default=1 << 62)
+
+    def before_call(self) -> None:
+        for state in self.states:
+            state.refill()
+
+    def after_call(self) -> None:
+        for state in self.states:
+            state.collect()
+
+    def state_of(self, channel) -> NativeRouteState:
+        return next(s for s in self.states if s.channel is channel)
+
+    def bus_frames(self) -> int:
+        return sum(int(s.struct.bus_frames) for s in self.states)
