@@ -64,6 +64,11 @@ def _parser() -> argparse.ArgumentParser:
     hil.add_argument("--peer-timeout", type=float, default=10.0, dest="peer_timeout",
                      help="s a node waits for the others at the start before giving up (default 10)")
     hil.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    hil.add_argument("--lockstep", action="store_true",
+                     help="no wall clock: each point advances when every frame of it arrived (a step barrier on the "
+                          "bus); results bit-identical to `orchestrator run` of the same scenario")
+    hil.add_argument("--barrier-timeout", type=float, dest="barrier_timeout",
+                     help="--lockstep: s to wait for a peer's step marker (default can.barrier_timeout, 5)")
 
     export = commands.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive")
     export.add_argument("scenario", type=Path)
@@ -204,7 +209,8 @@ def _command_hil(args) -> int:
     if args.step is not None:
         scenario.step = args.step
     directory = args.output if args.output is not None else scenario.results_dir
-    summary = run_hil(scenario, directory, args.overrides, args.peer_timeout, plots=False if args.no_plots else None)
+    summary = run_hil(scenario, directory, args.overrides, args.peer_timeout, plots=False if args.no_plots else None,
+                      lockstep=args.lockstep, barrier_timeout=args.barrier_timeout)
     print(f"results: {directory / summary['results_csv']}" if summary["results_csv"] else f"results: {directory}")
     print(f"summary: {directory / 'summary.json'}")
     for joint in summary["metrics"].get("joints", []):
@@ -213,6 +219,8 @@ def _command_hil(args) -> int:
                   f"RMS e last half = {joint['rms_error_last_half']:.4g}")
     for node in summary["hil"]["nodes"]:
         t = node["timing"]
+        if "period_jitter" not in t:             # --lockstep: not paced
+            continue
         jitter = t.get("period_jitter", {})
         print(f"node {node['node']} ({', '.join(node['instances'])}): period jitter p50 {jitter.get('p50_us', 0):.1f} us, "
               f"p99 {jitter.get('p99_us', 0):.1f} us, max {jitter.get('max_us', 0):.1f} us; "

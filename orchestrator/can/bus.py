@@ -143,6 +143,10 @@ class Transport(abc.ABC):
             self.counts["sent"] += 1
             if self.log is not None:
                 self.log.write(msg)
+            self._sent(frame, now)
+
+    def _sent(self, frame: WireFrame, now: float) -> None:
+        """A frame went out (subclasses may deliver it locally)."""
 
     def poll(self, step: int, now: float) -> None:
         for msg in self._collect(step):
@@ -228,6 +232,15 @@ class BarrierTransport(Transport):
         self._deferred: list[can.Message] = []
         self._ended = -1
 
+    def _sent(self, frame: WireFrame, now: float) -> None:
+        """A route whose both ends live in this node gets its frame here at once: the looped-back copy
+        is dropped with our other own frames, so the cut stays exact."""
+        key = (frame.frame_id, frame.extended)
+        inbox = self._inboxes.get(key)
+        if inbox is not None and self.frame_owner.get(key) == self.node:
+            self.counts["received"] += 1
+            inbox.append(ReceivedFrame(frame.frame_id, frame.data, frame.fd, now, frame.extended))
+
     def end_step(self, step: int) -> None:
         if step <= self._ended:
             return
@@ -238,17 +251,18 @@ class BarrierTransport(Transport):
         self.bus.send(can.Message(arbitration_id=self.marker_id, is_extended_id=self.marker_id > 0x7FF,
                                   data=MARKER.pack(self.node, kind, step)))
 
-    def handshake(self) -> None:
+    def handshake(self, timeout: float | None = None) -> None:
         """Before step 0: repeat HELLO until every peer answered, so no peer misses frames
         because its socket was not open yet. Peers still saying HELLO later get an ACK."""
         heard: set[int] = set()
-        deadline = time.monotonic() + self.timeout
+        timeout = self.timeout if timeout is None else timeout
+        deadline = time.monotonic() + timeout
         next_hello = 0.0
         while heard < self.peers:
             now = time.monotonic()
             if now > deadline:
-                raise BarrierTimeoutError(f"handshake: no answer from node(s) {sorted(self.peers - heard)} "
-                                          f"within {self.timeout} s")
+                raise BarrierTimeoutError(f"node {self.node}: handshake: no answer from node(s) "
+                                          f"{sorted(self.peers - heard)} within {timeout:g} s (is the other side running?)")
             if now >= next_hello:
                 self._send_marker(HELLO)
                 next_hello = now + 0.02
@@ -283,8 +297,9 @@ class BarrierTransport(Transport):
                     return out
                 if time.monotonic() > deadline:
                     missing = sorted(p for p in self.peers if self._seen[p] < step)
-                    raise BarrierTimeoutError(f"step {step}: no marker from node(s) {missing} "
-                                              f"within {self.timeout} s")
+                    raise BarrierTimeoutError(f"node {self.node}: lockstep barrier: no step marker of step {step} "
+                                              f"from node(s) {missing} within {self.timeout:g} s "
+                                              f"(can.barrier_timeout); the peer stopped or is too slow")
                 continue
             self._sort(msg, step, out)
 

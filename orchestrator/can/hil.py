@@ -9,12 +9,20 @@ by step index into OUTPUT/results.csv, writes summary.json (metrics of the merge
 routes' counters, and under "hil" each node's timing and each route's frame latency), and
 the usual plots. A node that hears no peer within --peer-timeout fails with that message.
 
+`--lockstep`: the same node processes, not paced: each communication point is advanced only
+when every frame of that point has arrived, known by a step marker each node puts on the bus
+after its sends (bus.BarrierTransport, `can.barrier_id`); a marker missing for
+`can.barrier_timeout` s fails the run with that message. The results are then bit-identical to
+`orchestrator run` of the same scenario (in one process, in lockstep), so the distributed setup
+can serve as a regression test.
+
 Run a node by hand: python -m orchestrator.can.hil OUTPUT/nodes/node<k>/spec.json
 """
 from __future__ import annotations
 
 import copy
 import functools
+import math
 import json
 import subprocess
 import sys
@@ -71,16 +79,16 @@ def _layout_problems(config_table: dict, nodes: dict[int, tuple[str, ...]]) -> l
     return problems
 
 
-def prepare_hil(scenario, overrides: list[str]):
+def prepare_hil(scenario, overrides: list[str], lockstep: bool = False, barrier_timeout: float | None = None):
     """Check the scenario for hil; returns (system, recorded, settings, nodes, resolved [can] table)."""
     from orchestrator.execution import prepare
     if "can" not in scenario.extra_sections:
         raise HilError(f"{scenario.file}: orchestrator hil needs a [can] section (the processes talk only over the bus)")
     system, recorded, settings = prepare(scenario, overrides)
     table = scenario.extra_sections["can"]
-    if table.get("mode", "lockstep") != "realtime":
+    if not lockstep and table.get("mode", "lockstep") != "realtime":
         raise HilError(f"{scenario.file}: can.mode: orchestrator hil paces the processes by the wall clock; "
-                       f"set mode = \"realtime\" (got {table.get('mode', 'lockstep')!r})")
+                       f"set mode = \"realtime\" (got {table.get('mode', 'lockstep')!r}), or run it with --lockstep")
     if table.get("interface", "virtual") == "virtual":
         raise HilError(f"{scenario.file}: can.interface: 'virtual' works inside one process only; "
                        f"use a bus between processes (udp_multicast, socketcan, ...)")
@@ -89,6 +97,12 @@ def prepare_hil(scenario, overrides: list[str]):
     reasons = [str(p) for p in problems] + _layout_problems(resolved, nodes)
     if reasons:
         raise HilError(f"{scenario.file}: cannot run as separate processes: " + "; ".join(reasons))
+    if barrier_timeout is not None and not (math.isfinite(barrier_timeout) and barrier_timeout > 0):
+        raise HilError(f"--barrier-timeout: must be a positive number of seconds (got {barrier_timeout!r})")
+    if lockstep:                     # simulation time, a step barrier carried on the bus
+        resolved["mode"], resolved["barrier"] = "lockstep", True
+        if barrier_timeout is not None:
+            resolved["barrier_timeout"] = barrier_timeout
     return system, recorded, settings, nodes, resolved
 
 
@@ -192,10 +206,10 @@ def _node_failure(spec: dict, process: subprocess.Popen) -> str:
 
 
 def run_hil(scenario, output_dir: Path | None = None, overrides: list[str] = (), peer_timeout: float = 10.0,
-            plots: bool | None = None) -> dict:
+            plots: bool | None = None, lockstep: bool = False, barrier_timeout: float | None = None) -> dict:
     """Run the scenario as node processes, merge, write results; returns the summary."""
     from orchestrator.recorder import SUMMARY_NAME, write_json_atomically
-    system, recorded, settings, nodes, table = prepare_hil(scenario, list(overrides))
+    system, recorded, settings, nodes, table = prepare_hil(scenario, list(overrides), lockstep, barrier_timeout)
     directory = Path(output_dir) if output_dir is not None else scenario.results_dir
     directory.mkdir(parents=True, exist_ok=True)
     (directory / SUMMARY_NAME).unlink(missing_ok=True)
@@ -205,7 +219,10 @@ def run_hil(scenario, output_dir: Path | None = None, overrides: list[str] = (),
               "output": str((directory / "nodes" / f"node{k}").resolve())} for k in nodes]
     started = time.monotonic()
     children = _spawn(specs)
-    _wait_all(children, 2 * peer_timeout + 3 * (settings.stop_time - settings.start_time) + 60)
+    duration = settings.stop_time - settings.start_time
+    steps = duration / settings.step
+    _wait_all(children, 2 * peer_timeout + 60 + (2e-3 * steps + table.get("barrier_timeout", 5.0) if lockstep
+                                                 else 3 * duration))
     wall = time.monotonic() - started
     failures = [_node_failure(spec, p) for spec, p in children if p.returncode != 0]
     from .merge import merge_nodes
@@ -216,6 +233,7 @@ def run_hil(scenario, output_dir: Path | None = None, overrides: list[str] = (),
             raise
         summary = {}                         # a node died before recording: its failure says why
     if summary:
+        summary["hil"]["mode"] = "lockstep" if lockstep else "realtime"
         write_json_atomically(directory / SUMMARY_NAME, summary)
     if failures:
         raise HilError("; ".join(failures) + f" (node results and logs in {directory / 'nodes'})")

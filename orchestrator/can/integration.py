@@ -199,7 +199,8 @@ class CanSession:
         nodes = None if self.layout is None else self.layout.nodes
         node = None if self.layout is None else self.layout.node
         self.channels = build_channels(self.config, self.step, self.start_time, nodes=nodes, node=node,
-                                       clock=clock, log_path=str(self.log_path) if self.log_path else None)
+                                       clock=clock, log_path=str(self.log_path) if self.log_path else None,
+                                       handshake_timeout=None if self.layout is None else self.layout.peer_timeout)
         if self.log_path is not None:
             self.log_path.with_suffix(".dbc").write_text(routes_dbc(self.config, self.step), encoding="utf-8")
         if self.pacer is not None:

@@ -341,7 +341,8 @@ def routes_dbc(config: CanConfig, step_size: float) -> str:
 
 def build_channels(config: CanConfig, step_size: float, start_time: float = 0.0, *,
                    nodes: Mapping[int, Collection[str]] | None = None, node: int | None = None,
-                   clock: Callable[[], float] | None = None, log_path: str | None = None) -> list[CanChannel]:
+                   clock: Callable[[], float] | None = None, log_path: str | None = None,
+                   handshake_timeout: float | None = None) -> list[CanChannel]:
     """Open the bus of `config` and make one CanChannel per route.
 
     One process (lockstep): `nodes` None, every route sends and receives here.
@@ -360,7 +361,7 @@ def build_channels(config: CanConfig, step_size: float, start_time: float = 0.0,
                      if instance_of(r.sources[0]) in hosted}
             transport: Transport = BarrierTransport(bus, log, node=node, peers=nodes.keys(), frame_owner=owner,
                                                     marker_id=config.barrier_id, timeout=config.barrier_timeout)
-            transport.handshake()
+            transport.handshake(handshake_timeout)
         else:
             transport = TRANSPORTS[config.mode](bus, log)
         hosted = None if nodes is None else set(nodes[node])
