@@ -112,7 +112,7 @@ class Transport(abc.ABC):
     def __init__(self, bus: can.BusABC, log: BusLog | None = None) -> None:
         self.bus = bus
         self.log = log
-        self._inboxes: dict[FrameKey, collections.deque[ReceivedFrame]] = {}
+        self._inboxes: dict[FrameKey, list[collections.deque[ReceivedFrame]]] = {}   # one per receiving route
         self._tx_ids: set[FrameKey] = set()
         self.counts = {"sent": 0, "received": 0, "foreign": 0, "send_errors": 0}
         self._users = 0
@@ -128,7 +128,9 @@ class Transport(abc.ABC):
             self._tx_ids.add(tx_id)
         if rx_id is None:
             return None
-        return self._inboxes.setdefault(rx_id, collections.deque())
+        inbox: collections.deque[ReceivedFrame] = collections.deque()
+        self._inboxes.setdefault(rx_id, []).append(inbox)   # a broadcast frame reaches every receiving route
+        return inbox
 
     def transmit(self, frames: Iterable[WireFrame], now: float) -> None:
         for frame in frames:
@@ -154,13 +156,15 @@ class Transport(abc.ABC):
                 self.counts["foreign"] += 1
                 continue
             key = (msg.arbitration_id, bool(msg.is_extended_id))
-            inbox = self._inboxes.get(key)
-            if inbox is None:
+            inboxes = self._inboxes.get(key)
+            if inboxes is None:
                 if not self._is_control(msg):
                     self.counts["foreign"] += 1
                 continue
             self.counts["received"] += 1
-            inbox.append(ReceivedFrame(msg.arbitration_id, bytes(msg.data), bool(msg.is_fd), now, key[1]))
+            frame = ReceivedFrame(msg.arbitration_id, bytes(msg.data), bool(msg.is_fd), now, key[1])
+            for inbox in inboxes:
+                inbox.append(frame)
             if self.log is not None and key not in self._tx_ids:
                 msg.timestamp = now
                 msg.is_rx = True
@@ -236,10 +240,11 @@ class BarrierTransport(Transport):
         """A route whose both ends live in this node gets its frame here at once: the looped-back copy
         is dropped with our other own frames, so the cut stays exact."""
         key = (frame.frame_id, frame.extended)
-        inbox = self._inboxes.get(key)
-        if inbox is not None and self.frame_owner.get(key) == self.node:
+        inboxes = self._inboxes.get(key)
+        if inboxes is not None and self.frame_owner.get(key) == self.node:
             self.counts["received"] += 1
-            inbox.append(ReceivedFrame(frame.frame_id, frame.data, frame.fd, now, frame.extended))
+            for inbox in inboxes:
+                inbox.append(ReceivedFrame(frame.frame_id, frame.data, frame.fd, now, frame.extended))
 
     def end_step(self, step: int) -> None:
         if step <= self._ended:

@@ -45,6 +45,11 @@
                                  # unit of count * scale); a sample whose count moved more than
                                  # max_velocity * (n - n_last) * period / scale + 1 counts from the last
                                  # delivered sample n_last is `implausible`, never delivered ([] = no check)
+    broadcast_of = ""            # fleets (orchestrator/can/fleet_routes.py): a receiving end of route X's frame
+                                 # (same frame id and sources; it sends nothing)
+    receive_faults = {}          # fault keys (drop, latency, ..., seed, silent) applied on this route's
+                                 # receiving side: its own injector on the frames it reads
+    slave = <none>               # fleets: the slave this route serves (set by the expansion)
     fault_flag = ""              # optional input ("controller.sensor_fault") receiving the flag (0/1);
                                  # routes naming the same input share it: raised while any of them is faulty
 
@@ -95,6 +100,9 @@ class RouteConfig:
     units: tuple[str, ...] = ()    # unit of each signal's physical value (DBC), "" when unknown
     extended: bool = False         # 29-bit identifier
     max_velocity: tuple[float, ...] = ()   # plausibility limit per signal (unit of count * scale per s)
+    broadcast_of: str = ""         # a receiving end of that route's frame (fleets)
+    receive_faults: FaultSpec | None = None   # injector on the receiving side
+    slave: int | None = None       # the fleet's slave this route serves
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,7 +125,8 @@ class CanConfig:
 BUS_DEFAULTS = {"interface": "virtual", "channel": "robosync", "fd": False, "mode": "lockstep", "log": "",
                 "barrier": False, "barrier_id": 0x7FF, "barrier_timeout": 5.0, "bus_options": {},
                 "auth": "none", "auth_key_env": "", "auth_key_file": ""}
-ROUTE_DEFAULTS = {"units": [], "extended": None, "max_velocity": [], "encoding": "counts", "fd": None, "period": None, "latency": 0.0, "jitter": 0.0,
+ROUTE_DEFAULTS = {"units": [], "extended": None, "max_velocity": [], "broadcast_of": "", "receive_faults": {},
+                  "slave": None, "encoding": "counts", "fd": None, "period": None, "latency": 0.0, "jitter": 0.0,
                   "drop": 0.0, "duplicate": 0.0, "reorder": 0.0, "corrupt": 0.0, "seed": 1, "silent": [],
                   "timeout": None, "max_age": None, "recovery_frames": 1, "fault_flag": ""}
 ROUTE_REQUIRED = ("name", "frame_id", "sources", "destinations", "scale")
@@ -224,6 +233,58 @@ def _check_route(route: object, key: str, bus_fd: bool, step: float | None, auth
     flag = get("fault_flag", "")
     if not isinstance(flag, str) or (flag and not VARIABLE.match(flag)):
         problems.append(Problem(f"{key}.fault_flag", 'must be "" or "instance.variable"'))
+    problems += _check_receive_faults(get("receive_faults", {}), f"{key}.receive_faults")
+    slave = get("slave")
+    if isinstance(slave, Mapping):
+        problems.append(Problem(f"{key}.slave", "per-slave tables need a [fleet] of more than one slave"))
+    elif slave is not None and not (_is_int(slave) and slave >= 1):
+        problems.append(Problem(f"{key}.slave", "must be an integer >= 1"))
+    if not isinstance(get("broadcast_of", ""), str):
+        problems.append(Problem(f"{key}.broadcast_of", "must be the name of a route"))
+    return problems
+
+
+RECEIVE_FAULT_KEYS = ("latency", "jitter", "drop", "duplicate", "reorder", "corrupt", "seed", "silent")
+
+
+def _check_receive_faults(faults: object, key: str) -> list[Problem]:
+    if not isinstance(faults, Mapping):
+        return [Problem(key, "must be a table of fault keys")]
+    problems = [Problem(f"{key}.{k}", "unknown key") for k in faults if k not in RECEIVE_FAULT_KEYS]
+    for field in ("latency", "jitter"):
+        if not (_is_number(faults.get(field, 0.0)) and faults.get(field, 0.0) >= 0):
+            problems.append(Problem(f"{key}.{field}", "must be a number of seconds >= 0"))
+    for field in PROBABILITIES:
+        if not (_is_number(faults.get(field, 0.0)) and 0.0 <= faults.get(field, 0.0) <= 1.0):
+            problems.append(Problem(f"{key}.{field}", "must be a probability in [0, 1]"))
+    if not (_is_int(faults.get("seed", 1)) and faults.get("seed", 1) >= 0):
+        problems.append(Problem(f"{key}.seed", "must be an integer >= 0"))
+    silent = faults.get("silent", [])
+    if not (isinstance(silent, (list, tuple)) and all(
+            isinstance(w, (list, tuple)) and len(w) == 2 and all(_is_number(t) for t in w) and w[0] < w[1]
+            for w in silent)):
+        problems.append(Problem(f"{key}.silent", "must be a list of [start, end] with start < end"))
+    return problems
+
+
+def _fault_spec(r: Mapping) -> FaultSpec:
+    return FaultSpec(latency=float(r.get("latency", 0.0)), jitter=float(r.get("jitter", 0.0)),
+                     drop=float(r.get("drop", 0.0)), duplicate=float(r.get("duplicate", 0.0)),
+                     reorder=float(r.get("reorder", 0.0)), corrupt=float(r.get("corrupt", 0.0)),
+                     seed=int(r.get("seed", 1)), silent=tuple((float(a), float(b)) for a, b in r.get("silent", [])))
+
+
+def _check_broadcast(routes, i: int, name: str, key: str) -> list[Problem]:
+    """A receiving end of route `name`: that route exists, sends its own frame, same id and sources."""
+    origin = next((r for r in routes if isinstance(r, Mapping) and r.get("name") == name), None)
+    if origin is None or origin is routes[i]:
+        return [Problem(f"{key}.broadcast_of", f"no other route named {name!r}")]
+    if origin.get("broadcast_of"):
+        return [Problem(f"{key}.broadcast_of", f"route {name!r} is itself a receiving end")]
+    problems = []
+    for field in ("frame_id", "sources", "extended", "fd", "scale"):
+        if routes[i].get(field) != origin.get(field):
+            problems.append(Problem(f"{key}.{field}", f"must equal that of route {name!r} (a receiving end of its frame)"))
     return problems
 
 
@@ -288,7 +349,10 @@ def validate(section: object, step: float | None = None) -> list[Problem]:
             if name in names:
                 problems.append(Problem(f"{key}.name", f"duplicate route name {name!r}"))
             names.add(name)
-        if _is_int(frame_id):
+        broadcast_of = route.get("broadcast_of", "")
+        if isinstance(broadcast_of, str) and broadcast_of:
+            problems += _check_broadcast(routes, i, broadcast_of, key)
+        elif _is_int(frame_id):
             extended = route.get("extended")
             identity = (frame_id, extended if isinstance(extended, bool) else frame_id > 0x7FF)
             if identity in ids:
@@ -320,10 +384,7 @@ def parse(section: Mapping, step: float | None = None, source: str = "") -> CanC
     routes = []
     for raw in section["route"]:
         r = {**ROUTE_DEFAULTS, **raw}
-        faults = FaultSpec(latency=float(r["latency"]), jitter=float(r["jitter"]), drop=float(r["drop"]),
-                           duplicate=float(r["duplicate"]), reorder=float(r["reorder"]),
-                           corrupt=float(r["corrupt"]), seed=int(r["seed"]),
-                           silent=tuple((float(a), float(b)) for a, b in r["silent"]))
+        faults = _fault_spec(r)
         routes.append(RouteConfig(
             name=r["name"], frame_id=int(r["frame_id"]), sources=tuple(r["sources"]),
             destinations=tuple(r["destinations"]), scale=tuple(float(s) for s in r["scale"]),
@@ -331,7 +392,8 @@ def parse(section: Mapping, step: float | None = None, source: str = "") -> CanC
             timeout=r["timeout"], max_age=r["max_age"], recovery_frames=int(r["recovery_frames"]),
             encoding=r["encoding"], fault_flag=r["fault_flag"], units=tuple(r["units"]),
             extended=int(r["frame_id"]) > 0x7FF if r["extended"] is None else bool(r["extended"]),
-            max_velocity=tuple(float(v) for v in r["max_velocity"])))
+            max_velocity=tuple(float(v) for v in r["max_velocity"]), broadcast_of=r["broadcast_of"],
+            receive_faults=_fault_spec(r["receive_faults"]) if r["receive_faults"] else None, slave=r["slave"]))
     return CanConfig(interface=bus["interface"], channel=bus["channel"], fd=bus["fd"], mode=bus["mode"],
                      log=bus["log"], barrier=bus["barrier"], barrier_id=int(bus["barrier_id"]),
                      barrier_timeout=float(bus["barrier_timeout"]), bus_options=dict(bus["bus_options"]),

@@ -224,6 +224,8 @@ class CanSession:
             return "a bus log is written (can.log)"
         if config.auth != "none":
             return "frames are authenticated (can.auth)"
+        if any(r.broadcast_of or r.receive_faults is not None for r in config.routes):
+            return "a fleet's broadcast route (one frame, several receivers)"
         return None
 
     def after_transfer(self, step: int, time: float) -> None:
@@ -247,13 +249,15 @@ class CanSession:
 class RouteChannel(Channel):
     """One route as seen by the orchestrator (the sending and/or receiving end hosted here)."""
 
-    def __init__(self, session: CanSession, index: int, sends: bool, receives: bool) -> None:
+    def __init__(self, session: CanSession, index: int, sends: bool, receives: bool,
+                 sources_here: bool = True) -> None:
         route = session.config.routes[index]
         self.session, self.index, self.route = session, index, route
         self.name = route.name
         self.sends, self.receives = sends, receives
         self.fault_key = f"can.{route.name}.fault"
-        self.sources = route.sources if sends else ()
+        # a broadcast's receiving end reads the sources (not used) so the schedule runs it after the sender
+        self.sources = route.sources if sends or (route.broadcast_of and sources_here) else ()
         self.destinations = route.destinations if receives else ()
         self._inner: CanChannel | None = None
         self._native = None          # native_channel.NativeChannels stepping this route in C
@@ -262,7 +266,7 @@ class RouteChannel(Channel):
 
     def native_support(self) -> str | None:
         reason = self.session.native_support()
-        if reason is None and not (self.sends and self.receives):
+        if reason is None and not (self.sends and self.receives):   # (a broadcast end never sends)
             reason = f"route {self.name} is only half here"
         return reason
 
@@ -353,10 +357,10 @@ def _route_channels(session: CanSession, hosted: set[str] | None) -> list[Channe
     routes: list[RouteChannel] = []
     flags: dict[str, list[RouteChannel]] = {}
     for index, route in enumerate(session.config.routes):
-        sends, receives = here(route.sources[0]), here(route.destinations[0])
+        sends, receives = here(route.sources[0]) and not route.broadcast_of, here(route.destinations[0])
         if not (sends or receives):
             continue
-        channel = RouteChannel(session, index, sends, receives)
+        channel = RouteChannel(session, index, sends, receives, here(route.sources[0]))
         routes.append(channel)
         if route.fault_flag and receives and here(route.fault_flag):
             flags.setdefault(route.fault_flag, []).append(channel)

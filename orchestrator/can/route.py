@@ -148,6 +148,8 @@ class RouteReceiver:
         self.count_rates = tuple(v * timing.period / s for v, s in zip(route.max_velocity, route.scale))
         self.last_counts: tuple[int, ...] | None = None
         self.last_delivered = -1
+        # fleets: faults of this receiving side (its own injector on the frames it reads)
+        self.injector = FaultInjector(route.receive_faults) if route.receive_faults is not None else None
         self.last_n = -1
         self.last_fresh = timing.start_time   # sample time of the newest delivered frame
         self.fault = False
@@ -232,12 +234,22 @@ class RouteReceiver:
         self.ages.append(age)
         return frame
 
+    def _arrived(self, now: float) -> list[ReceivedFrame]:
+        """The frames read from the bus, through this side's own injector when it has one."""
+        inbox = self.inbox
+        frames = list(inbox)
+        inbox.clear()
+        if self.injector is None:
+            return frames
+        for frame in frames:
+            self.injector.submit(WireFrame(frame.frame_id, frame.data, frame.fd, now, frame.extended), now)
+        return [ReceivedFrame(f.frame_id, f.data, f.fd, now, f.extended) for f in self.injector.release(now)]
+
     def receive(self, step: int, now: float) -> list[float] | None:
         self.transport.poll(step, now)
         newest = None
-        inbox = self.inbox
-        while inbox:
-            frame = self._judge(inbox.popleft(), now)
+        for received in self._arrived(now):
+            frame = self._judge(received, now)
             if frame is not None:
                 newest = frame
         if self.fault and self._prev_now is not None:
@@ -257,7 +269,10 @@ class RouteReceiver:
 
     def statistics(self) -> dict:
         age = percentiles(self.ages)
-        extra = self.auth_counts if self.authenticator is not None else {}
+        extra = dict(self.auth_counts) if self.authenticator is not None else {}
+        if self.injector is not None:
+            extra["injected"] = dict(self.injector.counts)
+            extra["in_flight"] = self.injector.pending()
         return {**self.counts, **extra, "fault": int(self.fault), "fault_time": self.fault_time,
                 "age_p50": age["p50"], "age_p99": age["p99"], "age_max": age["max"]}
 
@@ -316,6 +331,7 @@ class CanChannel(Channel):
 
     def statistics(self) -> dict:
         stats: dict = {"frame_id": self.route.frame_id, "extended": self.route.extended, "fd": self.route.fd,
+                       **({"slave": self.route.slave} if self.route.slave is not None else {}),
                        "authenticated": self.codec.authenticated, "period": self.timing.period}
         if self.sender is not None:
             stats["sender"] = self.sender.statistics()
@@ -368,7 +384,7 @@ def build_channels(config: CanConfig, step_size: float, start_time: float = 0.0,
         slack = 1 if config.mode == "realtime" else 0
         channels = []
         for route in config.routes:
-            sends = hosted is None or instance_of(route.sources[0]) in hosted
+            sends = (hosted is None or instance_of(route.sources[0]) in hosted) and not route.broadcast_of
             receives = hosted is None or instance_of(route.destinations[0]) in hosted
             channels.append(CanChannel(route, transport, step_size=step_size, start_time=start_time, sends=sends,
                                        receives=receives, clock=clock, slack_periods=slack, key=key))
