@@ -2,7 +2,14 @@
 
     orchestrator sweep scenarios/flex1.toml --grid controller.k0=20:110:10 --grid controller.mu2=5,50
 
-`a:b:n` is n values from a to b inclusive, `x,y,z` a list. Each run is `run_one` (an importable function:
+`a:b:n` is n values from a to b inclusive, `x,y,z` a list. A reference `can.route.<route>.<key>` sets a key of
+a `[[can.route]]` of the scenario (fault studies: drop, latency, jitter, duplicate, corrupt, ...; also
+`can.route.<route>.slave.<K>.<key>` in a fleet), e.g.
+
+    orchestrator sweep scenarios/flex1_can.toml --grid can.route.master_encoders.drop=0,0.1,0.3 \
+        --grid can.route.master_encoders.latency=0:0.004:5      # heat map: drop x latency
+
+ Each run is `run_one` (an importable function:
 Dask worker processes are spawned) writing into its own directory `run-0000/`... under the sweep's output
 directory (default `results/<scenario>-sweep/`). The embedded cluster is a `LocalCluster` on 127.0.0.1
 (processes, `workers` of them, one thread each); `scheduler=ADDRESS` uses an existing cluster instead.
@@ -97,8 +104,47 @@ def combinations(axes: Sequence[GridAxis]) -> list[dict[str, object]]:
     return [dict(zip(names, values)) for values in itertools.product(*(a.values for a in axes))]
 
 
+SECTION_PREFIX = "can."
+
+
 def overrides_of(parameters: dict[str, object]) -> list[str]:
-    return [f"{reference}={_value_text(value)}" for reference, value in parameters.items()]
+    """The `--set` overrides of the parameters that name instance variables (not `can.` section keys)."""
+    return [f"{reference}={_value_text(value)}" for reference, value in parameters.items()
+            if not reference.startswith(SECTION_PREFIX)]
+
+
+def section_parameters(parameters: dict[str, object], overrides: Sequence[str] = ()) -> dict[str, object]:
+    """The swept (and fixed --set) values that name `[can]` keys."""
+    from .scenario import parse_value
+    out = {}
+    for text in overrides:
+        reference, eq, value = text.partition("=")
+        if eq and reference.strip().startswith(SECTION_PREFIX):
+            out[reference.strip()] = parse_value(value.strip(), f"--set {text}")
+    out.update({k: v for k, v in parameters.items() if k.startswith(SECTION_PREFIX)})
+    return out
+
+
+def _set_can_key(scenario, reference: str, value) -> None:
+    """`can.route.<name>.<key>[.<key>...] = value` into the scenario's [can] table.
+
+    A private helper of the sweep (the orchestrator's general dotted-path override is not there yet)."""
+    table = scenario.extra_sections.get("can")
+    parts = reference.split(".")
+    if not isinstance(table, dict):
+        raise ScenarioError(str(scenario.file), reference, "the scenario has no [can] section")
+    if len(parts) < 4 or parts[1] != "route":
+        raise ScenarioError(str(scenario.file), reference, "expected can.route.<route name>.<key>")
+    routes = [r for r in table.get("route", []) if isinstance(r, dict) and r.get("name") == parts[2]]
+    if not routes:
+        names = ", ".join(str(r.get("name")) for r in table.get("route", []) if isinstance(r, dict))
+        raise ScenarioError(str(scenario.file), reference, f"no [[can.route]] named '{parts[2]}' (routes: {names})")
+    node = routes[0]
+    for part in parts[3:-1]:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ScenarioError(str(scenario.file), reference, f"'{part}' is not a table")
+    node[parts[-1]] = value      # the [can] schema checks key and value when the run is built
 
 
 def _value_text(value) -> str:
@@ -137,6 +183,8 @@ def load_for_run(request: RunRequest):
         scenario.fleet.slaves = request.slaves
     scenario.write_csv = request.write_csv
     scenario.write_plots = request.plots
+    for reference, value in section_parameters(request.parameters, request.overrides).items():
+        _set_can_key(scenario, reference, value)
     return scenario
 
 
@@ -147,7 +195,8 @@ def run_one(request: RunRequest) -> dict:
     try:
         scenario = load_for_run(request)
         result, memory, summary = run_scenario(scenario, Path(request.output_dir),
-                                               [*request.overrides, *overrides_of(request.parameters)])
+                                               [*_instance_overrides(request.overrides),
+                                                *overrides_of(request.parameters)])
     except OrchestratorError as e:
         return {**row, **_failure(str(e))}
     row.update(metric_columns(summary["metrics"]))
@@ -157,6 +206,10 @@ def run_one(request: RunRequest) -> dict:
         return {**row, **_failure(str(result.error))}
     row.update(classify(row, request.growth_limit))
     return row
+
+
+def _instance_overrides(overrides: Sequence[str]) -> list[str]:
+    return [o for o in overrides if not o.strip().startswith(SECTION_PREFIX)]
 
 
 def _failure(message: str) -> dict:
@@ -250,7 +303,7 @@ def check_requests(requests: Sequence[RunRequest]) -> None:
     """Every combination validated before any run starts (unknown instance or variable, bad value type...)."""
     from .execution import prepare
     for request in requests:
-        prepare(load_for_run(request), [*request.overrides, *overrides_of(request.parameters)])
+        prepare(load_for_run(request), [*_instance_overrides(request.overrides), *overrides_of(request.parameters)])
 
 
 def run_sweep(scenario_file: Path, axes: Sequence[GridAxis], output_dir: Path | None = None,
@@ -456,7 +509,7 @@ def draw_heatmap(path: Path, rows: Sequence[dict], x_axis: GridAxis, y_axis: Gri
     from matplotlib.patches import Patch
     values, states = heatmap_cells(rows, x_axis, y_axis)
     finite = values[np.isfinite(values) & (values > 0)]
-    fig, ax = plt.subplots(figsize=(max(6.0, 0.7 * len(x_axis.values) + 2.5), max(3.0, 0.6 * len(values) + 2.0)))
+    fig, ax = plt.subplots(figsize=(max(7.5, 0.7 * len(x_axis.values) + 2.5), max(3.0, 0.6 * len(values) + 2.0)))
     norm = LogNorm(vmin=finite.min(), vmax=max(finite.max(), finite.min() * 1.0001)) if finite.size else None
     image = ax.imshow(np.where(np.isfinite(values) & (values > 0), values, np.nan), origin="lower", aspect="auto",
                       cmap="viridis", norm=norm)
