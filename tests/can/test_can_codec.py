@@ -121,3 +121,32 @@ def test_message_without_crc_is_refused():
 def test_too_many_joints_for_classic():
     with pytest.raises(DbcLayoutError):
         dbc.render_dbc([spec(scales=(1.0, 1.0, 1.0))])
+
+
+@pytest.mark.parametrize("fd,joints,authenticated", [(False, 1, False), (False, 2, False), (True, 4, False),
+                                                     (True, 15, False), (True, 14, True)])
+def test_the_precompiled_codec_equals_cantools_frame_for_frame(fd, joints, authenticated):
+    """The codec packs counts itself (layout read from cantools once): every frame equals what cantools
+    encodes from the same DBC message, and cantools decodes the codec's frames to the same counts."""
+    import random
+    from orchestrator.can.auth import FrameAuthenticator
+    from orchestrator.can.codec import codec_for
+    from orchestrator.can.crc import crc8_sae_j1850
+    from orchestrator.can.dbc import MessageSpec
+    codec = codec_for(MessageSpec("M", 0x123, fd, (1e-3,) * joints, authenticated=authenticated))
+    assert codec.slots is not None
+    key = FrameAuthenticator(bytes(range(16)), 0x123, False) if authenticated else None
+    rng = random.Random(7)
+    for n in range(300):
+        counts = [rng.randint(-codec.count_max, codec.count_max) for _ in range(joints)]
+        data, saturated = codec.encode(counts, n & 0xFF, authenticator=key, freshness=n)
+        values = {f"Joint{j + 1}": c for j, c in enumerate(counts)} | {"Seq": n & 0xFF, "Crc": 0}
+        if authenticated:
+            values["Mac"] = int.from_bytes(key.mac(n, data), "little")
+        reference = bytearray(codec.message.encode(values, scaling=False, padding=False, strict=False))
+        reference[-1] = crc8_sae_j1850(reference[:-1])
+        assert data == bytes(reference) and saturated == 0
+        raw = codec.message.decode(data, decode_choices=False, scaling=False)
+        decoded = codec.decode(data)
+        assert list(decoded.counts) == [raw[f"Joint{j + 1}"] for j in range(joints)] == counts
+        assert decoded.seq == raw["Seq"] == n & 0xFF
