@@ -93,6 +93,25 @@ class FrameCodec:
         """
         if len(counts) != self.joints:
             raise EncodeRangeError(f"{self.message.name}: {len(counts)} counts for {self.joints} joints")
+        if self.authenticated and authenticator is None:
+            raise EncodeRangeError(f"{self.message.name}: an authenticated frame needs the key")
+        if self.slots is not None:                   # precompiled layout (no per-frame cantools)
+            data = bytearray(self.length)
+            saturated = 0
+            limit, sentinel = self.count_max, self.sentinel
+            for (first, width), count in zip(self.slots, counts):
+                count = int(count)
+                if count > limit or count < -limit:
+                    if not saturate:
+                        raise EncodeRangeError(f"{self.message.name}: {count} outside +-{limit}")
+                    count = sentinel
+                    saturated += 1
+                data[first:first + width] = count.to_bytes(width, "little", signed=True)
+            data[-2] = seq & 0xFF
+            if authenticator is not None and self.authenticated:
+                authenticator.seal(freshness, data)
+            data[-1] = crc8_sae_j1850(data[:-1])
+            return bytes(data), saturated
         values = {SEQ_SIGNAL: seq & 0xFF, CRC_SIGNAL: 0}
         if self.authenticated:
             if authenticator is None:
@@ -108,13 +127,7 @@ class FrameCodec:
                 count = self.sentinel
                 saturated += 1
             values[name] = count
-        if self.slots is not None:
-            data = bytearray(self.length)
-            for (first, width), name in zip(self.slots, self.names):
-                data[first:first + width] = values[name].to_bytes(width, "little", signed=True)
-            data[-2] = seq & 0xFF
-        else:
-            data = bytearray(self.message.encode(values, scaling=False, padding=False, strict=False))
+        data = bytearray(self.message.encode(values, scaling=False, padding=False, strict=False))
         if self.authenticated:
             authenticator.seal(freshness, data)
         data[-1] = crc8_sae_j1850(memoryview(data)[:-1])
@@ -129,7 +142,7 @@ class FrameCodec:
         """Counts and counter of `data`; raises LengthError, CrcError or CountRangeError."""
         if len(data) != self.length:
             raise LengthError(f"{self.message.name}: {len(data)} bytes, expected {self.length}")
-        if crc8_sae_j1850(memoryview(data)[:-1]) != data[-1]:
+        if crc8_sae_j1850(data[:-1]) != data[-1]:
             raise CrcError(f"{self.message.name}: CRC mismatch")
         if self.slots is not None:
             counts = tuple(int.from_bytes(data[first:first + width], "little", signed=True)

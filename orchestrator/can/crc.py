@@ -19,13 +19,40 @@ def _table() -> bytes:
 TABLE = _table()
 
 
-def crc8_sae_j1850(data: bytes | bytearray | memoryview) -> int:
-    """CRC-8 SAE J1850 of `data`."""
+def crc8_python(data: bytes | bytearray | memoryview) -> int:
+    """CRC-8 SAE J1850 of `data` (table driven, pure Python)."""
     crc = INIT
     table = TABLE
     for byte in data:
         crc = table[crc ^ byte]
     return crc ^ XOROUT
+
+
+def _native_crc():
+    """The same CRC from the native library (one C call per frame, ~6x faster on 63 bytes), else None."""
+    try:
+        from orchestrator.native import LIBRARY
+        import ctypes
+        if not LIBRARY.is_file():
+            return None
+        function = ctypes.CDLL(str(LIBRARY)).stepper_crc8
+    except (OSError, AttributeError, ImportError):
+        return None
+    function.restype = ctypes.c_int
+    function.argtypes = [ctypes.c_char_p, ctypes.c_int32]
+    if function(bytes(range(9)), 9) != crc8_python(bytes(range(9))):
+        return None
+    return function
+
+
+_NATIVE = _native_crc()
+
+
+def crc8_sae_j1850(data: bytes | bytearray | memoryview) -> int:
+    """CRC-8 SAE J1850 of `data` (the native library's when built, else crc8_python)."""
+    if _NATIVE is not None and len(data) > 8:
+        return _NATIVE(bytes(data), len(data))
+    return crc8_python(data)
 
 
 def crc8_bitwise(data: bytes | bytearray | memoryview) -> int:

@@ -11,7 +11,7 @@
 #define TIME_EPS 1e-9
 #define NO_SAMPLE INT64_MIN
 
-static uint8_t crc8_sae_j1850(const uint8_t *data, int32_t length)
+uint8_t can_crc8(const uint8_t *data, int32_t length)
 {
     uint8_t crc = 0xFF;
     for (int32_t i = 0; i < length; i++) {
@@ -57,13 +57,13 @@ static void encode(const NativeRoute *r, const int64_t *counts, int64_t seq, uin
             data[j * bytes + b] = (uint8_t)(raw >> (8 * b));
     }
     data[r->length - 2] = (uint8_t)(seq & 0xFF);
-    data[r->length - 1] = crc8_sae_j1850(data, r->length - 1);
+    data[r->length - 1] = can_crc8(data, r->length - 1);
 }
 
 /* 0: valid (counts, seq filled); else the receiver counter that refuses it */
 static int decode(const NativeRoute *r, const uint8_t *data, int32_t *counts, int64_t *seq)
 {
-    if (crc8_sae_j1850(data, r->length - 1) != data[r->length - 1])
+    if (can_crc8(data, r->length - 1) != data[r->length - 1])
         return RX_CRC_ERRORS;
     int32_t bytes = r->count_bits / 8;
     int64_t sentinel = -((int64_t)1 << (r->count_bits - 1));

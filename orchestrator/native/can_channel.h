@@ -62,6 +62,9 @@ typedef struct {
     int64_t bus_frames;                      /* frames put on (and read from) the bus */
 } NativeRoute;
 
+/* CRC-8 SAE J1850 (poly 0x1D, init 0xFF, xorout 0xFF), as orchestrator/can/crc.py. */
+uint8_t can_crc8(const uint8_t *data, int32_t length);
+
 /* Reset the run state (not the configuration). */
 void can_route_reset(NativeRoute *r);
 

@@ -307,6 +307,12 @@ STEPPER_EXPORT int stepper_advance(NativeSystem *s, int64_t n_begin, int64_t n_e
     return 0;
 }
 
+/* CRC-8 SAE J1850 for the Python codec (orchestrator/can/crc.py), one call per frame. */
+STEPPER_EXPORT int stepper_crc8(const uint8_t *data, int32_t length)
+{
+    return can_crc8(data, length);
+}
+
 /* Fresh run state of every CAN route (before the first transfer). */
 STEPPER_EXPORT void stepper_reset_routes(NativeSystem *s)
 {

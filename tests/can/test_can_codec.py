@@ -150,3 +150,13 @@ def test_the_precompiled_codec_equals_cantools_frame_for_frame(fd, joints, authe
         decoded = codec.decode(data)
         assert list(decoded.counts) == [raw[f"Joint{j + 1}"] for j in range(joints)] == counts
         assert decoded.seq == raw["Seq"] == n & 0xFF
+
+
+def test_the_native_crc_equals_the_python_table_and_the_bitwise_reference():
+    from orchestrator.can import crc
+    if crc._NATIVE is None:
+        pytest.fail("build/native/libstepper.so is missing: run `make native` first")
+    rng = random.Random(3)
+    for length in range(0, 65):
+        data = bytes(rng.randrange(256) for _ in range(length))
+        assert crc._NATIVE(data, length) == crc.crc8_python(data) == crc8_bitwise(data)
