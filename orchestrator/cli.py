@@ -224,7 +224,10 @@ def _command_hil(args) -> int:
         jitter = t.get("period_jitter", {})
         print(f"node {node['node']} ({', '.join(node['instances'])}): period jitter p50 {jitter.get('p50_us', 0):.1f} us, "
               f"p99 {jitter.get('p99_us', 0):.1f} us, max {jitter.get('max_us', 0):.1f} us; "
-              f"deadline misses {t.get('deadline_misses')} of {t.get('points')}")
+              f"deadline misses {t.get('deadline_misses')} of {t.get('points')}"
+              f" ({100 * t.get('missed_fraction', 0):.2f} %); SCHED_FIFO "
+              f"{'granted' if t.get('realtime', {}).get('sched_fifo') else 'not granted'}, mlockall "
+              f"{'granted' if t.get('realtime', {}).get('mlockall') else 'not granted'}")
     for route, latency in summary["hil"]["frame_latency"].items():
         print(f"route {route}: frame latency p50 {latency['p50_us']:.1f} us, p99 {latency['p99_us']:.1f} us "
               f"({latency['delivered']} frames delivered)")

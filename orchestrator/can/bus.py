@@ -215,6 +215,30 @@ class DrainTransport(Transport):
         return self._drain()
 
 
+class NodeTransport(DrainTransport):
+    """Whatever has arrived, in one node of several (orchestrator hil, real time): a route whose both ends
+    live in this node gets its frames at once (not a period later through the interface's loopback), and
+    the looped-back copies of this node's own frames are dropped."""
+
+    def __init__(self, bus: can.BusABC, log: BusLog | None = None, *, node: int,
+                 frame_owner: Mapping[FrameKey, int]) -> None:
+        super().__init__(bus, log)
+        self.node = node
+        self.frame_owner = dict(frame_owner)
+
+    def _sent(self, frame: WireFrame, now: float) -> None:
+        key = (frame.frame_id, frame.extended)
+        inboxes = self._inboxes.get(key)
+        if inboxes is not None:
+            self.counts["received"] += 1
+            for inbox in inboxes:
+                inbox.append(ReceivedFrame(frame.frame_id, frame.data, frame.fd, now, frame.extended))
+
+    def _collect(self, step: int) -> list[can.Message]:
+        return [m for m in self._drain()
+                if self.frame_owner.get((m.arbitration_id, bool(m.is_extended_id))) != self.node]
+
+
 class BarrierTransport(Transport):
     """Lockstep across processes: each node sends a marker (its id, the step) after its
     sends of a step; `poll(step)` waits until every peer's marker of that step arrived.

@@ -24,6 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 
 TIME_EPS = 1e-9  # s: a due time within this of a communication point counts as reached
+DRAW_BLOCK = 1024   # rows drawn at once (numpy fills them in the order single calls would)
 INJECTED = ("submitted", "dropped", "corrupted", "duplicated", "reordered", "silenced")   # FaultInjector.counts
 
 
@@ -56,6 +57,8 @@ class FaultInjector:
     def __init__(self, spec: FaultSpec) -> None:
         self.spec = spec
         self.rng = np.random.default_rng(spec.seed)
+        self._draws = np.zeros((0, 6))      # rows drawn ahead in blocks: the same stream as rng.random(6) per frame
+        self._next = 0
         self._queue: list[tuple[float, int, WireFrame]] = []
         self._order = 0
         self._held: WireFrame | None = None
@@ -69,7 +72,10 @@ class FaultInjector:
     def submit(self, frame: WireFrame, now: float) -> None:
         spec = self.spec
         self.counts["submitted"] += 1
-        u = self.rng.random(6)
+        if self._next >= len(self._draws):
+            self._draws, self._next = self.rng.random((DRAW_BLOCK, 6)).tolist(), 0
+        u = self._draws[self._next]
+        self._next += 1
         if any(start <= now < end for start, end in spec.silent):
             self.counts["silenced"] += 1
             return

@@ -38,6 +38,8 @@ from .errors import HilError
 from .integration import FaultFlagChannel, NodeLayout, RouteChannel, resolve_section, section_hook
 
 TIMING_NAME = "timing.json"
+SERIES_NAME = "timing.npz"       # per point: periods, work; per delivered frame: ages (for the histograms)
+TIMING_PLOT = "hil_timing.png"
 NODE_LOG = "node.log"
 
 
@@ -144,6 +146,11 @@ def run_node(spec: dict) -> int:
               "error": None if result.error is None else str(result.error)}
     if layout.session is not None and layout.session.pacer is not None:
         timing.update(layout.session.pacer.statistics())
+        series = layout.session.pacer.series()
+        for channel in layout.session.channels or ():
+            if channel.receiver is not None:
+                series[f"age:{channel.route.name}"] = np.asarray(channel.receiver.ages, dtype=float)
+        np.savez(output / SERIES_NAME, **series)
     write_json_atomically(output / TIMING_NAME, timing)
     if not result.completed:
         print(f"node {node}: error: {result.error}", file=sys.stderr)
@@ -234,6 +241,12 @@ def run_hil(scenario, output_dir: Path | None = None, overrides: list[str] = (),
         summary = {}                         # a node died before recording: its failure says why
     if summary:
         summary["hil"]["mode"] = "lockstep" if lockstep else "realtime"
+        if not lockstep:
+            from .merge import write_timing_plot
+            plot = write_timing_plot([Path(spec["output"]) for spec in specs], directory / TIMING_PLOT,
+                                     settings.step)
+            if plot is not None:
+                summary["hil"]["timing_plot"] = plot.name
         write_json_atomically(directory / SUMMARY_NAME, summary)
     if failures:
         raise HilError("; ".join(failures) + f" (node results and logs in {directory / 'nodes'})")

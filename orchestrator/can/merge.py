@@ -116,3 +116,36 @@ def _read_json(path: Path) -> dict:
         return json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return {}
+
+
+def write_timing_plot(node_dirs: list[Path], path: Path, step: float) -> Path | None:
+    """Histograms of the wake-up period per node and of the frame latency per route (hil, real time)."""
+    series = []
+    for directory in node_dirs:
+        try:
+            with np.load(directory / "timing.npz") as data:
+                series.append((directory.name, {k: data[k] for k in data.files}))
+        except (OSError, ValueError):
+            continue
+    if not series:
+        return None
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (periods, latency) = plt.subplots(1, 2, figsize=(11, 4))
+    for name, data in series:
+        if len(data.get("period", ())):
+            periods.hist(data["period"] * 1e6, bins=100, histtype="step", log=True, label=name)
+        for key in data:
+            if key.startswith("age:") and len(data[key]):
+                latency.hist(data[key] * 1e6, bins=100, histtype="step", log=True, label=key[4:])
+    periods.axvline(step * 1e6, color="black", linestyle="--", linewidth=1, label="period")
+    latency.axvline(step * 1e6, color="black", linestyle="--", linewidth=1, label="one period")
+    periods.set(xlabel="interval between wake-ups [us]", ylabel="points", title="period per node")
+    latency.set(xlabel="frame age at the receiving point [us]", ylabel="frames", title="frame latency per route")
+    periods.legend(fontsize=8)
+    latency.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

@@ -39,7 +39,7 @@ import math
 from collections.abc import Callable, Collection, Mapping, Sequence
 
 from .auth import FrameAuthenticator, load_key
-from .bus import TRANSPORTS, BarrierTransport, BusLog, ReceivedFrame, Transport, open_bus
+from .bus import TRANSPORTS, BarrierTransport, BusLog, NodeTransport, ReceivedFrame, Transport, open_bus
 from .codec import FrameCodec, codec_for
 from .config import CanConfig, RouteConfig
 from .dbc import MessageSpec, render_dbc
@@ -134,12 +134,14 @@ class RouteReceiver:
                 "auth_errors", "duplicates", "out_of_order", "implausible", "late", "missing", "timeouts")
 
     def __init__(self, route: RouteConfig, codec: FrameCodec, transport: Transport, timing: RouteTiming,
-                 slack_periods: int = 0, authenticator: FrameAuthenticator | None = None) -> None:
+                 slack_periods: int = 0, authenticator: FrameAuthenticator | None = None,
+                 sender_phase: float = 0.0) -> None:
         self.route = route
         self.codec = codec
         self.transport = transport
         self.timing = timing
         self.slack_periods = slack_periods
+        self.sender_phase = sender_phase      # hil: the sending node samples this long after t0 + n * period
         self.authenticator = authenticator
         self.inbox = transport.register(rx_id=(route.frame_id, route.extended))
         self.counts = dict.fromkeys(self.COUNTERS, 0)
@@ -222,7 +224,7 @@ class RouteReceiver:
             floor = n - SEQ_MODULO
             self._seen = {s for s in self._seen if s > floor}
             self._gaps = {s for s in self._gaps if s > floor}
-        age = now - self.timing.sample_time(n)
+        age = now - (self.timing.sample_time(n) + self.sender_phase)
         if age > self.timing.max_age + TIME_EPS:
             counts["late"] += 1
             self.valid_run = 0
@@ -294,7 +296,7 @@ class CanChannel(Channel):
 
     def __init__(self, route: RouteConfig, transport: Transport, *, step_size: float, start_time: float = 0.0,
                  sends: bool = True, receives: bool = True, clock: Callable[[], float] | None = None,
-                 slack_periods: int = 0, key: bytes | None = None) -> None:
+                 slack_periods: int = 0, key: bytes | None = None, sender_phase: float = 0.0) -> None:
         self.route = route
         self.name = route.name
         self.sources = route.sources
@@ -308,7 +310,7 @@ class CanChannel(Channel):
         authenticator = None if key is None else FrameAuthenticator(key, route.frame_id, route.extended)
         self.sender = RouteSender(route, self.codec, transport, self.timing, authenticator) if sends else None
         self.receiver = RouteReceiver(route, self.codec, transport, self.timing, slack_periods,
-                                      authenticator) if receives else None
+                                      authenticator, sender_phase) if receives else None
         transport.acquire()
         self._closed = False
 
@@ -378,6 +380,10 @@ def build_channels(config: CanConfig, step_size: float, start_time: float = 0.0,
             transport: Transport = BarrierTransport(bus, log, node=node, peers=nodes.keys(), frame_owner=owner,
                                                     marker_id=config.barrier_id, timeout=config.barrier_timeout)
             transport.handshake(handshake_timeout)
+        elif nodes is not None and node is not None:
+            owner = {(r.frame_id, r.extended): n for r in config.routes for n, hosted in nodes.items()
+                     if instance_of(r.sources[0]) in hosted}
+            transport = NodeTransport(bus, log, node=node, frame_owner=owner)
         else:
             transport = TRANSPORTS[config.mode](bus, log)
         hosted = None if nodes is None else set(nodes[node])
@@ -386,8 +392,15 @@ def build_channels(config: CanConfig, step_size: float, start_time: float = 0.0,
         for route in config.routes:
             sends = (hosted is None or instance_of(route.sources[0]) in hosted) and not route.broadcast_of
             receives = hosted is None or instance_of(route.destinations[0]) in hosted
+            phase = 0.0
+            if config.mode == "realtime" and nodes is not None:   # realtime.Pacer: followers wake later
+                from .realtime import PHASE
+                sender = next((k for k, members in nodes.items() if instance_of(route.sources[0]) in members), None)
+                phase = 0.0 if sender == min(nodes) else PHASE * RouteTiming(route, step_size, start_time).period \
+                    / RouteTiming(route, step_size, start_time).period_steps
             channels.append(CanChannel(route, transport, step_size=step_size, start_time=start_time, sends=sends,
-                                       receives=receives, clock=clock, slack_periods=slack, key=key))
+                                       receives=receives, clock=clock, slack_periods=slack, key=key,
+                                       sender_phase=phase))
     except BaseException:
         bus.shutdown()
         if log is not None:
