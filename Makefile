@@ -21,7 +21,7 @@ FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
 ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
-.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench
+.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench bench-hil
 all: fmus
 
 venv: $(STAMP)
@@ -94,6 +94,10 @@ test: system-deps fmus asan-fmus ctests host native c-loop
 
 bench: system-deps fmus native c-loop
 	$(PY) benchmarks/run_all.py
+
+# Real-time hil at 2 kHz (issue 13), 60 s per scenario idle and beside a CPU-bound process (not a test).
+bench-hil: system-deps fmus native
+	$(PY) benchmarks/bench_hil.py
 
 clean:
 	rm -rf build fmus/dist results

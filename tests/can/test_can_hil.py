@@ -100,6 +100,9 @@ def test_flex1_hil_2_s_at_2_khz_merges_and_tracks_the_lockstep_run(tmp_path):
         timing = node["timing"]
         assert node["status"] == "completed" and timing["points"] == steps + 1
         assert 0 <= timing["deadline_misses"] <= steps
+        assert timing["missed_fraction"] == pytest.approx(timing["deadline_misses"] / steps)
+        assert {"sched_fifo", "mlockall", "gc_frozen"} <= set(timing["realtime"])      # granted or not, said
+        _sane(timing["work"])
         _sane(timing["period_jitter"])
         _sane(timing["wake_lateness"])
     for route in ("master_encoders", "slave_encoders"):
@@ -107,6 +110,8 @@ def test_flex1_hil_2_s_at_2_khz_merges_and_tracks_the_lockstep_run(tmp_path):
         _sane(latency)
         assert latency["delivered"] > (0.5 * steps if misses <= 0.05 else 0)
     assert "period jitter" in run.stdout and "frame latency" in run.stdout
+    plot = output / summary["hil"]["timing_plot"]
+    assert plot.name == "hil_timing.png" and plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_a_node_whose_peer_never_appears_gives_up_with_a_clear_message(tmp_path):
