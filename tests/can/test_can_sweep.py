@@ -63,3 +63,22 @@ def test_a_sweep_naming_an_unknown_route_is_refused(flex1_can, tmp_path, capsys)
                  str(tmp_path / "bad"), "--stop-time", "0.01"])
     err = capsys.readouterr().err
     assert code != 0 and "no [[can.route]] named 'no_such_route'" in err and "Traceback" not in err, err
+
+
+def test_a_fleet_sweep_sets_one_slaves_faults(tmp_path):
+    """`--grid can.route.master_encoders.slave.3.drop=...` on scenarios/flex1_can_fleet.toml reaches slave 3's
+    receiving end of the master broadcast only."""
+    from orchestrator.execution import prepare
+    from orchestrator.sweep import RunRequest, load_for_run
+    text = (ROOT / "scenarios" / "flex1_can_fleet.toml").read_text(encoding="utf-8")
+    path = tmp_path / "fleet.toml"
+    path.write_text(text.replace('fmu = "../fmus/', f'fmu = "{(ROOT / "fmus").as_posix()}/'), encoding="utf-8")
+    request = RunRequest(0, str(path), {"can.route.master_encoders.slave.3.drop": 0.5,
+                                        "can.route.slave_encoders.latency": 0.001}, (), str(tmp_path / "run"))
+    scenario = load_for_run(request)
+    prepare(scenario)
+    routes = {r["name"]: r for r in scenario.extra_sections["can"]["route"]}
+    assert routes["master_encoders3"]["receive_faults"] == {"drop": 0.5, "seed": 33}
+    assert all("receive_faults" not in routes[f"master_encoders{k}"] for k in (1, 2, 4))
+    # the route's latency for every slave, except slave 4 whose own [can.route.slave.4] table wins
+    assert [routes[f"slave_encoders{k}"]["latency"] for k in range(1, 5)] == [0.001, 0.001, 0.001, 0.0005]
