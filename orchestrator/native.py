@@ -82,7 +82,14 @@ class _System(ctypes.Structure):
                 ("operation_blocks", ctypes.POINTER(ctypes.c_int32)), ("copies", ctypes.POINTER(_Copy)),
                 ("failure", _Failure), ("routes", ctypes.c_void_p), ("n_routes", ctypes.c_int32),
                 ("n_flags", ctypes.c_int32), ("flags", ctypes.c_void_p),
-                ("fault_columns", ctypes.POINTER(ctypes.c_int32)), ("n_fault_columns", ctypes.c_int32)]
+                ("fault_columns", ctypes.POINTER(ctypes.c_int32)), ("n_fault_columns", ctypes.c_int32),
+                ("callback", ctypes.c_void_p), ("fault_values", ctypes.POINTER(ctypes.c_double))]
+
+
+CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int32, ctypes.c_int64)
+OPERATION_CALLBACK = 3
+FAILED_CALLBACK = 4
+CALLBACK_ROWS = 16        # rows per call when Python callbacks run (hil nodes: short pauses between points)
 
 
 _STRUCTS = (_System, _Instance, _Block, _Operation, _Copy, _Probe, _Failure)
@@ -123,21 +130,26 @@ def load_library(path: Path = LIBRARY) -> ctypes.CDLL | None:
     return lib
 
 
+def callback_reason(execution) -> str | None:
+    """Why the CAN routes (and their hooks) run as Python callbacks inside the C loop, None when they run in C.
+
+    The CAN routes that the native channel cannot step (other processes, a real bus, a log, authentication)
+    keep their Python code; the C loop calls it at its place in the schedule and steps the FMUs itself."""
+    reasons = [getattr(ch, "native_support")() for ch in execution.system.channels]
+    reasons += [getattr(h, "native_support")() for h in execution.system.after_transfer]
+    return next((r for r in reasons if r is not None), None)
+
+
 def why_not_native(execution) -> str | None:
     """None if `execution` can step natively, else the reason it steps in Python."""
     from .fmu import FmuSlave
     if not getattr(execution.settings, "native", True):
         return "turned off"
     for channel in execution.system.channels:
-        support = getattr(channel, "native_support", None)
-        if support is None:
+        if getattr(channel, "native_support", None) is None:
             return f"the system has channels ({type(channel).__name__}) that act at every step in Python"
-        reason = support()
-        if reason is not None:
-            return f"CAN routes step in Python: {reason}"
     for hook in execution.system.after_transfer:
-        support = getattr(hook, "native_support", None)
-        if support is None or support() is not None:
+        if getattr(hook, "native_support", None) is None:
             return "the system has after-transfer hooks"
     if not all(isinstance(slave, FmuSlave) for slave in execution._order):
         return "not every instance is an FmuSlave"
@@ -181,13 +193,17 @@ class NativeLoop:
             instances[i].component = slave.fmu.component
             instances[i].do_step = _address(getattr(slave.fmu.dll, slave.step_function))
         self.can = None
-        if execution.system.channels:
+        self.callback_reason = callback_reason(execution)
+        if execution.system.channels and self.callback_reason is None:
             from .can.native_channel import NativeChannels
             offsets = [b["offsets"] for b in plan["blocks"]]
             self.can = NativeChannels(execution, lambda slot: (slot.block, offsets[slot.block][slot.slot]))
+        self._callbacks: list[Callable[[int], None]] = []
+        self._error: BaseException | None = None
+        self.fault_values = np.zeros(max(1, len(execution._fault_names)))
         operations, operation_blocks, copies = self._operations(plan["operations"])
         probes = (_Probe * max(1, len(plan["recorded"])))(*(_Probe(*p) for p in plan["recorded"]))
-        n_faults = self.can.n_fault_columns if self.can is not None else 0
+        n_faults = len(execution._fault_names)
         self.rows = np.zeros((ROW_CAPACITY, len(plan["recorded"]) + n_faults))
         s = execution.settings
         self.system = _System(t0=s.start_time, h=s.step, total_steps=execution.total_steps,
@@ -202,6 +218,13 @@ class NativeLoop:
             self.system.routes, self.system.n_routes = ctypes.addressof(can.routes), can.n_routes
             self.system.flags, self.system.n_flags = ctypes.addressof(can.flags), can.n_flags
             self.system.fault_columns, self.system.n_fault_columns = can.fault_columns, can.n_fault_columns
+        elif n_faults:                            # fault columns from the Python channels (callbacks)
+            columns = (ctypes.c_int32 * n_faults)(*(-1 - k for k in range(n_faults)))
+            self._keep.append(columns)
+            self.system.fault_columns, self.system.n_fault_columns = columns, n_faults
+        self._callback = CALLBACK(self._run_callback)
+        self.system.callback = ctypes.cast(self._callback, ctypes.c_void_p).value
+        self.system.fault_values = self.fault_values.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
         self._keep += [blocks, instances, operations, operation_blocks, copies, probes]
         self._ref = ctypes.byref(self.system)
         lib.stepper_reset_routes(self._ref)
@@ -223,9 +246,36 @@ class NativeLoop:
         block.vrs, block.n_vrs = vrs, len(entry["vrs"])
         block.values, block.n_values = ctypes.addressof(values), len(values)
 
+    def _python_operation(self, operation, channel=None) -> int:
+        """A callback index running `operation(n, t)` (and refreshing the channel's fault columns)."""
+        s, execution = self.execution.settings, self.execution
+        t0, h = s.start_time, s.step
+        columns = []
+        if channel is not None:
+            names = execution._fault_names
+            columns = [(names.index(key), key) for key in channel.fault_outputs()]
+        values = self.fault_values
+
+        def run(n: int) -> None:
+            operation(n, t0 + n * h)
+            if columns:
+                faults = channel.fault_outputs()
+                for k, key in columns:
+                    values[k] = faults[key]
+        self._callbacks.append(run)
+        return len(self._callbacks) - 1
+
+    def _run_callback(self, index: int, n: int) -> int:
+        try:
+            self._callbacks[index](n)
+            return 0
+        except BaseException as error:           # raised again in Python by _raise
+            self._error = error
+            return 1
+
     def _operations(self, entries: list[dict]):
-        if any(op["kind"] not in ("read", "write") for op in entries) and self.can is None:
-            raise NativeError("the native path moves values only (a channel operation reached it)")
+        hooks = list(self.execution.system.after_transfer) if self.can is None else []
+        entries = list(entries) + [{"kind": "hook", "target": i, "blocks": [], "copies": []} for i in range(len(hooks))]
         operations = (_Operation * len(entries))()
         n_blocks = sum(len(op["blocks"]) for op in entries)
         n_copies = sum(len(op["copies"]) for op in entries)
@@ -234,7 +284,17 @@ class NativeLoop:
         b = c = 0
         for op, entry in zip(operations, entries):
             if entry["kind"] == "channel":           # every point, as Execution._channel_operation
-                op.kind, op.channel = self.can.kinds[entry["target"]]
+                if self.can is not None:
+                    op.kind, op.channel = self.can.kinds[entry["target"]]
+                else:
+                    index = entry["target"]
+                    op.kind = OPERATION_CALLBACK
+                    op.channel = self._python_operation(self.execution._channel_operation(index),
+                                                        self.execution.system.channels[index])
+                op.instance, op.every = -1, 1
+                continue
+            if entry["kind"] == "hook":              # after every transfer, as in Execution._ops
+                op.kind, op.channel = OPERATION_CALLBACK, self._python_operation(hooks[entry["target"]])
                 op.instance, op.every = -1, 1
                 continue
             op.kind = OPERATION_TRANSFER
@@ -258,6 +318,8 @@ class NativeLoop:
         progress_every = max(1, total // 200) if progress is not None else total
         can = self.can
         span = can.max_steps() if can is not None else total
+        if self._callbacks:
+            span = min(span, CALLBACK_ROWS * every)
         self.position = 0
         if can is not None:
             can.before_call()
@@ -297,6 +359,9 @@ class NativeLoop:
         n = self.position = failure.step
         s = self.execution.settings
         t = s.start_time + n * s.step
+        if failure.where == FAILED_CALLBACK and self._error is not None:
+            error, self._error = self._error, None
+            raise error
         if failure.where == FAILED_CHANNEL:
             from .can.native_channel import STATUS
             from .errors import ChannelError
@@ -318,5 +383,8 @@ def native_loop(execution) -> tuple[NativeLoop | None, str]:
         if lib is None:
             reason = "the native library is not built"
         else:
-            return NativeLoop(lib, execution), "native"
+            loop = NativeLoop(lib, execution)
+            if loop.callback_reason is not None:
+                return loop, f"native, CAN routes in Python callbacks: {loop.callback_reason}"
+            return loop, "native"
     return None, f"python: {reason}"

@@ -24,8 +24,11 @@
 typedef void (*AnyFunction)(void);
 
 enum { KIND_REAL = 0, KIND_INT = 1, KIND_BOOL = 2 };
-enum { FAILED_NOWHERE = 0, FAILED_TRANSFER = 1, FAILED_STEP = 2, FAILED_CHANNEL = 3 };
-enum { OPERATION_TRANSFER = 0, OPERATION_ROUTE = 1, OPERATION_FLAG = 2 };
+enum { FAILED_NOWHERE = 0, FAILED_TRANSFER = 1, FAILED_STEP = 2, FAILED_CHANNEL = 3, FAILED_CALLBACK = 4 };
+enum { OPERATION_TRANSFER = 0, OPERATION_ROUTE = 1, OPERATION_FLAG = 2, OPERATION_CALLBACK = 3 };
+
+/* A Python operation (a channel the C side cannot run, an after-transfer hook): 0 = done, else failed. */
+typedef int (*NativeCallback)(int32_t index, int64_t n);
 #define FLAG_MAX_ROUTES 16
 enum { STATUS_WARNING = 1 };
 
@@ -107,8 +110,11 @@ typedef struct {
     int32_t n_routes;
     int32_t n_flags;
     NativeFlag *flags;
-    int32_t *fault_columns;  /* recorded after the probes: route index of each fault column */
+    int32_t *fault_columns;  /* recorded after the probes: route index of each fault column, or -1 - k for
+                              * fault_values[k] (set by Python callbacks) */
     int32_t n_fault_columns;
+    NativeCallback callback; /* runs OPERATION_CALLBACK operations in Python */
+    double *fault_values;
 } NativeSystem;
 
 /* ------------------------------------------------------------------------------------------- value moves */
@@ -227,6 +233,11 @@ STEPPER_EXPORT int stepper_transfer(NativeSystem *s, int64_t n)
             flag_operation(s, op->channel);
             continue;
         }
+        if (op->kind == OPERATION_CALLBACK) {
+            if (s->callback(op->channel, n))
+                return fail(s, FAILED_CALLBACK, n, -1, op->channel, 0);
+            continue;
+        }
         for (int32_t c = 0; c < op->n_copies; c++)
             copy_value(s, &s->copies[op->first_copy + c]);
         for (int32_t j = 0; j < op->n_blocks; j++) {
@@ -281,8 +292,10 @@ static void record_row(NativeSystem *s)
     double *row = s->rows + s->n_rows * (s->n_probes + s->n_fault_columns);
     for (int32_t i = 0; i < s->n_probes; i++)
         row[i] = value_at(&s->blocks[s->probes[i].block], s->probes[i].offset);
-    for (int32_t i = 0; i < s->n_fault_columns; i++)       /* columns can.<route>.fault */
-        row[s->n_probes + i] = s->routes[s->fault_columns[i]].fault ? 1.0 : 0.0;
+    for (int32_t i = 0; i < s->n_fault_columns; i++) {     /* columns can.<route>.fault */
+        int32_t c = s->fault_columns[i];
+        row[s->n_probes + i] = c >= 0 ? (s->routes[c].fault ? 1.0 : 0.0) : s->fault_values[-1 - c];
+    }
     s->n_rows++;
 }
 

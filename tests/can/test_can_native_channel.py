@@ -79,17 +79,31 @@ def test_native_channel_is_bit_identical_to_the_python_can_path(tmp_path, name):
     assert value > 0, (name, counter)
 
 
-def test_a_bus_log_or_authentication_keeps_the_python_can_path(tmp_path, monkeypatch):
+def test_routes_the_native_channel_cannot_step_run_as_python_callbacks_bit_identically(tmp_path, monkeypatch):
+    """A bus log or authentication keeps the python-can route code; the C loop calls it at its place in the
+    schedule (and steps the FMUs itself): the same results as the Python loop."""
     monkeypatch.setenv("ROBOSYNC_TEST_CAN_KEY", "00" * 16)
-    for extra, reason in (('log = "bus.log"', "bus log"),
-                          ('fd = true\nauth = "hmac-sha256"\nauth_key_env = "ROBOSYNC_TEST_CAN_KEY"', "authenticated")):
+    for extra, reason in (('log = "bus.log"\n[[can.route]]', "bus log"),
+                          ('fd = true\nauth = "hmac-sha256"\nauth_key_env = "ROBOSYNC_TEST_CAN_KEY"\n[[can.route]]',
+                           "authenticated")):
         text = (ROOT / "scenarios" / "flex1_can.toml").read_text(encoding="utf-8")
         text = text.replace('fmu = "../fmus/', f'fmu = "{(ROOT / "fmus").as_posix()}/')
-        text = text.replace('log = ""', "").replace('mode = "lockstep"', f'mode = "lockstep"\n{extra}', 1)
+        text = text.replace('log = ""', "").replace("[[can.route]]", extra.replace("\n[[can.route]]", "") +
+                                                   "\n\n[[can.route]]", 1)
+        text = text.replace('name = "master_encoders"', 'name = "master_encoders"\ndrop = 0.1\nlatency = 0.001', 1)
         path = tmp_path / "kept.toml"
         path.write_text(text, encoding="utf-8")
-        scenario = load_scenario(path)
-        scenario.stop_time = 0.01
-        scenario.write_csv = scenario.write_plots = False
-        result, _, _ = run_scenario(scenario, tmp_path / "out")
-        assert result.completed and result.stepping.startswith("python") and reason in result.stepping
+        runs = {}
+        for native in (True, False):
+            scenario = load_scenario(path)
+            scenario.stop_time, scenario.record_interval = 0.2, None
+            scenario.write_csv = scenario.write_plots = False
+            result, memory, summary = run_scenario(scenario, tmp_path / f"out-{native}", native=native)
+            assert result.completed, result.error
+            runs[native] = (result, memory, summary)
+        (fast, a, sa), (slow, b, sb) = runs[True], runs[False]
+        assert fast.stepping.startswith("native, CAN routes in Python callbacks") and reason in fast.stepping
+        assert slow.stepping.startswith("python")
+        for column in b.names:
+            assert np.array_equal(a[column], b[column]), column
+        assert json.dumps(sa["channels"], sort_keys=True) == json.dumps(sb["channels"], sort_keys=True)
