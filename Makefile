@@ -21,8 +21,8 @@ FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
 ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
-.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench dist docs chain-bench robots \
-        chain-lib test-fmus
+.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench bench-hil dist docs \
+        chain-bench robots chain-lib test-fmus
 all: fmus
 
 venv: $(STAMP)
@@ -70,9 +70,10 @@ build/host/fmu_host_asan: tests/c/host/fmu_host.c $(STAMP)
 # The orchestrator's native stepping loop (orchestrator/native.py loads it with ctypes).
 NATIVE_LIB := build/native/libstepper.so
 native: $(NATIVE_LIB)
-$(NATIVE_LIB): orchestrator/native/stepper.c $(STAMP)
+NATIVE_SRC := orchestrator/native/stepper.c orchestrator/native/can_channel.c
+$(NATIVE_LIB): $(NATIVE_SRC) orchestrator/native/can_channel.h $(STAMP)
 	@mkdir -p $(@D)
-	$(CC) -std=c99 -O2 -fPIC $(WARN) -ffp-contract=off -fvisibility=hidden -shared -I"$(FMI_HEADERS)" -o $@ $<
+	$(CC) -std=c99 -O2 -fPIC $(WARN) -ffp-contract=off -fvisibility=hidden -shared -I"$(FMI_HEADERS)" -o $@ $(NATIVE_SRC) -lm
 
 # The plain C floor of the benchmark: the flex1 FMUs wired and stepped by a C program.
 C_LOOP := build/bench/c_loop
@@ -142,6 +143,10 @@ test: system-deps fmus asan-fmus ctests host native c-loop robots chain-lib fuzz
 bench: system-deps fmus native c-loop
 	$(PY) benchmarks/run_all.py
 	$(PY) benchmarks/bench_recording.py
+
+# Real-time hil at 2 kHz (issue 13), 60 s per scenario idle and beside a CPU-bound process (not a test).
+bench-hil: system-deps fmus native
+	$(PY) benchmarks/bench_hil.py
 
 # Robots from a URDF (orchestrator robot build): Panda (7 joints, fingers locked), UR5 (6) and the elastic-joint
 # PandaFlex (K, J, B: robots/panda.flex.toml) of the PyPI package

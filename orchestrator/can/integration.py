@@ -2,8 +2,9 @@
 
 Registered on import of `orchestrator.can` as the hook of the `[can]` section. It
 
-- expands vector references (`"master.count"` -> `master.count[1]`, ...) and fills a route's
-  `scale` left out for `inst.count[i]` sources with `inst.encoder_resolution[i]` (a given
+- expands vector references (`"master.count"` -> `master.count[1]`, ...), fills a route's
+  `units` left out with the units its destination inputs declare (the DBC unit of the scaled
+  value: rad, m, N.m), and fills a route's `scale` left out for `inst.count[i]` sources with `inst.encoder_resolution[i]` (a given
   scale must equal it: a wrong factor would silently scale the positions);
 - turns every problem (the [can] schema, unknown or wrong-causality variables) into one
   ValidationError naming `file: can.route[i].key`;
@@ -30,6 +31,7 @@ from orchestrator.channels import Channel, SectionChannels, register_section_hoo
 from orchestrator.errors import ChannelError, ValidationError
 from orchestrator.system import Problem
 
+from .auth import load_key
 from .config import CanConfig, parse
 from .errors import CanConfigError
 from .route import CanChannel, build_channels, finish_step, routes_dbc
@@ -63,6 +65,13 @@ def _expand(system, references) -> list:
     if not isinstance(references, list) or not all(isinstance(r, str) for r in references):
         return references                      # left for the schema check to report
     return [name for reference in references for name in expand_reference(system, reference)]
+
+
+def _declared_unit(system, reference: object) -> str:
+    """The unit the destination input declares (the unit of count * scale), "" when none."""
+    var = system.lookup(reference) if isinstance(reference, str) else None
+    unit = getattr(var, "unit", None)
+    return unit if isinstance(unit, str) and '"' not in unit and len(unit) <= 32 else ""
 
 
 def _derived_scale(system, sources: list[str], key: str) -> tuple[list[float] | None, list[Problem]]:
@@ -101,6 +110,9 @@ def resolve_section(table: dict, system, file: str) -> tuple[dict, list[Problem]
     """A copy of the [can] table with vector references expanded and scales filled in."""
     table = copy.deepcopy(table)
     problems: list[Problem] = []
+    key_file = table.get("auth_key_file")
+    if isinstance(key_file, str) and key_file and not Path(key_file).is_absolute():
+        table["auth_key_file"] = str(Path(file).resolve().parent / key_file)   # relative to the scenario file
     routes = table.get("route")
     if not isinstance(routes, list):
         return table, problems
@@ -111,6 +123,8 @@ def resolve_section(table: dict, system, file: str) -> tuple[dict, list[Problem]
         for field in ("sources", "destinations"):
             if field in route:
                 route[field] = _expand(system, route[field])
+        if "units" not in route and isinstance(route.get("destinations"), list):
+            route["units"] = [_declared_unit(system, d) for d in route["destinations"]]
         sources = route.get("sources")
         if not isinstance(sources, list) or route.get("encoding", "counts") != "counts":
             continue
@@ -185,7 +199,8 @@ class CanSession:
         nodes = None if self.layout is None else self.layout.nodes
         node = None if self.layout is None else self.layout.node
         self.channels = build_channels(self.config, self.step, self.start_time, nodes=nodes, node=node,
-                                       clock=clock, log_path=str(self.log_path) if self.log_path else None)
+                                       clock=clock, log_path=str(self.log_path) if self.log_path else None,
+                                       handshake_timeout=None if self.layout is None else self.layout.peer_timeout)
         if self.log_path is not None:
             self.log_path.with_suffix(".dbc").write_text(routes_dbc(self.config, self.step), encoding="utf-8")
         if self.pacer is not None:
@@ -195,6 +210,23 @@ class CanSession:
                 self._close_all()
                 raise
         return self.channels
+
+    def native_support(self) -> str | None:
+        """None if the native CAN channel (native_channel.py) can step this session's routes, else why not."""
+        config = self.config
+        if self.layout is not None or self.pacer is not None:
+            return "the routes run across processes (orchestrator hil)"
+        if config.interface != "virtual":
+            return f"CAN interface {config.interface!r} (the native channel stands in for 'virtual' only)"
+        if config.barrier:
+            return "can.barrier is set"
+        if config.log:
+            return "a bus log is written (can.log)"
+        if config.auth != "none":
+            return "frames are authenticated (can.auth)"
+        if any(r.broadcast_of or r.receive_faults is not None for r in config.routes):
+            return "a fleet's broadcast route (one frame, several receivers)"
+        return None
 
     def after_transfer(self, step: int, time: float) -> None:
         if self.channels is None:
@@ -217,17 +249,30 @@ class CanSession:
 class RouteChannel(Channel):
     """One route as seen by the orchestrator (the sending and/or receiving end hosted here)."""
 
-    def __init__(self, session: CanSession, index: int, sends: bool, receives: bool) -> None:
+    def __init__(self, session: CanSession, index: int, sends: bool, receives: bool,
+                 sources_here: bool = True) -> None:
         route = session.config.routes[index]
         self.session, self.index, self.route = session, index, route
         self.name = route.name
         self.sends, self.receives = sends, receives
         self.fault_key = f"can.{route.name}.fault"
-        self.sources = route.sources if sends else ()
+        # a broadcast's receiving end reads the sources (not used) so the schedule runs it after the sender
+        self.sources = route.sources if sends or (route.broadcast_of and sources_here) else ()
         self.destinations = route.destinations if receives else ()
         self._inner: CanChannel | None = None
+        self._native = None          # native_channel.NativeChannels stepping this route in C
         self._released = False
         session.users += 1
+
+    def native_support(self) -> str | None:
+        reason = self.session.native_support()
+        if reason is None and not (self.sends and self.receives):   # (a broadcast end never sends)
+            reason = f"route {self.name} is only half here"
+        return reason
+
+    def adopt_native(self, channels) -> None:
+        """This route is stepped by the native CAN channel: state and statistics come from there."""
+        self._native = channels
 
     def _open(self) -> CanChannel:
         self._inner = self.session.open()[self.index]
@@ -235,6 +280,8 @@ class RouteChannel(Channel):
 
     @property
     def faulty(self) -> bool:
+        if self._native is not None:
+            return self._native.state_of(self).fault
         return self._inner is not None and self._inner.receiver is not None and self._inner.receiver.fault
 
     def send(self, step, time, values):
@@ -256,6 +303,8 @@ class RouteChannel(Channel):
         stats = {"kind": "can", "route": self.name}
         if self.session.layout is not None:
             stats["node"] = self.session.layout.node
+        if self._native is not None:
+            return {**stats, **self._native.state_of(self).statistics(self._native.bus_frames())}
         if self._inner is None:
             return {**stats, "opened": False}
         return {**stats, **self._inner.statistics(), "bus": dict(self._inner.transport.counts)}
@@ -285,6 +334,12 @@ class FaultFlagChannel(Channel):
         self._value[0] = 1 if any(route.faulty for route in self.routes) else 0
         return self._value
 
+    def native_support(self) -> str | None:
+        reasons = [r for r in (route.native_support() for route in self.routes) if r]
+        if len(self.routes) > 16:
+            reasons.append("more than 16 routes share one fault flag")
+        return reasons[0] if reasons else None
+
 
 # ---------------------------------------------------------------- the hook
 
@@ -302,10 +357,10 @@ def _route_channels(session: CanSession, hosted: set[str] | None) -> list[Channe
     routes: list[RouteChannel] = []
     flags: dict[str, list[RouteChannel]] = {}
     for index, route in enumerate(session.config.routes):
-        sends, receives = here(route.sources[0]), here(route.destinations[0])
+        sends, receives = here(route.sources[0]) and not route.broadcast_of, here(route.destinations[0])
         if not (sends or receives):
             continue
-        channel = RouteChannel(session, index, sends, receives)
+        channel = RouteChannel(session, index, sends, receives, here(route.sources[0]))
         routes.append(channel)
         if route.fault_flag and receives and here(route.fault_flag):
             flags.setdefault(route.fault_flag, []).append(channel)
@@ -326,6 +381,11 @@ def section_hook(table: dict, system, scenario, layout: NodeLayout | None = None
         raise ValidationError(problems + [Problem(f"{file}: {key}", reason) for key, reason in error.problems]) from None
     hosted = None if layout is None else set(layout.nodes[layout.node])
     problems += _reference_problems(config, system, file, hosted)
+    if config.auth != "none":
+        try:
+            load_key(config.auth_key_env, config.auth_key_file)
+        except CanConfigError as error:
+            problems += [Problem(f"{file}: {key}", reason) for key, reason in error.problems]
     if problems:
         raise ValidationError(problems)
     _replace_connections(system, config)
@@ -338,7 +398,21 @@ def section_hook(table: dict, system, scenario, layout: NodeLayout | None = None
     session = CanSession(config, step, scenario.start_time, scenario, layout, pacer)
     if layout is not None:
         layout.session = session
-    return SectionChannels(_route_channels(session, hosted), session.after_transfer)
+    return SectionChannels(_route_channels(session, hosted), AfterTransfer(session))
+
+
+class AfterTransfer:
+    """The section's after-transfer hook (finish_step, pacing); the native loop may skip it while the bus is
+    never opened (the native CAN channel steps the routes)."""
+
+    def __init__(self, session: CanSession) -> None:
+        self.session = session
+
+    def __call__(self, step: int, time: float) -> None:
+        self.session.after_transfer(step, time)
+
+    def native_support(self) -> str | None:
+        return self.session.native_support()
 
 
 def register() -> None:
