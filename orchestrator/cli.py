@@ -2,35 +2,75 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
 from .errors import OrchestratorError
 
+DEBUG_HINT = "run again with --debug (or ORCHESTRATOR_DEBUG=1) for the Python traceback"
+INTERNAL_ERROR_EXIT = 70
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: 'orchestrator: error: orchestrator run: argument --step: ...'."""
+
+    def error(self, message):
+        self.exit(2, f"orchestrator: error: {self.prog}: {message} (see '{self.prog} --help')\n")
+
+
+def _common_options() -> argparse.ArgumentParser:
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", help="show the Python traceback of an unexpected error")
+    return common
+
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="orchestrator", description="FMI co-simulation master (fmpy based)")
-    commands = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="orchestrator", description="FMI co-simulation master (fmpy based)",
+                     parents=[_common_options()])
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_commands(parser, commands, _common_options())
+    return parser
 
-    run = commands.add_parser("run", help="run a scenario (.toml) or an SSP archive (.ssp)")
+
+SET_HELP = ("set a value (repeatable): INSTANCE.VARIABLE=VALUE (a parameter or start value) or any scenario key "
+            "by its dotted TOML path, e.g. algorithm.step=0.001, recording.interval=0.01, "
+            "can.route.master_encoders.drop=0.1")
+
+
+def _add_commands(parser: argparse.ArgumentParser, commands, common: argparse.ArgumentParser) -> None:
+    def add(name: str, **kwargs) -> argparse.ArgumentParser:
+        return commands.add_parser(name, parents=[common], **kwargs)
+
+    run = add("run", help="run a scenario (.toml) or an SSP archive (.ssp)")
     run.add_argument("scenario", type=Path)
     run.add_argument("--output", type=Path, help="results directory (default results/<scenario name>/)")
     run.add_argument("--stop-time", type=float, dest="stop_time")
     run.add_argument("--step", type=float)
-    run.add_argument("--set", action="append", default=[], dest="overrides", metavar="INSTANCE.VARIABLE=VALUE",
-                     help="override a parameter or start value (repeatable)")
+    run.add_argument("--set", action="append", default=[], dest="overrides", metavar="PATH=VALUE", help=SET_HELP)
     run.add_argument("--slaves", type=int, metavar="N",
                      help="one master, N slaves: replicate the [fleet] instances (default: the scenario's fleet.slaves)")
     run.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    run.add_argument("--format", action="append", dest="formats", choices=("parquet", "hdf5", "mat"),
+                     help="also write results.parquet / results.h5 / results.mat, the columns of results.csv "
+                          "(repeatable; = recording.formats)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    loudness = run.add_mutually_exclusive_group()
+    loudness.add_argument("-v", "--verbose", action="store_true",
+                          help="also the FMUs' info messages on stderr (instantiated with logging on)")
+    loudness.add_argument("-q", "--quiet", action="store_true",
+                          help="no FMU messages and no progress bar on the console (fmu.log still has them)")
     run.add_argument("--no-native", action="store_true",
                      help="step in Python even where the native (C) stepping loop applies")
 
-    validate = commands.add_parser("validate", help="check a scenario without running it")
+    validate = add("validate", help="check a scenario without running it")
     validate.add_argument("scenario", type=Path)
-    validate.add_argument("--set", action="append", default=[], dest="overrides", metavar="INSTANCE.VARIABLE=VALUE")
+    validate.add_argument("--set", action="append", default=[], dest="overrides", metavar="PATH=VALUE", help=SET_HELP)
+    validate.add_argument("--stop-time", type=float, dest="stop_time")
+    validate.add_argument("--step", type=float)
+    validate.add_argument("--slaves", type=int, metavar="N", help="one master, N slaves (as for run)")
 
-    sweep = commands.add_parser("sweep", help="run every combination of a parameter grid on Dask")
+    sweep = add("sweep", help="run every combination of a parameter grid on Dask")
     sweep.add_argument("scenario", type=Path)
     sweep.add_argument("--grid", action="append", default=[], metavar="INSTANCE.VARIABLE=A:B:N|X,Y,Z",
                        help="a swept parameter: N values from A to B inclusive, or a list (repeatable)")
@@ -47,14 +87,16 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--plots", action="store_true", help="every run writes its PNG plots too")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    tune = commands.add_parser("tune", help="gain checks of the slave controllers (§7; rigid linearized loop)")
+    tune = add("tune", help="gain checks of the slave controllers (§7; rigid linearized loop)")
     tune.add_argument("scenario", type=Path)
     tune.add_argument("--set", action="append", default=[], dest="overrides", metavar="INSTANCE.VARIABLE=VALUE")
     tune.add_argument("--slaves", type=int, metavar="N", help="one master, N slaves (as for run)")
+    tune.add_argument("--propose", action="store_true",
+                      help="rigid controllers: propose stable gains (2), (4), (6) at the scenario's step")
 
-    info = commands.add_parser("info", help="describe an FMU (a file or a built FMU's name); no FMU: the installation")
+    info = add("info", help="describe an FMU (a file or a built FMU's name); no FMU: the installation")
 
-    hil = commands.add_parser("hil", help="run a scenario with a [can] bus as separate processes in real time")
+    hil = add("hil", help="run a scenario with a [can] bus as separate processes in real time")
     hil.add_argument("scenario", type=Path)
     hil.add_argument("--output", type=Path, help="results directory (default results/<scenario name>/)")
     hil.add_argument("--stop-time", type=float, dest="stop_time")
@@ -63,38 +105,86 @@ def _parser() -> argparse.ArgumentParser:
     hil.add_argument("--peer-timeout", type=float, default=10.0, dest="peer_timeout",
                      help="s a node waits for the others at the start before giving up (default 10)")
     hil.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    hil.add_argument("--lockstep", action="store_true",
+                     help="no wall clock: each point advances when every frame of it arrived (a step barrier on the "
+                          "bus); results bit-identical to `orchestrator run` of the same scenario")
+    hil.add_argument("--barrier-timeout", type=float, dest="barrier_timeout",
+                     help="--lockstep: s to wait for a peer's step marker (default can.barrier_timeout, 5)")
 
-    export = commands.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive")
+    robot = add("robot", help="robots from a URDF: `robot build ROBOT.urdf --name Panda`")
+    robot_commands = robot.add_subparsers(dest="robot_command", required=True)
+    rbuild = robot_commands.add_parser("build", help="the three rigid FMUs and a scenario skeleton of a URDF chain")
+    rbuild.add_argument("urdf", type=Path)
+    rbuild.add_argument("--name", required=True, help="FMU name prefix, e.g. Panda -> PandaMasterRobot.fmu, ...")
+    rbuild.add_argument("--joints", help="comma-separated moving joints (the others are locked at 0)")
+    rbuild.add_argument("--tip", help="tip link of the chain (default: the last moving joint's child)")
+    rbuild.add_argument("--fmi", type=int, choices=(2, 3), action="append", help="FMI version (default: both)")
+    rbuild.add_argument("--step", type=float, default=0.0005, help="communication step for the gains (s)")
+    rbuild.add_argument("--slave-mass-scale", type=float, default=1.15, dest="slave_mass_scale",
+                        help="slave link masses and inertias = master's x this (default 1.15)")
+    rbuild.add_argument("--flexible", action="store_true",
+                        help="flexible-joint family: controller (17)-(24) (K, J, B from --flex-params)")
+    rbuild.add_argument("--flex-params", type=Path, dest="flex_params",
+                        help="TOML with K, J, B per joint (default: <urdf>.flex.toml next to the URDF)")
+    rbuild.add_argument("--dist", type=Path, help="FMU output folder (default fmus/dist)")
+    rbuild.add_argument("--scenario", type=Path, dest="skeleton",
+                        help="scenario skeleton to write (default scenarios/<name>.toml)")
+    rbuild.add_argument("--force", action="store_true", help="overwrite an existing scenario skeleton")
+    rbuild.add_argument("--cflags", help="C flags of the FMU binaries (default: fmubuild's)")
+    rbuild.add_argument("--ldflags", default="")
+
+    export = add("export-ssp", help="write a scenario as an SSP 1.0 archive")
     export.add_argument("scenario", type=Path)
     export.add_argument("output", type=Path)
+    for command in (run, validate, tune):   # issue 14: SSP component sources stay inside the archive by default
+        command.add_argument("--allow-outside-sources", action="store_true", dest="allow_outside_sources",
+                             help="an .ssp may name FMU files outside itself (absolute or '../' sources)")
     _add_package_commands(parser, commands, info)
-    return parser
 
 
-def load_any(path: Path):
-    """A scenario from a .toml file or an .ssp archive."""
+def load_any(path: Path, allow_outside_sources: bool = False):
+    """A scenario from a .toml file or an .ssp archive (component sources confined unless allowed)."""
     if path.suffix.lower() == ".ssp":
         from .ssp import load_ssp
-        return load_ssp(path)
+        return load_ssp(path, allow_outside_sources)
     from .scenario import load_scenario
     return load_scenario(path)
+
+
+def option_overrides(args) -> list:
+    """--stop-time, --step and every --set as Overrides, in that order (validated like the file)."""
+    from .scenario import Override, parse_override
+    overrides = []
+    for option, key in (("stop_time", "algorithm.stop_time"), ("step", "algorithm.step")):
+        value = getattr(args, option, None)
+        if value is not None:
+            overrides.append(Override(key, value, "--" + option.replace("_", "-"), show_key=False))
+    if getattr(args, "formats", None):
+        overrides.append(Override("recording.formats", list(args.formats), "--format", show_key=False))
+    return overrides + [parse_override(text) for text in getattr(args, "overrides", [])]
+
+
+def load_with_options(args):
+    """The scenario of `args.scenario` with --slaves, --stop-time, --step and --set applied and checked."""
+    from .scenario import apply_overrides
+    scenario = load_any(args.scenario, getattr(args, "allow_outside_sources", False))
+    if getattr(args, "slaves", None) is not None:
+        from .fleet import check_slave_count
+        scenario.fleet.slaves = check_slave_count(args.slaves, "--slaves", "N")
+    apply_overrides(scenario, option_overrides(args))
+    return scenario
 
 
 def _command_run(args) -> int:
     from .execution import run_scenario
     from .recorder import ProgressBar
-    scenario = load_any(args.scenario)
-    if args.stop_time is not None:
-        scenario.stop_time = args.stop_time
-    if args.step is not None:
-        scenario.step = args.step
-    if args.slaves is not None:
-        from .fleet import check_slave_count
-        scenario.fleet.slaves = check_slave_count(args.slaves, "--slaves", "N")
-    progress = None if args.no_progress else ProgressBar()
+    from .fmu import FmuMessages
+    scenario = load_with_options(args)
+    progress = None if args.no_progress or args.quiet else ProgressBar()
     directory = args.output if args.output is not None else scenario.results_dir
-    result, _, summary = run_scenario(scenario, directory, args.overrides, progress,
-                                      plots=False if args.no_plots else None, native=not args.no_native)
+    messages = FmuMessages(None if args.quiet else "info" if args.verbose else "warning")
+    result, _, summary = run_scenario(scenario, directory, [], progress, plots=False if args.no_plots else None,
+                                      native=not args.no_native, messages=messages)
     if progress is not None:
         progress.close()
     if not result.completed:
@@ -102,6 +192,10 @@ def _command_run(args) -> int:
             if summary.get("results_csv") else ""
         print(f"orchestrator: error: {result.error}{kept}", file=sys.stderr)
         return getattr(result.error, "exit_code", 1)
+    if result.terminated:
+        ended = result.terminated
+        print(f"terminated: instance '{ended['instance']}' ended the simulation at t={ended['time']:.9g} s"
+              + (f": {ended['message']}" if ended["message"] else ""))
     print(f"results: {directory / summary['results_csv']}" if summary["results_csv"] else f"results: {directory}")
     print(f"summary: {directory / 'summary.json'}")
     for name in summary.get("plots", []):
@@ -118,9 +212,9 @@ def _command_run(args) -> int:
 def _command_validate(args) -> int:
     from .errors import ValidationError
     from .execution import prepare
-    scenario = load_any(args.scenario)
+    scenario = load_with_options(args)
     try:
-        system, recorded, settings = prepare(scenario, args.overrides)
+        system, recorded, settings = prepare(scenario, [])
     except ValidationError as e:
         if len(e.problems) < 2:
             raise
@@ -161,12 +255,14 @@ def _command_sweep(args) -> int:
 def _command_tune(args) -> int:
     """Print the checks of every slave controller; exit status 1 if any loop is unstable."""
     from .tuning import tune_scenario
-    scenario = load_any(args.scenario)
-    if args.slaves is not None:
-        from .fleet import check_slave_count
-        scenario.fleet.slaves = check_slave_count(args.slaves, "--slaves", "N")
-    tuned = tune_scenario(scenario, args.overrides)
+    scenario = load_with_options(args)
+    tuned = tune_scenario(scenario, [], propose=args.propose)
     print("\n\n".join(t.format() for t in tuned))
+    for t in tuned if args.propose else ():
+        if hasattr(t.report, "gains"):
+            print(f"[{t.instance}] proposed: " + " ".join(
+                f"--set {t.instance}.{k}[{i + 1}]={x:.6g}" for k in ("Kp", "Kd", "Lp1", "Lp2")
+                for i, x in enumerate(getattr(t.report.gains, k))))
     unstable = [t.instance for t in tuned if not t.stable]
     if unstable:
         print(f"orchestrator: warning: unstable gains in {', '.join(unstable)} (see WARNING lines)", file=sys.stderr)
@@ -197,14 +293,10 @@ def _command_info(args) -> int:
 
 def _command_hil(args) -> int:
     from .can.hil import run_hil
-    from .scenario import load_scenario
-    scenario = load_scenario(args.scenario)
-    if args.stop_time is not None:
-        scenario.stop_time = args.stop_time
-    if args.step is not None:
-        scenario.step = args.step
+    scenario = load_with_options(args)      # --stop-time, --step, --set checked like the file
     directory = args.output if args.output is not None else scenario.results_dir
-    summary = run_hil(scenario, directory, args.overrides, args.peer_timeout, plots=False if args.no_plots else None)
+    summary = run_hil(scenario, directory, args.overrides, args.peer_timeout, plots=False if args.no_plots else None,
+                      lockstep=args.lockstep, barrier_timeout=args.barrier_timeout)
     print(f"results: {directory / summary['results_csv']}" if summary["results_csv"] else f"results: {directory}")
     print(f"summary: {directory / 'summary.json'}")
     for joint in summary["metrics"].get("joints", []):
@@ -213,10 +305,15 @@ def _command_hil(args) -> int:
                   f"RMS e last half = {joint['rms_error_last_half']:.4g}")
     for node in summary["hil"]["nodes"]:
         t = node["timing"]
+        if "period_jitter" not in t:             # --lockstep: not paced
+            continue
         jitter = t.get("period_jitter", {})
         print(f"node {node['node']} ({', '.join(node['instances'])}): period jitter p50 {jitter.get('p50_us', 0):.1f} us, "
               f"p99 {jitter.get('p99_us', 0):.1f} us, max {jitter.get('max_us', 0):.1f} us; "
-              f"deadline misses {t.get('deadline_misses')} of {t.get('points')}")
+              f"deadline misses {t.get('deadline_misses')} of {t.get('points')}"
+              f" ({100 * t.get('missed_fraction', 0):.2f} %); SCHED_FIFO "
+              f"{'granted' if t.get('realtime', {}).get('sched_fifo') else 'not granted'}, mlockall "
+              f"{'granted' if t.get('realtime', {}).get('mlockall') else 'not granted'}")
     for route, latency in summary["hil"]["frame_latency"].items():
         print(f"route {route}: frame latency p50 {latency['p50_us']:.1f} us, p99 {latency['p99_us']:.1f} us "
               f"({latency['delivered']} frames delivered)")
@@ -226,8 +323,36 @@ def _command_hil(args) -> int:
 def _command_export(args) -> int:
     from .scenario import load_scenario
     from .ssp import export_ssp
-    path = export_ssp(load_scenario(args.scenario), args.output)
+    scenario = load_scenario(args.scenario)
+    try:
+        path = export_ssp(scenario, args.output)
+    except OSError as e:
+        from .errors import OutputError
+        from .outputs import os_error_reason
+        raise OutputError(f"{args.output}: cannot write the SSP archive: {os_error_reason(e)}") from None
     print(f"SSP archive: {path}")
+    return 0
+
+
+def _command_robot(args) -> int:
+    from .robot.build import DEFAULT_CFLAGS, BuildOptions, build_robot
+    options = BuildOptions(name=args.name, joints=tuple(j.strip() for j in args.joints.split(",") if j.strip())
+                           if args.joints else None, tip=args.tip, fmi=tuple(args.fmi or (2, 3)), step=args.step,
+                           slave_mass_scale=args.slave_mass_scale, scenario=args.skeleton, force=args.force,
+                           flexible=args.flexible, flex_params=args.flex_params,
+                           cflags=args.cflags or DEFAULT_CFLAGS, ldflags=args.ldflags,
+                           **({"dist": args.dist} if args.dist else {}))
+    result = build_robot(args.urdf, options)
+    chain = result.chain
+    print(f"{args.urdf}: {chain.n} joints {chain.base} -> {chain.tip}: {', '.join(j.name for j in chain.joints)}"
+          + (f"; locked at 0: {', '.join(chain.locked)}" if chain.locked else ""))
+    for path in result.fmus:
+        print(f"fmu:      {path}")
+    print(f"scenario: {result.scenario}" + ("" if result.scenario_written else " (exists, kept; --force rewrites)"))
+    if not options.flexible:
+        print(f"gains: spectral radius of the sampled slave loop at h = {options.step:g} s: "
+              f"{result.spectral_radius:.6f}")
+    print(f"build time: {result.seconds:.1f} s")
     return 0
 
 
@@ -283,13 +408,14 @@ def _command_info_or_installation(args) -> int:
 
 COMMANDS = {"run": _command_run, "validate": _command_validate, "tune": _command_tune, "sweep": _command_sweep,
             "info": _command_info_or_installation, "export-ssp": _command_export, "hil": _command_hil,
-            "fmus": _command_fmus}
+            "fmus": _command_fmus, "robot": _command_robot}
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    _resolve_names(args)
+    debug = args.debug or os.environ.get("ORCHESTRATOR_DEBUG", "") not in ("", "0")
     try:
+        _resolve_names(args)
         return COMMANDS[args.command](args)
     except OrchestratorError as e:
         print(f"orchestrator: error: {e}", file=sys.stderr)
@@ -300,6 +426,18 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:   # output piped into `head` and the like
         sys.stderr.close()
         return 0
+    except OSError as e:      # a file or directory the user named (output path, ...)
+        if debug:
+            raise
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"orchestrator: error: {where}{e.strerror or e} ({DEBUG_HINT})", file=sys.stderr)
+        return 1
+    except Exception as e:  # noqa: BLE001  (the top-level handler: a bug, never a traceback for the user)
+        if debug:
+            raise
+        text = " ".join(str(e).split())[:300]
+        print(f"orchestrator: error: internal error: {type(e).__name__}: {text} ({DEBUG_HINT})", file=sys.stderr)
+        return INTERNAL_ERROR_EXIT
 
 
 if __name__ == "__main__":

@@ -73,6 +73,12 @@ class SspError(OrchestratorError):
     exit_code = 5
 
 
+class OutputError(OrchestratorError):
+    """The results directory cannot be used (a file, not writable, someone else's files)."""
+
+    exit_code = 6
+
+
 class ChannelError(OrchestratorError):
     """A channel was set up wrongly or failed during the run."""
 
@@ -81,3 +87,13 @@ class InterruptedRun(OrchestratorError):
     """The user stopped the run (Ctrl-C); results so far are kept."""
 
     exit_code = 130
+
+
+class RobotError(OrchestratorError):
+    """A robot description (URDF) cannot become an FMU family: names the file, link or joint and the reason."""
+
+    exit_code = 6
+
+    def __init__(self, file: str, reason: str):
+        self.file, self.reason = file, reason
+        super().__init__(f"{file}: {reason}")

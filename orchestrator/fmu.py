@@ -8,7 +8,7 @@ for the stepping loop: one raw C call per block, no per-step allocation.
 from __future__ import annotations
 
 import ctypes
-import shutil
+import itertools
 import threading
 import zipfile
 from collections import deque
@@ -17,12 +17,70 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Callable, Sequence
 
+from . import archive
 from .errors import FmuCallError, FmuError
 
-REAL, INT, BOOL, STRING = "real", "int", "bool", "string"
-_KINDS = {"Real": REAL, "Float64": REAL, "Integer": INT, "Int32": INT, "Enumeration": INT,
-          "Boolean": BOOL, "String": STRING}
+REAL, INT, BOOL, STRING = "real", "int", "bool", "string"        # FMI 2 Real/Integer/Boolean/String, FMI 3 same
+FLOAT32, BINARY, ENUM, CLOCK = "float32", "binary", "enum", "clock"
+INT8, UINT8, INT16, UINT16, UINT32, INT64, UINT64 = "int8", "uint8", "int16", "uint16", "uint32", "int64", "uint64"
+_KINDS = {"Real": REAL, "Float64": REAL, "Integer": INT, "Int32": INT, "Enumeration": ENUM, "Boolean": BOOL,
+          "String": STRING, "Float32": FLOAT32, "Int8": INT8, "UInt8": UINT8, "Int16": INT16, "UInt16": UINT16,
+          "UInt32": UINT32, "Int64": INT64, "UInt64": UINT64, "Binary": BINARY, "Clock": CLOCK}
+INTEGER_KINDS = {INT8: (-2**7, 2**7 - 1), UINT8: (0, 2**8 - 1), INT16: (-2**15, 2**15 - 1), UINT16: (0, 2**16 - 1),
+                 INT: (-2**31, 2**31 - 1), UINT32: (0, 2**32 - 1), INT64: (-2**63, 2**63 - 1),
+                 UINT64: (0, 2**64 - 1)}        # the C type's range (ENUM: Int32 in FMI 2, Int64 in FMI 3)
+FLOAT_KINDS = (REAL, FLOAT32)
+MOVABLE_KINDS = (REAL, FLOAT32, *INTEGER_KINDS, ENUM, BOOL, STRING, BINARY)   # every kind but clocks
+TYPE_NAMES = {REAL: "Float64/Real", FLOAT32: "Float32", INT: "Int32/Integer", ENUM: "Enumeration",
+              BOOL: "Boolean", STRING: "String", BINARY: "Binary", CLOCK: "Clock",
+              **{k: k.replace("uint", "UInt").replace("int", "Int") for k in (INT8, UINT8, INT16, UINT16, UINT32,
+                                                                              INT64, UINT64)}}
 STEP_TERMINATED = -1  # stepper status: the FMU asked to terminate (FMI 3)
+LEVELS = {0: "info", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}   # fmi2Status/fmi3Status
+LOG_NAME = "fmu.log"
+
+
+class FmuMessages:
+    """The log messages of a run's FMUs: on stderr as they happen (`[instance] warning: text`; warnings and
+    worse by default, also info with console="info", nothing with console=None), every one into a log
+    file, and counted per instance and level (summary.json `fmu_messages`)."""
+
+    def __init__(self, console: str | None = "warning", stream=None):
+        if console not in (None, "info", "warning"):
+            raise ValueError(f"console must be None, 'info' or 'warning', got {console!r}")
+        self.console, self.stream = console, stream
+        self.counts: dict[str, dict[str, int]] = {}
+        self._file = None
+
+    @property
+    def wants_info(self) -> bool:
+        """Instantiate with loggingOn (FMUs then also send their info/debug messages)."""
+        return self.console == "info"
+
+    def open_log(self, path: Path) -> None:
+        self._file = open(path, "w", encoding="utf-8")
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def emit(self, instance: str, status: int, category: str, text: str) -> None:
+        import sys
+        level = LEVELS.get(status, f"status {status}")
+        per_instance = self.counts.setdefault(instance, {})
+        per_instance[level] = per_instance.get(level, 0) + 1
+        line = f"[{instance}] {level}: {text}"
+        if self._file is not None:
+            self._file.write(f"{line}  ({category})\n" if category else line + "\n")
+            self._file.flush()
+        if self.console is not None and (status >= 1 or self.console == "info"):
+            stream = self.stream if self.stream is not None else sys.stderr
+            stream.write(line + "\n")
+            stream.flush()
+
+    def summary(self) -> dict[str, dict[str, int]]:
+        return {name: dict(sorted(levels.items())) for name, levels in self.counts.items()}
 
 
 @dataclass(frozen=True)
@@ -39,6 +97,8 @@ class Variable:
     start: float | int | bool | str | None = None
     description: str = ""
     initial: str | None = None
+    minimum: float | int | None = None   # declared min/max (numbers only)
+    maximum: float | int | None = None
 
 
 @dataclass(frozen=True)
@@ -74,13 +134,17 @@ class FmuDescription:
 def _parse_start(text: str | None, kind: str, count: int) -> list:
     if text is None:
         return [None] * count
-    parts = text.split() if count > 1 or kind != STRING else [text]
-    if kind == REAL:
+    if isinstance(text, (bytes, bytearray)):
+        return [bytes(text)] * count
+    parts = text.split() if count > 1 or kind not in (STRING, BINARY) else [text]
+    if kind in FLOAT_KINDS:
         values = [float(p) for p in parts]
-    elif kind == INT:
+    elif kind in INTEGER_KINDS or kind == ENUM:
         values = [int(p) for p in parts]
     elif kind == BOOL:
         values = [p.lower() in ("true", "1") for p in parts]
+    elif kind == BINARY:
+        values = [bytes.fromhex(p) for p in parts]
     else:
         values = parts
     if len(values) == 1 and count > 1:
@@ -116,15 +180,30 @@ def _variables(md) -> tuple[dict[str, Variable], dict[str, tuple[str, ...]], dic
         kind = _KINDS.get(mv.type, mv.type)
         sizes = _array_size(mv, by_vr) if mv.dimensions else []
         names = _scalar_names(mv.name, sizes)
-        starts = _parse_start(mv.start, kind, len(names)) if kind in (REAL, INT, BOOL, STRING) else [None] * len(names)
+        starts = _parse_start(mv.start, kind, len(names)) if kind in MOVABLE_KINDS else [None] * len(names)
         unit = mv.unit or (mv.declaredType.unit if mv.declaredType is not None else None)
+        minimum, maximum = _declared_bound(mv, "min", kind), _declared_bound(mv, "max", kind)
         for i, name in enumerate(names):
             scalars[name] = Variable(name, kind, mv.causality, mv.variability, mv.valueReference, i,
-                                     len(names), unit, starts[i], mv.description or "", mv.initial)
+                                     len(names), unit, starts[i], mv.description or "", mv.initial,
+                                     minimum, maximum)
         if sizes:
             arrays[mv.name] = tuple(names)
         names_of[mv.name] = names
     return scalars, arrays, names_of
+
+
+def _declared_bound(mv, attribute: str, kind: str):
+    """min or max of a variable (or of its declared type), as a number; None if not declared."""
+    text = getattr(mv, attribute, None)
+    if text is None and mv.declaredType is not None:
+        text = getattr(mv.declaredType, attribute, None)
+    if text is None or kind not in (*FLOAT_KINDS, *INTEGER_KINDS, ENUM):
+        return None
+    try:
+        return float(text) if kind in FLOAT_KINDS else int(text)
+    except (TypeError, ValueError):
+        return None
 
 
 def _feedthrough(md, variables: dict[str, Variable], names_of: dict[str, list[str]]) -> dict[str, frozenset[str]]:
@@ -152,11 +231,37 @@ def _indexed_groups(variables: dict[str, Variable]) -> dict[str, tuple[str, ...]
     return {base: tuple(n for _, n in sorted(items)) for base, items in groups.items()}
 
 
+def _read_confined(path: Path):
+    """fmpy's ModelDescription of an FMU archive, read within the limits of orchestrator/archive.py."""
+    import tempfile
+    import fmpy
+    where = f"FMU file '{path}'"
+    try:
+        data = archive.read_member(path, "modelDescription.xml")   # checks every member of the archive first
+    except archive.ArchiveError as e:
+        detail = e.reason if e.where == str(path) else f"{e.where}: {e.reason}"
+        raise FmuError(where, f"cannot read modelDescription.xml ({detail})") from None
+    try:
+        archive.check_xml_document(data, "modelDescription.xml")
+        with tempfile.TemporaryDirectory(prefix="orchestrator-md-") as folder:
+            xml = Path(folder) / "modelDescription.xml"
+            xml.write_bytes(data)
+            md = fmpy.read_model_description(str(xml), validate=False)
+        archive.check_model_description(md, "modelDescription.xml")
+        if md.coSimulation is not None:
+            archive.check_model_identifier(md.coSimulation.modelIdentifier, "modelDescription.xml")
+    except archive.ArchiveError as e:
+        reason = e.reason if e.where == str(path) else f"{e.where}: {e.reason}"
+        raise FmuError(where, reason) from None
+    return md
+
+
 @lru_cache(maxsize=64)
 def _cached_description(path: Path, mtime: float) -> FmuDescription:
-    import fmpy
     try:
-        md = fmpy.read_model_description(str(path), validate=False)
+        md = _read_confined(path)
+    except FmuError:
+        raise
     except (zipfile.BadZipFile, KeyError, OSError, ValueError) as e:
         raise FmuError(f"FMU file '{path}'", f"cannot read modelDescription.xml ({e})") from e
     except Exception as e:  # fmpy and lxml raise plain Exception subclasses: translate, never swallow
@@ -207,12 +312,14 @@ class _UnpackedArchives:
         self._dirs: dict[Path, tuple[str, int]] = {}
 
     def acquire(self, path: Path) -> str:
-        import fmpy
         key = Path(path).resolve()
         with self._lock:
             directory, users = self._dirs.get(key, (None, 0))
-            if directory is None:
-                directory = fmpy.extract(str(key))
+            if directory is None:   # confined, size-limited unpacking (orchestrator/archive.py)
+                try:
+                    directory = str(archive.extract(key, prefix="orchestrator-fmu-"))
+                except archive.ArchiveError as e:
+                    raise FmuError(f"FMU file '{key}'", e.reason) from None
             self._dirs[key] = (directory, users + 1)
             return directory
 
@@ -223,27 +330,35 @@ class _UnpackedArchives:
             if users > 1:
                 self._dirs[key] = (directory, users - 1)
             elif directory:
-                shutil.rmtree(directory, ignore_errors=True)
+                archive.remove(directory)
 
 
 _UNPACKED = _UnpackedArchives()
+_ENVIRONMENTS = itertools.count(1)     # FMI 2 componentEnvironment of each instance (tells the log apart)
 
 
 class FmuSlave:
     """One instance of an FMU, driven through fmpy's low-level slave classes."""
 
-    def __init__(self, description: FmuDescription, instance_name: str):
-        import fmpy
+    def __init__(self, description: FmuDescription, instance_name: str, log: FmuMessages | None = None):
         from fmpy.fmi2 import FMU2Slave
         from fmpy.fmi3 import FMU3Slave
         self.description = description
         self.instance_name = instance_name
-        self.messages: deque[str] = deque(maxlen=8)
+        self.log = log
+        self.messages: deque[str] = deque(maxlen=8)       # warnings and worse (error messages)
+        self.last_any_message = ""                          # of any level (a termination's reason)
         self._unzip_dir = _UNPACKED.acquire(description.path)
         cls = FMU2Slave if description.fmi_version == 2 else FMU3Slave
-        try:
-            self.fmu = cls(guid=description.guid, unzipDirectory=self._unzip_dir,
+        try:   # only binaries/<platform>/<modelIdentifier> of the unpacked copy is ever loaded
+            library = archive.binary_path(self._unzip_dir, description.model_identifier, description.fmi_version,
+                                          f"FMU file '{description.path}'")
+            self.fmu = cls(guid=description.guid, unzipDirectory=self._unzip_dir, libraryPath=str(library),
                            modelIdentifier=description.model_identifier, instanceName=instance_name)
+        except archive.ArchiveError as e:
+            _UNPACKED.release(description.path)
+            self._unzip_dir = None
+            raise FmuError(f"instance '{instance_name}' ({description.path.name})", e.reason) from None
         except Exception as e:  # fmpy raises plain Exception for a missing/unloadable binary
             _UNPACKED.release(description.path)
             self._unzip_dir = None
@@ -256,8 +371,11 @@ class FmuSlave:
 
     def _log(self, status: int, category: bytes | None, message: bytes | None) -> None:
         text = (message or b"").decode("utf-8", "replace")
+        self.last_any_message = text
         if status >= 1:
             self.messages.append(text)
+        if self.log is not None:
+            self.log.emit(self.instance_name, status, (category or b"").decode("utf-8", "replace"), text)
 
     def last_message(self) -> str:
         return self.messages[-1] if self.messages else ""
@@ -269,18 +387,26 @@ class FmuSlave:
 
     def instantiate(self) -> None:
         from fmpy import calloc, free
-        from fmpy import fmi2, fmi3
+        from fmpy import fmi2
+        logging_on = self.log is not None and self.log.wants_info
         try:
             if self.description.fmi_version == 2:
+                from .native import fmi2_formatting_logger
                 callbacks = fmi2.fmi2CallbackFunctions()
-                callbacks.logger = fmi2.fmi2CallbackLoggerTYPE(
-                    lambda env, name, status, category, message: self._log(status, category, message))
+                self._log_environment = next(_ENVIRONMENTS)
+                proxy = fmi2_formatting_logger(self._log_environment, self._log)   # printf arguments formatted
+                if proxy is not None:
+                    callbacks.logger = ctypes.cast(proxy, fmi2.fmi2CallbackLoggerTYPE)
+                    callbacks.componentEnvironment = self._log_environment
+                else:
+                    callbacks.logger = fmi2.fmi2CallbackLoggerTYPE(
+                        lambda env, name, status, category, message: self._log(status, category, message))
                 callbacks.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(calloc)
                 callbacks.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(free)
                 self._keep.append(callbacks)
-                self.fmu.instantiate(callbacks=callbacks)
+                self.fmu.instantiate(callbacks=callbacks, loggingOn=logging_on)
             else:
-                self.fmu.instantiate(logMessage=lambda env, status, category, message:
+                self.fmu.instantiate(loggingOn=logging_on, logMessage=lambda env, status, category, message:
                                      self._log(status, category, message))
         except Exception as e:  # fmpy raises plain Exception when instantiation returns NULL
             raise FmuError(f"instance '{self.instance_name}'", f"instantiation failed ({e}) {self.last_message()}".strip()) from e
@@ -316,6 +442,9 @@ class FmuSlave:
         if self._instantiated:
             self._instantiated = False
             self.fmu.freeInstance()
+        if getattr(self, "_log_environment", None):
+            from .native import forget_logger
+            forget_logger(self._log_environment)
         if self._unzip_dir:
             _UNPACKED.release(self.description.path)
             self._unzip_dir = None
@@ -358,15 +487,16 @@ class FmuSlave:
         """
         variables = self._vars(names)
         kinds = {v.kind for v in variables}
-        if len(kinds) != 1 or next(iter(kinds)) not in (REAL, INT, BOOL):
-            raise FmuError(f"instance '{self.instance_name}'",
-                           f"cannot move variables of types {sorted(kinds)} in one block")
+        if len(kinds) != 1 or next(iter(kinds)) not in MOVABLE_KINDS:
+            unsupported = sorted(v.name for v in variables if v.kind not in MOVABLE_KINDS)
+            reason = f"'{unsupported[0]}' is a Clock: clocks are not supported" if unsupported else \
+                f"cannot move variables of types {sorted(kinds)} in one block"
+            raise FmuError(f"instance '{self.instance_name}'", reason)
         kind = kinds.pop()
         vrs, offsets, total = block_layout(self.description, names)
         base = {vr: offset for vr, offset in zip(vrs, _array_starts(self.description, vrs))}
         version = self.description.fmi_version
-        ctype = _ctype(kind, version)
-        values = (ctype * total)()
+        values = value_array(kind, version, total)
         if for_input:
             for vr in vrs:
                 elements = [v for v in self.description.variables.values() if v.vr == vr]
@@ -378,6 +508,17 @@ class FmuSlave:
         raw = getattr(self.fmu.dll, function)
         component = self.fmu.component
         nvr = len(vrs)
+        if kind in (STRING, BINARY):
+            if kind == STRING:
+                arrays = (values.array,) if version == 2 else (values.array, total)
+            else:      # our own view of the binary arrays (void* values) for this instance's function object
+                raw.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t,
+                                ctypes.POINTER(ctypes.c_size_t), ctypes.POINTER(ctypes.c_void_p), ctypes.c_size_t]
+                arrays = (values.sizes, values.pointers, total)
+
+            def transfer(raw=raw, component=component, vr_array=vr_array, nvr=nvr, arrays=arrays):
+                return raw(component, vr_array, nvr, *arrays)
+            return IoBlock(tuple(names), kind, values, offsets, transfer, function)
         if version == 2:
             def transfer(raw=raw, component=component, vr_array=vr_array, nvr=nvr, values=values):
                 return raw(component, vr_array, nvr, values)
@@ -404,10 +545,27 @@ class FmuSlave:
 
         def step(t, h, raw=raw, component=component, e=refs[0], s=refs[1], r=refs[2], l=refs[3]):
             status = raw(component, t, h, True, e, s, r, l)
-            if status <= 1 and terminate.value:
+            if status <= 2 and terminate.value:
                 return STEP_TERMINATED
             return status
         return step
+
+    def terminated_at(self, status: int, t: float, h: float) -> float | None:
+        """If a doStep(t, h) status means the FMU asked to end the simulation: the time its results are
+        valid for (FMI 3 terminateSimulation: t + h; FMI 2 fmi2Discard with fmi2Terminated: its
+        fmi2LastSuccessfulTime); otherwise None."""
+        if status == STEP_TERMINATED:
+            return t + h
+        if status != 2 or self.description.fmi_version != 2:
+            return None
+        from fmpy.fmi2 import fmi2Boolean, fmi2Real
+        flag, last = fmi2Boolean(), fmi2Real()
+        dll, component = self.fmu.dll, self.fmu.component
+        if dll.fmi2GetBooleanStatus(component, 3, ctypes.byref(flag)) > 1 or not flag.value:   # fmi2Terminated
+            return None
+        if dll.fmi2GetRealStatus(component, 2, ctypes.byref(last)) > 1:                     # fmi2LastSuccessfulTime
+            return t
+        return float(last.value)
 
     @property
     def step_function(self) -> str:
@@ -446,16 +604,75 @@ def _array_starts(description: FmuDescription, vrs: list[int]) -> list[int]:
     return starts
 
 
+_CTYPES = {REAL: ctypes.c_double, FLOAT32: ctypes.c_float, INT8: ctypes.c_int8, UINT8: ctypes.c_uint8,
+           INT16: ctypes.c_int16, UINT16: ctypes.c_uint16, INT: ctypes.c_int32, UINT32: ctypes.c_uint32,
+           INT64: ctypes.c_int64, UINT64: ctypes.c_uint64}
+
+
 def _ctype(kind: str, version: int):
-    if kind == REAL:
-        return ctypes.c_double
-    if kind == INT:
-        return ctypes.c_int32
+    if kind in _CTYPES:
+        return _CTYPES[kind]
+    if kind == ENUM:
+        return ctypes.c_int32 if version == 2 else ctypes.c_int64     # FMI 3: the Int64 functions
     return ctypes.c_int if version == 2 else ctypes.c_bool
 
 
 def _function_name(kind: str, version: int, verb: str) -> str:
-    names = {2: {REAL: "Real", INT: "Integer", BOOL: "Boolean"},
-             3: {REAL: "Float64", INT: "Int32", BOOL: "Boolean"}}
+    names = {2: {REAL: "Real", INT: "Integer", ENUM: "Integer", BOOL: "Boolean", STRING: "String"},
+             3: {REAL: "Float64", FLOAT32: "Float32", INT8: "Int8", UINT8: "UInt8", INT16: "Int16",
+                 UINT16: "UInt16", INT: "Int32", UINT32: "UInt32", INT64: "Int64", UINT64: "UInt64",
+                 ENUM: "Int64", BOOL: "Boolean", STRING: "String", BINARY: "Binary"}}
     return f"fmi{version}{verb}{names[version][kind]}"
+
+
+class TextValues:
+    """String values of a block: a C array of char* (what FMI moves) seen as Python str."""
+
+    def __init__(self, count: int):
+        self.array = (ctypes.c_char_p * count)()
+        self._keep = [b""] * count           # the bytes the pointers of set values point into
+
+    def __len__(self) -> int:
+        return len(self.array)
+
+    def __getitem__(self, i: int) -> str:
+        raw = self.array[i]
+        return raw.decode("utf-8", "replace") if raw is not None else ""
+
+    def __setitem__(self, i: int, value) -> None:
+        data = value.encode("utf-8") if isinstance(value, str) else bytes(value)
+        self._keep[i] = data
+        self.array[i] = data
+
+
+class BinaryValues:
+    """Binary values of a block: pointers and sizes (what fmi3Get/SetBinary move) seen as Python bytes."""
+
+    def __init__(self, count: int):
+        self.pointers = (ctypes.c_void_p * count)()
+        self.sizes = (ctypes.c_size_t * count)()
+        self._keep: list = [None] * count
+
+    def __len__(self) -> int:
+        return len(self.pointers)
+
+    def __getitem__(self, i: int) -> bytes:
+        pointer, size = self.pointers[i], self.sizes[i]
+        return ctypes.string_at(pointer, size) if pointer and size else b""
+
+    def __setitem__(self, i: int, value) -> None:
+        data = bytes.fromhex(value) if isinstance(value, str) else bytes(value)
+        buffer = ctypes.create_string_buffer(data, max(1, len(data)))
+        self._keep[i] = buffer
+        self.pointers[i] = ctypes.addressof(buffer)
+        self.sizes[i] = len(data)
+
+
+def value_array(kind: str, version: int, count: int):
+    """The value storage of a block: a ctypes array of the FMI type, or Text/BinaryValues."""
+    if kind == STRING:
+        return TextValues(count)
+    if kind == BINARY:
+        return BinaryValues(count)
+    return (_ctype(kind, version) * count)()
 
