@@ -92,7 +92,7 @@ class FlexReport:
     roots: np.ndarray
     hurwitz: bool
     k0_limit: float | None
-    ultimate_amplitude: float | None              # joint 1 (the 1-DOF figure)
+    ultimate_amplitude: float | None              # the largest over the joints (n = 1: the 1-DOF figure)
     warnings: tuple[str, ...]
     ultimate_amplitudes: tuple[float | None, ...] = ()   # per joint (n joints, Assumption 4: same lambda(s))
     note: str | None = None                       # where the linear map of the 1-DOF analysis does not apply
@@ -122,7 +122,8 @@ def flex_report(g: FlexGains, amplitude: float | Sequence[float] = 0.5, omega: f
         warnings.append("D(s) = s^4 + g1 s^3 + g2 s^2 + g3 s + g4 is not Hurwitz: observer (21) alone is unstable")
     per_joint = tuple(flex_ultimate_amplitude(g, a, w) if hurwitz else None for a, w in zip(amplitudes, omegas))
     return FlexReport(gains=g, roots=roots, hurwitz=hurwitz, k0_limit=limit,
-                      ultimate_amplitude=per_joint[0], warnings=tuple(warnings), ultimate_amplitudes=per_joint,
+                      ultimate_amplitude=max(per_joint) if hurwitz else None, warnings=tuple(warnings),
+                      ultimate_amplitudes=per_joint,
                       note=LINEAR_MAP_NOTE_N if joints > 1 else None)
 
 

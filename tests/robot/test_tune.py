@@ -50,4 +50,5 @@ def test_tune_checks_the_generated_flexible_controller():
     [tuned] = tune_scenario(load_scenario(ROOT / "scenarios" / "panda_flex.toml"))
     assert tuned.stable and tuned.report.hurwitz
     expected = flex_ultimate_amplitude(FlexGains.from_parameters({}), 0.2, 2 * np.pi * 0.2)
-    assert tuned.format().count(f"{expected:.6g}") == 1
+    assert tuned.report.ultimate_amplitude == pytest.approx(expected, rel=1e-12)   # the largest over the joints
+    assert f"{expected:.6g}" in tuned.format()
