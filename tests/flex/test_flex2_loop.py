@@ -60,22 +60,22 @@ def test_master_tracking_error_follows_the_linear_error_ode():
 
 def test_loop_matches_the_independent_monolithic_reference(tmp_path):
     """First 2 s (the large transient, observers far off, |e| up to 2 rad): FMUs (RK4, one step per 0.5 ms)
-    against the reference (DOP853 master, RK4 with 2 substeps for plant and observers). Tolerance 1e-5 rad on
-    q and e, 1e-3 N.m on tau: integration-error level; measured differences about 1e-7 rad, 1e-5 N.m."""
+    against the reference (DOP853 master, RK4 with 2 substeps for plant and observers). Tolerance 1e-7 rad on
+    q and e, 1e-5 N.m on tau: integration-error level; measured differences 7e-9 rad, 1e-7 N.m."""
     memory, _ = run("flex2", tmp_path, stop_time=2.0)
     want = ref.simulate(ref.Flex2Setup(), 2.0, H)
     assert np.allclose(memory.time, want["time"])
     for name in ("master.q[1]", "master.q[2]", "slave.q[1]", "slave.q[2]", "controller.e[1]", "controller.e[2]"):
-        assert np.max(np.abs(np.asarray(memory[name]) - want[name])) < 1e-5, name
+        assert np.max(np.abs(np.asarray(memory[name]) - want[name])) < 1e-7, name
     for name in ("controller.tau[1]", "controller.tau[2]"):
-        assert np.max(np.abs(np.asarray(memory[name]) - want[name])) < 1e-3, name
+        assert np.max(np.abs(np.asarray(memory[name]) - want[name])) < 1e-5, name
     assert np.max(np.abs(want["controller.e[1]"])) > 0.5          # the comparison covers a large motion
 
 
 def test_ultimate_error_per_joint_matches_the_linear_prediction(paper_run):
     """Last third: amplitude of e_j close to a_j w_j^4 |D(j w_j) / lambda(j w_j)| (equations.md §7), the map of
     the 1-DOF analysis; for n = 2 it is approximate (the slave observer (23)-(24) evaluates M, N at q_s, not q^),
-    measured within 3 % (joint 1) and 7 % (joint 2)."""
+    measured within 0.4 % (joint 1) and 5 % (joint 2)."""
     memory, summary = paper_run
     for j, (a, w) in enumerate(((0.4, 1.0), (0.3, 0.7))):
         e = window(memory, f"controller.e[{j + 1}]", 20.0, 30.0)
