@@ -125,28 +125,6 @@ def section_parameters(parameters: dict[str, object], overrides: Sequence[str] =
     return out
 
 
-def _set_can_key(scenario, reference: str, value) -> None:
-    """`can.route.<name>.<key>[.<key>...] = value` into the scenario's [can] table.
-
-    A private helper of the sweep (the orchestrator's general dotted-path override is not there yet)."""
-    table = scenario.extra_sections.get("can")
-    parts = reference.split(".")
-    if not isinstance(table, dict):
-        raise ScenarioError(str(scenario.file), reference, "the scenario has no [can] section")
-    if len(parts) < 4 or parts[1] != "route":
-        raise ScenarioError(str(scenario.file), reference, "expected can.route.<route name>.<key>")
-    routes = [r for r in table.get("route", []) if isinstance(r, dict) and r.get("name") == parts[2]]
-    if not routes:
-        names = ", ".join(str(r.get("name")) for r in table.get("route", []) if isinstance(r, dict))
-        raise ScenarioError(str(scenario.file), reference, f"no [[can.route]] named '{parts[2]}' (routes: {names})")
-    node = routes[0]
-    for part in parts[3:-1]:
-        node = node.setdefault(part, {})
-        if not isinstance(node, dict):
-            raise ScenarioError(str(scenario.file), reference, f"'{part}' is not a table")
-    node[parts[-1]] = value      # the [can] schema checks key and value when the run is built
-
-
 def _value_text(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -174,7 +152,11 @@ class RunRequest:
 def load_for_run(request: RunRequest):
     """The scenario as the request wants it (stop time, step, fleet size, outputs)."""
     from .scenario import load_scenario
-    scenario = load_scenario(request.scenario_file)
+    from .scenario import Override
+    swept = set(request.parameters)
+    section = [Override(reference, value, f"--{'grid' if reference in swept else 'set'} {reference}={_value_text(value)}")
+               for reference, value in section_parameters(request.parameters, request.overrides).items()]
+    scenario = load_scenario(request.scenario_file, section)     # [can] keys by dotted path, validated as --set
     if request.stop_time is not None:
         scenario.stop_time = request.stop_time
     if request.step is not None:
@@ -183,8 +165,6 @@ def load_for_run(request: RunRequest):
         scenario.fleet.slaves = request.slaves
     scenario.write_csv = request.write_csv
     scenario.write_plots = request.plots
-    for reference, value in section_parameters(request.parameters, request.overrides).items():
-        _set_can_key(scenario, reference, value)
     return scenario
 
 

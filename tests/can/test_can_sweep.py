@@ -62,7 +62,8 @@ def test_a_sweep_naming_an_unknown_route_is_refused(flex1_can, tmp_path, capsys)
     code = main(["sweep", str(flex1_can), "--grid", "can.route.no_such_route.drop=0,0.1", "--output",
                  str(tmp_path / "bad"), "--stop-time", "0.01"])
     err = capsys.readouterr().err
-    assert code != 0 and "no [[can.route]] named 'no_such_route'" in err and "Traceback" not in err, err
+    assert code != 0 and "--grid can.route.no_such_route.drop=0" in err, err
+    assert "no element named 'no_such_route' in can.route (names: master_encoders" in err and "Traceback" not in err, err
 
 
 def test_a_fleet_sweep_sets_one_slaves_faults(tmp_path):
