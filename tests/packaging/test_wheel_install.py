@@ -83,7 +83,7 @@ def test_version_and_info_outside_the_repository(installed):
     assert proc.returncode == 0, proc.stderr
     site = str(bin_dir.parent)
     assert "installed package: " + site in proc.stdout and "flex1, flex1_can" in proc.stdout
-    assert f"native stepping library: {site}" in proc.stdout and "FMUs: 18" in proc.stdout
+    assert f"native stepping library: {site}" in proc.stdout and f"FMUs: {len(BUILT)} " in proc.stdout
 
 
 def test_run_flex1_by_name_with_the_installed_fmus(installed):
