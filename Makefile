@@ -31,8 +31,8 @@ FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
 ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
-.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench dist docs chain-bench robots \
-        chain-lib fmus-scalar cross-check cross-hosts FORCE
+.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench bench-hil dist docs \
+        chain-bench robots chain-lib test-fmus fmus-scalar cross-check cross-hosts FORCE
 all: fmus
 
 venv: $(STAMP)
@@ -111,9 +111,10 @@ build/cross/%-aarch64: $(STAMP) tests/c/host/portable.h tests/c/host/fmu_host.c 
 # The orchestrator's native stepping loop (orchestrator/native.py loads it with ctypes).
 NATIVE_LIB := build/native/libstepper.so
 native: $(NATIVE_LIB)
-$(NATIVE_LIB): orchestrator/native/stepper.c $(STAMP)
+NATIVE_SRC := orchestrator/native/stepper.c orchestrator/native/can_channel.c
+$(NATIVE_LIB): $(NATIVE_SRC) orchestrator/native/can_channel.h $(STAMP)
 	@mkdir -p $(@D)
-	$(CC) -std=c99 -O2 -fPIC $(WARN) -ffp-contract=off -fvisibility=hidden -shared -I"$(FMI_HEADERS)" -o $@ $<
+	$(CC) -std=c99 -O2 -fPIC $(WARN) -ffp-contract=off -fvisibility=hidden -shared -I"$(FMI_HEADERS)" -o $@ $(NATIVE_SRC) -lm
 
 # The plain C floor of the benchmark: the flex1 FMUs wired and stepped by a C program.
 C_LOOP := build/bench/c_loop
@@ -121,6 +122,14 @@ c-loop: $(C_LOOP)
 $(C_LOOP): benchmarks/c_loop.c tests/c/host/portable.h $(STAMP)
 	@mkdir -p $(@D)
 	$(CC) -std=c99 -O2 $(WARN) -ffp-contract=off -I"$(FMI_HEADERS)" -Itests/c/host -o $@ $< -ldl
+
+# The orchestrator tests' own small FMUs (standalone C, tests/orchestrator/fmus/), FMI 2.0 and 3.0.
+TEST_FMU_DIR := tests/orchestrator/fmus
+TEST_FMU_STAMP := build/test_fmus/.built
+test-fmus: $(TEST_FMU_STAMP)
+$(TEST_FMU_STAMP): $(STAMP) $(wildcard $(TEST_FMU_DIR)/*.c $(TEST_FMU_DIR)/*.h $(TEST_FMU_DIR)/*.py $(TEST_FMU_DIR)/models/*.c)
+	$(PY) $(TEST_FMU_DIR)/build_test_fmus.py --out build/test_fmus --fmi-headers "$(FMI_HEADERS)" --cc "$(CC)"
+	@touch $@
 
 # Unit tests of the pure numerics in src_c/ (no FMI): one binary per tests/c/test_*.c.
 ctests: $(CTEST_BINS)
@@ -169,11 +178,16 @@ fuzz-long: fuzz
 run: fmus native
 	$(VENV)/bin/orchestrator run scenarios/flex1.toml
 
-test: system-deps fmus fmus-scalar asan-fmus ctests host cross-hosts native c-loop robots chain-lib fuzz
+test: system-deps fmus fmus-scalar asan-fmus ctests host cross-hosts native c-loop robots chain-lib fuzz test-fmus
 	$(PY) -m pytest -q tests
 
 bench: system-deps fmus native c-loop
 	$(PY) benchmarks/run_all.py
+	$(PY) benchmarks/bench_recording.py
+
+# Real-time hil at 2 kHz (issue 13), 60 s per scenario idle and beside a CPU-bound process (not a test).
+bench-hil: system-deps fmus native
+	$(PY) benchmarks/bench_hil.py
 
 # Robots from a URDF (orchestrator robot build): Panda (7 joints, fingers locked), UR5 (6) and the elastic-joint
 # PandaFlex (K, J, B: robots/panda.flex.toml) of the PyPI package

@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-from .algorithm import CHANNEL, GAUSS_SEIDEL, Schedule, compile_schedule, steps_between
+from .algorithm import CHANNEL, GAUSS_SEIDEL, WRITE, Schedule, compile_schedule, steps_between
 from .channels import Channel
 from .errors import ChannelError, InterruptedRun, OrchestratorError, ValidationError
 from .fmu import STEP_TERMINATED
@@ -47,12 +47,18 @@ class RunResult:
     channel_statistics: list[dict] = field(default_factory=list)
     schedule: Schedule | None = None
     stepping: str = "python"   # "native", or "python: <why not native>"
+    terminated: dict | None = None   # an FMU ended the run early: {instance, time, step, message}
 
 
 def default_recorded(system: SystemStructure) -> list[str]:
-    """Every output of every instance, in instance order."""
+    """Every output of every instance (but clocks), in instance order."""
+    from .fmu import CLOCK
     return [f"{inst.name}.{v.name}" for inst in system.instances.values()
-            for v in inst.description.with_causality("output")]
+            for v in inst.description.with_causality("output") if v.kind != CLOCK]
+
+
+# kinds recorded through a float64 view of their block (exact); the others as Python objects
+_FLOAT_VIEW_KINDS = ("real", "float32", "int8", "uint8", "int16", "uint16", "int", "uint32", "bool")
 
 
 class Execution:
@@ -106,18 +112,21 @@ class Execution:
         self._steppers = [(slave.stepper(), k, slave) for slave, k in zip(self._order, sched.step_multiples)]
         self._record_columns = self._recording_gathers()
         self._fault_names = [name for ch in self.system.channels for name in ch.fault_outputs()]
-        self.row = np.zeros(len(self.recorded) + len(self._fault_names))
+        self.object_columns = frozenset(column for column, _, _ in self._object_gathers)
+        self.row = np.zeros(len(self.recorded) + len(self._fault_names), dtype=object if self.object_columns else float)
 
     def _value_slot(self, slot):
         block = self.blocks[slot.block]
         return block.values, block.offsets[slot.slot]
 
-    def _compile_operation(self, op) -> Callable[[int, float], None]:
+    def _compile_operation(self, op, sets: bool = True) -> Callable[[int, float], None]:
+        """One operation as a closure (n, t); sets=False: inputs get their values but are not set
+        (the last point of a run an FMU ended: it takes no more inputs)."""
         if op.kind == CHANNEL:
             return self._channel_operation(op.target)
         slave = self._order[op.target]
         blocks = [self.blocks[b] for b in op.blocks]
-        transfers = [(b.transfer, b.function) for b in blocks]
+        transfers = [(b.transfer, b.function) for b in blocks] if sets or op.kind != WRITE else []
         copies = [(*self._value_slot(c.source), *self._value_slot(c.destination)) for c in op.copies]
         k = op.step_multiple
 
@@ -157,10 +166,18 @@ class Execution:
         return operation
 
     def _recording_gathers(self):
+        """(numpy view, sources, columns) per block recorded through a float view; the other recorded values
+        (64-bit integers, FMI 3 enumerations, strings, binaries) are read one by one into an object row."""
         by_block: dict[int, tuple[list[int], list[int]]] = {}
+        self._object_gathers = []
         for column, slot in enumerate(self.schedule.recorded):
+            block = self.blocks[slot.block]
+            offset = block.offsets[slot.slot]
+            if not _float_view(block):
+                self._object_gathers.append((column, block.values, offset))
+                continue
             sources, columns = by_block.setdefault(slot.block, ([], []))
-            sources.append(self.blocks[slot.block].offsets[slot.slot])
+            sources.append(offset)
             columns.append(column)
         gathers = []
         for b, (sources, columns) in by_block.items():
@@ -178,6 +195,8 @@ class Execution:
         row = self.row
         for view, sources, columns in self._record_columns:
             row[columns] = view[sources]
+        for column, values, offset in self._object_gathers:
+            row[column] = values[offset]
         if self._fault_names:
             faults = [v for ch in self.system.channels for v in ch.fault_outputs().values()]
             row[len(self.recorded):] = faults
@@ -190,36 +209,49 @@ class Execution:
         started = wallclock.perf_counter()
         n = 0
         native = None
+        terminated = None
         try:
             self._initialize()
             names = self.recorded + self._fault_names
             rows = total // every + 1 + (1 if total % every else 0)
             for observer in self.observers:
+                if self.object_columns:            # columns of Python objects (strings, bytes, 64-bit ints)
+                    observer.object_columns = self.object_columns
                 observer.start(names, rows)
             native, self.stepping = native_loop(self)
-            if native is not None:
-                native.run(self.observers, self.progress, total, every)
-                n = total
             ops, steppers, progress = self._ops, self._steppers, self.progress
             progress_every = max(1, total // 200)
+            ended = None                          # (point, instance index, status) an FMU asked to end at
+            if native is not None:
+                ended = native.run(self.observers, self.progress, total, every)
+                n = total if ended is None else ended[0]
             for n in (range(total) if native is None else ()):   # the Python loop
                 t = t0 + n * h
                 for operation in ops:
                     operation(n, t)
                 if n % every == 0:
                     self._record(n, t)
-                for step, k, slave in steppers:
+                for i, (step, k, slave) in enumerate(steppers):
                     if n % k == 0:
                         status = step(t, (k if n + k <= total else total - n) * h)
                         if status > 1 or status == STEP_TERMINATED:
-                            raise slave.error(slave.step_function, status, t, n)
+                            if self._termination(slave, status, n) is None:
+                                raise slave.error(slave.step_function, status, t, n)
+                            ended = (n, i, status)
+                            break
+                if ended is not None:
+                    break
                 if progress is not None and n % progress_every == 0:
                     progress(n, total)
-            n = total
-            t = t0 + total * h
-            if native is None:                    # (the native loop did the transfers at total)
-                self._transfer(total, t)
-            self._record(total, t)
+            if ended is not None:
+                terminated = self._end_early(*ended)
+                n = ended[0] + 1
+            else:
+                n = total
+                t = t0 + total * h
+                if native is None:                    # (the native loop did the transfers at total)
+                    self._transfer(total, t)
+                self._record(total, t)
             for slave in self._order:
                 slave.terminate()
         except BaseException as e:  # keep what was recorded, then report (ours) or re-raise (a bug)
@@ -238,16 +270,58 @@ class Execution:
             observer.finish()
         if self.progress is not None:
             self.progress(total, total)
-        result = RunResult(True, total, total, t0 + total * h, wallclock.perf_counter() - started, None,
-                           [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping)
+        reached = t0 + total * h if terminated is None else terminated["time"]
+        result = RunResult(True, n, total, reached, wallclock.perf_counter() - started, None,
+                           [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping,
+                           terminated)
         self._close()
         return result
+
+    def _termination(self, slave, status: int, n: int) -> float | None:
+        """The time an FMU's results are valid for if its doStep status at point n asks to end the run."""
+        terminated_at = getattr(slave, "terminated_at", None)
+        if terminated_at is None:
+            return None
+        k = self.schedule.step_multiples[self._order.index(slave)]
+        k = k if n + k <= self.total_steps else self.total_steps - n
+        s = self.settings
+        end = terminated_at(status, s.start_time + n * s.step, k * s.step)
+        if end is not None and status == STEP_TERMINATED:
+            return s.start_time + (n + k) * s.step          # the step was completed: its grid point
+        return end
+
+    def _end_early(self, n: int, index: int, status: int) -> dict:
+        """An FMU asked to end the run in its step at point n: the other instances due at n still step (so
+        every output is at the same point), then the outputs are read once more (inputs are not set) and
+        recorded as the last row, at the time the terminating FMU's results are valid for."""
+        s = self.settings
+        t = s.start_time + n * s.step
+        slave = self._order[index]
+        end_time = self._termination(slave, status, n)
+        for step, k, other in self._steppers[index + 1:]:
+            if n % k == 0:
+                other_status = step(t, (k if n + k <= self.total_steps else self.total_steps - n) * s.step)
+                if (other_status > 1 or other_status == STEP_TERMINATED) and \
+                        self._termination(other, other_status, n) is None:
+                    raise other.error(other.step_function, other_status, t, n)
+        for operation in [self._compile_operation(op, sets=False) for op in self.schedule.operations] + \
+                list(self.system.after_transfer):
+            operation(n + 1, end_time)
+        self._record(n + 1, end_time)
+        return {"instance": slave.instance_name, "time": end_time, "step": n,
+                "message": getattr(slave, "last_any_message", "")}
 
     def _close(self) -> None:
         for channel in self.system.channels:
             channel.close()
         for slave in self._order:
             slave.close()
+
+
+def _float_view(block) -> bool:
+    """Whether a block's values are recorded exactly through a float64 numpy view."""
+    return isinstance(block.values, ctypes.Array) and block.kind in _FLOAT_VIEW_KINDS or \
+        not isinstance(block.values, ctypes.Array) and block.kind in ("real", "int", "bool")
 
 
 def _numpy_view(values) -> np.ndarray:
@@ -262,34 +336,73 @@ def _numpy_view(values) -> np.ndarray:
 def prepare(scenario, overrides: list[str] = ()):
     """Scenario -> (system, recorded names, settings); raises on any problem found before running."""
     from .metrics import metric_signals
-    from .scenario import apply_overrides, build_system, expand_reference
+    from .errors import ScenarioError
+    from .scenario import _blame, apply_overrides, blame_problems, build_system, expand_reference, override_origin
     from .system import validate
     apply_overrides(scenario, list(overrides))
-    system, problems = build_system(scenario)
+    try:
+        system, problems = build_system(scenario)
+    except ValidationError as e:
+        raise ValidationError(blame_problems(scenario, e.problems), e.source) from None
+    except ScenarioError as e:
+        raise _blame(e, scenario.origins) from None
     problems += validate(system)
     step = scenario.step if scenario.step is not None else _default_step(system)
     if step is None:
-        problems.append(Problem(f"{scenario.file}: algorithm.step", "not given and no FMU has a default step"))
+        problems.append(Problem(override_origin(scenario, "algorithm.step"), "not given and no FMU has a default step"))
     recorded = default_recorded(system)
     if scenario.record is not None:
         recorded = [r for ref in scenario.record for r in expand_reference(system, ref)]
         for reference in recorded:
-            if system.lookup(reference) is None:
-                problems.append(Problem(f"{scenario.file}: recording.variables", f"unknown variable '{reference}'"))
+            var = system.lookup(reference)
+            if var is None:
+                problems.append(Problem(f"{scenario.file}: recording.variables",
+                                        f"unknown variable '{reference}'" + _close_reference(system, reference)))
+            elif var.kind == "clock":
+                problems.append(Problem(f"{scenario.file}: recording.variables",
+                                        f"'{reference}' is a Clock: clocks are not supported"))
+    if getattr(scenario, "formats", None):
+        exact = [r for r in recorded if (v := system.lookup(r)) is not None and not _float_recorded(v, system, r)]
+        if exact:
+            problems.append(Problem(override_origin(scenario, "recording.formats"),
+                                    f"{', '.join(scenario.formats)}: '{exact[0]}' is {system.lookup(exact[0]).kind}"
+                                    f"; only results.csv holds strings, binaries and 64-bit integers"))
     signals, metric_problems = metric_signals(scenario, system)
     problems += metric_problems
     recorded += [n for names in signals.values() for n in names if n not in recorded]
     if problems:
-        raise ValidationError(problems)
+        raise ValidationError(blame_problems(scenario, problems))
     every = 1
     if scenario.record_interval is not None:
         every = round(scenario.record_interval / step)
         if every < 1 or abs(every * step - scenario.record_interval) > 1e-9 * scenario.record_interval:
-            raise ValidationError([Problem(f"{scenario.file}: recording.interval",
-                                           f"{scenario.record_interval:g} s is not a multiple of the step {step:g} s")])
-    steps_between(scenario.start_time, scenario.stop_time, step, f"{scenario.file}: algorithm.stop_time")
+            where = override_origin(scenario, "recording.interval")
+            if "recording.interval" not in scenario.origins and "algorithm.step" in scenario.origins:
+                where = override_origin(scenario, "algorithm.step") + ": recording.interval"
+            raise ValidationError([Problem(where, f"{scenario.record_interval:g} s is not a "
+                                                  f"multiple of the step {step:g} s")])
+    where = override_origin(scenario, "algorithm.stop_time")
+    if "algorithm.stop_time" not in scenario.origins and "algorithm.step" in scenario.origins:
+        where = override_origin(scenario, "algorithm.step")
+    steps_between(scenario.start_time, scenario.stop_time, step, where)
     settings = RunSettings(scenario.stop_time, step, scenario.start_time, scenario.algorithm, every)
     return system, recorded, settings
+
+
+def _float_recorded(var, system: SystemStructure, reference: str) -> bool:
+    """Whether a variable is recorded as a float (every kind but strings, binaries, 64-bit integers and the
+    Int64 enumerations of FMI 3)."""
+    if var.kind == "enum":
+        return system.instances[reference.partition(".")[0]].description.fmi_version == 2
+    return var.kind in _FLOAT_VIEW_KINDS
+
+
+def _close_reference(system: SystemStructure, reference: str) -> str:
+    import difflib
+    names = [f"{i.name}.{n}" for i in system.instances.values()
+             for n in [*i.description.variables, *i.description.array_names]]
+    close = difflib.get_close_matches(reference, names, n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
 
 
 def _default_step(system: SystemStructure) -> float | None:
@@ -297,12 +410,95 @@ def _default_step(system: SystemStructure) -> float | None:
     return min(steps) if steps else None
 
 
-def load_slaves(system: SystemStructure) -> dict:
+MEMORY_ROWS = 200_000    # rows kept in memory for plots and metrics; longer runs keep a decimated copy (README)
+
+
+class StreamingMetrics(Observer):
+    """The metrics of metrics.compute_metrics accumulated row by row, so they stay exact when the in-memory
+    copy of a long run is decimated: per signal max |x| over the run and, from the half of the planned run
+    on, max |x|, the sum of x^2 and the row count (used when the run completed)."""
+
+    def __init__(self, signals: list[str], half: float):
+        self.signals, self.half = list(signals), half
+        self.columns: list[int] = []
+        self.max_abs = np.zeros(len(signals))
+        self.max_abs_last = np.full(len(signals), -np.inf)
+        self.nan_seen = np.zeros(len(signals), dtype=bool)        # a non-finite value is the worst
+        self.nan_seen_last = np.zeros(len(signals), dtype=bool)
+        self.sum_squares = np.zeros(len(signals))
+        self.count_last = 0
+
+    def start(self, names, expected_rows):
+        self.columns = [names.index(n) for n in self.signals]
+
+    def record(self, step, time, row):
+        self.record_block(None, np.array([time]), np.asarray(row)[None, :])
+
+    def record_block(self, steps, times, rows):
+        values = np.abs(np.asarray(rows)[:, self.columns].astype(float))
+        if not len(values):
+            return
+        self.max_abs = np.fmax(self.max_abs, np.max(values, axis=0))
+        self.nan_seen |= np.isnan(values).any(axis=0)
+        last = values[np.asarray(times) >= self.half]
+        if len(last):
+            self.max_abs_last = np.fmax(self.max_abs_last, np.max(last, axis=0))
+            self.nan_seen_last |= np.isnan(last).any(axis=0)
+            self.sum_squares += np.sum(last ** 2, axis=0)
+            self.count_last += len(last)
+
+    def joint_metrics(self, signals: dict[str, list[str]]) -> list[dict]:
+        from .metrics import joint_index
+        index = {name: i for i, name in enumerate(self.signals)}
+        whole = np.where(self.nan_seen, np.nan, self.max_abs)
+        last = np.where(self.nan_seen_last, np.nan, self.max_abs_last)
+        joints: dict[int, dict] = {}
+        for name in signals.get("error", []):
+            i = index[name]
+            joints.setdefault(joint_index(name), {}).update(
+                error=name, max_abs_error=float(whole[i]), max_abs_error_last_half=float(last[i]),
+                rms_error_last_half=float(np.sqrt(self.sum_squares[i] / max(1, self.count_last))))
+        for name in signals.get("torque", []):
+            joints.setdefault(joint_index(name), {}).update(torque=name, max_abs_torque=float(whole[index[name]]))
+        return [{"joint": j, **values} for j, values in sorted(joints.items())]
+
+
+def _streaming_metrics(scenario, system, settings: RunSettings, recorded: list[str]):
+    """A StreamingMetrics for the metric signals of the scenario (None if it has none)."""
+    from .metrics import metric_signals
+    signals, _ = metric_signals(scenario, system)
+    names = [n for role in ("error", "torque") for n in signals.get(role, []) if n in recorded]
+    if not names:
+        return None
+    total = steps_between(settings.start_time, settings.stop_time, settings.step)
+    end = settings.start_time + total * settings.step
+    return StreamingMetrics(names, settings.start_time + 0.5 * (end - settings.start_time))
+
+
+def _metrics_of(scenario, system, memory, streaming, result) -> dict:
+    """compute_metrics on the memory copy; for a decimated completed run the exact streamed values."""
+    from .metrics import _group_signals, compute_metrics, metric_groups, worst_over_slaves
+    if not memory.decimated or streaming is None or not result.completed or result.terminated:
+        metrics = compute_metrics(scenario, system, memory)
+        if memory.decimated:
+            metrics["from_decimated_record"] = True
+        return metrics
+    groups = metric_groups(scenario)
+    per_group = [(label, streaming.joint_metrics(_group_signals(scenario, system, error, torque)[0]))
+                 for label, error, torque in groups]
+    if groups[0][0] is None:
+        return {"last_half_from": streaming.half, "joints": per_group[0][1]}
+    slaves = [{"slave": label, "joints": joints} for label, joints in per_group]
+    return {"last_half_from": streaming.half, "joints": worst_over_slaves(slaves), "slaves": slaves}
+
+
+def load_slaves(system: SystemStructure, log=None) -> dict:
+    """One FmuSlave per instance; `log` (fmu.FmuMessages) receives their log messages."""
     from .fmu import FmuSlave
     slaves = {}
     try:
         for name, inst in system.instances.items():
-            slaves[name] = FmuSlave(inst.description, name)
+            slaves[name] = FmuSlave(inst.description, name, log)
     except OrchestratorError:
         for slave in slaves.values():
             slave.close()
@@ -311,35 +507,74 @@ def load_slaves(system: SystemStructure) -> dict:
 
 
 def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] = (),
-                 progress=None, plots: bool | None = None, native: bool = True):
+                 progress=None, plots: bool | None = None, native: bool = True, messages=None):
     """Run a scenario end to end; returns (RunResult, MemoryRecorder, summary dict).
 
     native=False steps in Python even where the native (C) stepping path applies.
+    messages: an fmu.FmuMessages for the FMUs' log messages (default: warnings and errors on stderr);
+    every message also goes to fmu.log, the counts to summary.json `fmu_messages`.
 
-    The result files are written to output_dir (default: scenario.results_dir).
-    A failed run still writes summary.json (status "failed", where it stopped)
-    and results.partial.csv, then returns with result.completed False.
+    The result files are written to output_dir (default: scenario.results_dir) through a staging
+    directory (orchestrator/outputs.py): the previous results there stay whole until this run has
+    ended, and a directory holding someone else's files is refused before the run. A failed run
+    (also one failing before the first step) still writes summary.json (status "failed", where it
+    stopped) and results.partial.csv, then returns with result.completed False.
     """
-    from .metrics import compute_metrics
-    from .recorder import CsvRecorder, MemoryRecorder, SUMMARY_NAME, write_json_atomically
+    from .fmu import LOG_NAME, FmuMessages
+    from .outputs import ResultsDirectory
+    from .recorder import BinaryRecorder, CsvRecorder, MemoryRecorder, SUMMARY_NAME, write_json_atomically
     from .summary import build_summary
     system, recorded, settings = prepare(scenario, overrides)
     settings.native = native
     directory = Path(output_dir) if output_dir is not None else scenario.results_dir
-    scenario.output_dir = directory    # plug-ins resolve relative paths here (the CAN bus log)
-    memory = MemoryRecorder()
-    observers: list[Observer] = [memory]
-    csv = CsvRecorder(directory) if scenario.write_csv else None
-    if csv is not None:
-        observers.append(csv)
-    directory.mkdir(parents=True, exist_ok=True)
-    (directory / SUMMARY_NAME).unlink(missing_ok=True)
-    execution = Execution(system, load_slaves(system), settings, observers, recorded, progress)
-    result = execution.run()
-    metrics = compute_metrics(scenario, system, memory)
-    summary = build_summary(scenario, system, settings, result, metrics, csv.path if csv else None)
-    if result.completed and (scenario.write_plots if plots is None else plots):
-        from .plots import write_plots
-        summary["plots"] = [p.name for p in write_plots(scenario, memory, directory)]
-    write_json_atomically(directory / SUMMARY_NAME, summary)
+    results = ResultsDirectory(directory)
+    staging = results.open()
+    messages = messages if messages is not None else FmuMessages()
+    try:
+        messages.open_log(staging / LOG_NAME)
+        scenario.output_dir = staging    # plug-ins resolve relative paths here (the CAN bus log)
+        memory = MemoryRecorder(max_rows=MEMORY_ROWS)
+        streaming = _streaming_metrics(scenario, system, settings, recorded)
+        observers: list[Observer] = [memory] + ([streaming] if streaming is not None else [])
+        csv = CsvRecorder(staging) if scenario.write_csv else None
+        if csv is not None:
+            observers.append(csv)
+        binary = [BinaryRecorder(staging, name) for name in getattr(scenario, "formats", [])]
+        observers += binary
+        result = _run_loaded(system, settings, observers, recorded, progress, messages)
+        messages.close()
+        metrics = _metrics_of(scenario, system, memory, streaming, result)
+        summary = build_summary(scenario, system, settings, result, metrics, csv.path if csv else None)
+        if binary:
+            summary["results_files"] = [b.path.name for b in binary if b.path is not None]
+        summary["fmu_messages"] = messages.summary()
+        if result.completed and (scenario.write_plots if plots is None else plots):
+            from .plots import write_plots
+            summary["plots"] = [p.name for p in write_plots(scenario, memory, staging)]
+        summary["files"] = sorted({p.name for p in staging.iterdir()} | {SUMMARY_NAME})
+        write_json_atomically(staging / SUMMARY_NAME, summary)
+        results.commit()
+    finally:
+        messages.close()
+        results.abandon()
+        scenario.output_dir = directory
     return result, memory, summary
+
+
+def _run_loaded(system, settings: RunSettings, observers: list, recorded: list[str], progress,
+                messages=None) -> RunResult:
+    """Load the FMUs and run; an FMU that cannot be loaded is a failed run at step 0 (not an exception)."""
+    total = steps_between(settings.start_time, settings.stop_time, settings.step)
+    try:
+        slaves = load_slaves(system, messages)
+    except OrchestratorError as e:
+        for observer in observers:
+            observer.fail(0, settings.start_time, str(e))
+        return RunResult(False, 0, total, settings.start_time, 0.0, e)
+    try:
+        execution = Execution(system, slaves, settings, observers, recorded, progress)
+    except BaseException:
+        for slave in slaves.values():
+            slave.close()
+        raise
+    return execution.run()

@@ -7,9 +7,13 @@ point where Python must act (a recording point, a progress report, the end) and 
 from the same buffers with its own recorder and calls again. The C loop makes the same calls in the
 same order with the same arithmetic as the Python loop, so results are bit-identical.
 
-It applies to systems of FmuSlave instances whose connections are all direct. Anything else
-(channels such as CAN routes, delays, scaling; after-transfer hooks; fake slaves; the library not built)
-steps in Python; `why_not_native` says why.
+It applies to systems of FmuSlave instances whose connections are all direct, or go through CAN
+routes the native CAN channel can step (orchestrator/can/native_channel.py: one process, `virtual` bus,
+no log, no authentication; bit-identical to the python-can path). CAN routes it cannot step (hil nodes,
+real buses, a log, authentication) and their after-transfer hook keep their Python code, called back by
+the C loop at their place in the schedule (`callback_reason`). Anything else (other channels such
+as delays, scaling; other after-transfer hooks; fake slaves; the library not built) steps in Python;
+`why_not_native` says why.
 """
 from __future__ import annotations
 
@@ -27,7 +31,8 @@ from .resources import data_root, native_library_path
 ROOT = data_root()                    # the repository, or the installed package's data (resources.py)
 LIBRARY = native_library_path()
 KINDS = {"real": 0, "int": 1, "bool": 2}
-FAILED_TRANSFER, FAILED_STEP = 1, 2
+FAILED_TRANSFER, FAILED_STEP, FAILED_CHANNEL = 1, 2, 3
+OPERATION_TRANSFER = 0
 
 
 class NativeError(OrchestratorError):
@@ -50,7 +55,8 @@ class _Copy(ctypes.Structure):
 
 class _Operation(ctypes.Structure):
     _fields_ = [("instance", ctypes.c_int32), ("every", ctypes.c_int32), ("first_block", ctypes.c_int32),
-                ("n_blocks", ctypes.c_int32), ("first_copy", ctypes.c_int32), ("n_copies", ctypes.c_int32)]
+                ("n_blocks", ctypes.c_int32), ("first_copy", ctypes.c_int32), ("n_copies", ctypes.c_int32),
+                ("kind", ctypes.c_int32), ("channel", ctypes.c_int32)]
 
 
 class _Instance(ctypes.Structure):
@@ -76,10 +82,24 @@ class _System(ctypes.Structure):
                 ("blocks", ctypes.POINTER(_Block)), ("n_blocks", ctypes.c_int32),
                 ("operations", ctypes.POINTER(_Operation)), ("n_operations", ctypes.c_int32),
                 ("operation_blocks", ctypes.POINTER(ctypes.c_int32)), ("copies", ctypes.POINTER(_Copy)),
-                ("failure", _Failure)]
+                ("failure", _Failure), ("routes", ctypes.c_void_p), ("n_routes", ctypes.c_int32),
+                ("n_flags", ctypes.c_int32), ("flags", ctypes.c_void_p),
+                ("fault_columns", ctypes.POINTER(ctypes.c_int32)), ("n_fault_columns", ctypes.c_int32),
+                ("callback", ctypes.c_void_p), ("fault_values", ctypes.POINTER(ctypes.c_double))]
+
+
+CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int32, ctypes.c_int64)
+OPERATION_CALLBACK = 3
+FAILED_CALLBACK = 4
+CALLBACK_ROWS = 16        # rows per call when Python callbacks run (hil nodes: short pauses between points)
 
 
 _STRUCTS = (_System, _Instance, _Block, _Operation, _Copy, _Probe, _Failure)
+
+
+def _can_structs() -> tuple:
+    from .can.native_channel import STRUCTS
+    return STRUCTS
 ROW_CAPACITY = 512        # rows handed to the observers per call (bounds the time between two returns)
 
 
@@ -98,7 +118,7 @@ def load_library(path: Path = LIBRARY) -> ctypes.CDLL | None:
         raise NativeError(f"cannot load the native stepping library {path}: {e}") from e
     lib.stepper_struct_size.restype = ctypes.c_size_t
     lib.stepper_struct_size.argtypes = [ctypes.c_int32]
-    for which, struct in enumerate(_STRUCTS):
+    for which, struct in [*enumerate(_STRUCTS), *enumerate(_can_structs(), start=len(_STRUCTS))]:
         if lib.stepper_struct_size(which) != ctypes.sizeof(struct):
             raise NativeError(f"{path}: {struct.__name__} is {lib.stepper_struct_size(which)} bytes in C, "
                               f"{ctypes.sizeof(struct)} in Python: rebuild it with `make native`")
@@ -107,7 +127,19 @@ def load_library(path: Path = LIBRARY) -> ctypes.CDLL | None:
         function = getattr(lib, name)
         function.restype = ctypes.c_int
         function.argtypes = [ctypes.POINTER(_System), *extra]
+    lib.stepper_reset_routes.restype = None
+    lib.stepper_reset_routes.argtypes = [ctypes.POINTER(_System)]
     return lib
+
+
+def callback_reason(execution) -> str | None:
+    """Why the CAN routes (and their hooks) run as Python callbacks inside the C loop, None when they run in C.
+
+    The CAN routes that the native channel cannot step (other processes, a real bus, a log, authentication)
+    keep their Python code; the C loop calls it at its place in the schedule and steps the FMUs itself."""
+    reasons = [getattr(ch, "native_support")() for ch in execution.system.channels]
+    reasons += [getattr(h, "native_support")() for h in execution.system.after_transfer]
+    return next((r for r in reasons if r is not None), None)
 
 
 def why_not_native(execution) -> str | None:
@@ -115,14 +147,19 @@ def why_not_native(execution) -> str | None:
     from .fmu import FmuSlave
     if not getattr(execution.settings, "native", True):
         return "turned off"
-    if execution.system.channels:
-        return "the system has channels (CAN routes, delays, scaling): they act at every step in Python"
-    if execution.system.after_transfer:
-        return "the system has after-transfer hooks"
-    if getattr(execution, "_fault_names", None):
-        return "channels' fault outputs are recorded"
+    for channel in execution.system.channels:
+        if getattr(channel, "native_support", None) is None:
+            return f"the system has channels ({type(channel).__name__}) that act at every step in Python"
+    for hook in execution.system.after_transfer:
+        if getattr(hook, "native_support", None) is None:
+            return "the system has after-transfer hooks"
     if not all(isinstance(slave, FmuSlave) for slave in execution._order):
         return "not every instance is an FmuSlave"
+    other = sorted({block.kind for block in execution.blocks} - set(KINDS))
+    if other:
+        return f"values of types {', '.join(other)} move (the native path moves real, int and bool)"
+    if getattr(execution, "object_columns", None):
+        return "values recorded as objects"
     if getattr(execution, "pacing", None) is not None:
         return "real-time pacing acts at every step in Python"
     return None
@@ -162,9 +199,19 @@ class NativeLoop:
             instances[i].fmi_version, instances[i].step_multiple = version, k
             instances[i].component = slave.fmu.component
             instances[i].do_step = _address(getattr(slave.fmu.dll, slave.step_function))
+        self.can = None
+        self.callback_reason = callback_reason(execution)
+        if execution.system.channels and self.callback_reason is None:
+            from .can.native_channel import NativeChannels
+            offsets = [b["offsets"] for b in plan["blocks"]]
+            self.can = NativeChannels(execution, lambda slot: (slot.block, offsets[slot.block][slot.slot]))
+        self._callbacks: list[Callable[[int], None]] = []
+        self._error: BaseException | None = None
+        self.fault_values = np.zeros(max(1, len(execution._fault_names)))
         operations, operation_blocks, copies = self._operations(plan["operations"])
         probes = (_Probe * max(1, len(plan["recorded"])))(*(_Probe(*p) for p in plan["recorded"]))
-        self.rows = np.zeros((ROW_CAPACITY, len(plan["recorded"])))
+        n_faults = len(execution._fault_names)
+        self.rows = np.zeros((ROW_CAPACITY, len(plan["recorded"]) + n_faults))
         s = execution.settings
         self.system = _System(t0=s.start_time, h=s.step, total_steps=execution.total_steps,
                               record_every=max(1, s.record_every), probes=probes, n_probes=len(plan["recorded"]),
@@ -173,8 +220,21 @@ class NativeLoop:
                               instances=instances, n_instances=len(slaves), blocks=blocks,
                               n_blocks=len(blocks), operations=operations, n_operations=len(operations),
                               operation_blocks=operation_blocks, copies=copies)
+        if self.can is not None:
+            can = self.can
+            self.system.routes, self.system.n_routes = ctypes.addressof(can.routes), can.n_routes
+            self.system.flags, self.system.n_flags = ctypes.addressof(can.flags), can.n_flags
+            self.system.fault_columns, self.system.n_fault_columns = can.fault_columns, can.n_fault_columns
+        elif n_faults:                            # fault columns from the Python channels (callbacks)
+            columns = (ctypes.c_int32 * n_faults)(*(-1 - k for k in range(n_faults)))
+            self._keep.append(columns)
+            self.system.fault_columns, self.system.n_fault_columns = columns, n_faults
+        self._callback = CALLBACK(self._run_callback)
+        self.system.callback = ctypes.cast(self._callback, ctypes.c_void_p).value
+        self.system.fault_values = self.fault_values.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
         self._keep += [blocks, instances, operations, operation_blocks, copies, probes]
         self._ref = ctypes.byref(self.system)
+        lib.stepper_reset_routes(self._ref)
 
     def _fill_block(self, block: _Block, entry: dict, io, slave, function_name) -> None:
         version, kind = entry["fmi_version"], entry["kind"]
@@ -193,10 +253,36 @@ class NativeLoop:
         block.vrs, block.n_vrs = vrs, len(entry["vrs"])
         block.values, block.n_values = ctypes.addressof(values), len(values)
 
-    @staticmethod
-    def _operations(entries: list[dict]):
-        if any(op["kind"] not in ("read", "write") for op in entries):
-            raise NativeError("the native path moves values only (a channel operation reached it)")
+    def _python_operation(self, operation, channel=None) -> int:
+        """A callback index running `operation(n, t)` (and refreshing the channel's fault columns)."""
+        s, execution = self.execution.settings, self.execution
+        t0, h = s.start_time, s.step
+        columns = []
+        if channel is not None:
+            names = execution._fault_names
+            columns = [(names.index(key), key) for key in channel.fault_outputs()]
+        values = self.fault_values
+
+        def run(n: int) -> None:
+            operation(n, t0 + n * h)
+            if columns:
+                faults = channel.fault_outputs()
+                for k, key in columns:
+                    values[k] = faults[key]
+        self._callbacks.append(run)
+        return len(self._callbacks) - 1
+
+    def _run_callback(self, index: int, n: int) -> int:
+        try:
+            self._callbacks[index](n)
+            return 0
+        except BaseException as error:           # raised again in Python by _raise
+            self._error = error
+            return 1
+
+    def _operations(self, entries: list[dict]):
+        hooks = list(self.execution.system.after_transfer) if self.can is None else []
+        entries = list(entries) + [{"kind": "hook", "target": i, "blocks": [], "copies": []} for i in range(len(hooks))]
         operations = (_Operation * len(entries))()
         n_blocks = sum(len(op["blocks"]) for op in entries)
         n_copies = sum(len(op["copies"]) for op in entries)
@@ -204,6 +290,21 @@ class NativeLoop:
         copies = (_Copy * max(1, n_copies))()
         b = c = 0
         for op, entry in zip(operations, entries):
+            if entry["kind"] == "channel":           # every point, as Execution._channel_operation
+                if self.can is not None:
+                    op.kind, op.channel = self.can.kinds[entry["target"]]
+                else:
+                    index = entry["target"]
+                    op.kind = OPERATION_CALLBACK
+                    op.channel = self._python_operation(self.execution._channel_operation(index),
+                                                        self.execution.system.channels[index])
+                op.instance, op.every = -1, 1
+                continue
+            if entry["kind"] == "hook":              # after every transfer, as in Execution._ops
+                op.kind, op.channel = OPERATION_CALLBACK, self._python_operation(hooks[entry["target"]])
+                op.instance, op.every = -1, 1
+                continue
+            op.kind = OPERATION_TRANSFER
             op.instance, op.every = entry["target"], entry["every"]
             op.first_block, op.n_blocks, op.first_copy, op.n_copies = b, len(entry["blocks"]), c, len(entry["copies"])
             for block in entry["blocks"]:
@@ -216,35 +317,73 @@ class NativeLoop:
 
     # ----- stepping
 
-    def run(self, observers, progress: Callable[[int, int], None] | None, total: int, every: int) -> None:
+    def run(self, observers, progress: Callable[[int, int], None] | None, total: int, every: int):
         """Transfers at 0, then steps 0 .. total-1 with every transfer, rows at n % every == 0 below total
         handed to `observers`; `position` follows the communication point reached (the failing one on an error).
+        Returns None, or (point, instance index, status) when an FMU asked to end the run in its step there.
         """
         lib, ref = self.lib, self._ref
         progress_every = max(1, total // 200) if progress is not None else total
+        can = self.can
+        span = can.max_steps() if can is not None else total
+        if self._callbacks:
+            span = min(span, CALLBACK_ROWS * every)
         self.position = 0
-        if lib.stepper_transfer(ref, 0):
+        if can is not None:
+            can.before_call()
+        failed = lib.stepper_transfer(ref, 0)
+        if can is not None:
+            can.after_call()
+        if failed:
             self._raise()
         n = 0
         while n < total:
             if progress is not None and n % progress_every == 0:
                 progress(n, total)
-            end = min(total, (n // every + ROW_CAPACITY) * every, (n // progress_every + 1) * progress_every)
+            end = min(total, (n // every + ROW_CAPACITY) * every, (n // progress_every + 1) * progress_every, n + span)
+            if can is not None:
+                can.before_call()
             failed = lib.stepper_advance(ref, n, end)
+            if can is not None:
+                can.after_call()
             self._deliver(observers, -(-n // every) * every, every)
             if failed:
+                ended = self._ended()
+                if ended is not None:
+                    return ended
                 self._raise()
             n = self.position = end
+        return None
+
+    def _ended(self):
+        """(point, instance, status) if the failure is an FMU asking to end the run (Execution._end_early)."""
+        from .fmu import STEP_TERMINATED
+        failure = self.system.failure
+        if failure.where != FAILED_STEP or not (failure.terminated or failure.status == 2):
+            return None
+        status = STEP_TERMINATED if failure.terminated else failure.status
+        slave = self.execution._order[failure.instance]
+        if self.execution._termination(slave, status, failure.step) is None:
+            return None
+        self.position = failure.step
+        return failure.step, failure.instance, status
 
     def _deliver(self, observers, first: int, every: int) -> None:
-        """The rows of the last call (at first, first + every, ...) to the observers."""
+        """The rows of the last call (at first, first + every, ...) to the observers, as one block."""
+        count = self.system.n_rows
+        if not count:
+            return
         t0, h = self.execution.settings.start_time, self.execution.settings.step
-        for r in range(self.system.n_rows):
-            n = first + r * every
-            t = t0 + n * h
-            row = self.rows[r]
-            for observer in observers:
-                observer.record(n, t, row)
+        steps = first + every * np.arange(count, dtype=np.int64)
+        times = t0 + steps * h          # the same double arithmetic as t0 + n * h per row
+        rows = self.rows[:count]
+        for observer in observers:
+            record_block = getattr(observer, "record_block", None)
+            if record_block is not None:
+                record_block(steps, times, rows)
+            else:                              # a duck-typed observer: row by row
+                for n, t, row in zip(steps.tolist(), times.tolist(), rows):
+                    observer.record(n, t, row)
 
     def _raise(self) -> None:
         from .fmu import STEP_TERMINATED
@@ -252,6 +391,15 @@ class NativeLoop:
         n = self.position = failure.step
         s = self.execution.settings
         t = s.start_time + n * s.step
+        if failure.where == FAILED_CALLBACK and self._error is not None:
+            error, self._error = self._error, None
+            raise error
+        if failure.where == FAILED_CHANNEL:
+            from .can.native_channel import STATUS
+            from .errors import ChannelError
+            route = self.can.states[failure.block].route.name
+            raise ChannelError(f"CAN route {route} (native channel) failed at step {n} (t={t:.9g} s): "
+                               f"{STATUS.get(failure.status, failure.status)}")
         slave = self.execution._order[failure.instance]
         if failure.where == FAILED_TRANSFER:
             raise slave.error(self.execution.blocks[failure.block].function, failure.status, t, n)
@@ -267,5 +415,68 @@ def native_loop(execution) -> tuple[NativeLoop | None, str]:
         if lib is None:
             reason = "the native library is not built"
         else:
-            return NativeLoop(lib, execution), "native"
+            loop = NativeLoop(lib, execution)
+            if loop.callback_reason is not None:
+                return loop, f"native, CAN routes in Python callbacks: {loop.callback_reason}"
+            return loop, "native"
     return None, f"python: {reason}"
+
+
+# ---------------------------------------------------------------- FMI 2 log messages
+
+_LOG_TARGETS: dict[int, Callable[[int, bytes | None, bytes | None], None]] = {}
+_LOG_SINK_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                                  ctypes.c_char_p)
+
+
+def _dispatch(environment, instance_name, status, category, message) -> None:
+    target = _LOG_TARGETS.get(environment or 0)
+    if target is not None:
+        target(status, category, message)
+
+
+_LOG_SINK = _LOG_SINK_TYPE(_dispatch)     # lives as long as the process (C keeps its address)
+
+
+@lru_cache(maxsize=1)
+def _fmi2_log_proxy() -> int | None:
+    lib = load_library()
+    if lib is None:
+        return None
+    lib.stepper_fmi2_log_proxy.restype = ctypes.c_void_p
+    lib.stepper_fmi2_log_proxy.argtypes = [_LOG_SINK_TYPE]
+    return lib.stepper_fmi2_log_proxy(_LOG_SINK)
+
+
+def fmi2_formatting_logger(environment: int, target: Callable[[int, bytes | None, bytes | None], None]) -> int | None:
+    """The address of a C logger that formats an FMI 2 message with its printf arguments and hands
+    (status, category, message) to `target`; the instance passes `environment` as its componentEnvironment.
+    None when the native library is not built (messages then arrive unformatted)."""
+    proxy = _fmi2_log_proxy()
+    if proxy is None:
+        return None
+    _LOG_TARGETS[environment] = target
+    return proxy
+
+
+@lru_cache(maxsize=1)
+def csv_formatter():
+    """format(rows: 2-D float64 array) -> bytes of CSV lines, each value as "%.17g" writes it (the native
+    library's stepper_format_csv); None when the library is not built."""
+    lib = load_library()
+    if lib is None:
+        return None
+    function = lib.stepper_format_csv
+    function.restype = ctypes.c_size_t
+    function.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int32, ctypes.c_char_p, ctypes.c_size_t]
+
+    def format_rows(rows: np.ndarray) -> bytes:
+        rows = np.ascontiguousarray(rows, dtype=np.float64)
+        buffer = ctypes.create_string_buffer(34 * rows.size + 64)
+        written = function(rows.ctypes.data, rows.shape[0], rows.shape[1], buffer, len(buffer))
+        return buffer.raw[:written]
+    return format_rows
+
+
+def forget_logger(environment: int) -> None:
+    _LOG_TARGETS.pop(environment, None)

@@ -2,7 +2,14 @@
 
     orchestrator sweep scenarios/flex1.toml --grid controller.k0=20:110:10 --grid controller.mu2=5,50
 
-`a:b:n` is n values from a to b inclusive, `x,y,z` a list. Each run is `run_one` (an importable function:
+`a:b:n` is n values from a to b inclusive, `x,y,z` a list. A reference `can.route.<route>.<key>` sets a key of
+a `[[can.route]]` of the scenario (fault studies: drop, latency, jitter, duplicate, corrupt, ...; also
+`can.route.<route>.slave.<K>.<key>` in a fleet), e.g.
+
+    orchestrator sweep scenarios/flex1_can.toml --grid can.route.master_encoders.drop=0,0.1,0.3 \
+        --grid can.route.master_encoders.latency=0:0.004:5      # heat map: drop x latency
+
+ Each run is `run_one` (an importable function:
 Dask worker processes are spawned) writing into its own directory `run-0000/`... under the sweep's output
 directory (default `results/<scenario>-sweep/`). The embedded cluster is a `LocalCluster` on 127.0.0.1
 (processes, `workers` of them, one thread each); `scheduler=ADDRESS` uses an existing cluster instead.
@@ -97,8 +104,25 @@ def combinations(axes: Sequence[GridAxis]) -> list[dict[str, object]]:
     return [dict(zip(names, values)) for values in itertools.product(*(a.values for a in axes))]
 
 
+SECTION_PREFIX = "can."
+
+
 def overrides_of(parameters: dict[str, object]) -> list[str]:
-    return [f"{reference}={_value_text(value)}" for reference, value in parameters.items()]
+    """The `--set` overrides of the parameters that name instance variables (not `can.` section keys)."""
+    return [f"{reference}={_value_text(value)}" for reference, value in parameters.items()
+            if not reference.startswith(SECTION_PREFIX)]
+
+
+def section_parameters(parameters: dict[str, object], overrides: Sequence[str] = ()) -> dict[str, object]:
+    """The swept (and fixed --set) values that name `[can]` keys."""
+    from .scenario import parse_value
+    out = {}
+    for text in overrides:
+        reference, eq, value = text.partition("=")
+        if eq and reference.strip().startswith(SECTION_PREFIX):
+            out[reference.strip()] = parse_value(value.strip(), f"--set {text}")
+    out.update({k: v for k, v in parameters.items() if k.startswith(SECTION_PREFIX)})
+    return out
 
 
 def _value_text(value) -> str:
@@ -128,7 +152,11 @@ class RunRequest:
 def load_for_run(request: RunRequest):
     """The scenario as the request wants it (stop time, step, fleet size, outputs)."""
     from .scenario import load_scenario
-    scenario = load_scenario(request.scenario_file)
+    from .scenario import Override
+    swept = set(request.parameters)
+    section = [Override(reference, value, f"--{'grid' if reference in swept else 'set'} {reference}={_value_text(value)}")
+               for reference, value in section_parameters(request.parameters, request.overrides).items()]
+    scenario = load_scenario(request.scenario_file, section)     # [can] keys by dotted path, validated as --set
     if request.stop_time is not None:
         scenario.stop_time = request.stop_time
     if request.step is not None:
@@ -147,7 +175,8 @@ def run_one(request: RunRequest) -> dict:
     try:
         scenario = load_for_run(request)
         result, memory, summary = run_scenario(scenario, Path(request.output_dir),
-                                               [*request.overrides, *overrides_of(request.parameters)])
+                                               [*_instance_overrides(request.overrides),
+                                                *overrides_of(request.parameters)])
     except OrchestratorError as e:
         return {**row, **_failure(str(e))}
     row.update(metric_columns(summary["metrics"]))
@@ -157,6 +186,10 @@ def run_one(request: RunRequest) -> dict:
         return {**row, **_failure(str(result.error))}
     row.update(classify(row, request.growth_limit))
     return row
+
+
+def _instance_overrides(overrides: Sequence[str]) -> list[str]:
+    return [o for o in overrides if not o.strip().startswith(SECTION_PREFIX)]
 
 
 def _failure(message: str) -> dict:
@@ -250,7 +283,7 @@ def check_requests(requests: Sequence[RunRequest]) -> None:
     """Every combination validated before any run starts (unknown instance or variable, bad value type...)."""
     from .execution import prepare
     for request in requests:
-        prepare(load_for_run(request), [*request.overrides, *overrides_of(request.parameters)])
+        prepare(load_for_run(request), [*_instance_overrides(request.overrides), *overrides_of(request.parameters)])
 
 
 def run_sweep(scenario_file: Path, axes: Sequence[GridAxis], output_dir: Path | None = None,
@@ -456,7 +489,7 @@ def draw_heatmap(path: Path, rows: Sequence[dict], x_axis: GridAxis, y_axis: Gri
     from matplotlib.patches import Patch
     values, states = heatmap_cells(rows, x_axis, y_axis)
     finite = values[np.isfinite(values) & (values > 0)]
-    fig, ax = plt.subplots(figsize=(max(6.0, 0.7 * len(x_axis.values) + 2.5), max(3.0, 0.6 * len(values) + 2.0)))
+    fig, ax = plt.subplots(figsize=(max(7.5, 0.7 * len(x_axis.values) + 2.5), max(3.0, 0.6 * len(values) + 2.0)))
     norm = LogNorm(vmin=finite.min(), vmax=max(finite.max(), finite.min() * 1.0001)) if finite.size else None
     image = ax.imshow(np.where(np.isfinite(values) & (values > 0), values, np.nan), origin="lower", aspect="auto",
                       cmap="viridis", norm=norm)

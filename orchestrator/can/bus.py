@@ -88,26 +88,32 @@ class BusLog:
         self._writer.stop()
 
 
+FrameKey = tuple[int, bool]   # (arbitration id, extended): the identity frames are dispatched by
+
+
 @dataclasses.dataclass(frozen=True)
 class ReceivedFrame:
     frame_id: int
     data: bytes
     fd: bool
     receive_time: float
+    extended: bool = False
 
 
 class Transport(abc.ABC):
     """One bus shared by the routes of a process; dispatches received frames by id.
 
     Template method: `poll()` reads pending messages with `_collect()` (the subclass's
-    way of knowing it has everything for this step), logs and dispatches them.
+    way of knowing it has everything for this step), logs and dispatches them by
+    (id, extended flag): a 29-bit frame 0x101 is not the 11-bit route 0x101 (it is
+    `foreign`); the receiving route then checks the FD flag and the length.
     """
 
     def __init__(self, bus: can.BusABC, log: BusLog | None = None) -> None:
         self.bus = bus
         self.log = log
-        self._inboxes: dict[int, collections.deque[ReceivedFrame]] = {}
-        self._tx_ids: set[int] = set()
+        self._inboxes: dict[FrameKey, list[collections.deque[ReceivedFrame]]] = {}   # one per receiving route
+        self._tx_ids: set[FrameKey] = set()
         self.counts = {"sent": 0, "received": 0, "foreign": 0, "send_errors": 0}
         self._users = 0
         self._closed = False
@@ -116,18 +122,21 @@ class Transport(abc.ABC):
         """One more user (a channel); `release()` by the last one closes the bus."""
         self._users += 1
 
-    def register(self, rx_id: int | None = None, tx_id: int | None = None) -> collections.deque[ReceivedFrame] | None:
-        """Register a route's ids; returns the inbox of `rx_id`."""
+    def register(self, rx_id: FrameKey | None = None, tx_id: FrameKey | None = None) -> collections.deque[ReceivedFrame] | None:
+        """Register a route's (id, extended) keys; returns the inbox of `rx_id`."""
         if tx_id is not None:
             self._tx_ids.add(tx_id)
         if rx_id is None:
             return None
-        return self._inboxes.setdefault(rx_id, collections.deque())
+        inbox: collections.deque[ReceivedFrame] = collections.deque()
+        self._inboxes.setdefault(rx_id, []).append(inbox)   # a broadcast frame reaches every receiving route
+        return inbox
 
     def transmit(self, frames: Iterable[WireFrame], now: float) -> None:
         for frame in frames:
             msg = can.Message(arbitration_id=frame.frame_id, data=frame.data, is_fd=frame.fd,
-                              bitrate_switch=frame.fd, is_extended_id=frame.frame_id > 0x7FF, timestamp=now)
+                              bitrate_switch=frame.fd, is_extended_id=frame.extended, timestamp=now,
+                              is_rx=False)   # logged as transmitted (Tx in .asc, T in candump)
             try:
                 self.bus.send(msg)
             except can.CanError:
@@ -136,20 +145,27 @@ class Transport(abc.ABC):
             self.counts["sent"] += 1
             if self.log is not None:
                 self.log.write(msg)
+            self._sent(frame, now)
+
+    def _sent(self, frame: WireFrame, now: float) -> None:
+        """A frame went out (subclasses may deliver it locally)."""
 
     def poll(self, step: int, now: float) -> None:
         for msg in self._collect(step):
             if msg.is_error_frame or msg.is_remote_frame:
                 self.counts["foreign"] += 1
                 continue
-            inbox = self._inboxes.get(msg.arbitration_id)
-            if inbox is None:
+            key = (msg.arbitration_id, bool(msg.is_extended_id))
+            inboxes = self._inboxes.get(key)
+            if inboxes is None:
                 if not self._is_control(msg):
                     self.counts["foreign"] += 1
                 continue
             self.counts["received"] += 1
-            inbox.append(ReceivedFrame(msg.arbitration_id, bytes(msg.data), msg.is_fd, now))
-            if self.log is not None and msg.arbitration_id not in self._tx_ids:
+            frame = ReceivedFrame(msg.arbitration_id, bytes(msg.data), bool(msg.is_fd), now, key[1])
+            for inbox in inboxes:
+                inbox.append(frame)
+            if self.log is not None and key not in self._tx_ids:
                 msg.timestamp = now
                 msg.is_rx = True
                 self.log.write(msg)
@@ -199,6 +215,30 @@ class DrainTransport(Transport):
         return self._drain()
 
 
+class NodeTransport(DrainTransport):
+    """Whatever has arrived, in one node of several (orchestrator hil, real time): a route whose both ends
+    live in this node gets its frames at once (not a period later through the interface's loopback), and
+    the looped-back copies of this node's own frames are dropped."""
+
+    def __init__(self, bus: can.BusABC, log: BusLog | None = None, *, node: int,
+                 frame_owner: Mapping[FrameKey, int]) -> None:
+        super().__init__(bus, log)
+        self.node = node
+        self.frame_owner = dict(frame_owner)
+
+    def _sent(self, frame: WireFrame, now: float) -> None:
+        key = (frame.frame_id, frame.extended)
+        inboxes = self._inboxes.get(key)
+        if inboxes is not None:
+            self.counts["received"] += 1
+            for inbox in inboxes:
+                inbox.append(ReceivedFrame(frame.frame_id, frame.data, frame.fd, now, frame.extended))
+
+    def _collect(self, step: int) -> list[can.Message]:
+        return [m for m in self._drain()
+                if self.frame_owner.get((m.arbitration_id, bool(m.is_extended_id))) != self.node]
+
+
 class BarrierTransport(Transport):
     """Lockstep across processes: each node sends a marker (its id, the step) after its
     sends of a step; `poll(step)` waits until every peer's marker of that step arrived.
@@ -208,7 +248,7 @@ class BarrierTransport(Transport):
     the next polls, which makes the cut exact."""
 
     def __init__(self, bus: can.BusABC, log: BusLog | None = None, *, node: int, peers: Iterable[int],
-                 frame_owner: Mapping[int, int] | None = None, marker_id: int = 0x7FF,
+                 frame_owner: Mapping[FrameKey, int] | None = None, marker_id: int = 0x7FF,
                  timeout: float = 5.0) -> None:
         super().__init__(bus, log)
         self.node = node
@@ -220,6 +260,16 @@ class BarrierTransport(Transport):
         self._deferred: list[can.Message] = []
         self._ended = -1
 
+    def _sent(self, frame: WireFrame, now: float) -> None:
+        """A route whose both ends live in this node gets its frame here at once: the looped-back copy
+        is dropped with our other own frames, so the cut stays exact."""
+        key = (frame.frame_id, frame.extended)
+        inboxes = self._inboxes.get(key)
+        if inboxes is not None and self.frame_owner.get(key) == self.node:
+            self.counts["received"] += 1
+            for inbox in inboxes:
+                inbox.append(ReceivedFrame(frame.frame_id, frame.data, frame.fd, now, frame.extended))
+
     def end_step(self, step: int) -> None:
         if step <= self._ended:
             return
@@ -230,17 +280,18 @@ class BarrierTransport(Transport):
         self.bus.send(can.Message(arbitration_id=self.marker_id, is_extended_id=self.marker_id > 0x7FF,
                                   data=MARKER.pack(self.node, kind, step)))
 
-    def handshake(self) -> None:
+    def handshake(self, timeout: float | None = None) -> None:
         """Before step 0: repeat HELLO until every peer answered, so no peer misses frames
         because its socket was not open yet. Peers still saying HELLO later get an ACK."""
         heard: set[int] = set()
-        deadline = time.monotonic() + self.timeout
+        timeout = self.timeout if timeout is None else timeout
+        deadline = time.monotonic() + timeout
         next_hello = 0.0
         while heard < self.peers:
             now = time.monotonic()
             if now > deadline:
-                raise BarrierTimeoutError(f"handshake: no answer from node(s) {sorted(self.peers - heard)} "
-                                          f"within {self.timeout} s")
+                raise BarrierTimeoutError(f"node {self.node}: handshake: no answer from node(s) "
+                                          f"{sorted(self.peers - heard)} within {timeout:g} s (is the other side running?)")
             if now >= next_hello:
                 self._send_marker(HELLO)
                 next_hello = now + 0.02
@@ -275,8 +326,9 @@ class BarrierTransport(Transport):
                     return out
                 if time.monotonic() > deadline:
                     missing = sorted(p for p in self.peers if self._seen[p] < step)
-                    raise BarrierTimeoutError(f"step {step}: no marker from node(s) {missing} "
-                                              f"within {self.timeout} s")
+                    raise BarrierTimeoutError(f"node {self.node}: lockstep barrier: no step marker of step {step} "
+                                              f"from node(s) {missing} within {self.timeout:g} s "
+                                              f"(can.barrier_timeout); the peer stopped or is too slow")
                 continue
             self._sort(msg, step, out)
 
@@ -286,7 +338,7 @@ class BarrierTransport(Transport):
         if marker:
             owner, kind, marked = MARKER.unpack(bytes(msg.data))
         else:
-            owner = self.frame_owner.get(msg.arbitration_id)
+            owner = self.frame_owner.get((msg.arbitration_id, bool(msg.is_extended_id)))
         if marker and kind != STEP:
             if kind == HELLO and owner != self.node:
                 self._send_marker(ACK)  # a late peer still shaking hands

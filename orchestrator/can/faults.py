@@ -24,6 +24,8 @@ from collections.abc import Sequence
 import numpy as np
 
 TIME_EPS = 1e-9  # s: a due time within this of a communication point counts as reached
+DRAW_BLOCK = 1024   # rows drawn at once (numpy fills them in the order single calls would)
+INJECTED = ("submitted", "dropped", "corrupted", "duplicated", "reordered", "silenced")   # FaultInjector.counts
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,6 +48,7 @@ class WireFrame:
     data: bytes
     fd: bool
     sample_time: float
+    extended: bool = False   # 29-bit identifier
 
 
 class FaultInjector:
@@ -54,12 +57,13 @@ class FaultInjector:
     def __init__(self, spec: FaultSpec) -> None:
         self.spec = spec
         self.rng = np.random.default_rng(spec.seed)
+        self._draws = np.zeros((0, 6))      # rows drawn ahead in blocks: the same stream as rng.random(6) per frame
+        self._next = 0
         self._queue: list[tuple[float, int, WireFrame]] = []
         self._order = 0
         self._held: WireFrame | None = None
         self._held_due = 0.0
-        self.counts = {"submitted": 0, "dropped": 0, "corrupted": 0, "duplicated": 0,
-                       "reordered": 0, "silenced": 0}
+        self.counts = dict.fromkeys(INJECTED, 0)
 
     def _push(self, due: float, frame: WireFrame) -> None:
         heapq.heappush(self._queue, (due, self._order, frame))
@@ -68,7 +72,10 @@ class FaultInjector:
     def submit(self, frame: WireFrame, now: float) -> None:
         spec = self.spec
         self.counts["submitted"] += 1
-        u = self.rng.random(6)
+        if self._next >= len(self._draws):
+            self._draws, self._next = self.rng.random((DRAW_BLOCK, 6)).tolist(), 0
+        u = self._draws[self._next]
+        self._next += 1
         if any(start <= now < end for start, end in spec.silent):
             self.counts["silenced"] += 1
             return

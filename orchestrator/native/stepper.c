@@ -6,7 +6,9 @@
  *   at communication point n (t = t0 + n*h):  every operation due at n (n % every == 0): copies, then its blocks
  *   are moved (get for outputs, set for inputs); then every instance due at n steps over min(k, total - n) * h.
  * Rows of the recorded values are written into a buffer Python owns, handed to its observers after each call.
- * The library never allocates and never prints; on a status above Warning it stops at once and says where in
+ * CAN routes of the adapter (virtual bus, lockstep) run as channel operations in can_channel.c.
+ * The library never allocates and never prints (its FMI 2 logger proxy formats into a stack buffer); on a status
+ * above Warning it stops at once and says where in
  * NativeFailure, so Python can raise the error the Python loop would raise. */
 #include <stdbool.h>
 #include <stddef.h>
@@ -15,14 +17,21 @@
 #include "fmi2FunctionTypes.h"
 #include "fmi3FunctionTypes.h"
 
+#include "can_channel.h"
+
 #define STEPPER_EXPORT __attribute__((visibility("default")))
 
 /* Any FMI function, stored untyped (converted back to its own type before the call; ISO C allows that). */
 typedef void (*AnyFunction)(void);
 
 enum { KIND_REAL = 0, KIND_INT = 1, KIND_BOOL = 2 };
-enum { FAILED_NOWHERE = 0, FAILED_TRANSFER = 1, FAILED_STEP = 2 };
-enum { STATUS_WARNING = 1 };
+enum { FAILED_NOWHERE = 0, FAILED_TRANSFER = 1, FAILED_STEP = 2, FAILED_CHANNEL = 3, FAILED_CALLBACK = 4 };
+enum { OPERATION_TRANSFER = 0, OPERATION_ROUTE = 1, OPERATION_FLAG = 2, OPERATION_CALLBACK = 3 };
+
+/* A Python operation (a channel the C side cannot run, an after-transfer hook): 0 = done, else failed. */
+typedef int (*NativeCallback)(int32_t index, int64_t n);
+#define FLAG_MAX_ROUTES 16
+enum { STATUS_WARNING = 1, STATUS_DISCARD = 2 };
 
 /* One block: scalars of one kind of one instance, moved by one get or set call. */
 typedef struct {
@@ -48,7 +57,16 @@ typedef struct {
     int32_t every;           /* runs only when n % every == 0 (the instance's step multiple) */
     int32_t first_block, n_blocks;   /* into NativeSystem.operation_blocks */
     int32_t first_copy, n_copies;    /* into NativeSystem.copies */
+    int32_t kind;            /* OPERATION_TRANSFER, or a channel: OPERATION_ROUTE / OPERATION_FLAG */
+    int32_t channel;         /* index into NativeSystem.routes / flags */
 } NativeOperation;
+
+/* A fault flag input (integration.FaultFlagChannel): 1 while any of its routes is faulty, else 0. */
+typedef struct {
+    int32_t n_routes;
+    int32_t routes[FLAG_MAX_ROUTES];
+    int32_t block, offset;
+} NativeFlag;
 
 typedef struct {
     int32_t fmi_version;
@@ -63,7 +81,7 @@ typedef struct {
     int32_t status;          /* the FMI status returned */
     int32_t instance;
     int32_t block;           /* FAILED_TRANSFER: the block moved */
-    int32_t terminated;      /* FAILED_STEP: an FMI 3 FMU asked to terminate (status <= Warning) */
+    int32_t terminated;      /* FAILED_STEP: an FMI 3 FMU asked to terminate (status <= Discard) */
 } NativeFailure;
 
 /* one recorded value: where it sits (a block and an offset into its values) */
@@ -89,6 +107,15 @@ typedef struct {
     int32_t *operation_blocks;
     NativeCopy *copies;
     NativeFailure failure;
+    NativeRoute *routes;     /* CAN routes stepped here (can_channel.c) */
+    int32_t n_routes;
+    int32_t n_flags;
+    NativeFlag *flags;
+    int32_t *fault_columns;  /* recorded after the probes: route index of each fault column, or -1 - k for
+                              * fault_values[k] (set by Python callbacks) */
+    int32_t n_fault_columns;
+    NativeCallback callback; /* runs OPERATION_CALLBACK operations in Python */
+    double *fault_values;
 } NativeSystem;
 
 /* ------------------------------------------------------------------------------------------- value moves */
@@ -140,6 +167,21 @@ static void copy_value(const NativeSystem *s, const NativeCopy *c)
     }
 }
 
+/* A value written into an input block from a double (as Python assigns into the IoBlock's ctypes array). */
+static void set_value(const NativeBlock *b, int32_t offset, double value)
+{
+    if (b->kind == KIND_REAL)
+        ((double *)b->values)[offset] = value;
+    else if (b->kind == KIND_INT)
+        ((int32_t *)b->values)[offset] = (int32_t)value;
+    else if (b->fmi_version == 2)
+        ((fmi2Boolean *)b->values)[offset] = value != 0.0;
+    else
+        ((fmi3Boolean *)b->values)[offset] = value != 0.0;
+}
+
+static double value_at(const NativeBlock *b, int32_t offset);
+
 static int fail(NativeSystem *s, int32_t where, int64_t n, int32_t instance, int32_t block, int status)
 {
     s->failure.step = n;
@@ -150,6 +192,32 @@ static int fail(NativeSystem *s, int32_t where, int64_t n, int32_t instance, int
     return 1;
 }
 
+/* A route's send + receive at point n (integration.RouteChannel through the Execution's channel operation). */
+static int route_operation(NativeSystem *s, int32_t index, int64_t n)
+{
+    NativeRoute *r = &s->routes[index];
+    double values[CAN_MAX_SIGNALS], positions[CAN_MAX_SIGNALS];
+    int delivered = 0;
+    for (int32_t j = 0; j < r->n_signals; j++)
+        values[j] = value_at(&s->blocks[r->source_block[j]], r->source_offset[j]);
+    int status = can_route_transfer(r, n, s->t0 + (double)n * s->h, values, positions, &delivered);
+    if (status != CAN_OK)
+        return fail(s, FAILED_CHANNEL, n, -1, index, status);
+    if (delivered)
+        for (int32_t j = 0; j < r->n_signals; j++)
+            set_value(&s->blocks[r->destination_block[j]], r->destination_offset[j], positions[j]);
+    return 0;
+}
+
+static void flag_operation(NativeSystem *s, int32_t index)
+{
+    const NativeFlag *f = &s->flags[index];
+    int raised = 0;
+    for (int32_t i = 0; i < f->n_routes; i++)
+        raised |= s->routes[f->routes[i]].fault;
+    set_value(&s->blocks[f->block], f->offset, raised ? 1.0 : 0.0);
+}
+
 /* All operations due at communication point n. 0 on success, 1 on failure (NativeSystem.failure set). */
 STEPPER_EXPORT int stepper_transfer(NativeSystem *s, int64_t n)
 {
@@ -157,6 +225,20 @@ STEPPER_EXPORT int stepper_transfer(NativeSystem *s, int64_t n)
         const NativeOperation *op = &s->operations[i];
         if (n % op->every)
             continue;
+        if (op->kind == OPERATION_ROUTE) {
+            if (route_operation(s, op->channel, n))
+                return 1;
+            continue;
+        }
+        if (op->kind == OPERATION_FLAG) {
+            flag_operation(s, op->channel);
+            continue;
+        }
+        if (op->kind == OPERATION_CALLBACK) {
+            if (s->callback(op->channel, n))
+                return fail(s, FAILED_CALLBACK, n, -1, op->channel, 0);
+            continue;
+        }
         for (int32_t c = 0; c < op->n_copies; c++)
             copy_value(s, &s->copies[op->first_copy + c]);
         for (int32_t j = 0; j < op->n_blocks; j++) {
@@ -186,7 +268,7 @@ static int step_instance(NativeSystem *s, int32_t i, int64_t n)
     fmi3Float64 last_time = 0.0;
     status = ((fmi3DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi3True, &event_needed, &terminate,
                                                &early_return, &last_time);
-    if (status > STATUS_WARNING)
+    if (status > STATUS_DISCARD || (status == STATUS_DISCARD && !terminate))
         return fail(s, FAILED_STEP, n, i, -1, status);
     if (terminate) {
         fail(s, FAILED_STEP, n, i, -1, status);
@@ -208,9 +290,13 @@ static double value_at(const NativeBlock *b, int32_t offset)
 
 static void record_row(NativeSystem *s)
 {
-    double *row = s->rows + s->n_rows * s->n_probes;
+    double *row = s->rows + s->n_rows * (s->n_probes + s->n_fault_columns);
     for (int32_t i = 0; i < s->n_probes; i++)
         row[i] = value_at(&s->blocks[s->probes[i].block], s->probes[i].offset);
+    for (int32_t i = 0; i < s->n_fault_columns; i++) {     /* columns can.<route>.fault */
+        int32_t c = s->fault_columns[i];
+        row[s->n_probes + i] = c >= 0 ? (s->routes[c].fault ? 1.0 : 0.0) : s->fault_values[-1 - c];
+    }
     s->n_rows++;
 }
 
@@ -235,6 +321,19 @@ STEPPER_EXPORT int stepper_advance(NativeSystem *s, int64_t n_begin, int64_t n_e
     return 0;
 }
 
+/* CRC-8 SAE J1850 for the Python codec (orchestrator/can/crc.py), one call per frame. */
+STEPPER_EXPORT int stepper_crc8(const uint8_t *data, int32_t length)
+{
+    return can_crc8(data, length);
+}
+
+/* Fresh run state of every CAN route (before the first transfer). */
+STEPPER_EXPORT void stepper_reset_routes(NativeSystem *s)
+{
+    for (int32_t i = 0; i < s->n_routes; i++)
+        can_route_reset(&s->routes[i]);
+}
+
 /* Layout check: Python compares these sizes with its ctypes.Structure definitions before the first call. */
 STEPPER_EXPORT size_t stepper_struct_size(int32_t which)
 {
@@ -245,6 +344,138 @@ STEPPER_EXPORT size_t stepper_struct_size(int32_t which)
     case 3: return sizeof(NativeOperation);
     case 4: return sizeof(NativeCopy);
     case 5: return sizeof(NativeProbe);
+    case 7: return sizeof(NativeRoute);
+    case 8: return sizeof(NativeFlag);
+    case 9: return sizeof(CanQueued);
     default: return sizeof(NativeFailure);
     }
+}
+
+/* -------------------------------------------------------------------------------------------- FMI 2 logger */
+
+/* FMI 2 hands its logger a printf format and arguments, which ctypes cannot pass on to Python: this proxy
+ * formats the message and calls one Python sink, which tells the instances apart by componentEnvironment. */
+#include <stdarg.h>
+#include <stdio.h>
+
+typedef void (*FormattedLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String);
+static FormattedLogger log_sink = NULL;
+
+static void log_proxy(fmi2ComponentEnvironment environment, fmi2String instance, fmi2Status status,
+                      fmi2String category, fmi2String format, ...)
+{
+    char message[4096];
+    va_list args;
+    if (!log_sink)
+        return;
+    va_start(args, format);
+    vsnprintf(message, sizeof message, format ? format : "", args);
+    va_end(args);
+    log_sink(environment, instance, status, category, message);
+}
+
+/* Sets the sink (once per process) and returns the proxy to put in fmi2CallbackFunctions.logger. */
+STEPPER_EXPORT fmi2CallbackLogger stepper_fmi2_log_proxy(FormattedLogger sink)
+{
+    log_sink = sink;
+    return log_proxy;
+}
+
+/* -------------------------------------------------------------------------------------------- CSV rows */
+
+/* Rows of doubles as CSV text, each value exactly as printf("%.17g") writes it (what numpy.savetxt with
+ * fmt="%.17g" writes, nan as "nan"), fast: the 17 significant digits come from one long double scaling
+ * (64-bit mantissa: about 0.02 units of error in the 17th digit); a value whose rounding that close to a
+ * half could go either way is formatted by snprintf itself. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+static size_t format_digits(char *out, int negative, uint64_t digits, int exponent)
+{
+    char d[17];
+    int n = 17;
+    size_t k = 0;
+    for (int i = 16; i >= 0; i--) { d[i] = (char)('0' + digits % 10); digits /= 10; }
+    while (n > 1 && d[n - 1] == '0') n--;                    /* %g drops trailing zeros */
+    if (negative) out[k++] = '-';
+    if (exponent < -4 || exponent >= 17) {                   /* d.ddde+XX */
+        int e = exponent < 0 ? -exponent : exponent;
+        out[k++] = d[0];
+        if (n > 1) { out[k++] = '.'; memcpy(out + k, d + 1, (size_t)(n - 1)); k += (size_t)(n - 1); }
+        out[k++] = 'e';
+        out[k++] = exponent < 0 ? '-' : '+';
+        if (e >= 100) out[k++] = (char)('0' + e / 100);
+        out[k++] = (char)('0' + e / 10 % 10);
+        out[k++] = (char)('0' + e % 10);
+    } else if (exponent >= 0) {                              /* ddd.ddd */
+        int whole = exponent + 1;
+        for (int i = 0; i < whole; i++) out[k++] = i < n ? d[i] : '0';
+        if (n > whole) { out[k++] = '.'; memcpy(out + k, d + whole, (size_t)(n - whole)); k += (size_t)(n - whole); }
+    } else {                                                 /* 0.000ddd */
+        out[k++] = '0'; out[k++] = '.';
+        for (int i = 0; i < -exponent - 1; i++) out[k++] = '0';
+        memcpy(out + k, d, (size_t)n); k += (size_t)n;
+    }
+    return k;
+}
+
+static long double power_of_ten(int n)     /* exact for 0 <= n <= 27 (5^27 < 2^64) */
+{
+    static long double table[28];
+    static int ready = 0;
+    if (!ready) {
+        long double p = 1.0L;
+        for (int i = 0; i < 28; i++) { table[i] = p; p *= 10.0L; }
+        ready = 1;
+    }
+    return n < 28 ? table[n] : powl(10.0L, (long double)n);
+}
+
+static size_t format_double(char *out, double v)
+{
+    if (isnan(v)) { memcpy(out, "nan", 3); return 3; }
+    if (isinf(v)) { if (v < 0) { memcpy(out, "-inf", 4); return 4; } memcpy(out, "inf", 3); return 3; }
+    if (v == 0.0) { if (signbit(v)) { memcpy(out, "-0", 2); return 2; } out[0] = '0'; return 1; }
+    {
+        long double x = fabsl((long double)v), scaled, fraction;
+        int exponent = (int)floor(log10(fabs(v)));
+        for (int attempt = 0; attempt < 3; attempt++) {
+            int shift = 16 - exponent;
+            scaled = shift >= 0 ? x * power_of_ten(shift) : x / power_of_ten(-shift);
+            if (scaled < 1e16L) { exponent--; continue; }
+            if (scaled >= 1e17L) { exponent++; continue; }
+            break;
+        }
+        fraction = scaled - floorl(scaled);
+        /* error of scaled: one rounding (2^-64 relative: < 0.006 units) with an exact power of ten, about
+         * three times that with powl's */
+        if (scaled < 1e16L || scaled >= 1e17L ||
+            fabsl(fraction - 0.5L) < (abs(16 - exponent) < 28 ? 0.01L : 0.03L)) {
+            int n = snprintf(out, 32, "%.17g", v);             /* the close cases: printf decides */
+            return n > 0 ? (size_t)n : 0;
+        }
+        {
+            uint64_t digits = (uint64_t)floorl(scaled + 0.5L);
+            if (digits >= 100000000000000000ULL) { digits /= 10; exponent++; }
+            return format_digits(out, signbit(v) != 0, digits, exponent);
+        }
+    }
+}
+
+/* Rows [n_rows][n_columns] as CSV lines into out (capacity bytes, 32 per value is always enough); returns
+ * the number of bytes written, 0 if out is too small. */
+STEPPER_EXPORT size_t stepper_format_csv(const double *rows, int64_t n_rows, int32_t n_columns, char *out,
+                                         size_t capacity)
+{
+    size_t k = 0;
+    for (int64_t r = 0; r < n_rows; r++) {
+        for (int32_t c = 0; c < n_columns; c++) {
+            if (capacity - k < 34)
+                return 0;
+            k += format_double(out + k, rows[r * n_columns + c]);
+            out[k++] = c + 1 < n_columns ? ',' : '\n';
+        }
+    }
+    return k;
 }

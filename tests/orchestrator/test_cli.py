@@ -112,7 +112,8 @@ def test_type_mismatch(tmp_path, write):
 def test_type_mismatch_in_an_override(tmp_path, write):
     proc = orchestrator("run", write(scenario_text()), "--set", "controller.observer_held_torque=1.5", cwd=tmp_path)
     assert proc.returncode == 3
-    assert "observer_held_torque: type mismatch" in one_error_line(proc)
+    assert one_error_line(proc) == ("orchestrator: error: --set controller.observer_held_torque=1.5: type mismatch: "
+                                    "'observer_held_torque' is a Boolean, got 1.5")
 
 
 def test_fmu_error_mid_run_keeps_the_partial_results(tmp_path, write):
@@ -121,9 +122,9 @@ def test_fmu_error_mid_run_keeps_the_partial_results(tmp_path, write):
     out = tmp_path / "out"
     assert orchestrator("run", path, "--output", out, "--no-plots", cwd=tmp_path).returncode == 0
     assert (out / "results.csv").is_file()             # a previous complete run ...
-    proc = orchestrator("run", path, "--output", out, "--set", "controller.k0=1e5", cwd=tmp_path)
+    proc = orchestrator("run", path, "--output", out, "--set", "controller.k0=1e5", "--quiet", cwd=tmp_path)
     assert proc.returncode == 4
-    line = one_error_line(proc)
+    line = one_error_line(proc)              # --quiet: the FMU's own messages only in fmu.log
     assert "instance 'controller'" in line and "fmi2DoStep returned error" in line and "at t=" in line
     assert not (out / "results.csv").exists()          # ... is not left looking like this run's result
     assert not list(out.glob("*.tmp"))
