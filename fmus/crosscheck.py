@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import csv
 import pathlib
+import re
 import shutil
 import sys
 import tempfile
@@ -104,19 +105,21 @@ def write_layout(out: pathlib.Path, stop_time: float) -> list[pathlib.Path]:
                 fmu = ROOT / "fmus" / "dist" / folder / f"{name}.fmu"
                 if not fmu.is_file():
                     raise SystemExit(f"crosscheck: {fmu.relative_to(ROOT)} is missing: run `make fmus`")
-                family = next((f for f in ("Flex1", "Arm2", "Cft4") if name.startswith(f)), None)
+                family = next((name.removesuffix(r) for r in ("MasterRobot", "SlavePlant", "SlaveController")
+                               if name.endswith(r)), None)
                 alone = not name.endswith("SlaveController")
                 outputs = [v for v in table.variables if v.causality == "output" and v.type == "Float64"]
                 columns = [(e, f"fmu.{e}") for v in outputs for e in v.element_names()]
-                inputs = []
+                inputs, key = [], ""
                 if alone:
                     scenario_path = tmp / f"{name}-{fmi}.toml"
                     scenario_path.write_text(_scenario_text(name, fmu, table, stop_time))
                     _, memory = _run(scenario_path, tmp / f"run-{name}-{fmi}", stop_time)
                 else:
-                    if family is None:
-                        raise SystemExit(f"crosscheck: no loop scenario for {name}")
-                    key = family.lower()
+                    key = re.sub(r"(?<=[0-9a-z])(?=[A-Z])", "_", family or "").lower()   # Cft4Flex -> cft4_flex
+                    if not (ROOT / "scenarios" / f"{key}.toml").is_file():
+                        print(f"crosscheck: {name}: no loop scenario scenarios/{key}.toml: left out")
+                        continue
                     if key not in loops:
                         loops[key] = _loop(key, folder, tmp, stop_time)
                     memory = loops[key]
@@ -132,16 +135,21 @@ def write_layout(out: pathlib.Path, stop_time: float) -> list[pathlib.Path]:
                         _write_csv(target / f"{name}_in.csv", memory, inputs)
                     (target / f"{name}_ref.opt").write_text(
                         f"StartTime, 0.0\nStopTime, {stop_time!r}\nStepSize, {table.default_step!r}\nRelTol, 1e-06\n")
-                    (target / "ReadMe.txt").write_text(_readme(name, table, fmi, alone, (family or "").lower()))
+                    (target / "ReadMe.txt").write_text(_readme(name, table, fmi, alone, key if not alone else ""))
                     written.append(target)
     return written
+
+
+def _camel(key: str) -> str:
+    """cft4_flex -> Cft4Flex (the FMU family of a loop scenario)."""
+    return "".join(part[:1].upper() + part[1:] for part in key.split("_"))
 
 
 def _loop(family: str, folder: str, tmp: pathlib.Path, stop_time: float):
     """The family loop, recording every output and input of the controller."""
     source = ROOT / "scenarios" / f"{family}.toml"
     data = tomllib.loads(source.read_text())
-    controller = fmubuild.load_table(ROOT / "fmus" / f"{family.capitalize()}SlaveController")
+    controller = fmubuild.load_table(ROOT / "fmus" / f"{_camel(family)}SlaveController")
     recorded = [f"controller.{v.name}" for v in controller.variables
                 if v.causality in ("input", "output") and v.type == "Float64"]
     lines = source.read_text().splitlines()
