@@ -12,6 +12,12 @@ TABLE_FILES = sorted((ROOT / "fmus").glob("*/variables.toml")) + [p for p in GEN
                                                                   if p.parent.parent.name in SUITE_ROBOTS]
 TABLES = {p.parent.name: tomllib.loads(p.read_text()) for p in TABLE_FILES}
 NOT_IN_SUITE = {p.parent.name for p in GENERATED if p.parent.parent.name not in SUITE_ROBOTS}
+# Generated robots whose sanitizer builds (build/asan, `make robots`) the AddressSanitizer tests also run: the
+# elastic-joint PandaFlex (flexible chain numerics, controller (17)-(24)) besides the suite's Panda.
+ASAN_ROBOTS = SUITE_ROBOTS + ("PandaFlex",)
+ASAN_EXTRA_ARCHIVES = [(p.parent.name, fmi) for p in GENERATED if p.parent.parent.name in ASAN_ROBOTS
+                       and p.parent.parent.name not in SUITE_ROBOTS for fmi in (2, 3)]
+NOT_IN_ASAN = NOT_IN_SUITE - {name for name, _ in ASAN_EXTRA_ARCHIVES}
 NAMES = sorted(TABLES)
 ARCHIVES = [(name, fmi) for name in NAMES for fmi in (2, 3)]
 ARCHIVE_IDS = [f"{name}-fmi{fmi}" for name, fmi in ARCHIVES]

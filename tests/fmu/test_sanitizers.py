@@ -47,13 +47,14 @@ ASAN_ENV = {"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=1",
 VALGRIND = ["valgrind", "--leak-check=full", "--errors-for-leak-kinds=definite,indirect", "--error-exitcode=3"]
 
 
-def archives(dist: pathlib.Path) -> list[tuple[str, int]]:
-    """Every FMU expected from fmus/*/variables.toml, plus any other archive present in dist."""
-    found = {(p.stem, int(p.parent.name[3:])) for p in dist.glob("fmi[23]/*.fmu") if p.stem not in fmus.NOT_IN_SUITE}
-    return sorted(set(fmus.ARCHIVES) | found)
+def archives(dist: pathlib.Path, left_out: set[str] = fmus.NOT_IN_SUITE,
+             expected: list[tuple[str, int]] = ()) -> list[tuple[str, int]]:
+    """Every FMU expected from fmus/*/variables.toml (and `expected`), plus any other archive present in dist."""
+    found = {(p.stem, int(p.parent.name[3:])) for p in dist.glob("fmi[23]/*.fmu") if p.stem not in left_out}
+    return sorted(set(fmus.ARCHIVES) | set(expected) | found)
 
 
-ASAN_ARCHIVES = archives(ASAN_DIST)
+ASAN_ARCHIVES = archives(ASAN_DIST, fmus.NOT_IN_ASAN, fmus.ASAN_EXTRA_ARCHIVES)
 DIST_ARCHIVES = archives(DIST)
 
 

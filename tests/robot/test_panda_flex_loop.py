@@ -1,25 +1,83 @@
 """The generated elastic-joint Panda (scenarios/panda_flex.toml: K from the URDF, J, B of robots/panda.flex.toml,
 slave masses x 1.15, the §8 gains on every joint) synchronizes under the flexible controller (17)-(24).
-20 s at 2 kHz (about 40 s of CPU: the slowest test of tests/robot). Judged on 10...20 s (the observers start
-off and the §8 master gains are slow): no growth (max |e| over 15...20 s <= 1.1 x over 10...15 s) and small
-(max |e| over 15...20 s <= 10 % of the master's range of motion there). Measured over 25...30 s of a 30 s run:
-0.029, 0.0075, 0.027, 0.0069, 0.012, 0.0078, 0.0093 rad (joints 1..7), periodic from 15 s on; the §7
-prediction a w^4 |D(jw)/lambda(jw)| for q_m = q_d is 0.0057...0.0076 rad: joints 2, 4, 6, 7 are close to it,
-the vertical-axis joints 1, 3, 5 are 1.6...3.8 x above."""
+20 s at 2 kHz (about 6 s of CPU per run). Judged on 10...20 s (the observers start off, the slowest root of
+lambda(s) is -0.26 1/s and the §8 master gains are slow): no growth (max |e| over 15...20 s <= 1.1 x over
+10...15 s) and small (max |e| over 15...20 s <= 10 % of the master's range of motion there). Measured over
+15...20 s: 0.029, 0.0075, 0.028, 0.0069, 0.012, 0.0078, 0.0093 rad (joints 1..7); the §7 prediction
+a w^4 |D(jw)/lambda(jw)| for q_m = q_d is 0.0057...0.0076 rad: joints 2, 4, 6, 7 are close to it (1.1...1.2 x),
+the joints 1, 3, 5 are 1.6...3.8 x above."""
 from __future__ import annotations
 
-import numpy as np
+import tomllib
+from pathlib import Path
 
+import numpy as np
+import pytest
+
+from orchestrator.tuning import FlexGains, flex_report
 from tests.robot.conftest import run_generated
 
+ROOT = Path(__file__).resolve().parents[2]
+JOINTS = 7
+LATE = 15.0        # ultimate = max |e| over 15...20 s (the trajectory's period is 5 s)
 
-def test_elastic_panda_synchronizes(tmp_path):
-    memory, _ = run_generated("PandaFlex", "panda_flex", tmp_path)
+
+@pytest.fixture(scope="module")
+def paper_gains_run(tmp_path_factory):
+    memory, _ = run_generated("PandaFlex", "panda_flex", tmp_path_factory.mktemp("panda_flex"))
+    return memory
+
+
+def ultimate(memory) -> list[float]:
+    late = memory.time >= LATE
+    return [float(np.abs(memory[f"controller.e[{i}]"][late]).max()) for i in range(1, JOINTS + 1)]
+
+
+def master_trajectory() -> tuple[list[float], list[float]]:
+    table = tomllib.loads((ROOT / "build" / "robots" / "PandaFlex" / "PandaFlexMasterRobot" / "variables.toml")
+                          .read_text())
+    start = {v["name"]: v.get("start") for v in table["variable"]}
+    return start["q_d_amplitude"], start["q_d_omega"]
+
+
+def test_elastic_panda_synchronizes(paper_gains_run):
+    memory = paper_gains_run
     t = memory.time
-    early, late = (t >= 10.0) & (t < 15.0), t >= 15.0
-    for i in range(1, 8):
+    early, late = (t >= 10.0) & (t < LATE), t >= LATE
+    for i in range(1, JOINTS + 1):
         e = np.abs(memory[f"controller.e[{i}]"])
         assert np.all(np.isfinite(e))
         motion = np.ptp(memory[f"master.q[{i}]"][late])
         assert e[late].max() <= 1.1 * e[early].max(), i
         assert e[late].max() <= 0.1 * motion, (i, e[late].max(), motion)
+
+
+def test_raising_k0_reduces_the_ultimate_error_as_section_7_predicts(paper_gains_run, tmp_path):
+    """§7: with the other gains fixed, the ultimate amplitude a w^4 |D(jw)/lambda(jw)| falls as k0 rises (inside
+    the Hurwitz range, k0 < 85.5 here); from k0 = 40 to the §8 value 65 it falls to 0.75 x on every joint (the
+    same lambda(s) for every joint, Assumption 4). The map is a per-joint approximation for n > 1: the claim is
+    checked on the joints it describes, those whose measured ultimate error at k0 = 40 is within 1.3 x of the
+    prediction (measured: joints 2, 4, 6, 7 at 1.02...1.19 x; at least four must qualify): each falls, by a
+    ratio within 0.12 of the predicted one (measured 0.82, 0.78, 0.77, 0.77). The other joints (1, 3: 1.7...1.9 x
+    the prediction, dominated by what the linear map leaves out: the mass mismatch and the coupling through
+    M(q)) must stay synchronized (finite, <= 10 % of the master's motion) but are not claimed to fall (measured
+    joint 1: 0.020 -> 0.029 rad, joint 3: 0.018 -> 0.028 rad, joint 5: 0.015 -> 0.012 rad)."""
+    low_k0, paper_k0 = 40.0, 65.0
+    amplitude, omega = master_trajectory()
+    predicted_low = flex_report(FlexGains.from_parameters({"k0": low_k0}), amplitude, omega, JOINTS)
+    predicted_paper = flex_report(FlexGains.from_parameters({"k0": paper_k0}), amplitude, omega, JOINTS)
+    assert predicted_low.hurwitz and predicted_paper.hurwitz
+    memory_low, _ = run_generated("PandaFlex", "panda_flex", tmp_path, [f"controller.k0={low_k0!r}"])
+    low, paper = ultimate(memory_low), ultimate(paper_gains_run)
+    print("PandaFlex ultimate max |e| [rad] k0=40:", [f"{x:.3g}" for x in low], "k0=65:",
+          [f"{x:.3g}" for x in paper], "predicted k0=40:", [f"{x:.3g}" for x in predicted_low.ultimate_amplitudes])
+    described = [j for j in range(JOINTS) if low[j] <= 1.3 * predicted_low.ultimate_amplitudes[j]]
+    assert len(described) >= 4, [f"{m / p:.2f}" for m, p in zip(low, predicted_low.ultimate_amplitudes)]
+    late = memory_low.time >= LATE
+    for j in range(JOINTS):
+        assert np.isfinite(low[j]) and low[j] <= 0.1 * np.ptp(memory_low[f"master.q[{j + 1}]"][late]), j + 1
+    for j in described:
+        predicted_ratio = predicted_paper.ultimate_amplitudes[j] / predicted_low.ultimate_amplitudes[j]
+        measured_ratio = paper[j] / low[j]
+        assert measured_ratio < 1.0 and abs(measured_ratio - predicted_ratio) < 0.12, \
+            (j + 1, measured_ratio, predicted_ratio)
