@@ -22,7 +22,7 @@ import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
 from ..errors import RobotError
-from .tables import (ROOT, _chain_variables, _joint_units, default_trajectory)
+from .tables import (ROOT, _chain_variables, _joint_units, default_trajectory, position_bounds)
 from .urdf import Chain
 
 FLEX1_ROBOT = {"M", "K", "B", "m", "l", "J", "g0", "q_d_offset", "q_d_amplitude", "q_d_omega"}
@@ -104,6 +104,8 @@ def flex_role_table(chain: Chain, name: str, role: str, flex: dict[str, list[flo
                 v["start"] = list(starts.get(v["name"], [0.0] * chain.n))
             if "unit" in v:
                 v["unit"] = _joint_units(chain, v["unit"] if isinstance(v["unit"], str) else v["unit"][0])
+        if v["name"] == "q0":
+            v.update(position_bounds(chain))
         variables.append(v)
     prefix = "Controller's model: " if role == "SlaveController" else ""
     variables += _chain_variables(chain, prefix, 1.0 if role == "MasterRobot" else mass_scale)

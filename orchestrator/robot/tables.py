@@ -3,7 +3,7 @@
 The three tables take the interface of the hand-written Arm2 tables (fmus/Arm2*/variables.toml: tau, q, qd, count,
 q0, qd0, encoder_resolution, Kp, Kd, Ki, Lp1, Lp2, friction (14), ...) with the arm2 robot parameters replaced by
 the chain parameters of fmus/shared/chain_family.h, so generated and hand-written robots differ only in data.
-Limits: q0 min/max from the position limits, tau_max (master PID and slave controller) from the effort, q_min,
+Limits: q0 min/max per joint from the position limits, tau_max (master PID and slave controller) from the effort, q_min,
 q_max, qd_max (master) for the trajectory check; <dynamics damping friction> -> Bv, Bf1 of (14) with w1 =
 COULOMB_SHAPE. Tables go into a build directory (not into fmus/, not committed).
 """
@@ -111,6 +111,14 @@ def default_trajectory(chain: Chain) -> dict[str, list | float]:
             "traj_omega": 2 * math.pi * 0.2}
 
 
+def position_bounds(chain: Chain) -> dict[str, list[float]]:
+    """min/max per joint of q0 from the URDF position limits (fmubuild: one bound per element, FMI 3 arrays the
+    envelope); none when a joint has no limit (continuous)."""
+    if any(j.lower is None or j.upper is None for j in chain.joints):
+        return {}
+    return {"min": [j.lower for j in chain.joints], "max": [j.upper for j in chain.joints]}
+
+
 def _vector_start(chain: Chain, name: str, gains: dict[str, list[float]], q0: list[float], role: str) -> list:
     js = chain.joints
     n = chain.n
@@ -148,6 +156,8 @@ def role_table(chain: Chain, name: str, role: str, gains: dict[str, list[float]]
                 v["start"] = _vector_start(chain, v["name"], gains, q0, role)
             if "unit" in v:
                 v["unit"] = _joint_units(chain, v["unit"] if isinstance(v["unit"], str) else v["unit"][0])
+        if v["name"] == "q0":
+            v.update(position_bounds(chain))
         variables.append(v)
     variables += _chain_variables(chain, "Controller's model: " if role == "SlaveController" else "",
                                   1.0 if role == "MasterRobot" else mass_scale)

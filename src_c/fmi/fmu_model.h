@@ -32,6 +32,7 @@ typedef struct {
     double min, max;        /* valid range (inclusive) for Float64 and Int32 */
     int has_min, has_max;
     int min_exclusive;      /* strictly greater than min (masses, stiffness, inertias) */
+    const double *element_min, *element_max;   /* per-element bounds of a vector, or NULL: min, max for all */
 } VariableInfo;
 
 typedef struct ModelInstance ModelInstance;

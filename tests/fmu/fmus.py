@@ -13,7 +13,8 @@ TABLE_FILES = sorted((ROOT / "fmus").glob("*/variables.toml")) + [p for p in GEN
 TABLES = {p.parent.name: tomllib.loads(p.read_text()) for p in TABLE_FILES}
 NOT_IN_SUITE = {p.parent.name for p in GENERATED if p.parent.parent.name not in SUITE_ROBOTS}
 # Generated robots whose sanitizer builds (build/asan, `make robots`) the AddressSanitizer tests also run: the
-# elastic-joint PandaFlex (flexible chain numerics, controller (17)-(24)) besides the suite's Panda.
+# elastic-joint PandaFlex (flexible chain numerics, controller (17)-(24)) besides the suite's Panda. Not under
+# valgrind: its six FMUs' cycles + abuse runs took 180 s of CPU (master and controller 41 s each per FMI version).
 ASAN_ROBOTS = SUITE_ROBOTS + ("PandaFlex",)
 ASAN_EXTRA_ARCHIVES = [(p.parent.name, fmi) for p in GENERATED if p.parent.parent.name in ASAN_ROBOTS
                        and p.parent.parent.name not in SUITE_ROBOTS for fmi in (2, 3)]
