@@ -3,7 +3,7 @@
 #include <math.h>
 
 #define RATE_TOLERANCE 1e-9          /* relative: h / P within this of an integer counts as a whole multiple */
-#define MAX_INTERNAL_STEPS 1.0e9     /* per communication step: beyond this the call is refused, not run */
+#define MAX_INTERNAL_STEPS 1.0e6     /* per communication step (500 s at 0.5 ms): beyond this the call is refused, not run */
 
 /* The integer nearest to x when x is within RATE_TOLERANCE (relative) of it, else -1. */
 static double whole(double x)
