@@ -365,9 +365,9 @@ def _add_package_commands(parser: argparse.ArgumentParser, commands, info: argpa
     info.add_argument("fmu", type=Path, nargs="?",
                       help="an .fmu file, or a built FMU's name (Flex1SlaveController, fmi3/Flex1SlaveController)")
     fmus = commands.add_parser("fmus", help="list the built FMUs, or copy them out with --out DIR")
-    fmus.add_argument("--out", type=Path, metavar="DIR", help="copy them into DIR/fmi2/ and DIR/fmi3/")
-    fmus.add_argument("--fmi", choices=("2", "3"), action="append", dest="versions",
-                      help="only this FMI version (repeatable; default both)")
+    fmus.add_argument("--out", type=Path, metavar="DIR", help="copy them into DIR/fmi2/, DIR/fmi3/ and DIR/fmi3-scalar/")
+    fmus.add_argument("--fmi", choices=("2", "3", "3-scalar"), action="append", dest="versions",
+                      help="only this FMI version (repeatable; default all three)")
 
 
 def _resolve_names(args) -> None:
@@ -381,7 +381,7 @@ def _resolve_names(args) -> None:
 
 def _command_fmus(args) -> int:
     from .resources import ResourceError, copy_fmus, fmu_files, fmus_dir
-    versions = tuple(f"fmi{v}" for v in (args.versions or ("2", "3")))
+    versions = tuple(f"fmi{v}" for v in (args.versions or ("2", "3", "3-scalar")))
     files = copy_fmus(args.out, versions) if args.out is not None else \
         [f for f in fmu_files() if f.parent.name in versions]
     if not files:
