@@ -111,8 +111,8 @@ build/cross/%-aarch64: $(STAMP) tests/c/host/portable.h tests/c/host/fmu_host.c 
 # The orchestrator's native stepping loop (orchestrator/native.py loads it with ctypes).
 NATIVE_LIB := build/native/libstepper.so
 native: $(NATIVE_LIB)
-NATIVE_SRC := orchestrator/native/stepper.c orchestrator/native/can_channel.c
-$(NATIVE_LIB): $(NATIVE_SRC) orchestrator/native/can_channel.h $(STAMP)
+NATIVE_SRC := orchestrator/native/stepper.c orchestrator/native/can_channel.c orchestrator/native/can_node.c
+$(NATIVE_LIB): $(NATIVE_SRC) orchestrator/native/can_channel.h orchestrator/native/can_node.h $(STAMP)
 	@mkdir -p $(@D)
 	$(CC) -std=c99 -O2 -fPIC $(WARN) -ffp-contract=off -fvisibility=hidden -shared -I"$(FMI_HEADERS)" -o $@ $(NATIVE_SRC) -lm
 

@@ -85,7 +85,8 @@ class _System(ctypes.Structure):
                 ("failure", _Failure), ("routes", ctypes.c_void_p), ("n_routes", ctypes.c_int32),
                 ("n_flags", ctypes.c_int32), ("flags", ctypes.c_void_p),
                 ("fault_columns", ctypes.POINTER(ctypes.c_int32)), ("n_fault_columns", ctypes.c_int32),
-                ("callback", ctypes.c_void_p), ("fault_values", ctypes.POINTER(ctypes.c_double))]
+                ("callback", ctypes.c_void_p), ("fault_values", ctypes.POINTER(ctypes.c_double)),
+                ("node", ctypes.c_void_p)]
 
 
 CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int32, ctypes.c_int64)
@@ -211,12 +212,15 @@ class NativeLoop:
         operations, operation_blocks, copies = self._operations(plan["operations"])
         probes = (_Probe * max(1, len(plan["recorded"])))(*(_Probe(*p) for p in plan["recorded"]))
         n_faults = len(execution._fault_names)
-        self.rows = np.zeros((ROW_CAPACITY, len(plan["recorded"]) + n_faults))
+        # a hil node's C hot path steps the whole run in one call (no Python between its points)
+        self.row_capacity = ROW_CAPACITY if self.can is None or self.can.node is None else \
+            execution.total_steps // max(1, execution.settings.record_every) + 2
+        self.rows = np.zeros((self.row_capacity, len(plan["recorded"]) + n_faults))
         s = execution.settings
         self.system = _System(t0=s.start_time, h=s.step, total_steps=execution.total_steps,
                               record_every=max(1, s.record_every), probes=probes, n_probes=len(plan["recorded"]),
                               rows=self.rows.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
-                              row_capacity=ROW_CAPACITY, n_rows=0,
+                              row_capacity=self.row_capacity, n_rows=0,
                               instances=instances, n_instances=len(slaves), blocks=blocks,
                               n_blocks=len(blocks), operations=operations, n_operations=len(operations),
                               operation_blocks=operation_blocks, copies=copies)
@@ -225,6 +229,8 @@ class NativeLoop:
             self.system.routes, self.system.n_routes = ctypes.addressof(can.routes), can.n_routes
             self.system.flags, self.system.n_flags = ctypes.addressof(can.flags), can.n_flags
             self.system.fault_columns, self.system.n_fault_columns = can.fault_columns, can.n_fault_columns
+            if can.node is not None:
+                self.system.node = ctypes.addressof(can.node)
         elif n_faults:                            # fault columns from the Python channels (callbacks)
             columns = (ctypes.c_int32 * n_faults)(*(-1 - k for k in range(n_faults)))
             self._keep.append(columns)
@@ -340,7 +346,7 @@ class NativeLoop:
         while n < total:
             if progress is not None and n % progress_every == 0:
                 progress(n, total)
-            end = min(total, (n // every + ROW_CAPACITY) * every, (n // progress_every + 1) * progress_every, n + span)
+            end = min(total, (n // every + self.row_capacity) * every, (n // progress_every + 1) * progress_every, n + span)
             if can is not None:
                 can.before_call()
             failed = lib.stepper_advance(ref, n, end)

@@ -146,10 +146,10 @@ def run_node(spec: dict) -> int:
               "error": None if result.error is None else str(result.error)}
     if layout.session is not None and layout.session.pacer is not None:
         timing.update(layout.session.pacer.statistics())
+        timing["hot_path"] = layout.session.hot_path()
         series = layout.session.pacer.series()
-        for channel in layout.session.channels or ():
-            if channel.receiver is not None:
-                series[f"age:{channel.route.name}"] = np.asarray(channel.receiver.ages, dtype=float)
+        for name, ages in layout.session.frame_ages().items():
+            series[f"age:{name}"] = np.asarray(ages, dtype=float)
         np.savez(output / SERIES_NAME, **series)
     write_json_atomically(output / TIMING_NAME, timing)
     if not result.completed:

@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import ipaddress
+import os
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -32,10 +34,12 @@ from orchestrator.errors import ChannelError, ValidationError
 from orchestrator.system import Problem
 
 from .auth import load_key
+from .bus import BusLog, open_bus
 from .config import CanConfig, parse
 from .errors import CanConfigError
 from .route import CanChannel, build_channels, finish_step, routes_dbc
 
+HOT_PATH_ENV = "ROBOSYNC_HIL_HOT_PATH"   # "python": a hil node runs its routes in Python (for comparisons)
 COUNT_SOURCE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.count\[([0-9]+)\]$")
 
 
@@ -172,6 +176,8 @@ class CanSession:
         self.config, self.step, self.start_time = config, step, start_time
         self.scenario, self.layout, self.pacer = scenario, layout, pacer
         self.channels: list[CanChannel] | None = None
+        self.native = None                           # native_channel.NativeChannels of a hil node's C hot path
+        self._native_bus = None
         self.users = 0
         self.closed = False
         self.log_path: Path | None = None
@@ -211,11 +217,62 @@ class CanSession:
                 raise
         return self.channels
 
+    def open_native(self, native):
+        """A hil node's C hot path (native_channel.NativeChannels): python-can opens the bus, the start
+        handshake and the real-time set-up run here; the C loop then sleeps until step 0 itself."""
+        if self.closed:
+            raise ChannelError("the CAN bus of this run was already closed")
+        self.log_path = self._resolve_log()
+        bus = open_bus(self.config.interface, self.config.channel, self.config.fd, self.config.bus_options)
+        try:
+            self.pacer.handshake(bus)
+        except BaseException:
+            bus.shutdown()
+            raise
+        self.native, self._native_bus = native, bus
+        if self.log_path is not None:
+            self.log_path.with_suffix(".dbc").write_text(routes_dbc(self.config, self.step), encoding="utf-8")
+        return bus
+
+    def hot_path(self) -> str:
+        """Which code ran the routes of this hil node: "native" (can_node.c) or "python: <why>"."""
+        if self.native is not None:
+            return "native"
+        return f"python: {self._node_native_support() or 'the C stepping loop did not run'}"
+
+    def frame_ages(self) -> dict:
+        """Route name -> ages (s) of the frames delivered here, for the hil histograms."""
+        if self.native is not None:
+            return {s.route.name: s.frame_ages() for s in self.native.states if s.struct.receives}
+        return {ch.route.name: list(ch.receiver.ages) for ch in self.channels or () if ch.receiver is not None}
+
+    def _node_native_support(self) -> str | None:
+        """None if can_node.c can run this hil node's routes (real time on udp_multicast), else why not."""
+        config = self.config
+        if self.pacer is None:
+            return "the routes run across processes in lockstep (a bus barrier, python-can)"
+        if os.environ.get(HOT_PATH_ENV) == "python":
+            return f"{HOT_PATH_ENV}=python"
+        if config.interface != "udp_multicast":
+            return f"CAN interface {config.interface!r} (the native node speaks udp_multicast only)"
+        try:
+            ipaddress.IPv4Address(config.channel)
+        except ValueError:
+            return f"channel {config.channel!r} is not an IPv4 group"
+        if config.auth != "none":
+            return "frames are authenticated (can.auth)"
+        if any(r.broadcast_of or r.receive_faults is not None for r in config.routes):
+            return "a fleet's broadcast route (one frame, several receivers)"
+        if len({(r.frame_id, r.extended) for r in config.routes}) > 32:
+            return "more than 32 frame ids"
+        return None
+
     def native_support(self) -> str | None:
         """None if the native CAN channel (native_channel.py) can step this session's routes, else why not."""
         config = self.config
         if self.layout is not None or self.pacer is not None:
-            return "the routes run across processes (orchestrator hil)"
+            reason = self._node_native_support()
+            return None if reason is None else f"the routes run across processes (orchestrator hil): {reason}"
         if config.interface != "virtual":
             return f"CAN interface {config.interface!r} (the native channel stands in for 'virtual' only)"
         if config.barrier:
@@ -244,6 +301,21 @@ class CanSession:
         self.closed = True
         for channel in self.channels or ():
             channel.close()
+        if self._native_bus is not None:              # the C hot path ran: real time ends, then the log
+            bus, self._native_bus = self._native_bus, None
+            from .realtime import realtime_teardown
+            self.pacer.misses = int(self.native.node.misses)
+            realtime_teardown(self.pacer.granted)
+            try:
+                if self.log_path is not None:
+                    log = BusLog(self.log_path)
+                    try:
+                        for message in self.native.log_messages():
+                            log.write(message)
+                    finally:
+                        log.close()
+            finally:
+                bus.shutdown()
 
 
 class RouteChannel(Channel):
@@ -266,7 +338,7 @@ class RouteChannel(Channel):
 
     def native_support(self) -> str | None:
         reason = self.session.native_support()
-        if reason is None and not (self.sends and self.receives):   # (a broadcast end never sends)
+        if reason is None and self.session.layout is None and not (self.sends and self.receives):
             reason = f"route {self.name} is only half here"
         return reason
 
@@ -304,7 +376,7 @@ class RouteChannel(Channel):
         if self.session.layout is not None:
             stats["node"] = self.session.layout.node
         if self._native is not None:
-            return {**stats, **self._native.state_of(self).statistics(self._native.bus_frames())}
+            return {**stats, **self._native.statistics_of(self)}
         if self._inner is None:
             return {**stats, "opened": False}
         return {**stats, **self._inner.statistics(), "bus": dict(self._inner.transport.counts)}

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
+import sys
 
 import numpy as np
 
@@ -60,7 +62,10 @@ class Route(ctypes.Structure):
                 ("gaps", ctypes.c_int64 * SEQ_MODULO), ("ages", ctypes.POINTER(ctypes.c_double)),
                 ("ages_capacity", ctypes.c_int64), ("n_ages", ctypes.c_int64),
                 ("sender", ctypes.c_int64 * (len(SENDER_COUNTS) + len(INJECTED))),
-                ("receiver", ctypes.c_int64 * len(RouteReceiver.COUNTERS)), ("bus_frames", ctypes.c_int64)]
+                ("receiver", ctypes.c_int64 * len(RouteReceiver.COUNTERS)), ("bus_frames", ctypes.c_int64),
+                ("sends", ctypes.c_int32), ("receives", ctypes.c_int32), ("frame_fd", ctypes.c_int32),
+                ("extended", ctypes.c_int32), ("frame_id", ctypes.c_uint32), ("node_slot", ctypes.c_int32),
+                ("sender_phase", ctypes.c_double)]
 
 
 class Flag(ctypes.Structure):
@@ -68,28 +73,70 @@ class Flag(ctypes.Structure):
                 ("block", ctypes.c_int32), ("offset", ctypes.c_int32)]
 
 
-STRUCTS = (Route, Flag, Queued)      # stepper_struct_size(7), (8), (9)
+NODE_MAX_KEYS, NODE_INBOX = 32, 64
+
+
+class Frame(ctypes.Structure):
+    _fields_ = [("length", ctypes.c_int32), ("fd", ctypes.c_int32), ("data", ctypes.c_uint8 * MAX_BYTES)]
+
+
+class LogEntry(ctypes.Structure):
+    _fields_ = [("time", ctypes.c_double), ("frame_id", ctypes.c_uint32), ("extended", ctypes.c_int32),
+                ("fd", ctypes.c_int32), ("is_rx", ctypes.c_int32), ("length", ctypes.c_int32),
+                ("data", ctypes.c_uint8 * MAX_BYTES)]
+
+
+class Node(ctypes.Structure):
+    """can_node.h NativeNode: one hil node's bus socket, frame keys, pacing and log buffer."""
+    _fields_ = [("socket_fd", ctypes.c_int32), ("connected", ctypes.c_int32), ("paced", ctypes.c_int32),
+                ("bus_fd", ctypes.c_int32), ("n_keys", ctypes.c_int32),
+                ("key_id", ctypes.c_uint32 * NODE_MAX_KEYS), ("key_extended", ctypes.c_int32 * NODE_MAX_KEYS),
+                ("key_own", ctypes.c_int32 * NODE_MAX_KEYS), ("key_receives", ctypes.c_int32 * NODE_MAX_KEYS),
+                ("group_address", ctypes.c_uint32), ("port", ctypes.c_int32),
+                ("origin_ns", ctypes.c_int64), ("phase_ns", ctypes.c_int64), ("step_ns", ctypes.c_int64),
+                ("start_time", ctypes.c_double), ("total_steps", ctypes.c_int64),
+                ("wake", ctypes.POINTER(ctypes.c_double)), ("work", ctypes.POINTER(ctypes.c_double)),
+                ("log", ctypes.POINTER(LogEntry)), ("log_capacity", ctypes.c_int64),
+                ("started", ctypes.c_int32), ("n_log", ctypes.c_int64), ("log_lost", ctypes.c_int64),
+                ("misses", ctypes.c_int64), ("sent", ctypes.c_int64), ("received", ctypes.c_int64),
+                ("foreign", ctypes.c_int64), ("send_errors", ctypes.c_int64), ("inbox_lost", ctypes.c_int64),
+                ("inbox_length", ctypes.c_int32 * NODE_MAX_KEYS),
+                ("inbox", (Frame * NODE_INBOX) * NODE_MAX_KEYS)]
+
+
+class WireMessage(ctypes.Structure):
+    _fields_ = [("frame_id", ctypes.c_uint32), ("extended", ctypes.c_int32), ("remote", ctypes.c_int32),
+                ("error", ctypes.c_int32), ("fd", ctypes.c_int32), ("length", ctypes.c_int32),
+                ("data", ctypes.c_uint8 * MAX_BYTES)]
+
+
+STRUCTS = (Route, Flag, Queued, Node, LogEntry, WireMessage)      # stepper_struct_size(7) .. (12)
 
 
 class NativeRouteState:
     """One route stepped in C: its configuration, fault draws, frame ages, and statistics like CanChannel's."""
 
-    def __init__(self, channel, struct: Route, step: float, start_time: float, slack: int) -> None:
+    def __init__(self, channel, struct: Route, step: float, start_time: float, slack: int,
+                 whole_run: int | None = None, sender_phase: float = 0.0) -> None:
+        """`whole_run`: the run's step count when one call steps the whole run (a hil node): draws and frame
+        ages are then sized for it, so Python never acts between the points."""
         route = channel.route
         self.channel, self.route, self.struct = channel, route, struct
         self.timing = RouteTiming(route, step, start_time)
+        samples = None if whole_run is None else whole_run // self.timing.period_steps + 2
+        self.draw_rows = DRAW_ROWS if samples is None else samples + 1
         codec = codec_for(message_spec(route))          # the layout as cantools reads it from the DBC
         layout = layout_for(route.fd)
         if (codec.length, codec.count_bits, codec.joints) != (layout.length, layout.count_bits, len(route.sources)):
             raise ValueError(f"route {route.name}: the DBC message does not have the adapter layout")
         self.codec = codec
         self.rng = np.random.default_rng(route.faults.seed)
-        self.draws = np.zeros((DRAW_ROWS, 6))
+        self.draws = np.zeros((self.draw_rows, 6))
         faults = route.faults
         in_flight = (faults.latency + faults.jitter) / self.timing.period
         self.queue = (Queued * (2 * int(math.ceil(in_flight)) + 8))()
         self.silent = (ctypes.c_double * max(1, 2 * len(faults.silent)))(*[t for w in faults.silent for t in w])
-        self.ages_buffer = np.zeros(2 * DRAW_ROWS + len(self.queue))
+        self.ages_buffer = np.zeros(2 * self.draw_rows + len(self.queue))
         self.ages: list[np.ndarray] = []
         s = struct
         s.n_signals, s.length, s.count_bits = codec.joints, codec.length, codec.count_bits
@@ -110,24 +157,31 @@ class NativeRouteState:
         s.queue = ctypes.cast(self.queue, ctypes.POINTER(Queued))
         s.ages = self.ages_buffer.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
         s.ages_capacity = len(self.ages_buffer)
+        s.sends = s.receives = 1
+        s.frame_fd, s.extended, s.frame_id = int(route.fd), int(route.extended), route.frame_id
+        s.node_slot, s.sender_phase = -1, sender_phase
 
     def connect(self, sources: list[tuple[int, int]], destinations: list[tuple[int, int]]) -> None:
-        for j, ((sb, so), (db, do)) in enumerate(zip(sources, destinations)):
+        """Where the source values and the destination inputs sit (a hil node may hold only one end)."""
+        for j, (sb, so) in enumerate(sources):
             self.struct.source_block[j], self.struct.source_offset[j] = sb, so
+        for j, (db, do) in enumerate(destinations):
             self.struct.destination_block[j], self.struct.destination_offset[j] = db, do
 
     def max_steps(self) -> int:
         """Steps one call may advance so that the draws handed over suffice."""
-        return (DRAW_ROWS - 1) * self.timing.period_steps
+        return (self.draw_rows - 1) * self.timing.period_steps
 
     def refill(self) -> None:
         """Before a call: unused draws to the front, new ones from the route's generator behind them."""
         s = self.struct
+        if s.n_draws == self.draw_rows and s.next_draw == 0:
+            return                                    # none used since the last refill
         left = s.n_draws - s.next_draw
         if left:
             self.draws[:left] = self.draws[s.next_draw:s.n_draws]
-        self.draws[left:] = self.rng.random((DRAW_ROWS - left, 6))
-        s.n_draws, s.next_draw = DRAW_ROWS, 0
+        self.draws[left:] = self.rng.random((self.draw_rows - left, 6))
+        s.n_draws, s.next_draw = self.draw_rows, 0
 
     def collect(self) -> None:
         """After a call: keep the ages of the frames delivered."""
@@ -139,19 +193,27 @@ class NativeRouteState:
     def fault(self) -> bool:
         return bool(self.struct.fault)
 
-    def statistics(self, bus_frames: int) -> dict:
+    def statistics(self, bus_frames: int, bus: dict | None = None) -> dict:
         s = self.struct
         sender = dict(zip(SENDER_COUNTS + INJECTED, (int(v) for v in s.sender)))
-        ages = np.concatenate(self.ages) if self.ages else np.zeros(0)
-        age = percentiles(ages.tolist())
+        age = percentiles(self.frame_ages().tolist())
         receiver = dict(zip(RouteReceiver.COUNTERS, (int(v) for v in s.receiver)))
-        return {"frame_id": self.route.frame_id, "extended": self.route.extended, "fd": self.route.fd,
-                "authenticated": False, "period": self.timing.period,
-                "sender": {**{k: sender[k] for k in SENDER_COUNTS}, "injected": {k: sender[k] for k in INJECTED},
-                           "in_flight": int(s.queue_length + s.held)},
-                "receiver": {**receiver, "fault": int(s.fault), "fault_time": s.fault_time,
-                             "age_p50": age["p50"], "age_p99": age["p99"], "age_max": age["max"]},
-                "bus": {"sent": bus_frames, "received": bus_frames, "foreign": 0, "send_errors": 0}}
+        stats = {"frame_id": self.route.frame_id, "extended": self.route.extended, "fd": self.route.fd,
+                 **({"slave": self.route.slave} if self.route.slave is not None else {}),
+                 "authenticated": False, "period": self.timing.period}
+        if s.sends:
+            stats["sender"] = {**{k: sender[k] for k in SENDER_COUNTS}, "injected": {k: sender[k] for k in INJECTED},
+                               "in_flight": int(s.queue_length + s.held)}
+        if s.receives:
+            stats["receiver"] = {**receiver, "fault": int(s.fault), "fault_time": s.fault_time,
+                                 "age_p50": age["p50"], "age_p99": age["p99"], "age_max": age["max"]}
+        stats["bus"] = bus if bus is not None else {"sent": bus_frames, "received": bus_frames, "foreign": 0,
+                                                    "send_errors": 0}
+        return stats
+
+    def frame_ages(self) -> np.ndarray:
+        """Age of every frame delivered so far (s)."""
+        return np.concatenate(self.ages) if self.ages else np.zeros(0)
 
 
 class NativeChannels:
@@ -171,11 +233,17 @@ class NativeChannels:
         self.states: list[NativeRouteState] = []
         self.kinds: dict[int, tuple[int, int]] = {}
         route_index: dict[int, int] = {}
+        self.session = routes[0].session if routes else None
+        self.node: Node | None = None                 # a hil node: routes on the bus socket, paced in C
+        layout = None if self.session is None else self.session.layout
         for c, channel in enumerate(system.channels):
             if isinstance(channel, RouteChannel):
                 slack = 1 if channel.session.config.mode == "realtime" else 0
                 state = NativeRouteState(channel, self.routes[len(self.states)], settings.step,
-                                         settings.start_time, slack)
+                                         settings.start_time, slack,
+                                         whole_run=None if layout is None else execution.total_steps,
+                                         sender_phase=0.0 if layout is None else _sender_phase(channel, settings.step))
+                state.struct.sends, state.struct.receives = int(channel.sends), int(channel.receives)
                 state.connect([slot(s) for s in schedule.channel_sources[c]],
                               [slot(d) for d in schedule.channel_destinations[c]])
                 route_index[id(channel)] = len(self.states)
@@ -199,6 +267,58 @@ class NativeChannels:
         self.n_routes, self.n_flags = len(routes), len(flags)
         for state in self.states:
             state.channel.adopt_native(self)
+        if layout is not None:
+            self._open_node(execution.total_steps, settings.start_time)
+
+    # ----- a hil node (can_node.c)
+
+    def _open_node(self, total_steps: int, start_time: float) -> None:
+        """The bus opened by python-can, the start handshake and the real-time set-up (realtime.Pacer) in
+        Python; then the C loop sends, receives, sleeps and records on its own until the run ends."""
+        import socket
+        session = self.session
+        keys: dict[tuple[int, bool], int] = {}
+        node = self.node = Node()
+        for state in self.states:
+            key = (state.route.frame_id, state.route.extended)
+            if key not in keys:
+                if len(keys) >= NODE_MAX_KEYS:
+                    raise ValueError(f"a hil node handles at most {NODE_MAX_KEYS} frame ids natively")
+                keys[key] = len(keys)
+                node.key_id[keys[key]], node.key_extended[keys[key]] = key[0], int(key[1])
+            k = state.struct.node_slot = keys[key]
+            node.key_own[k] |= state.struct.sends
+            node.key_receives[k] |= state.struct.receives
+        node.n_keys = len(keys)
+        config, pacer = session.config, session.pacer
+        sends = sum(s.struct.sends for s in self.states)
+        receives = sum(s.struct.receives and not s.struct.sends for s in self.states)
+        self.log = (LogEntry * (int(1.25 * (total_steps + 2) * (sends + receives)) + 4096))() if config.log else None
+        if self.log is not None:
+            node.log, node.log_capacity = ctypes.cast(self.log, ctypes.POINTER(LogEntry)), len(self.log)
+        bus = session.open_native(self)
+        with socket.socket(fileno=os.dup(bus.fileno())) as sock:       # the port python-can bound
+            node.port = sock.getsockname()[1]
+        node.socket_fd, node.connected, node.paced, node.bus_fd = bus.fileno(), 0, 1, int(config.fd)
+        node.group_address = int.from_bytes(socket.inet_aton(config.channel), sys.byteorder)   # network order in memory
+        node.origin_ns, node.phase_ns = int(round(pacer.origin * 1e9)), int(round(pacer.phase * 1e9))
+        node.step_ns, node.start_time, node.total_steps = int(round(pacer.step * 1e9)), start_time, pacer.total
+        node.wake = pacer.wake.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        node.work = pacer.work.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+    def node_bus(self) -> dict:
+        """bus.Transport.counts of the node (and what the C buffers had to drop, counted)."""
+        n = self.node
+        return {"sent": int(n.sent), "received": int(n.received), "foreign": int(n.foreign),
+                "send_errors": int(n.send_errors), "inbox_lost": int(n.inbox_lost), "log_lost": int(n.log_lost)}
+
+    def log_messages(self):
+        """The Tx/Rx frames the C loop recorded, as python-can Messages (is_rx as the Python path logs them)."""
+        import can
+        for e in (self.log or ())[:self.node.n_log]:
+            fd = bool(e.fd)
+            yield can.Message(timestamp=e.time, arbitration_id=e.frame_id, is_extended_id=bool(e.extended),
+                              is_fd=fd, bitrate_switch=fd, data=bytes(e.data[:e.length]), is_rx=bool(e.is_rx))
 
     def max_steps(self) -> int:
         return min((s.max_steps() for s in self.states), default=1 << 62)
@@ -214,5 +334,20 @@ class NativeChannels:
     def state_of(self, channel) -> NativeRouteState:
         return next(s for s in self.states if s.channel is channel)
 
+    def statistics_of(self, channel) -> dict:
+        state = self.state_of(channel)
+        return state.statistics(self.bus_frames(), self.node_bus() if self.node is not None else None)
+
     def bus_frames(self) -> int:
         return sum(int(s.struct.bus_frames) for s in self.states)
+
+
+def _sender_phase(channel, step: float) -> float:
+    """realtime.Pacer: the leader's points are at the deadlines, the other nodes' PHASE periods later
+    (as route.build_channels gives the Python path's receivers)."""
+    from .realtime import PHASE
+    layout = channel.session.layout
+    source = channel.route.sources[0].split(".", 1)[0]
+    sender = next((k for k, members in layout.nodes.items() if source in members), None)
+    timing = RouteTiming(channel.route, step, 0.0)
+    return 0.0 if sender == min(layout.nodes) else PHASE * timing.period / timing.period_steps

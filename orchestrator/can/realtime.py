@@ -125,10 +125,15 @@ class Pacer:
 
     # ----- start
 
-    def start(self, bus: can.BusABC) -> None:
-        """Handshake, real-time set-up, then sleep until step 0."""
+    def handshake(self, bus: can.BusABC) -> None:
+        """Handshake and real-time set-up (the native hot path, can_node.c, sleeps until step 0 itself)."""
         self.origin = self._handshake(bus)
         self.granted = realtime_setup()
+        self.started = True
+
+    def start(self, bus: can.BusABC) -> None:
+        """Handshake, real-time set-up, then sleep until step 0."""
+        self.handshake(bus)
         self._sleep_until(self.origin + self.phase)
         self.wake[0] = self.clock()
         self.started = True

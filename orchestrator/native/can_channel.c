@@ -188,11 +188,22 @@ static int implausible(const NativeRoute *r, const int32_t *counts, int64_t n)
 }
 
 /* RouteReceiver._judge: 1 if delivered (counts filled) */
-static int judge(NativeRoute *r, const uint8_t *data, double now, int32_t *counts, int *error)
+int can_route_judge(NativeRoute *r, const uint8_t *data, int32_t length, int32_t fd, double now, int32_t *counts,
+                    int *error)
 {
     int64_t *c = r->receiver;
     int64_t seq;
     c[RX_RECEIVED]++;
+    if ((fd != 0) != (r->frame_fd != 0)) {                 /* a CAN FD frame on a classic route or the reverse */
+        c[RX_FORMAT_ERRORS]++;
+        r->valid_run = 0;
+        return 0;
+    }
+    if (length != r->length) {
+        c[RX_LENGTH_ERRORS]++;
+        r->valid_run = 0;
+        return 0;
+    }
     int refused = decode(r, data, counts, &seq);
     if (refused) {
         c[refused]++;
@@ -228,7 +239,7 @@ static int judge(NativeRoute *r, const uint8_t *data, double now, int32_t *count
     r->last_n = n;
     mark_seen(r, n);
     double sample_time = r->start_time + (double)n * r->period;
-    double age = now - sample_time;
+    double age = now - (sample_time + r->sender_phase);
     if (age > r->max_age + TIME_EPS) {
         c[RX_LATE]++;
         r->valid_run = 0;
@@ -277,26 +288,23 @@ static int sample(NativeRoute *r, int64_t step, double now, const double *values
     return submit(r, data, now);
 }
 
-int can_route_transfer(NativeRoute *r, int64_t step, double now, const double *values, double *positions,
-                       int *delivered)
+int can_route_send(NativeRoute *r, int64_t step, double now, const double *values)
 {
-    int status = CAN_OK;
-    *delivered = 0;
-    if (step % r->period_steps == 0 && (status = sample(r, step, now, values)) != CAN_OK)
-        return status;
-    int32_t newest[CAN_MAX_SIGNALS], counts[CAN_MAX_SIGNALS];
-    int32_t i;
-    while ((i = next_due(r, now)) >= 0) {                  /* released frames, straight to the receiver */
-        CanQueued frame = r->queue[i];
-        r->queue[i] = r->queue[--r->queue_length];
-        r->bus_frames++;
-        if (judge(r, frame.data, now, counts, &status)) {
-            memcpy(newest, counts, sizeof(int32_t) * (size_t)r->n_signals);
-            *delivered = 1;
-        }
-        if (status != CAN_OK)
-            return status;
-    }
+    return step % r->period_steps == 0 ? sample(r, step, now, values) : CAN_OK;
+}
+
+int can_route_pop_due(NativeRoute *r, double now, uint8_t *data)
+{
+    int32_t i = next_due(r, now);
+    if (i < 0)
+        return 0;
+    memcpy(data, r->queue[i].data, (size_t)r->length);
+    r->queue[i] = r->queue[--r->queue_length];
+    return 1;
+}
+
+void can_route_end_point(NativeRoute *r, double now, int delivered, const int32_t *newest, double *positions)
+{
     if (r->fault && r->has_prev)
         r->fault_time += now - r->prev_now;
     r->prev_now = now;
@@ -310,8 +318,29 @@ int can_route_transfer(NativeRoute *r, int64_t step, double now, const double *v
         r->valid_run = 0;
         r->receiver[RX_TIMEOUTS]++;
     }
-    if (*delivered)
+    if (delivered)
         for (int32_t j = 0; j < r->n_signals; j++)
             positions[j] = (double)newest[j] * r->scales[j];
+}
+
+int can_route_transfer(NativeRoute *r, int64_t step, double now, const double *values, double *positions,
+                       int *delivered)
+{
+    int status;
+    *delivered = 0;
+    if ((status = can_route_send(r, step, now, values)) != CAN_OK)
+        return status;
+    int32_t newest[CAN_MAX_SIGNALS], counts[CAN_MAX_SIGNALS];
+    uint8_t data[CAN_MAX_BYTES];
+    while (can_route_pop_due(r, now, data)) {              /* released frames, straight to the receiver */
+        r->bus_frames++;
+        if (can_route_judge(r, data, r->length, r->frame_fd, now, counts, &status)) {
+            memcpy(newest, counts, sizeof(int32_t) * (size_t)r->n_signals);
+            *delivered = 1;
+        }
+        if (status != CAN_OK)
+            return status;
+    }
+    can_route_end_point(r, now, *delivered, newest, positions);
     return CAN_OK;
 }

@@ -60,6 +60,11 @@ typedef struct {
     int64_t sender[TX_COUNT];
     int64_t receiver[RX_COUNT];
     int64_t bus_frames;                      /* frames put on (and read from) the bus */
+    /* hil node (can_node.c): which ends live in this process, the frame's identity, the sender's phase */
+    int32_t sends, receives, frame_fd, extended;
+    uint32_t frame_id;
+    int32_t node_slot;                       /* index of the route's frame key in NativeNode */
+    double sender_phase;                     /* s: the sending node samples this long after t0 + n*period */
 } NativeRoute;
 
 /* CRC-8 SAE J1850 (poly 0x1D, init 0xFF, xorout 0xFF), as orchestrator/can/crc.py. */
@@ -72,5 +77,15 @@ void can_route_reset(NativeRoute *r);
  * *delivered to 1 with the positions in `positions` when a fresh valid frame was delivered (else 0). */
 int can_route_transfer(NativeRoute *r, int64_t step, double now, const double *values, double *positions,
                        int *delivered);
+
+/* The parts of can_route_transfer, for a route whose ends may live in different processes (can_node.c):
+ * sample and submit at a due step; pop the next frame due at `now` (1 if one was popped into `data`); judge a
+ * received frame of `length` bytes (`fd`: CAN FD) as RouteReceiver._judge (1 if delivered, counts filled);
+ * the end of the point (fault flag, timeouts; positions of `newest` when `delivered`). */
+int can_route_send(NativeRoute *r, int64_t step, double now, const double *values);
+int can_route_pop_due(NativeRoute *r, double now, uint8_t *data);
+int can_route_judge(NativeRoute *r, const uint8_t *data, int32_t length, int32_t fd, double now, int32_t *counts,
+                    int *error);
+void can_route_end_point(NativeRoute *r, double now, int delivered, const int32_t *newest, double *positions);
 
 #endif

@@ -18,6 +18,7 @@
 #include "fmi3FunctionTypes.h"
 
 #include "can_channel.h"
+#include "can_node.h"
 
 #define STEPPER_EXPORT __attribute__((visibility("default")))
 
@@ -116,6 +117,7 @@ typedef struct {
     int32_t n_fault_columns;
     NativeCallback callback; /* runs OPERATION_CALLBACK operations in Python */
     double *fault_values;
+    NativeNode *node;        /* hil node (can_node.c): routes on the bus socket, wall-clock pacing; or NULL */
 } NativeSystem;
 
 /* ------------------------------------------------------------------------------------------- value moves */
@@ -200,7 +202,9 @@ static int route_operation(NativeSystem *s, int32_t index, int64_t n)
     int delivered = 0;
     for (int32_t j = 0; j < r->n_signals; j++)
         values[j] = value_at(&s->blocks[r->source_block[j]], r->source_offset[j]);
-    int status = can_route_transfer(r, n, s->t0 + (double)n * s->h, values, positions, &delivered);
+    int status = s->node == NULL
+        ? can_route_transfer(r, n, s->t0 + (double)n * s->h, values, positions, &delivered)
+        : can_node_route(s->node, r, n, can_node_now(s->node, n, s->t0, s->h), values, positions, &delivered);
     if (status != CAN_OK)
         return fail(s, FAILED_CHANNEL, n, -1, index, status);
     if (delivered)
@@ -221,6 +225,8 @@ static void flag_operation(NativeSystem *s, int32_t index)
 /* All operations due at communication point n. 0 on success, 1 on failure (NativeSystem.failure set). */
 STEPPER_EXPORT int stepper_transfer(NativeSystem *s, int64_t n)
 {
+    if (s->node != NULL && !s->node->started)
+        can_node_start(s->node);                         /* hil: sleep until point 0 */
     for (int32_t i = 0; i < s->n_operations; i++) {
         const NativeOperation *op = &s->operations[i];
         if (n % op->every)
@@ -248,6 +254,8 @@ STEPPER_EXPORT int stepper_transfer(NativeSystem *s, int64_t n)
                 return fail(s, FAILED_TRANSFER, n, op->instance, b, status);
         }
     }
+    if (s->node != NULL)
+        can_node_end_point(s->node, n);                  /* hil: the work of point n, a missed deadline */
     return 0;
 }
 
@@ -309,6 +317,8 @@ STEPPER_EXPORT int stepper_advance(NativeSystem *s, int64_t n_begin, int64_t n_e
     s->failure.terminated = 0;
     s->n_rows = 0;
     for (int64_t n = n_begin; n < n_end; n++) {
+        if (s->node != NULL)
+            can_node_sleep(s->node, n);                  /* hil: until the deadline of point n + 1 */
         if (n % s->record_every == 0 && s->n_rows < s->row_capacity)
             record_row(s);
         for (int32_t i = 0; i < s->n_instances; i++) {
@@ -325,6 +335,24 @@ STEPPER_EXPORT int stepper_advance(NativeSystem *s, int64_t n_begin, int64_t n_e
 STEPPER_EXPORT int stepper_crc8(const uint8_t *data, int32_t length)
 {
     return can_crc8(data, length);
+}
+
+/* python-can's udp_multicast wire format, for the tests (can_node.c). */
+STEPPER_EXPORT int32_t stepper_wire_pack(const CanWireMessage *m, double timestamp, uint8_t *out, int32_t capacity)
+{
+    return can_wire_pack(m, timestamp, out, capacity);
+}
+
+STEPPER_EXPORT int stepper_wire_unpack(const uint8_t *in, int32_t length, CanWireMessage *m)
+{
+    return can_wire_unpack(in, length, m);
+}
+
+/* One route's point on a hil node, driven from Python (tests): as the stepping loop calls it. */
+STEPPER_EXPORT int stepper_node_route(NativeNode *node, NativeRoute *r, int64_t step, double now,
+                                      const double *values, double *positions, int *delivered)
+{
+    return can_node_route(node, r, step, now, values, positions, delivered);
 }
 
 /* Fresh run state of every CAN route (before the first transfer). */
@@ -347,6 +375,9 @@ STEPPER_EXPORT size_t stepper_struct_size(int32_t which)
     case 7: return sizeof(NativeRoute);
     case 8: return sizeof(NativeFlag);
     case 9: return sizeof(CanQueued);
+    case 10: return sizeof(NativeNode);
+    case 11: return sizeof(CanLogEntry);
+    case 12: return sizeof(CanWireMessage);
     default: return sizeof(NativeFailure);
     }
 }
