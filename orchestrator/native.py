@@ -130,6 +130,15 @@ def load_library(path: Path = LIBRARY) -> ctypes.CDLL | None:
         function.argtypes = [ctypes.POINTER(_System), *extra]
     lib.stepper_reset_routes.restype = None
     lib.stepper_reset_routes.argtypes = [ctypes.POINTER(_System)]
+    from .can.native_channel import Node, Route, WireMessage      # can_node.c, also driven by the tests
+    lib.stepper_wire_pack.restype = ctypes.c_int32
+    lib.stepper_wire_pack.argtypes = [ctypes.POINTER(WireMessage), ctypes.c_double, ctypes.c_char_p, ctypes.c_int32]
+    lib.stepper_wire_unpack.restype = ctypes.c_int
+    lib.stepper_wire_unpack.argtypes = [ctypes.c_char_p, ctypes.c_int32, ctypes.POINTER(WireMessage)]
+    lib.stepper_node_route.restype = ctypes.c_int
+    lib.stepper_node_route.argtypes = [ctypes.POINTER(Node), ctypes.POINTER(Route), ctypes.c_int64, ctypes.c_double,
+                                       ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double),
+                                       ctypes.POINTER(ctypes.c_int)]
     return lib
 
 
