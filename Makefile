@@ -186,7 +186,11 @@ bench: system-deps fmus native c-loop
 	$(PY) benchmarks/bench_recording.py
 
 # Real-time hil at 2 kHz (issue 13), 60 s per scenario idle and beside a CPU-bound process (not a test).
-bench-hil: system-deps fmus native
+SLEEP_FLOOR := build/bench/sleep_floor
+$(SLEEP_FLOOR): benchmarks/sleep_floor.c
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O2 $(WARN) -o $@ $<
+bench-hil: system-deps fmus native $(SLEEP_FLOOR)
 	$(PY) benchmarks/bench_hil.py
 
 # Robots from a URDF (orchestrator robot build): Panda (7 joints, fingers locked), UR5 (6) and the elastic-joint
