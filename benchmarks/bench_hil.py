@@ -62,12 +62,17 @@ def report(summary: dict, step: float) -> dict:
 
 
 def floor(seconds: float) -> dict:
-    """The bare C clock_nanosleep loop at the same period (the machine's timer wake-up, no work)."""
+    """Two bare C clock_nanosleep loops at the same period side by side, as the two nodes run (the machine's
+    timer wake-up with no work at all); the worse of the two."""
     if not FLOOR.is_file():
         return {"error": f"{FLOOR.relative_to(ROOT)} not built (make bench-hil builds it)"}
-    done = subprocess.run([str(FLOOR), str(seconds), str(int(PERIOD * 1e6))], capture_output=True, text=True,
-                          timeout=seconds + 60)
-    return json.loads(done.stdout) if done.returncode == 0 else {"error": done.stderr.strip()}
+    loops = [subprocess.Popen([str(FLOOR), str(seconds), str(int(PERIOD * 1e6))], stdout=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outputs = [loop.communicate(timeout=seconds + 60)[0] for loop in loops]
+    if any(loop.returncode != 0 for loop in loops):
+        return {"error": "sleep_floor failed"}
+    both = [json.loads(text) for text in outputs]
+    return max(both, key=lambda f: f["jitter_p99_us"]) | {"both": both}
 
 
 def _receiving_routes(scenario: str) -> dict[str, set[str]]:
@@ -85,7 +90,7 @@ def table(results: dict) -> str:
         if "floor" in key:
             f = r.get("floor", {})
             lines.append(f"{key:44} {'-':6} {'C':7} {100 * f.get('later_than_one_period', float('nan')):7.3f}% "
-                         f"{f.get('jitter_p99_us', float('nan')):7.1f}us {'(bare clock_nanosleep loop)':36} {load}")
+                         f"{f.get('jitter_p99_us', float('nan')):7.1f}us {'(2 bare clock_nanosleep loops)':36} {load}")
             continue
         if "error" in r:
             lines.append(f"{key:44} error: {r['error']}")

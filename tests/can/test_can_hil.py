@@ -102,6 +102,7 @@ def test_flex1_hil_2_s_at_2_khz_merges_and_tracks_the_lockstep_run(tmp_path):
         assert 0 <= timing["deadline_misses"] <= steps
         assert timing["missed_fraction"] == pytest.approx(timing["deadline_misses"] / steps)
         assert {"sched_fifo", "mlockall", "gc_frozen"} <= set(timing["realtime"])      # granted or not, said
+        assert timing["hot_path"] == "native"                 # udp_multicast: can_node.c ran the node
         _sane(timing["work"])
         _sane(timing["period_jitter"])
         _sane(timing["wake_lateness"])
@@ -172,3 +173,27 @@ def test_the_start_instant_survives_the_32_bit_wrap(origin):
     wrapped = int(round(origin * 1e6)) & WRAP_MASK
     for now in (origin - 0.2, origin - 30.0, origin + 0.1):   # received before or (late) after the instant
         assert abs(_unwrap_instant(wrapped, now) - origin) < 1e-6
+
+
+def test_native_hil_nodes_log_their_frames_as_tx_and_rx(tmp_path):
+    """The C hot path keeps the log: each node's own frames as transmitted, the other node's as received."""
+    import can
+    _need_namespace()
+    text = HIL.read_text(encoding="utf-8").replace('mode = "realtime"', 'mode = "realtime"\nlog = "bus.asc"')
+    output = tmp_path / "hil"
+    run = _in_namespace(f"{sys.executable} -m orchestrator hil {scenario_copy(tmp_path, text)} --stop-time 0.5 "
+                        f"--output {output} --no-plots")
+    assert run.returncode == 0, run.stdout + run.stderr
+    summary = json.loads((output / "summary.json").read_text())
+    assert all(node["timing"]["hot_path"] == "native" for node in summary["hil"]["nodes"])
+    logs = {k: list(can.LogReader(str(next((output / "nodes").rglob(f"bus.node{k}.asc"))))) for k in (1, 2)}
+    bus = {c["node"]: c["bus"] for c in summary["channels"] if c.get("kind") == "can"}
+    master_tx = [m for m in logs[1] if m.arbitration_id == 0x101]
+    assert master_tx and len(master_tx) == len(logs[1]) == bus[1]["sent"] and not any(m.is_rx for m in logs[1])
+    slave_tx = [m for m in logs[2] if not m.is_rx]
+    master_rx = [m for m in logs[2] if m.is_rx]
+    assert {m.arbitration_id for m in slave_tx} == {0x102} and len(slave_tx) == bus[2]["sent"]
+    assert {m.arbitration_id for m in master_rx} == {0x101} and len(master_rx) > 0.9 * len(master_tx)
+    sent = [bytes(m.data) for m in master_tx]
+    assert all(bytes(m.data) in sent for m in master_rx)                 # what node 1 sent, as it sent it
+    assert bus[1]["log_lost"] == bus[2]["log_lost"] == 0
