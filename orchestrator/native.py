@@ -9,8 +9,10 @@ same order with the same arithmetic as the Python loop, so results are bit-ident
 
 It applies to systems of FmuSlave instances whose connections are all direct, or go through CAN
 routes the native CAN channel can step (orchestrator/can/native_channel.py: one process, `virtual` bus,
-no log, no authentication; bit-identical to the python-can path). CAN routes it cannot step (hil nodes,
-real buses, a log, authentication) and their after-transfer hook keep their Python code, called back by
+no log, no authentication; bit-identical to the python-can path), or the routes of a real-time `orchestrator
+hil` node on udp_multicast (can_node.c: the bus socket, pacing; the whole run in one call). CAN routes it
+cannot step (lockstep hil nodes, real buses, a log in one process, authentication) and their after-transfer
+hook keep their Python code, called back by
 the C loop at their place in the schedule (`callback_reason`). Anything else (other channels such
 as delays, scaling; other after-transfer hooks; fake slaves; the library not built) steps in Python;
 `why_not_native` says why.

@@ -9,6 +9,13 @@ by step index into OUTPUT/results.csv, writes summary.json (metrics of the merge
 routes' counters, and under "hil" each node's timing and each route's frame latency), and
 the usual plots. A node that hears no peer within --peer-timeout fails with that message.
 
+Hot path: on udp_multicast in real time each node runs its points entirely in C (orchestrator/native/
+can_node.c inside the native stepping loop: FMU steps, route encode with the layout precompiled from the
+cantools DBC, the seeded faults, send/receive on python-can's own socket in python-can's wire format, the
+receiver's checks, absolute-deadline sleeps, timing and Tx/Rx log buffers); Python opens the bus, shakes
+hands, and writes logs and results after the run. Other buses, authentication, fleet broadcasts or
+ROBOSYNC_HIL_HOT_PATH=python keep the Python path; timing.json / summary.json `hot_path` says which ran.
+
 `--lockstep`: the same node processes, not paced: each communication point is advanced only
 when every frame of that point has arrived, known by a step marker each node puts on the bus
 after its sends (bus.BarrierTransport, `can.barrier_id`); a marker missing for

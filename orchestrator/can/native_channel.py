@@ -12,6 +12,11 @@ barrier, no bus log and no authentication (those need python-can or Python's hma
 run steps in Python and summary.json's `stepping` says why. The fault draws (six uniforms per
 submitted frame from numpy's default_rng(seed), as FaultInjector draws them) are generated here in
 blocks of DRAW_ROWS rows and handed to C between calls.
+
+A real-time `orchestrator hil` node on udp_multicast (NativeChannels with a NodeLayout) steps its routes in
+`orchestrator/native/can_node.c` instead: each route only where its ends live, frames on the bus socket
+python-can opened (python-can's wire format), the pacing of realtime.Pacer in C; draws, frame ages, rows
+and the Tx/Rx log are sized for the whole run, so the loop never returns to Python before it ends.
 """
 from __future__ import annotations
 

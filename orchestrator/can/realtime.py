@@ -21,6 +21,10 @@ the frames the leader (the master's node in flex1 and cft4) sends at a point hav
 the other nodes read their inputs of that point (frame latency well under one period instead of
 one period plus the transport). Frame ages are measured on the shared clock (origin = step 0).
 
+The native hot path (can_node.c, see hil.py) paces the same way in C: `handshake()` here, then the C loop
+sleeps to the same deadlines (clock_nanosleep TIMER_ABSTIME on CLOCK_MONOTONIC, the clock of
+time.monotonic()) and fills `wake`, `work` and the miss count, so `statistics()` is the same.
+
 Before step 0 `realtime_setup()` freezes and disables the garbage collector (no collection
 pause inside the loop), asks for SCHED_FIFO (priority RT_PRIORITY) and mlockall, and reports
 what was granted (summary.json, hil.nodes[].timing.realtime).
