@@ -23,10 +23,12 @@
 #include "fmi2Functions.h"
 #define PLATFORM "linux64"
 #define TOKEN_ATTRIBUTE "guid=\""
+#define AND_NVALUES                  /* FMI 2 get/set take no value count */
 #else
 #include "fmi3Functions.h"
 #define PLATFORM "x86_64-linux"
 #define TOKEN_ATTRIBUTE "instantiationToken=\""
+#define AND_NVALUES , nvalues        /* FMI 3 get/set take the value count */
 #endif
 
 #define MAX_FMUS 64
@@ -345,48 +347,24 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         }
         case 4:
             for (k = 0; k < nvalues; k++) values[k] = real(&in);
-            f->set_real(c, vrs, nvr, values
-#if FUZZ_FMI == 3
-                        , nvalues
-#endif
-            );
+            f->set_real(c, vrs, nvr, values AND_NVALUES);
             break;
         case 5:
-            f->get_real(c, vrs, nvr, values
-#if FUZZ_FMI == 3
-                        , nvalues
-#endif
-            );
+            f->get_real(c, vrs, nvr, values AND_NVALUES);
             break;
         case 6:
             for (k = 0; k < nvalues; k++) int_values[k] = (int32_t)u32(&in);
-            f->set_int(c, vrs, nvr, int_values
-#if FUZZ_FMI == 3
-                       , nvalues
-#endif
-            );
+            f->set_int(c, vrs, nvr, int_values AND_NVALUES);
             break;
         case 7:
-            f->get_int(c, vrs, nvr, int_values
-#if FUZZ_FMI == 3
-                       , nvalues
-#endif
-            );
+            f->get_int(c, vrs, nvr, int_values AND_NVALUES);
             break;
         case 8:
             for (k = 0; k < nvalues; k++) bool_values[k] = u8(&in);
-            f->set_bool(c, vrs, nvr, bool_values
-#if FUZZ_FMI == 3
-                        , nvalues
-#endif
-            );
+            f->set_bool(c, vrs, nvr, bool_values AND_NVALUES);
             break;
         case 9:
-            f->get_bool(c, vrs, nvr, bool_values
-#if FUZZ_FMI == 3
-                        , nvalues
-#endif
-            );
+            f->get_bool(c, vrs, nvr, bool_values AND_NVALUES);
             break;
         case 10:
             f->get_state(c, &states[slot]);

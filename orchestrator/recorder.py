@@ -189,6 +189,32 @@ class _ResultFile(Observer):
     def fail(self, step, time, reason):
         self._close(self.partial_path)
 
+    # block buffering shared by the file formats: rows go into `_buffer` (block_rows x columns),
+    # `_write_buffer()` writes and empties it whenever `_buffer_due()` says so
+    def _buffer_due(self) -> bool:
+        return self._count == self.block_rows
+
+    def _buffer_row(self, time, row):
+        self._buffer[self._count, 0] = time
+        self._buffer[self._count, 1:] = row
+        self._count += 1
+        if self._buffer_due():
+            self._write_buffer()
+
+    def _buffer_block(self, times, rows):
+        done, count = 0, len(times)
+        while done < count:
+            take = min(count - done, self.block_rows - self._count)
+            self._buffer[self._count: self._count + take, 0] = times[done: done + take]
+            self._buffer[self._count: self._count + take, 1:] = rows[done: done + take]
+            self._count += take
+            done += take
+            if self._buffer_due():
+                self._write_buffer()
+
+    def _write_buffer(self) -> None:
+        raise NotImplementedError
+
 
 class CsvRecorder(_ResultFile):
     """results.csv: `time`, then one column per recorded variable; written incrementally."""
@@ -223,24 +249,15 @@ class CsvRecorder(_ResultFile):
                     wallclock.monotonic() - self._last_flush > self.flush_seconds:
                 self._write_buffer()
             return
-        self._buffer[self._count, 0] = time
-        self._buffer[self._count, 1:] = row
-        self._count += 1
-        if self._count == self.block_rows or wallclock.monotonic() - self._last_flush > self.flush_seconds:
-            self._write_buffer()
+        self._buffer_row(time, row)
 
     def record_block(self, steps, times, rows):
         if self._object_rows is not None:
             return super().record_block(steps, times, rows)
-        done, count = 0, len(steps)
-        while done < count:
-            take = min(count - done, self.block_rows - self._count)
-            self._buffer[self._count: self._count + take, 0] = times[done: done + take]
-            self._buffer[self._count: self._count + take, 1:] = rows[done: done + take]
-            self._count += take
-            done += take
-            if self._count == self.block_rows or wallclock.monotonic() - self._last_flush > self.flush_seconds:
-                self._write_buffer()
+        self._buffer_block(times, rows)
+
+    def _buffer_due(self):
+        return self._count == self.block_rows or wallclock.monotonic() - self._last_flush > self.flush_seconds
 
     def _write_buffer(self):
         if self._object_rows:
@@ -311,22 +328,10 @@ class BinaryRecorder(_ResultFile):
             self._writer = open(self.temporary_path.with_suffix(".raw"), "wb")
 
     def record(self, step, time, row):
-        self._buffer[self._count, 0] = time
-        self._buffer[self._count, 1:] = row
-        self._count += 1
-        if self._count == self.block_rows:
-            self._write_buffer()
+        self._buffer_row(time, row)
 
     def record_block(self, steps, times, rows):
-        done, count = 0, len(steps)
-        while done < count:
-            take = min(count - done, self.block_rows - self._count)
-            self._buffer[self._count: self._count + take, 0] = times[done: done + take]
-            self._buffer[self._count: self._count + take, 1:] = rows[done: done + take]
-            self._count += take
-            done += take
-            if self._count == self.block_rows:
-                self._write_buffer()
+        self._buffer_block(times, rows)
 
     def _write_buffer(self):
         block = self._buffer[: self._count]

@@ -22,19 +22,6 @@ static void log_to_host(TfModel *model, TfStatus status, const char *category, c
                                "%s", message);
 }
 
-static TfValue *value(Instance *inst, fmi2ValueReference vr, int for_set, const char *function)
-{
-    if (vr >= inst->model.n_vars) {
-        tf_log(&inst->model, TF_ERROR, "%s: no variable with value reference %u", function, vr);
-        return NULL;
-    }
-    if (for_set && !inst->model.v[vr].settable) {
-        tf_log(&inst->model, TF_ERROR, "%s: variable %u cannot be set", function, vr);
-        return NULL;
-    }
-    return &inst->model.v[vr];
-}
-
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
@@ -57,10 +44,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
         return NULL;
     inst->callbacks = *callbacks;
     strncpy(inst->name, name ? name : "", sizeof inst->name - 1);
-    inst->model.host = inst;
-    inst->model.log = log_to_host;
-    inst->model.logging_on = logging_on;
-    tf_start_values(&inst->model);
+    tf_init_model(&inst->model, inst, log_to_host, logging_on);
     return inst;
 }
 
@@ -84,16 +68,15 @@ fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
 fmi2Status fmi2Reset(fmi2Component c)
 {
     Instance *inst = (Instance *)c;
-    tf_start_values(&inst->model);
+    tf_reset_model(&inst->model);
     inst->terminated = 0;
-    inst->model.step_count = 0;
     return fmi2OK;
 }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real values[])
 {
     for (size_t i = 0; i < n; i++) {
-        TfValue *v = value((Instance *)c, vr[i], 0, "fmi2GetReal");
+        TfValue *v = tf_value(&((Instance *)c)->model, vr[i], 0, "fmi2GetReal");
         if (!v || v->type != TF_FLOAT64) return fmi2Error;
         values[i] = v->real;
     }
@@ -103,7 +86,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer values[])
 {
     for (size_t i = 0; i < n; i++) {
-        TfValue *v = value((Instance *)c, vr[i], 0, "fmi2GetInteger");
+        TfValue *v = tf_value(&((Instance *)c)->model, vr[i], 0, "fmi2GetInteger");
         if (!v || (v->type != TF_INT32 && v->type != TF_ENUMERATION)) return fmi2Error;
         values[i] = (fmi2Integer)v->integer;
     }
@@ -113,7 +96,7 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean values[])
 {
     for (size_t i = 0; i < n; i++) {
-        TfValue *v = value((Instance *)c, vr[i], 0, "fmi2GetBoolean");
+        TfValue *v = tf_value(&((Instance *)c)->model, vr[i], 0, "fmi2GetBoolean");
         if (!v || v->type != TF_BOOLEAN) return fmi2Error;
         values[i] = v->boolean ? fmi2True : fmi2False;
     }
@@ -123,7 +106,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String values[])
 {
     for (size_t i = 0; i < n; i++) {
-        TfValue *v = value((Instance *)c, vr[i], 0, "fmi2GetString");
+        TfValue *v = tf_value(&((Instance *)c)->model, vr[i], 0, "fmi2GetString");
         if (!v || v->type != TF_STRING) return fmi2Error;
         values[i] = v->text;
     }
@@ -133,7 +116,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real values[])
 {
     for (size_t i = 0; i < n; i++) {
-        TfValue *v = value((Instance *)c, vr[i], 1, "fmi2SetReal");
+        TfValue *v = tf_value(&((Instance *)c)->model, vr[i], 1, "fmi2SetReal");
         if (!v || v->type != TF_FLOAT64) return fmi2Error;
         v->real = values[i];
     }
@@ -143,7 +126,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer values[])
 {
     for (size_t i = 0; i < n; i++) {
-        TfValue *v = value((Instance *)c, vr[i], 1, "fmi2SetInteger");
+        TfValue *v = tf_value(&((Instance *)c)->model, vr[i], 1, "fmi2SetInteger");
         if (!v || (v->type != TF_INT32 && v->type != TF_ENUMERATION)) return fmi2Error;
         v->integer = values[i];
     }
@@ -153,7 +136,7 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean values[])
 {
     for (size_t i = 0; i < n; i++) {
-        TfValue *v = value((Instance *)c, vr[i], 1, "fmi2SetBoolean");
+        TfValue *v = tf_value(&((Instance *)c)->model, vr[i], 1, "fmi2SetBoolean");
         if (!v || v->type != TF_BOOLEAN) return fmi2Error;
         v->boolean = values[i] != fmi2False;
     }
@@ -163,7 +146,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String values[])
 {
     for (size_t i = 0; i < n; i++) {
-        TfValue *v = value((Instance *)c, vr[i], 1, "fmi2SetString");
+        TfValue *v = tf_value(&((Instance *)c)->model, vr[i], 1, "fmi2SetString");
         if (!v || v->type != TF_STRING || !values[i] || strlen(values[i]) >= TF_TEXT) return fmi2Error;
         strcpy(v->text, values[i]);
     }

@@ -20,19 +20,6 @@ static void log_to_host(TfModel *model, TfStatus status, const char *category, c
         inst->log_message(inst->environment, (fmi3Status)status, category, message);
 }
 
-static TfValue *value(Instance *inst, fmi3ValueReference vr, int for_set, const char *function)
-{
-    if (vr >= inst->model.n_vars) {
-        tf_log(&inst->model, TF_ERROR, "%s: no variable with value reference %u", function, vr);
-        return NULL;
-    }
-    if (for_set && !inst->model.v[vr].settable) {
-        tf_log(&inst->model, TF_ERROR, "%s: variable %u cannot be set", function, vr);
-        return NULL;
-    }
-    return &inst->model.v[vr];
-}
-
 static int is_type(const TfValue *v, TfType a, TfType b) { return v && (v->type == a || v->type == b); }
 
 /* Get/Set of one numeric type: values live in `field` of TfValue (Int64 also moves Enumerations). */
@@ -42,7 +29,7 @@ static int is_type(const TfValue *v, TfType a, TfType b) { return v && (v->type 
     {                                                                                                       \
         if (n_values < nvr) return fmi3Error;                                                               \
         for (size_t i = 0; i < nvr; i++) {                                                                  \
-            TfValue *v = value((Instance *)instance, vr[i], 0, "fmi3Get" #Name);                            \
+            TfValue *v = tf_value(&((Instance *)instance)->model, vr[i], 0, "fmi3Get" #Name);                            \
             if (!is_type(v, tftype, also)) return fmi3Error;                                                \
             values[i] = (ctype)v->field;                                                                    \
         }                                                                                                   \
@@ -53,7 +40,7 @@ static int is_type(const TfValue *v, TfType a, TfType b) { return v && (v->type 
     {                                                                                                       \
         if (n_values < nvr) return fmi3Error;                                                               \
         for (size_t i = 0; i < nvr; i++) {                                                                  \
-            TfValue *v = value((Instance *)instance, vr[i], 1, "fmi3Set" #Name);                            \
+            TfValue *v = tf_value(&((Instance *)instance)->model, vr[i], 1, "fmi3Set" #Name);                            \
             if (!is_type(v, tftype, also)) return fmi3Error;                                                \
             v->field = (stored)values[i];                                                                   \
         }                                                                                                   \
@@ -77,7 +64,7 @@ fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], s
 {
     if (n_values < nvr) return fmi3Error;
     for (size_t i = 0; i < nvr; i++) {
-        TfValue *v = value((Instance *)instance, vr[i], 0, "fmi3GetString");
+        TfValue *v = tf_value(&((Instance *)instance)->model, vr[i], 0, "fmi3GetString");
         if (!is_type(v, TF_STRING, TF_STRING)) return fmi3Error;
         values[i] = v->text;
     }
@@ -89,7 +76,7 @@ fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], s
 {
     if (n_values < nvr) return fmi3Error;
     for (size_t i = 0; i < nvr; i++) {
-        TfValue *v = value((Instance *)instance, vr[i], 1, "fmi3SetString");
+        TfValue *v = tf_value(&((Instance *)instance)->model, vr[i], 1, "fmi3SetString");
         if (!is_type(v, TF_STRING, TF_STRING) || !values[i] || strlen(values[i]) >= TF_TEXT) return fmi3Error;
         strcpy(v->text, values[i]);
     }
@@ -101,7 +88,7 @@ fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], s
 {
     if (n_values < nvr) return fmi3Error;
     for (size_t i = 0; i < nvr; i++) {
-        TfValue *v = value((Instance *)instance, vr[i], 0, "fmi3GetBinary");
+        TfValue *v = tf_value(&((Instance *)instance)->model, vr[i], 0, "fmi3GetBinary");
         if (!is_type(v, TF_BINARY, TF_BINARY)) return fmi3Error;
         values[i] = v->bytes;
         sizes[i] = v->n_bytes;
@@ -114,7 +101,7 @@ fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], s
 {
     if (n_values < nvr) return fmi3Error;
     for (size_t i = 0; i < nvr; i++) {
-        TfValue *v = value((Instance *)instance, vr[i], 1, "fmi3SetBinary");
+        TfValue *v = tf_value(&((Instance *)instance)->model, vr[i], 1, "fmi3SetBinary");
         if (!is_type(v, TF_BINARY, TF_BINARY) || sizes[i] > TF_TEXT || (sizes[i] && !values[i])) return fmi3Error;
         memcpy(v->bytes, values[i], sizes[i]);
         v->n_bytes = sizes[i];
@@ -148,10 +135,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
         return NULL;
     inst->environment = environment;
     inst->log_message = log_message;
-    inst->model.host = inst;
-    inst->model.log = log_to_host;
-    inst->model.logging_on = logging_on;
-    tf_start_values(&inst->model);
+    tf_init_model(&inst->model, inst, log_to_host, logging_on);
     return inst;
 }
 
@@ -174,9 +158,8 @@ fmi3Status fmi3Terminate(fmi3Instance instance) { (void)instance; return fmi3OK;
 fmi3Status fmi3Reset(fmi3Instance instance)
 {
     Instance *inst = (Instance *)instance;
-    tf_start_values(&inst->model);
+    tf_reset_model(&inst->model);
     inst->terminated = 0;
-    inst->model.step_count = 0;
     return fmi3OK;
 }
 

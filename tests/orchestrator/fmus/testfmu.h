@@ -48,4 +48,12 @@ TfStatus tf_do_step(TfModel *model, double t, double h, int *terminate, double *
 
 void tf_log(TfModel *model, TfStatus status, const char *format, ...);
 
+/* shared by both glues (common.c) */
+void tf_init_model(TfModel *model, void *host,
+                   void (*log)(TfModel *model, TfStatus status, const char *category, const char *message),
+                   int logging_on);                                    /* after instantiation: start values */
+void tf_reset_model(TfModel *model);                                    /* reset: start values, no steps */
+/* the variable with value reference vr, or NULL (logged) when there is none or it cannot be set */
+TfValue *tf_value(TfModel *model, unsigned vr, int for_set, const char *function);
+
 #endif
