@@ -3,14 +3,6 @@
 #include "fmi/fmu_model.h"
 #include "flex2_family.h"
 
-static void trajectory_of(const ModelData *d, FlexTrajectory *traj)
-{
-    int i;
-    for (i = 0; i < N; i++) {
-        traj[i].offset = d->q_d_offset[i];
-        traj[i].amplitude = d->q_d_amplitude[i];
-        traj[i].omega = d->q_d_omega[i];
-    }
-}
+#include "flex_sine_trajectory.h"
 
 #include "flex_master_role.h"

@@ -6,6 +6,7 @@
  * torque that holds the links at rest at q_hat (g(q_hat)), over fault_ramp_time; the law resumes when it clears. */
 #ifndef FLEX_SLAVE_CONTROLLER_ROLE_H
 #define FLEX_SLAVE_CONTROLLER_ROLE_H
+#include "safe_ramp.h"
 #include <string.h>
 
 static FlexStatus controller_of(const ModelData *d, FlexSlaveController *c)
@@ -72,10 +73,9 @@ void model_update_outputs(ModelInstance *inst)
     int i;
     FlexStatus s = controller_of(d, &c);
     if (s == FLEX_OK && d->sensor_fault) {
-        double hold[FLEX_MAX_DOF], r = d->internal.fault_elapsed / d->fault_ramp_time;
+        double hold[FLEX_MAX_DOF];
         flex_holding_torque(&c.model, z + FLEX_Z_Q_HAT * N, hold);
-        if (r > 1.0) r = 1.0;
-        for (i = 0; i < N; i++) d->tau[i] = d->internal.tau_last_valid[i] + (hold[i] - d->internal.tau_last_valid[i]) * r;
+        safe_ramp(N, d->internal.tau_last_valid, hold, d->internal.fault_elapsed, d->fault_ramp_time, d->tau);
     } else if (s == FLEX_OK) {
         s = flex_slave_torque(&c, &ws, z, d->q_m, d->q_s, d->tau);
     }

@@ -4,6 +4,7 @@
  * variable tables. */
 #ifndef RIGID_SLAVE_CONTROLLER_ROLE_H
 #define RIGID_SLAVE_CONTROLLER_ROLE_H
+#include "safe_ramp.h"
 
 static RigidSlaveGains gains_of(const ModelData *d)
 {
@@ -57,14 +58,12 @@ void model_initialize(ModelInstance *inst)
     d->internal.status = RIGID_OK;
 }
 
-/* Safe behaviour: linear ramp from the last valid torque to gravity compensation at the held estimate. */
+/* Safe behaviour: ramp to gravity compensation at the held estimate (safe_ramp.h). */
 static void safe_torque(ModelData *d, const RigidModel *model)
 {
-    double g[RIGID_MAX_DOF], s = d->internal.fault_elapsed / d->fault_ramp_time;
-    int i;
+    double g[RIGID_MAX_DOF];
     rigid_gravity(model, d->internal.z + 2 * N, g);
-    if (s > 1.0) s = 1.0;
-    for (i = 0; i < N; i++) d->tau[i] = d->internal.tau_last_valid[i] + (g[i] - d->internal.tau_last_valid[i]) * s;
+    safe_ramp(N, d->internal.tau_last_valid, g, d->internal.fault_elapsed, d->fault_ramp_time, d->tau);
 }
 
 void model_update_outputs(ModelInstance *inst)
