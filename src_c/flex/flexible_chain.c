@@ -333,7 +333,7 @@ FlexStatus flex_feedback_terms(const FlexModel *model, FlexWorkspace *ws, const 
 {
     int n = model->links.n, i;
     double N0[FLEX_MAX_DOF], rhs[FLEX_MAX_DOF], zero[FLEX_MAX_DOF] = {0.0};
-    Jet qj[FLEX_MAX_DOF], tau[FLEX_MAX_DOF];
+    Jet qj[FLEX_MAX_DOF] = {{{0.0}}}, tau[FLEX_MAX_DOF];   /* initialized: gcc cannot see motion_jets fill it */
     /* (11): q'' = -M^-1 (N(q, q') + K (q - theta)), with the rigid chain's M(q) and N */
     rigid_kinematics(&model->links, q, &ws->rigid_kin);
     rigid_mass_matrix_k(&model->links, &ws->rigid_kin, out->M);

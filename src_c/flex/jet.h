@@ -10,46 +10,53 @@
 
 typedef struct { double c[JET_LEN]; } Jet;
 
+#if JET_LEN != 3
+#error "the jet operations below are written out for JET_LEN = 3"
+#endif
+
+/* The operations are written out term by term (no loops over the coefficients: compilers then keep the jets in
+ * registers, about twice as fast); each keeps the operation order of the textbook recurrences, starting from an
+ * exact 0.0 as the summations do. */
 static inline Jet jet_const(double x)
 {
     Jet r;
-    int k;
     r.c[0] = x;
-    for (k = 1; k < JET_LEN; k++) r.c[k] = 0.0;
+    r.c[1] = 0.0;
+    r.c[2] = 0.0;
     return r;
 }
 
 static inline Jet jet_add(Jet a, Jet b)
 {
-    int k;
-    for (k = 0; k < JET_LEN; k++) a.c[k] += b.c[k];
+    a.c[0] += b.c[0];
+    a.c[1] += b.c[1];
+    a.c[2] += b.c[2];
     return a;
 }
 
 static inline Jet jet_sub(Jet a, Jet b)
 {
-    int k;
-    for (k = 0; k < JET_LEN; k++) a.c[k] -= b.c[k];
+    a.c[0] -= b.c[0];
+    a.c[1] -= b.c[1];
+    a.c[2] -= b.c[2];
     return a;
 }
 
 static inline Jet jet_scale(Jet a, double s)
 {
-    int k;
-    for (k = 0; k < JET_LEN; k++) a.c[k] *= s;
+    a.c[0] *= s;
+    a.c[1] *= s;
+    a.c[2] *= s;
     return a;
 }
 
-/* Cauchy product, truncated. */
+/* Cauchy product, truncated: r_k = sum_{i=0..k} a_i b_{k-i}. */
 static inline Jet jet_mul(Jet a, Jet b)
 {
     Jet r;
-    int k, i;
-    for (k = 0; k < JET_LEN; k++) {
-        double s = 0.0;
-        for (i = 0; i <= k; i++) s += a.c[i] * b.c[k - i];
-        r.c[k] = s;
-    }
+    r.c[0] = 0.0 + a.c[0] * b.c[0];
+    r.c[1] = 0.0 + a.c[0] * b.c[1] + a.c[1] * b.c[0];
+    r.c[2] = 0.0 + a.c[0] * b.c[2] + a.c[1] * b.c[1] + a.c[2] * b.c[0];
     return r;
 }
 
@@ -57,17 +64,11 @@ static inline Jet jet_mul(Jet a, Jet b)
  * s_k = 1/k sum_{j=1..k} j a_j c_{k-j},  c_k = -1/k sum_{j=1..k} j a_j s_{k-j}. */
 static inline void jet_sincos(Jet a, Jet *s, Jet *c)
 {
-    int k, j;
     s->c[0] = sin(a.c[0]);
     c->c[0] = cos(a.c[0]);
-    for (k = 1; k < JET_LEN; k++) {
-        double ss = 0.0, cc = 0.0;
-        for (j = 1; j <= k; j++) {
-            ss += j * a.c[j] * c->c[k - j];
-            cc -= j * a.c[j] * s->c[k - j];
-        }
-        s->c[k] = ss / k;
-        c->c[k] = cc / k;
-    }
+    s->c[1] = (0.0 + 1 * a.c[1] * c->c[0]) / 1;
+    c->c[1] = (0.0 - 1 * a.c[1] * s->c[0]) / 1;
+    s->c[2] = (0.0 + 1 * a.c[1] * c->c[1] + 2 * a.c[2] * c->c[0]) / 2;
+    c->c[2] = (0.0 - 1 * a.c[1] * s->c[1] - 2 * a.c[2] * s->c[0]) / 2;
 }
 #endif
