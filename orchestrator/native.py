@@ -252,6 +252,8 @@ class NativeLoop:
         self._keep += [blocks, instances, operations, operation_blocks, copies, probes]
         self._ref = ctypes.byref(self.system)
         lib.stepper_reset_routes(self._ref)
+        if self.can is not None and self.can.node is not None:
+            self.can.open_node()                   # a hil node: handshake last, step 0 follows shortly
 
     def _fill_block(self, block: _Block, entry: dict, io, slave, function_name) -> None:
         version, kind = entry["fmi_version"], entry["kind"]

@@ -130,6 +130,7 @@ class NativeRouteState:
         self.timing = RouteTiming(route, step, start_time)
         samples = None if whole_run is None else whole_run // self.timing.period_steps + 2
         self.draw_rows = DRAW_ROWS if samples is None else samples + 1
+        self.whole_run = whole_run is not None
         codec = codec_for(message_spec(route))          # the layout as cantools reads it from the DBC
         layout = layout_for(route.fd)
         if (codec.length, codec.count_bits, codec.joints) != (layout.length, layout.count_bits, len(route.sources)):
@@ -180,8 +181,8 @@ class NativeRouteState:
     def refill(self) -> None:
         """Before a call: unused draws to the front, new ones from the route's generator behind them."""
         s = self.struct
-        if s.n_draws == self.draw_rows and s.next_draw == 0:
-            return                                    # none used since the last refill
+        if (s.n_draws == self.draw_rows and s.next_draw == 0) or (self.whole_run and s.n_draws):
+            return                                    # none used since the last refill, or drawn for the whole run
         left = s.n_draws - s.next_draw
         if left:
             self.draws[:left] = self.draws[s.next_draw:s.n_draws]
@@ -273,15 +274,14 @@ class NativeChannels:
         for state in self.states:
             state.channel.adopt_native(self)
         if layout is not None:
-            self._open_node(execution.total_steps, settings.start_time)
+            self._prepare_node(execution.total_steps, settings.start_time)
 
     # ----- a hil node (can_node.c)
 
-    def _open_node(self, total_steps: int, start_time: float) -> None:
-        """The bus opened by python-can, the start handshake and the real-time set-up (realtime.Pacer) in
-        Python; then the C loop sends, receives, sleeps and records on its own until the run ends."""
-        import socket
+    def _prepare_node(self, total_steps: int, start_time: float) -> None:
+        """Everything a hil node's C loop needs for the whole run, allocated and drawn before open_node()."""
         session = self.session
+        self.start_time = start_time
         keys: dict[tuple[int, bool], int] = {}
         node = self.node = Node()
         for state in self.states:
@@ -295,12 +295,22 @@ class NativeChannels:
             node.key_own[k] |= state.struct.sends
             node.key_receives[k] |= state.struct.receives
         node.n_keys = len(keys)
-        config, pacer = session.config, session.pacer
+        config = session.config
         sends = sum(s.struct.sends for s in self.states)
         receives = sum(s.struct.receives and not s.struct.sends for s in self.states)
         self.log = (LogEntry * (int(1.25 * (total_steps + 2) * (sends + receives)) + 4096))() if config.log else None
         if self.log is not None:
             node.log, node.log_capacity = ctypes.cast(self.log, ctypes.POINTER(LogEntry)), len(self.log)
+        for state in self.states:
+            state.refill()                            # the fault draws of the whole run
+
+    def open_node(self) -> None:
+        """After every allocation: the real-time set-up, the bus opened by python-can and the start handshake
+        (realtime.Pacer) in Python; then the C loop sends, receives, sleeps and records on its own until the
+        run ends. (Nothing heavy may come between the handshake and step 0, START_DELAY later.)"""
+        import socket
+        session, node = self.session, self.node
+        config, pacer, start_time = session.config, session.pacer, self.start_time
         bus = session.open_native(self)
         with socket.socket(fileno=os.dup(bus.fileno())) as sock:       # the port python-can bound
             node.port = sock.getsockname()[1]

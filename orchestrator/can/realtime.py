@@ -130,9 +130,10 @@ class Pacer:
     # ----- start
 
     def handshake(self, bus: can.BusABC) -> None:
-        """Handshake and real-time set-up (the native hot path, can_node.c, sleeps until step 0 itself)."""
-        self.origin = self._handshake(bus)
+        """Real-time set-up, then the handshake (the native hot path, can_node.c, sleeps until step 0 itself).
+        The set-up comes first: mlockall of a large process can take longer than START_DELAY."""
         self.granted = realtime_setup()
+        self.origin = self._handshake(bus)
         self.started = True
 
     def start(self, bus: can.BusABC) -> None:
