@@ -197,3 +197,18 @@ def test_native_hil_nodes_log_their_frames_as_tx_and_rx(tmp_path):
     sent = [bytes(m.data) for m in master_tx]
     assert all(bytes(m.data) in sent for m in master_rx)                 # what node 1 sent, as it sent it
     assert bus[1]["log_lost"] == bus[2]["log_lost"] == 0
+
+
+def test_the_python_hot_path_stays_as_the_fallback(tmp_path):
+    """ROBOSYNC_HIL_HOT_PATH=python (as any bus other than udp_multicast would): the nodes run their routes in
+    Python, say so, and still deliver."""
+    _need_namespace()
+    output = tmp_path / "hil"
+    run = _in_namespace(f"env ROBOSYNC_HIL_HOT_PATH=python {sys.executable} -m orchestrator hil {HIL} "
+                        f"--stop-time 0.5 --output {output} --no-plots")
+    assert run.returncode == 0, run.stdout + run.stderr
+    summary = json.loads((output / "summary.json").read_text())
+    for node in summary["hil"]["nodes"]:
+        assert node["timing"]["hot_path"] == "python: ROBOSYNC_HIL_HOT_PATH=python"
+        assert node["timing"]["points"] == 1001
+    assert summary["hil"]["frame_latency"]["master_encoders"]["delivered"] > 0
