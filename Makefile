@@ -198,11 +198,14 @@ bench-hil: system-deps fmus native
 ROBOT_BUILD = $(VENV)/bin/orchestrator robot build
 ROBOT_DEPS := $(STAMP) $(ALL_C) $(FMUBUILD) $(wildcard orchestrator/robot/*.py) $(wildcard fmus/Arm2*/variables.toml) \
               $(wildcard fmus/Flex1*/variables.toml) robots/panda.flex.toml
+# The generated FMUs get what the hand-written ones have: every platform of FMU_PLATFORMS and the scalar FMI 3 build.
+ROBOT_PLATFORMS = $(PLATFORM_ARGS) --fmi3-scalar
 robots: build/robots/.built build/robots/.built-asan build/robots/.built-asan-flex
-build/robots/.built: $(ROBOT_DEPS)
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples ur5)" --name UR5
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaFlex --tip panda_link8 --flexible --flex-params robots/panda.flex.toml
+build/robots/.built: $(ROBOT_DEPS) $(PLATFORM_STAMP)
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8 $(ROBOT_PLATFORMS)
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples ur5)" --name UR5 $(ROBOT_PLATFORMS)
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaFlex --tip panda_link8 --flexible --flex-params robots/panda.flex.toml $(ROBOT_PLATFORMS)
+	@echo "robot FMU binaries for: $(strip $(FMU_PLATFORMS))"
 	@touch $@
 build/robots/.built-asan: $(ROBOT_DEPS)
 	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8 --dist build/asan --scenario build/robots/asan_panda.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined

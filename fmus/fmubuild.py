@@ -596,9 +596,13 @@ def _rate_html(t: FmuTable) -> list[str]:
                    "the same trajectory as stepping at max_step (tested to 1e-12, measured bit-identical); any "
                    "other step runs with the shorter equal internal steps (differences of the RK4 error only).</p>")
     if t.stable_step_max > 0:
+        flexible = any(v.name == "gamma1" for v in t.variables)
+        how = ("measured on the family's loop with the master moving: bounded over 30 s at this step, diverging at "
+               "twice it; `orchestrator tune` has no model of the flexible loop" if flexible else
+               "`orchestrator tune` computes the limit for other gains")
         out.append(f"<p>Communication step: this controller samples its inputs at the communication points. With "
                    f"the default gains the sampled loop stays stable for h up to {t.stable_step_max} s "
-                   "(`orchestrator tune` computes the limit for other gains); a doStep with a larger h logs a "
+                   f"({how}); a doStep with a larger h logs a "
                    "warning and returns Warning. The shipped scenarios use 0.5 ms.</p>")
     return out
 

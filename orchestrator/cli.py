@@ -132,6 +132,11 @@ def _add_commands(parser: argparse.ArgumentParser, commands, common: argparse.Ar
     rbuild.add_argument("--force", action="store_true", help="overwrite an existing scenario skeleton")
     rbuild.add_argument("--cflags", help="C flags of the FMU binaries (default: fmubuild's)")
     rbuild.add_argument("--ldflags", default="")
+    rbuild.add_argument("--platform", action="append", default=[], metavar="TUPLE=CC",
+                        help="also a binary for TUPLE (x86_64-linux, x86_64-windows, aarch64-linux) built with "
+                             "compiler CC; repeatable (default: x86_64-linux with gcc)")
+    rbuild.add_argument("--fmi3-scalar", action="store_true", dest="fmi3_scalar",
+                        help="also the FMI 3 build with scalar variables into <dist>/fmi3-scalar")
 
     export = add("export-ssp", help="write a scenario as an SSP 1.0 archive")
     export.add_argument("scenario", type=Path)
@@ -334,6 +339,19 @@ def _command_export(args) -> int:
     return 0
 
 
+def _platforms(texts: list[str], urdf) -> tuple[tuple[str, str], ...]:
+    """--platform TUPLE=CC arguments (the tuples fmus/fmubuild.py knows)."""
+    known = ("x86_64-linux", "x86_64-windows", "aarch64-linux")
+    out = []
+    for text in texts:
+        platform, _, cc = text.partition("=")
+        if platform not in known or not cc:
+            from .errors import RobotError
+            raise RobotError(str(urdf), f"--platform '{text}': expected TUPLE=COMPILER with TUPLE one of {', '.join(known)}")
+        out.append((platform, cc))
+    return tuple(out)
+
+
 def _command_robot(args) -> int:
     from .robot.build import DEFAULT_CFLAGS, BuildOptions, build_robot
     options = BuildOptions(name=args.name, joints=tuple(j.strip() for j in args.joints.split(",") if j.strip())
@@ -341,6 +359,7 @@ def _command_robot(args) -> int:
                            slave_mass_scale=args.slave_mass_scale, scenario=args.skeleton, force=args.force,
                            flexible=args.flexible, flex_params=args.flex_params,
                            cflags=args.cflags or DEFAULT_CFLAGS, ldflags=args.ldflags,
+                           platforms=_platforms(args.platform, args.urdf), fmi3_scalar=args.fmi3_scalar,
                            **({"dist": args.dist} if args.dist else {}))
     result = build_robot(args.urdf, options)
     chain = result.chain

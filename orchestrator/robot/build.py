@@ -8,6 +8,7 @@ model = the slave's true parameters. Nothing is written when the URDF is rejecte
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 import subprocess
 import sys
@@ -42,6 +43,8 @@ class BuildOptions:
     cc: str = "gcc"
     cflags: str = DEFAULT_CFLAGS
     ldflags: str = ""
+    platforms: tuple[tuple[str, str], ...] = ()   # (FMI 3 platform tuple, C compiler); () = x86_64-linux with cc
+    fmi3_scalar: bool = False             # also the scalar FMI 3 build into <dist>/fmi3-scalar (fmubuild --fmi3-scalar)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,7 +76,19 @@ def _gains(chain: Chain, options: BuildOptions, q0_master: list[float], q0_slave
     rigid, report = propose_rigid_gains(slave.mass_matrix(q0_slave), options.step, slave.gravity_jacobian(q0_slave))
     gains = {"MasterRobot": {k: list(v) for k, v in pid.items()},
              "SlaveController": {k: list(getattr(rigid, k)) for k in ("Kp", "Kd", "Lp1", "Lp2")}}
-    return gains, report.spectral_radius
+    return gains, report.spectral_radius, _stable_step_max(rigid, slave, q0_slave, options.step)
+
+
+def _stable_step_max(gains, slave, q0: list[float], step: float) -> float:
+    """The largest communication step of the proposed gains: the first crossing of spectral radius 1 of tune's
+    sampled linearized loop (the plant at its internal max_step of 0.5 ms), rounded down to 0.1 ms."""
+    from ..stepsize import largest_stable_step
+    from ..tuning import plant_rk4_steps, rigid_report
+    M0, G = slave.mass_matrix(q0), slave.gravity_jacobian(q0)
+
+    def radius(h: float) -> float:
+        return rigid_report(M0, gains, h, q0, "proposed", plant_rk4_steps({"max_step": 5e-4}, h), 1, G).spectral_radius
+    return math.floor(largest_stable_step(radius, step) * 1e4) / 1e4
 
 
 def _flex_tables(chain: Chain, options: BuildOptions, q0_master: list[float], q0_slave: list[float]):
@@ -202,20 +217,24 @@ def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
         folders, flex_source = _flex_tables(chain, options, q0_master, q0_slave)
         rho = float("nan")
     else:
-        gains, rho = _gains(chain, options, q0_master, q0_slave)
+        gains, rho, stable_step = _gains(chain, options, q0_master, q0_slave)
         folders = write_tables(chain, options.name, options.tables / options.name, gains, q0_master, q0_slave,
-                               options.step, options.slave_mass_scale)
+                               options.step, options.slave_mass_scale, stable_step)
     built = []
-    for fmi in options.fmi:
+    variants = [(fmi, f"fmi{fmi}", []) for fmi in options.fmi]
+    if options.fmi3_scalar:
+        variants.append((3, "fmi3-scalar", ["--fmi3-scalar"]))
+    platform_args = [a for platform, cc in options.platforms for a in ("--platform", f"{platform}={cc}")]
+    for fmi, folder, extra in variants:
         for role in ROLES:
             fmu_name = f"{options.name}{role}"
-            out = options.dist / f"fmi{fmi}" / f"{fmu_name}.fmu"
+            out = options.dist / folder / f"{fmu_name}.fmu"
             cmd = [sys.executable, str(ROOT / "fmus" / "fmubuild.py"), "--name", fmu_name, "--fmi", str(fmi),
                    "--out", str(out), "--table", str(folders[role]), "--cc", options.cc, "--cflags", options.cflags,
-                   f"--ldflags={options.ldflags}", "--fmi-headers", _fmi_headers()]
+                   f"--ldflags={options.ldflags}", "--fmi-headers", _fmi_headers(), *platform_args, *extra]
             result = subprocess.run(cmd, capture_output=True, text=True)
             if result.returncode != 0:
-                raise RobotError(str(urdf), f"building {fmu_name} (FMI {fmi}) failed:\n"
+                raise RobotError(str(urdf), f"building {fmu_name} ({folder}) failed:\n"
                                             f"{(result.stdout + result.stderr).strip()[-2000:]}")
             built.append(out)
     scenario = options.scenario or ROOT / "scenarios" / f"{scenario_name(options.name)}.toml"

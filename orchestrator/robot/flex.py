@@ -22,7 +22,8 @@ import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
 from ..errors import RobotError
-from .tables import (ROOT, _chain_variables, _joint_units, default_trajectory, position_bounds)
+from .tables import (ROOT, _chain_variables, _joint_units, declare_initial_dependencies, default_trajectory,
+                     position_bounds)
 from .urdf import Chain
 
 FLEX1_ROBOT = {"M", "K", "B", "m", "l", "J", "g0", "q_d_offset", "q_d_amplitude", "q_d_omega"}
@@ -91,6 +92,13 @@ def load_flex_params(chain: Chain, path: Path | None) -> dict[str, list[float]]:
     return out
 
 
+# Outputs whose InitialUnknowns differ from Flex1's (1 joint): q_d of joint i; the feedback linearization
+# (9)-(12) couples every joint through M(q), C, g, K, B, J (its true state, not the encoder's).
+FLEX_INITIAL_DEPENDENCIES = {"MasterRobot": {
+    "q_ref": ["q_d_offset[i]", "q_d_amplitude[i]", "q_d_omega[i]"],
+    "tau": ["*", "!tau_ext", "!encoder_resolution", "!n_substeps", "!max_step"]}}
+
+
 def flex_role_table(chain: Chain, name: str, role: str, flex: dict[str, list[float]], starts: dict[str, list],
                     step: float, mass_scale: float) -> dict:
     variables = []
@@ -99,7 +107,6 @@ def flex_role_table(chain: Chain, name: str, role: str, flex: dict[str, list[flo
         if v["name"] in FLEX1_ROBOT:
             continue
         v = dict(v)
-        v.pop("initial_depends_on", None)   # names the hand-written robot's parameters: undeclared here
         if v.get("vector"):
             if "start" in v:
                 v["start"] = list(starts.get(v["name"], [0.0] * chain.n))
@@ -126,6 +133,7 @@ def flex_role_table(chain: Chain, name: str, role: str, flex: dict[str, list[flo
             variables.append({"name": key, "causality": "parameter", "vector": True, "unit": unit, "start": values,
                               "tunable": True,
                               "description": text + " = offset_j + amplitude_j sin(omega_j t)"})
+    declare_initial_dependencies(variables, FLEX1_ROBOT, FLEX_INITIAL_DEPENDENCIES.get(role, {}))
     role_text = {"MasterRobot": "Flexible-joint master under feedback linearization (9)-(12) and tracking (15)",
                  "SlavePlant": "Flexible-joint slave (1)-(3), torque held over the step, RK4",
                  "SlaveController": "Flexible-joint synchronization controller (17)-(24)"}[role]

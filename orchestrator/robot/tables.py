@@ -144,14 +144,13 @@ def _load_arm2(role: str) -> list[dict]:
 
 
 def role_table(chain: Chain, name: str, role: str, gains: dict[str, list[float]], q0: list[float],
-               step: float, mass_scale: float = 1.0) -> dict:
+               step: float, mass_scale: float = 1.0, stable_step_max: float = 0.0) -> dict:
     """The variable table of one role (dict in the layout of fmus/*/variables.toml)."""
     variables = []
     for raw in _load_arm2(role):
         if raw["name"] in ARM2_ROBOT:
             continue
         v = dict(raw)
-        v.pop("initial_depends_on", None)   # names the hand-written robot's parameters: undeclared here
         if v.get("vector"):
             if "start" in v:
                 v["start"] = _vector_start(chain, v["name"], gains, q0, role)
@@ -183,6 +182,7 @@ def role_table(chain: Chain, name: str, role: str, gains: dict[str, list[float]]
                           "unit": _joint_units(chain, "rad/s"), "min": 0.0,
                           "start": [j.velocity or 0.0 for j in chain.joints],
                           "description": "Velocity limit (URDF <limit velocity>, 0 = none); |q_d'(t)| must stay below"})
+    declare_initial_dependencies(variables, ARM2_ROBOT, RIGID_INITIAL_DEPENDENCIES.get(role, {}))
     fmu_name = f"{name}{role}"
     role_text = {"MasterRobot": "Master robot under a sampled joint PID tracking offset + sum a_k sin(k w t)",
                  "SlavePlant": "Slave robot: rigid plant (13) with friction (14), torque held over the step, RK4",
@@ -191,8 +191,41 @@ def role_table(chain: Chain, name: str, role: str, gains: dict[str, list[float]]
                     "description": f"{role_text}; {chain.n}-joint serial chain '{chain.robot}' from a URDF "
                                    f"({chain.base} -> {chain.tip}).",
                     "joints": chain.n, "default_step": step, "stop_time": 20.0, "sources": SOURCES,
-                    "documentation": "README.md"},
+                    "documentation": "README.md",
+                    **({"stable_step_max": stable_step_max} if role == "SlaveController" and stable_step_max else {})},
             "variable": variables}
+
+
+# InitialUnknowns of the generated tables (tests/fmu/test_model_structure.py probes them): the hand-written
+# lists, where they name only knowns the generated table has; these outputs get their own (trajectory
+# offset + sum a_k sin(k w t) of joint i instead of the arm2 q_d(t)).
+_TRAJECTORY = ["traj_offset[i]", "traj_a1[i]", "traj_a2[i]", "traj_a3[i]", "traj_omega"]
+RIGID_INITIAL_DEPENDENCIES = {"MasterRobot": {
+    "q_ref": _TRAJECTORY,
+    "tau": ["Kp[i]", "Kd[i]", "tau_max[i]", "q0[i]", "qd0[i]", "encoder_resolution[i]", *_TRAJECTORY]}}
+
+
+def declare_initial_dependencies(variables: list[dict], removed: set[str], own: dict[str, list]) -> None:
+    """Sets initial_depends_on of every output of a generated table: `own` where given, else the hand-written
+    template's list with the exclusions ("!name") of removed robot parameters dropped; a template list that
+    depends on a removed parameter (which the chain parameters replace) is an error of this table, not silently
+    narrowed."""
+    present = {v["name"] for v in variables}
+    for v in variables:
+        if v["causality"] != "output":
+            continue
+        if v["name"] in own:
+            v["initial_depends_on"] = list(own[v["name"]])
+            continue
+        deps = v.get("initial_depends_on")
+        if deps is None:
+            continue
+        base = [d.removeprefix("!").split("[")[0] for d in deps]
+        lost = [d for d, b in zip(deps, base) if b in removed and b not in present and not d.startswith("!")]
+        if lost:
+            raise ValueError(f"{v['name']}: the template's initial_depends_on names {lost}, which the generated "
+                             "table replaces: give the output its own list")
+        v["initial_depends_on"] = [d for d, b in zip(deps, base) if b in present or d == "*"]
 
 
 BINDING = {"MasterRobot": ('#include "chain_family.h"\n#include "chain_master_trajectory.h"\n'
@@ -254,11 +287,11 @@ def write_role(directory: Path, fmu_name: str, table: dict, binding: tuple[str, 
 
 def write_tables(chain: Chain, name: str, directory: Path, gains: dict[str, dict[str, list[float]]],
                  q0_master: list[float], q0_slave: list[float], step: float,
-                 slave_mass_scale: float = 1.0) -> dict[str, Path]:
+                 slave_mass_scale: float = 1.0, stable_step_max: float = 0.0) -> dict[str, Path]:
     """Writes <directory>/<Name><Role>/{variables.toml, binding.c, binding.h, README.md}; returns the folders."""
     folders = {}
     for role in ROLES:
         q0 = q0_master if role == "MasterRobot" else q0_slave
-        table = role_table(chain, name, role, gains.get(role, {}), q0, step, slave_mass_scale)
+        table = role_table(chain, name, role, gains.get(role, {}), q0, step, slave_mass_scale, stable_step_max)
         folders[role] = write_role(directory, f"{name}{role}", table, BINDING[role], readme(chain, role))
     return folders
