@@ -78,7 +78,7 @@ fmus/dist/fmi3-scalar/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --fmi3-scalar --out $@ $(PLATFORM_ARGS) --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
 
 # The FMI Cross-Check repository layout with our reference results (not committed: build/cross-check).
-cross-check: fmus native
+cross-check: fmus robots native
 	$(PY) fmus/crosscheck.py --out build/cross-check
 
 # The same FMUs built with AddressSanitizer + UBSan, exercised by tests/c/host/fmu_host.c.

@@ -4,7 +4,8 @@
     OUT/fmus/<2.0|3.0>/cs/<platform>/robosync/<version>/<Model>/
         <Model>.fmu  <Model>_ref.csv  <Model>_ref.opt  [<Model>_in.csv]  ReadMe.txt
 
-The reference results come from our own orchestrator: each master robot and slave plant alone (default inputs),
+Hand-written FMUs and the robots `make robots` generated from URDFs (build/robots). The reference results come from
+our own orchestrator: each master robot and slave plant alone (default inputs),
 each slave controller inside its family's loop (scenarios/<family>.toml), with the controller's inputs recorded
 as <Model>_in.csv so that an importer can drive the controller alone. Every communication point is recorded
 (StepSize = the FMU's default step); a controller's outputs at t are computed from its inputs at t (direct
@@ -92,8 +93,16 @@ def _readme(name: str, table, fmi: int, alone: bool, family: str) -> str:
         "inputs at t (direct feedthrough, Gauss-Seidel order). Documentation: documentation/index.html.", ""])
 
 
+def table_folders() -> dict[str, pathlib.Path]:
+    """Every FMU's table folder: the hand-written fmus/<Name>/ and the robots `make robots` generated
+    (build/robots/<Robot>/<Name>/)."""
+    tables = sorted((ROOT / "fmus").glob("*/variables.toml")) + sorted((ROOT / "build" / "robots").glob("*/*/variables.toml"))
+    return {p.parent.name: p.parent for p in tables}
+
+
 def write_layout(out: pathlib.Path, stop_time: float) -> list[pathlib.Path]:
-    names = sorted(p.parent.name for p in (ROOT / "fmus").glob("*/variables.toml"))
+    folders = table_folders()
+    names = sorted(folders)
     written = []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = pathlib.Path(tmp)
@@ -101,7 +110,7 @@ def write_layout(out: pathlib.Path, stop_time: float) -> list[pathlib.Path]:
             folder = f"fmi{fmi}"
             loops = {}
             for name in names:
-                table = fmubuild.load_table(ROOT / "fmus" / name)
+                table = fmubuild.load_table(folders[name])
                 fmu = ROOT / "fmus" / "dist" / folder / f"{name}.fmu"
                 if not fmu.is_file():
                     raise SystemExit(f"crosscheck: {fmu.relative_to(ROOT)} is missing: run `make fmus`")
@@ -121,7 +130,7 @@ def write_layout(out: pathlib.Path, stop_time: float) -> list[pathlib.Path]:
                         print(f"crosscheck: {name}: no loop scenario scenarios/{key}.toml: left out")
                         continue
                     if key not in loops:
-                        loops[key] = _loop(key, folder, tmp, stop_time)
+                        loops[key] = _loop(key, folder, tmp, stop_time, folders[name])
                     memory = loops[key]
                     columns = [(e, f"controller.{e}") for v in outputs for e in v.element_names()]
                     inputs = [(e, f"controller.{e}") for v in table.variables
@@ -140,16 +149,11 @@ def write_layout(out: pathlib.Path, stop_time: float) -> list[pathlib.Path]:
     return written
 
 
-def _camel(key: str) -> str:
-    """cft4_flex -> Cft4Flex (the FMU family of a loop scenario)."""
-    return "".join(part[:1].upper() + part[1:] for part in key.split("_"))
-
-
-def _loop(family: str, folder: str, tmp: pathlib.Path, stop_time: float):
+def _loop(family: str, folder: str, tmp: pathlib.Path, stop_time: float, controller_table: pathlib.Path):
     """The family loop, recording every output and input of the controller."""
     source = ROOT / "scenarios" / f"{family}.toml"
     data = tomllib.loads(source.read_text())
-    controller = fmubuild.load_table(ROOT / "fmus" / f"{_camel(family)}SlaveController")
+    controller = fmubuild.load_table(controller_table)
     recorded = [f"controller.{v.name}" for v in controller.variables
                 if v.causality in ("input", "output") and v.type == "Float64"]
     lines = source.read_text().splitlines()

@@ -5,8 +5,8 @@ build exactly per variable (the union over its elements) and, per element, with 
 Probe (the standard's knowns): at a generic point - start time 0.3 s (sin(omega t) != 0), every Float64 input
 and parameter whose start value is 0 moved to 0.0123 (1 + j / 10 + k) for element k of the j-th variable (initial
 states, observer starts (distinct, so that no difference of two of them vanishes),
-integral gain; the encoder resolution, 0 for an ideal sensor, to 1.23e-5 (k + 1); not tau_max and integral_max,
-whose 0 means "no limit") so that no dependency hides
+integral gain; the encoder resolution, 0 for an ideal sensor, to 1.23e-5 (k + 1); tau_max and integral_max set to
+0, "no limit") so that no dependency hides
 behind a product with zero - each input and parameter element in turn is perturbed in Initialization Mode and
 the outputs read; an output depends on a known when any of its values changes by more than 1e-10 of
 max(1, |value|) (Int32 and Boolean: any change). The threshold separates the dependencies (changes of order
@@ -15,7 +15,7 @@ after three steps, each input element is perturbed the same way (direct feedthro
 from the start values when the FMU refuses the generic point at exitInitializationMode).
 Perturbation: + 1.234567e-3 max(1, |x|) for Float64 (the other side when that leaves the range; not a round
 number, so that no encoder resolution divides a position), +-1 for Int32, negation for Boolean. Undeclared lists (no attribute,
-"depends on every known") are allowed only for FMUs not in CORE."""
+"depends on every known") are not allowed: every FMU, hand-written or generated, declares every list."""
 from __future__ import annotations
 
 import fmpy
@@ -26,13 +26,19 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
-from .fmus import ARCHIVE_IDS, ARCHIVES, HANDWRITTEN, ROOT, archive
+from .fmus import ARCHIVE_IDS, ARCHIVES, GENERATED, NAMES, ROOT, archive
 
-CORE = {f"{family}{role}" for family in ("Flex1", "Arm2", "Cft4")
-        for role in ("MasterRobot", "SlavePlant", "SlaveController")}
 START = 0.3
 H = 5e-4
 NO_LIMIT_ZEROS = {"tau_max", "integral_max"}
+# The generated chains' geometry: unit joint axes and rotation matrices (orchestrator/robot/tables.py). No element
+# can move alone (the FMU refuses a non-unit axis), so they stay at their start values and are not probed: they are
+# declared where the mass matrix enters (they change M(q)), and the comparison leaves them out.
+CONSTRAINED = {f"axis_{c}" for c in "xyz"} | {f"rot_{r}{c}" for r in "123" for c in "123"}
+
+
+def _base(name: str) -> str:
+    return name.split("[")[0]
 
 
 class Probe:
@@ -93,7 +99,10 @@ class Probe:
         else:
             self.fmu.enterInitializationMode(startTime=START)
         for j, v in enumerate(knowns):     # the generic point
-            if v.type in ("Real", "Float64") and v.name.split("[")[0] not in NO_LIMIT_ZEROS:
+            if _base(v.name) in NO_LIMIT_ZEROS:   # no limit (the generated robots' URDF efforts would clamp the
+                self.set(v, [0.0] * self.size(v))   # torques of the generic point and hide every dependency)
+                continue
+            if v.type in ("Real", "Float64") and _base(v.name) not in CONSTRAINED:
                 element = int(v.name.split("[")[1].rstrip("]")) - 1 if self.fmi == 2 and "[" in v.name else 0
                 values = self.get(v)
                 scale = 1.23e-5 if v.name.startswith("encoder_resolution") else 0.0123
@@ -144,18 +153,22 @@ def probed(probe: Probe, knowns) -> dict:
     return found
 
 
+# Besides the suite's FMUs: the generated flexible-joint family (PandaFlex, orchestrator/robot/flex.py).
+FLEX_GENERATED = sorted(p.parent.name for p in GENERATED if p.parent.parent.name == "PandaFlex")
 CASES = [(name, fmi, archive(name, fmi)) for name, fmi in ARCHIVES] + \
-        [(name, "3-scalar", ROOT / "fmus" / "dist" / "fmi3-scalar" / f"{name}.fmu") for name in HANDWRITTEN]
+        [(name, "3-scalar", ROOT / "fmus" / "dist" / "fmi3-scalar" / f"{name}.fmu") for name in NAMES] + \
+        [(name, fmi, archive(name, fmi)) for name in FLEX_GENERATED for fmi in (2, 3)]
+IDS = ARCHIVE_IDS + [f"{n}-fmi3-scalar" for n in NAMES] + [f"{n}-fmi{fmi}" for n in FLEX_GENERATED for fmi in (2, 3)]
 
 
-@pytest.mark.parametrize("name, fmi, path", CASES, ids=ARCHIVE_IDS + [f"{n}-fmi3-scalar" for n in HANDWRITTEN])
+@pytest.mark.parametrize("name, fmi, path", CASES, ids=IDS)
 def test_declared_dependencies_equal_the_probe(name, fmi, path, tmp_path):
     if not path.is_file():
         pytest.fail(f"{path} is missing: run `make fmus fmus-scalar`")
     probe = Probe(path, tmp_path)
     md = probe.md
     inputs = [v for v in md.modelVariables if v.causality == "input"]
-    knowns = inputs + [v for v in md.modelVariables if v.causality == "parameter"]
+    knowns = inputs + [v for v in md.modelVariables if v.causality == "parameter" and _base(v.name) not in CONSTRAINED]
     try:
         probe.initialize(knowns)
         initial = probed(probe, knowns)
@@ -170,12 +183,11 @@ def test_declared_dependencies_equal_the_probe(name, fmi, path, tmp_path):
     finally:
         probe.free()
     for title, unknowns, found in (("InitialUnknowns", md.initialUnknowns, initial), ("Outputs", md.outputs, step)):
-        want = declared(md, unknowns, fmi)
+        want = {o: (None if d is None else {x for x in d if _base(x) not in CONSTRAINED})
+                for o, d in declared(md, unknowns, fmi).items()}
         assert set(want) == {v.name for v in probe.outputs}, f"{title}: not every output is listed"
         for output, deps in want.items():
-            if deps is None:
-                assert name not in CORE, f"{name} {title} {output}: no dependencies attribute"
-                continue
+            assert deps is not None, f"{name} {title} {output}: no dependencies attribute"
             assert found[output] <= deps, (f"{name} FMI {fmi} {title} {output}: missing {sorted(found[output] - deps)}"
                                            f" (declared {sorted(deps)})")
         by_variable = _group(want, found) if fmi != 3 else {o: (want[o], found[o]) for o in want}

@@ -1,6 +1,7 @@
 """`make cross-check` (fmus/crosscheck.py): the FMI Cross-Check layout
 fmus/<2.0|3.0>/cs/<platform>/robosync/<version>/<Model>/ with <Model>.fmu, _ref.csv, _ref.opt, ReadMe.txt (and
-_in.csv for the controllers), and the references reproduce:
+_in.csv for the controllers), for the hand-written and the generated FMUs (`make robots`), and the references
+reproduce:
   - master robots and slave plants alone: fmpy.simulate_fmu (another driver than the orchestrator that wrote
     them) at the _ref.opt step gives _ref.csv;
   - slave controllers: driven alone from _in.csv (inputs at t set, outputs at t read, then doStep: the
@@ -21,7 +22,9 @@ from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
-from ..fmu.fmus import HANDWRITTEN as NAMES, ROOT
+from ..fmu.fmus import GENERATED, HANDWRITTEN, ROOT
+
+NAMES = sorted(HANDWRITTEN + [p.parent.name for p in GENERATED])   # crosscheck.py writes every generated robot too
 
 PLATFORMS = {"2.0": {"linux64", "win64", "aarch64-linux"},
              "3.0": {"x86_64-linux", "x86_64-windows", "aarch64-linux"}}

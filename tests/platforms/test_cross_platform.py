@@ -2,7 +2,8 @@
 benchmarks/c_loop.c) cross-compiled for Windows (run under wine) and for ARM Linux (under qemu-aarch64 with the
 aarch64 sysroot) load and step the archives' win64 / aarch64-linux binaries, and must give the outputs of the
 x86_64-linux binary driven by the same program built natively:
-  - every FMU alone (FMI 2 and FMI 3), inputs held at fixed values, 2000 steps of 0.5 ms;
+  - every FMU alone (FMI 2 and FMI 3), hand-written and generated (the Panda of `make robots`), inputs held at
+    fixed values, 2000 steps of 0.5 ms (the Flex2 / Cft4Flex controllers: 200);
   - the flex1 loop (FMI 2: master, slave plant, slave controller wired by c_loop) over 2 s.
 All binaries are built with -ffp-contract=off (the same IEEE operations on every platform); what remains is the C
 library's sin/cos/exp. Tolerance: 1e-10 relative to max(1, |value|). Measured: aarch64 bit-identical (glibc on
@@ -23,12 +24,15 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from ..fmu.fmus import HANDWRITTEN, ROOT, archive, nonlinear_flex_controller
+from ..fmu.fmus import NAMES, ROOT, archive, nonlinear_flex_controller, open_loop_inputs
 
-ARCHIVES = [(name, fmi) for name in HANDWRITTEN for fmi in (2, 3)]
-# Run alone with held inputs: all but the flexible-joint controllers of n > 1 chains, which run away open loop
-# (no plant; tests/fmu/fmus.py) - their Windows / ARM binaries are only checked to be in the archives.
-ALONE = [(name, fmi) for name, fmi in ARCHIVES if not nonlinear_flex_controller(name)]
+# Hand-written and generated (the suite's robot, Panda: tests/fmu/fmus.py SUITE_ROBOTS) archives.
+ARCHIVES = [(name, fmi) for name in NAMES for fmi in (2, 3)]
+# Every FMU runs alone with held inputs. The flexible-joint controllers of n > 1 chains (Flex2, Cft4Flex) run away
+# open loop (no plant; tests/fmu/fmus.py) within about a second: they run 200 steps (0.1 s) with the
+# measurements 1e-4 apart at their observers' start.
+ALONE = list(ARCHIVES)
+FLEX_STEPS = 200
 
 HOST = ROOT / "build" / "host" / "fmu_host"
 LOOP = ROOT / "build" / "bench" / "c_loop"
@@ -62,10 +66,12 @@ def library(unzipped: pathlib.Path, platform: str, fmi: int, model: str) -> path
     return unzipped / "binaries" / folder / f"{model}{suffix}"
 
 
-def host_arguments(md, fmi: int) -> list[str]:
+def host_arguments(md, fmi: int, name: str | None = None) -> list[str]:
     """fmu_host options: every Float64 input held at start + 0.05 (plants: a torque, controllers: positions away
-    from their observers' start), every Float64 output read."""
-    args = ["-s", repr(H), "-n", str(STEPS)]
+    from their observers' start; the nonlinear flexible controllers: open_loop_inputs), every Float64 output read."""
+    flexible = name is not None and nonlinear_flex_controller(name)
+    held = open_loop_inputs(name) if flexible else {}
+    args = ["-s", repr(H), "-n", str(FLEX_STEPS if flexible else STEPS)]
     variables = md.modelVariables
     for v in variables:
         if v.type not in ("Real", "Float64") or v.causality not in ("input", "output"):
@@ -73,7 +79,12 @@ def host_arguments(md, fmi: int) -> list[str]:
         n = int(np.prod([int(d.start) for d in v.dimensions])) if fmi == 3 and v.dimensions else 1
         if v.causality == "input":
             start = [float(x) for x in str(v.start).split()] if v.start is not None else [0.0] * n
-            args += ["-i", f"{v.valueReference}=" + ",".join(repr(x + 0.05) for x in start)]
+            values = [x + 0.05 for x in start]
+            if flexible:
+                base = v.name.split("[")[0]
+                keys = [v.name] if fmi == 2 else [f"{base}[{k + 1}]" for k in range(n)]
+                values = [held.get(key, x) for key, x in zip(keys, values)]
+            args += ["-i", f"{v.valueReference}=" + ",".join(repr(x) for x in values)]
         else:
             args += ["-o", f"{v.valueReference}:{n}"]
     return args
@@ -109,7 +120,7 @@ def unpacked(tmp_path_factory):
 
 def _native(unzipped, md, name, fmi):
     _require(HOST, "run `make host`")
-    done = subprocess.run([str(HOST), *host_arguments(md, fmi), str(library(unzipped, "x86_64-linux", fmi, name)),
+    done = subprocess.run([str(HOST), *host_arguments(md, fmi, name), str(library(unzipped, "x86_64-linux", fmi, name)),
                            str(fmi), md.guid, "run"], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     return parse_outputs(done.stdout)
@@ -132,7 +143,7 @@ def test_arm_binaries_under_qemu_give_the_x86_64_outputs(unpacked):
     for (name, fmi), (unzipped, md) in archives.items():
         if (name, fmi) not in ALONE:
             continue
-        done = subprocess.run(["qemu-aarch64", "-L", SYSROOT, str(arm_host), *host_arguments(md, fmi),
+        done = subprocess.run(["qemu-aarch64", "-L", SYSROOT, str(arm_host), *host_arguments(md, fmi, name),
                                str(library(unzipped, "aarch64-linux", fmi, name)), str(fmi), md.guid, "run"],
                               capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, f"{name} FMI {fmi}: {done.stderr}"
@@ -197,7 +208,7 @@ def test_windows_binaries_under_wine_give_the_x86_64_outputs(unpacked, tmp_path)
             continue
         out = tmp_path / f"fmu{i}.txt"
         outputs[(name, fmi)] = out
-        args = " ".join(host_arguments(md, fmi))
+        args = " ".join(host_arguments(md, fmi, name))
         batch.append(f'"{windows_path(host_exe)}" {args} "{windows_path(library(unzipped, "x86_64-windows", fmi, name))}" '
                      f'{fmi} {md.guid} run > "{windows_path(out)}"')
     plan = _loop_plan(tmp_path)
