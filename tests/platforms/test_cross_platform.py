@@ -8,7 +8,8 @@ x86_64-linux binary driven by the same program built natively:
 All binaries are built with -ffp-contract=off (the same IEEE operations on every platform); what remains is the C
 library's sin/cos/exp. Tolerance: 1e-10 relative to max(1, |value|). Measured: aarch64 bit-identical (glibc on
 both); Windows (mingw-w64's libm): the flex1 loop bit-identical, the rigid and 1-joint FMUs alone within one ulp,
-the Cft4Flex master alone 9.1e-12 (libm differences through its feedback linearization over 2000 steps).
+the Cft4Flex master alone 9.1e-12 (libm differences through its feedback linearization over 2000 steps), the
+generated PandaSlavePlant 3.2e-11 (sin/cos of seven joints' kinematics).
 
 The Windows runs are batched into one wine invocation (wine starts in seconds); WINEPREFIX is build/wine."""
 from __future__ import annotations
@@ -222,12 +223,14 @@ def test_windows_binaries_under_wine_give_the_x86_64_outputs(unpacked, tmp_path)
     env = {**os.environ, "WINEPREFIX": str(prefix), "WINEDEBUG": "-all"}
     done = subprocess.run([wine, "cmd", "/c", windows_path(tmp_path / "run.bat")], capture_output=True, text=True,
                           timeout=600, env=env)
-    worst = 0.0
+    worst, worst_name = 0.0, ""
     for (name, fmi), out in outputs.items():
         unzipped, md = archives[(name, fmi)]
         assert out.is_file(), f"{name} FMI {fmi}: no output ({done.stderr[-2000:]})"
-        worst = max(worst, assert_same(_native(unzipped, md, name, fmi), parse_outputs(out.read_text()),
-                                       f"{name} FMI {fmi} x86_64-windows"))
+        difference = assert_same(_native(unzipped, md, name, fmi), parse_outputs(out.read_text()),
+                                 f"{name} FMI {fmi} x86_64-windows")
+        if difference > worst:
+            worst, worst_name = difference, f"{name} FMI {fmi}"
     ok = subprocess.run([str(LOOP), str(tmp_path / "x86.txt"), str(tmp_path / "x86.bin")], capture_output=True,
                         text=True, timeout=120)
     assert ok.returncode == 0, ok.stderr
@@ -236,4 +239,4 @@ def test_windows_binaries_under_wine_give_the_x86_64_outputs(unpacked, tmp_path)
     assert len(x86) == len(win) > 1000
     loop_worst = float(np.max(np.abs(win - x86) / np.maximum(1.0, np.abs(x86))))
     assert loop_worst <= TOLERANCE, loop_worst
-    print(f"x86_64-windows: worst relative difference {worst:g} alone, {loop_worst:g} flex1 loop")
+    print(f"x86_64-windows: worst relative difference {worst:g} alone ({worst_name}), {loop_worst:g} flex1 loop")

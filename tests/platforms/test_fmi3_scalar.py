@@ -1,5 +1,5 @@
 """The FMI 3 build with scalar variables (fmus/dist/fmi3-scalar, `make fmus-scalar`) for importers without FMI 3
-array support: the flex1, arm2 and cft4 loops through the orchestrator give the FMI 2 results. The numerics are the
+array support: the flex1, arm2, cft4 and generated panda loops through the orchestrator give the FMI 2 results. The numerics are the
 same C code behind another adapter, so the tolerance is 0 (bit-identical) over 2 s of every recorded signal."""
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from ..fmu.fmus import HANDWRITTEN as NAMES, ROOT
+from ..fmu.fmus import NAMES, ROOT   # hand-written and the suite's generated robot (Panda, `make robots`)
 
 SCALAR = ROOT / "fmus" / "dist" / "fmi3-scalar"
 
@@ -40,7 +40,7 @@ def test_scalar_archives_validate_and_declare_scalars_only():
         assert vector, name
 
 
-@pytest.mark.parametrize("name", ["flex1", "arm2", "cft4"])
+@pytest.mark.parametrize("name", ["flex1", "arm2", "cft4", "panda"])
 def test_scalar_fmi3_loop_equals_fmi2(name, tmp_path):
     fmi2 = _run(name, "fmi2", tmp_path)
     scalar = _run(name, "fmi3-scalar", tmp_path)
