@@ -33,3 +33,15 @@ def test_generated_archive_has_every_platform_and_validates(name, folder):
         assert f"binaries/{binary.format(name)}" in names, (folder, name, binary)
     assert any(n.startswith("sources/") and n.endswith(".c") for n in names)
     assert validate_fmu(str(path)) == []
+
+
+def test_a_bad_platform_is_a_clear_error(tmp_path, capsys):
+    """`robot build --platform` names the option and the known tuples; nothing is built."""
+    from orchestrator.cli import main
+    from tests.robot import urdfs
+    urdf = urdfs.write(tmp_path / "chain.urdf", urdfs.prismatic_chain())
+    code = main(["robot", "build", str(urdf), "--name", "Bad", "--dist", str(tmp_path / "dist"),
+                 "--scenario", str(tmp_path / "bad.toml"), "--platform", "riscv64-linux=gcc"])
+    err = capsys.readouterr().err
+    assert code != 0 and "--platform 'riscv64-linux=gcc'" in err and "aarch64-linux" in err, err
+    assert not (tmp_path / "dist").exists() and not (tmp_path / "bad.toml").exists()
