@@ -97,3 +97,8 @@ class RobotError(OrchestratorError):
     def __init__(self, file: str, reason: str):
         self.file, self.reason = file, reason
         super().__init__(f"{file}: {reason}")
+
+
+class StepSizeError(OrchestratorError):
+    """A slave plant and controller cannot be linearized as a sampled loop, or the loop is not stable at the
+    smallest step tried (orchestrator.stepsize)."""

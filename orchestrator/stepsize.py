@@ -8,9 +8,12 @@ parameter of the same name (q <- q0, theta <- theta0, e_hat <- e_hat0, w1 <- w1_
 Jacobian of F comes from one pair of fresh instances started at the perturbed state and stepped once: no model
 equation is restated here. The linearization point is the plant's start (at rest; the tables' theta0 holds the
 links against gravity) with the controller's observers on it (q_hat = q, theta_hat = theta, estimated errors and
-velocities 0): an equilibrium of the loop when the controller's model is the plant's (drift reported). The spectral radius of that Jacobian against h gives the stable range; for the rigid
-family it is an independent check of tune's linear model (tests/platforms/test_stable_step.py), for the flexible
-family, which tune does not model, it is the computation itself."""
+velocities 0): an equilibrium of the loop when the controller's model is the plant's (drift reported).
+The spectral radius of that Jacobian against h gives the stable range at rest. For the rigid family it is an
+independent check of tune's linear model (tests/platforms/test_stable_step.py: Arm2 3.411 ms against tune's 3.42,
+Panda 0.848 ms against 0.8 rounded down). For the flexible family it is not the limit in operation: Flex2 gives
+32.5 ms at rest while its loop with the master moving diverges at 15 ms, so the flexible controllers' limits are
+measured on their loops."""
 from __future__ import annotations
 
 import dataclasses
@@ -20,11 +23,7 @@ from typing import Callable
 
 import numpy as np
 
-from .errors import OrchestratorError
-
-
-class StepSizeError(OrchestratorError):
-    """The FMUs do not form a slave loop this module can linearize."""
+from .errors import StepSizeError
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,6 +93,9 @@ class SlaveLoop:
         self.parameters = dict(parameters or {})   # controller parameters (e.g. other gains)
         n = sum(1 for v in self.controller.md.modelVariables if v.name.startswith("q_s["))
         if n == 0 or not self.plant.states or not self.controller.states:
+            for inst in (self.plant, self.controller):
+                inst.fmu.freeInstance()
+            self._tmp.cleanup()
             raise StepSizeError(f"{plant}, {controller}: not a slave plant and its controller (q_s, tau, states)")
         self.n = n
         plant_x0 = self.plant.start_values()
@@ -111,8 +113,12 @@ class SlaveLoop:
         return float(np.max(np.abs(self.step(self.x0, h) - self.x0)))
 
     def close(self) -> None:
+        from fmpy.fmi1 import FMICallException
         for inst in (self.plant, self.controller):
-            inst.fmu.terminate()
+            try:
+                inst.fmu.terminate()
+            except FMICallException:
+                pass          # never stepped (terminate is then not allowed): only free
             inst.fmu.freeInstance()
         self._tmp.cleanup()
 
@@ -177,8 +183,3 @@ def largest_stable_step(radius: Callable[[float], float], h_min: float = 5e-4, h
         low = high
     return h_max
 
-
-def loop_stable_step(plant: pathlib.Path, controller: pathlib.Path, h_min: float = 5e-4, h_max: float = 0.1) -> float:
-    """largest_stable_step of the FMUs' own sampled slave loop."""
-    with SlaveLoop(plant, controller) as loop:
-        return largest_stable_step(loop.spectral_radius, h_min, h_max)

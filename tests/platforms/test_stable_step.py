@@ -93,3 +93,22 @@ def test_generated_controller_warns_above_its_range(fmi, capsys):
     assert "largest step at which the default gains" not in capsys.readouterr().out
     fmpy.simulate_fmu(path, stop_time=3 * 1.5 * limit, output_interval=1.5 * limit)
     assert f"is above {limit:g} s, the largest step at which the default gains" in capsys.readouterr().out
+
+
+def test_largest_stable_step_finds_the_first_crossing():
+    """Against known radius functions: a crossing at 3.7 ms (tolerance 1e-5 s), the first of two crossings, and a
+    loop unstable from the start, which is an error."""
+    from orchestrator.errors import StepSizeError
+    from orchestrator.stepsize import largest_stable_step
+    assert abs(largest_stable_step(lambda h: h / 3.7e-3) - 3.7e-3) <= 1e-5
+    assert abs(largest_stable_step(lambda h: 0.5 if h < 2e-3 or h > 8e-3 else 1.5) - 2e-3) <= 1e-5
+    assert largest_stable_step(lambda h: 0.9, h_max=0.05) == 0.05
+    with pytest.raises(StepSizeError, match="not stable at h = 0.0005 s"):
+        largest_stable_step(lambda h: 1.01)
+
+
+def test_two_plants_are_not_a_slave_loop():
+    from orchestrator.errors import StepSizeError
+    from orchestrator.stepsize import SlaveLoop
+    with pytest.raises(StepSizeError, match="not a slave plant and its controller"):
+        SlaveLoop(archive("Arm2SlavePlant", 2), archive("Arm2SlavePlant", 2))
