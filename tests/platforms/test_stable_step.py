@@ -84,15 +84,24 @@ def test_generated_rigid_limit_on_the_loop(tmp_path):
     assert bounded < 0.05 and not diverged < 1.0, (bounded, diverged)
 
 
+def _log_of_run(path: str, h: float) -> str:
+    """The FMU's log messages of a run of three steps of h (through fmpy's logger callback)."""
+    messages = []
+
+    def collect(*args):                 # FMI 2: (component, instance, status, category, message); FMI 3: (env,
+        message = args[-1]              # status, category, message)
+        messages.append(message.decode() if isinstance(message, bytes) else str(message))
+    fmpy.simulate_fmu(path, stop_time=3 * h, output_interval=h, logger=collect)
+    return "\n".join(messages)
+
+
 @pytest.mark.parametrize("fmi", [2, 3])
-def test_generated_controller_warns_above_its_range(fmi, capsys):
+def test_generated_controller_warns_above_its_range(fmi):
     limit = _panda_table().stable_step_max
     assert f"up to {limit} s" in fmubuild().documentation_html(_panda_table(), fmi)
     path = str(archive("PandaSlaveController", fmi))
-    fmpy.simulate_fmu(path, stop_time=3 * limit, output_interval=limit)
-    assert "largest step at which the default gains" not in capsys.readouterr().out
-    fmpy.simulate_fmu(path, stop_time=3 * 1.5 * limit, output_interval=1.5 * limit)
-    assert f"is above {limit:g} s, the largest step at which the default gains" in capsys.readouterr().out
+    assert "largest step at which the default gains" not in _log_of_run(path, limit)
+    assert f"is above {limit:g} s, the largest step at which the default gains" in _log_of_run(path, 1.5 * limit)
 
 
 def test_largest_stable_step_finds_the_first_crossing():
