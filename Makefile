@@ -78,7 +78,7 @@ fmus/dist/fmi3-scalar/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --fmi3-scalar --out $@ $(PLATFORM_ARGS) --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
 
 # The FMI Cross-Check repository layout with our reference results (not committed: build/cross-check).
-cross-check: fmus native
+cross-check: fmus robots native
 	$(PY) fmus/crosscheck.py --out build/cross-check
 
 # The same FMUs built with AddressSanitizer + UBSan, exercised by tests/c/host/fmu_host.c.
@@ -202,11 +202,14 @@ bench-hil: system-deps fmus native $(SLEEP_FLOOR)
 ROBOT_BUILD = $(VENV)/bin/orchestrator robot build
 ROBOT_DEPS := $(STAMP) $(ALL_C) $(FMUBUILD) $(wildcard orchestrator/robot/*.py) $(wildcard fmus/Arm2*/variables.toml) \
               $(wildcard fmus/Flex1*/variables.toml) robots/panda.flex.toml
+# The generated FMUs get what the hand-written ones have: every platform of FMU_PLATFORMS and the scalar FMI 3 build.
+ROBOT_PLATFORMS = $(PLATFORM_ARGS) --fmi3-scalar
 robots: build/robots/.built build/robots/.built-asan build/robots/.built-asan-flex
-build/robots/.built: $(ROBOT_DEPS)
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples ur5)" --name UR5
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaFlex --tip panda_link8 --flexible --flex-params robots/panda.flex.toml
+build/robots/.built: $(ROBOT_DEPS) $(PLATFORM_STAMP)
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8 $(ROBOT_PLATFORMS)
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples ur5)" --name UR5 $(ROBOT_PLATFORMS)
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaFlex --tip panda_link8 --flexible --flex-params robots/panda.flex.toml $(ROBOT_PLATFORMS)
+	@echo "robot FMU binaries for: $(strip $(FMU_PLATFORMS))"
 	@touch $@
 build/robots/.built-asan: $(ROBOT_DEPS)
 	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8 --dist build/asan --scenario build/robots/asan_panda.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
