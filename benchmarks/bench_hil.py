@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import shutil
 import subprocess
 import sys
@@ -34,9 +35,10 @@ PERIOD = 0.0005
 TARGETS = "targets: misses <= 0.1 % (<= 1 % beside a CPU hog), jitter p99 <= 50 us, latency p99 <= 1 period"
 
 
-def run_hil(scenario: str, seconds: float, out: Path, python: bool = False) -> dict:
+def run_hil(scenario: str, seconds: float, out: Path, python: bool = False, overrides: tuple[str, ...] = ()) -> dict:
+    sets = "".join(f" --set {shlex.quote(o)}" for o in overrides)
     command = (f"{SETUP} && test \"$(ip -o link show | wc -l)\" -eq 1 && exec {sys.executable} -m orchestrator hil "
-               f"{ROOT / 'scenarios' / (scenario + '.toml')} --stop-time {seconds} --no-plots --output {out}")
+               f"{ROOT / 'scenarios' / (scenario + '.toml')} --stop-time {seconds} --no-plots --output {out}{sets}")
     env = dict(os.environ, **({"ROBOSYNC_HIL_HOT_PATH": "python"} if python else {}))
     done = subprocess.run(["unshare", "--net", "sh", "-c", command], capture_output=True, text=True, cwd=ROOT,
                           timeout=4 * seconds + 120, env=env)
@@ -110,12 +112,15 @@ def main(argv=None) -> dict:
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--scenarios", nargs="+", default=["flex1_hil", "cft4_hil"])
     parser.add_argument("--python", action="store_true", help="the nodes' Python path (ROBOSYNC_HIL_HOT_PATH=python)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="scenario override passed to every hil run (e.g. can.wake_margin=0)")
+    parser.add_argument("--no-hog", action="store_true", help="skip the runs beside a CPU-bound process")
     args = parser.parse_args(argv)
     if shutil.which("unshare") is None or shutil.which("ip") is None:
         print("bench-hil needs unshare and ip (iproute2)", file=sys.stderr)
         return {}
     results = {}
-    for condition in ("as is", "one CPU-bound process beside"):
+    for condition in ("as is",) + (() if args.no_hog else ("one CPU-bound process beside",)):
         for scenario in ["floor"] + args.scenarios:
             hog = subprocess.Popen([sys.executable, "-c", HOG]) if condition != "as is" else None
             try:
@@ -124,7 +129,8 @@ def main(argv=None) -> dict:
                     entry = {"floor": floor(min(args.seconds, 15.0))}
                 else:
                     with tempfile.TemporaryDirectory() as out:
-                        entry = report(run_hil(scenario, args.seconds, Path(out) / "hil", args.python), PERIOD)
+                        entry = report(run_hil(scenario, args.seconds, Path(out) / "hil", args.python,
+                                               tuple(args.set)), PERIOD)
             finally:
                 if hog is not None:
                     hog.kill()

@@ -120,11 +120,12 @@ class CanConfig:
     auth: str = "none"
     auth_key_env: str = ""
     auth_key_file: str = ""
+    wake_margin: float = 0.0       # s: hil nodes (native path) wake this long before each deadline
 
 
 BUS_DEFAULTS = {"interface": "virtual", "channel": "robosync", "fd": False, "mode": "lockstep", "log": "",
                 "barrier": False, "barrier_id": 0x7FF, "barrier_timeout": 5.0, "bus_options": {},
-                "auth": "none", "auth_key_env": "", "auth_key_file": ""}
+                "auth": "none", "auth_key_env": "", "auth_key_file": "", "wake_margin": 0.0}
 ROUTE_DEFAULTS = {"units": [], "extended": None, "max_velocity": [], "broadcast_of": "", "receive_faults": {},
                   "slave": None, "encoding": "counts", "fd": None, "period": None, "latency": 0.0, "jitter": 0.0,
                   "drop": 0.0, "duplicate": 0.0, "reorder": 0.0, "corrupt": 0.0, "seed": 1, "silent": [],
@@ -312,6 +313,10 @@ def validate(section: object, step: float | None = None) -> list[Problem]:
         problems.append(Problem("can.barrier_id", "must be an integer in 0 .. 0x1FFFFFFF"))
     if not (_is_number(get("barrier_timeout", 5.0)) and get("barrier_timeout", 5.0) > 0):
         problems.append(Problem("can.barrier_timeout", "must be a positive number of seconds"))
+    margin = get("wake_margin", 0.0)
+    if not (_is_number(margin) and 0 <= margin <= 0.5 * (step if step else 1e-3)):
+        problems.append(Problem("can.wake_margin", "must be a number of seconds from 0 to half the communication "
+                                                   "step (the node must still sleep every point)"))
     if not isinstance(get("bus_options", {}), Mapping):
         problems.append(Problem("can.bus_options", "must be a table"))
     auth = get("auth", "none")
@@ -398,4 +403,4 @@ def parse(section: Mapping, step: float | None = None, source: str = "") -> CanC
                      log=bus["log"], barrier=bus["barrier"], barrier_id=int(bus["barrier_id"]),
                      barrier_timeout=float(bus["barrier_timeout"]), bus_options=dict(bus["bus_options"]),
                      routes=tuple(routes), auth=bus["auth"], auth_key_env=bus["auth_key_env"],
-                     auth_key_file=bus["auth_key_file"])
+                     auth_key_file=bus["auth_key_file"], wake_margin=float(bus["wake_margin"]))

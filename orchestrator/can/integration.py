@@ -466,7 +466,7 @@ def section_hook(table: dict, system, scenario, layout: NodeLayout | None = None
         from .realtime import Pacer
         from orchestrator.algorithm import steps_between
         pacer = Pacer(step, steps_between(scenario.start_time, scenario.stop_time, step), layout.node,
-                      tuple(layout.nodes), config.barrier_id, layout.peer_timeout)
+                      tuple(layout.nodes), config.barrier_id, layout.peer_timeout, config.wake_margin)
     session = CanSession(config, step, scenario.start_time, scenario, layout, pacer)
     if layout is not None:
         layout.session = session

@@ -99,6 +99,7 @@ class Node(ctypes.Structure):
                 ("key_own", ctypes.c_int32 * NODE_MAX_KEYS), ("key_receives", ctypes.c_int32 * NODE_MAX_KEYS),
                 ("group_address", ctypes.c_uint32), ("port", ctypes.c_int32),
                 ("origin_ns", ctypes.c_int64), ("phase_ns", ctypes.c_int64), ("step_ns", ctypes.c_int64),
+                ("wake_margin_ns", ctypes.c_int64),
                 ("start_time", ctypes.c_double), ("total_steps", ctypes.c_int64),
                 ("wake", ctypes.POINTER(ctypes.c_double)), ("work", ctypes.POINTER(ctypes.c_double)),
                 ("log", ctypes.POINTER(LogEntry)), ("log_capacity", ctypes.c_int64),
@@ -318,6 +319,7 @@ class NativeChannels:
         node.group_address = int.from_bytes(socket.inet_aton(config.channel), sys.byteorder)   # network order in memory
         node.origin_ns, node.phase_ns = int(round(pacer.origin * 1e9)), int(round(pacer.phase * 1e9))
         node.step_ns, node.start_time, node.total_steps = int(round(pacer.step * 1e9)), start_time, pacer.total
+        node.wake_margin_ns = int(round(config.wake_margin * 1e9))
         node.wake = pacer.wake.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
         node.work = pacer.work.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
 

@@ -9,8 +9,10 @@ nobody within `peer_timeout` raises BarrierTimeoutError (the run fails with that
 
 Pacing: communication point n starts at the absolute deadline t0 + n*h on
 time.monotonic() (never accumulated sleeps): the node sleeps until it (clock_nanosleep under
-time.sleep, timer slack lowered to 1 us with prctl), never spins, so two nodes on a 2-core
-machine do not starve each other. `wait(n)` runs after the transfers of point n (the
+time.sleep, timer slack lowered to 1 us with prctl); with `can.wake_margin` > 0 it sleeps until
+that long before the deadline and stays awake for the rest (a vCPU that is awake is not woken late
+by its host: see can_node.c), so it spins at most wake_margin per period (at most half of it: two
+nodes on a 2-core machine do not starve each other). `wait(n)` runs after the transfers of point n (the
 orchestrator's after-transfer hook), so the FMUs step between the deadlines. Statistics: the
 period between successive wake-ups (jitter = |period - h|), how late each wake-up was, the
 work per point (wake-up to the end of its transfers), and deadline misses (a point whose work
@@ -111,8 +113,9 @@ def _marker(control_id: int, node: int, kind: int, value: int = 0) -> can.Messag
 
 class Pacer:
     def __init__(self, step: float, total_steps: int, node: int, nodes: tuple[int, ...], control_id: int,
-                 peer_timeout: float) -> None:
+                 peer_timeout: float, wake_margin: float = 0.0) -> None:
         self.step, self.total, self.node = step, total_steps, node
+        self.wake_margin = wake_margin
         self.peers = frozenset(nodes) - {node}
         self.leader = min(nodes)
         self.control_id, self.peer_timeout = control_id, peer_timeout
@@ -179,11 +182,12 @@ class Pacer:
 
     # ----- pacing
 
-    @staticmethod
-    def _sleep_until(when: float) -> None:
-        remaining = when - time.monotonic()
+    def _sleep_until(self, when: float) -> None:
+        remaining = when - self.wake_margin - time.monotonic()
         if remaining > 0:
-            time.sleep(remaining)            # no spinning: the other node may need this core
+            time.sleep(remaining)
+        while self.wake_margin > 0 and time.monotonic() < when:
+            pass                             # the last wake_margin awake (bounded: config.py)
 
     def wait(self, n: int) -> None:
         """After the transfers of point n: wait for the deadline of point n + 1."""
@@ -216,7 +220,8 @@ class Pacer:
             return {"p50_us": float(np.percentile(values, 50) * 1e6), "p99_us": float(np.percentile(values, 99) * 1e6),
                     "max_us": float(values.max() * 1e6)}
         work = self.work[~np.isnan(self.work)]
-        return {"node": self.node, "period": self.step, "phase": self.phase, "points": int(len(wake)),
+        return {"node": self.node, "period": self.step, "phase": self.phase, "wake_margin": self.wake_margin,
+                "points": int(len(wake)),
                 "deadline_misses": self.misses, "missed_fraction": self.misses / max(1, len(wake) - 1),
                 "period_jitter": stats(jitter), "wake_lateness": stats(late), "work": stats(work),
                 "realtime": dict(self.granted)}

@@ -411,6 +411,17 @@ static void sleep_until(int64_t when_ns)
         ;
 }
 
+/* The deadline from a sleep that ends wake_margin_ns early: a vCPU that is awake when the deadline comes is not
+ * woken by the host, whose wake-up latency (100-300 us p99 measured on the development VM) is then avoided.
+ * The margin is bounded by the period (config.py), so the node still sleeps every point. */
+static void wait_until(const NativeNode *node, int64_t deadline_ns)
+{
+    if (clock_ns() < deadline_ns - node->wake_margin_ns)
+        sleep_until(deadline_ns - node->wake_margin_ns);
+    while (node->wake_margin_ns > 0 && clock_ns() < deadline_ns)
+        ;
+}
+
 static double since_origin(const NativeNode *node, int64_t t_ns) { return (double)(t_ns - node->origin_ns) * 1e-9; }
 
 double can_node_now(const NativeNode *node, int64_t n, double t0, double h)
@@ -426,8 +437,7 @@ void can_node_start(NativeNode *node)
     if (!node->paced)
         return;
     int64_t first = node->origin_ns + node->phase_ns;
-    if (clock_ns() < first)
-        sleep_until(first);
+    wait_until(node, first);
     node->wake[0] = since_origin(node, clock_ns());
 }
 
@@ -446,7 +456,6 @@ void can_node_sleep(NativeNode *node, int64_t n)
     if (!node->paced || n >= node->total_steps)
         return;
     int64_t deadline = node->origin_ns + node->phase_ns + (n + 1) * node->step_ns;
-    if (clock_ns() < deadline)
-        sleep_until(deadline);                           /* never spins: the other node may need this core */
+    wait_until(node, deadline);                          /* sleeps; awake only for the last wake_margin */
     node->wake[n + 1] = since_origin(node, clock_ns());
 }

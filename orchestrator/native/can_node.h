@@ -45,6 +45,7 @@ typedef struct {
     uint32_t group_address;          /* IPv4 group, network byte order */
     int32_t port;
     int64_t origin_ns, phase_ns, step_ns;    /* CLOCK_MONOTONIC of step 0, this node's phase, the period */
+    int64_t wake_margin_ns;          /* sleep until this long before a deadline, then stay awake until it */
     double start_time;
     int64_t total_steps;
     double *wake, *work;             /* per point (total_steps + 1): s after the origin; NULL when not paced */

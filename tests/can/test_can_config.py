@@ -49,6 +49,10 @@ def test_defaults():
     ({"route": [route()], "mode": "fast"}, "can.mode"),
     ({"route": [route(recovery_frames=0)]}, "can.route[0].recovery_frames"),
     ({"route": [route(encoding="float")]}, "can.route[0].encoding"),
+    ({"route": [route()], "wake_margin": -1e-5}, "can.wake_margin"),
+    ({"route": [route()], "wake_margin": 0.3 * 2 * H + 1e-6}, "can.wake_margin"),    # more than half the step
+    ({"route": [route()], "wake_margin": True}, "can.wake_margin"),
+    ({"route": [route()], "wake_margin": float("nan")}, "can.wake_margin"),
 ])
 def test_each_mistake_is_named(section, key):
     assert key in keys_of(section)
@@ -77,3 +81,21 @@ def test_routes_may_share_a_fault_flag_but_not_with_a_data_destination():
     clash = {"route": [route(fault_flag="controller.q_s[1]"),
                        route(name="other", frame_id=0x102, destinations=["controller.q_s[1]"])]}
     assert "can.route[0].fault_flag" in keys_of(clash)
+
+
+def test_a_wake_margin_up_to_half_the_step_is_accepted():
+    assert parse({"route": [route()], "wake_margin": 1e-4}, H).wake_margin == 1e-4
+    assert validate({"route": [route()], "wake_margin": 0.5 * H}, H) == []
+
+
+def test_the_pacer_with_a_wake_margin_never_wakes_before_a_deadline():
+    """The margin ends the sleep early; the rest is waited awake, so no point starts before its deadline."""
+    import time
+    from orchestrator.can.realtime import Pacer
+    pacer = Pacer(H, 40, 1, (1, 2), 0x7FF, 1.0, wake_margin=2e-4)
+    pacer.origin = time.monotonic()
+    pacer.wake[0] = pacer.clock()
+    for n in range(40):
+        pacer.wait(n)
+    deadlines = pacer.phase + H * __import__("numpy").arange(1, 41)
+    assert (pacer.wake[1:] >= deadlines).all()
