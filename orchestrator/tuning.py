@@ -106,10 +106,13 @@ LINEAR_MAP_NOTE_N = ("n > 1: lambda(s) is the same for every joint (gains k I, g
 
 
 def flex_report(g: FlexGains, amplitude: float | Sequence[float] = 0.5, omega: float | Sequence[float] = 1.0,
-                joints: int = 1) -> FlexReport:
-    """§7 checks; amplitude, omega per joint of the master's q_d,j = offset_j + a_j sin(w_j t) (scalars: all)."""
+                joints: int = 1, higher: Sequence[Sequence[float]] = ()) -> FlexReport:
+    """§7 checks; amplitude, omega per joint of the master's q_d,j = offset_j + a_j sin(w_j t) (scalars: all).
+    higher: per joint the amplitudes a_2, a_3, ... of sin(k w_j t) (generated masters); the ultimate amplitude is
+    then the superposition bound sum_k |a_k| (k w)^4 |D(jkw) / lambda(jkw)| of the linear map."""
     amplitudes = [float(a) for a in np.broadcast_to(np.asarray(amplitude, dtype=float), (joints,))]
     omegas = [float(w) for w in np.broadcast_to(np.asarray(omega, dtype=float), (joints,))]
+    higher = list(higher) or [()] * joints
     roots = np.roots(flex_lambda(g))
     hurwitz = bool(np.max(roots.real) < 0)
     warnings: list[str] = []
@@ -121,7 +124,9 @@ def flex_report(g: FlexGains, amplitude: float | Sequence[float] = 0.5, omega: f
                         "the synchronization error diverges")
     if spectral_abscissa(flex_observer_polynomial(g)) >= 0:
         warnings.append("D(s) = s^4 + g1 s^3 + g2 s^2 + g3 s + g4 is not Hurwitz: observer (21) alone is unstable")
-    per_joint = tuple(flex_ultimate_amplitude(g, a, w) if hurwitz else None for a, w in zip(amplitudes, omegas))
+    per_joint = tuple(abs(flex_ultimate_amplitude(g, a, w))
+                      + sum(abs(flex_ultimate_amplitude(g, ak, k * w)) for k, ak in enumerate(more, start=2))
+                      if hurwitz else None for a, w, more in zip(amplitudes, omegas, higher))
     return FlexReport(gains=g, roots=roots, hurwitz=hurwitz, k0_limit=limit,
                       ultimate_amplitude=max(per_joint) if hurwitz else None, warnings=tuple(warnings),
                       ultimate_amplitudes=per_joint,
@@ -498,12 +503,18 @@ def _flex_instance_report(system, inst) -> FlexReport:
                                        if k in values})
     joints = _joint_count(inst)
     master = _driver_instance(system, f"{inst.name}.q_m[1]")
-    amplitudes, omegas = [0.5] * joints, [1.0] * joints
+    amplitudes, omegas, higher = [0.5] * joints, [1.0] * joints, []
     if master is not None:
         master_values = merged_parameters(master)
-        amplitudes = [_joint_value(master_values, "q_d_amplitude", j, 0.5) for j in range(1, joints + 1)]
-        omegas = [_joint_value(master_values, "q_d_omega", j, 1.0) for j in range(1, joints + 1)]
-    return flex_report(gains, amplitudes, omegas, joints)
+        if "traj_omega" in master_values:   # generated master: offset + sum_k a_k sin(k w t)
+            amplitudes = [_joint_value(master_values, "traj_a1", j, 0.0) for j in range(1, joints + 1)]
+            omegas = [float(master_values["traj_omega"])] * joints
+            higher = [[_joint_value(master_values, f"traj_a{k}", j, 0.0) for k in (2, 3)]
+                      for j in range(1, joints + 1)]
+        else:
+            amplitudes = [_joint_value(master_values, "q_d_amplitude", j, 0.5) for j in range(1, joints + 1)]
+            omegas = [_joint_value(master_values, "q_d_omega", j, 1.0) for j in range(1, joints + 1)]
+    return flex_report(gains, amplitudes, omegas, joints, higher)
 
 
 def _rigid_instance_report(system, inst, step: float, file, propose: bool = False) -> RigidReport:

@@ -1,6 +1,7 @@
 /* The master-robot role of the flexible families: the plant role under feedback linearization (9)-(12) and the
  * tracking law (15), evaluated from the true state at every RK4 stage (continuous-time master). Included after
- * a family adapter that defines N, model_of(d, model) and trajectory_of(d, traj). Gains k0m..k3m are the same
+ * a family adapter that defines N, model_of(d, model) and trajectory_of(d, traj), and optionally
+ * FLEX_MASTER_CHECK_TRAJECTORY(inst) (the generated masters' limit check). Gains k0m..k3m are the same
  * for every joint. */
 #ifndef FLEX_MASTER_ROLE_H
 #define FLEX_MASTER_ROLE_H
@@ -26,6 +27,10 @@ Status model_check_parameters(ModelInstance *inst)
     double coeff[5] = {1.0, d->k3m, d->k2m, d->k1m, d->k0m};
     Status s = check_plant(inst);
     if (s >= STATUS_ERROR) return s;
+#ifdef FLEX_MASTER_CHECK_TRAJECTORY
+    s = FLEX_MASTER_CHECK_TRAJECTORY(inst);
+    if (s >= STATUS_ERROR) return s;
+#endif
     if (!polynomial_is_hurwitz(coeff, 4)) {
         fmu_log_warning(inst, "k0m..k3m: s^4 + k3m s^3 + k2m s^2 + k1m s + k0m is not Hurwitz: the master's "
                               "tracking error (15) will not converge");

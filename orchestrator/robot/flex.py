@@ -22,11 +22,13 @@ import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
 from ..errors import RobotError
-from .tables import (ROOT, _chain_variables, _joint_units, default_trajectory, position_bounds)
+from .tables import (ROOT, _chain_variables, _joint_units, default_trajectory, master_trajectory_variables,
+                     position_bounds)
 from .urdf import Chain
 
 FLEX1_ROBOT = {"M", "K", "B", "m", "l", "J", "g0", "q_d_offset", "q_d_amplitude", "q_d_omega"}
-FLEX_SOURCES = ["flex/flexible_chain.c", "rigid/serial_chain.c", "numerics/rk4.c", "sensors/encoder.c"]
+FLEX_SOURCES = ["flex/flexible_chain.c", "rigid/serial_chain.c", "rigid/trajectory.c", "numerics/rk4.c",
+                "sensors/encoder.c"]
 FLEX_BINDING = {"MasterRobot": ('#include "chain_flex_family.h"\n#include "chain_flex_trajectory.h"\n'
                                 '#include "flex_master_role.h"\n',
                                 '#include "flex_plant_state.h"\n'),
@@ -91,6 +93,14 @@ def load_flex_params(chain: Chain, path: Path | None) -> dict[str, list[float]]:
     return out
 
 
+def flex_default_trajectory(chain: Chain) -> dict[str, list | float]:
+    """The rigid masters' default (tables.default_trajectory) with one harmonic only (a2 = a3 = 0): the paper's
+    §8 master follows a single sine, and the ultimate error of (17)-(24) grows with the fourth derivative of q_d,
+    (k w)^4 for harmonic k (§7); a2, a3 stay parameters with the same names as the rigid masters'."""
+    traj = default_trajectory(chain)
+    return {**traj, "traj_a2": [0.0] * chain.n, "traj_a3": [0.0] * chain.n}
+
+
 def flex_role_table(chain: Chain, name: str, role: str, flex: dict[str, list[float]], starts: dict[str, list],
                     step: float, mass_scale: float) -> dict:
     variables = []
@@ -117,16 +127,9 @@ def flex_role_table(chain: Chain, name: str, role: str, flex: dict[str, list[flo
                           "start": flex[key], **({"positive": True} if key != "B" else {"min": 0.0}),
                           "description": prefix + text})
     if role == "MasterRobot":
-        traj = default_trajectory(chain)
-        units = _joint_units(chain, "rad")
-        for key, values, unit, text in (
-                ("q_d_offset", traj["traj_offset"], units, "Offset of q_d,j(t)"),
-                ("q_d_amplitude", traj["traj_a1"], units, "Amplitude of q_d,j(t)"),
-                ("q_d_omega", [traj["traj_omega"]] * chain.n, "1/s", "Angular frequency of q_d,j(t)")):
-            variables.append({"name": key, "causality": "parameter", "vector": True, "unit": unit, "start": values,
-                              "tunable": True,
-                              "description": text + " = offset_j + amplitude_j sin(omega_j t)"})
-    role_text = {"MasterRobot": "Flexible-joint master under feedback linearization (9)-(12) and tracking (15)",
+        variables += master_trajectory_variables(chain, flex_default_trajectory(chain))
+    role_text = {"MasterRobot": "Flexible-joint master under feedback linearization (9)-(12) and tracking (15) of "
+                                   "offset + sum a_k sin(k w t)",
                  "SlavePlant": "Flexible-joint slave (1)-(3), torque held over the step, RK4",
                  "SlaveController": "Flexible-joint synchronization controller (17)-(24)"}[role]
     return {"fmu": {"name": f"{name}{role}",

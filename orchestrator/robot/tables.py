@@ -111,6 +111,32 @@ def default_trajectory(chain: Chain) -> dict[str, list | float]:
             "traj_omega": 2 * math.pi * 0.2}
 
 
+def master_trajectory_variables(chain: Chain, traj: dict[str, list | float]) -> list[dict]:
+    """Table entries of a generated master's trajectory (traj_offset, traj_a1..a3, traj_omega; starts from traj)
+    and of the URDF limits it is checked against (q_min, q_max, qd_max): rigid and flexible masters alike."""
+    units = _joint_units(chain, "rad")
+    out = []
+    for key, text in (("traj_offset", "Offset of q_d(t) per joint"), ("traj_a1", "Amplitude of sin(w t)"),
+                      ("traj_a2", "Amplitude of sin(2 w t)"), ("traj_a3", "Amplitude of sin(3 w t)")):
+        out.append({"name": key, "causality": "parameter", "vector": True, "unit": units,
+                    "start": traj[key], "tunable": True,
+                    "description": text + " of q_d(t) = offset + sum_k a_k sin(k w t)"})
+    out.append({"name": "traj_omega", "causality": "parameter", "unit": "1/s", "start": traj["traj_omega"],
+                "min": 0.0, "tunable": True, "description": "Fundamental angular frequency w of q_d(t)"})
+    for key, text, values in (
+            ("q_min", "Lower position limit (URDF <limit lower>)", [j.lower if j.lower is not None else -NO_LIMIT
+                                                                     for j in chain.joints]),
+            ("q_max", "Upper position limit (URDF <limit upper>)", [j.upper if j.upper is not None else NO_LIMIT
+                                                                     for j in chain.joints])):
+        out.append({"name": key, "causality": "parameter", "vector": True, "unit": units, "start": values,
+                    "description": text + "; q_d(t) must stay inside"})
+    out.append({"name": "qd_max", "causality": "parameter", "vector": True,
+                "unit": _joint_units(chain, "rad/s"), "min": 0.0,
+                "start": [j.velocity or 0.0 for j in chain.joints],
+                "description": "Velocity limit (URDF <limit velocity>, 0 = none); |q_d'(t)| must stay below"})
+    return out
+
+
 def position_bounds(chain: Chain) -> dict[str, list[float]]:
     """min/max per joint of q0 from the URDF position limits (fmubuild: one bound per element, FMI 3 arrays the
     envelope); none when a joint has no limit (continuous)."""
@@ -163,26 +189,7 @@ def role_table(chain: Chain, name: str, role: str, gains: dict[str, list[float]]
     variables += _chain_variables(chain, "Controller's model: " if role == "SlaveController" else "",
                                   1.0 if role == "MasterRobot" else mass_scale)
     if role == "MasterRobot":
-        traj = default_trajectory(chain)
-        units = _joint_units(chain, "rad")
-        for key, text in (("traj_offset", "Offset of q_d(t) per joint"), ("traj_a1", "Amplitude of sin(w t)"),
-                          ("traj_a2", "Amplitude of sin(2 w t)"), ("traj_a3", "Amplitude of sin(3 w t)")):
-            variables.append({"name": key, "causality": "parameter", "vector": True, "unit": units,
-                              "start": traj[key], "tunable": True,
-                              "description": text + " of q_d(t) = offset + sum_k a_k sin(k w t)"})
-        variables.append({"name": "traj_omega", "causality": "parameter", "unit": "1/s", "start": traj["traj_omega"],
-                          "min": 0.0, "tunable": True, "description": "Fundamental angular frequency w of q_d(t)"})
-        for key, text, values in (
-                ("q_min", "Lower position limit (URDF <limit lower>)", [j.lower if j.lower is not None else -NO_LIMIT
-                                                                         for j in chain.joints]),
-                ("q_max", "Upper position limit (URDF <limit upper>)", [j.upper if j.upper is not None else NO_LIMIT
-                                                                         for j in chain.joints])):
-            variables.append({"name": key, "causality": "parameter", "vector": True, "unit": units, "start": values,
-                              "description": text + "; q_d(t) must stay inside"})
-        variables.append({"name": "qd_max", "causality": "parameter", "vector": True,
-                          "unit": _joint_units(chain, "rad/s"), "min": 0.0,
-                          "start": [j.velocity or 0.0 for j in chain.joints],
-                          "description": "Velocity limit (URDF <limit velocity>, 0 = none); |q_d'(t)| must stay below"})
+        variables += master_trajectory_variables(chain, default_trajectory(chain))
     fmu_name = f"{name}{role}"
     role_text = {"MasterRobot": "Master robot under a sampled joint PID tracking offset + sum a_k sin(k w t)",
                  "SlavePlant": "Slave robot: rigid plant (13) with friction (14), torque held over the step, RK4",

@@ -369,12 +369,20 @@ void flex_linearizing_torque(const FlexModel *model, const FlexFeedback *fb, con
 
 void flex_trajectory(const FlexTrajectory *traj, double t, double d[5])
 {
-    double w = traj->omega, a = traj->amplitude, s = sin(w * t), c = cos(w * t);
-    d[0] = traj->offset + a * s;
-    d[1] = a * w * c;
-    d[2] = -a * w * w * s;
-    d[3] = -a * w * w * w * c;
-    d[4] = a * w * w * w * w * s;
+    const double a[3] = {traj->amplitude, traj->a2, traj->a3};
+    int k, m;
+    d[0] = traj->offset;
+    for (m = 1; m < 5; m++) d[m] = 0.0;
+    for (k = 1; k <= 3; k++) {
+        /* d^m/dt^m a sin(w t) = a w^m (s, c, -s, -c, s)[m] */
+        double w = k * traj->omega, s = sin(w * t), c = cos(w * t), wm = a[k - 1];
+        const double phase[5] = {s, c, -s, -c, s};
+        if (a[k - 1] == 0.0) continue;
+        for (m = 0; m < 5; m++) {
+            d[m] += wm * phase[m];
+            wm *= w;
+        }
+    }
 }
 
 /* (15) then (9); fb receives q'' of (11) as well. */

@@ -92,11 +92,12 @@ FlexStatus flex_feedback_terms(const FlexModel *model, FlexWorkspace *ws, const 
 void flex_linearizing_torque(const FlexModel *model, const FlexFeedback *fb, const double *spring,
                              const double *thetad, const double *v, double *tau);
 
-/* ---- master: trajectory q_d,j(t) = offset_j + amplitude_j sin(omega_j t), tracking law (15) ---- */
+/* ---- master: trajectory q_d,j(t) = offset_j + amplitude_j sin(omega_j t) + a2_j sin(2 omega_j t)
+ *      + a3_j sin(3 omega_j t) (hand-written masters: a2 = a3 = 0), tracking law (15) ---- */
 
-typedef struct { double offset, amplitude, omega; } FlexTrajectory;
+typedef struct { double offset, amplitude, omega, a2, a3; } FlexTrajectory;
 
-/* d[k] = k-th time derivative of q_d at t, k = 0..4. */
+/* d[k] = k-th time derivative of q_d at t, k = 0..4 (analytic, per harmonic). */
 void flex_trajectory(const FlexTrajectory *traj, double t, double d[5]);
 
 typedef struct {

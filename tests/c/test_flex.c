@@ -320,13 +320,21 @@ static void test_model_check(void)
 
 static void test_trajectory_derivatives(void)
 {
-    FlexTrajectory traj = {1.0, 0.5, 1.3};
+    FlexTrajectory single = {1.0, 0.5, 1.3, 0.0, 0.0}, harmonic = {1.0, 0.5, 1.3, -0.2, 0.07};
     double d[5], dp[5], dm[5], t = 0.7, eps = 1e-5;
     int k;
-    flex_trajectory(&traj, t, d);
-    flex_trajectory(&traj, t + eps, dp);
-    flex_trajectory(&traj, t - eps, dm);
+    flex_trajectory(&single, t, d);
+    flex_trajectory(&single, t + eps, dp);
+    flex_trajectory(&single, t - eps, dm);
     for (k = 0; k < 4; k++) CHECK_CLOSE((dp[k] - dm[k]) / (2 * eps), d[k + 1], 1e-8);
+    /* the harmonic series against its closed form: q_d'''' = sum a_k (k w)^4 sin(k w t) */
+    flex_trajectory(&harmonic, t, d);
+    CHECK_CLOSE(d[0], 1.0 + 0.5 * sin(1.3 * t) - 0.2 * sin(2.6 * t) + 0.07 * sin(3.9 * t), 1e-15);
+    CHECK_CLOSE(d[4], 0.5 * pow(1.3, 4) * sin(1.3 * t) - 0.2 * pow(2.6, 4) * sin(2.6 * t)
+                      + 0.07 * pow(3.9, 4) * sin(3.9 * t), 1e-12);
+    flex_trajectory(&harmonic, t + eps, dp);
+    flex_trajectory(&harmonic, t - eps, dm);
+    for (k = 0; k < 4; k++) CHECK_CLOSE((dp[k] - dm[k]) / (2 * eps), d[k + 1], 1e-7);
 }
 
 static void test_hurwitz(void)

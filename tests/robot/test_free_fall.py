@@ -6,6 +6,7 @@ the second <= 1e-8 rad and max |qd - qd_ref| <= 1e-7 rad/s (measured 4e-11...1.3
 with n_substeps = 4 the Panda's fast wrist gives 2.5e-6 rad: the difference is RK4's own error)."""
 from __future__ import annotations
 
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +37,7 @@ def test_generated_plant_free_fall_agrees_with_pinocchio(name, fmi):
     chain = load_chain(urdf, **kwargs)        # only for joint names, limits and friction
     model = pinocchio_model(urdf, chain.locked, SLAVE_SCALE)
     data = model.createData()
-    rng = np.random.default_rng(hash(name) % 1000 + fmi)
+    rng = np.random.default_rng(zlib.crc32(name.encode()) % 1000 + fmi)   # not hash(): salted per process
     lower = np.array([j.lower for j in chain.joints])
     upper = np.array([j.upper for j in chain.joints])
     q0 = lower + (upper - lower) * rng.uniform(0.3, 0.7, chain.n)

@@ -37,7 +37,8 @@ def master_trajectory() -> tuple[list[float], list[float]]:
     table = tomllib.loads((ROOT / "build" / "robots" / "PandaFlex" / "PandaFlexMasterRobot" / "variables.toml")
                           .read_text())
     start = {v["name"]: v.get("start") for v in table["variable"]}
-    return start["q_d_amplitude"], start["q_d_omega"]
+    assert not any(start["traj_a2"]) and not any(start["traj_a3"])   # the single sine of §8
+    return start["traj_a1"], start["traj_omega"]
 
 
 def test_elastic_panda_synchronizes(paper_gains_run):
