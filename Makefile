@@ -189,8 +189,8 @@ bench: system-deps fmus native c-loop
 bench-hil: system-deps fmus native
 	$(PY) benchmarks/bench_hil.py
 
-# Robots from a URDF (orchestrator robot build): Panda (7 joints, fingers locked), UR5 (6) and the elastic-joint
-# PandaFlex (K, J, B: robots/panda.flex.toml) of the PyPI package
+# Robots from a URDF (orchestrator robot build): Panda (7 joints, fingers locked), UR5 (6), PandaCart (the Panda
+# with a Cartesian tip path, FMI 2) and the elastic-joint PandaFlex (K, J, B: robots/panda.flex.toml) of the PyPI package
 # example-robot-data, FMI 2 and 3 into fmus/dist, the Panda's and PandaFlex's sanitizer builds (the FMU suite runs them: tests/fmu/fmus.py)
 # into build/asan; tables in build/robots/.
 # Scenarios scenarios/panda.toml, ur5.toml are committed (kept). build/robot/librigidchain.so: the C chain numerics
@@ -203,6 +203,7 @@ build/robots/.built: $(ROBOT_DEPS)
 	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8
 	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples ur5)" --name UR5
 	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaFlex --tip panda_link8 --flexible --flex-params robots/panda.flex.toml
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaCart --tip panda_link8 --trajectory cartesian --fmi 2
 	@touch $@
 build/robots/.built-asan: $(ROBOT_DEPS)
 	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8 --dist build/asan --scenario build/robots/asan_panda.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
@@ -211,7 +212,7 @@ build/robots/.built-asan-flex: $(ROBOT_DEPS)
 	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaFlex --tip panda_link8 --flexible --flex-params robots/panda.flex.toml --dist build/asan --scenario build/robots/asan_panda_flex.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
 	@touch $@
 chain-lib: build/robot/librigidchain.so
-build/robot/librigidchain.so: src_c/rigid/serial_chain.c src_c/rigid/serial_chain.h $(STAMP)
+build/robot/librigidchain.so: src_c/rigid/serial_chain.c src_c/rigid/serial_chain.h src_c/rigid/chain_ik.c src_c/rigid/chain_ik.h $(STAMP)
 	$(PY) -c 'from orchestrator.robot.chainlib import build_library; build_library("$(CC)")'
 
 # Cost per step of the generic rigid chain for n = 1..7 (benchmarks/chain_cost.c; prints a table).

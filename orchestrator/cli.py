@@ -126,6 +126,9 @@ def _add_commands(parser: argparse.ArgumentParser, commands, common: argparse.Ar
                         help="flexible-joint family: controller (17)-(24) (K, J, B from --flex-params)")
     rbuild.add_argument("--flex-params", type=Path, dest="flex_params",
                         help="TOML with K, J, B per joint (default: <urdf>.flex.toml next to the URDF)")
+    rbuild.add_argument("--trajectory", choices=("joint", "cartesian"), default="joint",
+                        help="master's q_d: joint harmonics (default) or a Cartesian tip path through the inverse "
+                             "kinematics (rigid only)")
     rbuild.add_argument("--dist", type=Path, help="FMU output folder (default fmus/dist)")
     rbuild.add_argument("--scenario", type=Path, dest="skeleton",
                         help="scenario skeleton to write (default scenarios/<name>.toml)")
@@ -339,7 +342,7 @@ def _command_robot(args) -> int:
     options = BuildOptions(name=args.name, joints=tuple(j.strip() for j in args.joints.split(",") if j.strip())
                            if args.joints else None, tip=args.tip, fmi=tuple(args.fmi or (2, 3)), step=args.step,
                            slave_mass_scale=args.slave_mass_scale, scenario=args.skeleton, force=args.force,
-                           flexible=args.flexible, flex_params=args.flex_params,
+                           flexible=args.flexible, flex_params=args.flex_params, trajectory=args.trajectory,
                            cflags=args.cflags or DEFAULT_CFLAGS, ldflags=args.ldflags,
                            **({"dist": args.dist} if args.dist else {}))
     result = build_robot(args.urdf, options)

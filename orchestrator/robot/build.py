@@ -39,6 +39,7 @@ class BuildOptions:
     force: bool = False
     flexible: bool = False                # flexible-joint family (17)-(24) instead of the rigid (2)-(8)
     flex_params: Path | None = None       # K, J, B per joint (orchestrator.robot.flex)
+    trajectory: str = "joint"             # master's q_d: "joint" harmonics or "cartesian" tip path (rigid only)
     cc: str = "gcc"
     cflags: str = DEFAULT_CFLAGS
     ldflags: str = ""
@@ -138,7 +139,17 @@ def flex_scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: fl
     return head + body[:start] + FLEX_RECORDING + "\n" + body[end:]
 
 
-def scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: float) -> str:
+def scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: float, trajectory: str = "joint") -> str:
+    text = _rigid_scenario_text(chain, name, fmi, step, scale)
+    if trajectory == "cartesian":
+        text = text.replace("by `orchestrator robot build --name {name}`".format(name=name),
+                            f"by `orchestrator robot build --name {name} --trajectory cartesian`").replace(
+            "tracking q_d = offset + sum a_k sin(k w t);",
+            "tracking the inverse kinematics\n# of the tip path x_d = c + sum a_k sin(k w t);")
+    return text
+
+
+def _rigid_scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: float) -> str:
     fmus = f"../fmus/dist/fmi{fmi}"
     n = chain.n
     return f'''# Rigid master-slave coordination (seed "rigid_master_slave_coordination") on the {n}-joint robot
@@ -194,6 +205,11 @@ def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
                                     "(letters and digits, at most 40)")
     if not options.step > 0 or not np.isfinite(options.step):
         raise RobotError(str(urdf), f"--step {options.step}: must be a positive number of seconds")
+    if options.trajectory not in ("joint", "cartesian"):
+        raise RobotError(str(urdf), f"--trajectory {options.trajectory}: 'joint' or 'cartesian'")
+    if options.trajectory == "cartesian" and options.flexible:
+        from .cartesian import NOT_FLEXIBLE
+        raise RobotError(str(urdf), NOT_FLEXIBLE)
     chain = load_chain(Path(urdf), options.joints, options.tip)      # every rejection happens before writing
     traj = default_trajectory(chain)
     q0_master = list(traj["traj_offset"])
@@ -203,8 +219,15 @@ def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
         rho = float("nan")
     else:
         gains, rho = _gains(chain, options, q0_master, q0_slave)
+        if options.trajectory == "cartesian":   # checked before anything is written
+            from .cartesian import cartesian_master_table
+            cartesian_master_table(chain, options.name, gains["MasterRobot"], q0_master, options.step)
         folders = write_tables(chain, options.name, options.tables / options.name, gains, q0_master, q0_slave,
                                options.step, options.slave_mass_scale)
+        if options.trajectory == "cartesian":
+            from .cartesian import write_cartesian_master
+            folders["MasterRobot"] = write_cartesian_master(chain, options.name, options.tables / options.name,
+                                                            gains["MasterRobot"], q0_master, options.step)
     built = []
     for fmi in options.fmi:
         for role in ROLES:
@@ -225,5 +248,5 @@ def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
         scenario.write_text(flex_scenario_text(chain, options.name, options.fmi[0], options.step,
                                                options.slave_mass_scale, flex_source) if options.flexible else
                             scenario_text(chain, options.name, options.fmi[0], options.step,
-                                          options.slave_mass_scale))
+                                          options.slave_mass_scale, options.trajectory))
     return BuildResult(chain, tuple(built), scenario, written, time.perf_counter() - start, rho)

@@ -16,8 +16,8 @@ import numpy as np
 from ..errors import RobotError
 
 ROOT = Path(__file__).resolve().parents[2]
-SOURCES = [ROOT / "src_c" / "rigid" / "serial_chain.c"]
-HEADERS = [ROOT / "src_c" / "rigid" / "serial_chain.h"]
+SOURCES = [ROOT / "src_c" / "rigid" / "serial_chain.c", ROOT / "src_c" / "rigid" / "chain_ik.c"]
+HEADERS = [ROOT / "src_c" / "rigid" / "serial_chain.h", ROOT / "src_c" / "rigid" / "chain_ik.h"]
 LIBRARY = ROOT / "build" / "robot" / "librigidchain.so"
 MAX_DOF = 7   # RIGID_MAX_DOF
 
@@ -31,6 +31,15 @@ class _Joint(ctypes.Structure):
 
 class _Model(ctypes.Structure):
     _fields_ = [("n", ctypes.c_int), ("joint", _Joint * MAX_DOF), ("gravity", _D3)]
+
+
+class _Kinematics(ctypes.Structure):
+    _fields_ = [("R", _D9 * MAX_DOF), ("p", _D3 * MAX_DOF), ("Rw", _D9 * MAX_DOF), ("pw", _D3 * MAX_DOF)]
+
+
+class _IkTask(ctypes.Structure):
+    _fields_ = [("n", ctypes.c_int), ("r", ctypes.c_int), ("tip", _D3), ("q_hold", ctypes.c_double * MAX_DOF),
+                ("Z", (ctypes.c_double * MAX_DOF) * (MAX_DOF - 3))]
 
 
 class _Friction(ctypes.Structure):
@@ -66,6 +75,14 @@ def _library():
         lib.rigid_inverse_dynamics.argtypes = [p, d, d, d, ctypes.c_int, d]
         lib.rigid_forward_dynamics.argtypes = [p, ctypes.POINTER(_Friction), d, d, d, d]
         lib.rigid_status_message.restype = ctypes.c_char_p
+        k, t = ctypes.POINTER(_Kinematics), ctypes.POINTER(_IkTask)
+        lib.rigid_kinematics.argtypes = [p, d, k]
+        lib.chain_tip_position.argtypes = [k, ctypes.c_int, d, d]
+        lib.chain_tip_jacobian.argtypes = [p, k, d, d]
+        lib.chain_tip_bias_acceleration.argtypes = [p, k, d, d, d]
+        lib.chain_ik_task.argtypes = [p, d, d, t]
+        lib.chain_ik_solve.argtypes = [p, t, d, d, ctypes.POINTER(ctypes.c_int)]
+        lib.chain_ik_desired.argtypes = [p, t, d, d, d, d, d, d]
         _lib = lib
     return _lib
 
@@ -147,3 +164,57 @@ class ChainModel:
             dq[k] = eps
             G[:, k] = (self.gravity(q + dq) - self.gravity(q - dq)) / (2 * eps)
         return G
+
+    # ---- tip kinematics and inverse kinematics (src_c/rigid/chain_ik.c)
+
+    def _kinematics(self, q) -> _Kinematics:
+        _, qp = _vec(q, self.n)
+        kin = _Kinematics()
+        _library().rigid_kinematics(ctypes.byref(self._model), qp, ctypes.byref(kin))
+        return kin
+
+    def tip_position(self, q, tip=(0.0, 0.0, 0.0)) -> np.ndarray:
+        kin = self._kinematics(q)
+        (_, tp), (x, xp) = _vec(tip, 3), _vec(np.zeros(3), 3)
+        _library().chain_tip_position(ctypes.byref(kin), self.n, tp, xp)
+        return x
+
+    def tip_jacobian(self, q, tip=(0.0, 0.0, 0.0)) -> np.ndarray:
+        kin = self._kinematics(q)
+        (_, tp), (J, Jp) = _vec(tip, 3), _vec(np.zeros(3 * self.n), 3 * self.n)
+        _library().chain_tip_jacobian(ctypes.byref(self._model), ctypes.byref(kin), tp, Jp)
+        return J.reshape(3, self.n)
+
+    def tip_bias_acceleration(self, q, qd, tip=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """J'(q, q') q'."""
+        kin = self._kinematics(q)
+        (_, tp), (_, vp), (a, ap) = _vec(tip, 3), _vec(qd, self.n), _vec(np.zeros(3), 3)
+        _library().chain_tip_bias_acceleration(ctypes.byref(self._model), ctypes.byref(kin), tp, vp, ap)
+        return a
+
+    def ik_task(self, tip, q_hold) -> _IkTask:
+        task = _IkTask()
+        (_, tp), (_, hp) = _vec(tip, 3), _vec(q_hold, self.n)
+        status = _library().chain_ik_task(ctypes.byref(self._model), tp, hp, ctypes.byref(task))
+        if status != 0:
+            raise RobotError("chain", _library().rigid_status_message(status).decode())
+        return task
+
+    def inverse_kinematics(self, task: _IkTask, x) -> tuple[np.ndarray, int]:
+        """(q, iterations) with x(q) = x and the null-space hold of the task; RobotError when it fails."""
+        (_, xp), (q, qp) = _vec(x, 3), _vec(np.zeros(self.n), self.n)
+        iterations = ctypes.c_int(0)
+        status = _library().chain_ik_solve(ctypes.byref(self._model), ctypes.byref(task), xp, qp,
+                                           ctypes.byref(iterations))
+        if status != 0:
+            raise RobotError("chain", _library().rigid_status_message(status).decode())
+        return q, iterations.value
+
+    def ik_desired(self, task: _IkTask, x, xd, xdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        (_, xp), (_, vp), (_, ap) = _vec(x, 3), _vec(xd, 3), _vec(xdd, 3)
+        (q, qp), (qd, qdp), (qdd, qddp) = (_vec(np.zeros(self.n), self.n) for _ in range(3))
+        status = _library().chain_ik_desired(ctypes.byref(self._model), ctypes.byref(task), xp, vp, ap, qp, qdp,
+                                             qddp)
+        if status != 0:
+            raise RobotError("chain", _library().rigid_status_message(status).decode())
+        return q, qd, qdd

@@ -16,6 +16,8 @@ import pytest
 from fmpy import simulate_fmu
 from scipy.integrate import solve_ivp
 
+from tests.robot.conftest import refused_at_initialization
+
 ROOT = Path(__file__).resolve().parents[2]
 MASTER = ROOT / "fmus" / "dist" / "fmi2" / "PandaFlexMasterRobot.fmu"
 TABLE = ROOT / "build" / "robots" / "PandaFlex" / "PandaFlexMasterRobot" / "variables.toml"
@@ -28,11 +30,7 @@ def starts() -> dict:
 
 
 def refused(start_values: dict) -> list[str]:
-    messages: list[str] = []
-    with pytest.raises(Exception, match="ExitInitializationMode"):
-        simulate_fmu(str(MASTER), stop_time=0.01, step_size=0.001, start_values=start_values,
-                     logger=lambda *args: messages.append(args[-1].decode()))
-    return messages
+    return refused_at_initialization(MASTER, start_values)
 
 
 def test_flexible_master_has_the_rigid_masters_trajectory_parameters():
