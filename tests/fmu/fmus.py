@@ -12,13 +12,25 @@ TABLE_FILES = sorted((ROOT / "fmus").glob("*/variables.toml")) + [p for p in GEN
                                                                   if p.parent.parent.name in SUITE_ROBOTS]
 TABLES = {p.parent.name: tomllib.loads(p.read_text()) for p in TABLE_FILES}
 NOT_IN_SUITE = {p.parent.name for p in GENERATED if p.parent.parent.name not in SUITE_ROBOTS}
-# Generated robots whose sanitizer builds (build/asan, `make robots`) the AddressSanitizer tests also run: the
-# elastic-joint PandaFlex (flexible chain numerics, controller (17)-(24)) besides the suite's Panda. Not under
-# valgrind: its six FMUs' cycles + abuse runs took 180 s of CPU (master and controller 41 s each per FMI version).
-ASAN_ROBOTS = SUITE_ROBOTS + ("PandaFlex",)
-ASAN_EXTRA_ARCHIVES = [(p.parent.name, fmi) for p in GENERATED if p.parent.parent.name in ASAN_ROBOTS
-                       and p.parent.parent.name not in SUITE_ROBOTS for fmi in (2, 3)]
+# Generated robots whose sanitizer builds (build/asan, `make robots`) the AddressSanitizer tests also run and whose
+# dist archives valgrind runs, besides the suite's Panda: the UR5 (6 joints, rigid) and the elastic-joint PandaFlex
+# (flexible chain numerics, controller (17)-(24)). Valgrind runs the generated robots' FMUs with fewer cycles
+# (tests/fmu/test_sanitizers.py GENERATED_VALGRIND_CYCLES): each cycle runs the same code, and 1000 cycles took
+# 68 s for PandaFlexMasterRobot alone.
+ASAN_ROBOTS = SUITE_ROBOTS + ("UR5", "PandaFlex")
+VALGRIND_ROBOTS = ASAN_ROBOTS
+GENERATED_NAMES = {p.parent.name for p in GENERATED}
+
+
+def _extra_archives(robots: tuple[str, ...]) -> list[tuple[str, int]]:
+    return [(p.parent.name, fmi) for p in GENERATED if p.parent.parent.name in robots
+            and p.parent.parent.name not in SUITE_ROBOTS for fmi in (2, 3)]
+
+
+ASAN_EXTRA_ARCHIVES = _extra_archives(ASAN_ROBOTS)
 NOT_IN_ASAN = NOT_IN_SUITE - {name for name, _ in ASAN_EXTRA_ARCHIVES}
+VALGRIND_EXTRA_ARCHIVES = _extra_archives(VALGRIND_ROBOTS)
+NOT_IN_VALGRIND = NOT_IN_SUITE - {name for name, _ in VALGRIND_EXTRA_ARCHIVES}
 NAMES = sorted(TABLES)
 # The FMUs of `make fmus` (hand-written tables): every platform, the scalar FMI 3 build and the cross-check layout.
 HANDWRITTEN = sorted(p.parent.name for p in (ROOT / "fmus").glob("*/variables.toml"))

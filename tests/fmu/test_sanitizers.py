@@ -2,8 +2,8 @@
 
 - build/asan/fmi{2,3}/*.fmu (AddressSanitizer + UBSan builds) under build/host/fmu_host_asan, modes run,
   cycles 50 and abuse: exit 0 and no sanitizer report;
-- fmus/dist/fmi{2,3}/*.fmu under valgrind with build/host/fmu_host, cycles 1000 and abuse: no memory error, no
-  definite or indirect leak;
+- fmus/dist/fmi{2,3}/*.fmu under valgrind with build/host/fmu_host, cycles 1000 (generated robots: 100) and abuse:
+  no memory error, no definite or indirect leak;
 - the plain host's `run` outputs equal fmpy's (FMU2Slave / FMU3Slave low-level calls) bit for bit;
 - self-tests: a deliberately lost FMU state is reported by LeakSanitizer and by valgrind (so a silently
   disabled leak checker cannot pass the leak tests).
@@ -39,6 +39,7 @@ RUN_STEPS = 200          # steps of `run` (and of the fmpy comparison)
 CYCLE_STEPS = 10         # steps per cycle of `cycles`
 ASAN_CYCLES = 50
 VALGRIND_CYCLES = 1000
+GENERATED_VALGRIND_CYCLES = 100   # URDF robots (fmus.VALGRIND_ROBOTS): same code every cycle, 6-10x the cost per step
 TIMEOUT = 900            # seconds: only there to stop a hung process, never a speed requirement
 
 SANITIZER_MARKERS = ("ERROR: AddressSanitizer", "ERROR: LeakSanitizer", "runtime error:")
@@ -56,6 +57,11 @@ def archives(dist: pathlib.Path, left_out: set[str] = fmus.NOT_IN_SUITE,
 
 ASAN_ARCHIVES = archives(ASAN_DIST, fmus.NOT_IN_ASAN, fmus.ASAN_EXTRA_ARCHIVES)
 DIST_ARCHIVES = archives(DIST)
+VALGRIND_ARCHIVES = archives(DIST, fmus.NOT_IN_VALGRIND, fmus.VALGRIND_EXTRA_ARCHIVES)
+
+
+def valgrind_cycles(name: str) -> int:
+    return GENERATED_VALGRIND_CYCLES if name in fmus.GENERATED_NAMES else VALGRIND_CYCLES
 
 
 def ids(items):
@@ -253,16 +259,17 @@ def test_leak_sanitizer_sees_a_deliberately_lost_fmu_state(fmi, unzip_root):
 
 # ---------------------------------------------------------------------------------------------- valgrind
 
-@pytest.mark.parametrize("name,fmi", DIST_ARCHIVES, ids=ids(DIST_ARCHIVES))
+@pytest.mark.parametrize("name,fmi", VALGRIND_ARCHIVES, ids=ids(VALGRIND_ARCHIVES))
 def test_valgrind_cycles(name, fmi, unzip_root):
     tool = valgrind()
     f = dist_interface(name, fmi, unzip_root)
-    result = run([tool, *VALGRIND[1:], *f.command(HOST, ["cycles", str(VALGRIND_CYCLES)], CYCLE_STEPS, ["-k"])])
+    cycles = valgrind_cycles(name)
+    result = run([tool, *VALGRIND[1:], *f.command(HOST, ["cycles", str(cycles)], CYCLE_STEPS, ["-k"])])
     assert result.returncode == 0, describe(result)
-    assert f"cycles {VALGRIND_CYCLES} ok" in result.stdout, describe(result)
+    assert f"cycles {cycles} ok" in result.stdout, describe(result)
 
 
-@pytest.mark.parametrize("name,fmi", DIST_ARCHIVES, ids=ids(DIST_ARCHIVES))
+@pytest.mark.parametrize("name,fmi", VALGRIND_ARCHIVES, ids=ids(VALGRIND_ARCHIVES))
 def test_valgrind_abuse(name, fmi, unzip_root):
     tool = valgrind()
     f = dist_interface(name, fmi, unzip_root)
