@@ -176,7 +176,8 @@ def test_panda_coordinates_on_a_cartesian_tip_path(tmp_path):
     """scenarios/panda_cart.toml, 20 s at 2 kHz: the master's q_ref puts pinocchio's panda_link8 on x_d(t) (1e-9 m);
     the slave coordinates: per joint max |e| over 15...20 s <= 1.1 x over 10...15 s and <= 0.01 rad, and the
     slave's tip (pinocchio) stays within 5 % of the tip path's range of the master's tip (measured: 4.2e-3 m of a
-    0.11 m range; the master's own PID leaves its tip 2.0e-2 m off x_d). Measured ultimate max |e| per joint: 3.3e-3, 3.7e-4, 3.5e-3, 5.9e-4, 7.1e-3, 2.4e-3, 4.9e-3."""
+    0.11 m range; the master's own PID leaves its tip 2.0e-2 m off x_d). Measured ultimate max |e| per joint:
+    3.3e-3, 3.7e-4, 3.5e-3, 5.9e-4, 7.1e-3, 2.4e-3, 4.9e-3 rad."""
     import pinocchio as pin
     starts = master_starts()
     memory, _ = run_generated("PandaCart", "panda_cart", tmp_path)
