@@ -184,7 +184,7 @@ RigidStatus chain_ik_solve(const RigidModel *model, const ChainIkTask *task, con
     if (n != model->n || n < 3) return RIGID_ERR_DOF;
     for (i = 0; i < n; i++) q[i] = task->q_hold[i];
     for (it = 0; it <= CHAIN_IK_MAX_ITERATIONS; it++) {
-        double residual = 0.0, largest = 0.0;
+        double residual = 0.0, largest = 0.0, damping;
         rigid_kinematics(model, q, &kin);
         extended(model, task, &kin, q, x, A, F);
         for (i = 0; i < n; i++) residual += F[i] * F[i];
@@ -193,7 +193,9 @@ RigidStatus chain_ik_solve(const RigidModel *model, const ChainIkTask *task, con
             if (iterations != NULL) *iterations = it;
             return RIGID_OK;
         }
-        if (it == CHAIN_IK_MAX_ITERATIONS || least_squares(n, A, F, CHAIN_IK_DAMPING, dq) != RIGID_OK) break;
+        /* damping lambda^2 fading with the residual: Gauss-Newton (quadratic) near the solution */
+        damping = CHAIN_IK_DAMPING * fmin(1.0, sqrt(residual) / CHAIN_IK_DAMPING_SCALE);
+        if (it == CHAIN_IK_MAX_ITERATIONS || least_squares(n, A, F, damping, dq) != RIGID_OK) break;
         for (i = 0; i < n; i++) if (fabs(dq[i]) > largest) largest = fabs(dq[i]);
         for (i = 0; i < n; i++) q[i] -= largest > CHAIN_IK_MAX_STEP ? dq[i] * CHAIN_IK_MAX_STEP / largest : dq[i];
     }

@@ -16,7 +16,8 @@
 
 #define CHAIN_IK_MAX_ITERATIONS 60
 #define CHAIN_IK_TOLERANCE 1e-12     /* |x(q) - x_d| + |Z^T (q - q_hold)| at convergence [m, rad] */
-#define CHAIN_IK_DAMPING 1e-6        /* lambda^2 of the damped least squares step */
+#define CHAIN_IK_DAMPING 1e-6        /* lambda^2 of the damped least squares step far from the solution, */
+#define CHAIN_IK_DAMPING_SCALE 1e-3  /* scaled by min(1, |residual| / this) near it */
 #define CHAIN_IK_MAX_STEP 0.25       /* largest joint step per iteration [rad or m] */
 
 /* x = position of the tip point in the base frame. */
