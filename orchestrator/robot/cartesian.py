@@ -95,6 +95,18 @@ def check_path(chain: Chain, tip, path: dict[str, float]) -> None:
                                              f"outside its limits")
 
 
+KINEMATICS = ["joint_type", "axis_x", "axis_y", "axis_z", *(f"rot_{r}{c}" for r in "123" for c in "123"),
+              "origin_x", "origin_y", "origin_z"]
+CARTESIAN_PARAMETERS = [*(f"tip_point_{a}" for a in AXES),
+                        *(f"{k}_{a}" for k in ("cart_offset", "cart_a1", "cart_a2", "cart_a3") for a in AXES)]
+# InitialUnknowns: q_d(t0) of every joint comes from the IK of x_d(t0), so every joint's reference depends on the
+# whole chain's kinematics, the tip path and the hold posture (all elements), and the PID torque on them too.
+REFERENCE_DEPENDENCIES = [*KINEMATICS, *CARTESIAN_PARAMETERS, "traj_offset", "traj_omega"]
+CARTESIAN_INITIAL_DEPENDENCIES = {
+    "q_ref": REFERENCE_DEPENDENCIES,
+    "tau": ["Kp[i]", "Kd[i]", "tau_max[i]", "q0[i]", "qd0[i]", "encoder_resolution[i]", *REFERENCE_DEPENDENCIES]}
+
+
 def cartesian_variables(tip, path: dict[str, float]) -> list[dict]:
     out = []
     for axis, value in zip(AXES, tip):
@@ -128,6 +140,9 @@ def cartesian_master_table(chain: Chain, name: str, gains: dict[str, list[float]
         if v["name"] == "traj_omega":
             v["description"] = "Fundamental angular frequency w of the tip path x_d(t)"
     table["variable"] = variables + cartesian_variables(tip, path)
+    for v in table["variable"]:
+        if v["name"] in CARTESIAN_INITIAL_DEPENDENCIES:
+            v["initial_depends_on"] = list(CARTESIAN_INITIAL_DEPENDENCIES[v["name"]])
     table["fmu"]["sources"] = list(table["fmu"]["sources"]) + CARTESIAN_SOURCES
     table["fmu"]["description"] = table["fmu"]["description"].replace(
         "tracking offset + sum a_k sin(k w t)", "tracking the inverse kinematics of a tip path c + sum a_k sin(k w t)")
