@@ -190,8 +190,8 @@ bench-hil: system-deps fmus native
 	$(PY) benchmarks/bench_hil.py
 
 # Robots from a URDF (orchestrator robot build): Panda (7 joints, fingers locked), UR5 (6), PandaCart (the Panda
-# with a Cartesian tip path, FMI 2) and the elastic-joint PandaFlex (K, J, B: robots/panda.flex.toml) of the PyPI package
-# example-robot-data, FMI 2 and 3 into fmus/dist, the Panda's, UR5's and PandaFlex's sanitizer builds (the FMU suite runs them: tests/fmu/fmus.py)
+# with a Cartesian tip path) and the elastic-joint PandaFlex (K, J, B: robots/panda.flex.toml) of the PyPI package
+# example-robot-data, FMI 2 and 3 into fmus/dist, the Panda's, UR5's, PandaCart's and PandaFlex's sanitizer builds (the FMU suite runs them: tests/fmu/fmus.py)
 # into build/asan; tables in build/robots/.
 # Scenarios scenarios/panda.toml, ur5.toml are committed (kept). build/robot/librigidchain.so: the C chain numerics
 # for ctypes (orchestrator/robot/chainlib.py: tune, pinocchio tests).
@@ -203,11 +203,12 @@ build/robots/.built: $(ROBOT_DEPS)
 	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8
 	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples ur5)" --name UR5
 	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaFlex --tip panda_link8 --flexible --flex-params robots/panda.flex.toml
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaCart --tip panda_link8 --trajectory cartesian --fmi 2
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaCart --tip panda_link8 --trajectory cartesian
 	@touch $@
 build/robots/.built-asan: $(ROBOT_DEPS)
 	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8 --dist build/asan --scenario build/robots/asan_panda.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
 	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples ur5)" --name UR5 --dist build/asan --scenario build/robots/asan_ur5.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaCart --tip panda_link8 --trajectory cartesian --dist build/asan --scenario build/robots/asan_panda_cart.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
 	@touch $@
 build/robots/.built-asan-flex: $(ROBOT_DEPS)
 	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaFlex --tip panda_link8 --flexible --flex-params robots/panda.flex.toml --dist build/asan --scenario build/robots/asan_panda_flex.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined

@@ -13,18 +13,25 @@ TABLE_FILES = sorted((ROOT / "fmus").glob("*/variables.toml")) + [p for p in GEN
 TABLES = {p.parent.name: tomllib.loads(p.read_text()) for p in TABLE_FILES}
 NOT_IN_SUITE = {p.parent.name for p in GENERATED if p.parent.parent.name not in SUITE_ROBOTS}
 # Generated robots whose sanitizer builds (build/asan, `make robots`) the AddressSanitizer tests also run and whose
-# dist archives valgrind runs, besides the suite's Panda: the UR5 (6 joints, rigid) and the elastic-joint PandaFlex
-# (flexible chain numerics, controller (17)-(24)). Valgrind runs the generated robots' FMUs with fewer cycles
-# (tests/fmu/test_sanitizers.py GENERATED_VALGRIND_CYCLES): each cycle runs the same code, and 1000 cycles took
-# 68 s for PandaFlexMasterRobot alone.
-ASAN_ROBOTS = SUITE_ROBOTS + ("UR5", "PandaFlex")
+# dist archives valgrind runs, besides the suite's Panda: the UR5 (6 joints, rigid), the elastic-joint PandaFlex
+# (flexible chain numerics, controller (17)-(24)) and PandaCart's master (the Cartesian trajectory: inverse
+# kinematics; its plant and controller are the Panda's). Valgrind runs the generated robots' FMUs with fewer cycles
+# (tests/fmu/test_sanitizers.py): each cycle runs the same code, 1000 cycles took 68 s for PandaFlexMasterRobot
+# alone, and a Cartesian master's initialization solves the IK at 501 points of one period.
+ASAN_ROBOTS = SUITE_ROBOTS + ("UR5", "PandaCart", "PandaFlex")
 VALGRIND_ROBOTS = ASAN_ROBOTS
+ONLY_ROLES = {"PandaCart": ("MasterRobot",)}
 GENERATED_NAMES = {p.parent.name for p in GENERATED}
+CARTESIAN_MASTERS = {p.parent.name for p in GENERATED if "tip_point_x" in p.read_text()}
 
 
 def _extra_archives(robots: tuple[str, ...]) -> list[tuple[str, int]]:
-    return [(p.parent.name, fmi) for p in GENERATED if p.parent.parent.name in robots
-            and p.parent.parent.name not in SUITE_ROBOTS for fmi in (2, 3)]
+    def wanted(p: pathlib.Path) -> bool:
+        robot = p.parent.parent.name
+        roles = ONLY_ROLES.get(robot)
+        return robot in robots and robot not in SUITE_ROBOTS and (roles is None or p.parent.name in
+                                                                   {robot + r for r in roles})
+    return [(p.parent.name, fmi) for p in GENERATED if wanted(p) for fmi in (2, 3)]
 
 
 ASAN_EXTRA_ARCHIVES = _extra_archives(ASAN_ROBOTS)

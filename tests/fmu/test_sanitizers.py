@@ -2,7 +2,7 @@
 
 - build/asan/fmi{2,3}/*.fmu (AddressSanitizer + UBSan builds) under build/host/fmu_host_asan, modes run,
   cycles 50 and abuse: exit 0 and no sanitizer report;
-- fmus/dist/fmi{2,3}/*.fmu under valgrind with build/host/fmu_host, cycles 1000 (generated robots: 100) and abuse:
+- fmus/dist/fmi{2,3}/*.fmu under valgrind with build/host/fmu_host, cycles 1000 (generated robots: 100, Cartesian masters 10) and abuse:
   no memory error, no definite or indirect leak;
 - the plain host's `run` outputs equal fmpy's (FMU2Slave / FMU3Slave low-level calls) bit for bit;
 - self-tests: a deliberately lost FMU state is reported by LeakSanitizer and by valgrind (so a silently
@@ -40,6 +40,7 @@ CYCLE_STEPS = 10         # steps per cycle of `cycles`
 ASAN_CYCLES = 50
 VALGRIND_CYCLES = 1000
 GENERATED_VALGRIND_CYCLES = 100   # URDF robots (fmus.VALGRIND_ROBOTS): same code every cycle, 6-10x the cost per step
+CARTESIAN_VALGRIND_CYCLES = 10    # a Cartesian master's initialization: 501 IK solves (100 cycles: 52 s)
 TIMEOUT = 900            # seconds: only there to stop a hung process, never a speed requirement
 
 SANITIZER_MARKERS = ("ERROR: AddressSanitizer", "ERROR: LeakSanitizer", "runtime error:")
@@ -61,6 +62,8 @@ VALGRIND_ARCHIVES = archives(DIST, fmus.NOT_IN_VALGRIND, fmus.VALGRIND_EXTRA_ARC
 
 
 def valgrind_cycles(name: str) -> int:
+    if name in fmus.CARTESIAN_MASTERS:
+        return CARTESIAN_VALGRIND_CYCLES
     return GENERATED_VALGRIND_CYCLES if name in fmus.GENERATED_NAMES else VALGRIND_CYCLES
 
 
