@@ -22,8 +22,8 @@ import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
 from ..errors import RobotError
-from .tables import (ROOT, _chain_variables, _joint_units, default_trajectory, master_trajectory_variables,
-                     position_bounds)
+from .tables import (_TRAJECTORY, ROOT, _chain_variables, _joint_units, declare_initial_dependencies,
+                     default_trajectory, master_trajectory_variables, position_bounds)
 from .urdf import Chain
 
 FLEX1_ROBOT = {"M", "K", "B", "m", "l", "J", "g0", "q_d_offset", "q_d_amplitude", "q_d_omega"}
@@ -101,6 +101,14 @@ def flex_default_trajectory(chain: Chain) -> dict[str, list | float]:
     return {**traj, "traj_a2": [0.0] * chain.n, "traj_a3": [0.0] * chain.n}
 
 
+# Outputs whose InitialUnknowns differ from Flex1's (1 joint): q_d of joint i (the rigid masters' harmonic
+# series); the feedback linearization (9)-(12) couples every joint through M(q), C, g, K, B, J (its true state, not
+# the encoder's); the URDF limits are only checked.
+FLEX_INITIAL_DEPENDENCIES = {"MasterRobot": {
+    "q_ref": _TRAJECTORY,
+    "tau": ["*", "!tau_ext", "!encoder_resolution", "!n_substeps", "!max_step", "!q_min", "!q_max", "!qd_max"]}}
+
+
 def flex_role_table(chain: Chain, name: str, role: str, flex: dict[str, list[float]], starts: dict[str, list],
                     step: float, mass_scale: float) -> dict:
     variables = []
@@ -109,7 +117,6 @@ def flex_role_table(chain: Chain, name: str, role: str, flex: dict[str, list[flo
         if v["name"] in FLEX1_ROBOT:
             continue
         v = dict(v)
-        v.pop("initial_depends_on", None)   # names the hand-written robot's parameters: undeclared here
         if v.get("vector"):
             if "start" in v:
                 v["start"] = list(starts.get(v["name"], [0.0] * chain.n))
@@ -128,6 +135,7 @@ def flex_role_table(chain: Chain, name: str, role: str, flex: dict[str, list[flo
                           "description": prefix + text})
     if role == "MasterRobot":
         variables += master_trajectory_variables(chain, flex_default_trajectory(chain))
+    declare_initial_dependencies(variables, FLEX1_ROBOT, FLEX_INITIAL_DEPENDENCIES.get(role, {}))
     role_text = {"MasterRobot": "Flexible-joint master under feedback linearization (9)-(12) and tracking (15) of "
                                    "offset + sum a_k sin(k w t)",
                  "SlavePlant": "Flexible-joint slave (1)-(3), torque held over the step, RK4",
