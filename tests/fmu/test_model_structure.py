@@ -153,8 +153,10 @@ def probed(probe: Probe, knowns) -> dict:
     return found
 
 
-# Besides the suite's FMUs: the generated flexible-joint family (PandaFlex, orchestrator/robot/flex.py).
-FLEX_GENERATED = sorted(p.parent.name for p in GENERATED if p.parent.parent.name == "PandaFlex")
+# Besides the suite's FMUs: the generated flexible-joint family (PandaFlex, orchestrator/robot/flex.py) and the
+# Cartesian master (PandaCart, orchestrator/robot/cartesian.py).
+FLEX_GENERATED = sorted(p.parent.name for p in GENERATED if p.parent.parent.name == "PandaFlex"
+                        or p.parent.name == "PandaCartMasterRobot")
 CASES = [(name, fmi, archive(name, fmi)) for name, fmi in ARCHIVES] + \
         [(name, "3-scalar", ROOT / "fmus" / "dist" / "fmi3-scalar" / f"{name}.fmu") for name in NAMES] + \
         [(name, fmi, archive(name, fmi)) for name in FLEX_GENERATED for fmi in (2, 3)]
