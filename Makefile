@@ -111,8 +111,8 @@ build/cross/%-aarch64: $(STAMP) tests/c/host/portable.h tests/c/host/fmu_host.c 
 # The orchestrator's native stepping loop (orchestrator/native.py loads it with ctypes).
 NATIVE_LIB := build/native/libstepper.so
 native: $(NATIVE_LIB)
-NATIVE_SRC := orchestrator/native/stepper.c orchestrator/native/can_channel.c
-$(NATIVE_LIB): $(NATIVE_SRC) orchestrator/native/can_channel.h $(STAMP)
+NATIVE_SRC := orchestrator/native/stepper.c orchestrator/native/can_channel.c orchestrator/native/can_node.c
+$(NATIVE_LIB): $(NATIVE_SRC) orchestrator/native/can_channel.h orchestrator/native/can_node.h $(STAMP)
 	@mkdir -p $(@D)
 	$(CC) -std=c99 -O2 -fPIC $(WARN) -ffp-contract=off -fvisibility=hidden -shared -I"$(FMI_HEADERS)" -o $@ $(NATIVE_SRC) -lm
 
@@ -186,7 +186,11 @@ bench: system-deps fmus native c-loop
 	$(PY) benchmarks/bench_recording.py
 
 # Real-time hil at 2 kHz (issue 13), 60 s per scenario idle and beside a CPU-bound process (not a test).
-bench-hil: system-deps fmus native
+SLEEP_FLOOR := build/bench/sleep_floor
+$(SLEEP_FLOOR): benchmarks/sleep_floor.c
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O2 $(WARN) -o $@ $<
+bench-hil: system-deps fmus native $(SLEEP_FLOOR)
 	$(PY) benchmarks/bench_hil.py
 
 # Robots from a URDF (orchestrator robot build): Panda (7 joints, fingers locked), UR5 (6), PandaCart (the Panda

@@ -9,8 +9,10 @@ same order with the same arithmetic as the Python loop, so results are bit-ident
 
 It applies to systems of FmuSlave instances whose connections are all direct, or go through CAN
 routes the native CAN channel can step (orchestrator/can/native_channel.py: one process, `virtual` bus,
-no log, no authentication; bit-identical to the python-can path). CAN routes it cannot step (hil nodes,
-real buses, a log, authentication) and their after-transfer hook keep their Python code, called back by
+no log, no authentication; bit-identical to the python-can path), or the routes of a real-time `orchestrator
+hil` node on udp_multicast (can_node.c: the bus socket, pacing; the whole run in one call). CAN routes it
+cannot step (lockstep hil nodes, real buses, a log in one process, authentication) and their after-transfer
+hook keep their Python code, called back by
 the C loop at their place in the schedule (`callback_reason`). Anything else (other channels such
 as delays, scaling; other after-transfer hooks; fake slaves; the library not built) steps in Python;
 `why_not_native` says why.
@@ -85,7 +87,8 @@ class _System(ctypes.Structure):
                 ("failure", _Failure), ("routes", ctypes.c_void_p), ("n_routes", ctypes.c_int32),
                 ("n_flags", ctypes.c_int32), ("flags", ctypes.c_void_p),
                 ("fault_columns", ctypes.POINTER(ctypes.c_int32)), ("n_fault_columns", ctypes.c_int32),
-                ("callback", ctypes.c_void_p), ("fault_values", ctypes.POINTER(ctypes.c_double))]
+                ("callback", ctypes.c_void_p), ("fault_values", ctypes.POINTER(ctypes.c_double)),
+                ("node", ctypes.c_void_p)]
 
 
 CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int32, ctypes.c_int64)
@@ -129,6 +132,15 @@ def load_library(path: Path = LIBRARY) -> ctypes.CDLL | None:
         function.argtypes = [ctypes.POINTER(_System), *extra]
     lib.stepper_reset_routes.restype = None
     lib.stepper_reset_routes.argtypes = [ctypes.POINTER(_System)]
+    from .can.native_channel import Node, Route, WireMessage      # can_node.c, also driven by the tests
+    lib.stepper_wire_pack.restype = ctypes.c_int32
+    lib.stepper_wire_pack.argtypes = [ctypes.POINTER(WireMessage), ctypes.c_double, ctypes.c_char_p, ctypes.c_int32]
+    lib.stepper_wire_unpack.restype = ctypes.c_int
+    lib.stepper_wire_unpack.argtypes = [ctypes.c_char_p, ctypes.c_int32, ctypes.POINTER(WireMessage)]
+    lib.stepper_node_route.restype = ctypes.c_int
+    lib.stepper_node_route.argtypes = [ctypes.POINTER(Node), ctypes.POINTER(Route), ctypes.c_int64, ctypes.c_double,
+                                       ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double),
+                                       ctypes.POINTER(ctypes.c_int)]
     return lib
 
 
@@ -211,12 +223,15 @@ class NativeLoop:
         operations, operation_blocks, copies = self._operations(plan["operations"])
         probes = (_Probe * max(1, len(plan["recorded"])))(*(_Probe(*p) for p in plan["recorded"]))
         n_faults = len(execution._fault_names)
-        self.rows = np.zeros((ROW_CAPACITY, len(plan["recorded"]) + n_faults))
+        # a hil node's C hot path steps the whole run in one call (no Python between its points)
+        self.row_capacity = ROW_CAPACITY if self.can is None or self.can.node is None else \
+            execution.total_steps // max(1, execution.settings.record_every) + 2
+        self.rows = np.zeros((self.row_capacity, len(plan["recorded"]) + n_faults))
         s = execution.settings
         self.system = _System(t0=s.start_time, h=s.step, total_steps=execution.total_steps,
                               record_every=max(1, s.record_every), probes=probes, n_probes=len(plan["recorded"]),
                               rows=self.rows.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
-                              row_capacity=ROW_CAPACITY, n_rows=0,
+                              row_capacity=self.row_capacity, n_rows=0,
                               instances=instances, n_instances=len(slaves), blocks=blocks,
                               n_blocks=len(blocks), operations=operations, n_operations=len(operations),
                               operation_blocks=operation_blocks, copies=copies)
@@ -225,6 +240,8 @@ class NativeLoop:
             self.system.routes, self.system.n_routes = ctypes.addressof(can.routes), can.n_routes
             self.system.flags, self.system.n_flags = ctypes.addressof(can.flags), can.n_flags
             self.system.fault_columns, self.system.n_fault_columns = can.fault_columns, can.n_fault_columns
+            if can.node is not None:
+                self.system.node = ctypes.addressof(can.node)
         elif n_faults:                            # fault columns from the Python channels (callbacks)
             columns = (ctypes.c_int32 * n_faults)(*(-1 - k for k in range(n_faults)))
             self._keep.append(columns)
@@ -235,6 +252,8 @@ class NativeLoop:
         self._keep += [blocks, instances, operations, operation_blocks, copies, probes]
         self._ref = ctypes.byref(self.system)
         lib.stepper_reset_routes(self._ref)
+        if self.can is not None and self.can.node is not None:
+            self.can.open_node()                   # a hil node: handshake last, step 0 follows shortly
 
     def _fill_block(self, block: _Block, entry: dict, io, slave, function_name) -> None:
         version, kind = entry["fmi_version"], entry["kind"]
@@ -340,7 +359,7 @@ class NativeLoop:
         while n < total:
             if progress is not None and n % progress_every == 0:
                 progress(n, total)
-            end = min(total, (n // every + ROW_CAPACITY) * every, (n // progress_every + 1) * progress_every, n + span)
+            end = min(total, (n // every + self.row_capacity) * every, (n // progress_every + 1) * progress_every, n + span)
             if can is not None:
                 can.before_call()
             failed = lib.stepper_advance(ref, n, end)

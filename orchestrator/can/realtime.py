@@ -21,6 +21,10 @@ the frames the leader (the master's node in flex1 and cft4) sends at a point hav
 the other nodes read their inputs of that point (frame latency well under one period instead of
 one period plus the transport). Frame ages are measured on the shared clock (origin = step 0).
 
+The native hot path (can_node.c, see hil.py) paces the same way in C: `handshake()` here, then the C loop
+sleeps to the same deadlines (clock_nanosleep TIMER_ABSTIME on CLOCK_MONOTONIC, the clock of
+time.monotonic()) and fills `wake`, `work` and the miss count, so `statistics()` is the same.
+
 Before step 0 `realtime_setup()` freezes and disables the garbage collector (no collection
 pause inside the loop), asks for SCHED_FIFO (priority RT_PRIORITY) and mlockall, and reports
 what was granted (summary.json, hil.nodes[].timing.realtime).
@@ -125,10 +129,16 @@ class Pacer:
 
     # ----- start
 
+    def handshake(self, bus: can.BusABC) -> None:
+        """Real-time set-up, then the handshake (the native hot path, can_node.c, sleeps until step 0 itself).
+        The set-up comes first: mlockall of a large process can take longer than START_DELAY."""
+        self.granted = realtime_setup()
+        self.origin = self._handshake(bus)
+        self.started = True
+
     def start(self, bus: can.BusABC) -> None:
         """Handshake, real-time set-up, then sleep until step 0."""
-        self.origin = self._handshake(bus)
-        self.granted = realtime_setup()
+        self.handshake(bus)
         self._sleep_until(self.origin + self.phase)
         self.wake[0] = self.clock()
         self.started = True
