@@ -604,6 +604,12 @@ def _rate_html(t: FmuTable) -> list[str]:
                    f"the default gains the sampled loop stays stable for h up to {t.stable_step_max} s "
                    f"({how}); a doStep with a larger h logs a "
                    "warning and returns Warning. The shipped scenarios use 0.5 ms.</p>")
+    elif any(v.name == "gamma1" for v in t.variables):    # a flexible controller without a measured range
+        out.append("<p>Communication step: this controller samples its inputs at the communication points. No "
+                   "stable range of h is declared for its default gains, and none is warned about: `orchestrator "
+                   "tune` has no model of the flexible loop, and for a generated robot the range has not been "
+                   "measured on its loop. Run the loop at the step you intend (the generated scenario uses its "
+                   "build step) and check that the error stays bounded.</p>")
     return out
 
 
