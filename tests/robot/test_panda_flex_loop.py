@@ -16,7 +16,10 @@ a^2 (half the amplitudes: 4.2 x smaller). Measured max |r| over 15...20 s at k0 
 controller holds q_s over a step inside M(q_s), N(q_s, q^d) of (17)-(18), (23): an O(h) error quadratic in the
 motion, which the continuous-time §7 analysis does not have; near the k0 stability limit (85.5) lambda(s) is
 less damped and amplifies it (joint 1 at k0 = 20, 30, 40, 65: 0.022, 0.019, 0.020, 0.029 rad). At 2 kHz the paper's
-k0 claim therefore holds on joints 2, 4, 6, 7 only; it is the continuous-time limit that the map describes."""
+k0 claim therefore holds on joints 2, 4, 6, 7 only. The sampling is not the whole story: at h = 0.125 ms (8 kHz,
+measured once, not a test) k0 40 -> 65 gives ratios 1.17, 0.75, 0.95, 0.75, 0.79, 0.75, 0.76, so joint 3 falls but
+joint 1 still rises (0.0101 -> 0.0118 rad); what remains is outside the per-joint map (coupling through M(q), the
+slave's 15 % mass mismatch). Issue 10 stays open on that point."""
 from __future__ import annotations
 
 import tomllib
