@@ -111,8 +111,10 @@ Status model_do_step(ModelInstance *inst, double t, double h)
         return STATUS_OK;
     }
     if (s == FLEX_OK) {
+        unsigned hold = (d->observer_held_torque ? FLEX_HOLD_TORQUE : 0u) |
+                        (d->observer_held_measurements ? FLEX_HOLD_MEASUREMENTS : 0u);
         memcpy(z, d->internal.z, sizeof z);
-        s = flex_slave_step(&c, &ws, z, d->q_m, d->q_s, d->tau, d->observer_held_torque, h, d->n_substeps, &w);
+        s = flex_slave_step(&c, &ws, z, d->q_m, d->q_s, d->tau, hold, h, d->n_substeps, &w);
     }
     if (s != FLEX_OK) {
         fmu_log_error(inst, "doStep at t = %g: the controller's model failed: %s", t, flex_status_message(s));

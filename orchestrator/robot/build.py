@@ -114,8 +114,8 @@ def _flex_tables(chain: Chain, options: BuildOptions, q0_master: list[float], q0
     for role in ROLES:
         table = flex_role_table(chain, options.name, role, flex, starts[role], options.step,
                                 options.slave_mass_scale)
-        text = readme(chain, role) + f"Flexible joints (1)-(3): K = {flex['K']}, J = {flex['J']}, B = {flex['B']} " \
-                                     f"(from {source}).\n"
+        text = (readme(chain, role, flexible=True) +
+                f"Flexible joints (1)-(3): K = {flex['K']}, J = {flex['J']}, B = {flex['B']} (from {source}).\n")
         folders[role] = write_role(options.tables / options.name, f"{options.name}{role}", table, FLEX_BINDING[role],
                                    text)
     return folders, source

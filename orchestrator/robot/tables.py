@@ -267,7 +267,7 @@ def table_toml(table: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def readme(chain: Chain, role: str) -> str:
+def readme(chain: Chain, role: str, flexible: bool = False) -> str:
     rows = "\n".join(f"  {i + 1}. {j.name}: {j.kind}, axis {tuple(round(a, 6) for a in j.axis)}, body mass "
                      f"{j.mass:.6g} kg, limits {j.lower}..{j.upper}, velocity {j.velocity}, effort {j.effort}, "
                      f"damping {j.damping}, friction {j.friction}" for i, j in enumerate(chain.joints))
@@ -275,8 +275,9 @@ def readme(chain: Chain, role: str) -> str:
     return (f"{role} of the robot '{chain.robot}' generated from {Path(chain.file).name} by `orchestrator robot "
             f"build`: serial chain {chain.base} -> {chain.tip}, {chain.n} joints (fixed joints merged).\n"
             f"{locked}{rows}\n"
-            "Same interface and equations as the hand-written Arm2 FMUs (see their README); the chain parameters "
-            "follow fmus/shared/chain_family.h and src_c/rigid/serial_chain.h.\n")
+            f"Same interface and equations as the hand-written {'Flex2' if flexible else 'Arm2'} FMUs (see their "
+            f"README); the chain parameters follow fmus/shared/{'chain_flex_family.h' if flexible else 'chain_family.h'}"
+            " and src_c/rigid/serial_chain.h.\n")
 
 
 def write_role(directory: Path, fmu_name: str, table: dict, binding: tuple[str, str], text: str) -> Path:

@@ -526,34 +526,42 @@ typedef struct {
     const FlexSlaveController *c;
     FlexWorkspace *ws;
     const double *q_m, *q_s, *tau_held;
-    int held_torque;
+    unsigned hold;
     FlexStatus *status;
 } SlaveStepContext;
 
 static void slave_rhs(const void *ctx, double t, const double *z, double *dz)
 {
     const SlaveStepContext *s = (const SlaveStepContext *)ctx;
-    double tau[FLEX_MAX_DOF];
+    int n = s->c->model.links.n, i;
+    double tau[FLEX_MAX_DOF], q_m[FLEX_MAX_DOF], q_s[FLEX_MAX_DOF];
     const double *applied = s->tau_held;
     FlexStatus st = FLEX_OK;
-    int i;
-    (void)t;
-    if (!s->held_torque) {   /* continuous-time design: tau_s of this stage; its q''^ serves (23) too */
+    for (i = 0; i < n; i++) {   /* t: time since the sample */
+        double ds = 0.0, de = 0.0;
+        if (!(s->hold & FLEX_HOLD_MEASUREMENTS)) {
+            ds = t * ZB(z, FLEX_Z_QD_HAT, n)[i];
+            de = t * ZB(z, FLEX_Z_W1, n)[i];
+        }
+        q_s[i] = s->q_s[i] + ds;
+        q_m[i] = q_s[i] - ((s->q_s[i] - s->q_m[i]) + de);
+    }
+    if (!(s->hold & FLEX_HOLD_TORQUE)) {   /* continuous-time design: tau_s of this stage; its q''^ serves (23) too */
         double qdd_hat[FLEX_MAX_DOF];
-        st = slave_torque_and_accel(s->c, s->ws, z, s->q_m, s->q_s, tau, qdd_hat);
+        st = slave_torque_and_accel(s->c, s->ws, z, q_m, q_s, tau, qdd_hat);
         applied = tau;
-        if (st == FLEX_OK) observer_derivatives(s->c, z, s->q_m, s->q_s, applied, qdd_hat, dz);
+        if (st == FLEX_OK) observer_derivatives(s->c, z, q_m, q_s, applied, qdd_hat, dz);
     } else {
-        st = flex_slave_observer_derivatives(s->c, s->ws, z, s->q_m, s->q_s, applied, dz);
+        st = flex_slave_observer_derivatives(s->c, s->ws, z, q_m, q_s, applied, dz);
     }
     if (st != FLEX_OK) {
-        for (i = 0; i < FLEX_Z_BLOCKS * s->c->model.links.n; i++) dz[i] = 0.0;
+        for (i = 0; i < FLEX_Z_BLOCKS * n; i++) dz[i] = 0.0;
         if (*s->status == FLEX_OK) *s->status = st;
     }
 }
 
 FlexStatus flex_slave_step(const FlexSlaveController *c, FlexWorkspace *ws, double *z, const double *q_m,
-                           const double *q_s, const double *tau_held, int held_torque, double h, int substeps,
+                           const double *q_s, const double *tau_held, unsigned hold, double h, int substeps,
                            Rk4Workspace *w)
 {
     FlexStatus status = FLEX_OK;
@@ -563,7 +571,7 @@ FlexStatus flex_slave_step(const FlexSlaveController *c, FlexWorkspace *ws, doub
     ctx.q_m = q_m;
     ctx.q_s = q_s;
     ctx.tau_held = tau_held;
-    ctx.held_torque = held_torque;
+    ctx.hold = hold;
     ctx.status = &status;
     rk4_integrate(slave_rhs, &ctx, 0.0, h, substeps, FLEX_Z_BLOCKS * c->model.links.n, z, w);
     return status;

@@ -140,10 +140,17 @@ FlexStatus flex_slave_torque(const FlexSlaveController *c, FlexWorkspace *ws, co
 /* (21), (23)-(24): observer derivatives with the torque tau seen by the rotor observer. */
 FlexStatus flex_slave_observer_derivatives(const FlexSlaveController *c, FlexWorkspace *ws, const double *z,
                                            const double *q_m, const double *q_s, const double *tau, double *dz);
-/* Integrates the observers over one sampling period h (measurements held). held_torque = 0: the rotor observer
- * sees tau_s recomputed from each RK4 stage (continuous-time design); held_torque != 0: it sees tau_held. */
+/* What the observers see between two samples (flags of flex_slave_step; 0 = the continuous-time design). */
+enum {
+    FLEX_HOLD_TORQUE = 1,         /* the rotor observer (24) sees tau_held, not tau_s recomputed at each stage */
+    FLEX_HOLD_MEASUREMENTS = 2    /* q_m, q_s held over the step, not extrapolated from the sample */
+};
+/* Integrates the observers over one sampling period h from the samples q_m, q_s taken at its start. Without
+ * FLEX_HOLD_MEASUREMENTS, a stage at time s into the period sees q_s + s q^d and e + s w1 (the observers' own
+ * estimates of q_s' (23) and e' (21)) instead of the samples: M(q_s), N(q_s, q^d) of (17)-(18), (23) and the
+ * output errors e~, q~ then follow the motion inside the period, as in the continuous-time design. */
 FlexStatus flex_slave_step(const FlexSlaveController *c, FlexWorkspace *ws, double *z, const double *q_m,
-                           const double *q_s, const double *tau_held, int held_torque, double h, int substeps,
+                           const double *q_s, const double *tau_held, unsigned hold, double h, int substeps,
                            Rk4Workspace *w);
 
 /* ---- tuning (§7) ---- */

@@ -125,19 +125,23 @@ void ref_flex_slave_observer_derivatives(const RefFlexSlaveController *c, const 
 typedef struct {
     const RefFlexSlaveController *c;
     double q_m, q_s, tau_held;
-    int held_torque;
+    int held_torque, held_measurements;
 } RefSlaveStepContext;
 
 static void ref_slave_rhs(const void *ctx, double t, const double *z, double *dz)
 {
     const RefSlaveStepContext *s = (const RefSlaveStepContext *)ctx;
-    double tau = s->held_torque ? s->tau_held : ref_flex_slave_torque(s->c, z, s->q_m, s->q_s);
-    (void)t;
-    ref_flex_slave_observer_derivatives(s->c, z, s->q_m, s->q_s, tau, dz);
+    double q_s = s->q_s, e = s->q_s - s->q_m, tau;
+    if (!s->held_measurements) {   /* t after the sample: q_s' ~ qd_hat (23), e' ~ w1 (21) */
+        q_s += t * z[REF_FLEX_Z_QD_HAT];
+        e += t * z[REF_FLEX_Z_W1];
+    }
+    tau = s->held_torque ? s->tau_held : ref_flex_slave_torque(s->c, z, q_s - e, q_s);
+    ref_flex_slave_observer_derivatives(s->c, z, q_s - e, q_s, tau, dz);
 }
 
 void ref_flex_slave_step(const RefFlexSlaveController *c, double z[REF_FLEX_NZ], double q_m, double q_s, double tau_held,
-                     int held_torque, double h, int substeps, Rk4Workspace *w)
+                     int held_torque, int held_measurements, double h, int substeps, Rk4Workspace *w)
 {
     RefSlaveStepContext ctx;
     ctx.c = c;
@@ -145,6 +149,7 @@ void ref_flex_slave_step(const RefFlexSlaveController *c, double z[REF_FLEX_NZ],
     ctx.q_s = q_s;
     ctx.tau_held = tau_held;
     ctx.held_torque = held_torque;
+    ctx.held_measurements = held_measurements;
     rk4_integrate(ref_slave_rhs, &ctx, 0.0, h, substeps, REF_FLEX_NZ, z, w);
 }
 

@@ -79,11 +79,12 @@ double ref_flex_slave_torque(const RefFlexSlaveController *c, const double z[REF
 void ref_flex_slave_observer_derivatives(const RefFlexSlaveController *c, const double z[REF_FLEX_NZ], double q_m,
                                      double q_s, double tau, double dz[REF_FLEX_NZ]);
 
-/* Integrates the observers over one sampling period h (measurements held). held_torque = 0: the rotor
- * observer sees tau_s recomputed from each RK4 stage (continuous-time design); held_torque != 0: it sees
- * tau_held, the torque applied to the plant over the period. */
+/* Integrates the observers over one sampling period h. held_torque = 0: the rotor observer sees tau_s
+ * recomputed from each RK4 stage (continuous-time design); held_torque != 0: it sees tau_held, the torque
+ * applied to the plant over the period. held_measurements = 0: a stage at time t after the sample sees
+ * q_s + t qd_hat and e + t w1; != 0: the samples q_m, q_s. */
 void ref_flex_slave_step(const RefFlexSlaveController *c, double z[REF_FLEX_NZ], double q_m, double q_s, double tau_held,
-                     int held_torque, double h, int substeps, Rk4Workspace *w);
+                     int held_torque, int held_measurements, double h, int substeps, Rk4Workspace *w);
 
 /* ---- Tuning (§7) ---- */
 /* Coefficients of lambda(s) of (39), highest power first: c[0] s^8 + ... + c[8]. */

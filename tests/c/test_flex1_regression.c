@@ -1,7 +1,7 @@
 /* Flex1 regression: the flex1 loop of §8 (master, slave plant, slave controller sampled at 0.5 ms, 30 s, the
  * FMUs' default parameters = robots.md) run on the n = 1 chain of src_c/flex/flexible_chain.c reproduces the
  * former 1-DOF numerics (tests/c/flex1_reference.c, kept only as this test's reference) within 1e-9,
- * for both observer designs (continuous-time and held torque). */
+ * for the four observer designs (torque recomputed or held, measurements extrapolated or held). */
 #include "flex/flexible_chain.h"
 #include "flex1_reference.c"
 #include "unit.h"
@@ -39,7 +39,7 @@ static void ref_plant_rhs(const void *ctx, double t, const double *x, double *dx
     ref_flex_plant_derivatives(c->p, x, c->tau, dx);
 }
 
-static double run_and_compare(int held_torque)
+static double run_and_compare(int held_torque, int held_measurements)
 {
     const Flex1Params mp = {0.5, 75.0, 2.0, 1.4, 1.0, 0.04, 9.81}, sp = {0.4, 100.0, 5.0, 1.0, 1.0, 0.02, 9.81};
     const RefFlexJointParams rmp = {0.5, 75.0, 2.0, 1.4, 1.0, 0.04, 9.81}, rsp = {0.4, 100.0, 5.0, 1.0, 1.0, 0.02, 9.81};
@@ -78,8 +78,9 @@ static double run_and_compare(int held_torque)
         rk4_integrate(ref_master_rhs, &rmaster, t, h, 1, 4, rxm, &w);
         rk4_integrate(plant_rhs, &pc, t, h, 1, 4, xs, &w);
         rk4_integrate(ref_plant_rhs, &rpc, t, h, 1, 4, rxs, &w);
-        flex_slave_step(&ctrl, &ws, z, &qm, &qs, &tau, held_torque, h, 1, &w);
-        ref_flex_slave_step(&rctrl, rz, rqm, rqs, rtau, held_torque, h, 1, &w);
+        flex_slave_step(&ctrl, &ws, z, &qm, &qs, &tau,
+                        (held_torque ? FLEX_HOLD_TORQUE : 0u) | (held_measurements ? FLEX_HOLD_MEASUREMENTS : 0u), h, 1, &w);
+        ref_flex_slave_step(&rctrl, rz, rqm, rqs, rtau, held_torque, held_measurements, h, 1, &w);
         for (k = 0; k < 4; k++) worst = fmax(worst, fmax(fabs(xm[k] - rxm[k]), fabs(xs[k] - rxs[k])));
         for (k = 0; k < 8; k++) worst = fmax(worst, fabs(z[k] - rz[k]));
     }
@@ -90,10 +91,13 @@ static double run_and_compare(int held_torque)
 
 int main(void)
 {
-    double continuous = run_and_compare(0), held = run_and_compare(1);
-    printf("flex1 chain vs reference: max difference %.3g (continuous-time observer), %.3g (held torque)\n",
-           continuous, held);
-    CHECK(continuous <= 1e-9);
-    CHECK(held <= 1e-9);
+    int held_torque, held_measurements;
+    for (held_torque = 0; held_torque <= 1; held_torque++)
+        for (held_measurements = 0; held_measurements <= 1; held_measurements++) {
+            double worst = run_and_compare(held_torque, held_measurements);
+            printf("flex1 chain vs reference: max difference %.3g (%s torque, %s measurements)\n", worst,
+                   held_torque ? "held" : "recomputed", held_measurements ? "held" : "extrapolated");
+            CHECK(worst <= 1e-9);
+        }
     return UNIT_DONE();
 }

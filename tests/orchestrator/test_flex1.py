@@ -72,6 +72,22 @@ def test_held_torque_variant_matches_and_is_worse(flex1, tmp_path):
     assert ratio > 10.0
 
 
+def test_held_measurements_variant_matches_and_is_further_from_the_continuous_limit(flex1, tmp_path):
+    """observer_held_measurements = true (q_m, q_s held inside the step instead of extrapolated with q^d, w1):
+    matches its own reference; the default's ultimate error is nearer the continuous-time §7 prediction
+    0.5 |E(j)| (measured excess 4.7e-5 against 8.7e-5 rad held)."""
+    _, default_summary = run(flex1, tmp_path / "default", stop_time=30.0)
+    held, held_summary = run(flex1, tmp_path / "held", ["controller.observer_held_measurements=true"],
+                             stop_time=30.0)
+    same = ref.simulate(ref.Flex1Setup(observer_held_measurements=True), 30.0, 5e-4, substeps=1)
+    errors = worst_relative(held, same, STATES + FAST)
+    assert max(errors.values()) < 1e-8, errors
+    predicted = 0.5 * abs(ref.error_transfer(ref.Flex1Setup(), 1j))
+    excess = [summary["metrics"]["joints"][0]["max_abs_error_last_half"] - predicted
+              for summary in (default_summary, held_summary)]
+    assert 0.0 < excess[0] < 0.75 * excess[1], excess
+
+
 def test_claims_bounded_error_and_corollary_10(flex1, tmp_path):
     """§8 claims. (1) Sinusoidal master: e stays bounded after the transient, with the amplitude
     of the linear error map E(s)/Q_m''''(s) (built in the reference from (20)-(21)) at w = 1:

@@ -9,8 +9,10 @@ Flex1 FMUs:
   tau_k = tau_s(z(t_k), q_m(t_k), q_s(t_k)) from (17)-(20);
 - over [t_k, t_k + h] the slave plant gets tau_k (zero-order hold) and the
   observers z = (e_hat, w1, w2, w3, q_hat, qd_hat, theta_hat, thetad_hat) are
-  integrated with the measurements held; observer (24) sees tau_s recomputed
-  from the stage's z (continuous-time design) or, optionally, the held tau_k.
+  integrated; a stage at time s after t_k sees q_s(t_k) + s qd_hat and
+  e(t_k) + s w1 (default) or, optionally, the held samples; observer (24) sees
+  tau_s recomputed from the stage's z (continuous-time design) or, optionally,
+  the held tau_k.
   Plant and observers over one interval: classical RK4 with `substeps` steps
   (plain Python floats, for speed), so `substeps` large makes it a tight reference.
 """
@@ -64,6 +66,7 @@ class Flex1Setup:
     slave_x0: tuple = (0.5, 0.0, 0.51, 0.0)
     z0: tuple = (-0.1, 0.0, 0.0, 0.0, 0.4, 0.0, 0.4, 0.0)        # e_hat, w1, w2, w3, q_hat, qd_hat, th_hat, thd_hat
     observer_held_torque: bool = False
+    observer_held_measurements: bool = False
 
 
 def desired(setup: Flex1Setup, t: float) -> tuple[float, float, float, float, float]:
@@ -105,7 +108,7 @@ def slave_torque(setup: Flex1Setup, z, q_m: float, q_s: float) -> float:
 
 
 def observer_rhs(setup: Flex1Setup, z, q_m: float, q_s: float, tau: float):
-    """(21) and (23)-(24), measurements held."""
+    """(21) and (23)-(24) at the measurements q_m, q_s given."""
     r = setup.model
     e_hat, w1, w2, w3, q_hat, qd_hat, th_hat, thd_hat = z
     e_t = (q_s - q_m) - e_hat
@@ -117,20 +120,26 @@ def observer_rhs(setup: Flex1Setup, z, q_m: float, q_s: float, tau: float):
             thd_hat + m3 * q_t, (tau - r.K * (th_hat - q_hat) - r.B * thd_hat) / r.J + m4 * q_t)
 
 
-def _interval_rhs(setup: Flex1Setup, y, q_m: float, q_s: float, tau_held: float):
-    """Slave plant (4 states) + observers (8 states) over one communication interval."""
+def _interval_rhs(setup: Flex1Setup, s: float, y, q_m: float, q_s: float, tau_held: float):
+    """Slave plant (4 states) + observers (8 states) at time s after the sample (q_m, q_s)."""
     x, z = y[:4], y[4:]
+    if not setup.observer_held_measurements:       # q_s' ~ qd_hat (23), e' ~ w1 (21)
+        e = (q_s - q_m) + s * z[1]
+        q_s = q_s + s * z[5]
+        q_m = q_s - e
     tau_obs = tau_held if setup.observer_held_torque else slave_torque(setup, z, q_m, q_s)
     return plant_rhs(setup.slave, x, tau_held) + observer_rhs(setup, z, q_m, q_s, tau_obs)
 
 
-def _rk4(f, y, h: float, n: int):
+def rk4_interval(f, y, h: float, n: int):
+    """n classical RK4 steps over [0, h] of y' = f(s, y)."""
     dt = h / n
-    for _ in range(n):
-        k1 = f(y)
-        k2 = f([a + 0.5 * dt * b for a, b in zip(y, k1)])
-        k3 = f([a + 0.5 * dt * b for a, b in zip(y, k2)])
-        k4 = f([a + dt * b for a, b in zip(y, k3)])
+    for i in range(n):
+        s = i * dt
+        k1 = f(s, y)
+        k2 = f(s + 0.5 * dt, [a + 0.5 * dt * b for a, b in zip(y, k1)])
+        k3 = f(s + 0.5 * dt, [a + 0.5 * dt * b for a, b in zip(y, k2)])
+        k4 = f(s + dt, [a + dt * b for a, b in zip(y, k3)])
         y = [a + dt / 6.0 * (b + 2.0 * c + 2.0 * d + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)]
     return y
 
@@ -162,7 +171,7 @@ def simulate(setup: Flex1Setup, stop_time: float, step: float, substeps: int = 8
         rows[k, 15] = desired(setup, times[k])[0]
         if k == count:
             break
-        y = _rk4(lambda y: _interval_rhs(setup, y, q_m, q_s, tau), x + z, step, substeps)
+        y = rk4_interval(lambda s, y: _interval_rhs(setup, s, y, q_m, q_s, tau), x + z, step, substeps)
         x, z = y[:4], y[4:]
     names = ["slave.q[1]", "slave.qd[1]", "slave.theta[1]", "slave.thetad[1]",
              "controller.e_hat[1]", "controller.w1[1]", "controller.w2[1]", "controller.w3[1]",

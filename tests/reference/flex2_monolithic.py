@@ -6,9 +6,9 @@ the motion; the feedback-linearization terms (11), (12), (10) as one lambdified 
 written out. Sampling semantics as the Flex2 FMUs (the same as tests/reference/flex1_monolithic.py):
 - master: plant + (9)-(12) + (15) evaluated continuously; scipy DOP853 (rtol 1e-11) over the whole run;
 - at t_k the slave controller reads q_m(t_k), q_s(t_k), outputs tau_k of (17)-(20);
-- over [t_k, t_k + h] the slave plant gets tau_k (held); the observers (21), (23)-(24) are integrated with the
-  measurements held, observer (24) seeing tau_s recomputed from each stage (continuous-time design);
-  classical RK4 with `substeps` steps.
+- over [t_k, t_k + h] the slave plant gets tau_k (held); the observers (21), (23)-(24) are integrated, a stage at
+  time s after t_k seeing q_s(t_k) + s qd_hat and e(t_k) + s w1, observer (24) seeing tau_s recomputed from each
+  stage (continuous-time design); classical RK4 with `substeps` steps.
 """
 from __future__ import annotations
 
@@ -19,6 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 from scipy.integrate import solve_ivp
+
+from tests.reference.flex1_monolithic import rk4_interval
 
 G0 = 9.81
 
@@ -181,17 +183,6 @@ def observer_rhs(setup: Flex2Setup, z, q_m, q_s, tau) -> list[float]:
     return out
 
 
-def _rk4(f, y, h: float, n: int):
-    dt = h / n
-    for _ in range(n):
-        k1 = f(y)
-        k2 = f([a + 0.5 * dt * b for a, b in zip(y, k1)])
-        k3 = f([a + 0.5 * dt * b for a, b in zip(y, k2)])
-        k4 = f([a + dt * b for a, b in zip(y, k3)])
-        y = [a + dt / 6.0 * (b + 2.0 * c + 2.0 * d + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)]
-    return y
-
-
 def simulate(setup: Flex2Setup, stop_time: float, step: float, substeps: int = 2) -> dict[str, np.ndarray]:
     """The whole loop; master.q, slave.q, controller.e, controller.tau at every communication point."""
     count = int(round(stop_time / step))
@@ -212,11 +203,14 @@ def simulate(setup: Flex2Setup, stop_time: float, step: float, substeps: int = 2
         if k == count:
             break
 
-        def interval(y, q_m=tuple(q_m), q_s=tuple(q_s), tau=tau):
+        def interval(s, y, q_m=tuple(q_m), q_s=tuple(q_s), tau=tau):
             xs, zs = y[:8], y[8:]
+            e = [q_s[j] - q_m[j] + s * zs[2 + j] for j in range(2)]      # e' ~ w1 (21)
+            q_s = [q_s[j] + s * zs[10 + j] for j in range(2)]            # q_s' ~ qd_hat (23)
+            q_m = [q_s[j] - e[j] for j in range(2)]
             return plant_rhs(setup.slave, xs, tau) + observer_rhs(setup, zs, q_m, q_s,
                                                                   slave_torque(setup, zs, q_m, q_s))
-        y = _rk4(interval, x + z, step, substeps)
+        y = rk4_interval(interval, x + z, step, substeps)
         x, z = y[:8], y[8:]
     names = ["master.q[1]", "master.q[2]", "slave.q[1]", "slave.q[2]", "controller.e[1]", "controller.e[2]",
              "controller.tau[1]", "controller.tau[2]"]

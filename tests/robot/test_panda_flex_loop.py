@@ -1,25 +1,26 @@
 """The generated elastic-joint Panda (scenarios/panda_flex.toml: K from the URDF, J, B of robots/panda.flex.toml,
-slave masses x 1.15, the §8 gains on every joint) synchronizes under the flexible controller (17)-(24).
+slave masses x 1.15, the §8 gains on every joint) synchronizes under the flexible controller (17)-(24), and
+doubling k0 (32.5 -> 65, the §8 value) reduces the ultimate error on every joint, as §7 predicts.
 20 s at 2 kHz (about 6 s of CPU per run). Judged on 10...20 s (the observers start off, the slowest root of
 lambda(s) is -0.26 1/s and the §8 master gains are slow): no growth (max |e| over 15...20 s <= 1.1 x over
-10...15 s) and small (max |e| over 15...20 s <= 10 % of the master's range of motion there). Measured over
-15...20 s: 0.029, 0.0075, 0.028, 0.0069, 0.012, 0.0078, 0.0093 rad (joints 1..7); the §7 prediction
-a w^4 |D(jw)/lambda(jw)| for q_m = q_d is 0.0057...0.0076 rad: joints 2, 4, 6, 7 are close to it (1.1...1.2 x),
-the joints 1, 3, 5 are 1.6...3.8 x above.
+10...15 s) and small (max |e| over 15...20 s <= 10 % of the master's range of motion there).
 
-Why joints 1 and 3 leave the linear map (test_the_excess_over_the_linear_map_is_a_sampling_effect): the excess
-r = e - lsim(-s^4 D(s)/lambda(s), q_m) (the §7 map applied to the recorded master motion) is first order in the
-communication step h, anti-correlated between joints 1 and 3 (corr -0.99: the q1 - q3 mode; the Panda's joints 1
-and 3 are nearly collinear around q2 = 0, where the default trajectory moves) and at 3 w (0.6 Hz), and grows with
-a^2 (half the amplitudes: 4.2 x smaller). Measured max |r| over 15...20 s at k0 = 40, joint 1: 0.0141, 0.0071,
-0.0036 rad for h = 0.5, 0.25, 0.125 ms (joint 3: 0.0131, 0.0066, 0.0033; joint 2: 0.0024, 0.0012, 0.0006). The
-controller holds q_s over a step inside M(q_s), N(q_s, q^d) of (17)-(18), (23): an O(h) error quadratic in the
-motion, which the continuous-time §7 analysis does not have; near the k0 stability limit (85.5) lambda(s) is
-less damped and amplifies it (joint 1 at k0 = 20, 30, 40, 65: 0.022, 0.019, 0.020, 0.029 rad). At 2 kHz the paper's
-k0 claim therefore holds on joints 2, 4, 6, 7 only. The sampling is not the whole story: at h = 0.125 ms (8 kHz,
-measured once, not a test) k0 40 -> 65 gives ratios 1.17, 0.75, 0.95, 0.75, 0.79, 0.75, 0.76, so joint 3 falls but
-joint 1 still rises (0.0101 -> 0.0118 rad); what remains is outside the per-joint map (coupling through M(q), the
-slave's 15 % mass mismatch). Issue 10 stays open on that point."""
+Measured max |e| over 15...20 s (joints 1..7), against the §7 prediction a w^4 |D(jw)/lambda(jw)| for q_m = q_d:
+  k0 = 32.5: 0.0113, 0.0096, 0.0129, 0.0085, 0.0109, 0.0109, 0.0111 rad (1.03, 1.00, 1.18, 1.03, 0.99, 1.06, 1.01 x)
+  k0 = 65:   0.0105, 0.0067, 0.0095, 0.0057, 0.0082, 0.0076, 0.0079 rad (1.37, 0.99, 1.25, 1.00, 1.07, 1.06, 1.04 x)
+  ratios 0.93, 0.69, 0.74, 0.68, 0.76, 0.70, 0.72 (predicted 0.70 on every joint; from k0 = 40: 0.99, 0.74, 0.82,
+  0.74, 0.79, 0.75, 0.77).
+
+The sampled observers (observer_held_measurements, test_held_measurements_break_the_claim_on_joints_1_and_3):
+the controller gets q_m, q_s at t_k only. Holding them over the step inside M(q_s), N(q_s, q^d) of (17)-(18),
+(23) and in e~, q~ is an O(h) model error, quadratic in the motion, which the continuous-time §7 analysis does
+not have; on the Panda it excites the q1 - q3 mode (joints 1 and 3 are nearly collinear around q2 = 0, where the
+trajectory moves; excess over the §7 map anti-correlated, corr -0.99, at 3 w) and raising k0 then made joints 1
+and 3 worse (k0 = 32.5 -> 65: 0.018 -> 0.029 and 0.018 -> 0.028 rad). The default design extrapolates the
+samples inside the step with the observers' own velocity estimates (q_s + s q^d, e + s w1): the excess over
+the §7 map on joints 1 and 3 falls 4.1 x and 4.4 x at k0 = 65 (0.024 -> 0.0058 rad). What is left on joints 1
+and 3 is still first order in h (0.0058 -> 0.0029 rad at h = 0.25 ms: the torque is held over the step, as it
+is for every sampled controller; test_the_remaining_excess_is_first_order_in_the_step)."""
 from __future__ import annotations
 
 import tomllib
@@ -36,20 +37,31 @@ JOINTS = 7
 LATE = 15.0        # ultimate = max |e| over 15...20 s (the trajectory's period is 5 s)
 
 
-LOW_K0 = 40.0
+PAPER_K0 = 65.0    # §8
+HALF_K0 = 32.5
+HELD = "controller.observer_held_measurements=true"
+
+
+def _run(tmp_path_factory, name: str, *overrides: str):
+    memory, _ = run_generated("PandaFlex", "panda_flex", tmp_path_factory.mktemp(name), list(overrides))
+    return memory
 
 
 @pytest.fixture(scope="module")
 def paper_gains_run(tmp_path_factory):
-    memory, _ = run_generated("PandaFlex", "panda_flex", tmp_path_factory.mktemp("panda_flex"))
-    return memory
+    return _run(tmp_path_factory, "panda_flex")
 
 
 @pytest.fixture(scope="module")
-def low_k0_run(tmp_path_factory):
-    memory, _ = run_generated("PandaFlex", "panda_flex", tmp_path_factory.mktemp("panda_flex_k0"),
-                              [f"controller.k0={LOW_K0!r}"])
-    return memory
+def half_k0_run(tmp_path_factory):
+    return _run(tmp_path_factory, "panda_flex_half", f"controller.k0={HALF_K0!r}")
+
+
+@pytest.fixture(scope="module")
+def held_runs(tmp_path_factory):
+    """observer_held_measurements = true at k0 = 32.5 and 65."""
+    return (_run(tmp_path_factory, "panda_flex_held_half", f"controller.k0={HALF_K0!r}", HELD),
+            _run(tmp_path_factory, "panda_flex_held", HELD))
 
 
 def linear_map_excess(memory, k0: float, joint: int) -> np.ndarray:
@@ -89,47 +101,63 @@ def test_elastic_panda_synchronizes(paper_gains_run):
         assert e[late].max() <= 0.1 * motion, (i, e[late].max(), motion)
 
 
-def test_raising_k0_reduces_the_ultimate_error_as_section_7_predicts(paper_gains_run, low_k0_run):
-    """§7: with the other gains fixed, the ultimate amplitude a w^4 |D(jw)/lambda(jw)| falls as k0 rises (inside
-    the Hurwitz range, k0 < 85.5 here); from k0 = 40 to the §8 value 65 it falls to 0.75 x on every joint (the
-    same lambda(s) for every joint, Assumption 4). The map is a per-joint approximation for n > 1: the claim is
-    checked on the joints it describes, those whose measured ultimate error at k0 = 40 is within 1.3 x of the
-    prediction (measured: joints 2, 4, 6, 7 at 1.02...1.19 x; at least four must qualify): each falls, by a
-    ratio within 0.12 of the predicted one (measured 0.82, 0.78, 0.77, 0.77). The other joints (1, 3: 1.7...1.9 x
-    the prediction, dominated by what the linear map leaves out: the mass mismatch and the coupling through
-    M(q)) must stay synchronized (finite, <= 10 % of the master's motion) but are not claimed to fall (measured
-    joint 1: 0.020 -> 0.029 rad, joint 3: 0.018 -> 0.028 rad, joint 5: 0.015 -> 0.012 rad)."""
-    low_k0, paper_k0 = LOW_K0, 65.0
+def predicted(k0: float) -> list[float]:
     amplitude, omega = master_trajectory()
-    predicted_low = flex_report(FlexGains.from_parameters({"k0": low_k0}), amplitude, omega, JOINTS)
-    predicted_paper = flex_report(FlexGains.from_parameters({"k0": paper_k0}), amplitude, omega, JOINTS)
-    assert predicted_low.hurwitz and predicted_paper.hurwitz
-    memory_low = low_k0_run
-    low, paper = ultimate(memory_low), ultimate(paper_gains_run)
-    print("PandaFlex ultimate max |e| [rad] k0=40:", [f"{x:.3g}" for x in low], "k0=65:",
-          [f"{x:.3g}" for x in paper], "predicted k0=40:", [f"{x:.3g}" for x in predicted_low.ultimate_amplitudes])
-    described = [j for j in range(JOINTS) if low[j] <= 1.3 * predicted_low.ultimate_amplitudes[j]]
-    assert len(described) >= 4, [f"{m / p:.2f}" for m, p in zip(low, predicted_low.ultimate_amplitudes)]
-    late = memory_low.time >= LATE
+    report = flex_report(FlexGains.from_parameters({"k0": k0}), amplitude, omega, JOINTS)
+    assert report.hurwitz
+    return report.ultimate_amplitudes
+
+
+def test_doubling_k0_reduces_the_ultimate_error_on_every_joint(paper_gains_run, half_k0_run):
+    """§7: with the other gains fixed, the ultimate amplitude a w^4 |D(jw)/lambda(jw)| falls as k0 rises inside
+    the Hurwitz range (k0 < 85.5 here): k0 32.5 -> 65 predicts 0.70 x on every joint (the same lambda(s) for every
+    joint, Assumption 4). Measured: it falls on every joint (ratio < 1); at k0 = 32.5 every joint is within
+    1.3 x of the prediction (measured 0.99...1.18 x); the joints within 1.15 x of it at both gains (2, 4, 5, 6, 7)
+    fall by the predicted ratio within 0.1 (measured 0.68...0.76). Joints 1 and 3 fall less (0.93, 0.74): the
+    first-order sampling excess of the module note, which grows with k0."""
+    half, paper = ultimate(half_k0_run), ultimate(paper_gains_run)
+    expected_half, expected_paper = predicted(HALF_K0), predicted(PAPER_K0)
+    print("PandaFlex ultimate max |e| [rad] k0=32.5:", [f"{x:.3g}" for x in half], "k0=65:",
+          [f"{x:.3g}" for x in paper], "ratios:", [f"{p / h:.2f}" for p, h in zip(paper, half)])
+    late = half_k0_run.time >= LATE
     for j in range(JOINTS):
-        assert np.isfinite(low[j]) and low[j] <= 0.1 * np.ptp(memory_low[f"master.q[{j + 1}]"][late]), j + 1
-    for j in described:
-        predicted_ratio = predicted_paper.ultimate_amplitudes[j] / predicted_low.ultimate_amplitudes[j]
-        measured_ratio = paper[j] / low[j]
-        assert measured_ratio < 1.0 and abs(measured_ratio - predicted_ratio) < 0.12, \
-            (j + 1, measured_ratio, predicted_ratio)
+        assert np.isfinite(half[j]) and half[j] <= 0.1 * np.ptp(half_k0_run[f"master.q[{j + 1}]"][late]), j + 1
+        assert paper[j] < half[j], (j + 1, half[j], paper[j])
+        assert half[j] <= 1.3 * expected_half[j], (j + 1, half[j] / expected_half[j])
+    close = [j for j in range(JOINTS)
+             if half[j] <= 1.15 * expected_half[j] and paper[j] <= 1.15 * expected_paper[j]]
+    assert len(close) >= 5, close
+    for j in close:
+        assert abs(paper[j] / half[j] - expected_paper[j] / expected_half[j]) < 0.1, (j + 1, paper[j] / half[j])
 
 
-def test_the_excess_over_the_linear_map_is_a_sampling_effect(low_k0_run, tmp_path):
-    """k0 = 40 at h = 0.5 ms and 0.25 ms (see the module note): the excess over the §7 map of joints 1 and 3 is
-    anti-correlated (corr < -0.9) and halves with h (ratio 0.5 +- 0.1; measured 0.50, 0.50), so it is the sampled
-    implementation's, not the paper's continuous-time map's."""
-    fine, _ = run_generated("PandaFlex", "panda_flex", tmp_path,
-                            [f"controller.k0={LOW_K0!r}", "algorithm.step=0.00025"])
-    coarse_1, coarse_3 = linear_map_excess(low_k0_run, LOW_K0, 1), linear_map_excess(low_k0_run, LOW_K0, 3)
+def test_held_measurements_break_the_claim_on_joints_1_and_3(paper_gains_run, half_k0_run, held_runs):
+    """observer_held_measurements = true (the samples held over the step inside the observers and (17)-(18)):
+    the excess over the §7 map on joints 1 and 3 is anti-correlated (the q1 - q3 mode, corr < -0.9) and at
+    least 3 x the default design's at k0 = 65 (measured 4.1, 4.4); doubling k0 then raises the error of joint 1
+    instead of reducing it (measured 0.018 -> 0.029 rad), which the default design avoids."""
+    held_half, held_paper = held_runs
+    excess_1, excess_3 = linear_map_excess(held_paper, PAPER_K0, 1), linear_map_excess(held_paper, PAPER_K0, 3)
+    assert np.corrcoef(excess_1, excess_3)[0, 1] < -0.9
+    for joint, held in ((1, excess_1), (3, excess_3)):
+        default = np.abs(linear_map_excess(paper_gains_run, PAPER_K0, joint)).max()
+        print(f"PandaFlex joint {joint}: excess over the §7 map at k0 = 65 {np.abs(held).max():.3g} rad with held "
+              f"measurements, {default:.3g} rad extrapolated")
+        assert np.abs(held).max() >= 3.0 * default, joint
+    assert ultimate(held_paper)[0] > ultimate(held_half)[0]
+    assert ultimate(paper_gains_run)[0] < ultimate(half_k0_run)[0]
+
+
+def test_the_remaining_excess_is_first_order_in_the_step(paper_gains_run, tmp_path):
+    """k0 = 65 at h = 0.5 ms and 0.25 ms (module note): what is left over the §7 map on joints 1 and 3 is
+    anti-correlated (corr < -0.9) and halves with h (ratio 0.5 +- 0.1; measured 0.50, 0.50), so it belongs to
+    the sampled implementation (the torque held over the step), not to the paper's continuous-time map."""
+    fine, _ = run_generated("PandaFlex", "panda_flex", tmp_path, ["algorithm.step=0.00025"])
+    coarse_1, coarse_3 = (linear_map_excess(paper_gains_run, PAPER_K0, 1),
+                          linear_map_excess(paper_gains_run, PAPER_K0, 3))
     assert np.corrcoef(coarse_1, coarse_3)[0, 1] < -0.9
     for joint, coarse in ((1, coarse_1), (3, coarse_3)):
-        ratio = np.abs(linear_map_excess(fine, LOW_K0, joint)).max() / np.abs(coarse).max()
+        ratio = np.abs(linear_map_excess(fine, PAPER_K0, joint)).max() / np.abs(coarse).max()
         print(f"PandaFlex joint {joint}: excess over the §7 map {np.abs(coarse).max():.3g} rad at h = 0.5 ms, "
               f"x {ratio:.2f} at 0.25 ms")
         assert abs(ratio - 0.5) < 0.1, (joint, ratio)
