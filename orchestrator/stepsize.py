@@ -12,7 +12,7 @@ velocities 0): an equilibrium of the loop when the controller's model is the pla
 The spectral radius of that Jacobian against h gives the stable range at rest. For the rigid family it is an
 independent check of tune's linear model (tests/platforms/test_stable_step.py: Arm2 3.411 ms against tune's 3.42,
 Panda 0.848 ms as tune's 0.848, documented 0.8 rounded down). For the flexible family it is not the limit in
-operation: Flex2 gives 32.5 ms at rest while its loop with the master moving diverges at 15 ms, so the flexible
+operation: Flex2 gives 89 ms at rest while its loop with the master moving diverges at 15 ms, so the flexible
 controllers' limits are measured on their loops."""
 from __future__ import annotations
 
@@ -152,14 +152,17 @@ class SlaveLoop:
                                c.fmu.getReal([s.output.valueReference for s in c.states])])
 
     def jacobian(self, h: float) -> np.ndarray:
-        """dF/dx at the start state, forward differences of 1e-6 max(1, |x_j|)."""
-        base = self.step(self.x0, h)
+        """dF/dx at the start state, central differences of 1e-6 max(1, |x_j|). Not forward differences: the
+        flexible loops' Jacobians are far from normal (PandaFlex: ||J^4000|| ~ 1e6 at 0.5 ms), so the O(eps)
+        error of a forward difference moves their eigenvalues: it gave PandaFlex a spurious radius of 1.0079
+        (growth 15.7 1/s at every h) where the central one gives exp(h * -0.262), the slowest root of lambda(s)."""
         columns = []
         for j in range(len(self.x0)):
             eps = 1e-6 * max(1.0, abs(self.x0[j]))
-            x = self.x0.copy()
-            x[j] += eps
-            columns.append((self.step(x, h) - base) / eps)
+            up, down = self.x0.copy(), self.x0.copy()
+            up[j] += eps
+            down[j] -= eps
+            columns.append((self.step(up, h) - self.step(down, h)) / (2.0 * eps))
         return np.array(columns).T
 
     def spectral_radius(self, h: float) -> float:

@@ -73,6 +73,22 @@ def test_rigid_limit_agrees_with_the_fmus_own_sampled_loop(name):
     assert limit <= crossing * 1.003 and crossing <= 1.08 * limit, (limit, crossing)
 
 
+@pytest.mark.parametrize("name", ["Flex2", "PandaFlex"])
+def test_flexible_loop_at_rest_decays_at_the_slowest_root_of_lambda(name):
+    """At rest (the master still at the slave's start) a flexible slave loop is linear in its errors: the
+    observer errors of (23)-(24) are autonomous and (with the slave's own model) decay faster (PandaFlex:
+    >= 0.39 1/s), the synchronization error follows lambda(s) of (39). So the spectral radius of the loop
+    linearized on the FMUs over h = 0.5 ms is exp(h max Re(root of lambda)) (slowest root -0.262 1/s with the
+    §8 gains), computed here from the gains alone; to 1e-9 (measured 8.9e-13 Flex2, 8.5e-11 PandaFlex)."""
+    from orchestrator.stepsize import SlaveLoop
+    from orchestrator.tuning import FlexGains, flex_lambda
+    slowest = max(np.roots(flex_lambda(FlexGains.from_parameters({}))).real)
+    with SlaveLoop(archive(f"{name}SlavePlant", 2), archive(f"{name}SlaveController", 2)) as loop:
+        assert loop.drift(SERVO) < 1e-12
+        radius = loop.spectral_radius(SERVO)
+    assert abs(radius - math.exp(SERVO * slowest)) < 1e-9, (radius, math.exp(SERVO * slowest))
+
+
 def test_generated_rigid_limit_on_the_loop(tmp_path):
     limit = _panda_table().stable_step_max
     assert 0 < limit
