@@ -21,6 +21,7 @@ import fmpy
 import numpy as np
 import pytest
 
+from ..fmpy_logger import collected_messages
 from ..fmu.fmus import ROOT, archive, fmubuild
 
 SERVO = 5e-4
@@ -102,12 +103,8 @@ def test_generated_rigid_limit_on_the_loop(tmp_path):
 
 def _log_of_run(path: str, h: float) -> str:
     """The FMU's log messages of a run of three steps of h (through fmpy's logger callback)."""
-    messages = []
-
-    def collect(*args):                 # FMI 2: (component, instance, status, category, message); FMI 3: (env,
-        message = args[-1]              # status, category, message)
-        messages.append(message.decode() if isinstance(message, bytes) else str(message))
-    fmpy.simulate_fmu(path, stop_time=3 * h, output_interval=h, logger=collect)
+    with collected_messages() as (logger, messages):
+        fmpy.simulate_fmu(path, stop_time=3 * h, output_interval=h, logger=logger)
     return "\n".join(messages)
 
 

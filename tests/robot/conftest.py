@@ -47,8 +47,7 @@ def run_generated(robot: str, scenario_name: str, out, overrides=()):
 def refused_at_initialization(fmu, start_values: dict) -> list[str]:
     """The messages an FMU logs when fmpy's simulate_fmu with these start values fails at initialization."""
     from fmpy import simulate_fmu
-    messages: list[str] = []
-    with pytest.raises(Exception, match="ExitInitializationMode"):
-        simulate_fmu(str(fmu), stop_time=0.01, step_size=0.001, start_values=start_values,
-                     logger=lambda *args: messages.append(args[-1].decode()))
+    from tests.fmpy_logger import collected_messages
+    with collected_messages() as (logger, messages), pytest.raises(Exception, match="ExitInitializationMode"):
+        simulate_fmu(str(fmu), stop_time=0.01, step_size=0.001, start_values=start_values, logger=logger)
     return messages

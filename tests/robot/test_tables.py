@@ -10,6 +10,7 @@ import pytest
 from fmpy import simulate_fmu
 
 from orchestrator.robot.build import scenario_text
+from tests.fmpy_logger import collected_messages
 from orchestrator.robot.examples import example_urdf
 from orchestrator.robot.tables import ARM2_ROBOT, ROLES
 from orchestrator.robot.urdf import load_chain
@@ -63,10 +64,8 @@ def test_committed_scenarios_are_the_generated_skeletons():
 def test_master_rejects_a_trajectory_outside_the_limits():
     path = ROOT / "fmus" / "dist" / "fmi2" / "PandaMasterRobot.fmu"
     # joint 4 in [-3.0718, -0.0698], offset -1.5708: an amplitude of 1.6 leaves the range
-    messages = []
-    with pytest.raises(Exception, match="ExitInitializationMode"):
-        simulate_fmu(str(path), stop_time=0.01, step_size=0.001, start_values={"traj_a1[4]": 1.6},
-                     logger=lambda *args: messages.append(args[-1].decode()))
+    with collected_messages() as (logger, messages), pytest.raises(Exception, match="ExitInitializationMode"):
+        simulate_fmu(str(path), stop_time=0.01, step_size=0.001, start_values={"traj_a1[4]": 1.6}, logger=logger)
     assert any("trajectory of joint 4 leaves the joint limits" in m for m in messages), messages
     ok = simulate_fmu(str(path), stop_time=0.01, step_size=0.001, start_values={"traj_a1[4]": 1.4})
     assert len(ok["time"]) > 1
