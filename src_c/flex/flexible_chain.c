@@ -375,9 +375,13 @@ void flex_trajectory(const FlexTrajectory *traj, double t, double d[5])
     for (m = 1; m < 5; m++) d[m] = 0.0;
     for (k = 1; k <= 3; k++) {
         /* d^m/dt^m a sin(w t) = a w^m (s, c, -s, -c, s)[m] */
-        double w = k * traj->omega, s = sin(w * t), c = cos(w * t), wm = a[k - 1];
-        const double phase[5] = {s, c, -s, -c, s};
-        if (a[k - 1] == 0.0) continue;
+        double w, phase[5], wm = a[k - 1];
+        if (wm == 0.0) continue;   /* no sin/cos for an absent harmonic (the master's RK4 stages call this) */
+        w = k * traj->omega;
+        phase[0] = phase[4] = sin(w * t);
+        phase[1] = cos(w * t);
+        phase[2] = -phase[0];
+        phase[3] = -phase[1];
         for (m = 0; m < 5; m++) {
             d[m] += wm * phase[m];
             wm *= w;
@@ -534,17 +538,16 @@ static void slave_rhs(const void *ctx, double t, const double *z, double *dz)
 {
     const SlaveStepContext *s = (const SlaveStepContext *)ctx;
     int n = s->c->model.links.n, i;
-    double tau[FLEX_MAX_DOF], q_m[FLEX_MAX_DOF], q_s[FLEX_MAX_DOF];
-    const double *applied = s->tau_held;
+    double tau[FLEX_MAX_DOF], q_m_moved[FLEX_MAX_DOF], q_s_moved[FLEX_MAX_DOF];
+    const double *applied = s->tau_held, *q_m = s->q_m, *q_s = s->q_s;
     FlexStatus st = FLEX_OK;
-    for (i = 0; i < n; i++) {   /* t: time since the sample */
-        double ds = 0.0, de = 0.0;
-        if (!(s->hold & FLEX_HOLD_MEASUREMENTS)) {
-            ds = t * ZB(z, FLEX_Z_QD_HAT, n)[i];
-            de = t * ZB(z, FLEX_Z_W1, n)[i];
+    if (!(s->hold & FLEX_HOLD_MEASUREMENTS)) {   /* t: time since the sample; q_s' ~ q^d (23), e' ~ w1 (21) */
+        for (i = 0; i < n; i++) {
+            q_s_moved[i] = s->q_s[i] + t * ZB(z, FLEX_Z_QD_HAT, n)[i];
+            q_m_moved[i] = q_s_moved[i] - ((s->q_s[i] - s->q_m[i]) + t * ZB(z, FLEX_Z_W1, n)[i]);
         }
-        q_s[i] = s->q_s[i] + ds;
-        q_m[i] = q_s[i] - ((s->q_s[i] - s->q_m[i]) + de);
+        q_m = q_m_moved;
+        q_s = q_s_moved;
     }
     if (!(s->hold & FLEX_HOLD_TORQUE)) {   /* continuous-time design: tau_s of this stage; its q''^ serves (23) too */
         double qdd_hat[FLEX_MAX_DOF];

@@ -131,13 +131,14 @@ typedef struct {
 static void ref_slave_rhs(const void *ctx, double t, const double *z, double *dz)
 {
     const RefSlaveStepContext *s = (const RefSlaveStepContext *)ctx;
-    double q_s = s->q_s, e = s->q_s - s->q_m, tau;
+    double q_m = s->q_m, q_s = s->q_s, tau;
     if (!s->held_measurements) {   /* t after the sample: q_s' ~ qd_hat (23), e' ~ w1 (21) */
+        double e = (s->q_s - s->q_m) + t * z[REF_FLEX_Z_W1];
         q_s += t * z[REF_FLEX_Z_QD_HAT];
-        e += t * z[REF_FLEX_Z_W1];
+        q_m = q_s - e;
     }
-    tau = s->held_torque ? s->tau_held : ref_flex_slave_torque(s->c, z, q_s - e, q_s);
-    ref_flex_slave_observer_derivatives(s->c, z, q_s - e, q_s, tau, dz);
+    tau = s->held_torque ? s->tau_held : ref_flex_slave_torque(s->c, z, q_m, q_s);
+    ref_flex_slave_observer_derivatives(s->c, z, q_m, q_s, tau, dz);
 }
 
 void ref_flex_slave_step(const RefFlexSlaveController *c, double z[REF_FLEX_NZ], double q_m, double q_s, double tau_held,
