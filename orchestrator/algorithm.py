@@ -19,9 +19,11 @@ Multi-rate: an instance with step_multiple k is read and written only when due,
 from __future__ import annotations
 
 import heapq
+import math
 from dataclasses import dataclass
 
 from .errors import ValidationError
+from .fmu import block_layout
 from .system import Problem, SystemStructure, split_reference
 
 GAUSS_SEIDEL, JACOBI = "gauss-seidel", "jacobi"
@@ -154,7 +156,6 @@ def native_plan(schedule: Schedule, system: SystemStructure) -> dict:
     index; a copy is [source block, source offset, destination block, destination offset]
     with offsets into the blocks' value arrays.
     """
-    from .fmu import block_layout
     blocks = []
     for plan in schedule.blocks:
         description = system.instances[schedule.instances[plan.instance]].description
@@ -224,7 +225,6 @@ MAX_STEPS = 1_000_000_000   # communication steps of one run (documented in READ
 def steps_between(start: float, stop: float, step: float, where: str = "algorithm") -> int:
     """Number of communication steps; the span must be a whole number of steps (1e-9 relative),
     at most MAX_STEPS."""
-    import math
     ratio = (stop - start) / step if step > 0 else math.inf
     if not math.isfinite(ratio) or ratio > MAX_STEPS + 0.5:
         raise ValidationError([Problem(where, f"stop_time - start_time = {stop - start:g} s is more than "

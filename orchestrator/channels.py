@@ -3,10 +3,17 @@
 A channel replaces the direct copies of some connections.  At every communication
 point the algorithm reads the channel's source outputs, calls `send`, then
 `receive`, and writes what `receive` returned into the destination inputs.
+
+Plug-ins (the CAN adapter, `orchestrator.can`) register the hook of their scenario section here and are
+found by name (`find_section_hook("can")` imports `orchestrator.can`, which registers itself), so the core
+never imports them. A channel the native stepping loop can step (orchestrator/native.py) also has
+`native_support()` (None, or why not) and `native_channels(execution, slot)`: the C structs that step it
+and every other channel of the system.
 """
 from __future__ import annotations
 
 import abc
+import importlib
 from collections import deque
 from dataclasses import dataclass
 from typing import Callable, Sequence
@@ -112,12 +119,39 @@ class SectionChannels:
 # resolved -- and returns a list of channels or a SectionChannels.
 ChannelHook = Callable[[dict, object, object], "list[Channel] | SectionChannels"]
 _SECTION_HOOKS: dict[str, ChannelHook] = {}
+# A section of a fleet scenario (one master, N slaves) is rewritten per slave by its plug-in's
+# replicate(table, slaves, replicated instance names, file) -> table; without one it cannot be replicated.
+SectionReplicator = Callable[[dict, int, set, str], dict]
+_SECTION_REPLICATORS: dict[str, SectionReplicator] = {}
 
 
-def register_section_hook(section: str, hook: ChannelHook) -> None:
-    """Let a plug-in turn a top-level scenario table (e.g. [can]) into channels."""
+def register_section_hook(section: str, hook: ChannelHook, replicate: SectionReplicator | None = None) -> None:
+    """Let a plug-in turn a top-level scenario table (e.g. [can]) into channels (and rewrite it for a fleet)."""
     _SECTION_HOOKS[section] = hook
+    if replicate is not None:
+        _SECTION_REPLICATORS[section] = replicate
 
 
 def section_hook(section: str) -> ChannelHook | None:
     return _SECTION_HOOKS.get(section)
+
+
+def find_section_hook(section: str) -> ChannelHook | None:
+    """The hook of a section; if none is registered, `orchestrator.<section>` is imported first (a plug-in
+    registers itself on import). None when no plug-in handles the section."""
+    hook = section_hook(section)
+    if hook is None:
+        module = f"orchestrator.{section}"
+        try:
+            importlib.import_module(module)
+        except ModuleNotFoundError as e:
+            if e.name != module:
+                raise
+        hook = section_hook(section)
+    return hook
+
+
+def section_replicator(section: str) -> SectionReplicator | None:
+    """How the plug-in of a section rewrites it for a fleet, None if it cannot (or no plug-in handles it)."""
+    find_section_hook(section)
+    return _SECTION_REPLICATORS.get(section)

@@ -6,7 +6,13 @@ import os
 import sys
 from pathlib import Path
 
-from .errors import OrchestratorError
+from . import __version__
+from .errors import OrchestratorError, OutputError, RobotError, ValidationError
+from .resources import (ResourceError, copy_fmus, data_root, find_fmu, find_scenario, fmu_files, fmus_dir, is_installed,
+                        native_library_path, scenario_names)
+
+# Each command imports the modules it runs when it runs (the top layer: nothing imports cli): `orchestrator
+# --help`, `info` or `fmus` do not load numpy, fmpy, dask, python-can or the robot builder.
 
 DEBUG_HINT = "run again with --debug (or ORCHESTRATOR_DEBUG=1) for the Python traceback"
 INTERNAL_ERROR_EXIT = 70
@@ -218,7 +224,6 @@ def _command_run(args) -> int:
 
 
 def _command_validate(args) -> int:
-    from .errors import ValidationError
     from .execution import prepare
     scenario = load_with_options(args)
     try:
@@ -335,7 +340,6 @@ def _command_export(args) -> int:
     try:
         path = export_ssp(scenario, args.output)
     except OSError as e:
-        from .errors import OutputError
         from .outputs import os_error_reason
         raise OutputError(f"{args.output}: cannot write the SSP archive: {os_error_reason(e)}") from None
     print(f"SSP archive: {path}")
@@ -349,7 +353,6 @@ def _platforms(texts: list[str], urdf) -> tuple[tuple[str, str], ...]:
     for text in texts:
         platform, _, cc = text.partition("=")
         if platform not in known or not cc:
-            from .errors import RobotError
             raise RobotError(str(urdf), f"--platform '{text}': expected TUPLE=COMPILER with TUPLE one of {', '.join(known)}")
         out.append((platform, cc))
     return tuple(out)
@@ -382,7 +385,6 @@ def _command_robot(args) -> int:
 # --version, `fmus`, `info` without an FMU, names of shipped scenarios and FMUs (orchestrator/resources.py).
 
 def _add_package_commands(parser: argparse.ArgumentParser, commands, info: argparse.ArgumentParser) -> None:
-    from . import __version__
     parser.add_argument("--version", action="version", version=f"orchestrator (robosync) {__version__}")
     info.add_argument("fmu", type=Path, nargs="?",
                       help="an .fmu file, or a built FMU's name (Flex1SlaveController, fmi3/Flex1SlaveController)")
@@ -394,7 +396,6 @@ def _add_package_commands(parser: argparse.ArgumentParser, commands, info: argpa
 
 def _resolve_names(args) -> None:
     """A shipped scenario's or FMU's name in place of a path (`orchestrator run flex1`)."""
-    from .resources import find_fmu, find_scenario
     if getattr(args, "scenario", None) is not None:
         args.scenario = find_scenario(args.scenario)
     if getattr(args, "fmu", None) is not None:
@@ -402,7 +403,6 @@ def _resolve_names(args) -> None:
 
 
 def _command_fmus(args) -> int:
-    from .resources import ResourceError, copy_fmus, fmu_files, fmus_dir
     versions = tuple(f"fmi{v}" for v in (args.versions or ("2", "3", "3-scalar")))
     files = copy_fmus(args.out, versions) if args.out is not None else \
         [f for f in fmu_files() if f.parent.name in versions]
@@ -414,8 +414,6 @@ def _command_fmus(args) -> int:
 
 
 def _command_installation(args) -> int:
-    from . import __version__
-    from .resources import data_root, fmu_files, is_installed, native_library_path, scenario_names
     native = native_library_path()
     print(f"robosync {__version__} ({'installed package' if is_installed() else 'repository'}: {data_root()})")
     print(f"scenarios: {', '.join(scenario_names()) or '(none)'}")

@@ -8,6 +8,7 @@ initialization mode, inputs set in dependency order, exit), then steps.
 from __future__ import annotations
 
 import ctypes
+import difflib
 import time as wallclock
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,11 +18,16 @@ import numpy as np
 
 from .algorithm import CHANNEL, GAUSS_SEIDEL, WRITE, Schedule, compile_schedule, steps_between
 from .channels import Channel
-from .errors import ChannelError, InterruptedRun, OrchestratorError, ValidationError
-from .fmu import STEP_TERMINATED
+from .errors import ChannelError, InterruptedRun, OrchestratorError, ScenarioError, ValidationError
+from .fmu import CLOCK, LOG_NAME, STEP_TERMINATED, FmuMessages, FmuSlave
+from .metrics import _group_signals, compute_metrics, joint_index, metric_groups, metric_signals, worst_over_slaves
 from .native import native_loop
-from .recorder import Observer
-from .system import Problem, SystemStructure
+from .outputs import ResultsDirectory
+from .plots import write_plots
+from .recorder import SUMMARY_NAME, BinaryRecorder, CsvRecorder, MemoryRecorder, Observer, write_json_atomically
+from .scenario import _blame, apply_overrides, blame_problems, build_system, expand_reference, override_origin
+from .summary import build_summary
+from .system import Problem, SystemStructure, validate
 
 __all__ = ["run_scenario", "prepare", "load_slaves", "RunResult", "RunSettings", "Execution", "default_recorded"]
 
@@ -52,7 +58,6 @@ class RunResult:
 
 def default_recorded(system: SystemStructure) -> list[str]:
     """Every output of every instance (but clocks), in instance order."""
-    from .fmu import CLOCK
     return [f"{inst.name}.{v.name}" for inst in system.instances.values()
             for v in inst.description.with_causality("output") if v.kind != CLOCK]
 
@@ -335,10 +340,6 @@ def _numpy_view(values) -> np.ndarray:
 
 def prepare(scenario, overrides: list[str] = ()):
     """Scenario -> (system, recorded names, settings); raises on any problem found before running."""
-    from .metrics import metric_signals
-    from .errors import ScenarioError
-    from .scenario import _blame, apply_overrides, blame_problems, build_system, expand_reference, override_origin
-    from .system import validate
     apply_overrides(scenario, list(overrides))
     try:
         system, problems = build_system(scenario)
@@ -398,7 +399,6 @@ def _float_recorded(var, system: SystemStructure, reference: str) -> bool:
 
 
 def _close_reference(system: SystemStructure, reference: str) -> str:
-    import difflib
     names = [f"{i.name}.{n}" for i in system.instances.values()
              for n in [*i.description.variables, *i.description.array_names]]
     close = difflib.get_close_matches(reference, names, n=1)
@@ -448,7 +448,6 @@ class StreamingMetrics(Observer):
             self.count_last += len(last)
 
     def joint_metrics(self, signals: dict[str, list[str]]) -> list[dict]:
-        from .metrics import joint_index
         index = {name: i for i, name in enumerate(self.signals)}
         whole = np.where(self.nan_seen, np.nan, self.max_abs)
         last = np.where(self.nan_seen_last, np.nan, self.max_abs_last)
@@ -465,7 +464,6 @@ class StreamingMetrics(Observer):
 
 def _streaming_metrics(scenario, system, settings: RunSettings, recorded: list[str]):
     """A StreamingMetrics for the metric signals of the scenario (None if it has none)."""
-    from .metrics import metric_signals
     signals, _ = metric_signals(scenario, system)
     names = [n for role in ("error", "torque") for n in signals.get(role, []) if n in recorded]
     if not names:
@@ -477,7 +475,6 @@ def _streaming_metrics(scenario, system, settings: RunSettings, recorded: list[s
 
 def _metrics_of(scenario, system, memory, streaming, result) -> dict:
     """compute_metrics on the memory copy; for a decimated completed run the exact streamed values."""
-    from .metrics import _group_signals, compute_metrics, metric_groups, worst_over_slaves
     if not memory.decimated or streaming is None or not result.completed or result.terminated:
         metrics = compute_metrics(scenario, system, memory)
         if memory.decimated:
@@ -494,7 +491,6 @@ def _metrics_of(scenario, system, memory, streaming, result) -> dict:
 
 def load_slaves(system: SystemStructure, log=None) -> dict:
     """One FmuSlave per instance; `log` (fmu.FmuMessages) receives their log messages."""
-    from .fmu import FmuSlave
     slaves = {}
     try:
         for name, inst in system.instances.items():
@@ -520,10 +516,6 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
     (also one failing before the first step) still writes summary.json (status "failed", where it
     stopped) and results.partial.csv, then returns with result.completed False.
     """
-    from .fmu import LOG_NAME, FmuMessages
-    from .outputs import ResultsDirectory
-    from .recorder import BinaryRecorder, CsvRecorder, MemoryRecorder, SUMMARY_NAME, write_json_atomically
-    from .summary import build_summary
     system, recorded, settings = prepare(scenario, overrides)
     settings.native = native
     directory = Path(output_dir) if output_dir is not None else scenario.results_dir
@@ -549,7 +541,6 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
             summary["results_files"] = [b.path.name for b in binary if b.path is not None]
         summary["fmu_messages"] = messages.summary()
         if result.completed and (scenario.write_plots if plots is None else plots):
-            from .plots import write_plots
             summary["plots"] = [p.name for p in write_plots(scenario, memory, staging)]
         summary["files"] = sorted({p.name for p in staging.iterdir()} | {SUMMARY_NAME})
         write_json_atomically(staging / SUMMARY_NAME, summary)

@@ -14,7 +14,8 @@ becomes `x1` ... `xN`, each with the parameters of `x`. Connections:
 - from a non-replicated instance to a replicated one: fanned out to every copy (master.q -> controller1..N.q_m);
 - from a replicated instance to a non-replicated one: an error (one input cannot have N drivers).
 Channels are replicated the same way (one channel object per copy, so a delay line per slave).
-A `[can]` section's routes are written out per slave (orchestrator/can/fleet_routes.py: the master's
+A `[can]` section's routes are written out per slave (by the replicator the CAN adapter registers with its
+section hook, orchestrator/can/fleet_routes.py: the master's
 frame broadcast once to every controller, per-slave routes with frame id = base + id_stride * (k - 1)).
 Recording variables and plot signals naming a replicated instance expand to every copy (the
 estimation-error figure shows the first slave only); the metrics
@@ -31,6 +32,7 @@ import copy
 import dataclasses
 from collections.abc import Iterable
 
+from .channels import section_replicator
 from .errors import ScenarioError
 
 DEFAULT_REPLICATED = ("slave", "controller")
@@ -132,10 +134,8 @@ def expand_fleet(scenario) -> None:
     _replicate_instances(scenario, fleet)
     scenario.connections = _replicate_connections(scenario.connections, fleet)
     scenario.channels = _replicate_channels(scenario.channels, fleet)
-    if "can" in scenario.extra_sections:
-        from .can.fleet_routes import expand_can_section
-        scenario.extra_sections["can"] = expand_can_section(scenario.extra_sections["can"], fleet.slaves,
-                                                            set(fleet.replicate), file)
+    for section, table in list(scenario.extra_sections.items()):    # [can]: orchestrator/can/fleet_routes.py
+        scenario.extra_sections[section] = section_replicator(section)(table, fleet.slaves, set(fleet.replicate), file)
     if scenario.record is not None:
         scenario.record = expand_references(scenario.record, fleet)
     scenario.plot_positions = expand_references(scenario.plot_positions, fleet)
@@ -156,7 +156,7 @@ def _check_replicable(scenario, fleet: FleetSpec, file: str) -> None:
             if replica_name(name, k) in taken:
                 raise ScenarioError(file, f"instances.{replica_name(name, k)}",
                                     f"clashes with replica {k} of '{name}' (fleet.slaves = {fleet.slaves})")
-    other_sections = sorted(set(scenario.extra_sections) - {"can"})   # [can] is expanded per slave
+    other_sections = sorted(s for s in scenario.extra_sections if section_replicator(s) is None)   # [can] has one
     if other_sections:
         section = other_sections[0]
         raise ScenarioError(file, section, f"a [{section}] section cannot be replicated for a fleet "

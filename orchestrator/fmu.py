@@ -4,11 +4,17 @@ Two layers, as in fmpy: fmpy's FMU2Slave/FMU3Slave hold the ctypes signatures
 (declared once, by fmpy); `FmuSlave` on top gives get/set by scalar name
 (FMI 3 arrays flattened to `q[1]`-style names) and precomputed `IoBlock`s
 for the stepping loop: one raw C call per block, no per-step allocation.
+
+fmpy is imported in the functions that use it (~0.6 s: `orchestrator --help` and the modules that only need
+the names below do not pay it).
 """
 from __future__ import annotations
 
 import ctypes
 import itertools
+import re
+import sys
+import tempfile
 import threading
 import zipfile
 from collections import deque
@@ -18,6 +24,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from . import archive
+from ._clib import fmi2_formatting_logger, forget_logger
 from .errors import FmuCallError, FmuError
 
 REAL, INT, BOOL, STRING = "real", "int", "bool", "string"        # FMI 2 Real/Integer/Boolean/String, FMI 3 same
@@ -66,7 +73,6 @@ class FmuMessages:
             self._file = None
 
     def emit(self, instance: str, status: int, category: str, text: str) -> None:
-        import sys
         level = LEVELS.get(status, f"status {status}")
         per_instance = self.counts.setdefault(instance, {})
         per_instance[level] = per_instance.get(level, 0) + 1
@@ -222,7 +228,6 @@ def _feedthrough(md, variables: dict[str, Variable], names_of: dict[str, list[st
 
 def _indexed_groups(variables: dict[str, Variable]) -> dict[str, tuple[str, ...]]:
     """FMI 2 vectors: 'q[1]', 'q[2]' ... grouped under 'q', in index order."""
-    import re
     groups: dict[str, list[tuple[int, str]]] = {}
     for name in variables:
         match = re.fullmatch(r"(.+)\[(\d+)\]", name)
@@ -233,7 +238,6 @@ def _indexed_groups(variables: dict[str, Variable]) -> dict[str, tuple[str, ...]
 
 def _read_confined(path: Path):
     """fmpy's ModelDescription of an FMU archive, read within the limits of orchestrator/archive.py."""
-    import tempfile
     import fmpy
     where = f"FMU file '{path}'"
     try:
@@ -391,7 +395,6 @@ class FmuSlave:
         logging_on = self.log is not None and self.log.wants_info
         try:
             if self.description.fmi_version == 2:
-                from .native import fmi2_formatting_logger
                 callbacks = fmi2.fmi2CallbackFunctions()
                 self._log_environment = next(_ENVIRONMENTS)
                 proxy = fmi2_formatting_logger(self._log_environment, self._log)   # printf arguments formatted
@@ -443,7 +446,6 @@ class FmuSlave:
             self._instantiated = False
             self.fmu.freeInstance()
         if getattr(self, "_log_environment", None):
-            from .native import forget_logger
             forget_logger(self._log_environment)
         if self._unzip_dir:
             _UNPACKED.release(self.description.path)
@@ -504,7 +506,7 @@ class FmuSlave:
                     if element.start is not None:
                         values[base[vr] + element.index] = element.start
         vr_array = (ctypes.c_uint * len(vrs))(*vrs)
-        function = _function_name(kind, version, "Set" if for_input else "Get")
+        function = function_name(kind, version, "Set" if for_input else "Get")
         raw = getattr(self.fmu.dll, function)
         component = self.fmu.component
         nvr = len(vrs)
@@ -617,7 +619,7 @@ def _ctype(kind: str, version: int):
     return ctypes.c_int if version == 2 else ctypes.c_bool
 
 
-def _function_name(kind: str, version: int, verb: str) -> str:
+def function_name(kind: str, version: int, verb: str) -> str:
     names = {2: {REAL: "Real", INT: "Integer", ENUM: "Integer", BOOL: "Boolean", STRING: "String"},
              3: {REAL: "Float64", FLOAT32: "Float32", INT8: "Int8", UINT8: "UInt8", INT16: "Int16",
                  UINT16: "UInt16", INT: "Int32", UINT32: "UInt32", INT64: "Int64", UINT64: "UInt64",

@@ -6,6 +6,7 @@ import re
 import numpy as np
 
 from .fleet import metric_groups
+from .scenario import expand_reference
 from .system import Problem
 
 
@@ -26,7 +27,6 @@ def metric_signals(scenario, system) -> tuple[dict[str, list[str]], list[Problem
 
 
 def _group_signals(scenario, system, error: str, torque: str) -> tuple[dict[str, list[str]], list[Problem]]:
-    from .scenario import expand_reference
     signals, problems = {}, []
     for role, reference in (("error", error), ("torque", torque)):
         names = expand_reference(system, reference)

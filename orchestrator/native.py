@@ -16,132 +16,29 @@ hook keep their Python code, called back by
 the C loop at their place in the schedule (`callback_reason`). Anything else (other channels such
 as delays, scaling; other after-transfer hooks; fake slaves; the library not built) steps in Python;
 `why_not_native` says why.
+
+Execution layer: the library itself (loading, its structures, the layout check) is orchestrator/_clib.py; the C
+structs of CAN routes come from the channels' own `native_channels(execution, slot)` (orchestrator/channels.py),
+so the stepping path imports nothing of a plug-in.
 """
 from __future__ import annotations
 
 import ctypes
-import sys
-from functools import lru_cache
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from .errors import OrchestratorError
-from .resources import data_root, native_library_path
+from ._clib import (CALLBACK, FAILED_CALLBACK, FAILED_CHANNEL, FAILED_STEP, FAILED_TRANSFER, KINDS, LIBRARY,
+                    OPERATION_CALLBACK, OPERATION_TRANSFER, Block, Copy, Instance, NativeError, Operation, Probe,
+                    System, load_library)
+from .algorithm import native_plan
+from .errors import ChannelError
+from .fmu import STEP_TERMINATED, FmuSlave, function_name
 
-ROOT = data_root()                    # the repository, or the installed package's data (resources.py)
-LIBRARY = native_library_path()
-KINDS = {"real": 0, "int": 1, "bool": 2}
-FAILED_TRANSFER, FAILED_STEP, FAILED_CHANNEL = 1, 2, 3
-OPERATION_TRANSFER = 0
+__all__ = ["NativeLoop", "native_loop", "why_not_native", "callback_reason", "load_library", "LIBRARY", "NativeError"]
 
-
-class NativeError(OrchestratorError):
-    """The native stepping library does not match this orchestrator (rebuild it with `make native`)."""
-
-
-# ---------------------------------------------------------------- C structures (stepper.c)
-
-class _Block(ctypes.Structure):
-    _fields_ = [("fmi_version", ctypes.c_int32), ("kind", ctypes.c_int32), ("is_input", ctypes.c_int32),
-                ("instance", ctypes.c_int32), ("component", ctypes.c_void_p), ("function", ctypes.c_void_p),
-                ("vrs", ctypes.POINTER(ctypes.c_uint32)), ("n_vrs", ctypes.c_size_t),
-                ("values", ctypes.c_void_p), ("n_values", ctypes.c_size_t)]
-
-
-class _Copy(ctypes.Structure):
-    _fields_ = [("source_block", ctypes.c_int32), ("source_offset", ctypes.c_int32),
-                ("destination_block", ctypes.c_int32), ("destination_offset", ctypes.c_int32)]
-
-
-class _Operation(ctypes.Structure):
-    _fields_ = [("instance", ctypes.c_int32), ("every", ctypes.c_int32), ("first_block", ctypes.c_int32),
-                ("n_blocks", ctypes.c_int32), ("first_copy", ctypes.c_int32), ("n_copies", ctypes.c_int32),
-                ("kind", ctypes.c_int32), ("channel", ctypes.c_int32)]
-
-
-class _Instance(ctypes.Structure):
-    _fields_ = [("fmi_version", ctypes.c_int32), ("step_multiple", ctypes.c_int32),
-                ("component", ctypes.c_void_p), ("do_step", ctypes.c_void_p)]
-
-
-class _Failure(ctypes.Structure):
-    _fields_ = [("step", ctypes.c_int64), ("where", ctypes.c_int32), ("status", ctypes.c_int32),
-                ("instance", ctypes.c_int32), ("block", ctypes.c_int32), ("terminated", ctypes.c_int32)]
-
-
-class _Probe(ctypes.Structure):
-    _fields_ = [("block", ctypes.c_int32), ("offset", ctypes.c_int32)]
-
-
-class _System(ctypes.Structure):
-    _fields_ = [("t0", ctypes.c_double), ("h", ctypes.c_double), ("total_steps", ctypes.c_int64),
-                ("record_every", ctypes.c_int64), ("probes", ctypes.POINTER(_Probe)), ("n_probes", ctypes.c_int32),
-                ("rows", ctypes.POINTER(ctypes.c_double)), ("row_capacity", ctypes.c_int64),
-                ("n_rows", ctypes.c_int64),
-                ("instances", ctypes.POINTER(_Instance)), ("n_instances", ctypes.c_int32),
-                ("blocks", ctypes.POINTER(_Block)), ("n_blocks", ctypes.c_int32),
-                ("operations", ctypes.POINTER(_Operation)), ("n_operations", ctypes.c_int32),
-                ("operation_blocks", ctypes.POINTER(ctypes.c_int32)), ("copies", ctypes.POINTER(_Copy)),
-                ("failure", _Failure), ("routes", ctypes.c_void_p), ("n_routes", ctypes.c_int32),
-                ("n_flags", ctypes.c_int32), ("flags", ctypes.c_void_p),
-                ("fault_columns", ctypes.POINTER(ctypes.c_int32)), ("n_fault_columns", ctypes.c_int32),
-                ("callback", ctypes.c_void_p), ("fault_values", ctypes.POINTER(ctypes.c_double)),
-                ("node", ctypes.c_void_p)]
-
-
-CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int32, ctypes.c_int64)
-OPERATION_CALLBACK = 3
-FAILED_CALLBACK = 4
 CALLBACK_ROWS = 16        # rows per call when Python callbacks run (hil nodes: short pauses between points)
-
-
-_STRUCTS = (_System, _Instance, _Block, _Operation, _Copy, _Probe, _Failure)
-
-
-def _can_structs() -> tuple:
-    from .can.native_channel import STRUCTS
-    return STRUCTS
 ROW_CAPACITY = 512        # rows handed to the observers per call (bounds the time between two returns)
-
-
-# ---------------------------------------------------------------- the library
-
-@lru_cache(maxsize=1)
-def load_library(path: Path = LIBRARY) -> ctypes.CDLL | None:
-    """The stepping library, or None (with a one-line notice on stderr) if it is not built."""
-    if not path.is_file():
-        sys.stderr.write(f"orchestrator: note: {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path} "
-                         f"not built (`make native`): stepping in Python\n")
-        return None
-    try:
-        lib = ctypes.CDLL(str(path))
-    except OSError as e:
-        raise NativeError(f"cannot load the native stepping library {path}: {e}") from e
-    lib.stepper_struct_size.restype = ctypes.c_size_t
-    lib.stepper_struct_size.argtypes = [ctypes.c_int32]
-    for which, struct in [*enumerate(_STRUCTS), *enumerate(_can_structs(), start=len(_STRUCTS))]:
-        if lib.stepper_struct_size(which) != ctypes.sizeof(struct):
-            raise NativeError(f"{path}: {struct.__name__} is {lib.stepper_struct_size(which)} bytes in C, "
-                              f"{ctypes.sizeof(struct)} in Python: rebuild it with `make native`")
-    for name, extra in (("stepper_transfer", [ctypes.c_int64]),
-                        ("stepper_advance", [ctypes.c_int64, ctypes.c_int64])):
-        function = getattr(lib, name)
-        function.restype = ctypes.c_int
-        function.argtypes = [ctypes.POINTER(_System), *extra]
-    lib.stepper_reset_routes.restype = None
-    lib.stepper_reset_routes.argtypes = [ctypes.POINTER(_System)]
-    from .can.native_channel import Node, Route, WireMessage      # can_node.c, also driven by the tests
-    lib.stepper_wire_pack.restype = ctypes.c_int32
-    lib.stepper_wire_pack.argtypes = [ctypes.POINTER(WireMessage), ctypes.c_double, ctypes.c_char_p, ctypes.c_int32]
-    lib.stepper_wire_unpack.restype = ctypes.c_int
-    lib.stepper_wire_unpack.argtypes = [ctypes.c_char_p, ctypes.c_int32, ctypes.POINTER(WireMessage)]
-    lib.stepper_node_route.restype = ctypes.c_int
-    lib.stepper_node_route.argtypes = [ctypes.POINTER(Node), ctypes.POINTER(Route), ctypes.c_int64, ctypes.c_double,
-                                       ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double),
-                                       ctypes.POINTER(ctypes.c_int)]
-    return lib
 
 
 def callback_reason(execution) -> str | None:
@@ -156,7 +53,6 @@ def callback_reason(execution) -> str | None:
 
 def why_not_native(execution) -> str | None:
     """None if `execution` can step natively, else the reason it steps in Python."""
-    from .fmu import FmuSlave
     if not getattr(execution.settings, "native", True):
         return "turned off"
     for channel in execution.system.channels:
@@ -195,17 +91,15 @@ class NativeLoop:
     """The C stepping loop of one Execution, after its runtime (IoBlocks) is built."""
 
     def __init__(self, lib: ctypes.CDLL, execution):
-        from .algorithm import native_plan
-        from .fmu import _function_name
         self.lib, self.execution = lib, execution
         self.position = 0
         plan = native_plan(execution.schedule, execution.system)
         slaves = execution._order
         self._keep: list = []
-        blocks = (_Block * len(plan["blocks"]))()
+        blocks = (Block * len(plan["blocks"]))()
         for i, (entry, io) in enumerate(zip(plan["blocks"], execution.blocks)):
-            self._fill_block(blocks[i], entry, io, slaves[entry["instance"]], _function_name)
-        instances = (_Instance * len(slaves))()
+            self._fill_block(blocks[i], entry, io, slaves[entry["instance"]])
+        instances = (Instance * len(slaves))()
         for i, (slave, k) in enumerate(zip(slaves, plan["step_multiples"])):
             version = slave.description.fmi_version
             instances[i].fmi_version, instances[i].step_multiple = version, k
@@ -214,21 +108,21 @@ class NativeLoop:
         self.can = None
         self.callback_reason = callback_reason(execution)
         if execution.system.channels and self.callback_reason is None:
-            from .can.native_channel import NativeChannels
-            offsets = [b["offsets"] for b in plan["blocks"]]
-            self.can = NativeChannels(execution, lambda slot: (slot.block, offsets[slot.block][slot.slot]))
+            offsets = [b["offsets"] for b in plan["blocks"]]      # the C structs of the plug-in's channels
+            native_channels = execution.system.channels[0].native_channels
+            self.can = native_channels(execution, lambda slot: (slot.block, offsets[slot.block][slot.slot]))
         self._callbacks: list[Callable[[int], None]] = []
         self._error: BaseException | None = None
         self.fault_values = np.zeros(max(1, len(execution._fault_names)))
         operations, operation_blocks, copies = self._operations(plan["operations"])
-        probes = (_Probe * max(1, len(plan["recorded"])))(*(_Probe(*p) for p in plan["recorded"]))
+        probes = (Probe * max(1, len(plan["recorded"])))(*(Probe(*p) for p in plan["recorded"]))
         n_faults = len(execution._fault_names)
         # a hil node's C hot path steps the whole run in one call (no Python between its points)
         self.row_capacity = ROW_CAPACITY if self.can is None or self.can.node is None else \
             execution.total_steps // max(1, execution.settings.record_every) + 2
         self.rows = np.zeros((self.row_capacity, len(plan["recorded"]) + n_faults))
         s = execution.settings
-        self.system = _System(t0=s.start_time, h=s.step, total_steps=execution.total_steps,
+        self.system = System(t0=s.start_time, h=s.step, total_steps=execution.total_steps,
                               record_every=max(1, s.record_every), probes=probes, n_probes=len(plan["recorded"]),
                               rows=self.rows.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
                               row_capacity=self.row_capacity, n_rows=0,
@@ -255,7 +149,7 @@ class NativeLoop:
         if self.can is not None and self.can.node is not None:
             self.can.open_node()                   # a hil node: handshake last, step 0 follows shortly
 
-    def _fill_block(self, block: _Block, entry: dict, io, slave, function_name) -> None:
+    def _fill_block(self, block: Block, entry: dict, io, slave) -> None:
         version, kind = entry["fmi_version"], entry["kind"]
         values = io.values
         if not isinstance(values, ctypes.Array) or values._type_ is not _ctype_of(kind, version) \
@@ -302,11 +196,11 @@ class NativeLoop:
     def _operations(self, entries: list[dict]):
         hooks = list(self.execution.system.after_transfer) if self.can is None else []
         entries = list(entries) + [{"kind": "hook", "target": i, "blocks": [], "copies": []} for i in range(len(hooks))]
-        operations = (_Operation * len(entries))()
+        operations = (Operation * len(entries))()
         n_blocks = sum(len(op["blocks"]) for op in entries)
         n_copies = sum(len(op["copies"]) for op in entries)
         operation_blocks = (ctypes.c_int32 * max(1, n_blocks))()
-        copies = (_Copy * max(1, n_copies))()
+        copies = (Copy * max(1, n_copies))()
         b = c = 0
         for op, entry in zip(operations, entries):
             if entry["kind"] == "channel":           # every point, as Execution._channel_operation
@@ -330,7 +224,7 @@ class NativeLoop:
                 operation_blocks[b] = block
                 b += 1
             for copy in entry["copies"]:
-                copies[c] = _Copy(*copy)
+                copies[c] = Copy(*copy)
                 c += 1
         return operations, operation_blocks, copies
 
@@ -376,7 +270,6 @@ class NativeLoop:
 
     def _ended(self):
         """(point, instance, status) if the failure is an FMU asking to end the run (Execution._end_early)."""
-        from .fmu import STEP_TERMINATED
         failure = self.system.failure
         if failure.where != FAILED_STEP or not (failure.terminated or failure.status == 2):
             return None
@@ -405,7 +298,6 @@ class NativeLoop:
                     observer.record(n, t, row)
 
     def _raise(self) -> None:
-        from .fmu import STEP_TERMINATED
         failure = self.system.failure
         n = self.position = failure.step
         s = self.execution.settings
@@ -414,11 +306,8 @@ class NativeLoop:
             error, self._error = self._error, None
             raise error
         if failure.where == FAILED_CHANNEL:
-            from .can.native_channel import STATUS
-            from .errors import ChannelError
-            route = self.can.states[failure.block].route.name
-            raise ChannelError(f"CAN route {route} (native channel) failed at step {n} (t={t:.9g} s): "
-                               f"{STATUS.get(failure.status, failure.status)}")
+            what, why = self.can.describe_failure(failure.block, failure.status)
+            raise ChannelError(f"{what} failed at step {n} (t={t:.9g} s): {why}")
         slave = self.execution._order[failure.instance]
         if failure.where == FAILED_TRANSFER:
             raise slave.error(self.execution.blocks[failure.block].function, failure.status, t, n)
@@ -439,63 +328,3 @@ def native_loop(execution) -> tuple[NativeLoop | None, str]:
                 return loop, f"native, CAN routes in Python callbacks: {loop.callback_reason}"
             return loop, "native"
     return None, f"python: {reason}"
-
-
-# ---------------------------------------------------------------- FMI 2 log messages
-
-_LOG_TARGETS: dict[int, Callable[[int, bytes | None, bytes | None], None]] = {}
-_LOG_SINK_TYPE = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
-                                  ctypes.c_char_p)
-
-
-def _dispatch(environment, instance_name, status, category, message) -> None:
-    target = _LOG_TARGETS.get(environment or 0)
-    if target is not None:
-        target(status, category, message)
-
-
-_LOG_SINK = _LOG_SINK_TYPE(_dispatch)     # lives as long as the process (C keeps its address)
-
-
-@lru_cache(maxsize=1)
-def _fmi2_log_proxy() -> int | None:
-    lib = load_library()
-    if lib is None:
-        return None
-    lib.stepper_fmi2_log_proxy.restype = ctypes.c_void_p
-    lib.stepper_fmi2_log_proxy.argtypes = [_LOG_SINK_TYPE]
-    return lib.stepper_fmi2_log_proxy(_LOG_SINK)
-
-
-def fmi2_formatting_logger(environment: int, target: Callable[[int, bytes | None, bytes | None], None]) -> int | None:
-    """The address of a C logger that formats an FMI 2 message with its printf arguments and hands
-    (status, category, message) to `target`; the instance passes `environment` as its componentEnvironment.
-    None when the native library is not built (messages then arrive unformatted)."""
-    proxy = _fmi2_log_proxy()
-    if proxy is None:
-        return None
-    _LOG_TARGETS[environment] = target
-    return proxy
-
-
-@lru_cache(maxsize=1)
-def csv_formatter():
-    """format(rows: 2-D float64 array) -> bytes of CSV lines, each value as "%.17g" writes it (the native
-    library's stepper_format_csv); None when the library is not built."""
-    lib = load_library()
-    if lib is None:
-        return None
-    function = lib.stepper_format_csv
-    function.restype = ctypes.c_size_t
-    function.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int32, ctypes.c_char_p, ctypes.c_size_t]
-
-    def format_rows(rows: np.ndarray) -> bytes:
-        rows = np.ascontiguousarray(rows, dtype=np.float64)
-        buffer = ctypes.create_string_buffer(34 * rows.size + 64)
-        written = function(rows.ctypes.data, rows.shape[0], rows.shape[1], buffer, len(buffer))
-        return buffer.raw[:written]
-    return format_rows
-
-
-def forget_logger(environment: int) -> None:
-    _LOG_TARGETS.pop(environment, None)

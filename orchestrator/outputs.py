@@ -16,6 +16,7 @@ import errno
 import json
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
@@ -97,7 +98,6 @@ class ResultsDirectory:
     def commit(self) -> list[str]:
         """Move the staged files into DIR (summary.json last), drop the previous run's others; returns the names."""
         assert self.staging is not None
-        import sys
         names = sorted(p.name for p in self.staging.iterdir())
         ordered = [n for n in names if n != SUMMARY] + ([SUMMARY] if SUMMARY in names else [])
         kept = []

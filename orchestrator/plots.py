@@ -1,15 +1,21 @@
 """PNG plots like the papers' figures (matplotlib, Agg backend)."""
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 
-import matplotlib
+from .fleet import metric_groups
+from .metrics import joint_index
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
 
-from .fleet import metric_groups  # noqa: E402
-from .metrics import joint_index  # noqa: E402
+@lru_cache(maxsize=1)
+def _pyplot():
+    """matplotlib.pyplot on the Agg backend, imported at the first plot (it takes ~1 s: a run without plots,
+    `orchestrator validate` and the tests importing orchestrator.execution do not pay it)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
 
 
 def _elements(memory, reference: str) -> list[str]:
@@ -24,7 +30,7 @@ def _joints(names: list[str]) -> list[int]:
 
 
 def _figure(rows: int, title: str):
-    fig, axes = plt.subplots(rows, 1, figsize=(8, 2.6 * rows + 0.6), sharex=True, squeeze=False)
+    fig, axes = _pyplot().subplots(rows, 1, figsize=(8, 2.6 * rows + 0.6), sharex=True, squeeze=False)
     fig.suptitle(title)
     return fig, axes[:, 0]
 
@@ -33,7 +39,7 @@ def _save(fig, path: Path) -> Path:
     fig.axes[-1].set_xlabel("time [s]")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _pyplot().close(fig)
     return path
 
 

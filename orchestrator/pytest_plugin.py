@@ -30,6 +30,12 @@ from pathlib import Path
 
 import pytest
 
+from . import __version__
+from .resources import data_root, fmus_dir, is_installed, native_library_path, scenarios_dir
+
+# orchestrator.testing (numpy, fmpy, the run pipeline) is imported by the hooks and fixtures that use it:
+# the plugin is loaded at the start of every pytest session of an environment with robosync installed.
+
 __all__ = ["robosync_simulate", "robosync_fmus_dir", "robosync_scenarios_dir"]
 
 _MARKERS = {
@@ -44,8 +50,6 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def pytest_report_header(config: pytest.Config) -> str:
-    from . import __version__
-    from .resources import data_root, is_installed
     return f"robosync {__version__} ({'installed package' if is_installed() else 'repository'}: {data_root()})"
 
 
@@ -55,7 +59,6 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
         if not in_loopback_namespace():
             pytest.skip("needs a loopback-only network namespace (unshare --net): interfaces besides lo are up")
     if item.get_closest_marker("robosync_native") is not None:
-        from .resources import native_library_path
         if not native_library_path().is_file():
             pytest.skip(f"needs the native stepping library ({native_library_path()} is not built)")
 
@@ -79,12 +82,10 @@ def robosync_simulate(tmp_path: Path):
 @pytest.fixture(scope="session")
 def robosync_fmus_dir() -> Path:
     """The built FMUs of the package: `fmi2/<Name>.fmu`, `fmi3/<Name>.fmu` below it."""
-    from .resources import fmus_dir
     return fmus_dir()
 
 
 @pytest.fixture(scope="session")
 def robosync_scenarios_dir() -> Path:
     """The shipped scenarios (`flex1.toml`, `flex1_can.toml`, ...)."""
-    from .resources import scenarios_dir
     return scenarios_dir()

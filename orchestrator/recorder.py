@@ -15,6 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ._clib import csv_formatter
+from .errors import OutputError
+
 CSV_NAME = "results.csv"
 PARTIAL_CSV_NAME = "results.partial.csv"
 SUMMARY_NAME = "summary.json"
@@ -232,7 +235,6 @@ class CsvRecorder(_ResultFile):
         self.directory.mkdir(parents=True, exist_ok=True)
         for stale in (self.final_path, self.partial_path):
             stale.unlink(missing_ok=True)
-        from .native import csv_formatter
         self._format = csv_formatter()       # native %.17g formatting (None: numpy.savetxt)
         self._file = open(self.temporary_path, "wb")
         self._file.write((",".join(["time", *names]) + "\n").encode("utf-8"))
@@ -290,7 +292,8 @@ BINARY_FORMATS = {"parquet": "parquet", "hdf5": "h5", "mat": "mat"}     # --form
 class BinaryRecorder(_ResultFile):
     """results.parquet (pyarrow), results.h5 (h5py: dataset "results", attribute "columns") or results.mat
     (scipy.io: "columns" and "data"): the columns of results.csv, streamed block by block (MAT: through a raw
-    temporary file, written at the end); results.partial.<suffix> when the run fails."""
+    temporary file, written at the end); results.partial.<suffix> when the run fails. Each library is imported
+    when its format is asked for (optional packages, slow to import)."""
 
     def __init__(self, directory: Path, format_name: str, block_rows: int = 4096):
         if format_name not in BINARY_FORMATS:
@@ -305,7 +308,6 @@ class BinaryRecorder(_ResultFile):
         self._writer = None
 
     def start(self, names, expected_rows):
-        from .errors import OutputError
         if self.object_columns:
             raise OutputError(f"--format {self.format_name}: the run records strings, binaries or 64-bit integers; "
                               f"only results.csv holds those")

@@ -23,7 +23,9 @@ Errors name the file, the key and the reason (`ScenarioError`).
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
+import difflib
 import math
 import re
 import tomllib
@@ -31,8 +33,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import OrchestratorError, ScenarioError
-from .fleet import DEFAULT_REPLICATED, FleetSpec, expand_fleet, read_fleet
+from .channels import DelayChannel, DirectChannel, ScaledChannel, SectionChannels, find_section_hook
+from .errors import FmuError, OrchestratorError, ScenarioError
+from .fleet import DEFAULT_REPLICATED, FleetSpec, expand_fleet, override_targets, read_fleet
+from .fmu import read_description
+from .system import Connection, Instance, Problem, SystemStructure
 
 __all__ = ["Scenario", "InstanceSpec", "ConnectionSpec", "ChannelSpec", "load_scenario", "parse_scenario",
            "apply_overrides", "parse_override", "parse_value", "build_system", "expand_reference"]
@@ -133,7 +138,6 @@ class _Reader:
         self.used.add(name)
         if name not in self.table:
             if required:
-                import difflib
                 unknown = sorted(set(self.table) - self.used - set(self.known))
                 close = difflib.get_close_matches(name, unknown, n=1)
                 if close:       # a misspelled required key: name the misspelling
@@ -179,14 +183,12 @@ def _type_name(kind) -> str:
 
 
 def _suggest(key: str, known: set[str], what: str = "keys") -> str:
-    import difflib
     close = difflib.get_close_matches(key, sorted(known), n=1)
     return f" (did you mean '{close[0]}'?)" if close else f" (known {what}: {', '.join(sorted(known)) or 'none'})"
 
 
 def did_you_mean(name: str, known, what: str = "names") -> str:
     """' (did you mean 'x'?)' for the closest of `known`, else the list of them (at most 12)."""
-    import difflib
     known = sorted(known)
     close = difflib.get_close_matches(name, known, n=1)
     if close:
@@ -507,7 +509,6 @@ def apply_dotted_overrides(data: dict, overrides) -> tuple[dict, dict[str, Overr
     {canonical key: Override}); `parse_scenario(new_data, path, origins)` then validates exactly like the
     file and names the command-line option in its errors. The input dict is not changed.
     """
-    import copy
     data = copy.deepcopy(data)
     origins: dict[str, Override] = {}
     set_paths = []
@@ -549,7 +550,6 @@ def _blame(error: ScenarioError, origins: dict[str, Override]) -> ScenarioError:
 
 def blame_problems(scenario, problems: list) -> list:
     """Problems at 'file: key' about a value an override set -> the same problems naming the override."""
-    from .system import Problem
     origins = getattr(scenario, "origins", {})
     if not origins:
         return list(problems)
@@ -623,7 +623,6 @@ def _merge(current, baseline, fresh):
 def _apply_to_fields(scenario: Scenario, overrides: list[Override]) -> None:
     """Overrides set on the fields (an SSP scenario, or one whose fleet is replicated already):
     instance parameters (every replica of a replicated base), [algorithm] and [recording]."""
-    from .fleet import override_targets
     file = str(scenario.file)
     algorithm = {"kind": scenario.algorithm, "start_time": scenario.start_time, "stop_time": scenario.stop_time}
     if scenario.step is not None:
@@ -675,9 +674,6 @@ def build_system(scenario: Scenario):
     Returns (system, problems): problems found while expanding names (vectors,
     parameters); `system.validate` finds the rest.
     """
-    from .errors import FmuError
-    from .fmu import read_description
-    from .system import Connection, Instance, Problem, SystemStructure
 
     file = str(scenario.file)
     expand_fleet(scenario)
@@ -757,8 +753,6 @@ def _expand_parameter(description, key: str, value):
 
 
 def _make_channel(system, spec: ChannelSpec, problems: list):
-    from .channels import DelayChannel, DirectChannel, ScaledChannel
-    from .system import Problem
     sources = [s for ref in spec.sources for s in expand_reference(system, ref)]
     destinations = [d for ref in spec.destinations for d in expand_reference(system, ref)]
     if len(sources) != len(destinations):
@@ -772,16 +766,7 @@ def _make_channel(system, spec: ChannelSpec, problems: list):
 
 
 def _section_channels(scenario: Scenario, section: str, table: dict, system) -> list:
-    import importlib
-    from .channels import SectionChannels, section_hook
-    hook = section_hook(section)
-    if hook is None:
-        try:
-            importlib.import_module(f"orchestrator.{section}")
-        except ModuleNotFoundError as e:
-            if e.name != f"orchestrator.{section}":
-                raise
-        hook = section_hook(section)
+    hook = find_section_hook(section)      # imports orchestrator.<section> first: the plug-in registers itself
     if hook is None:
         raise ScenarioError(str(scenario.file), section,
                             f"no adapter handles the [{section}] section (none registered with "

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from . import archive as archives
 from .errors import SspError
+from .execution import prepare
 from .scenario import ConnectionSpec, InstanceSpec, Scenario, name_problem
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -41,7 +42,6 @@ def _q(namespace: str, tag: str) -> str:
 
 def export_ssp(scenario: Scenario, output: Path) -> Path:
     """Write `scenario` as an SSP archive (validated first); returns the path written."""
-    from .execution import prepare
     system, recorded, settings = prepare(scenario)
     output = Path(output)
     sources = _resource_names(system)

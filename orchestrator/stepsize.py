@@ -25,6 +25,8 @@ import numpy as np
 
 from .errors import StepSizeError
 
+# fmpy is imported in the functions that drive an FMU (start-up time of the modules importing this one)
+
 
 @dataclasses.dataclass(frozen=True)
 class _State:

@@ -37,6 +37,10 @@ from pathlib import Path
 import numpy as np
 
 from .errors import OrchestratorError, ScenarioError
+from .execution import prepare, run_scenario
+from .metrics import joint_index
+from .scenario import Override, load_scenario, parse_value
+from .tuning import FlexReport, tune_scenario
 
 GROWTH_LIMIT = 1.5
 ULTIMATE = "max_abs_error_last_half"
@@ -56,7 +60,6 @@ class GridAxis:
 
 def parse_grid(text: str) -> GridAxis:
     """'controller.k0=40:80:9' (9 values, ends included) or 'controller.mu2=5,50'."""
-    from .scenario import parse_value
     reference, eq, values_text = text.partition("=")
     reference = reference.strip()
     instance, dot, variable = reference.partition(".")
@@ -74,7 +77,6 @@ def parse_grid(text: str) -> GridAxis:
 
 
 def _range_values(text: str, values_text: str) -> tuple[float, ...]:
-    from .scenario import parse_value
     start_text, stop_text, count_text = values_text.split(":")
     start, stop = (float(parse_value(v.strip(), f"--grid {text}")) for v in (start_text, stop_text))
     count = parse_value(count_text.strip(), f"--grid {text}")
@@ -115,7 +117,6 @@ def overrides_of(parameters: dict[str, object]) -> list[str]:
 
 def section_parameters(parameters: dict[str, object], overrides: Sequence[str] = ()) -> dict[str, object]:
     """The swept (and fixed --set) values that name `[can]` keys."""
-    from .scenario import parse_value
     out = {}
     for text in overrides:
         reference, eq, value = text.partition("=")
@@ -151,8 +152,6 @@ class RunRequest:
 
 def load_for_run(request: RunRequest):
     """The scenario as the request wants it (stop time, step, fleet size, outputs)."""
-    from .scenario import load_scenario
-    from .scenario import Override
     swept = set(request.parameters)
     section = [Override(reference, value, f"--{'grid' if reference in swept else 'set'} {reference}={_value_text(value)}")
                for reference, value in section_parameters(request.parameters, request.overrides).items()]
@@ -170,7 +169,6 @@ def load_for_run(request: RunRequest):
 
 def run_one(request: RunRequest) -> dict:
     """One run of the sweep; never raises for a failing run: the row says what happened."""
-    from .execution import run_scenario
     row = {"run": request.index, **request.parameters, "output": request.output_dir}
     try:
         scenario = load_for_run(request)
@@ -257,7 +255,6 @@ def growth_columns(metrics: dict, memory) -> dict:
 
 
 def _joint_of(name: str) -> int:
-    from .metrics import joint_index
     return joint_index(name)
 
 
@@ -281,7 +278,6 @@ def plan_requests(scenario_file: Path, axes: Sequence[GridAxis], output_dir: Pat
 
 def check_requests(requests: Sequence[RunRequest]) -> None:
     """Every combination validated before any run starts (unknown instance or variable, bad value type...)."""
-    from .execution import prepare
     for request in requests:
         prepare(load_for_run(request), [*_instance_overrides(request.overrides), *overrides_of(request.parameters)])
 
@@ -291,7 +287,6 @@ def run_sweep(scenario_file: Path, axes: Sequence[GridAxis], output_dir: Path | 
               progress: Callable[[int, int], None] | None = None, heatmap: Sequence[str] | None = None,
               **options) -> SweepResult:
     """Run every combination on Dask; write sweep.csv and heatmap.png; return the rows (run order)."""
-    from .scenario import load_scenario
     problems = check_axes(axes)
     if problems:
         raise ScenarioError("--grid", None, "; ".join(problems))
@@ -318,8 +313,6 @@ def predicted_k0_limits(scenario_file: Path, axes: Sequence[GridAxis], overrides
                         slaves: int | None = None) -> dict[str, float]:
     """For a swept `<instance>.k0` of a Flex1 slave controller: the §7 stability limit in k0 that `tune`
     predicts with the scenario's other gains (drawn on the heat map). Empty when nothing applies."""
-    from .scenario import load_scenario
-    from .tuning import FlexReport, tune_scenario
     swept_k0 = [a.reference for a in axes if a.reference.endswith(".k0")]
     if not swept_k0:
         return {}
@@ -348,7 +341,7 @@ def _cancelled(request: RunRequest) -> dict:
 
 def _execute(requests: Sequence[RunRequest], workers: int, scheduler: str | None):
     """Yield the rows as the runs finish (any order)."""
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, LocalCluster, as_completed     # dask on first use (start-up time)
     if scheduler is None and workers < 1:
         raise ScenarioError("--workers", None, f"must be >= 1, got {workers}")
     cluster = None
@@ -482,7 +475,7 @@ def _tick_position(values: Sequence[float], x: float) -> float | None:
 
 def draw_heatmap(path: Path, rows: Sequence[dict], x_axis: GridAxis, y_axis: GridAxis | None,
                  x_limit: float | None = None) -> Path:
-    import matplotlib
+    import matplotlib          # at the first plot (start-up time, as orchestrator/plots.py)
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.colors import LogNorm

@@ -5,6 +5,7 @@ every problem it finds as a list of `Problem(where, reason)`.
 """
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
@@ -213,7 +214,6 @@ def _describe_missing(system: SystemStructure, reference: str) -> str:
 
 def _close_variable(description: FmuDescription, name: str, causalities: Sequence[str] | None = None) -> str:
     """' (did you mean 'x'?)' among the FMU's variable and vector names (of these causalities)."""
-    import difflib
     names = {v.name for v in description.variables.values() if causalities is None or v.causality in causalities}
     names |= {base for base, elements in description.array_names.items() if set(elements) & names}
     close = difflib.get_close_matches(name, sorted(names), n=1)

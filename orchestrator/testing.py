@@ -30,15 +30,21 @@ from __future__ import annotations
 import contextlib
 import copy
 import dataclasses
+import difflib
 import math
 import os
+import socket
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
-from .channels import Channel
+from .channels import Channel, find_section_hook, register_section_hook
 from .errors import OrchestratorError
+from .execution import run_scenario
+from .resources import find_scenario
+from .scenario import Scenario, load_scenario
+from .ssp import load_ssp
 
 __all__ = ["Simulation", "JointMetrics", "simulate", "CanDropout", "CanCorruption", "CanFrame", "CanEvent",
            "InjectionError", "assert_completed", "assert_coordinated", "assert_ultimate_error_below",
@@ -169,7 +175,7 @@ class _InjectingChannel(Channel):
         self.inner.send(step, time, values)
 
     def _transmit(self, channel, event: CanFrame, step: int, time: float) -> None:
-        from .can.faults import WireFrame
+        from .can.faults import WireFrame     # the CAN adapter (python-can, cantools) only for CAN events
         data = event.data
         if data is None:
             sequence = event.sequence if event.sequence is not None else step // channel.timing.period_steps
@@ -198,9 +204,7 @@ def _can_events_installed(events: Sequence[CanEvent]) -> Iterator[None]:
     if not events:
         yield
         return
-    import orchestrator.can  # noqa: F401  (registers the [can] section hook)
-    from .channels import register_section_hook, section_hook
-    original = section_hook("can")
+    original = find_section_hook("can")      # imports orchestrator.can, which registers it
 
     def hook(table, system, scenario, *more):
         made = original(_with_dropouts(table, events), system, scenario, *more)
@@ -257,7 +261,6 @@ class Simulation:
         try:
             return self.signals[name]
         except KeyError:
-            import difflib
             close = difflib.get_close_matches(name, list(self.signals), n=3)
             hint = f" (close: {', '.join(close)})" if close else ""
             raise KeyError(f"'{name}' was not recorded{hint}") from None
@@ -308,13 +311,10 @@ def _max_abs(values: np.ndarray) -> float:
 
 
 def _load(scenario):
-    from .resources import find_scenario
-    from .scenario import Scenario, load_scenario
     if isinstance(scenario, Scenario):
         return scenario
     path = find_scenario(scenario)
     if path.suffix.lower() == ".ssp":
-        from .ssp import load_ssp
         return load_ssp(path)
     return load_scenario(path)
 
@@ -339,7 +339,6 @@ def simulate(scenario, overrides: Mapping[str, object] | Sequence[str] | None = 
     results directory); `write_files` also writes results.csv and the plots there.
     Bad input (scenario, overrides, events) raises `orchestrator.OrchestratorError` subclasses.
     """
-    from .execution import run_scenario
     loaded = _load(scenario)
     if stop_time is not None:
         loaded.stop_time = float(stop_time)
@@ -470,7 +469,6 @@ def in_loopback_namespace() -> bool:
 
     Only there the CAN adapter opens `udp_multicast` buses (see the README's CAN section).
     """
-    import socket
     for _, name in socket.if_nameindex():
         if name == "lo":
             continue

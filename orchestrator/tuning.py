@@ -16,6 +16,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .errors import ScenarioError, ValidationError
+from .robot.chainlib import ChainModel
+from .robot.tables import chain_values_from_parameters
+from .scenario import apply_overrides, build_system
+
 
 @dataclasses.dataclass(frozen=True)
 class FlexGains:
@@ -434,8 +439,6 @@ def merged_parameters(instance) -> dict[str, object]:
 def tune_scenario(scenario, overrides: Sequence[str] = (), propose: bool = False) -> list[TunedInstance]:
     """Every slave controller of the scenario (found by FMU model name) checked with its merged parameters;
     propose: rigid controllers get proposed gains (propose_rigid_gains) instead of their own, checked alike."""
-    from .errors import ScenarioError, ValidationError
-    from .scenario import apply_overrides, build_system
     apply_overrides(scenario, list(overrides))
     system, problems = build_system(scenario)
     if problems:
@@ -463,8 +466,6 @@ def _is_chain_controller(inst) -> bool:
 
 def _chain_functions(values: dict[str, object]):
     """(n, M(params, q), dg/dq(params, q)) of a generated controller's own model, from the C chain numerics."""
-    from .robot.chainlib import ChainModel
-    from .robot.tables import chain_values_from_parameters
     chain = chain_values_from_parameters(values)
     n = len(chain["mass"])
 
@@ -518,7 +519,6 @@ def _flex_instance_report(system, inst) -> FlexReport:
 
 
 def _rigid_instance_report(system, inst, step: float, file, propose: bool = False) -> RigidReport:
-    from .errors import ScenarioError
     values = merged_parameters(inst)
     n, mass_matrix, gravity_jacobian = RIGID_CONTROLLERS.get(inst.description.model_identifier) \
         or _chain_functions(values)

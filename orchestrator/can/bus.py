@@ -11,6 +11,7 @@ import abc
 import collections
 import dataclasses
 import os
+import socket
 import struct
 import time
 from collections.abc import Iterable, Mapping
@@ -32,7 +33,6 @@ def _require_loopback_only_namespace() -> None:
     """udp_multicast is opened only in a network namespace whose only active interface is loopback (spec can.md:
     `unshare --net sh -c 'ip link set lo up; ip route add 224.0.0.0/4 dev lo; ...'`), unless the user sets
     ROBOSYNC_ALLOW_HOST_MULTICAST=1 deliberately."""
-    import socket
     if os.environ.get(ALLOW_HOST_MULTICAST) == "1":
         return
     active = []

@@ -1,6 +1,8 @@
 """CRC-8 SAE J1850: poly 0x1D, init 0xFF, xorout 0xFF, not reflected (check 0x4B)."""
 from __future__ import annotations
 
+from orchestrator._clib import crc8_function
+
 POLY = 0x1D
 INIT = 0xFF
 XOROUT = 0xFF
@@ -30,17 +32,8 @@ def crc8_python(data: bytes | bytearray | memoryview) -> int:
 
 def _native_crc():
     """The same CRC from the native library (one C call per frame, ~6x faster on 63 bytes), else None."""
-    try:
-        from orchestrator.native import LIBRARY
-        import ctypes
-        if not LIBRARY.is_file():
-            return None
-        function = ctypes.CDLL(str(LIBRARY)).stepper_crc8
-    except (OSError, AttributeError, ImportError):
-        return None
-    function.restype = ctypes.c_int
-    function.argtypes = [ctypes.c_char_p, ctypes.c_int32]
-    if function(bytes(range(9)), 9) != crc8_python(bytes(range(9))):
+    function = crc8_function()
+    if function is None or function(bytes(range(9)), 9) != crc8_python(bytes(range(9))):
         return None
     return function
 

@@ -40,9 +40,13 @@ import numpy as np
 
 from orchestrator.channels import register_section_hook
 from orchestrator.errors import OrchestratorError
+from orchestrator.execution import prepare, run_scenario
+from orchestrator.recorder import SUMMARY_NAME, write_json_atomically
+from orchestrator.scenario import apply_overrides, load_scenario
 
 from .errors import HilError
 from .integration import FaultFlagChannel, NodeLayout, RouteChannel, resolve_section, section_hook
+from .merge import merge_nodes, write_timing_plot
 
 TIMING_NAME = "timing.json"
 SERIES_NAME = "timing.npz"       # per point: periods, work; per delivered frame: ages (for the histograms)
@@ -90,7 +94,6 @@ def _layout_problems(config_table: dict, nodes: dict[int, tuple[str, ...]]) -> l
 
 def prepare_hil(scenario, overrides: list[str], lockstep: bool = False, barrier_timeout: float | None = None):
     """Check the scenario for hil; returns (system, recorded, settings, nodes, resolved [can] table)."""
-    from orchestrator.execution import prepare
     if "can" not in scenario.extra_sections:
         raise HilError(f"{scenario.file}: orchestrator hil needs a [can] section (the processes talk only over the bus)")
     system, recorded, settings = prepare(scenario, overrides)
@@ -138,9 +141,6 @@ def node_scenario(scenario, hosted: tuple[str, ...], output: Path):
 
 def run_node(spec: dict) -> int:
     """Body of a node process; returns its exit status."""
-    from orchestrator.execution import run_scenario
-    from orchestrator.recorder import write_json_atomically
-    from orchestrator.scenario import apply_overrides, load_scenario
     scenario = load_scenario(spec["scenario"])
     scenario.stop_time, scenario.step = spec["stop_time"], spec["step"]
     apply_overrides(scenario, spec["overrides"])
@@ -222,7 +222,6 @@ def _node_failure(spec: dict, process: subprocess.Popen) -> str:
 def run_hil(scenario, output_dir: Path | None = None, overrides: list[str] = (), peer_timeout: float = 10.0,
             plots: bool | None = None, lockstep: bool = False, barrier_timeout: float | None = None) -> dict:
     """Run the scenario as node processes, merge, write results; returns the summary."""
-    from orchestrator.recorder import SUMMARY_NAME, write_json_atomically
     system, recorded, settings, nodes, table = prepare_hil(scenario, list(overrides), lockstep, barrier_timeout)
     directory = Path(output_dir) if output_dir is not None else scenario.results_dir
     directory.mkdir(parents=True, exist_ok=True)
@@ -239,7 +238,6 @@ def run_hil(scenario, output_dir: Path | None = None, overrides: list[str] = (),
                                                  else 3 * duration))
     wall = time.monotonic() - started
     failures = [_node_failure(spec, p) for spec, p in children if p.returncode != 0]
-    from .merge import merge_nodes
     try:
         summary = merge_nodes(scenario, system, recorded, settings, specs, directory, wall, failures, plots)
     except HilError:
@@ -249,7 +247,6 @@ def run_hil(scenario, output_dir: Path | None = None, overrides: list[str] = (),
     if summary:
         summary["hil"]["mode"] = "lockstep" if lockstep else "realtime"
         if not lockstep:
-            from .merge import write_timing_plot
             plot = write_timing_plot([Path(spec["output"]) for spec in specs], directory / TIMING_PLOT,
                                      settings.step)
             if plot is not None:

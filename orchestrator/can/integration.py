@@ -29,14 +29,19 @@ import re
 from collections.abc import Mapping
 from pathlib import Path
 
+from orchestrator.algorithm import steps_between
 from orchestrator.channels import Channel, SectionChannels, register_section_hook
 from orchestrator.errors import ChannelError, ValidationError
+from orchestrator.scenario import expand_reference
 from orchestrator.system import Problem
 
 from .auth import load_key
 from .bus import BusLog, open_bus
 from .config import CanConfig, parse
 from .errors import CanConfigError
+from .fleet_routes import expand_can_section
+from .native_channel import NativeChannels
+from .realtime import Pacer, realtime_teardown
 from .route import CanChannel, build_channels, finish_step, routes_dbc
 
 HOT_PATH_ENV = "ROBOSYNC_HIL_HOT_PATH"   # "python": a hil node runs its routes in Python (for comparisons)
@@ -65,7 +70,6 @@ def _start_value(system, reference: str):
 
 
 def _expand(system, references) -> list:
-    from orchestrator.scenario import expand_reference
     if not isinstance(references, list) or not all(isinstance(r, str) for r in references):
         return references                      # left for the schema check to report
     return [name for reference in references for name in expand_reference(system, reference)]
@@ -303,7 +307,6 @@ class CanSession:
             channel.close()
         if self._native_bus is not None:              # the C hot path ran: real time ends, then the log
             bus, self._native_bus = self._native_bus, None
-            from .realtime import realtime_teardown
             self.pacer.misses = int(self.native.node.misses)
             realtime_teardown(self.pacer.granted)
             try:
@@ -320,6 +323,8 @@ class CanSession:
 
 class RouteChannel(Channel):
     """One route as seen by the orchestrator (the sending and/or receiving end hosted here)."""
+
+    native_kind = NativeChannels.ROUTE
 
     def __init__(self, session: CanSession, index: int, sends: bool, receives: bool,
                  sources_here: bool = True) -> None:
@@ -341,6 +346,10 @@ class RouteChannel(Channel):
         if reason is None and self.session.layout is None and not (self.sends and self.receives):
             reason = f"route {self.name} is only half here"
         return reason
+
+    def native_channels(self, execution, slot) -> NativeChannels:
+        """The C structs of every route and fault flag of the system, for the native stepping loop."""
+        return NativeChannels(execution, slot)
 
     def adopt_native(self, channels) -> None:
         """This route is stepped by the native CAN channel: state and statistics come from there."""
@@ -392,6 +401,9 @@ class FaultFlagChannel(Channel):
 
     Its sources are those of its routes (read, not used), so the schedule runs it after
     them: channels that become ready together run in list order, and it comes last."""
+
+    native_kind = NativeChannels.FLAG
+    native_channels = RouteChannel.native_channels
 
     def __init__(self, flag: str, routes: list[RouteChannel]) -> None:
         self.flag, self.routes = flag, routes
@@ -463,8 +475,6 @@ def section_hook(table: dict, system, scenario, layout: NodeLayout | None = None
     _replace_connections(system, config)
     pacer = None
     if layout is not None and config.mode == "realtime":
-        from .realtime import Pacer
-        from orchestrator.algorithm import steps_between
         pacer = Pacer(step, steps_between(scenario.start_time, scenario.stop_time, step), layout.node,
                       tuple(layout.nodes), config.barrier_id, layout.peer_timeout, config.wake_margin)
     session = CanSession(config, step, scenario.start_time, scenario, layout, pacer)
@@ -488,4 +498,4 @@ class AfterTransfer:
 
 
 def register() -> None:
-    register_section_hook("can", section_hook)
+    register_section_hook("can", section_hook, replicate=expand_can_section)

@@ -7,7 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
+from orchestrator.execution import RunResult
+from orchestrator.metrics import compute_metrics
+from orchestrator.plots import write_plots
 from orchestrator.recorder import CSV_NAME, PARTIAL_CSV_NAME, SUMMARY_NAME, CsvRecorder, MemoryRecorder
+from orchestrator.summary import build_summary
 
 from .errors import HilError
 
@@ -71,9 +75,6 @@ def _us(value):
 
 def merge_nodes(scenario, system, recorded, settings, specs, directory: Path, wall: float, failures: list[str],
                 plots: bool | None) -> dict:
-    from orchestrator.execution import RunResult
-    from orchestrator.metrics import compute_metrics
-    from orchestrator.summary import build_summary
     parts, channels, nodes, completed = [], [], [], True
     for spec in specs:
         node_dir = Path(spec["output"])
@@ -106,7 +107,6 @@ def merge_nodes(scenario, system, recorded, settings, specs, directory: Path, wa
                           "wake_lateness": "wake-up time - deadline t0 + n*period",
                           "deadline_misses": "communication points whose work ended after the next deadline"}}
     if result.completed and (scenario.write_plots if plots is None else plots):
-        from orchestrator.plots import write_plots
         summary["plots"] = [p.name for p in write_plots(scenario, memory, directory)]
     return summary
 
@@ -129,7 +129,7 @@ def write_timing_plot(node_dirs: list[Path], path: Path, step: float) -> Path | 
             continue
     if not series:
         return None
-    import matplotlib
+    import matplotlib          # at the first plot (start-up time, as orchestrator/plots.py)
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, (periods, latency) = plt.subplots(1, 2, figsize=(11, 4))

@@ -23,100 +23,25 @@ from __future__ import annotations
 import ctypes
 import math
 import os
+import socket
 import sys
 
+import can
 import numpy as np
 
+from orchestrator._clib import (NODE_MAX_KEYS, RX_COUNT, TX_COUNT, Flag, LogEntry, Node, Queued, Route,  # noqa: F401
+                                WireMessage)     # the C structs of can_channel.h / can_node.h, also for the tests
 from .dbc import layout_for
 from .faults import INJECTED, percentiles
+from .realtime import PHASE
 from .route import SENDER_COUNTS, RouteReceiver, RouteTiming, codec_for, message_spec
 
-MAX_SIGNALS = 15
-MAX_BYTES = 64
-SEQ_MODULO = 256
-FLAG_MAX_ROUTES = 16
 DRAW_ROWS = 4096                 # fault draw rows handed to C per call
 STATUS = {1: "more frames in flight than the native queue holds", 2: "fault draws ran out",
           3: "a source value is not finite", 4: "the frame age buffer is full"}
-
-
-class Queued(ctypes.Structure):
-    _fields_ = [("due", ctypes.c_double), ("order", ctypes.c_int64), ("data", ctypes.c_uint8 * MAX_BYTES)]
-
-
-class Route(ctypes.Structure):
-    _fields_ = [("n_signals", ctypes.c_int32), ("length", ctypes.c_int32), ("count_bits", ctypes.c_int32),
-                ("encoding_fixed", ctypes.c_int32), ("period_steps", ctypes.c_int32),
-                ("slack_periods", ctypes.c_int32), ("recovery_frames", ctypes.c_int32),
-                ("n_silent", ctypes.c_int32), ("n_rates", ctypes.c_int32), ("queue_capacity", ctypes.c_int32),
-                ("start_time", ctypes.c_double), ("period", ctypes.c_double), ("timeout", ctypes.c_double),
-                ("max_age", ctypes.c_double), ("latency", ctypes.c_double), ("jitter", ctypes.c_double),
-                ("drop", ctypes.c_double), ("duplicate", ctypes.c_double), ("reorder", ctypes.c_double),
-                ("corrupt", ctypes.c_double), ("scales", ctypes.c_double * MAX_SIGNALS),
-                ("count_rates", ctypes.c_double * MAX_SIGNALS), ("silent", ctypes.POINTER(ctypes.c_double)),
-                ("source_block", ctypes.c_int32 * MAX_SIGNALS), ("source_offset", ctypes.c_int32 * MAX_SIGNALS),
-                ("destination_block", ctypes.c_int32 * MAX_SIGNALS),
-                ("destination_offset", ctypes.c_int32 * MAX_SIGNALS),
-                ("draws", ctypes.POINTER(ctypes.c_double)), ("n_draws", ctypes.c_int64), ("next_draw", ctypes.c_int64),
-                ("queue", ctypes.POINTER(Queued)), ("queue_length", ctypes.c_int32), ("held", ctypes.c_int32),
-                ("order", ctypes.c_int64), ("held_frame", Queued),
-                ("last_n", ctypes.c_int64), ("last_delivered", ctypes.c_int64), ("last_fresh", ctypes.c_double),
-                ("fault_time", ctypes.c_double), ("prev_now", ctypes.c_double), ("fault", ctypes.c_int32),
-                ("valid_run", ctypes.c_int32), ("has_prev", ctypes.c_int32), ("has_last_counts", ctypes.c_int32),
-                ("last_counts", ctypes.c_int32 * MAX_SIGNALS), ("seen", ctypes.c_int64 * SEQ_MODULO),
-                ("gaps", ctypes.c_int64 * SEQ_MODULO), ("ages", ctypes.POINTER(ctypes.c_double)),
-                ("ages_capacity", ctypes.c_int64), ("n_ages", ctypes.c_int64),
-                ("sender", ctypes.c_int64 * (len(SENDER_COUNTS) + len(INJECTED))),
-                ("receiver", ctypes.c_int64 * len(RouteReceiver.COUNTERS)), ("bus_frames", ctypes.c_int64),
-                ("sends", ctypes.c_int32), ("receives", ctypes.c_int32), ("frame_fd", ctypes.c_int32),
-                ("extended", ctypes.c_int32), ("frame_id", ctypes.c_uint32), ("node_slot", ctypes.c_int32),
-                ("sender_phase", ctypes.c_double)]
-
-
-class Flag(ctypes.Structure):
-    _fields_ = [("n_routes", ctypes.c_int32), ("routes", ctypes.c_int32 * FLAG_MAX_ROUTES),
-                ("block", ctypes.c_int32), ("offset", ctypes.c_int32)]
-
-
-NODE_MAX_KEYS, NODE_INBOX = 32, 64
-
-
-class Frame(ctypes.Structure):
-    _fields_ = [("length", ctypes.c_int32), ("fd", ctypes.c_int32), ("data", ctypes.c_uint8 * MAX_BYTES)]
-
-
-class LogEntry(ctypes.Structure):
-    _fields_ = [("time", ctypes.c_double), ("frame_id", ctypes.c_uint32), ("extended", ctypes.c_int32),
-                ("fd", ctypes.c_int32), ("is_rx", ctypes.c_int32), ("length", ctypes.c_int32),
-                ("data", ctypes.c_uint8 * MAX_BYTES)]
-
-
-class Node(ctypes.Structure):
-    """can_node.h NativeNode: one hil node's bus socket, frame keys, pacing and log buffer."""
-    _fields_ = [("socket_fd", ctypes.c_int32), ("connected", ctypes.c_int32), ("paced", ctypes.c_int32),
-                ("bus_fd", ctypes.c_int32), ("n_keys", ctypes.c_int32),
-                ("key_id", ctypes.c_uint32 * NODE_MAX_KEYS), ("key_extended", ctypes.c_int32 * NODE_MAX_KEYS),
-                ("key_own", ctypes.c_int32 * NODE_MAX_KEYS), ("key_receives", ctypes.c_int32 * NODE_MAX_KEYS),
-                ("group_address", ctypes.c_uint32), ("port", ctypes.c_int32),
-                ("origin_ns", ctypes.c_int64), ("phase_ns", ctypes.c_int64), ("step_ns", ctypes.c_int64),
-                ("wake_margin_ns", ctypes.c_int64),
-                ("start_time", ctypes.c_double), ("total_steps", ctypes.c_int64),
-                ("wake", ctypes.POINTER(ctypes.c_double)), ("work", ctypes.POINTER(ctypes.c_double)),
-                ("log", ctypes.POINTER(LogEntry)), ("log_capacity", ctypes.c_int64),
-                ("started", ctypes.c_int32), ("n_log", ctypes.c_int64), ("log_lost", ctypes.c_int64),
-                ("misses", ctypes.c_int64), ("sent", ctypes.c_int64), ("received", ctypes.c_int64),
-                ("foreign", ctypes.c_int64), ("send_errors", ctypes.c_int64), ("inbox_lost", ctypes.c_int64),
-                ("inbox_length", ctypes.c_int32 * NODE_MAX_KEYS),
-                ("inbox", (Frame * NODE_INBOX) * NODE_MAX_KEYS)]
-
-
-class WireMessage(ctypes.Structure):
-    _fields_ = [("frame_id", ctypes.c_uint32), ("extended", ctypes.c_int32), ("remote", ctypes.c_int32),
-                ("error", ctypes.c_int32), ("fd", ctypes.c_int32), ("length", ctypes.c_int32),
-                ("data", ctypes.c_uint8 * MAX_BYTES)]
-
-
-STRUCTS = (Route, Flag, Queued, Node, LogEntry, WireMessage)      # stepper_struct_size(7) .. (12)
+if (len(SENDER_COUNTS) + len(INJECTED), len(RouteReceiver.COUNTERS)) != (TX_COUNT, RX_COUNT):
+    raise ImportError("the CAN counters of route.py / faults.py differ from TX_COUNT, RX_COUNT of orchestrator/_clib.py "
+                      "(and can_channel.h)")
 
 
 class NativeRouteState:
@@ -226,15 +151,15 @@ class NativeRouteState:
 class NativeChannels:
     """The routes and fault flags of a system, as C structs for the stepping loop.
 
-    `kinds[c]` = (operation kind, index) of system.channels[c] for the operations table."""
+    `kinds[c]` = (operation kind, index) of system.channels[c] for the operations table; a channel's
+    `native_kind` (integration.RouteChannel, FaultFlagChannel) says which it is."""
 
-    ROUTE, FLAG = 1, 2
+    ROUTE, FLAG = 1, 2            # StepperOperation.kind of a route, of a fault flag (stepper.c)
 
     def __init__(self, execution, slot) -> None:
-        from .integration import FaultFlagChannel, RouteChannel
         system, schedule, settings = execution.system, execution.schedule, execution.settings
-        routes = [ch for ch in system.channels if isinstance(ch, RouteChannel)]
-        flags = [ch for ch in system.channels if isinstance(ch, FaultFlagChannel)]
+        routes = [ch for ch in system.channels if getattr(ch, "native_kind", None) == self.ROUTE]
+        flags = [ch for ch in system.channels if getattr(ch, "native_kind", None) == self.FLAG]
         self.routes = (Route * max(1, len(routes)))()
         self.flags = (Flag * max(1, len(flags)))()
         self.states: list[NativeRouteState] = []
@@ -244,7 +169,7 @@ class NativeChannels:
         self.node: Node | None = None                 # a hil node: routes on the bus socket, paced in C
         layout = None if self.session is None else self.session.layout
         for c, channel in enumerate(system.channels):
-            if isinstance(channel, RouteChannel):
+            if getattr(channel, "native_kind", None) == self.ROUTE:
                 slack = 1 if channel.session.config.mode == "realtime" else 0
                 state = NativeRouteState(channel, self.routes[len(self.states)], settings.step,
                                          settings.start_time, slack,
@@ -257,7 +182,7 @@ class NativeChannels:
                 self.kinds[c] = (self.ROUTE, len(self.states))
                 self.states.append(state)
         for c, channel in enumerate(system.channels):
-            if isinstance(channel, FaultFlagChannel):
+            if getattr(channel, "native_kind", None) == self.FLAG:
                 flag = self.flags[len(self.kinds) - len(self.states)]
                 members = [route_index[id(r)] for r in channel.routes]
                 flag.n_routes = len(members)
@@ -268,7 +193,7 @@ class NativeChannels:
         self.fault_columns = (ctypes.c_int32 * max(1, len(routes)))()
         self.n_fault_columns = 0
         for channel in system.channels:                     # the order of Execution._fault_names
-            if isinstance(channel, RouteChannel) and channel.fault_outputs():
+            if getattr(channel, "native_kind", None) == self.ROUTE and channel.fault_outputs():
                 self.fault_columns[self.n_fault_columns] = route_index[id(channel)]
                 self.n_fault_columns += 1
         self.n_routes, self.n_flags = len(routes), len(flags)
@@ -309,7 +234,6 @@ class NativeChannels:
         """After every allocation: the real-time set-up, the bus opened by python-can and the start handshake
         (realtime.Pacer) in Python; then the C loop sends, receives, sleeps and records on its own until the
         run ends. (Nothing heavy may come between the handshake and step 0, START_DELAY later.)"""
-        import socket
         session, node = self.session, self.node
         config, pacer, start_time = session.config, session.pacer, self.start_time
         bus = session.open_native(self)
@@ -331,7 +255,6 @@ class NativeChannels:
 
     def log_messages(self):
         """The Tx/Rx frames the C loop recorded, as python-can Messages (is_rx as the Python path logs them)."""
-        import can
         for e in (self.log or ())[:self.node.n_log]:
             fd = bool(e.fd)
             yield can.Message(timestamp=e.time, arbitration_id=e.frame_id, is_extended_id=bool(e.extended),
@@ -348,6 +271,10 @@ class NativeChannels:
         for state in self.states:
             state.collect()
 
+    def describe_failure(self, route: int, status: int) -> tuple[str, str]:
+        """(what failed, why) for a FAILED_CHANNEL of the C loop at route index `route`."""
+        return f"CAN route {self.states[route].route.name} (native channel)", str(STATUS.get(status, status))
+
     def state_of(self, channel) -> NativeRouteState:
         return next(s for s in self.states if s.channel is channel)
 
@@ -362,7 +289,6 @@ class NativeChannels:
 def _sender_phase(channel, step: float) -> float:
     """realtime.Pacer: the leader's points are at the deadlines, the other nodes' PHASE periods later
     (as route.build_channels gives the Python path's receivers)."""
-    from .realtime import PHASE
     layout = channel.session.layout
     source = channel.route.sources[0].split(".", 1)[0]
     sender = next((k for k, members in layout.nodes.items() if source in members), None)

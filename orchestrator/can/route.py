@@ -33,10 +33,11 @@ whenever nothing is delivered (receive() returns None).
 """
 from __future__ import annotations
 
-import abc
 import collections
 import math
 from collections.abc import Callable, Collection, Mapping, Sequence
+
+from orchestrator.channels import Channel
 
 from .auth import FrameAuthenticator, load_key
 from .bus import TRANSPORTS, BarrierTransport, BusLog, NodeTransport, ReceivedFrame, Transport, open_bus
@@ -45,33 +46,8 @@ from .config import CanConfig, RouteConfig
 from .dbc import MessageSpec, render_dbc
 from .errors import CanConfigError, FrameError
 from .faults import TIME_EPS, FaultInjector, WireFrame, percentiles
+from .realtime import PHASE
 
-try:
-    from orchestrator.channels import Channel
-except ModuleNotFoundError as missing:  # the orchestrator core may not exist yet
-    if missing.name not in ("orchestrator.channels", "orchestrator"):
-        raise
-
-    class Channel(abc.ABC):  # type: ignore[no-redef]
-        """Fallback copy of orchestrator.channels.Channel (same protocol)."""
-
-        sources: tuple[str, ...]
-        destinations: tuple[str, ...]
-
-        @abc.abstractmethod
-        def send(self, step: int, time: float, values: Sequence[float]) -> None: ...
-
-        @abc.abstractmethod
-        def receive(self, step: int, time: float) -> Sequence[float] | None: ...
-
-        @abc.abstractmethod
-        def fault_outputs(self) -> dict[str, float]: ...
-
-        @abc.abstractmethod
-        def statistics(self) -> dict: ...
-
-        @abc.abstractmethod
-        def close(self) -> None: ...
 
 SEQ_MODULO = 256
 SENDER_COUNTS = ("samples", "saturated", "non_integer")
@@ -394,7 +370,6 @@ def build_channels(config: CanConfig, step_size: float, start_time: float = 0.0,
             receives = hosted is None or instance_of(route.destinations[0]) in hosted
             phase = 0.0
             if config.mode == "realtime" and nodes is not None:   # realtime.Pacer: followers wake later
-                from .realtime import PHASE
                 sender = next((k for k, members in nodes.items() if instance_of(route.sources[0]) in members), None)
                 phase = 0.0 if sender == min(nodes) else PHASE * RouteTiming(route, step_size, start_time).period \
                     / RouteTiming(route, step_size, start_time).period_steps

@@ -18,7 +18,12 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RobotError
-from .tables import ROLES, chain_values, default_trajectory, write_tables
+from ..stepsize import largest_stable_step
+from ..tuning import plant_rk4_steps, propose_pid_gains, propose_rigid_gains, rigid_report
+from .cartesian import NOT_FLEXIBLE, cartesian_master_table, write_cartesian_master
+from .chainlib import ChainModel
+from .flex import FLEX_BINDING, flex_role_table, load_flex_params
+from .tables import ROLES, chain_values, default_trajectory, readme, write_role, write_tables
 from .urdf import Chain, load_chain
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -69,8 +74,6 @@ def _slave_start(chain: Chain, q0: list[float]) -> list[float]:
 
 
 def _gains(chain: Chain, options: BuildOptions, q0_master: list[float], q0_slave: list[float]):
-    from ..tuning import propose_pid_gains, propose_rigid_gains
-    from .chainlib import ChainModel
     master = ChainModel(chain_values(chain), -chain.gravity[2])
     slave = ChainModel(chain_values(chain, options.slave_mass_scale), -chain.gravity[2])
     pid = propose_pid_gains(master.mass_matrix(q0_master))
@@ -83,8 +86,6 @@ def _gains(chain: Chain, options: BuildOptions, q0_master: list[float], q0_slave
 def _stable_step_max(gains, slave, q0: list[float], step: float) -> float:
     """The largest communication step of the proposed gains: the first crossing of spectral radius 1 of tune's
     sampled linearized loop (the plant at its internal max_step of 0.5 ms), rounded down to 0.1 ms."""
-    from ..stepsize import largest_stable_step
-    from ..tuning import plant_rk4_steps, rigid_report
     M0, G = slave.mass_matrix(q0), slave.gravity_jacobian(q0)
 
     def radius(h: float) -> float:
@@ -95,9 +96,6 @@ def _stable_step_max(gains, slave, q0: list[float], step: float) -> float:
 def _flex_tables(chain: Chain, options: BuildOptions, q0_master: list[float], q0_slave: list[float]):
     """The flexible family's tables: rotors start where the springs hold the links at rest,
     theta(0) = q(0) + K^-1 g(q(0)) (master with its masses, slave with its own), observers at the slave's start."""
-    from .chainlib import ChainModel
-    from .flex import FLEX_BINDING, flex_role_table, load_flex_params
-    from .tables import readme, write_role
     flex = load_flex_params(chain, options.flex_params)
     source = str(options.flex_params) if options.flex_params else (
         "the URDF's <dynamics K> with the TOML next to it" if Path(chain.file).with_suffix(".flex.toml").is_file()
@@ -122,7 +120,7 @@ def _flex_tables(chain: Chain, options: BuildOptions, q0_master: list[float], q0
 
 
 def _fmi_headers() -> str:
-    import fmpy
+    import fmpy      # on first use (start-up time of the command line)
     return str(Path(fmpy.__file__).parent / "c-code")
 
 
@@ -223,7 +221,6 @@ def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
     if options.trajectory not in ("joint", "cartesian"):
         raise RobotError(str(urdf), f"--trajectory {options.trajectory}: 'joint' or 'cartesian'")
     if options.trajectory == "cartesian" and options.flexible:
-        from .cartesian import NOT_FLEXIBLE
         raise RobotError(str(urdf), NOT_FLEXIBLE)
     chain = load_chain(Path(urdf), options.joints, options.tip)      # every rejection happens before writing
     traj = default_trajectory(chain)
@@ -235,12 +232,10 @@ def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
     else:
         gains, rho, stable_step = _gains(chain, options, q0_master, q0_slave)
         if options.trajectory == "cartesian":   # checked before anything is written
-            from .cartesian import cartesian_master_table
             cartesian_master_table(chain, options.name, gains["MasterRobot"], q0_master, options.step)
         folders = write_tables(chain, options.name, options.tables / options.name, gains, q0_master, q0_slave,
                                options.step, options.slave_mass_scale, stable_step)
         if options.trajectory == "cartesian":
-            from .cartesian import write_cartesian_master
             folders["MasterRobot"] = write_cartesian_master(chain, options.name, options.tables / options.name,
                                                             gains["MasterRobot"], q0_master, options.step)
     built = []

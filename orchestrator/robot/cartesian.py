@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RobotError
+from .chainlib import ChainModel
 from .tables import chain_values, default_trajectory, readme, role_table, write_role
 from .urdf import Chain, load_urdf
 
@@ -47,7 +48,6 @@ def tip_point(chain: Chain) -> tuple[float, float, float]:
 
 def default_path(chain: Chain, tip: tuple[float, float, float]) -> dict[str, float]:
     """cart_offset_a, cart_a1_a, cart_a2_a, cart_a3_a (a = x, y, z) and traj_omega of the default path."""
-    from .chainlib import ChainModel
     hold = default_trajectory(chain)["traj_offset"]
     centre = ChainModel(chain_values(chain), -chain.gravity[2]).tip_position(hold, tip)
     out = {"traj_omega": 2 * math.pi * 0.2}
@@ -73,7 +73,6 @@ def path_at(path: dict[str, float], t: float) -> tuple[np.ndarray, np.ndarray, n
 
 def check_path(chain: Chain, tip, path: dict[str, float]) -> None:
     """The FMU's initialization check in Python (chainlib): RobotError naming the time and joint."""
-    from .chainlib import ChainModel
     model = ChainModel(chain_values(chain), -chain.gravity[2])
     task = model.ik_task(tip, default_trajectory(chain)["traj_offset"])
     period = 2 * math.pi / path["traj_omega"]

@@ -10,6 +10,7 @@ child links into the parent body; links fixed to the root are the world. The URD
 from __future__ import annotations
 
 import dataclasses
+import xml.etree.ElementTree as ElementTree
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -70,11 +71,10 @@ def _float(x, default: float = 0.0) -> float:
 
 def load_urdf(path: Path):
     """The yourdfpy model of a URDF file, without meshes; RobotError when it cannot be read."""
-    import yourdfpy
+    import yourdfpy    # on first use (slow to import; only `orchestrator robot build` needs it)
     path = Path(path)
     if not path.is_file():
         raise RobotError(str(path), "no such file")
-    import xml.etree.ElementTree as ElementTree
     try:   # yourdfpy recovers from broken XML silently: reject it first
         root = ElementTree.parse(path).getroot()
     except (ElementTree.ParseError, OSError) as exc:

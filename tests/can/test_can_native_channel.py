@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from orchestrator.execution import run_scenario
-from orchestrator.native import load_library
+from orchestrator._clib import load_library
 from orchestrator.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -26,7 +26,7 @@ from orchestrator.can.codec import codec_for
 from orchestrator.can.config import parse
 from orchestrator.can.native_channel import LogEntry, NativeRouteState, Node, Route, WireMessage
 from orchestrator.can.route import CanChannel, RouteSender, RouteTiming, message_spec
-from orchestrator.native import load_library
+from orchestrator._clib import load_library
 
 STEP = 0.0005
 SCALE = 9.587379924285257e-05
@@ -143,8 +143,8 @@ class NodeUnderTest:
 
 
 def _OneRouteSystem(route: Route):
-    from orchestrator.native import _System
-    system = _System()
+    from orchestrator._clib import System
+    system = System()
     system.routes, system.n_routes = ctypes.addressof(route), 1
     return system
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator import native
+from orchestrator import _clib, native
 from orchestrator.execution import Execution, load_slaves, prepare
 from orchestrator.recorder import MemoryRecorder
 from orchestrator.scenario import ChannelSpec, load_scenario
@@ -149,8 +149,8 @@ def test_a_get_failing_inside_the_c_loop_stops_it_there(monkeypatch):
     calls = []
     fill = native.NativeLoop._fill_block
 
-    def fill_with_failing_get(self, block, entry, io, slave, function_name):
-        fill(self, block, entry, io, slave, function_name)
+    def fill_with_failing_get(self, block, entry, io, slave):
+        fill(self, block, entry, io, slave)
         if slave.instance_name == "controller" and not entry["input"] and entry["kind"] == "real":
             real = GET_REAL(block.function)
 
@@ -211,16 +211,16 @@ def test_channels_step_in_python_and_say_so():
 
 
 def test_a_missing_library_is_a_one_line_notice(tmp_path, capsys):
-    assert native.load_library(tmp_path / "libstepper.so") is None
+    assert _clib.load_library(tmp_path / "libstepper.so") is None
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "not built" in lines[0] and "stepping in Python" in lines[0]
 
 
 def test_the_library_layout_matches_the_python_structures():
-    lib = native.load_library()
+    lib = _clib.load_library()
     assert lib is not None
-    for which, struct in enumerate(native._STRUCTS):
-        assert lib.stepper_struct_size(which) == native.ctypes.sizeof(struct), struct.__name__
+    for which, struct in enumerate(_clib.STRUCTS):        # the stepper's and the CAN channel's
+        assert lib.stepper_struct_size(which) == ctypes.sizeof(struct), struct.__name__
 
 
 # ---------------------------------------------------------------- command line and the C floor

@@ -9,7 +9,7 @@ import pytest
 
 from orchestrator import execution
 from orchestrator.execution import run_scenario
-from orchestrator.native import csv_formatter
+from orchestrator._clib import csv_formatter
 from orchestrator.recorder import MemoryRecorder
 
 
