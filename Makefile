@@ -31,7 +31,7 @@ FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
 ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
-.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench bench-hil dist docs \
+.PHONY: all venv system-deps lint-imports fmus asan-fmus ctests host native c-loop run test clean bench bench-hil dist docs \
         chain-bench robots chain-lib test-fmus fmus-scalar cross-check cross-hosts FORCE
 all: fmus
 
@@ -178,8 +178,12 @@ fuzz-long: fuzz
 run: fmus native
 	$(VENV)/bin/orchestrator run scenarios/flex1.toml
 
-test: system-deps fmus fmus-scalar asan-fmus ctests host cross-hosts native c-loop robots chain-lib fuzz test-fmus
+test: system-deps fmus fmus-scalar asan-fmus ctests host cross-hosts native c-loop robots chain-lib fuzz test-fmus lint-imports
 	$(PY) -m pytest -q tests
+
+# The layers of orchestrator/README.md (contracts: [tool.importlinter] in pyproject.toml; also tests/orchestrator/test_layers.py).
+lint-imports: $(STAMP)
+	$(VENV)/bin/lint-imports --no-cache --no-logo
 
 bench: system-deps fmus native c-loop
 	$(PY) benchmarks/run_all.py

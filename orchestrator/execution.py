@@ -2,7 +2,9 @@
 
 `Execution` takes slaves that are already loaded (FmuSlave, or any object with
 the same methods: tests use fakes), compiles the schedule, initializes (FMI
-initialization mode, inputs set in dependency order, exit), then steps.
+initialization mode, inputs set in dependency order, exit: `Execution._initialize`, which builds the
+`Wiring`: value blocks and compiled operations), then steps (`Execution._step_in_python`, or the C loop of
+orchestrator/native.py) and ends the run (`Termination` when an FMU asks to stop, `_completed`, `_failed`).
 `run_scenario` is the whole pipeline from a scenario file to results.
 """
 from __future__ import annotations
@@ -66,70 +68,44 @@ def default_recorded(system: SystemStructure) -> list[str]:
 _FLOAT_VIEW_KINDS = ("real", "float32", "int8", "uint8", "int16", "uint16", "int", "uint32", "bool")
 
 
-class Execution:
-    def __init__(self, system: SystemStructure, slaves: dict, settings: RunSettings,
-                 observers: list[Observer] = (), recorded: list[str] | None = None,
-                 progress: Callable[[int, int], None] | None = None):
-        self.system, self.slaves, self.settings = system, slaves, settings
-        self.observers = list(observers)
-        self.recorded = list(recorded) if recorded is not None else default_recorded(system)
-        self.progress = progress
-        self.total_steps = steps_between(settings.start_time, settings.stop_time, settings.step)
-        self.schedule = compile_schedule(system, settings.algorithm, self.recorded)
-        # initialization always resolves inputs in dependency order (same blocks, other order)
-        self._init_schedule = compile_schedule(system, GAUSS_SEIDEL, self.recorded)
-        self._order = [self.slaves[name] for name in self.schedule.instances]
-        self.stepping = "python"
+class Wiring:
+    """The runtime of one execution, built once its slaves are in initialization mode: the value blocks
+    (IoBlocks) of the schedule, its operations compiled to closures (n, t), the doStep callables and the gathers
+    that copy the recorded values into one row."""
 
-    # ----- set-up
-
-    def _initialize(self) -> None:
-        s = self.settings
-        for name, slave in zip(self.schedule.instances, self._order):
-            slave.instantiate()
-            slave.setup(s.start_time, s.stop_time)
-            parameters = self.system.instances[name].parameters
-            if parameters:
-                slave.set_values(parameters)
-            slave.enter_initialization()
-        self._build_runtime()
-        for operation in self._init_ops:          # inputs consistent before leaving initialization
-            operation(0, s.start_time)
-        for slave in self._order:
-            slave.exit_initialization()
-
-    def _build_runtime(self) -> None:
-        sched = self.schedule
+    def __init__(self, system: SystemStructure, schedule: Schedule, init_schedule: Schedule, order: list,
+                 recorded: list[str], observers: list[Observer]):
+        self.system, self.schedule, self.order, self.observers = system, schedule, order, observers
+        self.n_recorded = len(recorded)
         self.blocks = []
-        for plan in sched.blocks:
-            slave = self._order[plan.instance]
+        for plan in schedule.blocks:
+            slave = order[plan.instance]
             block = slave.io_block(plan.names, plan.for_input)
             if plan.for_input:                   # inputs given a value by parameters start there
-                parameters = self.system.instances[sched.instances[plan.instance]].parameters
+                parameters = system.instances[schedule.instances[plan.instance]].parameters
                 for name, offset in zip(plan.names, block.offsets):
                     if name in parameters:
                         block.values[offset] = parameters[name]
             self.blocks.append(block)
-        self._ops = [self._compile_operation(op) for op in sched.operations]
-        self._ops += [hook for hook in self.system.after_transfer]
-        self._init_ops = [self._compile_operation(op) for op in self._init_schedule.operations
-                          if op.kind != CHANNEL]
-        self._steppers = [(slave.stepper(), k, slave) for slave, k in zip(self._order, sched.step_multiples)]
+        self.operations = [self.compile_operation(op) for op in schedule.operations]
+        self.operations += [hook for hook in system.after_transfer]
+        self.init_operations = [self.compile_operation(op) for op in init_schedule.operations if op.kind != CHANNEL]
+        self.steppers = [(slave.stepper(), k, slave) for slave, k in zip(order, schedule.step_multiples)]
         self._record_columns = self._recording_gathers()
-        self._fault_names = [name for ch in self.system.channels for name in ch.fault_outputs()]
+        self.fault_names = [name for ch in system.channels for name in ch.fault_outputs()]
         self.object_columns = frozenset(column for column, _, _ in self._object_gathers)
-        self.row = np.zeros(len(self.recorded) + len(self._fault_names), dtype=object if self.object_columns else float)
+        self.row = np.zeros(len(recorded) + len(self.fault_names), dtype=object if self.object_columns else float)
 
     def _value_slot(self, slot):
         block = self.blocks[slot.block]
         return block.values, block.offsets[slot.slot]
 
-    def _compile_operation(self, op, sets: bool = True) -> Callable[[int, float], None]:
+    def compile_operation(self, op, sets: bool = True) -> Callable[[int, float], None]:
         """One operation as a closure (n, t); sets=False: inputs get their values but are not set
         (the last point of a run an FMU ended: it takes no more inputs)."""
         if op.kind == CHANNEL:
-            return self._channel_operation(op.target)
-        slave = self._order[op.target]
+            return self.channel_operation(op.target)
+        slave = self.order[op.target]
         blocks = [self.blocks[b] for b in op.blocks]
         transfers = [(b.transfer, b.function) for b in blocks] if sets or op.kind != WRITE else []
         copies = [(*self._value_slot(c.source), *self._value_slot(c.destination)) for c in op.copies]
@@ -146,7 +122,7 @@ class Execution:
                     raise slave.error(function, status, t, n)
         return operation
 
-    def _channel_operation(self, c: int) -> Callable[[int, float], None]:
+    def channel_operation(self, c: int) -> Callable[[int, float], None]:
         channel: Channel = self.system.channels[c]
         sources = [self._value_slot(s) for s in self.schedule.channel_sources[c]]
         destinations = [self._value_slot(d) for d in self.schedule.channel_destinations[c]]
@@ -190,104 +166,37 @@ class Execution:
             gathers.append((view, np.array(sources), np.array(columns)))
         return gathers
 
-    # ----- stepping
-
-    def _transfer(self, n: int, t: float) -> None:
-        for operation in self._ops:
+    def transfer(self, n: int, t: float) -> None:
+        for operation in self.operations:
             operation(n, t)
 
-    def _record(self, n: int, t: float) -> None:
+    def record(self, n: int, t: float) -> None:
         row = self.row
         for view, sources, columns in self._record_columns:
             row[columns] = view[sources]
         for column, values, offset in self._object_gathers:
             row[column] = values[offset]
-        if self._fault_names:
+        if self.fault_names:
             faults = [v for ch in self.system.channels for v in ch.fault_outputs().values()]
-            row[len(self.recorded):] = faults
+            row[self.n_recorded:] = faults
         for observer in self.observers:
             observer.record(n, t, row)
 
-    def run(self) -> RunResult:
-        s = self.settings
-        t0, h, total, every = s.start_time, s.step, self.total_steps, max(1, s.record_every)
-        started = wallclock.perf_counter()
-        n = 0
-        native = None
-        terminated = None
-        try:
-            self._initialize()
-            names = self.recorded + self._fault_names
-            rows = total // every + 1 + (1 if total % every else 0)
-            for observer in self.observers:
-                if self.object_columns:            # columns of Python objects (strings, bytes, 64-bit ints)
-                    observer.object_columns = self.object_columns
-                observer.start(names, rows)
-            native, self.stepping = native_loop(self)
-            ops, steppers, progress = self._ops, self._steppers, self.progress
-            progress_every = max(1, total // 200)
-            ended = None                          # (point, instance index, status) an FMU asked to end at
-            if native is not None:
-                ended = native.run(self.observers, self.progress, total, every)
-                n = total if ended is None else ended[0]
-            for n in (range(total) if native is None else ()):   # the Python loop
-                t = t0 + n * h
-                for operation in ops:
-                    operation(n, t)
-                if n % every == 0:
-                    self._record(n, t)
-                for i, (step, k, slave) in enumerate(steppers):
-                    if n % k == 0:
-                        status = step(t, (k if n + k <= total else total - n) * h)
-                        if status > 1 or status == STEP_TERMINATED:
-                            if self._termination(slave, status, n) is None:
-                                raise slave.error(slave.step_function, status, t, n)
-                            ended = (n, i, status)
-                            break
-                if ended is not None:
-                    break
-                if progress is not None and n % progress_every == 0:
-                    progress(n, total)
-            if ended is not None:
-                terminated = self._end_early(*ended)
-                n = ended[0] + 1
-            else:
-                n = total
-                t = t0 + total * h
-                if native is None:                    # (the native loop did the transfers at total)
-                    self._transfer(total, t)
-                self._record(total, t)
-            for slave in self._order:
-                slave.terminate()
-        except BaseException as e:  # keep what was recorded, then report (ours) or re-raise (a bug)
-            n = native.position if native is not None else n
-            error = e if isinstance(e, OrchestratorError) else \
-                InterruptedRun("interrupted by the user") if isinstance(e, KeyboardInterrupt) else e
-            for observer in self.observers:
-                observer.fail(n, t0 + n * h, str(error))
-            result = RunResult(False, n, total, t0 + n * h, wallclock.perf_counter() - started, error,
-                               [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping)
-            self._close()
-            if not isinstance(error, OrchestratorError):
-                raise
-            return result
-        for observer in self.observers:
-            observer.finish()
-        if self.progress is not None:
-            self.progress(total, total)
-        reached = t0 + total * h if terminated is None else terminated["time"]
-        result = RunResult(True, n, total, reached, wallclock.perf_counter() - started, None,
-                           [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping,
-                           terminated)
-        self._close()
-        return result
 
-    def _termination(self, slave, status: int, n: int) -> float | None:
+class Termination:
+    """An FMU asking, in its doStep, to end the run early (FMI 3 terminateSimulation, FMI 2 fmi2Discard with
+    fmi2Terminated): until when its results are valid, and the last point recorded."""
+
+    def __init__(self, execution: "Execution"):
+        self.settings, self.schedule, self.order = execution.settings, execution.schedule, execution._order
+        self.total_steps, self.system = execution.total_steps, execution.system
+
+    def valid_until(self, slave, status: int, n: int) -> float | None:
         """The time an FMU's results are valid for if its doStep status at point n asks to end the run."""
         terminated_at = getattr(slave, "terminated_at", None)
         if terminated_at is None:
             return None
-        k = self.schedule.step_multiples[self._order.index(slave)]
+        k = self.schedule.step_multiples[self.order.index(slave)]
         k = k if n + k <= self.total_steps else self.total_steps - n
         s = self.settings
         end = terminated_at(status, s.start_time + n * s.step, k * s.step)
@@ -295,26 +204,165 @@ class Execution:
             return s.start_time + (n + k) * s.step          # the step was completed: its grid point
         return end
 
-    def _end_early(self, n: int, index: int, status: int) -> dict:
+    def finish(self, wiring: Wiring, n: int, index: int, status: int) -> dict:
         """An FMU asked to end the run in its step at point n: the other instances due at n still step (so
         every output is at the same point), then the outputs are read once more (inputs are not set) and
         recorded as the last row, at the time the terminating FMU's results are valid for."""
         s = self.settings
         t = s.start_time + n * s.step
-        slave = self._order[index]
-        end_time = self._termination(slave, status, n)
-        for step, k, other in self._steppers[index + 1:]:
+        slave = self.order[index]
+        end_time = self.valid_until(slave, status, n)
+        for step, k, other in wiring.steppers[index + 1:]:
             if n % k == 0:
                 other_status = step(t, (k if n + k <= self.total_steps else self.total_steps - n) * s.step)
                 if (other_status > 1 or other_status == STEP_TERMINATED) and \
-                        self._termination(other, other_status, n) is None:
+                        self.valid_until(other, other_status, n) is None:
                     raise other.error(other.step_function, other_status, t, n)
-        for operation in [self._compile_operation(op, sets=False) for op in self.schedule.operations] + \
+        for operation in [wiring.compile_operation(op, sets=False) for op in self.schedule.operations] + \
                 list(self.system.after_transfer):
             operation(n + 1, end_time)
-        self._record(n + 1, end_time)
+        wiring.record(n + 1, end_time)
         return {"instance": slave.instance_name, "time": end_time, "step": n,
                 "message": getattr(slave, "last_any_message", "")}
+
+
+class Execution:
+    """Runs a system of loaded slaves: initialization (`_initialize`), the stepping loop (`_step_in_python`, or
+    the native one: orchestrator/native.py), the end of the run (`Termination`, `_completed`, `_failed`)."""
+
+    def __init__(self, system: SystemStructure, slaves: dict, settings: RunSettings,
+                 observers: list[Observer] = (), recorded: list[str] | None = None,
+                 progress: Callable[[int, int], None] | None = None):
+        self.system, self.slaves, self.settings = system, slaves, settings
+        self.observers = list(observers)
+        self.recorded = list(recorded) if recorded is not None else default_recorded(system)
+        self.progress = progress
+        self.total_steps = steps_between(settings.start_time, settings.stop_time, settings.step)
+        self.schedule = compile_schedule(system, settings.algorithm, self.recorded)
+        # initialization always resolves inputs in dependency order (same blocks, other order)
+        self._init_schedule = compile_schedule(system, GAUSS_SEIDEL, self.recorded)
+        self._order = [self.slaves[name] for name in self.schedule.instances]
+        self.termination = Termination(self)
+        self.wiring: Wiring | None = None
+        self.stepping = "python"
+
+    # ----- initialization
+
+    def _initialize(self) -> None:
+        """FMI initialization mode: instantiate, set up, parameters, enter; the runtime built; the inputs made
+        consistent in dependency order; exit."""
+        s = self.settings
+        for name, slave in zip(self.schedule.instances, self._order):
+            slave.instantiate()
+            slave.setup(s.start_time, s.stop_time)
+            parameters = self.system.instances[name].parameters
+            if parameters:
+                slave.set_values(parameters)
+            slave.enter_initialization()
+        self.wiring = Wiring(self.system, self.schedule, self._init_schedule, self._order, self.recorded,
+                             self.observers)
+        for operation in self.wiring.init_operations:     # inputs consistent before leaving initialization
+            operation(0, s.start_time)
+        for slave in self._order:
+            slave.exit_initialization()
+
+    def _start_observers(self, total: int, every: int) -> None:
+        names = self.recorded + self.wiring.fault_names
+        rows = total // every + 1 + (1 if total % every else 0)
+        for observer in self.observers:
+            if self.wiring.object_columns:      # columns of Python objects (strings, bytes, 64-bit ints)
+                observer.object_columns = self.wiring.object_columns
+            observer.start(names, rows)
+
+    # ----- the stepping loop
+
+    def _step_in_python(self, total: int, every: int):
+        """Points 0 .. total-1: transfers, the row at n % every == 0, doStep of every instance due.
+        Returns None, or (point, instance index, status) when an FMU asked to end the run in its step there;
+        `self.position` follows the point reached."""
+        s = self.settings
+        t0, h = s.start_time, s.step
+        wiring, progress = self.wiring, self.progress
+        ops, steppers = wiring.operations, wiring.steppers
+        progress_every = max(1, total // 200)
+        for n in range(total):
+            self.position = n
+            t = t0 + n * h
+            for operation in ops:
+                operation(n, t)
+            if n % every == 0:
+                wiring.record(n, t)
+            for i, (step, k, slave) in enumerate(steppers):
+                if n % k == 0:
+                    status = step(t, (k if n + k <= total else total - n) * h)
+                    if status > 1 or status == STEP_TERMINATED:
+                        if self.termination.valid_until(slave, status, n) is None:
+                            raise slave.error(slave.step_function, status, t, n)
+                        return n, i, status
+            if progress is not None and n % progress_every == 0:
+                progress(n, total)
+        return None
+
+    def run(self) -> RunResult:
+        s = self.settings
+        t0, h, total, every = s.start_time, s.step, self.total_steps, max(1, s.record_every)
+        started = wallclock.perf_counter()
+        self.position = 0
+        native = None
+        terminated = None
+        try:
+            self._initialize()
+            self._start_observers(total, every)
+            native, self.stepping = native_loop(self)
+            if native is not None:
+                ended = native.run(self.observers, self.progress, total, every)
+            else:
+                ended = self._step_in_python(total, every)
+            if ended is not None:
+                terminated = self.termination.finish(self.wiring, *ended)
+                n = self.position = ended[0] + 1
+            else:
+                n = self.position = total
+                t = t0 + total * h
+                if native is None:                    # (the native loop did the transfers at total)
+                    self.wiring.transfer(total, t)
+                self.wiring.record(total, t)
+            for slave in self._order:
+                slave.terminate()
+        except BaseException as e:  # keep what was recorded, then report (ours) or re-raise (a bug)
+            return self._failed(e, native.position if native is not None else self.position, started)
+        return self._completed(n, terminated, started)
+
+    # ----- the end of the run
+
+    def _completed(self, n: int, terminated: dict | None, started: float) -> RunResult:
+        s, total = self.settings, self.total_steps
+        for observer in self.observers:
+            observer.finish()
+        if self.progress is not None:
+            self.progress(total, total)
+        reached = s.start_time + total * s.step if terminated is None else terminated["time"]
+        result = RunResult(True, n, total, reached, wallclock.perf_counter() - started, None,
+                           [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping,
+                           terminated)
+        self._close()
+        return result
+
+    def _failed(self, e: BaseException, n: int, started: float) -> RunResult:
+        """The observers told where the run stopped; ours (OrchestratorError, an interrupt) -> a failed
+        RunResult, anything else (a bug) raised again after closing."""
+        s = self.settings
+        t0, h = s.start_time, s.step
+        error = e if isinstance(e, OrchestratorError) else \
+            InterruptedRun("interrupted by the user") if isinstance(e, KeyboardInterrupt) else e
+        for observer in self.observers:
+            observer.fail(n, t0 + n * h, str(error))
+        result = RunResult(False, n, self.total_steps, t0 + n * h, wallclock.perf_counter() - started, error,
+                           [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping)
+        self._close()
+        if not isinstance(error, OrchestratorError):
+            raise                      # (called while handling e)
+        return result
 
     def _close(self) -> None:
         for channel in self.system.channels:

@@ -341,8 +341,9 @@ _UNPACKED = _UnpackedArchives()
 _ENVIRONMENTS = itertools.count(1)     # FMI 2 componentEnvironment of each instance (tells the log apart)
 
 
-class FmuSlave:
-    """One instance of an FMU, driven through fmpy's low-level slave classes."""
+class FmuLoading:
+    """Loading an instance: the FMU archive unpacked (shared by its instances), its binary loaded through fmpy's
+    FMU2Slave/FMU3Slave, instantiated with a logger (FMI 2: printf arguments formatted in C, _clib), freed."""
 
     def __init__(self, description: FmuDescription, instance_name: str, log: FmuMessages | None = None):
         from fmpy.fmi2 import FMU2Slave
@@ -387,7 +388,7 @@ class FmuSlave:
     def _error(self, function: str, status: int, time=None, step=None) -> FmuCallError:
         return FmuCallError(self.instance_name, function, status, self.last_message(), time, step)
 
-    # ----- life cycle
+    # ----- instance
 
     def instantiate(self) -> None:
         from fmpy import calloc, free
@@ -415,31 +416,6 @@ class FmuSlave:
             raise FmuError(f"instance '{self.instance_name}'", f"instantiation failed ({e}) {self.last_message()}".strip()) from e
         self._instantiated = True
 
-    def _call(self, function: str, *args, time=None):
-        from fmpy.fmi1 import FMICallException
-        try:
-            return getattr(self.fmu, function)(*args)
-        except FMICallException as e:
-            raise self._error(e.function, e.status, time) from e
-
-    def setup(self, start_time: float, stop_time: float | None) -> None:
-        if self.description.fmi_version == 2:
-            self._call("setupExperiment", None, start_time, stop_time)
-        self._start_time, self._stop_time = start_time, stop_time
-
-    def enter_initialization(self) -> None:
-        if self.description.fmi_version == 2:
-            self._call("enterInitializationMode")
-        else:
-            self._call("enterInitializationMode", None, self._start_time, self._stop_time)
-
-    def exit_initialization(self) -> None:
-        self._call("exitInitializationMode")
-
-    def terminate(self) -> None:
-        if self._instantiated:
-            self._call("terminate")
-
     def close(self) -> None:
         """Free the instance and the unpacked files; safe to call twice."""
         if self._instantiated:
@@ -450,6 +426,10 @@ class FmuSlave:
         if self._unzip_dir:
             _UNPACKED.release(self.description.path)
             self._unzip_dir = None
+
+
+class ValueAccess:
+    """Values of a loaded instance: slow by name (parameters, tests, tools), fast through IoBlocks."""
 
     # ----- slow access by name (parameters, tests, tools)
 
@@ -529,6 +509,38 @@ class FmuSlave:
                 return raw(component, vr_array, nvr, values, total)
         return IoBlock(tuple(names), kind, values, offsets, transfer, function)
 
+
+class FmuState:
+    """The state of an instance in FMI terms: set up, initialization mode, stepping (doStep bound once), the end
+    an FMU may ask for, termination; FMI errors with the instance's last message."""
+
+    def _call(self, function: str, *args, time=None):
+        from fmpy.fmi1 import FMICallException
+        try:
+            return getattr(self.fmu, function)(*args)
+        except FMICallException as e:
+            raise self._error(e.function, e.status, time) from e
+
+    def setup(self, start_time: float, stop_time: float | None) -> None:
+        if self.description.fmi_version == 2:
+            self._call("setupExperiment", None, start_time, stop_time)
+        self._start_time, self._stop_time = start_time, stop_time
+
+    def enter_initialization(self) -> None:
+        if self.description.fmi_version == 2:
+            self._call("enterInitializationMode")
+        else:
+            self._call("enterInitializationMode", None, self._start_time, self._stop_time)
+
+    def exit_initialization(self) -> None:
+        self._call("exitInitializationMode")
+
+    def terminate(self) -> None:
+        if self._instantiated:
+            self._call("terminate")
+
+    # ----- stepping
+
     def stepper(self) -> Callable[[float, float], int]:
         """doStep(t, h) -> status, bound once (STEP_TERMINATED if an FMI 3 FMU asks to stop)."""
         component = self.fmu.component
@@ -578,6 +590,12 @@ class FmuSlave:
             return FmuCallError(self.instance_name, function, 0,
                                 "the FMU requested termination " + self.last_message(), time, step)
         return self._error(function, status, time, step)
+
+
+class FmuSlave(FmuLoading, ValueAccess, FmuState):
+    """One instance of an FMU, driven through fmpy's low-level slave classes: loading (FmuLoading), value access
+    (ValueAccess), its state (FmuState); the three parts share its attributes (description, instance_name, fmu:
+    fmpy's slave, log, messages)."""
 
 
 def block_layout(description: FmuDescription, names: Sequence[str]) -> tuple[list[int], tuple[int, ...], int]:

@@ -63,10 +63,10 @@ def why_not_native(execution) -> str | None:
             return "the system has after-transfer hooks"
     if not all(isinstance(slave, FmuSlave) for slave in execution._order):
         return "not every instance is an FmuSlave"
-    other = sorted({block.kind for block in execution.blocks} - set(KINDS))
+    other = sorted({block.kind for block in execution.wiring.blocks} - set(KINDS))
     if other:
         return f"values of types {', '.join(other)} move (the native path moves real, int and bool)"
-    if getattr(execution, "object_columns", None):
+    if execution.wiring.object_columns:
         return "values recorded as objects"
     if getattr(execution, "pacing", None) is not None:
         return "real-time pacing acts at every step in Python"
@@ -97,7 +97,7 @@ class NativeLoop:
         slaves = execution._order
         self._keep: list = []
         blocks = (Block * len(plan["blocks"]))()
-        for i, (entry, io) in enumerate(zip(plan["blocks"], execution.blocks)):
+        for i, (entry, io) in enumerate(zip(plan["blocks"], execution.wiring.blocks)):
             self._fill_block(blocks[i], entry, io, slaves[entry["instance"]])
         instances = (Instance * len(slaves))()
         for i, (slave, k) in enumerate(zip(slaves, plan["step_multiples"])):
@@ -113,10 +113,10 @@ class NativeLoop:
             self.can = native_channels(execution, lambda slot: (slot.block, offsets[slot.block][slot.slot]))
         self._callbacks: list[Callable[[int], None]] = []
         self._error: BaseException | None = None
-        self.fault_values = np.zeros(max(1, len(execution._fault_names)))
+        self.fault_values = np.zeros(max(1, len(execution.wiring.fault_names)))
         operations, operation_blocks, copies = self._operations(plan["operations"])
         probes = (Probe * max(1, len(plan["recorded"])))(*(Probe(*p) for p in plan["recorded"]))
-        n_faults = len(execution._fault_names)
+        n_faults = len(execution.wiring.fault_names)
         # a hil node's C hot path steps the whole run in one call (no Python between its points)
         self.row_capacity = ROW_CAPACITY if self.can is None or self.can.node is None else \
             execution.total_steps // max(1, execution.settings.record_every) + 2
@@ -172,7 +172,7 @@ class NativeLoop:
         t0, h = s.start_time, s.step
         columns = []
         if channel is not None:
-            names = execution._fault_names
+            names = execution.wiring.fault_names
             columns = [(names.index(key), key) for key in channel.fault_outputs()]
         values = self.fault_values
 
@@ -203,17 +203,17 @@ class NativeLoop:
         copies = (Copy * max(1, n_copies))()
         b = c = 0
         for op, entry in zip(operations, entries):
-            if entry["kind"] == "channel":           # every point, as Execution._channel_operation
+            if entry["kind"] == "channel":           # every point, as Wiring.channel_operation
                 if self.can is not None:
                     op.kind, op.channel = self.can.kinds[entry["target"]]
                 else:
                     index = entry["target"]
                     op.kind = OPERATION_CALLBACK
-                    op.channel = self._python_operation(self.execution._channel_operation(index),
+                    op.channel = self._python_operation(self.execution.wiring.channel_operation(index),
                                                         self.execution.system.channels[index])
                 op.instance, op.every = -1, 1
                 continue
-            if entry["kind"] == "hook":              # after every transfer, as in Execution._ops
+            if entry["kind"] == "hook":              # after every transfer, as in Wiring.operations
                 op.kind, op.channel = OPERATION_CALLBACK, self._python_operation(hooks[entry["target"]])
                 op.instance, op.every = -1, 1
                 continue
@@ -269,13 +269,13 @@ class NativeLoop:
         return None
 
     def _ended(self):
-        """(point, instance, status) if the failure is an FMU asking to end the run (Execution._end_early)."""
+        """(point, instance, status) if the failure is an FMU asking to end the run (Termination.finish)."""
         failure = self.system.failure
         if failure.where != FAILED_STEP or not (failure.terminated or failure.status == 2):
             return None
         status = STEP_TERMINATED if failure.terminated else failure.status
         slave = self.execution._order[failure.instance]
-        if self.execution._termination(slave, status, failure.step) is None:
+        if self.execution.termination.valid_until(slave, status, failure.step) is None:
             return None
         self.position = failure.step
         return failure.step, failure.instance, status
@@ -310,7 +310,7 @@ class NativeLoop:
             raise ChannelError(f"{what} failed at step {n} (t={t:.9g} s): {why}")
         slave = self.execution._order[failure.instance]
         if failure.where == FAILED_TRANSFER:
-            raise slave.error(self.execution.blocks[failure.block].function, failure.status, t, n)
+            raise slave.error(self.execution.wiring.blocks[failure.block].function, failure.status, t, n)
         status = STEP_TERMINATED if failure.terminated else failure.status
         raise slave.error(slave.step_function, status, t, n)
 

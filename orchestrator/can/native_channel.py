@@ -192,7 +192,7 @@ class NativeChannels:
                 self.kinds[c] = (self.FLAG, len(self.kinds) - len(self.states))
         self.fault_columns = (ctypes.c_int32 * max(1, len(routes)))()
         self.n_fault_columns = 0
-        for channel in system.channels:                     # the order of Execution._fault_names
+        for channel in system.channels:                     # the order of execution.Wiring.fault_names
             if getattr(channel, "native_kind", None) == self.ROUTE and channel.fault_outputs():
                 self.fault_columns[self.n_fault_columns] = route_index[id(channel)]
                 self.n_fault_columns += 1
