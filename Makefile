@@ -108,7 +108,7 @@ build/cross/%-aarch64: $(STAMP) tests/c/host/portable.h tests/c/host/fmu_host.c 
 	@mkdir -p $(@D)
 	$(ARM_CC) -std=c99 -O2 $(WARN) -ffp-contract=off -I"$(FMI_HEADERS)" -Itests/c/host -o $@ $(filter %/$*.c,$^) -ldl -lm
 
-# The orchestrator's native stepping loop (orchestrator/native.py loads it with ctypes).
+# The orchestrator's native stepping loop (orchestrator/_clib.py loads it with ctypes, orchestrator/native.py drives it).
 NATIVE_LIB := build/native/libstepper.so
 native: $(NATIVE_LIB)
 NATIVE_SRC := orchestrator/native/stepper.c orchestrator/native/can_channel.c orchestrator/native/can_node.c

@@ -1,7 +1,8 @@
 """FMI co-simulation master for master-slave robot synchronization (robosync).
 
 Layers (as in libcosim): slave (`fmu`), system structure (`system`, `scenario`),
-algorithm (`algorithm`), execution (`execution`), observers (`recorder`).
+algorithm (`algorithm`), observers (`recorder`), execution (`execution`); the whole table, checked by
+import-linter, is in orchestrator/README.md.
 
 The Python API, for scripts and tests (the names below are imported on first use):
 

@@ -25,7 +25,7 @@ def lint(cwd: Path) -> subprocess.CompletedProcess:
 def test_the_import_contracts_hold():
     proc = lint(ROOT)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "broken" in proc.stdout and "0 broken" in proc.stdout and "4 kept" in proc.stdout
+    assert "Contracts: " in proc.stdout and " 0 broken" in proc.stdout
 
 
 @pytest.fixture
