@@ -202,7 +202,8 @@ bench-hil: system-deps fmus native $(SLEEP_FLOOR)
 ROBOT_BUILD = $(VENV)/bin/orchestrator robot build
 ROBOT_DEPS := $(STAMP) $(ALL_C) $(FMUBUILD) $(wildcard orchestrator/robot/*.py) $(wildcard fmus/Arm2*/variables.toml) \
               $(wildcard fmus/Flex1*/variables.toml) robots/panda.flex.toml
-# The generated FMUs get what the hand-written ones have: every platform of FMU_PLATFORMS and the scalar FMI 3 build.
+# The generated FMUs get what the hand-written ones have: every platform of FMU_PLATFORMS and the scalar FMI 3 build
+# (robot build alone would take every installed cross compiler; the sanitizer builds are --host-only).
 ROBOT_PLATFORMS = $(PLATFORM_ARGS) --fmi3-scalar
 robots: build/robots/.built build/robots/.built-asan build/robots/.built-asan-flex
 build/robots/.built: $(ROBOT_DEPS) $(PLATFORM_STAMP)
@@ -213,12 +214,12 @@ build/robots/.built: $(ROBOT_DEPS) $(PLATFORM_STAMP)
 	@echo "robot FMU binaries for: $(strip $(FMU_PLATFORMS))"
 	@touch $@
 build/robots/.built-asan: $(ROBOT_DEPS)
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8 --dist build/asan --scenario build/robots/asan_panda.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples ur5)" --name UR5 --dist build/asan --scenario build/robots/asan_ur5.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaCart --tip panda_link8 --trajectory cartesian --dist build/asan --scenario build/robots/asan_panda_cart.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8 --dist build/asan --scenario build/robots/asan_panda.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined --host-only
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples ur5)" --name UR5 --dist build/asan --scenario build/robots/asan_ur5.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined --host-only
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaCart --tip panda_link8 --trajectory cartesian --dist build/asan --scenario build/robots/asan_panda_cart.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined --host-only
 	@touch $@
 build/robots/.built-asan-flex: $(ROBOT_DEPS)
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaFlex --tip panda_link8 --flexible --flex-params robots/panda.flex.toml --dist build/asan --scenario build/robots/asan_panda_flex.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaFlex --tip panda_link8 --flexible --flex-params robots/panda.flex.toml --dist build/asan --scenario build/robots/asan_panda_flex.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined --host-only
 	@touch $@
 chain-lib: build/robot/librigidchain.so
 build/robot/librigidchain.so: src_c/rigid/serial_chain.c src_c/rigid/serial_chain.h src_c/rigid/chain_ik.c src_c/rigid/chain_ik.h $(STAMP)

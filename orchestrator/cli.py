@@ -135,9 +135,14 @@ def _add_commands(parser: argparse.ArgumentParser, commands, common: argparse.Ar
     rbuild.add_argument("--force", action="store_true", help="overwrite an existing scenario skeleton")
     rbuild.add_argument("--cflags", help="C flags of the FMU binaries (default: fmubuild's)")
     rbuild.add_argument("--ldflags", default="")
-    rbuild.add_argument("--platform", action="append", default=[], metavar="TUPLE=CC",
-                        help="also a binary for TUPLE (x86_64-linux, x86_64-windows, aarch64-linux) built with "
-                             "compiler CC; repeatable (default: x86_64-linux with gcc)")
+    rbuild.add_argument("--tables", type=Path, help="folder of the generated variable tables (default build/robots)")
+    targets = rbuild.add_mutually_exclusive_group()
+    targets.add_argument("--platform", action="append", default=[], metavar="TUPLE=CC",
+                         help="a binary for TUPLE (x86_64-linux, x86_64-windows, aarch64-linux) built with compiler "
+                              "CC; repeatable (default: x86_64-linux with gcc and every platform whose cross "
+                              "compiler is installed, as `make fmus`)")
+    targets.add_argument("--host-only", action="store_true", dest="host_only",
+                         help="only the x86_64-linux binary (the quick build)")
     rbuild.add_argument("--fmi3-scalar", action="store_true", dest="fmi3_scalar",
                         help="also the FMI 3 build with scalar variables into <dist>/fmi3-scalar")
 
@@ -179,8 +184,7 @@ def load_with_options(args):
     if getattr(args, "slaves", None) is not None:
         from .fleet import check_slave_count
         scenario.fleet.slaves = check_slave_count(args.slaves, "--slaves", "N")
-    apply_overrides(scenario, option_overrides(args))
-    return scenario
+    return apply_overrides(scenario, option_overrides(args))
 
 
 def _command_run(args) -> int:
@@ -355,21 +359,38 @@ def _platforms(texts: list[str], urdf) -> tuple[tuple[str, str], ...]:
     return tuple(out)
 
 
+def _robot_platforms(args) -> tuple[tuple[tuple[str, str], ...], str]:
+    """--platform as given, else x86_64-linux alone (--host-only) or with every installed cross compiler; and the
+    line saying which (for the default also the platforms left out)."""
+    from .robot.build import CROSS_COMPILERS, HOST_PLATFORM, installed_platforms
+    if args.platform:
+        platforms = _platforms(args.platform, args.urdf)
+    else:
+        platforms = ((HOST_PLATFORM, "gcc"),) if args.host_only else installed_platforms()
+    missing = [] if args.platform or args.host_only else \
+        [f"{p} (no {cc})" for p, cc in CROSS_COMPILERS if p not in dict(platforms)]
+    return platforms, (f"platforms: {', '.join(p for p, _ in platforms)}"
+                       + (f"; not built: {', '.join(missing)}" if missing else ""))
+
+
 def _command_robot(args) -> int:
     from .robot.build import DEFAULT_CFLAGS, BuildOptions, build_robot
+    platforms, platforms_line = _robot_platforms(args)
     options = BuildOptions(name=args.name, joints=tuple(j.strip() for j in args.joints.split(",") if j.strip())
                            if args.joints else None, tip=args.tip, fmi=tuple(args.fmi or (2, 3)), step=args.step,
                            slave_mass_scale=args.slave_mass_scale, scenario=args.skeleton, force=args.force,
                            flexible=args.flexible, flex_params=args.flex_params, trajectory=args.trajectory,
                            cflags=args.cflags or DEFAULT_CFLAGS, ldflags=args.ldflags,
-                           platforms=_platforms(args.platform, args.urdf), fmi3_scalar=args.fmi3_scalar,
-                           **({"dist": args.dist} if args.dist else {}))
+                           platforms=platforms, fmi3_scalar=args.fmi3_scalar,
+                           **({"dist": args.dist} if args.dist else {}),
+                           **({"tables": args.tables} if args.tables else {}))
     result = build_robot(args.urdf, options)
     chain = result.chain
     print(f"{args.urdf}: {chain.n} joints {chain.base} -> {chain.tip}: {', '.join(j.name for j in chain.joints)}"
           + (f"; locked at 0: {', '.join(chain.locked)}" if chain.locked else ""))
     for path in result.fmus:
         print(f"fmu:      {path}")
+    print(platforms_line)
     print(f"scenario: {result.scenario}" + ("" if result.scenario_written else " (exists, kept; --force rewrites)"))
     if not options.flexible:
         print(f"gains: spectral radius of the sampled slave loop at h = {options.step:g} s: "

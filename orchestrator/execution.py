@@ -334,14 +334,20 @@ def _numpy_view(values) -> np.ndarray:
 # ---------------------------------------------------------------- the whole pipeline
 
 def prepare(scenario, overrides: list[str] = ()):
-    """Scenario -> (system, recorded names, settings); raises on any problem found before running."""
+    """Scenario -> (system, recorded names, settings); raises on any problem found before running.
+    The scenario given is not changed (the overrides go to a copy)."""
+    from .scenario import apply_overrides
+    return _prepare(apply_overrides(scenario, list(overrides)))
+
+
+def _prepare(scenario):
+    """prepare of a scenario with its overrides applied, built in place (a caller's own copy)."""
     from .metrics import metric_signals
     from .errors import ScenarioError
-    from .scenario import _blame, apply_overrides, blame_problems, build_system, expand_reference, override_origin
+    from .scenario import _blame, _build_system, blame_problems, expand_reference, override_origin
     from .system import validate
-    apply_overrides(scenario, list(overrides))
     try:
-        system, problems = build_system(scenario)
+        system, problems = _build_system(scenario)
     except ValidationError as e:
         raise ValidationError(blame_problems(scenario, e.problems), e.source) from None
     except ScenarioError as e:
@@ -508,7 +514,8 @@ def load_slaves(system: SystemStructure, log=None) -> dict:
 
 def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] = (),
                  progress=None, plots: bool | None = None, native: bool = True, messages=None):
-    """Run a scenario end to end; returns (RunResult, MemoryRecorder, summary dict).
+    """Run a scenario end to end; returns (RunResult, MemoryRecorder, summary dict). The scenario given is not
+    changed (the overrides go to a copy, so a second call does not carry the first's).
 
     native=False steps in Python even where the native (C) stepping path applies.
     messages: an fmu.FmuMessages for the FMUs' log messages (default: warnings and errors on stderr);
@@ -523,8 +530,10 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
     from .fmu import LOG_NAME, FmuMessages
     from .outputs import ResultsDirectory
     from .recorder import BinaryRecorder, CsvRecorder, MemoryRecorder, SUMMARY_NAME, write_json_atomically
+    from .scenario import apply_overrides
     from .summary import build_summary
-    system, recorded, settings = prepare(scenario, overrides)
+    scenario = apply_overrides(scenario, list(overrides))    # a copy: the scenario given is not changed
+    system, recorded, settings = _prepare(scenario)
     settings.native = native
     directory = Path(output_dir) if output_dir is not None else scenario.results_dir
     results = ResultsDirectory(directory)

@@ -22,8 +22,8 @@ are computed per slave (summary.json `metrics.slaves`), and `metrics.joints` hol
 Overrides: `--set controller.k0=70` sets every replica, `--set controller3.k0=70` only the third; a
 replica's own override wins whatever the order on the command line.
 
-Expansion happens once, in place, the first time the scenario is built or overridden
-(`expand_fleet`, idempotent), so `fleet.slaves` can be changed after loading.
+Expansion happens once, on the copy that `apply_overrides`, `build_system` or `expand_fleet` make (the scenario
+given stays as loaded), so `fleet.slaves` can be changed after loading.
 """
 from __future__ import annotations
 
@@ -115,8 +115,16 @@ def _instance_of(reference: str) -> str:
 
 # ---------------------------------------------------------------- expansion
 
-def expand_fleet(scenario) -> None:
-    """Replicate the scenario's instances in place (once); see the module docstring."""
+def expand_fleet(scenario):
+    """A copy of the scenario with its instances replicated (see the module docstring); the one given is not
+    changed."""
+    expanded = copy.deepcopy(scenario)
+    _expand_in_place(expanded)
+    return expanded
+
+
+def _expand_in_place(scenario) -> None:
+    """expand_fleet on the scenario itself (once: idempotent), for the private copies of orchestrator.scenario."""
     fleet: FleetSpec = scenario.fleet
     if fleet.expanded:
         return

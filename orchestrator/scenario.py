@@ -23,6 +23,7 @@ Errors name the file, the key and the reason (`ScenarioError`).
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import re
@@ -32,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import OrchestratorError, ScenarioError
-from .fleet import DEFAULT_REPLICATED, FleetSpec, expand_fleet, read_fleet
+from .fleet import DEFAULT_REPLICATED, FleetSpec, _expand_in_place, read_fleet
 
 __all__ = ["Scenario", "InstanceSpec", "ConnectionSpec", "ChannelSpec", "load_scenario", "parse_scenario",
            "apply_overrides", "parse_override", "parse_value", "build_system", "expand_reference"]
@@ -571,20 +572,23 @@ def override_origin(scenario, key: str) -> str:
     return f"{scenario.file}: {key}"
 
 
-def apply_overrides(scenario: Scenario, overrides) -> None:
-    """Apply --set values (and --stop-time/--step as Overrides) with the validation of the file, then
-    expand the fleet. With a fleet, `controller.k0=70` sets every replica, `controller3.k0=70` one.
+def apply_overrides(scenario: Scenario, overrides) -> Scenario:
+    """A copy of the scenario with --set values (and --stop-time/--step as Overrides) applied with the
+    validation of the file, and the fleet expanded. With a fleet, `controller.k0=70` sets every replica,
+    `controller3.k0=70` one. The scenario given is not changed.
 
-    The scenario is re-read from its raw TOML with the values set; fields a caller changed after loading
+    The copy is re-read from the raw TOML with the values set; fields a caller changed after loading
     (fleet.slaves, write_csv, ...) keep the caller's value.
     """
+    scenario = copy.deepcopy(scenario)
     overrides = [o if isinstance(o, Override) else parse_override(o) for o in overrides]
     if overrides:
         if scenario.raw and not (scenario.fleet.expanded and scenario.fleet.active):
             _reread_with(scenario, overrides)
         else:           # not from TOML (SSP), or its fleet already replicated
             _apply_to_fields(scenario, overrides)
-    expand_fleet(scenario)
+    _expand_in_place(scenario)
+    return scenario
 
 
 def _reread_with(scenario: Scenario, overrides: list[Override]) -> None:
@@ -670,17 +674,23 @@ def _apply_to_fields(scenario: Scenario, overrides: list[Override]) -> None:
 # ---------------------------------------------------------------- scenario -> system structure
 
 def build_system(scenario: Scenario):
-    """Load the FMU descriptions and build the system structure.
+    """Load the FMU descriptions and build the system structure (of a copy: the scenario is not changed).
 
     Returns (system, problems): problems found while expanding names (vectors,
     parameters); `system.validate` finds the rest.
     """
+    return _build_system(copy.deepcopy(scenario))
+
+
+def _build_system(scenario: Scenario):
+    """build_system on the scenario itself (expands its fleet, sets its default step): for a caller's own copy,
+    which the section hooks (the [can] bus) then hold."""
     from .errors import FmuError
     from .fmu import read_description
     from .system import Connection, Instance, Problem, SystemStructure
 
     file = str(scenario.file)
-    expand_fleet(scenario)
+    _expand_in_place(scenario)
     problems: list[Problem] = []
     instances = {}
     for spec in scenario.instances.values():

@@ -311,7 +311,8 @@ def _load(scenario):
     from .resources import find_scenario
     from .scenario import Scenario, load_scenario
     if isinstance(scenario, Scenario):
-        return scenario
+        import copy
+        return copy.deepcopy(scenario)     # simulate sets stop time, step, csv on its own copy
     path = find_scenario(scenario)
     if path.suffix.lower() == ".ssp":
         from .ssp import load_ssp

@@ -435,9 +435,9 @@ def tune_scenario(scenario, overrides: Sequence[str] = (), propose: bool = False
     """Every slave controller of the scenario (found by FMU model name) checked with its merged parameters;
     propose: rigid controllers get proposed gains (propose_rigid_gains) instead of their own, checked alike."""
     from .errors import ScenarioError, ValidationError
-    from .scenario import apply_overrides, build_system
-    apply_overrides(scenario, list(overrides))
-    system, problems = build_system(scenario)
+    from .scenario import _build_system, apply_overrides
+    scenario = apply_overrides(scenario, list(overrides))    # a copy: the scenario given is not changed
+    system, problems = _build_system(scenario)
     if problems:
         raise ValidationError(problems)
     step = scenario.step

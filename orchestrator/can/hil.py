@@ -91,9 +91,11 @@ def _layout_problems(config_table: dict, nodes: dict[int, tuple[str, ...]]) -> l
 def prepare_hil(scenario, overrides: list[str], lockstep: bool = False, barrier_timeout: float | None = None):
     """Check the scenario for hil; returns (system, recorded, settings, nodes, resolved [can] table)."""
     from orchestrator.execution import prepare
+    from orchestrator.scenario import apply_overrides
     if "can" not in scenario.extra_sections:
         raise HilError(f"{scenario.file}: orchestrator hil needs a [can] section (the processes talk only over the bus)")
-    system, recorded, settings = prepare(scenario, overrides)
+    scenario = apply_overrides(scenario, overrides)     # a copy, read below with the overrides
+    system, recorded, settings = prepare(scenario, [])
     table = scenario.extra_sections["can"]
     if not lockstep and table.get("mode", "lockstep") != "realtime":
         raise HilError(f"{scenario.file}: can.mode: orchestrator hil paces the processes by the wall clock; "
@@ -143,7 +145,7 @@ def run_node(spec: dict) -> int:
     from orchestrator.scenario import apply_overrides, load_scenario
     scenario = load_scenario(spec["scenario"])
     scenario.stop_time, scenario.step = spec["stop_time"], spec["step"]
-    apply_overrides(scenario, spec["overrides"])
+    scenario = apply_overrides(scenario, spec["overrides"])
     nodes = {int(k): tuple(v) for k, v in spec["nodes"].items()}
     node, output = int(spec["node"]), Path(spec["output"])
     layout = NodeLayout(nodes, node, spec["can"], spec["peer_timeout"])
@@ -223,7 +225,9 @@ def run_hil(scenario, output_dir: Path | None = None, overrides: list[str] = (),
             plots: bool | None = None, lockstep: bool = False, barrier_timeout: float | None = None) -> dict:
     """Run the scenario as node processes, merge, write results; returns the summary."""
     from orchestrator.recorder import SUMMARY_NAME, write_json_atomically
-    system, recorded, settings, nodes, table = prepare_hil(scenario, list(overrides), lockstep, barrier_timeout)
+    from orchestrator.scenario import apply_overrides
+    scenario = apply_overrides(scenario, list(overrides))     # a copy: the scenario given is not changed
+    system, recorded, settings, nodes, table = prepare_hil(scenario, [], lockstep, barrier_timeout)
     directory = Path(output_dir) if output_dir is not None else scenario.results_dir
     directory.mkdir(parents=True, exist_ok=True)
     (directory / SUMMARY_NAME).unlink(missing_ok=True)

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import re
+import shutil
 import subprocess
 import sys
 import time
@@ -24,6 +26,14 @@ from .urdf import Chain, load_chain
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CFLAGS = "-std=c99 -O2 -fPIC -Wall -Wextra -Wpedantic -Werror -fvisibility=hidden"
 SLAVE_OFFSET = 0.05   # slave start = master start + 0.05 rad (0.01 m) per joint, inside the limits
+HOST_PLATFORM = "x86_64-linux"
+# The cross compilers of the other platforms, as the Makefile's MINGW_CC and ARM_CC (make system-deps installs them).
+CROSS_COMPILERS = (("x86_64-windows", "x86_64-w64-mingw32-gcc"), ("aarch64-linux", "aarch64-linux-gnu-gcc"))
+
+
+def installed_platforms(cc: str = "gcc") -> tuple[tuple[str, str], ...]:
+    """x86_64-linux with cc, plus every platform whose cross compiler is on PATH (what `make fmus` builds)."""
+    return ((HOST_PLATFORM, cc),) + tuple((p, c) for p, c in CROSS_COMPILERS if shutil.which(c))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,6 +55,7 @@ class BuildOptions:
     cflags: str = DEFAULT_CFLAGS
     ldflags: str = ""
     platforms: tuple[tuple[str, str], ...] = ()   # (FMI 3 platform tuple, C compiler); () = x86_64-linux with cc
+                                                  # (the CLI passes installed_platforms() unless --platform/--host-only)
     fmi3_scalar: bool = False             # also the scalar FMI 3 build into <dist>/fmi3-scalar (fmubuild --fmi3-scalar)
 
 
@@ -138,8 +149,21 @@ variables = ["master.q_ref", "master.q", "master.tau", "slave.q", "slave.theta",
 '''
 
 
-def flex_scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: float, flex_source: str) -> str:
-    text = scenario_text(chain, name, fmi, step, scale)
+def fmu_folder_text(dist: Path, fmi: int, scenario: Path) -> str:
+    """<dist>/fmi<fmi> as the skeleton names it: relative to the scenario file's own folder (where the scenario
+    loader resolves FMU paths), '/'-separated, escaped for a TOML string; absolute only where no relative path
+    exists (another drive)."""
+    target = (Path(dist) / f"fmi{fmi}").resolve()
+    try:
+        text = Path(os.path.relpath(target, Path(scenario).parent.resolve())).as_posix()
+    except ValueError:
+        text = target.as_posix()
+    return text.replace("\\", "\\\\").replace('"', '\\"')
+
+
+def flex_scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: float, flex_source: str,
+                       fmus: str | None = None) -> str:
+    text = scenario_text(chain, name, fmi, step, scale, fmus=fmus)
     head, _, rest = text.partition("name = ")
     head = (f"# Flexible-joint synchronization (seed \"flexible_joint_synchronization\") on the {chain.n}-joint robot\n"
             f"# '{chain.robot}' with elastic joints, generated from {Path(chain.file).name} by `orchestrator robot build "
@@ -154,8 +178,10 @@ def flex_scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: fl
     return head + body[:start] + FLEX_RECORDING + "\n" + body[end:]
 
 
-def scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: float, trajectory: str = "joint") -> str:
-    text = _rigid_scenario_text(chain, name, fmi, step, scale)
+def scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: float, trajectory: str = "joint",
+                  fmus: str | None = None) -> str:
+    """The skeleton; fmus: the FMU folder relative to the scenario's folder (default ../fmus/dist/fmi<fmi>)."""
+    text = _rigid_scenario_text(chain, name, fmi, step, scale, fmus or f"../fmus/dist/fmi{fmi}")
     if trajectory == "cartesian":
         text = text.replace("by `orchestrator robot build --name {name}`".format(name=name),
                             f"by `orchestrator robot build --name {name} --trajectory cartesian`").replace(
@@ -164,8 +190,7 @@ def scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: float, 
     return text
 
 
-def _rigid_scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: float) -> str:
-    fmus = f"../fmus/dist/fmi{fmi}"
+def _rigid_scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: float, fmus: str) -> str:
     n = chain.n
     return f'''# Rigid master-slave coordination (seed "rigid_master_slave_coordination") on the {n}-joint robot
 # '{chain.robot}' generated from {Path(chain.file).name} by `orchestrator robot build --name {name}`
@@ -264,8 +289,9 @@ def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
     written = options.force or not scenario.exists()
     if written:
         scenario.parent.mkdir(parents=True, exist_ok=True)
+        fmus = fmu_folder_text(options.dist, options.fmi[0], scenario)
         scenario.write_text(flex_scenario_text(chain, options.name, options.fmi[0], options.step,
-                                               options.slave_mass_scale, flex_source) if options.flexible else
+                                               options.slave_mass_scale, flex_source, fmus) if options.flexible else
                             scenario_text(chain, options.name, options.fmi[0], options.step,
-                                          options.slave_mass_scale, options.trajectory))
+                                          options.slave_mass_scale, options.trajectory, fmus))
     return BuildResult(chain, tuple(built), scenario, written, time.perf_counter() - start, rho)

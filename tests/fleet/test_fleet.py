@@ -33,7 +33,7 @@ def fleet_parameters(k: int) -> list[str]:
 
 def test_replicas_connections_fan_out_and_recording(flex1):
     flex1.fleet.slaves = 3
-    apply_overrides(flex1, [])
+    flex1 = apply_overrides(flex1, [])
     assert list(flex1.instances) == ["master", "slave1", "slave2", "slave3",
                                      "controller1", "controller2", "controller3"]
     pairs = [(c.source, c.destination) for c in flex1.connections]
@@ -52,7 +52,7 @@ def test_replicas_connections_fan_out_and_recording(flex1):
 
 def test_replica_override_wins_over_base_override_in_any_order(flex1):
     flex1.fleet.slaves = 3
-    apply_overrides(flex1, ["controller2.k0=70", "controller.k0=60", "slave.M=0.45"])
+    flex1 = apply_overrides(flex1, ["controller2.k0=70", "controller.k0=60", "slave.M=0.45"])
     assert [flex1.instances[f"controller{k}"].parameters["k0"] for k in (1, 2, 3)] == [60, 70, 60]
     assert all(flex1.instances[f"slave{k}"].parameters["M"] == 0.45 for k in (1, 2, 3))
 
@@ -60,7 +60,7 @@ def test_replica_override_wins_over_base_override_in_any_order(flex1):
 def test_fleet_table_per_replica_parameters(fleet_path):
     scenario = load_scenario(fleet_path)
     assert scenario.fleet.slaves == N
-    apply_overrides(scenario, [])
+    scenario = apply_overrides(scenario, [])
     assert scenario.instances["slave2"].parameters["q0[1]"] == 0.8
     assert "q0[1]" not in scenario.instances["slave1"].parameters
     assert scenario.instances["controller4"].parameters["k0"] == 75.0
@@ -69,7 +69,7 @@ def test_fleet_table_per_replica_parameters(fleet_path):
 
 def test_one_slave_leaves_the_scenario_as_written(flex1):
     names, connections = list(flex1.instances), [(c.source, c.destination) for c in flex1.connections]
-    apply_overrides(flex1, ["controller.k0=70"])
+    flex1 = apply_overrides(flex1, ["controller.k0=70"])
     assert list(flex1.instances) == names
     assert [(c.source, c.destination) for c in flex1.connections] == connections
 

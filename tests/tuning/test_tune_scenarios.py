@@ -113,7 +113,6 @@ def test_merged_parameters_prefer_the_scenario():
     from orchestrator.scenario import apply_overrides, build_system
     _fmu("Flex1SlaveController")
     scenario = load_scenario(ROOT / "scenarios" / "flex1.toml")
-    apply_overrides(scenario, ["controller.k2=11"])
-    system, _ = build_system(scenario)
+    system, _ = build_system(apply_overrides(scenario, ["controller.k2=11"]))
     values = merged_parameters(system.instances["controller"])
     assert values["k2"] == 11 and values["k0"] == 65.0 and values["observer_held_torque"] is False
