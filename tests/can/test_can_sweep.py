@@ -70,6 +70,7 @@ def test_a_fleet_sweep_sets_one_slaves_faults(tmp_path):
     """`--grid can.route.master_encoders.slave.3.drop=...` on scenarios/flex1_can_fleet.toml reaches slave 3's
     receiving end of the master broadcast only."""
     from orchestrator.execution import prepare
+    from orchestrator.fleet import expand_fleet
     from orchestrator.sweep import RunRequest, load_for_run
     text = (ROOT / "scenarios" / "flex1_can_fleet.toml").read_text(encoding="utf-8")
     path = tmp_path / "fleet.toml"
@@ -77,8 +78,8 @@ def test_a_fleet_sweep_sets_one_slaves_faults(tmp_path):
     request = RunRequest(0, str(path), {"can.route.master_encoders.slave.3.drop": 0.5,
                                         "can.route.slave_encoders.latency": 0.001}, (), str(tmp_path / "run"))
     scenario = load_for_run(request)
-    prepare(scenario)
-    routes = {r["name"]: r for r in scenario.extra_sections["can"]["route"]}
+    prepare(scenario)                       # valid; prepare expands a copy, expand_fleet gives one to look at
+    routes = {r["name"]: r for r in expand_fleet(scenario).extra_sections["can"]["route"]}
     assert routes["master_encoders3"]["receive_faults"] == {"drop": 0.5, "seed": 33}
     assert all("receive_faults" not in routes[f"master_encoders{k}"] for k in (1, 2, 4))
     # the route's latency for every slave, except slave 4 whose own [can.route.slave.4] table wins
