@@ -312,7 +312,8 @@ def _max_abs(values: np.ndarray) -> float:
 
 def _load(scenario):
     if isinstance(scenario, Scenario):
-        return scenario
+        import copy
+        return copy.deepcopy(scenario)     # simulate sets stop time, step, csv on its own copy
     path = find_scenario(scenario)
     if path.suffix.lower() == ".ssp":
         return load_ssp(path)

@@ -19,7 +19,7 @@ import numpy as np
 from .errors import ScenarioError, ValidationError
 from .robot.chainlib import ChainModel
 from .robot.tables import chain_values_from_parameters
-from .scenario import apply_overrides, build_system
+from .scenario import _build_system, apply_overrides
 
 
 @dataclasses.dataclass(frozen=True)
@@ -439,8 +439,8 @@ def merged_parameters(instance) -> dict[str, object]:
 def tune_scenario(scenario, overrides: Sequence[str] = (), propose: bool = False) -> list[TunedInstance]:
     """Every slave controller of the scenario (found by FMU model name) checked with its merged parameters;
     propose: rigid controllers get proposed gains (propose_rigid_gains) instead of their own, checked alike."""
-    apply_overrides(scenario, list(overrides))
-    system, problems = build_system(scenario)
+    scenario = apply_overrides(scenario, list(overrides))    # a copy: the scenario given is not changed
+    system, problems = _build_system(scenario)
     if problems:
         raise ValidationError(problems)
     step = scenario.step
