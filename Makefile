@@ -178,7 +178,7 @@ fuzz-long: fuzz
 run: fmus native
 	$(VENV)/bin/orchestrator run scenarios/flex1.toml
 
-test: system-deps fmus fmus-scalar asan-fmus ctests host cross-hosts native c-loop robots chain-lib fuzz test-fmus
+test: system-deps fmus fmus-scalar asan-fmus ctests host cross-hosts native c-loop robots chain-lib fuzz test-fmus docs
 	$(PY) -m pytest -q tests
 
 bench: system-deps fmus native c-loop
@@ -234,7 +234,8 @@ $(CHAIN_BENCH): benchmarks/chain_cost.c $(NUMERIC_SRC) $(shell find src_c -name 
 
 # ---- the installable package and its API reference (issue 15)
 # dist/robosync-<version>.tar.gz and dist/robosync-<version>-py3-none-<platform>.whl, with the FMUs (every platform
-# binary fmus/dist holds), the scenarios and the native library staged by setup.py; `make docs`: build/docs/.
+# binary fmus/dist holds), the scenarios and the native library staged by setup.py; `make docs`: the guide and the
+# API reference as one site in build/docs/ (mkdocs.yml; warnings and broken links are errors).
 dist: fmus native
 	rm -rf dist
 	@mkdir -p build
@@ -242,7 +243,7 @@ dist: fmus native
 	@ls dist/*.whl dist/*.tar.gz
 
 docs: $(STAMP)
-	$(PY) docs/build_api.py build/docs
+	$(PY) -m mkdocs build --strict --quiet --site-dir build/docs
 
 clean:
 	rm -rf build fmus/dist results dist

@@ -1,10 +1,10 @@
-"""`make docs`: the API reference (pdoc) of the public modules, from their docstrings, into build/docs/.
+"""The checks of the API reference (`make docs` runs them from docs/hooks.py; mkdocstrings renders the pages).
 
-Fails (exit 1) on any warning pdoc or Python emits while rendering, on a name listed in a module's
-`__all__` that the module does not have, and on a broken reference: a backticked `orchestrator.xxx`
+Problems: a warning Python emits while importing the public modules, a name listed in a module's
+`__all__` that the module does not have, and a broken reference: a backticked `orchestrator.xxx`
 name in a docstring that does not resolve to a documented module or public name.
 
-    python docs/build_api.py [OUTPUT_DIR]      (default build/docs)
+    python docs/build_api.py       (exit 1 and the list on a problem)
 """
 from __future__ import annotations
 
@@ -71,11 +71,9 @@ def check(modules) -> list[str]:
     return list(dict.fromkeys(problems))
 
 
-def main(argv: list[str]) -> int:
-    output = Path(argv[1]) if len(argv) > 1 else ROOT / "build" / "docs"
+def api_problems() -> list[str]:
+    """`check` on every module of MODULES, plus every warning Python emits while importing them."""
     sys.path.insert(0, str(ROOT))
-    import pdoc
-    import pdoc.render
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         modules = [importlib.import_module(name) for name in MODULES]
@@ -83,14 +81,15 @@ def main(argv: list[str]) -> int:
             for name in getattr(module, "__all__", []):
                 getattr(module, name, None)
         problems = check(modules)
-        pdoc.render.configure(docformat="markdown", show_source=False, footer_text="robosync")
-        pdoc.pdoc(*MODULES, output_directory=output)
-    problems += [f"warning: {w.category.__name__}: {w.message}" for w in caught]
+    return problems + [f"warning: {w.category.__name__}: {w.message}" for w in caught]
+
+
+def main(argv: list[str]) -> int:
+    problems = api_problems()
     if problems:
-        print("make docs: " + f"{len(problems)} problem(s):\n  " + "\n  ".join(problems), file=sys.stderr)
+        print("API reference: " + f"{len(problems)} problem(s):\n  " + "\n  ".join(problems), file=sys.stderr)
         return 1
-    pages = sorted(p.relative_to(output) for p in output.rglob("*.html"))
-    print(f"API reference: {output / 'index.html'} ({len(pages)} pages)")
+    print(f"API reference: {len(MODULES)} modules, no problem")
     return 0
 
 

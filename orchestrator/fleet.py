@@ -34,6 +34,7 @@ from collections.abc import Iterable
 from .errors import ScenarioError
 
 DEFAULT_REPLICATED = ("slave", "controller")
+FLEET_DEFAULTS = {"slaves": 1, "replicate": list(DEFAULT_REPLICATED), "parameters": {}}   # the [fleet] keys
 
 
 @dataclasses.dataclass
@@ -56,14 +57,14 @@ def read_fleet(file: str, table: dict | None) -> FleetSpec:
         return FleetSpec()
     if not isinstance(table, dict):
         raise ScenarioError(file, "fleet", f"must be a table, got {table!r}")
-    unknown = sorted(set(table) - {"slaves", "replicate", "parameters"})
+    unknown = sorted(set(table) - set(FLEET_DEFAULTS))
     if unknown:
-        raise ScenarioError(file, f"fleet.{unknown[0]}", "unknown key (known keys: parameters, replicate, slaves)")
-    slaves = check_slave_count(table.get("slaves", 1), file, "fleet.slaves")
-    replicate = table.get("replicate", list(DEFAULT_REPLICATED))
+        raise ScenarioError(file, f"fleet.{unknown[0]}", f"unknown key (known keys: {', '.join(sorted(FLEET_DEFAULTS))})")
+    slaves = check_slave_count(table.get("slaves", FLEET_DEFAULTS["slaves"]), file, "fleet.slaves")
+    replicate = table.get("replicate", list(FLEET_DEFAULTS["replicate"]))
     if not (isinstance(replicate, list) and replicate and all(isinstance(r, str) for r in replicate)):
         raise ScenarioError(file, "fleet.replicate", f"must be a non-empty list of instance names, got {replicate!r}")
-    parameters = table.get("parameters", {})
+    parameters = table.get("parameters", dict(FLEET_DEFAULTS["parameters"]))
     if not isinstance(parameters, dict) or not all(isinstance(v, dict) for v in parameters.values()):
         raise ScenarioError(file, "fleet.parameters",
                             "must hold one table per replica, e.g. [fleet.parameters.controller3] k0 = 70")

@@ -1,23 +1,61 @@
 """Scenario files (TOML): schema with defaults, unknown keys are errors.
 
-    name = "flex1"                        # default: the file name without .toml
-    description = "..."
-    [algorithm]  kind = "gauss-seidel" | "jacobi", step (s, default: smallest FMU default step),
-                 start_time = 0, stop_time (required)
-    [instances.<name>]  fmu = "path relative to this file", step_multiple = 1,
-                 [instances.<name>.parameters]  "q0[1]" = 1.0  or  q0 = [1.0]  (vector)
-    [[connections]]  from = "master.q[1]", to = "controller.q_m[1]"   (vectors: "master.q")
-    [[channels]]  kind = "delay" (steps = k) | "scaled" (scale = s) | "direct",
-                 from = [...], to = [...]       (replace direct connections)
-    [recording]  variables = [...] (default: every output), interval (default: step),
-                 output_dir (default "results/<name>", relative to the working directory),
-                 csv = true, plots = true, formats = [] ("parquet", "hdf5", "mat": also results.<suffix>)
-    [metrics]    error = "controller.e", torque = "controller.tau"
-    [plots]      positions = [...], estimation_errors = [["slave.q", "controller.q_hat"], ...]
-    [fleet]      slaves = N, replicate = ["slave", "controller"], [fleet.parameters.<replica>]
-                 (one master, N slaves: see orchestrator/fleet.py; `--slaves N` on the command line)
-    [can]        opaque table handed to the channel hook registered for "can"
-                 (orchestrator.channels.register_section_hook); an error if none is registered.
+Every key with its default and meaning (`docs/gen_reference.py` turns this block into the scenario file
+reference of the guide and checks it against the readers below: a key read here but not listed, or listed
+with another default, fails `make docs`). `<required>` marks a required key, `<...>` a default that depends
+on the rest of the scenario. Any key can be set from the command line with `--set SECTION.KEY=VALUE`.
+
+    name = <the file name without .toml>  # the scenario's name; results go to results/<name>
+                                 # (letters, digits, '_', '-', '.', not first; at most 100 characters)
+    description = ""             # free text, shown by `orchestrator validate`
+
+    [algorithm]                  # how the FMUs are stepped
+    kind = "gauss-seidel"        # "gauss-seidel" (outputs resolved in dependency order) or "jacobi"
+    step = <the smallest default step of the FMUs>  # s, the communication step
+    start_time = 0.0             # s
+    stop_time = <required>       # s, after start_time
+
+    [instances.<name>]           # one FMU instance; <name> is an identifier (letters, digits, '_')
+    fmu = <required>             # path of the .fmu, relative to this file
+    step_multiple = 1            # stepped (read, written) every k communication steps, outputs held between
+    parameters = {}              # parameters and start values: "q0[1]" = 1.0, or q0 = [1.0] for a vector
+
+    [[connections]]              # output -> input, applied at every communication point
+    from = <required>            # "master.q[1]", or a whole vector "master.q"
+    to = <required>              # "controller.q_m[1]" (a vector: the same number of elements)
+
+    [[channels]]                 # a transport between outputs and inputs (replaces direct connections)
+    kind = <required>            # "direct", "delay" (by `steps` communication steps) or "scaled" (times `scale`)
+    from = <none: a non-empty list is needed>  # list of outputs
+    to = <none: a non-empty list is needed>    # list of inputs, as many as outputs
+    steps = 0                    # delay channels: steps of delay (>= 0)
+    scale = 1.0                  # scaled channels: factor
+
+    [recording]                  # what the run writes into its results directory
+    variables = <every output>   # list of "instance.variable" (vectors by their base name)
+    interval = <the communication step>  # s between recorded rows
+    output_dir = <"results/<name>">  # results directory, relative to the working directory
+    csv = true                   # write results.csv
+    formats = []                 # also "parquet", "hdf5", "mat": results.parquet / .h5 / .mat
+    plots = true                 # write the PNG plots
+
+    [metrics]                    # the signals of summary.json's per-joint metrics
+    error = "controller.e"       # the coordination error e (max |e|, RMS of e)
+    torque = "controller.tau"    # the torque (max |tau|)
+
+    [plots]                      # the signals of the PNG plots
+    positions = ["master.q_ref", "master.q", "slave.q"]  # plotted together per joint
+    estimation_errors = <[["controller.e", "controller.e_hat"], ["slave.q", "controller.q_hat"], ...]>
+                                 # [true, estimate] pairs: one estimation-error figure per pair
+
+    [fleet]                      # one master, N slaves (orchestrator/fleet.py; `--slaves N` sets slaves)
+    slaves = 1                   # N, from 1 to 1000 (1 = the scenario as written)
+    replicate = ["slave", "controller"]  # the instances copied per slave as slave1..N, controller1..N
+    parameters = {}              # one table per replica: [fleet.parameters.controller3] k0 = 70.0
+
+    [can]                        # encoder samples over a CAN bus: the keys of orchestrator/can/config.py
+                                 # (an opaque table handed to the hook registered for "can" with
+                                 # orchestrator.channels.register_section_hook; an error if none is)
 
 Errors name the file, the key and the reason (`ScenarioError`).
 """

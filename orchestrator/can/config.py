@@ -12,11 +12,14 @@
     bus_options = {}             # extra keyword arguments for can.Bus (bitrate, hop_limit, ...)
     auth = "none"                # "hmac-sha256": every route's frames carry a truncated MAC (SecOC style,
                                  # orchestrator/can/auth.py); needs fd = true (64-byte frames, <= 14 joints)
-    auth_key_env = ""            # the key: an environment variable holding hex digits, or
-    auth_key_file = ""           # a file (hex text or raw bytes; relative to the scenario file); never the key itself
+    auth_key_env = ""            # the key: an environment variable holding hex digits (or auth_key_file)
+    auth_key_file = ""           # the key: a file (hex text or raw bytes; relative to the scenario file) (or
+                                 # auth_key_env); never the key itself
+    wake_margin = 0.0            # s, from 0 to half the communication step: real-time hil nodes end each sleep
+                                 # this long before the deadline and stay awake until it
 
     [[can.route]]                # one route = one frame id = one message
-    name = "master_encoders"
+    name = "master_encoders"     # the route's name (an identifier, at most 32 characters)
     frame_id = 0x101             # > 0x7FF needs a 29-bit identifier
     extended = <frame_id > 0x7FF> # 29-bit identifier; frames are matched by (id, extended, fd, length)
     sources = ["master.count[1]"]          # outputs sampled at each period
@@ -32,10 +35,10 @@
     period = <step>              # s, a multiple of the communication step
     latency = 0.0                # s, added to every frame
     jitter = 0.0                 # s, uniform in [0, jitter) added per frame
-    drop = 0.0                   # probabilities per frame, in [0, 1]
-    duplicate = 0.0
-    reorder = 0.0
-    corrupt = 0.0
+    drop = 0.0                   # probability per frame, in [0, 1]: the frame is lost
+    duplicate = 0.0              # probability per frame: the frame is sent twice
+    reorder = 0.0                # probability per frame: the frame is held back behind the next one
+    corrupt = 0.0                # probability per frame: a bit is flipped (the CRC check catches it)
     seed = 1                     # seed of the route's fault draws (numpy default_rng)
     silent = []                  # [[start, end], ...] s: windows in which the sender is silent
     timeout = <10 periods>       # s without a fresh valid frame -> fault flag raised
