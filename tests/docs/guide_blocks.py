@@ -19,7 +19,7 @@ NOT_RUN = ("console",)
 DATA = ("toml", "text")
 NOT_RUN_NOTE = "# not run by the tests:"
 _FENCE = re.compile(r"^(\s*)```(.*)$")
-_EXIT = re.compile(r"#\s*exit (\d+)\b")
+_EXIT = re.compile(r"\s#\s*exit (\d+)\b")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,7 +72,7 @@ def commands(block: Block) -> list[tuple[str, int]]:
             continue
         if not line.strip() or line.lstrip().startswith("#"):
             continue
-        expected = _EXIT.search(line.rpartition(" #")[2] if " #" in line else "")
+        expected = _EXIT.search(line)
         out.append((line, int(expected.group(1)) if expected else 0))
     return out
 

@@ -14,7 +14,7 @@ from tests.docs.guide_blocks import DATA, NOT_RUN, NOT_RUN_NOTE, ROOT, RUN, all_
 
 BLOCKS = all_blocks()
 RUNNABLE = [b for b in BLOCKS if b.language in RUN]
-LINKED = ("fmus", ".venv", "robots", "examples")       # read only; scenarios/ is copied (results go beside it)
+LINKED = (".venv", "robots", "examples")     # read only; scenarios/ is copied, fmus/dist/ holds links
 
 
 @pytest.fixture
@@ -29,6 +29,14 @@ def sandbox(tmp_path):
     shutil.copytree(ROOT / "scenarios", work / "scenarios")
     for name in LINKED:
         (work / name).symlink_to(ROOT / name)
+    for entry in (ROOT / "fmus").iterdir():          # fmus/dist/<version>/ of its own: FMUs built by a
+        if entry.name != "dist":                     # command land in the sandbox, the built ones are linked
+            (work / "fmus" / entry.name).parent.mkdir(exist_ok=True)
+            (work / "fmus" / entry.name).symlink_to(entry)
+    for archive in (ROOT / "fmus" / "dist").glob("*/*.fmu"):
+        target = work / "fmus" / "dist" / archive.parent.name / archive.name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.symlink_to(archive)
     return work
 
 
