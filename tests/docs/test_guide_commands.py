@@ -48,6 +48,15 @@ def _environment(work) -> dict:
 
 @pytest.mark.parametrize("block", RUNNABLE, ids=[b.id for b in RUNNABLE])
 def test_guide_block_runs(block, sandbox):
+    if "unshare --net" in block.text:             # as tests/can/: skipped where no network namespace can be made
+        sys.path.insert(0, str(ROOT / "tests" / "can"))
+        try:
+            from test_can_udp_namespace import _namespace_problem
+        finally:
+            sys.path.remove(str(ROOT / "tests" / "can"))
+        problem = _namespace_problem()
+        if problem:
+            pytest.skip(problem)
     if block.language == "sh":
         argv = ["bash", "--noprofile", "--norc", "-c", checked_script(block)]
     else:
