@@ -130,6 +130,7 @@ def _add_commands(parser: argparse.ArgumentParser, commands, common: argparse.Ar
                         help="master's q_d: joint harmonics (default) or a Cartesian tip path through the inverse "
                              "kinematics (rigid only)")
     rbuild.add_argument("--dist", type=Path, help="FMU output folder (default fmus/dist)")
+    rbuild.add_argument("--tables", type=Path, help="folder of the generated tables and C glue (default build/robots)")
     rbuild.add_argument("--scenario", type=Path, dest="skeleton",
                         help="scenario skeleton to write (default scenarios/<name>.toml)")
     rbuild.add_argument("--force", action="store_true", help="overwrite an existing scenario skeleton")
@@ -363,7 +364,7 @@ def _command_robot(args) -> int:
                            flexible=args.flexible, flex_params=args.flex_params, trajectory=args.trajectory,
                            cflags=args.cflags or DEFAULT_CFLAGS, ldflags=args.ldflags,
                            platforms=_platforms(args.platform, args.urdf), fmi3_scalar=args.fmi3_scalar,
-                           **({"dist": args.dist} if args.dist else {}))
+                           **({"dist": args.dist} if args.dist else {}), **({"tables": args.tables} if args.tables else {}))
     result = build_robot(args.urdf, options)
     chain = result.chain
     print(f"{args.urdf}: {chain.n} joints {chain.base} -> {chain.tip}: {', '.join(j.name for j in chain.joints)}"
