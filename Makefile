@@ -243,7 +243,7 @@ dist: fmus native
 	@ls dist/*.whl dist/*.tar.gz
 
 docs: $(STAMP)
-	$(PY) -m mkdocs build --strict --quiet --site-dir build/docs
+	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict --site-dir build/docs   # not --quiet: it hides the warnings --strict counts
 
 clean:
 	rm -rf build fmus/dist results dist

@@ -14,7 +14,7 @@ from tests.docs.guide_blocks import DATA, NOT_RUN, NOT_RUN_NOTE, ROOT, RUN, all_
 
 BLOCKS = all_blocks()
 RUNNABLE = [b for b in BLOCKS if b.language in RUN]
-LINKED = (".venv", "robots", "examples")     # read only; scenarios/ is copied, fmus/dist/ holds links
+LINKED = (".venv", "robots", "examples", "docs", "mkdocs.yml")   # read only; scenarios/ is copied, fmus/dist/ links
 
 
 @pytest.fixture
