@@ -280,6 +280,15 @@ def can_markdown() -> str:
                        for s in sections.values()) + "\n"
 
 
+def scenarios_markdown() -> str:
+    """The shipped scenarios (scenarios/*.toml) with their `description`."""
+    rows = ["| scenario | what |", "|---|---|"]
+    for path in sorted((ROOT / "scenarios").glob("*.toml")):
+        description = tomllib.loads(path.read_text(encoding="utf-8")).get("description", "")
+        rows.append(f"| `scenarios/{path.name}` | {_cell(description)} |")
+    return "\n".join(rows) + "\n"
+
+
 def main() -> int:
     sys.path.insert(0, str(ROOT))
     try:

@@ -1,7 +1,8 @@
 """mkdocs hooks of `make docs` (mkdocs.yml): the generated scenario file reference and the API checks.
 
 - `docs/scenario-reference.md`: the markers `<!-- generated: scenario -->` and `<!-- generated: can -->` are
-  replaced by the key tables of `docs/gen_reference.py` (from the schema code; a drift fails the build);
+  replaced by the key tables of `docs/gen_reference.py` (from the schema code; a drift fails the build),
+  `<!-- generated: scenarios -->` (docs/running.md) by the table of the shipped scenarios;
 - the API reference: every module of `build_api.MODULES` has its page `docs/api/<name>.md`, and
   `build_api.check` (missing `__all__` names, broken backticked `orchestrator.x` references) finds nothing.
 """
@@ -22,7 +23,8 @@ import build_api        # noqa: E402  (docs/ on the path first)
 import gen_reference    # noqa: E402
 
 MARKERS = {"<!-- generated: scenario -->": gen_reference.scenario_markdown,
-           "<!-- generated: can -->": gen_reference.can_markdown}
+           "<!-- generated: can -->": gen_reference.can_markdown,
+           "<!-- generated: scenarios -->": gen_reference.scenarios_markdown}
 
 
 def api_page(module: str) -> str:
