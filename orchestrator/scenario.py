@@ -7,7 +7,7 @@ on the rest of the scenario. Any key can be set from the command line with `--se
 
     name = <the file name without .toml>  # the scenario's name; results go to results/<name>
                                  # (letters, digits, '_', '-', '.', not first; at most 100 characters)
-    description = ""             # free text, shown by `orchestrator validate`
+    description = ""             # free text, written into summary.json (and an exported SSP)
 
     [algorithm]                  # how the FMUs are stepped
     kind = "gauss-seidel"        # "gauss-seidel" (outputs resolved in dependency order) or "jacobi"
