@@ -10,6 +10,7 @@ exclude_docs: |
   *.py
 theme:
   name: material
+  font: false            # the system fonts: the site loads nothing from outside
   features:
     - navigation.sections
     - content.code.copy
