@@ -91,3 +91,16 @@ def test_a_failing_command_fails_its_block(tmp_path):
                           capture_output=True, text=True)
     assert proc.returncode == 97 and "never" not in proc.stdout
     assert "gave exit 1 (expected 0): false" in proc.stderr
+
+
+def test_toml_blocks_are_toml_and_the_example_scenario_validates(sandbox):
+    import tomllib
+    tomls = [b for b in BLOCKS if b.language == "toml"]
+    assert tomls
+    for block in tomls:
+        tomllib.loads(block.text)
+    example = next(b for b in tomls if b.file.name == "scenario-reference.md")
+    (sandbox / "scenarios" / "example.toml").write_text(example.text)
+    proc = subprocess.run(["orchestrator", "validate", "scenarios/example.toml"], cwd=sandbox,
+                          env=_environment(sandbox), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
