@@ -136,12 +136,12 @@ def _add_commands(parser: argparse.ArgumentParser, commands, common: argparse.Ar
                         help="master's q_d: joint harmonics (default) or a Cartesian tip path through the inverse "
                              "kinematics (rigid only)")
     rbuild.add_argument("--dist", type=Path, help="FMU output folder (default fmus/dist)")
+    rbuild.add_argument("--tables", type=Path, help="folder of the generated tables and C glue (default build/robots)")
     rbuild.add_argument("--scenario", type=Path, dest="skeleton",
                         help="scenario skeleton to write (default scenarios/<name>.toml)")
     rbuild.add_argument("--force", action="store_true", help="overwrite an existing scenario skeleton")
     rbuild.add_argument("--cflags", help="C flags of the FMU binaries (default: fmubuild's)")
     rbuild.add_argument("--ldflags", default="")
-    rbuild.add_argument("--tables", type=Path, help="folder of the generated variable tables (default build/robots)")
     targets = rbuild.add_mutually_exclusive_group()
     targets.add_argument("--platform", action="append", default=[], metavar="TUPLE=CC",
                          help="a binary for TUPLE (x86_64-linux, x86_64-windows, aarch64-linux) built with compiler "
