@@ -133,9 +133,11 @@ $(TEST_FMU_STAMP): $(STAMP) $(wildcard $(TEST_FMU_DIR)/*.c $(TEST_FMU_DIR)/*.h $
 
 # Unit tests of the pure numerics in src_c/ (no FMI): one binary per tests/c/test_*.c.
 ctests: $(CTEST_BINS)
-build/ctests/%: tests/c/%.c $(NUMERIC_SRC) $(shell find src_c tests/c -name '*.h')
+# The internal-rate planner of the FMI framework is pure too (no FMI, no model): unit-tested with the numerics.
+CTEST_SRC := $(NUMERIC_SRC) src_c/fmi/internal_rate.c
+build/ctests/%: tests/c/%.c $(CTEST_SRC) $(shell find src_c tests/c -name '*.h')
 	@mkdir -p $(@D)
-	$(CC) -std=c99 -O1 -g $(WARN) -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=float-cast-overflow -fno-omit-frame-pointer -Isrc_c -Itests/c -o $@ $< $(NUMERIC_SRC) -lm
+	$(CC) -std=c99 -O1 -g $(WARN) -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=float-cast-overflow -fno-omit-frame-pointer -Isrc_c -Itests/c -o $@ $< $(CTEST_SRC) -lm
 
 # ---- Fuzzing (issue 14): libFuzzer harnesses on Debian's clang; `make fuzz` builds them, `make test` runs each
 # for a short bounded time (tests/fuzz/), `make fuzz-long FUZZ_TIME=3600` runs them longer. See fuzz/README.md.

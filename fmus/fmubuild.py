@@ -79,14 +79,14 @@ FMU_KEYS = {"name", "description", "joints", "default_step", "stop_time", "sourc
             "stable_step_max"}
 
 # Internal rate (src_c/fmi/internal_rate.c): a parameter of one of these names makes the framework divide every
-# doStep into internal steps. servo_period: a sampled servo (PID, tracking law) runs at that period and the
-# communication step must be a whole multiple of it. max_step: a maximum internal integration step; the step is
-# divided into ceil(h / max_step) equal internal steps. A table of a *MasterRobot or *SlavePlant that declares
+# doStep into internal steps. servo_period: a sampled servo (PID, tracking law) runs on its own clock, ticks at
+# start + k servo_period, whatever the communication step; a step between ticks holds the last sample. max_step: a
+# maximum internal integration step; the step is divided into ceil(h / max_step) equal internal steps. A table of a *MasterRobot or *SlavePlant that declares
 # neither gets the default for its role (masters: servo_period, plants: max_step), 0.5 ms.
 INTERNAL_STEP_KINDS = {"servo_period": 1, "max_step": 2}
-ROLE_INTERNAL_STEP = {"MasterRobot": ("servo_period", "Period of the master's servo (sampled control law): doStep "
-                                      "runs the servo and the plant in whole periods; the communication step must "
-                                      "be a whole multiple of it"),
+ROLE_INTERNAL_STEP = {"MasterRobot": ("servo_period", "Period of the master's servo (sampled control law): the "
+                                      "servo samples at start + k servo_period, its command held until the next "
+                                      "sample, whatever the communication step (any step > 0)"),
                       "SlavePlant": ("max_step", "Maximum internal integration step: doStep divides the "
                                      "communication step into ceil(h / max_step) equal internal steps, each "
                                      "integrated with n_substeps RK4 steps")}
@@ -585,10 +585,14 @@ def _rate_html(t: FmuTable) -> list[str]:
     out = []
     rate = t.internal_step
     if rate is not None and rate.name == "servo_period":
-        out.append(f"<p>Internal rate: the servo runs at its own period servo_period (default {rate.start[0]} s), "
-                   "whatever the communication step h. h must be a whole multiple of servo_period (any other step "
-                   "is refused with an error); every whole multiple gives, at the common communication points, "
-                   "the same trajectory as stepping at servo_period (tested to 1e-12, measured bit-identical).</p>")
+        out.append(f"<p>Internal rate: the servo runs on its own clock, period servo_period (default {rate.start[0]} "
+                   "s), whatever the communication step h: it samples at the ticks start + k servo_period (k counted "
+                   "as an integer and saved with the FMU state) and holds its command until the next tick. A doStep "
+                   "of any h &gt; 0 runs the ticks inside it and carries the phase into the next step; a step ending "
+                   "within a few ulps of a tick (an importer adding h repeatedly) ends on it. Every whole multiple "
+                   "gives, at the common communication points, the trajectory of stepping at servo_period "
+                   "(measured bit-identical); any other step differs only by the RK4 error of the split internal "
+                   "steps (tests/fmu/test_any_step.py).</p>")
     elif rate is not None:
         out.append(f"<p>Internal rate: doStep integrates with internal steps no longer than max_step (default "
                    f"{rate.start[0]} s): h is divided into ceil(h / max_step) equal internal steps, each with "

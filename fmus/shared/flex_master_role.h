@@ -57,6 +57,13 @@ void model_update_outputs(ModelInstance *inst)
     }
 }
 
+/* The tracking law (15) is continuous-time (evaluated at every RK4 stage): a servo tick has nothing to sample. */
+Status model_servo_sample(ModelInstance *inst, double t, double period)
+{
+    (void)inst; (void)t; (void)period;
+    return STATUS_OK;
+}
+
 Status model_do_step(ModelInstance *inst, double t, double h)
 {
     ModelData *d = fmu_data(inst);

@@ -1,7 +1,8 @@
-/* The master-robot role of the rigid families: the plant role driven by an independent joint PID sampled at the
- * communication step (torque held over the step), tracking q_d(t). Included by a binding.c that defines N,
- * plant_of(d, model, friction), desired(d, t, q, qd, qdd) -> RigidStatus and check_trajectory(inst).
- * The PID uses the measured (encoder-quantized) position and the true velocity. */
+/* The master-robot role of the rigid families: the plant role driven by an independent joint PID tracking q_d(t).
+ * Included by a binding.c that defines N, plant_of(d, model, friction), desired(d, t, q, qd, qdd) -> RigidStatus
+ * and check_trajectory(inst).
+ * The PID uses the measured (encoder-quantized) position and the true velocity. It runs on the servo clock
+ * (servo_period, src_c/fmi/internal_rate.h): sampled at each tick, its torque held until the next. */
 #ifndef RIGID_MASTER_ROLE_H
 #define RIGID_MASTER_ROLE_H
 #include "rigid_plant_role.h"
@@ -56,25 +57,40 @@ void model_update_outputs(ModelInstance *inst)
 {
     ModelData *d = fmu_data(inst);
     PidState unused;
+    double qd_d[RIGID_MAX_DOF], qdd_d[RIGID_MAX_DOF];
+    int i;
     plant_outputs(d);
-    (void)pid_torque(d, d->time, 0.0, d->q_ref, d->tau, &unused);   /* failures are reported by doStep */
+    if (!fmu_servo_holding(inst)) {   /* on a tick: the torque of the sample due now */
+        (void)pid_torque(d, d->time, 0.0, d->q_ref, d->tau, &unused);   /* failures are reported by doStep */
+        return;
+    }
+    (void)desired(d, d->time, d->q_ref, qd_d, qdd_d);
+    for (i = 0; i < N; i++) d->tau[i] = d->internal.tau_servo[i];   /* between ticks: the torque held */
 }
 
-Status model_do_step(ModelInstance *inst, double t, double h)
+/* The servo tick at t: the PID torque from the state at t, held until the next tick, and the integral after the
+ * sample of one period. */
+Status model_servo_sample(ModelInstance *inst, double t, double period)
 {
     ModelData *d = fmu_data(inst);
-    double q_d[RIGID_MAX_DOF], tau[RIGID_MAX_DOF];
+    double q_d[RIGID_MAX_DOF];
     PidState next;
-    Status status;
-    RigidStatus s = pid_torque(d, t, h, q_d, tau, &next);
-    int i;
+    RigidStatus s = pid_torque(d, t, period, q_d, d->internal.tau_servo, &next);
     if (s != RIGID_OK) {
         fmu_log_error(inst, "doStep at t = %g: desired trajectory: %s", t, rigid_status_message(s));
         return STATUS_ERROR;
     }
-    for (i = 0; i < N; i++) tau[i] += d->tau_ext[i];
-    status = step_plant(inst, t, h, tau);
-    if (status < STATUS_ERROR) d->internal.pid = next;
-    return status;
+    d->internal.pid = next;
+    return STATUS_OK;
+}
+
+/* The plant from t over h under the held servo torque plus the external torque. */
+Status model_do_step(ModelInstance *inst, double t, double h)
+{
+    ModelData *d = fmu_data(inst);
+    double tau[RIGID_MAX_DOF];
+    int i;
+    for (i = 0; i < N; i++) tau[i] = d->internal.tau_servo[i] + d->tau_ext[i];
+    return step_plant(inst, t, h, tau);
 }
 #endif

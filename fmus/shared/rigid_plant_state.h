@@ -5,5 +5,6 @@
 typedef struct {
     double q[RIGID_MAX_DOF], qd[RIGID_MAX_DOF];   /* plant state */
     PidState pid;                                 /* master only: integral of the tracking error */
+    double tau_servo[RIGID_MAX_DOF];              /* master only: PID torque held since the last servo tick */
 } ModelInternal;
 #endif

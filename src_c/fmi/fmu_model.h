@@ -61,4 +61,12 @@ void model_update_outputs(ModelInstance *inst);
 
 /* Advance the internal state from t to t + h with the inputs held. */
 Status model_do_step(ModelInstance *inst, double t, double h);
+
+/* Only an FMU with servo_period (src_c/fmi/internal_rate.h): sample the control law at the tick t of the servo
+ * clock; model_do_step then integrates with the command held until the next tick, possibly over several calls. */
+Status model_servo_sample(ModelInstance *inst, double t, double period);
+
+/* 1 while the servo holds the command of its last sample (the FMU time lies between two ticks), 0 on a tick:
+ * there the next sample is due. */
+int fmu_servo_holding(ModelInstance *inst);
 #endif

@@ -8,7 +8,7 @@
 #include <string.h>
 
 #define STATE_MAGIC 0x52534655u  /* "RSFU" */
-#define SERIAL_VERSION 1u
+#define SERIAL_VERSION 2u   /* 2: the servo tick counter */
 
 typedef struct {
     unsigned magic;
@@ -136,6 +136,7 @@ Status instance_enter_initialization(ModelInstance *inst, double start_time)
     inst->s.step_origin = start_time;
     inst->s.step_count = 0;
     inst->s.step_size = 0.0;
+    inst->s.tick = 0;
     inst->s.state = STATE_INITIALIZATION;
     inst->s.outputs_dirty = 1;
     return STATUS_OK;
@@ -170,13 +171,68 @@ Status instance_exit_initialization(ModelInstance *inst, const char *function)
     return status;
 }
 
+/* The clock of the FMU's internal rate (servo_period, max_step), from its state. */
+static RateClock clock_of(const InstanceSnapshot *s)
+{
+    RateClock c;
+    c.kind = MODEL_INTERNAL_STEP_KIND;
+    c.period = MODEL_INTERNAL_STEP(&s->data);
+    c.start = s->start_time;
+    c.tick = s->tick;
+    return c;
+}
+
+int fmu_servo_holding(ModelInstance *inst)
+{
+    RateClock c = clock_of(&inst->s);
+    return internal_rate_holding(&c, inst->s.time);
+}
+
+static Status warn_unstable_step(ModelInstance *inst, double h, const char *function)
+{
+    if (!(MODEL_STABLE_STEP_MAX > 0.0) || !(h > MODEL_STABLE_STEP_MAX * (1.0 + 1e-9))) return STATUS_OK;
+    fmu_log_warning(inst, "%s: communicationStepSize = %g s is above %g s, the largest step at which the default "
+                          "gains keep the sampled loop stable (see the FMU documentation, `orchestrator tune`): "
+                          "the loop may diverge", function, h, (double)MODEL_STABLE_STEP_MAX);
+    return STATUS_WARNING;
+}
+
+/* Runs the internal steps of a plan: servo samples, then model_do_step over each segment. */
+static Status run_plan(ModelInstance *inst, const RateClock *clock, const RatePlan *plan, const char *function)
+{
+    Status status = STATUS_OK, s;
+    uint64_t i;
+    if (plan->error == RATE_TOO_MANY_STEPS) {
+        fmu_log_error(inst, "%s: communicationStepSize = %g s would take %g > %g internal steps of %s = %g s",
+                      function, inst->s.step_size, plan->steps, INTERNAL_RATE_MAX_STEPS, MODEL_INTERNAL_STEP_NAME,
+                      clock->period);
+        return STATUS_ERROR;
+    }
+    for (i = 0; i < plan->count; i++) {
+        RateSegment seg = internal_rate_segment(clock, plan, i);
+#if MODEL_INTERNAL_STEP_KIND == INTERNAL_STEP_SERVO
+        if (seg.sample) {
+            s = model_servo_sample(inst, seg.t, clock->period);
+            if (s > status) status = s;
+            if (status >= STATUS_ERROR) return status;
+        }
+#endif
+        s = model_do_step(inst, seg.t, seg.h);
+        if (s > status) status = s;
+        if (status >= STATUS_ERROR) return status;
+    }
+    return status;
+}
+
 Status instance_do_step(ModelInstance *inst, double t, double h, const char *function)
 {
-    Status status;
+    Status status, s;
     const VariableInfo *bad;
     unsigned element = 0;
     double tolerance;
-    int new_step_size;
+    RateClock clock;
+    RateStep step;
+    RatePlan plan;
     if (!isfinite(h) || !(h > 0.0)) {
         fmu_log_error(inst, "%s: communicationStepSize = %g must be positive and finite", function, h);
         return STATUS_ERROR;
@@ -187,20 +243,34 @@ Status instance_do_step(ModelInstance *inst, double t, double h, const char *fun
                       inst->s.time);
         return STATUS_ERROR;
     }
-    new_step_size = h != inst->s.step_size;
-    if (new_step_size) {   /* a new step size starts a new drift-free grid at the current time */
+    status = STATUS_OK;
+    if (h != inst->s.step_size) {   /* a new step size starts a new drift-free grid at the current time */
         inst->s.step_origin = inst->s.time;
         inst->s.step_size = h;
         inst->s.step_count = 0;
+        status = warn_unstable_step(inst, h, function);
     }
     refresh(inst);
-    status = internal_rate_do_step(inst, h, new_step_size, function);   /* servo_period / max_step */
+    clock = clock_of(&inst->s);
+    step.time = inst->s.time;
+    step.h = h;
+    step.end = inst->s.step_origin + (double)(inst->s.step_count + 1) * h;
+    step.importer_end = t + h;
+    plan = internal_rate_plan(&clock, &step);
+    s = run_plan(inst, &clock, &plan, function);
+    if (s > status) status = s;
     if (status >= STATUS_ERROR) {
         inst->s.state = STATE_ERROR;
         return status;
     }
-    inst->s.step_count++;
+    if (plan.end_reset) {   /* ended on a tick through the importer's time: the grid restarts there */
+        inst->s.step_origin = plan.end;
+        inst->s.step_count = 0;
+    } else {
+        inst->s.step_count++;
+    }
     inst->s.time = inst->s.step_origin + (double)inst->s.step_count * h;
+    inst->s.tick = plan.tick;
     inst->s.outputs_dirty = 1;
     refresh(inst);
     bad = non_finite_output(inst, &element);
@@ -455,6 +525,16 @@ static int snapshot_values_valid(ModelInstance *inst, const InstanceSnapshot *c,
     return 1;
 }
 
+/* The servo tick counter against the time (after the values, since the period is one of them). */
+static int snapshot_clock_valid(ModelInstance *inst, const InstanceSnapshot *c, const char *function)
+{
+    RateClock clock = clock_of(c);
+    if (internal_rate_consistent(&clock, c->time)) return 1;
+    fmu_log_error(inst, "%s: FMU state refused: servo tick %llu does not match the time %.17g", function,
+                  (unsigned long long)c->tick, c->time);
+    return 0;
+}
+
 /* The first output the scratch instance evaluates to non-finite, with its inputs as saved and with each Boolean
  * input toggled (an importer may set any legal input next, e.g. a sensor fault flag selecting another path). */
 static const VariableInfo *trial_outputs(ModelInstance *scratch, unsigned *element)
@@ -486,7 +566,8 @@ static Status snapshot_valid(ModelInstance *inst, const InstanceSnapshot *candid
     ModelInstance scratch;
     const VariableInfo *bad;
     unsigned element = 0;
-    if (!snapshot_frame_valid(inst, candidate, function) || !snapshot_values_valid(inst, candidate, function))
+    if (!snapshot_frame_valid(inst, candidate, function) || !snapshot_values_valid(inst, candidate, function)
+        || !snapshot_clock_valid(inst, candidate, function))
         return STATUS_ERROR;
     if (candidate->state == STATE_ERROR) return STATUS_OK;   /* only reset, free and get are allowed there */
     scratch = *inst;

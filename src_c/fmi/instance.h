@@ -31,6 +31,7 @@ typedef struct {
     double step_origin;   /* time = step_origin + step_count * step_size: never accumulated */
     double step_size;
     uint64_t step_count;
+    uint64_t tick;        /* servo_period: the next tick of the servo clock start + tick * servo_period */
     int outputs_dirty;
 } InstanceSnapshot;
 
