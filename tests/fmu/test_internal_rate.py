@@ -5,7 +5,8 @@ max_step: maximum integration step of the plants and the continuous-time Flex1 m
 discovery, runs alone under fmpy.simulate_fmu at h = 0.5, 1, 5, 10, 20 ms. Inside doStep the framework runs
 whole internal periods at the times start + k P of the FMU's own grid, so every h that is a whole multiple of
 P = 0.5 ms must give, at the common points (every 20 ms), the trajectory of stepping at P. Tolerance: 1e-12
-relative to max(1, |value|) (measured: bit-identical, differences 0)."""
+relative to max(1, |value|) (measured: bit-identical, differences 0). Steps that are no whole multiple of P (the
+servo on its own clock, the drifting t += h of an importer): tests/fmu/test_any_step.py."""
 from __future__ import annotations
 
 import fmpy
@@ -57,12 +58,15 @@ def test_whole_multiples_of_the_internal_period_give_the_same_trajectory(name, f
 
 
 @pytest.mark.parametrize("fmi", [2, 3])
-@pytest.mark.parametrize("name", [n for n in RATED if TABLES[n].internal_step.name == "servo_period"])
-def test_a_step_that_is_not_a_whole_multiple_of_the_servo_period_is_an_error(name, fmi, capsys):
+@pytest.mark.parametrize("name", RATED)
+def test_a_step_of_more_than_a_million_internal_steps_is_refused(name, fmi, capsys):
+    """Any h > 0 is taken (the servo runs on its own clock), but not one that would take more than 1e6 internal
+    steps inside one call (600 s at P = 0.5 ms: 1.2e6): refused with an error naming the count and the rate."""
+    rate = TABLES[name].internal_step.name
     with pytest.raises(FMICallException):
-        fmpy.simulate_fmu(str(archive(name, fmi)), stop_time=0.01, output_interval=7e-4)
+        fmpy.simulate_fmu(str(archive(name, fmi)), stop_time=600.0, output_interval=600.0)
     out = capsys.readouterr().out
-    assert "is not a whole multiple of servo_period = 0.0005 s" in out, out
+    assert f"communicationStepSize = 600 s would take 1.2e+06 > 1e+06 internal steps of {rate} = 0.0005 s" in out, out
 
 
 @pytest.mark.parametrize("name", [n for n in RATED if TABLES[n].internal_step.name == "max_step"])
