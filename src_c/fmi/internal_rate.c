@@ -27,13 +27,15 @@ static int on_tick(const RateClock *c, double x, uint64_t *k)
     return fabs(x - internal_rate_tick_time(c, *k)) <= few_ulps(c, internal_rate_tick_time(c, *k));
 }
 
-/* The last tick at or before x (x >= start). */
+/* The last tick at or before x (x >= start). The corrections of the rounded quotient are bounded: at times so
+ * large that ticks round together (ulp(t) > P) the grid cannot be resolved and the nearest candidate is kept. */
 static uint64_t tick_below(const RateClock *c, double x)
 {
     double r = floor((x - c->start) / c->period);
-    uint64_t k = r > 0.0 ? (uint64_t)r : 0;
-    while (k > 0 && internal_rate_tick_time(c, k) > x) k--;
-    while (internal_rate_tick_time(c, k + 1) <= x) k++;
+    uint64_t k = r > 0.0 ? (uint64_t)(r < 9.0e15 ? r : 9.0e15) : 0;
+    int n;
+    for (n = 0; n < 4 && k > 0 && internal_rate_tick_time(c, k) > x; n++) k--;
+    for (n = 0; n < 4 && internal_rate_tick_time(c, k + 1) <= x; n++) k++;
     return k;
 }
 

@@ -180,6 +180,33 @@ static void a_restored_tick_must_match_the_time(void)
     CHECK(internal_rate_consistent(&c, 0.0) && !internal_rate_consistent(&c, 1e-4));
 }
 
+/* Times at which the grid cannot be resolved (ulp(t) >= P) or steps far below an ulp: bounded plans, no overflow
+ * (this binary runs under UBSan with float-cast-overflow). */
+static void unresolvable_grids_give_bounded_plans(void)
+{
+    static const double starts[] = {-1e300, -1e13, 0.0, 1e10, 1e13, 1e300};
+    static const double steps[] = {1e-300, 1e-20, 5e-4, 7e-4, 499.0};
+    int i, j, k;
+    for (i = 0; i < 6; i++) {
+        for (j = 0; j < 5; j++) {
+            for (k = 0; k < 3; k++) {
+                RateClock c = servo((uint64_t)k);
+                RateStep s;
+                RatePlan p;
+                c.start = starts[i];
+                c.kind = k == 2 ? INTERNAL_STEP_MAXIMUM : INTERNAL_STEP_SERVO;
+                s = step_of(internal_rate_tick_time(&c, c.tick) + (k == 1 ? 1e-4 : 0.0), steps[j]);
+                p = internal_rate_plan(&c, &s);
+                CHECK(p.error == RATE_OK && p.count <= 1000002u);
+                if (p.count > 0) {
+                    RateSegment seg = internal_rate_segment(&c, &p, p.count - 1);
+                    CHECK(seg.h >= 0.0 && seg.h <= steps[j] + P);
+                }
+            }
+        }
+    }
+}
+
 int main(void)
 {
     static const double mixed[] = {3e-4, 7e-4, 1.234e-3, 5e-4, 1e-3, 1e-7, 2.5e-3, 4.9e-4, 5.1e-4};
@@ -194,5 +221,6 @@ int main(void)
     too_long_a_step_is_refused_with_its_count();
     max_step_on_the_grid_or_equal_steps();
     a_restored_tick_must_match_the_time();
+    unresolvable_grids_give_bounded_plans();
     return UNIT_DONE();
 }
