@@ -599,6 +599,12 @@ def _rate_html(t: FmuTable) -> list[str]:
                    "n_substeps RK4 steps. A whole multiple of max_step gives, at the common communication points, "
                    "the same trajectory as stepping at max_step (tested to 1e-12, measured bit-identical); any "
                    "other step runs with the shorter equal internal steps (differences of the RK4 error only).</p>")
+    if rate is not None:   # masters and plants (fmus/shared/divergence.h)
+        out.append("<p>Divergence: doStep stops with an error naming the state variable, its value and the time "
+                   "when the robot's state becomes non-finite or a joint speed (qd, and thetad of an elastic joint) "
+                   "exceeds 1e4 rad/s (m/s for a prismatic joint), beyond any robot: the loop is unstable at that "
+                   "step or with those gains. It is checked before and after every internal step, so it is reported "
+                   "before the dynamics' own checks (M(q) positive definite) trip on a diverged state.</p>")
     if t.stable_step_max > 0:
         flexible = any(v.name == "gamma1" for v in t.variables)
         how = ("measured on the family's loop with the master moving: bounded over 30 s at this step, diverging at "

@@ -5,6 +5,7 @@
 #define FLEX_PLANT_ROLE_H
 #include <string.h>
 #include "sensors/encoder.h"
+#include "divergence.h"
 
 static Status check_plant(ModelInstance *inst)
 {
@@ -69,6 +70,13 @@ static void flex_plant_rhs(const void *ctx, double t, const double *x, double *d
     }
 }
 
+/* The state x = (q, q', theta, theta') at t leaves any robot's bound (divergence.h): logged, 1. */
+static int flex_diverged(ModelInstance *inst, double t, const double *x)
+{
+    return state_diverged(inst, t, "q", x, N, 0) || state_diverged(inst, t, "qd", x + N, N, 1)
+        || state_diverged(inst, t, "theta", x + 2 * N, N, 0) || state_diverged(inst, t, "thetad", x + 3 * N, N, 1);
+}
+
 /* One communication step; master may be NULL (plant). */
 static Status step_flex(ModelInstance *inst, double t, double h, const FlexModel *model, const FlexMaster *master,
                         const double *tau)
@@ -85,12 +93,13 @@ static Status step_flex(ModelInstance *inst, double t, double h, const FlexModel
     ctx.tau = tau;
     ctx.status = &status;
     memcpy(x, d->internal.x, sizeof x);
+    if (flex_diverged(inst, t, x)) return STATUS_ERROR;
     rk4_integrate(flex_plant_rhs, &ctx, t, h, d->n_substeps, 4 * N, x, &w);
     if (status != FLEX_OK) {
         fmu_log_error(inst, "doStep at t = %g: %s", t, flex_status_message(status));
         return STATUS_ERROR;
     }
     memcpy(d->internal.x, x, sizeof x);
-    return STATUS_OK;
+    return flex_diverged(inst, t + h, x) ? STATUS_ERROR : STATUS_OK;
 }
 #endif

@@ -3,6 +3,7 @@
  * model_of(d, model). Used by the slave plants and, with a PID in front, the master robots. */
 #ifndef RIGID_PLANT_ROLE_H
 #define RIGID_PLANT_ROLE_H
+#include "divergence.h"
 
 /* The robot and its friction (14) from the plant's variable table. */
 static RigidStatus plant_of(const ModelData *d, RigidModel *model, RigidFriction *friction)
@@ -51,6 +52,13 @@ static void plant_outputs(ModelData *d)
     }
 }
 
+/* The plant state at t leaves any robot's bound (divergence.h): logged, 1. */
+static int plant_diverged(ModelInstance *inst, double t)
+{
+    const ModelData *d = fmu_data(inst);
+    return state_diverged(inst, t, "q", d->internal.q, N, 0) || state_diverged(inst, t, "qd", d->internal.qd, N, 1);
+}
+
 static Status step_plant(ModelInstance *inst, double t, double h, const double *tau)
 {
     ModelData *d = fmu_data(inst);
@@ -58,12 +66,13 @@ static Status step_plant(ModelInstance *inst, double t, double h, const double *
     RigidFriction friction;
     Rk4Workspace w;
     RigidStatus s = plant_of(d, &model, &friction);
+    if (plant_diverged(inst, t)) return STATUS_ERROR;
     if (s == RIGID_OK)
         s = rigid_plant_step(&model, &friction, d->internal.q, d->internal.qd, tau, h, d->n_substeps, &w);
     if (s != RIGID_OK) {
         fmu_log_error(inst, "doStep at t = %g: forward dynamics failed: %s", t, rigid_status_message(s));
         return STATUS_ERROR;
     }
-    return STATUS_OK;
+    return plant_diverged(inst, t + h) ? STATUS_ERROR : STATUS_OK;
 }
 #endif

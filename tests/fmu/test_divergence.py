@@ -1,0 +1,66 @@
+"""A divergence reported as a divergence (issue 25 item 3, fmus/shared/divergence.h).
+
+A master or plant whose state becomes non-finite or whose joint speed leaves the documented bound 1e4 rad/s (m/s)
+stops doStep with an error naming the variable, its value and the time, before the dynamics' secondary checks
+(before this, a rigid arm driven to divergence was reported as `forward dynamics failed: mass matrix is not
+symmetric positive definite`, measured on Arm2 with Kp = 1e9 and on Arm2SlavePlant under 1e9 N.m).
+
+Driven to diverge two ways: every master and plant (hand-written FMI 2 and 3; generated robots when built) under an
+absurd torque input of 1e9 on every joint (tau of a plant, tau_ext of a master), and the rigid masters with absurd
+PID gains (Kp = 1e9, no torque limit)."""
+from __future__ import annotations
+
+import math
+import re
+
+import pytest
+from fmpy.fmi1 import FMICallException
+
+from .fmus import archive
+from .loop import Fmu
+from .test_any_step import CASES, IDS, RIGID_MASTERS, _table
+
+DIVERGED = re.compile(r"doStep at t = (\S+): the solution diverged: (q|qd|theta|thetad)\[(\d+)\] = ([^\s,]+)")
+BOUND = 1.0e4
+
+
+def _diverge(name: str, fmi: int, tmp_path, values: dict) -> list[str]:
+    f = Fmu(archive(name, fmi), "diverge", tmp_path)
+    try:
+        for key, value in values.items():
+            f.set(key, value)
+        f.enter_init(0.0)
+        f.slave.exitInitializationMode()
+        with pytest.raises(FMICallException):
+            for n in range(2000):   # 1 s at 0.5 ms
+                f.slave.doStep(currentCommunicationPoint=n * 5e-4, communicationStepSize=5e-4)
+        return [m for status, m in f.messages if status >= 3]
+    finally:
+        f.slave.freeInstance()
+
+
+def _assert_divergence_named(errors: list[str], joints: int) -> None:
+    assert errors, "no error logged"
+    assert not any("positive definite" in m for m in errors), errors
+    match = DIVERGED.search(errors[0])
+    assert match, errors
+    t, _, joint, value = float(match[1]), match[2], int(match[3]), float(match[4])
+    assert 0.0 <= t <= 1.0 and 1 <= joint <= joints
+    assert not math.isfinite(value) or abs(value) > BOUND, errors[0]
+
+
+@pytest.mark.parametrize("name,fmi", CASES, ids=IDS)
+def test_an_absurd_torque_is_reported_as_a_divergence(name, fmi, tmp_path):
+    joints = int(_table(name)["fmu"]["joints"])
+    torque = "tau_ext" if name.endswith("MasterRobot") else "tau"
+    _assert_divergence_named(_diverge(name, fmi, tmp_path, {f"{torque}[{j + 1}]": 1e9 for j in range(joints)}),
+                             joints)
+
+
+@pytest.mark.parametrize("name,fmi", RIGID_MASTERS, ids=[f"{n}-fmi{f}" for n, f in RIGID_MASTERS])
+def test_absurd_gains_are_reported_as_a_divergence(name, fmi, tmp_path):
+    """tau_max = 0 (no limit, the hand-written masters' default): a generated master saturates at its URDF effort
+    limits and stays bounded under any gain."""
+    joints = int(_table(name)["fmu"]["joints"])
+    values = {f"{p}[{j + 1}]": v for p, v in (("Kp", 1e9), ("tau_max", 0.0)) for j in range(joints)}
+    _assert_divergence_named(_diverge(name, fmi, tmp_path, values), joints)
