@@ -5,6 +5,7 @@ the linear prediction of the ultimate error, the k0 stability limit of lambda(s)
 from __future__ import annotations
 
 import pathlib
+import re
 import tempfile
 
 import numpy as np
@@ -98,8 +99,9 @@ def test_set_point_master_gives_exponential_synchronization(tmp_path):
 
 def test_k0_beyond_the_stability_limit_diverges_and_is_reported(tmp_path):
     """lambda(s) of (39) loses Hurwitz at k0 = 85.5 (the §8 gains otherwise; the paper gives no limit): at
-    1.05 x the limit the loop diverges (measured: non-finite at t = 7.8 s) and the orchestrator reports the
-    failing FMU instead of writing garbage; at 0.9 x the limit it runs the full 20 s, finite, slowly decaying."""
+    1.05 x the limit the loop diverges (measured: the slave plant's thetad[1] passes the divergence bound 1e4 rad/s
+    at t = 9.79 s, fmus/shared/divergence.h) and the orchestrator reports the failing FMU and variable instead of
+    writing garbage; at 0.9 x the limit it runs the full 20 s, finite, slowly decaying."""
     from orchestrator.execution import run_scenario
     limit = flex_k0_stability_limit(PAPER)
     assert limit == pytest.approx(85.51, abs=0.01)
@@ -107,7 +109,8 @@ def test_k0_beyond_the_stability_limit_diverges_and_is_reported(tmp_path):
     scenario.stop_time = 20.0
     result, _, _ = run_scenario(scenario, tmp_path / "beyond", [f"controller.k0={1.05 * limit}"])
     assert not result.completed and result.time_reached < 20.0
-    assert "diverged" in str(result.error) and "not finite" in str(result.error), result.error
+    named = r"the solution diverged: \w+\[\d\] = [^\s,]+(, beyond| is not finite)"
+    assert re.search(named, str(result.error)), result.error
     memory, _ = run("flex2", tmp_path / "below", [f"controller.k0={0.9 * limit}"], stop_time=20.0)
     e = np.asarray(memory["controller.e[1]"])
     assert np.all(np.isfinite(e))
