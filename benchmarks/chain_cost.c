@@ -68,7 +68,7 @@ int main(void)
             t0 = now();
             for (k = 0; k < reps; k++) {
                 rigid_slave_evaluate(&m, &g, z, qm, qs, &out);
-                rigid_slave_step(&m, &g, z, qm, qs, 1e-5, 1, &w);
+                rigid_slave_step(&m, &g, z, qm, qs, NULL, 1e-5, 1, &w);
                 sink += out.tau[0];
             }
             t_ctrl = fmin(t_ctrl, (now() - t0) / reps);

@@ -7,6 +7,7 @@
 #ifndef FLEX_SLAVE_CONTROLLER_ROLE_H
 #define FLEX_SLAVE_CONTROLLER_ROLE_H
 #include "safe_ramp.h"
+#include "torque_guard.h"
 #include <string.h>
 
 static FlexStatus controller_of(const ModelData *d, FlexSlaveController *c)
@@ -18,6 +19,7 @@ static FlexStatus controller_of(const ModelData *d, FlexSlaveController *c)
         g->k[0] = d->k0; g->k[1] = d->k1; g->k[2] = d->k2; g->k[3] = d->k3;
         g->gamma[0] = d->gamma1; g->gamma[1] = d->gamma2; g->gamma[2] = d->gamma3; g->gamma[3] = d->gamma4;
         g->mu[0] = d->mu1; g->mu[1] = d->mu2; g->mu[2] = d->mu3; g->mu[3] = d->mu4;
+        c->tau_max[i] = d->tau_max[i];
     }
     return model_of(d, &c->model);
 }
@@ -60,6 +62,7 @@ void model_initialize(ModelInstance *inst)
         z[FLEX_Z_THETAD_HAT * N + i] = d->thetad_hat0[i];
         d->internal.tau_last_valid[i] = 0.0;
     }
+    guard_reset(&d->internal.guard);
     d->internal.fault_elapsed = 0.0;
     d->internal.status = FLEX_OK;
 }
@@ -72,7 +75,8 @@ void model_update_outputs(ModelInstance *inst)
     FlexWorkspace ws;
     int i;
     FlexStatus s = controller_of(d, &c);
-    if (s == FLEX_OK && d->sensor_fault) {
+    int safe = d->sensor_fault || d->internal.guard.stuck;
+    if (s == FLEX_OK && safe) {
         double hold[FLEX_MAX_DOF];
         flex_holding_torque(&c.model, z + FLEX_Z_Q_HAT * N, hold);
         safe_ramp(N, d->internal.tau_last_valid, hold, d->internal.fault_elapsed, d->fault_ramp_time, d->tau);
@@ -82,7 +86,8 @@ void model_update_outputs(ModelInstance *inst)
     if (s != FLEX_OK)
         for (i = 0; i < N; i++) d->tau[i] = 0.0;   /* reported by doStep */
     d->internal.status = s;
-    d->safe_mode = d->sensor_fault ? 1 : 0;
+    d->safe_mode = safe ? 1 : 0;
+    guard_clamp(&d->internal.guard, N, d->tau_max, d->tau, NULL);   /* actuator limit */
     for (i = 0; i < N; i++) {
         d->e[i] = d->q_s[i] - d->q_m[i];
         d->e_hat[i] = z[FLEX_Z_E_HAT * N + i];
@@ -105,8 +110,14 @@ Status model_do_step(ModelInstance *inst, double t, double h)
     double z[FLEX_Z_BLOCKS * FLEX_MAX_DOF];
     FlexStatus s = (FlexStatus)d->internal.status;
     int i;
+    int was_stuck = d->internal.guard.stuck;
     if (s == FLEX_OK) s = controller_of(d, &c);
-    if (s == FLEX_OK && d->sensor_fault) {   /* observers held, torque ramping (model_update_outputs) */
+    if (s == FLEX_OK && guard_step(inst, &d->internal.guard, N, t, d->q_s, d->q_m, d->tau, d->tau_max,
+                                   d->stuck_timeout) && !was_stuck && !d->sensor_fault) {
+        for (i = 0; i < N; i++) d->internal.tau_last_valid[i] = d->tau[i];   /* the ramp starts here */
+        d->internal.fault_elapsed = 0.0;
+    }
+    if (s == FLEX_OK && (d->sensor_fault || d->internal.guard.stuck)) {   /* observers held, torque ramping */
         d->internal.fault_elapsed += h;
         return STATUS_OK;
     }

@@ -2,10 +2,13 @@
 #ifndef RIGID_CONTROLLER_STATE_H
 #define RIGID_CONTROLLER_STATE_H
 #include "rigid/slave_controller.h"
+#include "torque_guard_state.h"
 typedef struct {
     double z[4 * RIGID_MAX_DOF];          /* e_hat, ed_hat, qs_hat, qsd_hat */
     double tau_last_valid[RIGID_MAX_DOF]; /* torque at the last communication point with valid measurements */
+    double tau_deficit[RIGID_MAX_DOF];    /* commanded - demanded torque at the limit (sampled.h) */
     double fault_elapsed;                 /* time spent in the safe behaviour */
+    TorqueGuard guard;                    /* actuator limit and stuck-measurement monitor (torque_guard.h) */
     int status;                           /* RigidStatus of the last evaluation */
 } ModelInternal;
 #endif

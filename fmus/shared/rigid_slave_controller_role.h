@@ -5,6 +5,7 @@
 #ifndef RIGID_SLAVE_CONTROLLER_ROLE_H
 #define RIGID_SLAVE_CONTROLLER_ROLE_H
 #include "safe_ramp.h"
+#include "torque_guard.h"
 
 static RigidSlaveGains gains_of(const ModelData *d)
 {
@@ -53,7 +54,9 @@ void model_initialize(ModelInstance *inst)
         z[2 * N + i] = d->qs_hat0[i];
         z[3 * N + i] = d->qsd_hat0[i];
         d->internal.tau_last_valid[i] = 0.0;
+        d->internal.tau_deficit[i] = 0.0;
     }
+    guard_reset(&d->internal.guard);
     d->internal.fault_elapsed = 0.0;
     d->internal.status = RIGID_OK;
 }
@@ -74,8 +77,9 @@ void model_update_outputs(ModelInstance *inst)
     RigidSlaveGains gains = gains_of(d);
     RigidSlaveOutput out;
     int i;
+    int safe = d->sensor_fault || d->internal.guard.stuck;
     d->internal.status = model_of(d, &model);
-    if (d->internal.status == RIGID_OK && d->sensor_fault) {
+    if (d->internal.status == RIGID_OK && safe) {
         safe_torque(d, &model);
     } else if (d->internal.status == RIGID_OK) {
         d->internal.status = rigid_slave_evaluate(&model, &gains, z, d->q_m, d->q_s, &out);
@@ -85,11 +89,8 @@ void model_update_outputs(ModelInstance *inst)
             d->qmdd_hat[i] = out.qmdd[i];
         }
     }
-    d->safe_mode = d->sensor_fault ? 1 : 0;
-    for (i = 0; i < N; i++) {   /* actuator limit (0: none) */
-        if (d->tau_max[i] > 0.0 && d->tau[i] > d->tau_max[i]) d->tau[i] = d->tau_max[i];
-        if (d->tau_max[i] > 0.0 && d->tau[i] < -d->tau_max[i]) d->tau[i] = -d->tau_max[i];
-    }
+    d->safe_mode = safe ? 1 : 0;
+    guard_clamp(&d->internal.guard, N, d->tau_max, d->tau, d->internal.tau_deficit);   /* actuator limit */
     for (i = 0; i < N; i++) {
         d->e[i] = d->q_s[i] - d->q_m[i];
         d->e_hat[i] = z[i];
@@ -107,15 +108,22 @@ Status model_do_step(ModelInstance *inst, double t, double h)
     Rk4Workspace w;
     RigidStatus s = (RigidStatus)d->internal.status;
     int i;
+    int was_stuck = d->internal.guard.stuck;
     if (s == RIGID_OK) s = model_of(d, &model);
-    if (s == RIGID_OK && d->sensor_fault) {   /* observers held, torque ramping (model_update_outputs) */
+    if (s == RIGID_OK && guard_step(inst, &d->internal.guard, N, t, d->q_s, d->q_m, d->tau, d->tau_max,
+                                    d->stuck_timeout) && !was_stuck && !d->sensor_fault) {
+        for (i = 0; i < N; i++) d->internal.tau_last_valid[i] = d->tau[i];   /* the ramp starts here */
+        d->internal.fault_elapsed = 0.0;
+    }
+    if (s == RIGID_OK && (d->sensor_fault || d->internal.guard.stuck)) {   /* observers held, torque ramping */
         d->internal.fault_elapsed += h;
         return STATUS_OK;
     }
     if (s == RIGID_OK) {
         for (i = 0; i < N; i++) d->internal.tau_last_valid[i] = d->tau[i];
         d->internal.fault_elapsed = 0.0;
-        s = rigid_slave_step(&model, &gains, d->internal.z, d->q_m, d->q_s, h, d->n_substeps, &w);
+        s = rigid_slave_step(&model, &gains, d->internal.z, d->q_m, d->q_s, d->internal.tau_deficit, h,
+                             d->n_substeps, &w);
     }
     if (s != RIGID_OK) {
         fmu_log_error(inst, "doStep at t = %g: the controller's model failed: %s", t, rigid_status_message(s));

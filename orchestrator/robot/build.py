@@ -109,7 +109,8 @@ def _flex_tables(chain: Chain, options: BuildOptions, q0_master: list[float], q0
     theta_slave = list(np.array(q0_slave) + g_slave / K)
     starts = {"MasterRobot": {"q0": q0_master, "theta0": theta_master},
               "SlavePlant": {"q0": q0_slave, "theta0": theta_slave},
-              "SlaveController": {"q_hat0": q0_slave, "theta_hat0": theta_slave}}
+              "SlaveController": {"q_hat0": q0_slave, "theta_hat0": theta_slave,
+                                  "tau_max": [j.effort or 0.0 for j in chain.joints]}}   # URDF <limit effort>
     folders = {}
     for role in ROLES:
         table = flex_role_table(chain, options.name, role, flex, starts[role], options.step,

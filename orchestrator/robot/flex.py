@@ -22,8 +22,8 @@ import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
 from ..errors import RobotError
-from .tables import (_TRAJECTORY, ROOT, _chain_variables, _joint_units, declare_initial_dependencies,
-                     default_trajectory, master_trajectory_variables, position_bounds)
+from .tables import (_TRAJECTORY, CONTROLLER_STOP_TIME, ROOT, _chain_variables, _joint_units,
+                     declare_initial_dependencies, default_trajectory, master_trajectory_variables, position_bounds)
 from .urdf import Chain
 
 FLEX1_ROBOT = {"M", "K", "B", "m", "l", "J", "g0", "q_d_offset", "q_d_amplitude", "q_d_omega"}
@@ -143,6 +143,6 @@ def flex_role_table(chain: Chain, name: str, role: str, flex: dict[str, list[flo
     return {"fmu": {"name": f"{name}{role}",
                     "description": f"{role_text}; {chain.n}-joint chain '{chain.robot}' from a URDF "
                                    f"({chain.base} -> {chain.tip}).",
-                    "joints": chain.n, "default_step": step, "stop_time": 20.0, "sources": FLEX_SOURCES,
+                    "joints": chain.n, "default_step": step, "stop_time": CONTROLLER_STOP_TIME if role == "SlaveController" else 20.0, "sources": FLEX_SOURCES,
                     "documentation": "README.md"},
             "variable": variables}

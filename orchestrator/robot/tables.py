@@ -137,6 +137,12 @@ def master_trajectory_variables(chain: Chain, traj: dict[str, list | float]) -> 
     return out
 
 
+# Default experiment of a slave controller alone (its measurements then stand still): fmpy steps it at 2 ms,
+# within every controller's stable step, long enough for the torque limit and the stuck-measurement monitor
+# (stuck_timeout 0.2 s) to act (fmus/shared/torque_guard.h).
+CONTROLLER_STOP_TIME = 2.0
+
+
 def position_bounds(chain: Chain) -> dict[str, list[float]]:
     """min/max per joint of q0 from the URDF position limits (fmubuild: one bound per element, FMI 3 arrays the
     envelope); none when a joint has no limit (continuous)."""
@@ -197,7 +203,7 @@ def role_table(chain: Chain, name: str, role: str, gains: dict[str, list[float]]
     return {"fmu": {"name": fmu_name,
                     "description": f"{role_text}; {chain.n}-joint serial chain '{chain.robot}' from a URDF "
                                    f"({chain.base} -> {chain.tip}).",
-                    "joints": chain.n, "default_step": step, "stop_time": 20.0, "sources": SOURCES,
+                    "joints": chain.n, "default_step": step, "stop_time": CONTROLLER_STOP_TIME if role == "SlaveController" else 20.0, "sources": SOURCES,
                     "documentation": "README.md",
                     **({"stable_step_max": stable_step_max} if role == "SlaveController" and stable_step_max else {})},
             "variable": variables}

@@ -481,6 +481,16 @@ static FlexStatus slave_torque_and_accel(const FlexSlaveController *c, FlexWorks
     return FLEX_OK;
 }
 
+void flex_clamp_torque(const FlexSlaveController *c, double *tau)
+{
+    int i;
+    for (i = 0; i < c->model.links.n; i++) {
+        if (!(c->tau_max[i] > 0.0)) continue;
+        if (tau[i] > c->tau_max[i]) tau[i] = c->tau_max[i];
+        if (tau[i] < -c->tau_max[i]) tau[i] = -c->tau_max[i];
+    }
+}
+
 FlexStatus flex_slave_torque(const FlexSlaveController *c, FlexWorkspace *ws, const double *z, const double *q_m,
                              const double *q_s, double *tau)
 {
@@ -552,6 +562,7 @@ static void slave_rhs(const void *ctx, double t, const double *z, double *dz)
     if (!(s->hold & FLEX_HOLD_TORQUE)) {   /* continuous-time design: tau_s of this stage; its q''^ serves (23) too */
         double qdd_hat[FLEX_MAX_DOF];
         st = slave_torque_and_accel(s->c, s->ws, z, q_m, q_s, tau, qdd_hat);
+        flex_clamp_torque(s->c, tau);   /* (24) sees the torque the actuator gives */
         applied = tau;
         if (st == FLEX_OK) observer_derivatives(s->c, z, q_m, q_s, applied, qdd_hat, dz);
     } else {

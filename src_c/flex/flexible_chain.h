@@ -129,7 +129,11 @@ typedef struct {
 typedef struct {
     FlexModel model;                      /* the controller's own model of the slave (may differ from the plant) */
     FlexSlaveGains gain[FLEX_MAX_DOF];    /* per joint (Assumption 4: the same for every joint by default) */
+    double tau_max[FLEX_MAX_DOF];         /* actuator limit |tau_j| <= tau_max_j (0: none), flex_clamp_torque */
 } FlexSlaveController;
+
+/* Clamps tau to the controller's actuator limit (joints with tau_max_j = 0 are left alone). */
+void flex_clamp_torque(const FlexSlaveController *c, double *tau);
 
 /* (20) with (21)'s estimates of e', e'', e''' (q_m'''' unknown): the outer-loop input v. */
 void flex_slave_outer_input(const FlexSlaveController *c, const double *z, const double *q_m, const double *q_s,
@@ -145,7 +149,9 @@ enum {
     FLEX_HOLD_TORQUE = 1,         /* the rotor observer (24) sees tau_held, not tau_s recomputed at each stage */
     FLEX_HOLD_MEASUREMENTS = 2    /* q_m, q_s held over the step, not extrapolated from the sample */
 };
-/* Integrates the observers over one sampling period h from the samples q_m, q_s taken at its start. Without
+/* Integrates the observers over one sampling period h from the samples q_m, q_s taken at its start. The rotor
+ * observer (24) sees the torque actually commanded: tau_held, or (17) recomputed at each stage and clamped by
+ * flex_clamp_torque. Without
  * FLEX_HOLD_MEASUREMENTS, a stage at time s into the period sees q_s + s q^d and e + s w1 (the observers' own
  * estimates of q_s' (23) and e' (21)) instead of the samples: M(q_s), N(q_s, q^d) of (17)-(18), (23) and the
  * output errors e~, q~ then follow the motion inside the period, as in the continuous-time design. */

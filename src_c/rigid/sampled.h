@@ -10,7 +10,11 @@
 RigidStatus rigid_plant_step(const RigidModel *model, const RigidFriction *friction, double *q, double *qd,
                              const double *tau, double h, int substeps, Rk4Workspace *w);
 
-/* Observers (4), (6): z (4n) advanced over one sampling period h, measurements q_m, q_s held. */
+/* Observers (4), (6): z (4n) advanced over one sampling period h, measurements q_m, q_s held.
+ * tau_deficit (NULL or n entries): the torque commanded minus the torque (2) demanded at the sample (an actuator
+ * limit), held over the step. The loop then obeys M_s e'' + C_s e' + Kd e^d + Kp e = tau_deficit instead of the
+ * closed loop behind (4), (6), so e^d' and q^sd' gain M_s^-1(q_s) tau_deficit: the observers keep modelling the
+ * torque the plant receives, and their error dynamics stay those of the unsaturated design. */
 RigidStatus rigid_slave_step(const RigidModel *model, const RigidSlaveGains *gains, double *z, const double *q_m,
-                             const double *q_s, double h, int substeps, Rk4Workspace *w);
+                             const double *q_s, const double *tau_deficit, double h, int substeps, Rk4Workspace *w);
 #endif
