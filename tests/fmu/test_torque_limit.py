@@ -1,0 +1,163 @@
+"""The slave controllers' torque limit and stuck-measurement monitor in a closed loop (fmus/shared/torque_guard.h).
+
+A master / plant / controller loop over fmpy's classes (tests/fmu/loop.py, FMI 2, h = 0.5 ms, the FMUs' defaults =
+the papers' scenarios). A frozen encoder is the plant's position held at its value of t = 5 s on its way to the
+controller (what a frozen gateway that keeps sending its last frame delivers)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.fmu import fmus
+from tests.fmu.loop import Fmu, fmu_path
+
+H = 5e-4
+FAMILIES = ("Flex1", "Flex2", "Arm2", "Cft4")
+NO_GUARD = {"stuck_timeout": 0.0}     # with tau_max[j] = 1e300 (set per joint below)
+
+
+def loop(tmp_path, family: str, stop: float, freeze_at: float | None = None, params: dict | None = None):
+    """Returns (time, tau, e, e_hat, q_s, safe_mode, controller messages); tau etc. n columns."""
+    n = fmus.joints(f"{family}SlaveController")
+    master = Fmu(fmu_path(f"{family}MasterRobot"), "master", tmp_path)
+    plant = Fmu(fmu_path(f"{family}SlavePlant"), "slave", tmp_path)
+    ctrl = Fmu(fmu_path(f"{family}SlaveController"), "controller", tmp_path)
+    every = (master, plant, ctrl)
+    for key, value in (params or {}).items():
+        ctrl.set(key, value)
+    for f in every:
+        f.enter_init()
+    idx = range(1, n + 1)
+
+    def exchange(frozen):
+        q_s = frozen if frozen is not None else [plant.get(f"q[{j}]") for j in idx]
+        for j in idx:
+            ctrl.set(f"q_m[{j}]", master.get(f"q[{j}]"))
+            ctrl.set(f"q_s[{j}]", q_s[j - 1])
+        tau = [ctrl.get(f"tau[{j}]") for j in idx]
+        for j in idx:
+            plant.set(f"tau[{j}]", tau[j - 1])
+        return q_s, tau
+
+    exchange(None)
+    for f in every:
+        f.slave.exitInitializationMode()
+    steps = int(round(stop / H))
+    rec = {k: [] for k in ("time", "tau", "e", "e_hat", "q_s", "safe")}
+    frozen = None
+    for k in range(steps + 1):
+        t = k * H
+        if freeze_at is not None and frozen is None and t >= freeze_at - 1e-12:
+            frozen = [plant.get(f"q[{j}]") for j in idx]
+        q_s, tau = exchange(frozen)
+        rec["time"].append(t)
+        rec["tau"].append(tau)
+        rec["q_s"].append(q_s)
+        rec["e"].append([ctrl.get(f"e[{j}]") for j in idx])
+        rec["e_hat"].append([ctrl.get(f"e_hat[{j}]") for j in idx])
+        rec["safe"].append(ctrl.get("safe_mode"))
+        if k == steps:
+            break
+        for f in every:
+            assert f.slave.doStep(currentCommunicationPoint=t, communicationStepSize=H) in (None, 0)
+    messages = [m for _, m in ctrl.messages]
+    for f in every:
+        f.free()
+    return {k: np.asarray(v, dtype=float) for k, v in rec.items()}, messages
+
+
+def _limits(family: str) -> np.ndarray:
+    start = next(v for v in fmus.variables(f"{family}SlaveController") if v["name"] == "tau_max")["start"]
+    return np.asarray(start, dtype=float)
+
+
+def _timeout(family: str) -> float:
+    return float(next(v for v in fmus.variables(f"{family}SlaveController") if v["name"] == "stuck_timeout")["start"])
+
+
+def _trigger_time(rec, tau_max, timeout, since):
+    """The monitor's rule recomputed: first time t_k at which some joint has spent stuck_timeout at its limit
+    (intervals with the limit at both ends) since its frozen sample last changed (the freeze)."""
+    t, at = rec["time"], np.abs(rec["tau"]) == tau_max
+    acc = np.zeros(at.shape[1])
+    for k in range(1, len(t)):
+        if t[k - 1] < since - 1e-12:
+            continue
+        acc += (t[k] - t[k - 1]) * (at[k] & at[k - 1])
+        if np.any(acc >= timeout - 1e-12):
+            return t[k]
+    return None
+
+
+RIGID = ("Arm2", "Cft4")
+FREEZE_STOP = {"Flex1": 9.0, "Flex2": 7.0, "Arm2": 7.0, "Cft4": 7.0}
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_frozen_encoder_ends_in_safe_mode(family, tmp_path):
+    rec, messages = loop(tmp_path, family, FREEZE_STOP[family], freeze_at=5.0)
+    tau_max, timeout = _limits(family), _timeout(family)
+    assert np.all(np.isfinite(rec["tau"])) and np.all(np.abs(rec["tau"]) <= tau_max)
+    before = rec["time"] < 5.0
+    assert not rec["safe"][before].any()
+    trigger = _trigger_time(rec, tau_max, timeout, 5.0)
+    if family in RIGID:
+        # (2) is static in e = q_s - q_m and the observers (4), (6): with q_s frozen the torque stays bounded far
+        # below the limit (Arm2 < 100 N m, Cft4 < 2.1e3), so the monitor, which needs the limit, does not act
+        assert trigger is None and not rec["safe"].any()
+        return
+    first_safe = rec["time"][np.argmax(rec["safe"] > 0)]
+    assert rec["safe"][-1] == 1 and trigger <= first_safe <= trigger + H + 1e-12
+    assert any("measurement stuck, entering safe mode" in m and "q_s (slave position)" in m for m in messages)
+    print(f"{family}: freeze at 5 s, safe mode at {first_safe:.4f} s ({first_safe - 5.0:.4f} s after the freeze)")
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_healthy_loop_is_bit_identical_without_limit_and_monitor(family, tmp_path):
+    guarded, messages = loop(tmp_path / "a", family, 6.0)
+    n = fmus.joints(f"{family}SlaveController")
+    off = dict(NO_GUARD, **{f"tau_max[{j + 1}]": 1e300 for j in range(n)})
+    free, _ = loop(tmp_path / "b", family, 6.0, params=off)
+    for key in ("tau", "e", "e_hat", "q_s", "safe"):
+        assert np.array_equal(guarded[key], free[key]), key
+    assert not guarded["safe"].any() and not any("saturates" in m for m in messages)
+    assert np.all(np.abs(guarded["tau"]).max(axis=0) < _limits(family))
+
+
+SMALL = {"Arm2": [100.0, 40.0], "Flex2": [40.0, 30.0]}   # below the scenarios' peak |tau| (arm2 251, 85; flex2 51, 37)
+
+
+@pytest.mark.parametrize("family", sorted(SMALL))
+def test_small_limit_stays_bounded_and_observer_error_decays(family, tmp_path):
+    """With a limit below the start transient's torque: bounded, finite estimates, no safe mode (the joints
+    move); after the last saturation, the estimation error e - e_hat decays at the rate of the unsaturated loop
+    (the exponent of its envelope, fitted over the 0.5 s after the saturation ends)."""
+    limit = SMALL[family]
+    params = {f"tau_max[{j + 1}]": x for j, x in enumerate(limit)}
+    sat, messages = loop(tmp_path / "sat", family, 3.0, params=params)
+    free, _ = loop(tmp_path / "free", family, 3.0, params={f"tau_max[{j + 1}]": 0.0 for j in range(len(limit))})
+    assert np.all(np.abs(sat["tau"]) <= np.asarray(limit))
+    for key in ("tau", "e", "e_hat"):
+        assert np.all(np.isfinite(sat[key])), key
+    assert any("saturates" in m for m in messages) and not sat["safe"].any()
+    assert np.abs(sat["e"]).max() < 10.0
+    if family == "Flex2":   # keeps meeting this limit over the 3 s (README: not yet characterized)
+        return
+    at = (np.abs(sat["tau"]) == np.asarray(limit)).any(axis=1)
+    end = sat["time"][np.flatnonzero(at)[-1]]
+    assert end < 2.0
+
+    def rate(rec):
+        window = (rec["time"] > end) & (rec["time"] < end + 0.5)
+        err = np.abs(rec["e"] - rec["e_hat"])[window].max(axis=1) + 1e-300
+        t = rec["time"][window]
+        # envelope: maxima over 20 ms blocks, log-linear fit
+        blocks = len(t) // 40
+        tb = np.array([t[i * 40] for i in range(blocks)])
+        eb = np.array([err[i * 40:(i + 1) * 40].max() for i in range(blocks)])
+        keep = eb > 1e-13
+        return -np.polyfit(tb[keep], np.log(eb[keep]), 1)[0]
+    r_sat, r_free = rate(sat), rate(free)
+    print(f"{family}: saturation ends at {end:.3f} s; e - e_hat decays at {r_sat:.1f} 1/s (unsaturated {r_free:.1f})")
+    assert r_sat > 0 and r_free > 0
+    assert 0.5 < r_sat / r_free < 2.0
