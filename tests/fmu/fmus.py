@@ -113,10 +113,16 @@ def open_loop_inputs(name: str) -> dict[str, float]:
 
 
 def open_loop_parameters(name: str) -> dict[str, float]:
-    """Parameters set before initialization for the same tests (see nonlinear_flex_controller)."""
+    """Parameters set before initialization for the same tests (see nonlinear_flex_controller). Slave controllers:
+    stuck_timeout = 0, since held inputs with the torque at its limit are a stuck measurement, and the safe mode
+    would freeze the state these tests move (tests/fmu/test_alone.py runs the monitor alone)."""
+    monitor_off = {"stuck_timeout": 0.0} if any(v["name"] == "stuck_timeout" for v in variables(name)) else {}
+    if monitor_off and not nonlinear_flex_controller(name) and any(v["name"] == "Lp1" for v in variables(name)):
+        # rigid: no limit either, or the observers, given the clamped torque, settle within 1 s and the state stops
+        monitor_off.update({f"tau_max[{j + 1}]": 0.0 for j in range(joints(name))})
     if not nonlinear_flex_controller(name):
-        return {}
-    values = {"g0": 0.0}
+        return monitor_off
+    values = {"g0": 0.0, **monitor_off}
     values.update({f"e_hat0[{j + 1}]": 0.0 for j in range(joints(name))})
     values.update({f"theta_hat0[{j + 1}]": q for j, q in enumerate(_start(name, "q_hat0"))})
     return values
