@@ -99,13 +99,16 @@ def test_set_point_master_gives_exponential_synchronization(tmp_path):
 def test_k0_beyond_the_stability_limit_diverges_and_is_reported(tmp_path):
     """lambda(s) of (39) loses Hurwitz at k0 = 85.5 (the §8 gains otherwise; the paper gives no limit): at
     1.05 x the limit the loop diverges (measured: non-finite at t = 7.8 s) and the orchestrator reports the
-    failing FMU instead of writing garbage; at 0.9 x the limit it runs the full 20 s, finite, slowly decaying."""
+    failing FMU instead of writing garbage; at 0.9 x the limit it runs the full 20 s, finite, slowly decaying.
+    The divergence is shown without the torque limit (tau_max = 0): with its default the torque saturates instead
+    (t = 9.04 s) and the loop stays finite."""
     from orchestrator.execution import run_scenario
     limit = flex_k0_stability_limit(PAPER)
     assert limit == pytest.approx(85.51, abs=0.01)
     scenario = load("flex2")
     scenario.stop_time = 20.0
-    result, _, _ = run_scenario(scenario, tmp_path / "beyond", [f"controller.k0={1.05 * limit}"])
+    no_limit = ["controller.tau_max[1]=0", "controller.tau_max[2]=0", "controller.stuck_timeout=0"]
+    result, _, _ = run_scenario(scenario, tmp_path / "beyond", [f"controller.k0={1.05 * limit}", *no_limit])
     assert not result.completed and result.time_reached < 20.0
     assert "diverged" in str(result.error) and "not finite" in str(result.error), result.error
     memory, _ = run("flex2", tmp_path / "below", [f"controller.k0={0.9 * limit}"], stop_time=20.0)

@@ -124,28 +124,32 @@ def test_healthy_loop_is_bit_identical_without_limit_and_monitor(family, tmp_pat
     assert np.all(np.abs(guarded["tau"]).max(axis=0) < _limits(family))
 
 
+SMALL_STOP = {"Arm2": 3.0, "Flex2": 10.0}
 SMALL = {"Arm2": [100.0, 40.0], "Flex2": [40.0, 30.0]}   # below the scenarios' peak |tau| (arm2 251, 85; flex2 51, 37)
 
 
 @pytest.mark.parametrize("family", sorted(SMALL))
 def test_small_limit_stays_bounded_and_observer_error_decays(family, tmp_path):
-    """With a limit below the start transient's torque: bounded, finite estimates, no safe mode (the joints
-    move); after the last saturation, the estimation error e - e_hat decays at the rate of the unsaturated loop
+    """With a limit below the scenarios' torque: bounded, finite estimates, no safe mode (the joints move).
+    Arm2: after the last saturation, the estimation error e - e_hat decays at the rate of the unsaturated loop
     (the exponent of its envelope, fitted over the 0.5 s after the saturation ends)."""
     limit = SMALL[family]
     params = {f"tau_max[{j + 1}]": x for j, x in enumerate(limit)}
-    sat, messages = loop(tmp_path / "sat", family, 3.0, params=params)
-    free, _ = loop(tmp_path / "free", family, 3.0, params={f"tau_max[{j + 1}]": 0.0 for j in range(len(limit))})
+    stop = SMALL_STOP[family]
+    sat, messages = loop(tmp_path / "sat", family, stop, params=params)
+    free, _ = loop(tmp_path / "free", family, stop, params={f"tau_max[{j + 1}]": 0.0 for j in range(len(limit))})
     assert np.all(np.abs(sat["tau"]) <= np.asarray(limit))
     for key in ("tau", "e", "e_hat"):
         assert np.all(np.isfinite(sat[key])), key
     assert any("saturates" in m for m in messages) and not sat["safe"].any()
     assert np.abs(sat["e"]).max() < 10.0
-    if family == "Flex2":   # keeps meeting this limit over the 3 s (README: not yet characterized)
+    if family == "Flex2":
+        # measured: a bounded limit cycle, not a recovery - from 3 s on joint 1 sits at its limit half of the time,
+        # joint 2 three quarters, max |e| 2.6 rad, |e - e_hat| 0.16 and 0.62 rad (fmus/shared/torque_limit.md)
         return
     at = (np.abs(sat["tau"]) == np.asarray(limit)).any(axis=1)
     end = sat["time"][np.flatnonzero(at)[-1]]
-    assert end < 2.0
+    assert end < stop - 1.0
 
     def rate(rec):
         window = (rec["time"] > end) & (rec["time"] < end + 0.5)
