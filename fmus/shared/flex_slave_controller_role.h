@@ -29,6 +29,7 @@ Status model_check_parameters(ModelInstance *inst)
     FlexSlaveController c;
     FlexStatus s = controller_of(fmu_data(inst), &c);
     double lambda[9];
+    if (!guard_valid(inst, &fmu_data(inst)->internal.guard, N)) return STATUS_ERROR;
     if (s == FLEX_OK) s = flex_model_check(&c.model);
     if (s != FLEX_OK) {
         fmu_log_error(inst, "controller's model of the slave: %s", flex_status_message(s));

@@ -27,6 +27,7 @@ Status model_check_parameters(ModelInstance *inst)
     RigidModel model;
     RigidStatus s = model_of(d, &model);
     int i;
+    if (!guard_valid(inst, &d->internal.guard, N)) return STATUS_ERROR;
     if (s == RIGID_OK) s = rigid_model_check(&model);
     if (s != RIGID_OK) {
         fmu_log_error(inst, "controller's model of the slave: %s", rigid_status_message(s));

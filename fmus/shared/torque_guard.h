@@ -25,6 +25,26 @@ static void guard_reset(TorqueGuard *g)
     memset(g, 0, sizeof *g);
 }
 
+static int guard_flag(int x)
+{
+    return x == 0 || x == 1;
+}
+
+/* A restored FMU state's monitor (model_check_parameters): flags 0/1, indices in range, times finite. */
+static int guard_valid(ModelInstance *inst, const TorqueGuard *g, int n)
+{
+    int i, s, ok = guard_flag(g->have_last) && guard_flag(g->stuck) && g->stuck_signal >= 0 &&
+                   g->stuck_signal < GUARD_SIGNALS && g->stuck_joint >= 0 && g->stuck_joint < n &&
+                   isfinite(g->last_t) && isfinite(g->stuck_value);
+    for (i = 0; i < n && ok; i++) {
+        ok = guard_flag(g->saturated[i]) && guard_flag(g->last_saturated[i]) && guard_flag(g->warned[i]);
+        for (s = 0; s < GUARD_SIGNALS && ok; s++)
+            ok = isfinite(g->last_q[s][i]) && isfinite(g->still_time[s][i]) && g->still_time[s][i] >= 0.0;
+    }
+    if (!ok) fmu_log_error(inst, "the stuck-measurement monitor's state is invalid (a forged FMU state?)");
+    return ok;
+}
+
 /* Clamps tau to the limit; deficit_j = tau_j(clamped) - tau_j(demanded); saturated_j = 1 at the limit. */
 static void guard_clamp(TorqueGuard *g, int n, const double *tau_max, double *tau, double *deficit)
 {

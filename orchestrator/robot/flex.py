@@ -22,7 +22,7 @@ import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
 from ..errors import RobotError
-from .tables import (_TRAJECTORY, CONTROLLER_STOP_TIME, ROOT, _chain_variables, _joint_units,
+from .tables import (_TRAJECTORY, ROOT, _chain_variables, _joint_units, controller_stop_time,
                      declare_initial_dependencies, default_trajectory, master_trajectory_variables, position_bounds)
 from .urdf import Chain
 
@@ -143,6 +143,8 @@ def flex_role_table(chain: Chain, name: str, role: str, flex: dict[str, list[flo
     return {"fmu": {"name": f"{name}{role}",
                     "description": f"{role_text}; {chain.n}-joint chain '{chain.robot}' from a URDF "
                                    f"({chain.base} -> {chain.tip}).",
-                    "joints": chain.n, "default_step": step, "stop_time": CONTROLLER_STOP_TIME if role == "SlaveController" else 20.0, "sources": FLEX_SOURCES,
+                    "joints": chain.n, "default_step": step,
+                    "stop_time": controller_stop_time(step) if role == "SlaveController" else 20.0,
+                    "sources": FLEX_SOURCES,
                     "documentation": "README.md"},
             "variable": variables}

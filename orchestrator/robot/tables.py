@@ -137,10 +137,15 @@ def master_trajectory_variables(chain: Chain, traj: dict[str, list | float]) -> 
     return out
 
 
-# Default experiment of a slave controller alone (its measurements then stand still): fmpy steps it at 2 ms,
-# within every controller's stable step, long enough for the torque limit and the stuck-measurement monitor
-# (stuck_timeout 0.2 s) to act (fmus/shared/torque_guard.h).
-CONTROLLER_STOP_TIME = 2.0
+def controller_stop_time(step: float, stable_step_max: float = 0.0) -> float:
+    """Default experiment of a slave controller alone (its measurements then stand still). fmpy steps a default
+    experiment at stepSize doubled until at most 1000 steps: 1000 step 2^k with the largest k <= 2 whose step
+    2^k stays within the controller's stable step (the Panda's 0.8 ms: 0.5 s at 0.5 ms), else 4000 steps (2 s at
+    0.5 ms), long enough for the torque limit and the stuck-measurement monitor (0.2 s) to act."""
+    k = 2
+    while k > 0 and stable_step_max and step * 2 ** k > stable_step_max:
+        k -= 1
+    return 1000.0 * step * 2 ** k
 
 
 def position_bounds(chain: Chain) -> dict[str, list[float]]:
@@ -203,7 +208,9 @@ def role_table(chain: Chain, name: str, role: str, gains: dict[str, list[float]]
     return {"fmu": {"name": fmu_name,
                     "description": f"{role_text}; {chain.n}-joint serial chain '{chain.robot}' from a URDF "
                                    f"({chain.base} -> {chain.tip}).",
-                    "joints": chain.n, "default_step": step, "stop_time": CONTROLLER_STOP_TIME if role == "SlaveController" else 20.0, "sources": SOURCES,
+                    "joints": chain.n, "default_step": step,
+                    "stop_time": controller_stop_time(step, stable_step_max) if role == "SlaveController" else 20.0,
+                    "sources": SOURCES,
                     "documentation": "README.md",
                     **({"stable_step_max": stable_step_max} if role == "SlaveController" and stable_step_max else {})},
             "variable": variables}
@@ -283,7 +290,9 @@ def readme(chain: Chain, role: str, flexible: bool = False) -> str:
             f"{locked}{rows}\n"
             f"Same interface and equations as the hand-written {'Flex2' if flexible else 'Arm2'} FMUs (see their "
             f"README); the chain parameters follow fmus/shared/{'chain_flex_family.h' if flexible else 'chain_family.h'}"
-            " and src_c/rigid/serial_chain.h.\n")
+            " and src_c/rigid/serial_chain.h.\n"
+            + ("Torque limit tau_max = the URDF <limit effort> of each joint (0 where it has none: no limit); "
+               "stuck_timeout 0.2 s: fmus/shared/torque_limit.md.\n" if role == "SlaveController" else ""))
 
 
 def write_role(directory: Path, fmu_name: str, table: dict, binding: tuple[str, str], text: str) -> Path:

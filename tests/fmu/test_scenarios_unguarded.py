@@ -16,7 +16,7 @@ import pytest
 from tests.fmu import fmus
 
 SCENARIOS = sorted(p.stem for p in (fmus.ROOT / "scenarios").glob("*.toml"))
-STOP = 0.4
+STOP = 1.0
 
 
 def _run(name: str, out, guard_off: bool):
