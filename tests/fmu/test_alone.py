@@ -21,8 +21,9 @@ from fmpy import read_model_description
 from tests.fmpy_logger import collected_messages
 from tests.fmu import fmus
 
-KINDS = [(name, kind) for name, fmi in fmus.ARCHIVES for kind in ((f"fmi{fmi}",) if fmi == 2 else
-                                                                   ("fmi3", "fmi3-scalar"))]
+# every hand-written FMU and every generated robot of `make robots` (UR5, PandaFlex, PandaCart too)
+NAMES = sorted(set(fmus.NAMES) | fmus.GENERATED_NAMES)
+KINDS = [(name, kind) for name in NAMES for kind in ("fmi2", "fmi3", "fmi3-scalar")]
 
 
 def _path(name: str, kind: str):
@@ -67,11 +68,11 @@ def test_runs_alone_for_its_default_experiment(name, kind):
         assert np.abs(x).max() < 1e7, (column, np.abs(x).max())
     if not name.endswith("SlaveController"):
         return
-    n = fmus.joints(name)
-    tau = _series(result, "tau", n)
     tau_max = np.array(_start(md, "tau_max"))
+    n = len(tau_max)
+    tau = _series(result, "tau", n)
     stuck_timeout = _start(md, "stuck_timeout")[0]
-    assert tau_max.shape == (n,) and np.all(tau_max > 0) and stuck_timeout > 0
+    assert tau.shape[1] == n and np.all(tau_max > 0) and stuck_timeout > 0
     assert np.all(np.abs(tau) <= tau_max), np.abs(tau).max(axis=0)
     at_limit = np.abs(tau) == tau_max
     dt = np.diff(result["time"])[:, None]

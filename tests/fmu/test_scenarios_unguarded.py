@@ -1,22 +1,38 @@
-"""Neither the torque limit nor the stuck-measurement monitor acts in any scenario of scenarios/: each one, run
+"""Neither the torque limit nor the stuck-measurement monitor acts in the scenarios of scenarios/: each one, run
 with the defaults, gives bit-identical results to the run with every slave controller's tau_max[j] = 1e300 and
 stuck_timeout = 0 (limit and monitor off). The start transient holds the largest torques of every scenario
-(arm2 251 N m at t < 0.1 s, cft4 3.9e4 N at t = 0), so the first STOP seconds are run. Compared columns:
+(arm2 251 N m at t < 0.1 s, cft4 3.9e4 N at t = 0), so the first STOP seconds are run.
 
-| scenario family | columns                                                                   |
-|-----------------|---------------------------------------------------------------------------|
-| every one       | every recorded column (master, slave, controller, CAN statistics), exactly |
+| scenarios                                  | switched off             | compared columns                   |
+|--------------------------------------------|--------------------------|------------------------------------|
+| arm2*, cft4*, flex1*, flex2*, panda_flex   | tau_max, stuck_timeout   | every recorded column, exactly     |
+| panda, panda_cart, ur5 (LIMITED)           | stuck_timeout            | every recorded column, exactly     |
 
-Scenarios needing a host network (hil) or FMUs not built here (`make robots`: panda, ur5) are skipped."""
+The rigid generated robots' scenarios start beyond the URDF effort: the old code clamped there too (tau_max =
+effort since the robots were generated), so the limit acts in their first 0.1 s (shown below) and only the monitor
+is switched off for them. Scenarios needing a host network (hil) are left out; those whose FMUs are not built
+(`make robots`) are skipped."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from fmpy import read_model_description
 
 from tests.fmu import fmus
 
 SCENARIOS = sorted(p.stem for p in (fmus.ROOT / "scenarios").glob("*.toml"))
 STOP = 1.0
+LIMITED = {"panda", "panda_cart", "ur5"}
+
+
+def _controllers(scenario) -> dict[str, list[float]]:
+    """instance -> default tau_max of every slave controller of the scenario."""
+    out = {}
+    for instance, spec in scenario.instances.items():
+        if spec.fmu.name.endswith("SlaveController.fmu"):
+            md = read_model_description(str(spec.fmu))
+            out[instance] = [float(v.start) for v in md.modelVariables if v.name.startswith("tau_max[")]
+    return out
 
 
 def _run(name: str, out, guard_off: bool):
@@ -30,23 +46,27 @@ def _run(name: str, out, guard_off: bool):
     scenario.write_plots = False
     scenario.record_interval = None
     scenario.stop_time = STOP
+    controllers = _controllers(scenario)
+    assert controllers and all(controllers.values()), name
     overrides = []
     if guard_off:
-        for instance, spec in scenario.instances.items():
-            if spec.fmu.name.endswith("SlaveController.fmu"):
-                controller = spec.fmu.name.removesuffix(".fmu")
-                n = fmus.joints(controller) if controller in fmus.TABLES else 7
-                overrides += [f"{instance}.stuck_timeout=0"] + [f"{instance}.tau_max[{j + 1}]=1e300" for j in range(n)]
-        assert overrides, name
+        for instance, limits in controllers.items():
+            overrides += [f"{instance}.stuck_timeout=0"]
+            if name not in LIMITED:
+                overrides += [f"{instance}.tau_max[{j + 1}]=1e300" for j in range(len(limits))]
     result, memory, _ = run_scenario(scenario, out, overrides)
     assert result.completed, result.error
-    return memory
+    return memory, controllers
 
 
 @pytest.mark.parametrize("name", [s for s in SCENARIOS if not s.endswith("_hil")])
 def test_scenario_identical_with_limit_and_monitor_off(name, tmp_path):
-    default = _run(name, tmp_path / "default", False)
-    off = _run(name, tmp_path / "off", True)
+    default, controllers = _run(name, tmp_path / "default", False)
+    off, _ = _run(name, tmp_path / "off", True)
     assert default.names == off.names and len(default.names) > 1
     for key in default.names:
         assert np.array_equal(np.asarray(default[key]), np.asarray(off[key]), equal_nan=True), key
+    reached = [column for inst, limits in controllers.items() for j, x in enumerate(limits)
+               for column in [f"{inst}.tau[{j + 1}]"]
+               if column in default.names and np.abs(np.asarray(default[column])).max() == x]
+    assert bool(reached) == (name in LIMITED), reached
