@@ -55,6 +55,7 @@ static double run_and_compare(int held_torque, int held_measurements)
     Rk4Workspace w;
     int i, k;
     memset(&master, 0, sizeof master);
+    memset(&ctrl, 0, sizeof ctrl);   /* tau_max = 0: no actuator limit */
     flex_model_flex1(&mp, &master.plant);
     master.k[0][0] = 1; master.k[0][1] = 3; master.k[0][2] = 6; master.k[0][3] = 3;
     master.traj[0].offset = 1.0; master.traj[0].amplitude = 0.5; master.traj[0].omega = 1.0;
