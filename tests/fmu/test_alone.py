@@ -66,7 +66,9 @@ def test_runs_alone_for_its_default_experiment(name, kind):
         x = np.asarray(result[column], dtype=float)
         assert np.all(np.isfinite(x)), column
         assert np.abs(x).max() < 1e7, (column, np.abs(x).max())
-    if not name.endswith("SlaveController"):
+    if not name.endswith("SlaveController"):   # their default torque inputs are zero
+        torques = [v for v in md.modelVariables if v.causality == "input" and v.name.split("[")[0] in ("tau", "tau_ext")]
+        assert torques and all(float(x) == 0.0 for v in torques for x in str(v.start).split())
         return
     tau_max = np.array(_start(md, "tau_max"))
     n = len(tau_max)
