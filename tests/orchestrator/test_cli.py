@@ -117,12 +117,14 @@ def test_type_mismatch_in_an_override(tmp_path, write):
 
 
 def test_fmu_error_mid_run_keeps_the_partial_results(tmp_path, write):
-    """k0 = 1e5 is far beyond the stability limit: the controller FMU reports a non-finite torque."""
+    """k0 = 1e5 is far beyond the stability limit: the controller FMU reports a non-finite torque (without its
+    torque limit, which would saturate the torque instead)."""
     path = write(scenario_text(stop_time=5.0))
     out = tmp_path / "out"
     assert orchestrator("run", path, "--output", out, "--no-plots", cwd=tmp_path).returncode == 0
     assert (out / "results.csv").is_file()             # a previous complete run ...
-    proc = orchestrator("run", path, "--output", out, "--set", "controller.k0=1e5", "--quiet", cwd=tmp_path)
+    proc = orchestrator("run", path, "--output", out, "--set", "controller.k0=1e5", "--set", "controller.tau_max[1]=0",
+                        "--quiet", cwd=tmp_path)
     assert proc.returncode == 4
     line = one_error_line(proc)              # --quiet: the FMU's own messages only in fmu.log
     assert "instance 'controller'" in line and "fmi2DoStep returned error" in line and "at t=" in line
