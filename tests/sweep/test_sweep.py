@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[2]
 FLEX1 = ROOT / "scenarios" / "flex1.toml"
 PAPER = FlexGains.from_parameters({})
 K0_GRID = "controller.k0=20:110:10"              # 20, 30, ..., 110: both sides of the limit (85.5)
+NO_LIMIT = ("controller.tau_max[1]=0",)           # the linear design: the torque limit would bound the runs beyond
 AMPLITUDE_GRID = "master.q_d_amplitude=0.25,0.5"
 STOP_TIME = 40.0          # 40 s, not the scenario's 30 s: the slowest mode of lambda(s) (Re = -0.26) then
                           # leaves < 6 % of the predicted amplitude in the last half, for both amplitudes
@@ -70,7 +71,8 @@ def test_bad_grids_are_named(text, reason):
 def sweep20(flex1_fmus, tmp_path_factory):
     axes = [parse_grid(K0_GRID), parse_grid(AMPLITUDE_GRID)]
     directory = tmp_path_factory.mktemp("sweep20")
-    result = run_sweep(flex1_fmus, axes, directory, stop_time=STOP_TIME, write_csv=False)   # 2 local workers
+    result = run_sweep(flex1_fmus, axes, directory, overrides=NO_LIMIT, stop_time=STOP_TIME,
+                       write_csv=False)   # 2 local workers
     return result, directory
 
 
@@ -79,7 +81,7 @@ def test_sweep_table_matches_the_runs_done_one_by_one(sweep20, tmp_path):
     table = read_table(directory / "sweep.csv")
     assert len(table) == 20 and [r["run"] for r in table] == list(range(20))
     axes = [parse_grid(K0_GRID), parse_grid(AMPLITUDE_GRID)]
-    for request in plan_requests(FLEX1, axes, tmp_path, stop_time=STOP_TIME, write_csv=False):
+    for request in plan_requests(FLEX1, axes, tmp_path, NO_LIMIT, stop_time=STOP_TIME, write_csv=False):
         alone = run_one(request)                                     # in this process, no Dask
         row = table[request.index]
         assert row["controller.k0"] == request.parameters["controller.k0"]

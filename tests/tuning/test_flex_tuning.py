@@ -50,14 +50,15 @@ def test_unstable_start_cannot_extend_the_range():
 
 
 def test_simulated_loop_confirms_the_k0_limit():
-    """The sampled FMU loop stays bounded just below the computed limit and grows just above it."""
+    """The sampled FMU loop stays bounded just below the computed limit and grows just above it (without the
+    torque limit, which would bound it)."""
     from fmpy.fmi1 import FMICallException
     from tests.fmu.loop import run_flex1
     limit = flex_k0_stability_limit(PAPER)
 
     def late_over_early(k0):
         try:
-            r = run_flex1(stop=40.0, params={"controller.k0": k0}, record_every=40)
+            r = run_flex1(stop=40.0, params={"controller.k0": k0, "controller.tau_max[1]": 0.0}, record_every=40)
         except FMICallException:
             return np.inf                                 # the FMU reported divergence
         t, e = r["time"], r["e"]
