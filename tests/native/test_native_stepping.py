@@ -123,9 +123,11 @@ def test_progress_is_reported_up_to_the_end():
 
 @pytest.mark.parametrize("versions,function", [((2, 2, 2), "fmi2DoStep"), ((2, 2, 3), "fmi3DoStep")])
 def test_an_fmu_error_mid_run_gives_the_same_error_and_partial_results(versions, function):
-    """k0 = 1e5 is far beyond the stability limit: the controller FMU reports a non-finite torque."""
-    fast, a = run(scenario(stop=5.0, versions=versions), True, ["controller.k0=1e5"])
-    slow, b = run(scenario(stop=5.0, versions=versions), False, ["controller.k0=1e5"])
+    """k0 = 1e5 is far beyond the stability limit: the controller FMU reports a non-finite torque (without its
+    torque limit, which would saturate the torque instead)."""
+    unstable = ["controller.k0=1e5", "controller.tau_max[1]=0"]
+    fast, a = run(scenario(stop=5.0, versions=versions), True, unstable)
+    slow, b = run(scenario(stop=5.0, versions=versions), False, unstable)
     assert fast.stepping == "native" and not fast.completed and not slow.completed
     assert type(fast.error) is type(slow.error)
     assert str(fast.error) == str(slow.error)
