@@ -31,7 +31,7 @@ FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
 ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
-.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test clean bench bench-hil dist docs \
+.PHONY: all venv system-deps fmus asan-fmus ctests host native c-loop run test test-quick clean bench bench-hil dist docs \
         chain-bench robots chain-lib test-fmus fmus-scalar cross-check cross-hosts FORCE
 all: fmus
 
@@ -178,8 +178,24 @@ fuzz-long: fuzz
 run: fmus native
 	$(VENV)/bin/orchestrator run scenarios/flex1.toml
 
-test: system-deps fmus fmus-scalar asan-fmus ctests host cross-hosts native c-loop robots chain-lib fuzz test-fmus
-	$(PY) -m pytest -q tests
+# `make test`: the Debian packages first (apt, one at a time), then every build the suite needs, JOBS at once
+# (all these targets are -j safe), then the whole suite on JOBS pytest-xdist workers. `make test-quick`: the host
+# builds and the tests not marked slow (tests/conftest.py: SLOW), for the inner loop.
+JOBS ?= 2
+# the longest chains (the robots: plain, then sanitizer build; the fuzz builds) first, so none of them is left alone at the end
+TEST_BUILDS := robots fuzz asan-fmus fmus fmus-scalar ctests host cross-hosts native c-loop chain-lib test-fmus
+QUICK_BUILDS := fmus native c-loop host ctests chain-lib test-fmus
+PYTEST_XDIST = -n $(JOBS) --dist loadgroup
+PYTEST_ARGS ?=
+test:
+	@$(MAKE) --no-print-directory system-deps
+	@$(MAKE) --no-print-directory fuzz-deps
+	@$(MAKE) --no-print-directory -j$(JOBS) $(TEST_BUILDS)
+	$(PY) -m pytest -q $(PYTEST_XDIST) $(PYTEST_ARGS) tests
+
+test-quick: $(STAMP)
+	@$(MAKE) --no-print-directory -j$(JOBS) $(QUICK_BUILDS)
+	$(PY) -m pytest -q $(PYTEST_XDIST) -m "not slow" $(PYTEST_ARGS) tests
 
 bench: system-deps fmus native c-loop
 	$(PY) benchmarks/run_all.py
@@ -201,24 +217,32 @@ bench-hil: system-deps fmus native $(SLEEP_FLOOR)
 # for ctypes (orchestrator/robot/chainlib.py: tune, pinocchio tests).
 ROBOT_BUILD = $(VENV)/bin/orchestrator robot build
 ROBOT_DEPS := $(STAMP) $(ALL_C) $(FMUBUILD) $(wildcard orchestrator/robot/*.py) $(wildcard fmus/Arm2*/variables.toml) \
-              $(wildcard fmus/Flex1*/variables.toml) robots/panda.flex.toml
+              $(wildcard fmus/Flex1*/variables.toml) robots/panda.flex.toml build/robot/librigidchain.so
 # The generated FMUs get what the hand-written ones have: every platform of FMU_PLATFORMS and the scalar FMI 3 build.
 ROBOT_PLATFORMS = $(PLATFORM_ARGS) --fmi3-scalar
-robots: build/robots/.built build/robots/.built-asan build/robots/.built-asan-flex
-build/robots/.built: $(ROBOT_DEPS) $(PLATFORM_STAMP)
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8 $(ROBOT_PLATFORMS)
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples ur5)" --name UR5 $(ROBOT_PLATFORMS)
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaFlex --tip panda_link8 --flexible --flex-params robots/panda.flex.toml $(ROBOT_PLATFORMS)
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaCart --tip panda_link8 --trajectory cartesian $(ROBOT_PLATFORMS)
+ROBOT_NAMES := Panda UR5 PandaFlex PandaCart
+# How each robot is made from its example-robot-data URDF; <Name> and its sanitizer build are separate targets, so
+# that `make -j` builds them side by side. A sanitizer build writes the same tables (build/robots/<Name>) as the
+# plain one and so waits for it.
+ROBOT_URDF_Panda     := panda
+ROBOT_URDF_UR5       := ur5
+ROBOT_URDF_PandaFlex := panda
+ROBOT_URDF_PandaCart := panda
+ROBOT_ARGS_Panda     := --tip panda_link8
+ROBOT_ARGS_UR5       :=
+ROBOT_ARGS_PandaFlex := --tip panda_link8 --flexible --flex-params robots/panda.flex.toml
+ROBOT_ARGS_PandaCart := --tip panda_link8 --trajectory cartesian
+ROBOT_ASAN_Panda     := asan_panda
+ROBOT_ASAN_UR5       := asan_ur5
+ROBOT_ASAN_PandaFlex := asan_panda_flex
+ROBOT_ASAN_PandaCart := asan_panda_cart
+robots: $(ROBOT_NAMES:%=build/robots/.robot-%) $(ROBOT_NAMES:%=build/robots/.asan-%)
 	@echo "robot FMU binaries for: $(strip $(FMU_PLATFORMS))"
+build/robots/.robot-%: $(ROBOT_DEPS) $(PLATFORM_STAMP)
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples $(ROBOT_URDF_$*))" --name $* $(ROBOT_ARGS_$*) $(ROBOT_PLATFORMS)
 	@touch $@
-build/robots/.built-asan: $(ROBOT_DEPS)
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name Panda --tip panda_link8 --dist build/asan --scenario build/robots/asan_panda.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples ur5)" --name UR5 --dist build/asan --scenario build/robots/asan_ur5.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaCart --tip panda_link8 --trajectory cartesian --dist build/asan --scenario build/robots/asan_panda_cart.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
-	@touch $@
-build/robots/.built-asan-flex: $(ROBOT_DEPS)
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples panda)" --name PandaFlex --tip panda_link8 --flexible --flex-params robots/panda.flex.toml --dist build/asan --scenario build/robots/asan_panda_flex.toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
+build/robots/.asan-%: build/robots/.robot-% $(ROBOT_DEPS)
+	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples $(ROBOT_URDF_$*))" --name $* $(ROBOT_ARGS_$*) --dist build/asan --scenario build/robots/$(ROBOT_ASAN_$*).toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined
 	@touch $@
 chain-lib: build/robot/librigidchain.so
 build/robot/librigidchain.so: src_c/rigid/serial_chain.c src_c/rigid/serial_chain.h src_c/rigid/chain_ik.c src_c/rigid/chain_ik.h $(STAMP)

@@ -72,7 +72,7 @@ def run_virtual(sec: dict, steps: int, h: float = H, amplitude: int = 50_000, **
 
 
 def run_udp_two_processes(sec: dict, steps: int, h: float = H, amplitude: int = 50_000, **bus) -> Trace:
-    sec = {**sec, "interface": "udp_multicast", "channel": UDP_GROUP, "barrier": True, "barrier_timeout": 10.0,
+    sec = {**sec, "interface": "udp_multicast", "channel": UDP_GROUP, "barrier": True, "barrier_timeout": 60.0,
            "bus_options": {"hop_limit": 0}, **bus}
     joints = len(sec["route"][0]["sources"])
     child = subprocess.Popen([sys.executable, __file__, json.dumps(sec), str(steps), repr(h), str(amplitude)],
@@ -80,7 +80,7 @@ def run_udp_two_processes(sec: dict, steps: int, h: float = H, amplitude: int = 
     try:
         channels = build_channels(parse(sec, h), h, nodes=NODES, node=RECEIVER_NODE)
         trace = _loop(channels, steps, h, joints, amplitude, True)
-        out, err = child.communicate(timeout=60)
+        out, err = child.communicate(timeout=600)   # only against a hang
     finally:
         if child.poll() is None:
             child.kill()

@@ -16,7 +16,7 @@ import pytest
 
 from orchestrator.execution import run_scenario
 from orchestrator.scenario import load_scenario
-from test_can_hil import _in_namespace, _need_namespace, read_csv
+from test_can_hil import PEER_WAIT, _in_namespace, _need_namespace, read_csv
 
 ROOT = Path(__file__).resolve().parents[2]
 STOP = 0.5
@@ -112,7 +112,8 @@ def test_fleet_hil_lockstep_is_bit_identical_to_run(tmp_path):
     path.write_text(text, encoding="utf-8")
     orchestrator = f"{sys.executable} -m orchestrator"
     hil, run = tmp_path / "hil", tmp_path / "run"
-    done = _in_namespace(f"sh -c '{orchestrator} hil --lockstep {path} --stop-time 0.25 --no-plots --output {hil} && "
+    done = _in_namespace(f"sh -c '{orchestrator} hil --lockstep {path} --stop-time 0.25 --no-plots --output {hil} "
+                         f"{PEER_WAIT} --barrier-timeout 120 && "
                          f"{orchestrator} run {path} --stop-time 0.25 --no-plots --no-progress --output {run}'")
     assert done.returncode == 0, done.stdout + done.stderr
     summary = json.loads((hil / "summary.json").read_text())

@@ -21,7 +21,10 @@ from test_can_udp_namespace import SETUP, _namespace_problem
 
 ROOT = Path(__file__).resolve().parents[2]
 HIL = ROOT / "scenarios" / "flex1_hil.toml"
-HANG_GUARD = 300          # s: only against a hang, far above any expected run time
+HANG_GUARD = 900          # s: only against a hang, far above any expected run time (also on a loaded machine)
+# The nodes of a run that must succeed wait this long for each other at the start (the default, 10 s, is a user's
+# choice; here a loaded machine may start a node's Python late): only against a hang, it never paces a run.
+PEER_WAIT = "--peer-timeout 120"
 
 
 def _need_namespace():
@@ -74,7 +77,8 @@ def test_flex1_hil_2_s_at_2_khz_merges_and_tracks_the_lockstep_run(tmp_path):
     _need_namespace()
     output = tmp_path / "hil"
     stop = 2.0
-    run = _in_namespace(f"{sys.executable} -m orchestrator hil {HIL} --stop-time {stop} --output {output} --no-plots")
+    run = _in_namespace(f"{sys.executable} -m orchestrator hil {HIL} --stop-time {stop} --output {output} --no-plots "
+                        f"{PEER_WAIT}")
     print(run.stdout)
     assert run.returncode == 0, run.stdout + run.stderr
     summary = json.loads((output / "summary.json").read_text())
@@ -182,7 +186,7 @@ def test_native_hil_nodes_log_their_frames_as_tx_and_rx(tmp_path):
     text = HIL.read_text(encoding="utf-8").replace('mode = "realtime"', 'mode = "realtime"\nlog = "bus.asc"')
     output = tmp_path / "hil"
     run = _in_namespace(f"{sys.executable} -m orchestrator hil {scenario_copy(tmp_path, text)} --stop-time 0.5 "
-                        f"--output {output} --no-plots")
+                        f"--output {output} --no-plots {PEER_WAIT}")
     assert run.returncode == 0, run.stdout + run.stderr
     summary = json.loads((output / "summary.json").read_text())
     assert all(node["timing"]["hot_path"] == "native" for node in summary["hil"]["nodes"])
@@ -205,7 +209,7 @@ def test_the_python_hot_path_stays_as_the_fallback(tmp_path):
     _need_namespace()
     output = tmp_path / "hil"
     run = _in_namespace(f"env ROBOSYNC_HIL_HOT_PATH=python {sys.executable} -m orchestrator hil {HIL} "
-                        f"--stop-time 0.5 --output {output} --no-plots")
+                        f"--stop-time 0.5 --output {output} --no-plots {PEER_WAIT}")
     assert run.returncode == 0, run.stdout + run.stderr
     summary = json.loads((output / "summary.json").read_text())
     for node in summary["hil"]["nodes"]:

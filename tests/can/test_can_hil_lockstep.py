@@ -13,10 +13,11 @@ import pytest
 
 from orchestrator.can.hil import prepare_hil
 from orchestrator.scenario import load_scenario
-from test_can_hil import _in_namespace, _need_namespace, read_csv
+from test_can_hil import PEER_WAIT, _in_namespace, _need_namespace, read_csv
 
 ROOT = Path(__file__).resolve().parents[2]
 ORCHESTRATOR = f"{sys.executable} -m orchestrator"
+BARRIER_WAIT = 10.0     # s: the barrier timeout of the missing-marker test; a node late by this much is a hang
 
 
 def need_fmus(*names: str) -> None:
@@ -28,6 +29,7 @@ def need_fmus(*names: str) -> None:
 def hil_and_run(tmp_path: Path, scenario: Path, stop: float, extra: str = "") -> tuple[dict, dict, dict]:
     hil, run = tmp_path / "hil", tmp_path / "run"
     command = (f"sh -c '{ORCHESTRATOR} hil --lockstep {scenario} --stop-time {stop} --no-plots --output {hil} {extra}"
+               f" {PEER_WAIT} --barrier-timeout 120"
                f" && {ORCHESTRATOR} run {scenario} --stop-time {stop} --no-plots --no-progress --output {run} {extra}'")
     done = _in_namespace(command)
     assert done.returncode == 0, done.stdout + done.stderr
@@ -67,7 +69,8 @@ def test_a_missing_step_marker_fails_the_node_by_the_barrier_timeout(tmp_path):
     _need_namespace()
     need_fmus("Flex1MasterRobot", "Flex1SlavePlant", "Flex1SlaveController")
     path = ROOT / "scenarios" / "flex1_hil.toml"
-    _, _, settings, nodes, table = prepare_hil(load_scenario(path), [], lockstep=True, barrier_timeout=1.0)
+    _, _, settings, nodes, table = prepare_hil(load_scenario(path), [], lockstep=True,
+                                             barrier_timeout=BARRIER_WAIT)
     specs = []
     for node, stop in ((1, 0.05), (2, 1.0)):          # the master's node stops early: its markers end at step 100
         spec = {"scenario": str(path), "stop_time": stop, "step": settings.step, "overrides": [], "node": node,
@@ -79,7 +82,7 @@ def test_a_missing_step_marker_fails_the_node_by_the_barrier_timeout(tmp_path):
     done = _in_namespace(f"sh -c '{node} {specs[0]} > {tmp_path}/n1.out 2>&1 & {node} {specs[1]}; status=$?; wait; "
                          f"exit $status'")
     assert done.returncode != 0
-    message = "node 2: lockstep barrier: no step marker of step 101 from node(s) [1] within 1 s"
+    message = f"node 2: lockstep barrier: no step marker of step 101 from node(s) [1] within {BARRIER_WAIT:g} s"
     assert message in done.stderr and "Traceback" not in done.stderr, done.stderr
     timing = json.loads((tmp_path / "node2" / "timing.json").read_text())
     assert timing["completed"] is False and "no step marker" in timing["error"]

@@ -39,7 +39,7 @@ def test_suite_on_udp_multicast_between_two_processes():
     command = (f"{SETUP} && {NETNS_FLAG}=1 exec {sys.executable} -m pytest -q -p no:cacheprovider "
                f"-k udp_multicast -rs {suite}")
     run = subprocess.run(["unshare", "--net", "sh", "-c", command], capture_output=True, text=True,
-                         timeout=240, cwd=HERE)
+                         timeout=900, cwd=HERE)   # only against a hang
     print(run.stdout[-3000:])
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-2000:]
     assert " passed" in run.stdout and "skipped" not in run.stdout.splitlines()[-1], run.stdout[-500:]
