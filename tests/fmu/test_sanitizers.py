@@ -2,7 +2,7 @@
 
 - build/asan/fmi{2,3}/*.fmu (AddressSanitizer + UBSan builds) under build/host/fmu_host_asan, modes run,
   cycles 50 and abuse: exit 0 and no sanitizer report;
-- fmus/dist/fmi{2,3}/*.fmu under valgrind with build/host/fmu_host, cycles 1000 (generated robots: 100, Cartesian masters 10) and abuse:
+- fmus/dist/fmi{2,3}/*.fmu under valgrind with build/host/fmu_host, cycles 100 (generated robots: 20, Cartesian masters 10) and abuse:
   no memory error, no definite or indirect leak;
 - the plain host's `run` outputs equal fmpy's (FMU2Slave / FMU3Slave low-level calls) bit for bit;
 - self-tests: a deliberately lost FMU state is reported by LeakSanitizer and by valgrind (so a silently
@@ -38,8 +38,11 @@ BUILD_HINT = "run `make asan-fmus host`"
 RUN_STEPS = 200          # steps of `run` (and of the fmpy comparison)
 CYCLE_STEPS = 10         # steps per cycle of `cycles`
 ASAN_CYCLES = 50
-VALGRIND_CYCLES = 1000
-GENERATED_VALGRIND_CYCLES = 100   # URDF robots (fmus.VALGRIND_ROBOTS): same code every cycle, 6-10x the cost per step
+# Every cycle runs the same code (instantiate, initialize, steps, FMU state get/set/serialize, free): valgrind
+# reports an error or a leak at its first cycle, and fmu_host checks allocateMemory == freeMemory at the end, so
+# 100 cycles prove what 1000 did (the Cft4Flex master: 37 s under valgrind at 1000 cycles, 4 s at 100).
+VALGRIND_CYCLES = 100
+GENERATED_VALGRIND_CYCLES = 20    # URDF robots (fmus.VALGRIND_ROBOTS): same code every cycle, 6-10x the cost per step
 CARTESIAN_VALGRIND_CYCLES = 10    # a Cartesian master's initialization: 501 IK solves (100 cycles: 52 s)
 TIMEOUT = 900            # seconds: only there to stop a hung process, never a speed requirement
 
