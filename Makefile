@@ -182,9 +182,8 @@ run: fmus native
 # (all these targets are -j safe), then the whole suite on JOBS pytest-xdist workers. `make test-quick`: the host
 # builds and the tests not marked slow (tests/conftest.py: SLOW), for the inner loop.
 JOBS ?= 2
-# The longest chains (the robots: plain, then sanitizer build; the fuzz builds) first, so none of them is left alone
-# at the end. Make starts a goal's jobs in the order of this list only when their common prerequisites (the venv,
-# the chain library, the platform stamp) exist: so these are made in the steps before.
+# The longest chains (the robots: plain, then sanitizer build; the fuzz builds) first in the list: make prefers them
+# (a job waiting for the venv or a stamp is passed over, so the order is a preference, not a guarantee).
 TEST_BUILDS := robots fuzz asan-fmus fmus fmus-scalar ctests host cross-hosts native c-loop chain-lib test-fmus
 QUICK_BUILDS := fmus native c-loop host ctests chain-lib test-fmus
 PYTEST_XDIST = -n $(JOBS) --dist loadgroup
@@ -193,7 +192,6 @@ test:
 	@$(MAKE) --no-print-directory system-deps
 	@$(MAKE) --no-print-directory fuzz-deps
 	@$(MAKE) --no-print-directory -j$(JOBS) $(STAMP) ctests
-	@$(MAKE) --no-print-directory chain-lib $(PLATFORM_STAMP)
 	@$(MAKE) --no-print-directory -j$(JOBS) $(TEST_BUILDS)
 	$(PY) -m pytest -q $(PYTEST_XDIST) $(PYTEST_ARGS) tests
 
