@@ -7,7 +7,8 @@
  *   Float64/Int32/Boolean on arbitrary value references and counts, Get/Set/Free FMU state (two slots),
  *   serialize, deserialize of arbitrary bytes or of a genuine serialization with fuzzed bytes, reset,
  *   terminate, setDebugLogging; always freed at the end (LeakSanitizer sees a lost state or instance).
- * The number of doSteps per input is bounded (a legal n_substeps = 100000 makes one step slow, not wrong).
+ * The number of doSteps per input is bounded (a legal n_substeps = 100000 makes one step slow, not wrong), and so
+ * is a legal step's length (1 s; steps beyond 1e3 s stay, for the refusal of more than 1e6 internal steps).
  * Values come from a table of special values (0, +-1, NaN, +-inf, 1e+-300, DBL_MAX ...) or raw bytes. */
 #include <dirent.h>
 #include <dlfcn.h>
@@ -338,6 +339,10 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             double t = (u8(&in) % 4 == 0) ? real(&in) : now;
             double h = (u8(&in) % 4 == 0) ? real(&in) : 5e-4 * (1 + u8(&in) % 8);
             if (steps++ >= MAX_STEPS) break;
+            /* A step of 1 s to 1e3 s is legal and only slow: up to 2e6 internal steps at the default rates (the
+             * Flex2 master at h = 100 s: 37 s in this sanitizer + coverage build, over libFuzzer's 25 s). Such
+             * steps are capped at 1 s; longer ones still reach the refusal beyond 1e6 internal steps. */
+            if (h > 1.0 && h <= 1e3) h = 1.0;
 #if FUZZ_FMI == 2
             if (f->do_step(c, t, h, fmi2True) <= fmi2Warning) now = t + h;
 #else
