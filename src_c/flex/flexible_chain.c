@@ -562,9 +562,11 @@ static void slave_rhs(const void *ctx, double t, const double *z, double *dz)
     if (!(s->hold & FLEX_HOLD_TORQUE)) {   /* continuous-time design: tau_s of this stage; its q''^ serves (23) too */
         double qdd_hat[FLEX_MAX_DOF];
         st = slave_torque_and_accel(s->c, s->ws, z, q_m, q_s, tau, qdd_hat);
-        flex_clamp_torque(s->c, tau);   /* (24) sees the torque the actuator gives */
         applied = tau;
-        if (st == FLEX_OK) observer_derivatives(s->c, z, q_m, q_s, applied, qdd_hat, dz);
+        if (st == FLEX_OK) {             /* tau is written only on success */
+            flex_clamp_torque(s->c, tau);   /* (24) sees the torque the actuator gives */
+            observer_derivatives(s->c, z, q_m, q_s, applied, qdd_hat, dz);
+        }
     } else {
         st = flex_slave_observer_derivatives(s->c, s->ws, z, q_m, q_s, applied, dz);
     }

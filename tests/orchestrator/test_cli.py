@@ -117,8 +117,8 @@ def test_type_mismatch_in_an_override(tmp_path, write):
 
 
 def test_fmu_error_mid_run_keeps_the_partial_results(tmp_path, write):
-    """k0 = 1e5 is far beyond the stability limit: the controller FMU reports a non-finite torque (without its
-    torque limit, which would saturate the torque instead)."""
+    """k0 = 1e5 is far beyond the stability limit (without the controller's torque limit, which would saturate the
+    torque instead): the loop diverges and the slave plant reports it (fmus/shared/divergence.h)."""
     path = write(scenario_text(stop_time=5.0))
     out = tmp_path / "out"
     assert orchestrator("run", path, "--output", out, "--no-plots", cwd=tmp_path).returncode == 0
@@ -127,7 +127,7 @@ def test_fmu_error_mid_run_keeps_the_partial_results(tmp_path, write):
                         "--quiet", cwd=tmp_path)
     assert proc.returncode == 4
     line = one_error_line(proc)              # --quiet: the FMU's own messages only in fmu.log
-    assert "instance 'controller'" in line and "fmi2DoStep returned error" in line and "at t=" in line
+    assert "instance 'slave'" in line and "fmi2DoStep returned error" in line and "diverged" in line and "at t=" in line
     assert not (out / "results.csv").exists()          # ... is not left looking like this run's result
     assert not list(out.glob("*.tmp"))
     summary = json.loads((out / "summary.json").read_text())

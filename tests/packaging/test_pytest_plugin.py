@@ -79,7 +79,8 @@ def test_assert_helpers_pass_and_fail_with_the_numbers(flex1_run):
 
 
 def test_a_failed_run_is_reported_by_assert_completed(tmp_path):
-    run = simulate("flex1", {"controller.k0": 120.0}, stop_time=20.0, output_dir=tmp_path)    # past the k0 limit
+    unstable = {"controller.k0": 120.0, "controller.tau_max[1]": 0.0}   # past the k0 limit, no torque limit
+    run = simulate("flex1", unstable, stop_time=20.0, output_dir=tmp_path)
     assert not run.completed and run.summary["status"] == "failed"
     with pytest.raises(AssertionError, match=r"the run stopped at t = [0-9.]+ s \(step \d+ of 40000\)"):
         assert_completed(run)
