@@ -13,6 +13,8 @@ from pathlib import Path
 import grimp
 import pytest
 
+from orchestrator.system import strongly_connected_components
+
 ROOT = Path(__file__).resolve().parents[2]
 LINT_IMPORTS = Path(sys.executable).with_name("lint-imports")
 
@@ -71,46 +73,17 @@ def test_the_unmodified_copy_passes(package_copy):
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
-def _cycles(graph) -> list[list[str]]:
-    """Strongly connected components with more than one module (Tarjan)."""
-    index, low, stack, on_stack, found = {}, {}, [], set(), []
-
-    def visit(v):
-        index[v] = low[v] = len(index)
-        stack.append(v)
-        on_stack.add(v)
-        for w in graph.find_modules_directly_imported_by(v):
-            if w not in index:
-                visit(w)
-                low[v] = min(low[v], low[w])
-            elif w in on_stack:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            component = []
-            while True:
-                w = stack.pop()
-                on_stack.discard(w)
-                component.append(w)
-                if w == v:
-                    break
-            if len(component) > 1:
-                found.append(sorted(component))
-
-    for module in sorted(graph.modules):
-        if module not in index:
-            visit(module)
-    return found
-
-
 def cycles_in(root: Path) -> list[list[str]]:
-    """The cycles of the package `orchestrator` below `root`, read by grimp in a fresh interpreter (this one has
-    the package imported already, and grimp would find that one)."""
-    code = ("import json, sys; sys.path.insert(0, sys.argv[1]); import grimp, test_layers; "
-            "print(json.dumps(test_layers._cycles(grimp.build_graph('orchestrator', cache_dir=None))))")
-    proc = subprocess.run([sys.executable, "-c", code, str(Path(__file__).parent)], capture_output=True, text=True,
+    """The cycles (strongly connected components of more than one module, by the project's own Tarjan in
+    orchestrator.system) of the package `orchestrator` below `root`. grimp reads the import graph in a fresh
+    interpreter (this one has the package imported already, and grimp would find that one)."""
+    code = ("import json, sys, grimp; g = grimp.build_graph('orchestrator', cache_dir=None); "
+            "print(json.dumps({m: sorted(g.find_modules_directly_imported_by(m)) for m in sorted(g.modules)}))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=300, cwd=root, env={"PYTHONPATH": str(root)})
     assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout)
+    graph = json.loads(proc.stdout)
+    return sorted(sorted(c) for c in strongly_connected_components(graph) if len(c) > 1)
 
 
 def test_no_import_cycle_among_the_modules():
