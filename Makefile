@@ -135,9 +135,14 @@ $(TEST_FMU_STAMP): $(STAMP) $(wildcard $(TEST_FMU_DIR)/*.c $(TEST_FMU_DIR)/*.h $
 ctests: $(CTEST_BINS)
 # The internal-rate planner of the FMI framework is pure too (no FMI, no model): unit-tested with the numerics.
 CTEST_SRC := $(NUMERIC_SRC) src_c/fmi/internal_rate.c
-build/ctests/%: tests/c/%.c $(CTEST_SRC) $(shell find src_c tests/c -name '*.h')
+CTEST_CFLAGS := -std=c99 -O1 -g $(WARN) -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=float-cast-overflow -fno-omit-frame-pointer -Isrc_c -Itests/c
+CTEST_OBJ := $(CTEST_SRC:%.c=build/ctest-obj/%.o)   # each numerics source compiled once, linked into every test
+build/ctest-obj/%.o: %.c $(shell find src_c tests/c -name '*.h')
 	@mkdir -p $(@D)
-	$(CC) -std=c99 -O1 -g $(WARN) -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=float-cast-overflow -fno-omit-frame-pointer -Isrc_c -Itests/c -o $@ $< $(CTEST_SRC) -lm
+	$(CC) $(CTEST_CFLAGS) -c -o $@ $<
+build/ctests/%: tests/c/%.c $(CTEST_OBJ) $(shell find src_c tests/c -name '*.h')
+	@mkdir -p $(@D)
+	$(CC) $(CTEST_CFLAGS) -o $@ $< $(CTEST_OBJ) -lm
 
 # ---- Fuzzing (issue 14): libFuzzer harnesses on Debian's clang; `make fuzz` builds them, `make test` runs each
 # for a short bounded time (tests/fuzz/), `make fuzz-long FUZZ_TIME=3600` runs them longer. See fuzz/README.md.

@@ -664,25 +664,107 @@ def stage_sources(t: FmuTable, fmi: int, staging: pathlib.Path, scalar: bool = F
     return sorted(set(rel))
 
 
-def compile_command(sources_dir: pathlib.Path, sources: list[str], out: pathlib.Path, cc: str, flags: list[str],
-                    ldflags: str, fmi_headers: str) -> list[str]:
-    c_files = [str(sources_dir / s) for s in sources if s.endswith(".c")]
-    return [*shlex.split(cc), *flags, f"-I{sources_dir}", f"-I{fmi_headers}", "-shared", "-o", str(out), *c_files,
-            *shlex.split(ldflags), "-Wl,--no-undefined", "-lm"]
+# ---- the object cache: one object per (compiler, flags, preprocessed source), shared by every FMU, FMI version
+# and variant (the numerics of src_c/ are the same translation unit in all of them). The key is the hash of what
+# the compiler really compiles (its -E output, the staging folder's name taken out), so a changed source, header,
+# flag or compiler is a new key; without -flto, objects compiled apart link into the same binary as one call.
+# FMUBUILD_CACHE=DIR moves it, FMUBUILD_CACHE= (empty) turns it off.
+CACHE = pathlib.Path(os.environ.get("FMUBUILD_CACHE", ROOT / "build" / "fmu-objects")) \
+    if os.environ.get("FMUBUILD_CACHE", None) != "" else None
+_COMPILER_IDS: dict[str, str] = {}
 
 
-def compile_binaries(jobs: list[tuple[str, list[str]]]) -> None:
-    """Runs the compilers of every platform at once; any failure stops the build with the compiler's output."""
-    running = [(platform, cmd, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
-               for platform, cmd in jobs]
+@dataclasses.dataclass(frozen=True)
+class Target:
+    platform: str
+    cc: str
+    flags: tuple[str, ...]
+    ldflags: str
+    binary: pathlib.Path
+
+
+def _run(cmd: list[str]) -> tuple[int, str]:
+    proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    return proc.returncode, proc.stdout.decode(errors="replace")
+
+
+def _compiler_id(cc: str) -> str:
+    if cc not in _COMPILER_IDS:
+        code, out = _run([*shlex.split(cc), "--version"])
+        _COMPILER_IDS[cc] = out if code == 0 else cc
+    return _COMPILER_IDS[cc]
+
+
+def _object(target: Target, source: pathlib.Path, includes: list[str], sources_dir: pathlib.Path,
+            tmp: pathlib.Path) -> pathlib.Path:
+    """The object file of one source: from the cache, or compiled (and then stored)."""
+    cc = shlex.split(target.cc)
+    local = tmp / f"{target.platform}-{source.relative_to(sources_dir).as_posix().replace('/', '__')}.o"
+    compile_cmd = [*cc, *target.flags, *includes, "-c", str(source), "-o", str(local)]
+    if CACHE is None:
+        key = None
+    else:
+        code, text = _run([*cc, *target.flags, *includes, "-E", str(source)])
+        if code != 0:   # let the compiler report it
+            key = None
+        else:
+            digest = hashlib.sha256()
+            for part in (_compiler_id(target.cc), "\0".join(target.flags),
+                         source.relative_to(sources_dir).as_posix(), text.replace(str(sources_dir), "@SOURCES@")):
+                digest.update(part.encode() + b"\0")
+            key = digest.hexdigest()
+            cached = CACHE / key[:2] / f"{key}.o"
+            if cached.is_file():
+                return cached
+    code, out = _run(compile_cmd)
+    if code != 0:
+        raise CompileError(" ".join(compile_cmd) + "\n" + out)
+    if out:
+        sys.stderr.write(out)
+    if key is not None:
+        try:
+            cached.parent.mkdir(parents=True, exist_ok=True)
+            partial = cached.with_name(f"{key}.{os.getpid()}.partial")
+            shutil.copyfile(local, partial)
+            os.replace(partial, cached)   # atomic: a parallel build of the same object writes the same bytes
+        except OSError:
+            pass                          # a read-only tree: build without the cache
+    return local
+
+
+class CompileError(Exception):
+    pass
+
+
+def compile_binaries(targets: list[Target], sources_dir: pathlib.Path, sources: list[str], fmi_headers: str,
+                     tmp: pathlib.Path) -> None:
+    """Compiles every source for every platform (a few compilers at once, objects from the cache when they are
+    there), then links each binary; any failure stops the build with the compiler's output."""
+    import concurrent.futures
+    includes = [f"-I{sources_dir}", f"-I{fmi_headers}"]
+    c_files = [sources_dir / s for s in sources if s.endswith(".c")]
+    work = [(t, c) for t in targets for c in c_files]
     failed = []
-    for platform, cmd, proc in running:
-        output, _ = proc.communicate()
-        if proc.returncode != 0:
-            sys.stderr.write(" ".join(cmd) + "\n" + output)
-            failed.append(platform)
+    with concurrent.futures.ThreadPoolExecutor(max_workers=max(2, len(targets))) as pool:
+        futures = [pool.submit(_object, t, c, includes, sources_dir, tmp) for t, c in work]
+        objects: dict[str, list[pathlib.Path]] = {t.platform: [] for t in targets}
+        for (t, _), future in zip(work, futures):
+            try:
+                objects[t.platform].append(future.result())
+            except CompileError as exc:
+                sys.stderr.write(str(exc))
+                failed.append(t.platform)
+        if not failed:
+            links = {t.platform: pool.submit(_run, [*shlex.split(t.cc), *t.flags, "-shared", "-o", str(t.binary),
+                                                    *map(str, objects[t.platform]), *shlex.split(t.ldflags),
+                                                    "-Wl,--no-undefined", "-lm"]) for t in targets}
+            for platform, future in links.items():
+                code, out = future.result()
+                if code != 0:
+                    sys.stderr.write(out)
+                    failed.append(platform)
     if failed:
-        raise SystemExit(f"fmubuild: compiling for {', '.join(failed)} failed")
+        raise SystemExit(f"fmubuild: compiling for {', '.join(dict.fromkeys(failed))} failed")
 
 
 def build(name: str, fmi: int, out: pathlib.Path, compilers: dict[str, str], cflags: str, ldflags: str,
@@ -698,14 +780,15 @@ def build(name: str, fmi: int, out: pathlib.Path, compilers: dict[str, str], cfl
         unzip = pathlib.Path(tmp) / name
         sources_dir = unzip / "sources"
         sources = stage_sources(table, fmi, sources_dir, scalar)
-        jobs = []
+        targets = []
         for platform, cc in compilers.items():
             binary_dir = unzip / "binaries" / platform_dir(fmi, platform)
             binary_dir.mkdir(parents=True)
-            binary = binary_dir / f"{name}{PLATFORMS[platform][1]}"
-            jobs.append((platform, compile_command(sources_dir, sources, binary, cc, platform_flags(platform, cflags),
-                                                   ldflags, fmi_headers)))
-        compile_binaries(jobs)
+            targets.append(Target(platform, cc, tuple(platform_flags(platform, cflags)), ldflags,
+                                  binary_dir / f"{name}{PLATFORMS[platform][1]}"))
+        objects = pathlib.Path(tmp) / "objects"
+        objects.mkdir()
+        compile_binaries(targets, sources_dir, sources, fmi_headers, objects)
         if fmi == 2:
             (unzip / "modelDescription.xml").write_text(model_description_fmi2(table, sources))
         else:

@@ -9,7 +9,9 @@ import sys
 
 import atheris
 
-with atheris.instrument_imports():
+# Our decoders and the DBC libraries they call are instrumented; numpy, asyncio and the rest of what importing
+# orchestrator.can pulls in are not (instrumenting them cost tens of seconds per run and guided nothing).
+with atheris.instrument_imports(include=["orchestrator", "cantools", "bitstruct"]):
     from orchestrator.can import lsbus
     from orchestrator.can.codec import codec_for
     from orchestrator.can.dbc import MessageSpec

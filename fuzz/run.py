@@ -53,6 +53,7 @@ class Outcome:
     corpus: int
     finding: str           # first error line, "" when clean
     log_tail: str
+    seeds_done: bool = False   # libFuzzer's INITED: every seed input ran before the mutations
 
     @property
     def clean(self) -> bool:
@@ -80,7 +81,8 @@ def run(name: str, seconds: int, work: Path | None = None) -> Outcome:
         execs = int(runs[-1])
     errors = [line for line in log.splitlines()
               if re.search(r"ERROR: |runtime error:|Uncaught Python exception|SUMMARY: ", line)]
-    return Outcome(name, seconds, proc.returncode, execs, cov, ft, corp, errors[0] if errors else "", log[-4000:])
+    return Outcome(name, seconds, proc.returncode, execs, cov, ft, corp, errors[0] if errors else "", log[-4000:],
+                   bool(re.search(r"#\d+\s+INITED", log)))
 
 
 def main(argv: list[str] | None = None) -> int:

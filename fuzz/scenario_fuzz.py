@@ -12,7 +12,9 @@ from pathlib import Path
 
 import atheris
 
-with atheris.instrument_imports():
+# The loader and the TOML parser are instrumented; numpy, asyncio and the rest of what importing
+# orchestrator.scenario pulls in are not (instrumenting them cost tens of seconds per run and guided nothing).
+with atheris.instrument_imports(include=["orchestrator", "tomllib"]):
     from orchestrator.errors import OrchestratorError
     from orchestrator.scenario import parse_scenario
 

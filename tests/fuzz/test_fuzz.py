@@ -1,7 +1,9 @@
 """Each fuzz harness (fuzz/) runs for a short bounded time from its seed corpus and must end clean: no crash,
 sanitizer report (ASan, UBSan with float-cast-overflow, LeakSanitizer), uncaught Python exception, timeout or
-out-of-memory. The times add up to about 2 minutes (FUZZ_TEST_SECONDS=N overrides each); a longer campaign is
-`make fuzz-long FUZZ_TIME=3600`. A slow machine only makes fewer executions, never a failure."""
+out-of-memory. Each run first replays its whole seed corpus (fuzz/corpus/, the inputs of earlier campaigns and
+findings: checked), then mutates for its budget; the budgets add up to 1 minute (FUZZ_TEST_SECONDS=N overrides
+each); a longer campaign is `make fuzz-long FUZZ_TIME=3600`. A slow machine only makes fewer executions, never a
+failure."""
 from __future__ import annotations
 
 import json
@@ -11,7 +13,7 @@ import pytest
 
 from fuzz import run as fuzz_run
 
-SECONDS = {"fmi2": 40, "fmi3": 40, "can": 20, "scenario": 20}
+SECONDS = {"fmi2": 20, "fmi3": 20, "can": 10, "scenario": 10}
 
 
 @pytest.mark.parametrize("name", list(SECONDS))
@@ -22,6 +24,7 @@ def test_fuzz_harness_runs_clean(name, tmp_path):
     stats.write_text(json.dumps({"executions": outcome.executions, "coverage": outcome.coverage,
                                  "features": outcome.features, "corpus": outcome.corpus, "seconds": seconds}))
     assert outcome.clean, f"{name}: exit {outcome.returncode}, {outcome.finding}\n{outcome.log_tail}"
+    assert outcome.seeds_done, f"{name}: the seed corpus did not run to its end\n{outcome.log_tail}"
     assert outcome.coverage > 0
 
 
