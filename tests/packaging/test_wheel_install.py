@@ -42,7 +42,10 @@ def installed(tmp_path_factory):
     assert proc.returncode == 0, proc.stderr
     bin_dir = base / "venv" / "bin"
     started = time.perf_counter()
-    proc = _run([bin_dir / "python", "-m", "pip", "install", "-q", wheel, "pytest"], cwd=base, timeout=900, env=env)
+    # --no-compile: no .pyc of numpy, scipy, dask ... ahead (CPU the suite would pay for modules it never imports);
+    # Python compiles what it imports, as it does for a user.
+    proc = _run([bin_dir / "python", "-m", "pip", "install", "-q", "--no-compile", "--disable-pip-version-check", wheel,
+                 "pytest"], cwd=base, timeout=900, env=env)
     install_seconds = time.perf_counter() - started
     assert proc.returncode == 0, proc.stderr[-3000:]
     print(f"\nwheel {wheel.name}: {wheel.stat().st_size / 1e6:.2f} MB, sdist {sdist.stat().st_size / 1e6:.2f} MB, "
