@@ -198,8 +198,8 @@ PYTEST_ARGS ?=
 test:
 	@$(MAKE) --no-print-directory system-deps
 	@$(MAKE) --no-print-directory fuzz-deps
-	@$(MAKE) --no-print-directory -j$(JOBS) $(STAMP) ctests
-	@$(MAKE) --no-print-directory -j$(JOBS) $(TEST_BUILDS)
+	@start=$$(date +%s); $(MAKE) --no-print-directory -j$(JOBS) $(STAMP) ctests && \
+	  $(MAKE) --no-print-directory -j$(JOBS) $(TEST_BUILDS) && echo "make test: builds $$(($$(date +%s) - start)) s"
 	$(PY) -m pytest -q $(PYTEST_XDIST) $(PYTEST_ARGS) tests
 
 test-quick: $(STAMP)
