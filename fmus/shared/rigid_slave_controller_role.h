@@ -6,6 +6,7 @@
 #define RIGID_SLAVE_CONTROLLER_ROLE_H
 #include "safe_ramp.h"
 #include "torque_guard.h"
+#include "stuck_residual.h"
 
 static RigidSlaveGains gains_of(const ModelData *d)
 {
@@ -111,6 +112,13 @@ Status model_do_step(ModelInstance *inst, double t, double h)
     int i;
     int was_stuck = d->internal.guard.stuck;
     if (s == RIGID_OK) s = model_of(d, &model);
+    if (s == RIGID_OK && guard_window_step(&d->internal.guard, N, t, d->q_s, d->tau, d->stuck_timeout,
+                                           !d->sensor_fault && !was_stuck)) {   /* q_s still for stuck_timeout */
+        double grav[RIGID_MAX_DOF], M[RIGID_MAX_DOF * RIGID_MAX_DOF];
+        rigid_gravity(&model, d->q_s, grav);
+        rigid_mass_matrix(&model, d->q_s, M);
+        guard_window_decide(inst, &d->internal.guard, N, t, d->q_s, grav, M, d->stuck_torque);
+    }
     if (s == RIGID_OK && guard_step(inst, &d->internal.guard, N, t, d->q_s, d->q_m, d->tau, d->tau_max,
                                     d->stuck_timeout) && !was_stuck && !d->sensor_fault) {
         for (i = 0; i < N; i++) d->internal.tau_last_valid[i] = d->tau[i];   /* the ramp starts here */

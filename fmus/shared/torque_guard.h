@@ -35,9 +35,12 @@ static int guard_valid(ModelInstance *inst, const TorqueGuard *g, int n)
 {
     int i, s, ok = guard_flag(g->have_last) && guard_flag(g->stuck) && g->stuck_signal >= 0 &&
                    g->stuck_signal < GUARD_SIGNALS && g->stuck_joint >= 0 && g->stuck_joint < n &&
-                   isfinite(g->last_t) && isfinite(g->stuck_value);
+                   isfinite(g->last_t) && isfinite(g->stuck_value) && guard_flag(g->win_open) &&
+                   guard_flag(g->win_mid) && isfinite(g->win_a) && isfinite(g->win_m);
     for (i = 0; i < n && ok; i++) {
-        ok = guard_flag(g->saturated[i]) && guard_flag(g->last_saturated[i]) && guard_flag(g->warned[i]);
+        ok = guard_flag(g->saturated[i]) && guard_flag(g->last_saturated[i]) && guard_flag(g->warned[i]) &&
+             isfinite(g->quantum[i]) && g->quantum[i] >= 0.0 && isfinite(g->last_tau[i]) &&
+             isfinite(g->win_p1[i]) && isfinite(g->win_q0[i]) && isfinite(g->win_q1[i]);
         for (s = 0; s < GUARD_SIGNALS && ok; s++)
             ok = isfinite(g->last_q[s][i]) && isfinite(g->still_time[s][i]) && g->still_time[s][i] >= 0.0;
     }
@@ -107,4 +110,5 @@ static int guard_step(ModelInstance *inst, TorqueGuard *g, int n, double t, cons
     g->have_last = 1;
     return g->stuck;
 }
+
 #endif

@@ -16,5 +16,12 @@ typedef struct {
     int have_last;                                   /* a previous communication point exists */
     int stuck;                                       /* 1: in safe mode raised by the monitor */
     int stuck_joint, stuck_signal;
+    /* residual test of a still q_s (torque_guard.h, guard_window_*) */
+    double quantum[RIGID_MAX_DOF];                   /* smallest nonzero change of q_s_j seen (0: none yet) */
+    double last_tau[RIGID_MAX_DOF];                  /* output at the previous point, held over the interval */
+    double win_p1[RIGID_MAX_DOF];                    /* int_a^m (s-a) tau ds, then divided by m - a */
+    double win_q0[RIGID_MAX_DOF], win_q1[RIGID_MAX_DOF]; /* int_m^t tau ds, int_m^t (s-m) tau ds */
+    double win_a, win_m;                             /* window start (first still sample) and middle sample */
+    int win_open, win_mid;                           /* a window is open; its middle sample is reached */
 } TorqueGuard;
 #endif

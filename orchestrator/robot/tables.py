@@ -163,6 +163,8 @@ def _vector_start(chain: Chain, name: str, gains: dict[str, list[float]], q0: li
         return list(gains[name])
     if name == "tau_max":
         return [j.effort or 0.0 for j in js]
+    if name == "stuck_torque":   # residual test: twice the URDF friction plus 1 % of the effort (torque_limit.md)
+        return [2.0 * j.friction + 0.01 * (j.effort or 0.0) for j in js]
     if name == "Bv":
         return [j.damping for j in js]
     if name == "Bf1":

@@ -16,15 +16,17 @@ FAMILIES = ("Flex1", "Flex2", "Arm2", "Cft4")
 NO_GUARD = {"stuck_timeout": 0.0}     # with tau_max[j] = 1e300 (set per joint below)
 
 
-def loop(tmp_path, family: str, stop: float, freeze_at: float | None = None, params: dict | None = None):
+def loop(tmp_path, family: str, stop: float, freeze_at: float | None = None, params: dict | None = None,
+         master_params: dict | None = None, plant_params: dict | None = None):
     """Returns (time, tau, e, e_hat, q_s, safe_mode, controller messages); tau etc. n columns."""
     n = fmus.joints(f"{family}SlaveController")
     master = Fmu(fmu_path(f"{family}MasterRobot"), "master", tmp_path)
     plant = Fmu(fmu_path(f"{family}SlavePlant"), "slave", tmp_path)
     ctrl = Fmu(fmu_path(f"{family}SlaveController"), "controller", tmp_path)
     every = (master, plant, ctrl)
-    for key, value in (params or {}).items():
-        ctrl.set(key, value)
+    for fmu, values in ((ctrl, params), (master, master_params), (plant, plant_params)):
+        for key, value in (values or {}).items():
+            fmu.set(key, value)
     for f in every:
         f.enter_init()
     idx = range(1, n + 1)
@@ -90,7 +92,48 @@ def _trigger_time(rec, tau_max, timeout, since):
 
 
 RIGID = ("Arm2", "Cft4")
-FREEZE_STOP = {"Flex1": 9.0, "Flex2": 7.0, "Arm2": 7.0, "Cft4": 7.0}
+FREEZE_STOP = {"Flex1": 9.0, "Flex2": 7.0, "Arm2": 5.5, "Cft4": 5.5}
+RESIDUAL_MESSAGE = "off the model's static balance"
+
+
+def _arm2_static(q, p):
+    """M(q), g(q) of arm2 (spec robots.md: the textbook planar 2-link formulas, not the chain code)."""
+    a1 = p["m1"] * p["lc1"] ** 2 + p["m2"] * (p["l1"] ** 2 + p["lc2"] ** 2) + p["I1"] + p["I2"]
+    a2, a3 = p["m2"] * p["l1"] * p["lc2"], p["m2"] * p["lc2"] ** 2 + p["I2"]
+    c2, c12 = np.cos(q[1]), np.cos(q[0] + q[1])
+    M = np.array([[a1 + 2 * a2 * c2, a3 + a2 * c2], [a3 + a2 * c2, a3]])
+    g = p["g0"] * np.array([(p["m1"] * p["lc1"] + p["m2"] * p["l1"]) * np.cos(q[0]) + p["m2"] * p["lc2"] * c12,
+                            p["m2"] * p["lc2"] * c12])
+    return M, g
+
+
+def _tent_mean(time, tau, a, m, b):
+    """K-weighted mean of the zero-order-held torque over [a, b], K the tent 0 -> 1 (at m) -> 0."""
+    def prim(x):   # integral of K from a to x
+        x = np.clip(x, a, b)
+        return np.where(x <= m, (x - a) ** 2 / (2 * (m - a)),
+                        (m - a) / 2 + (b - m) / 2 - (b - x) ** 2 / (2 * (b - m)))
+    w = prim(time[1:]) - prim(time[:-1])
+    return (w[:, None] * tau[:-1]).sum(axis=0) / ((b - a) / 2)
+
+
+def _arm2_rule_fires(rec, freeze, timeout):
+    """The residual rule of fmus/shared/stuck_residual.h recomputed with the spec's M, g: at the end of the first
+    window [freeze, freeze + stuck_timeout] of still q_s, does the tent mean of tau - g(q_s) exceed its bound?"""
+    defaults = {v["name"]: v["start"] for v in fmus.variables("Arm2SlaveController") if "start" in v}
+    params = {k: float(defaults[k]) for k in ("m1", "m2", "l1", "lc1", "lc2", "I1", "I2", "g0")}
+    stuck_torque = np.asarray(defaults["stuck_torque"], dtype=float)
+    t, q = rec["time"], rec["q_s"]
+    before = t < freeze
+    dq = np.abs(np.diff(q[before], axis=0))
+    quantum = np.array([dq[:, j][dq[:, j] > 0].min() for j in range(2)])
+    a, b = freeze, freeze + timeout
+    m = t[np.argmax(t >= a + timeout / 2 - 1e-12)]
+    M, g = _arm2_static(q[np.argmax(t >= a - 1e-12)], params)
+    r = _tent_mean(t, rec["tau"], a, m, b) - g
+    acc = 2 * quantum * (1 / (m - a) + 1 / (b - m)) / (b - a)
+    bound = stuck_torque + 0.5 * np.abs(g) + 1.5 * np.abs(M) @ acc
+    return np.abs(r) / bound
 
 
 @pytest.mark.parametrize("family", FAMILIES)
@@ -100,16 +143,42 @@ def test_frozen_encoder_ends_in_safe_mode(family, tmp_path):
     assert np.all(np.isfinite(rec["tau"])) and np.all(np.abs(rec["tau"]) <= tau_max)
     before = rec["time"] < 5.0
     assert not rec["safe"][before].any()
-    trigger = _trigger_time(rec, tau_max, timeout, 5.0)
-    if family in RIGID:
-        # (2) is static in e = q_s - q_m and the observers (4), (6): with q_s frozen the torque stays bounded far
-        # below the limit (Arm2 < 100 N m, Cft4 < 2.1e3), so the monitor, which needs the limit, does not act
-        assert trigger is None and not rec["safe"].any()
-        return
     first_safe = rec["time"][np.argmax(rec["safe"] > 0)]
-    assert rec["safe"][-1] == 1 and trigger <= first_safe <= trigger + H + 1e-12
-    assert any("measurement stuck, entering safe mode" in m and "q_s (slave position)" in m for m in messages)
+    assert rec["safe"][-1] == 1
+    if family in RIGID:
+        # (2) is static in e and the observers: the torque stays far below the limit (Arm2 < 100 N m), so the limit
+        # rule cannot act; the residual test does, at the end of the first window of still q_s
+        assert _trigger_time(rec, tau_max, timeout, 5.0) is None
+        assert 5.0 + timeout <= first_safe <= 5.0 + timeout + H + 1e-9
+        assert any("measurement stuck, entering safe mode" in m and RESIDUAL_MESSAGE in m for m in messages)
+        if family == "Arm2":
+            ratio = _arm2_rule_fires(rec, 5.0, timeout)
+            print(f"Arm2: tent-mean residual / bound at the window's end = {ratio}")
+            assert ratio.max() > 1.0
+    else:
+        trigger = _trigger_time(rec, tau_max, timeout, 5.0)
+        assert trigger <= first_safe <= trigger + H + 1e-12
+        assert any("measurement stuck, entering safe mode" in m and "q_s (slave position)" in m for m in messages)
     print(f"{family}: freeze at 5 s, safe mode at {first_safe:.4f} s ({first_safe - 5.0:.4f} s after the freeze)")
+
+
+def test_held_posture_with_still_encoder_is_not_stuck(tmp_path):
+    """The residual test's false-positive case: a healthy slave that truly stands still. Arm2 holding a posture
+    (traj_omega = 0) with a 12-bit slave encoder, Coulomb friction 3 N m in the plant (it sticks inside one count)
+    and the controller's masses and inertias +20 % (scenarios/arm2_model_error.toml): q_s stays bitwise still for
+    seconds, many windows of stuck_timeout end, and none finds the torque unbalanced (stuck_torque 5 N m covers
+    the friction, the model margin the 20 %)."""
+    res = 2 * np.pi / 4096
+    params = {"m1": 2.16, "m2": 1.32, "I1": 0.156, "I2": 0.066}
+    plant = {"encoder_resolution[1]": res, "encoder_resolution[2]": res,
+             "Bf1[1]": 3.0, "Bf1[2]": 3.0, "w1[1]": 100.0, "w1[2]": 100.0}
+    rec, messages = loop(tmp_path, "Arm2", 6.0, params=params, master_params={"traj_omega": 0.0},
+                         plant_params=plant)
+    still = np.all(rec["q_s"][1:] == rec["q_s"][:-1], axis=1)
+    longest = max(len(run) for run in "".join("1" if x else "0" for x in still).split("0")) * H
+    assert longest > 5 * _timeout("Arm2")
+    assert not rec["safe"].any() and not any("stuck" in m for m in messages)
+    print(f"Arm2 held posture: q_s still for {longest:.3f} s at a stretch, no safe mode")
 
 
 @pytest.mark.parametrize("family", FAMILIES)
