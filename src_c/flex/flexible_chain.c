@@ -1,4 +1,5 @@
 #include "flex/flexible_chain.h"
+#include "flex/flex1_closed.h"
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
@@ -228,6 +229,17 @@ void flex_bias_derivatives(const FlexModel *model, FlexWorkspace *ws, const doub
 void flex_derivatives(const FlexModel *model, FlexWorkspace *ws, const double *q, const double *qd,
                       const double *qdd, const double *qddd, FlexDerivatives *out)
 {
+    if (flex1_closed_applies(&model->links)) {   /* n = 1: closed form (flex1_closed.h) */
+        Flex1Closed f = flex1_closed_of(&model->links);
+        double M[3], N[3];
+        int k;
+        flex1_closed_derivatives(&f, q[0], qd[0], qdd[0], M, N);
+        for (k = 0; k < 3; k++) {
+            out->M[k][0] = M[k];
+            out->N[k][0] = N[k];
+        }
+        return;
+    }
     flex_mass_derivatives(model, ws, q, qd, qdd, out->M);   /* leaves the kinematics of q(t) in ws */
     bias_jets(model, ws, qd, qdd, qddd, out->N);
 }
@@ -270,7 +282,13 @@ FlexStatus flex_plant_derivatives(const FlexModel *model, FlexWorkspace *ws, con
     (void)ws;
     for (i = 0; i < n; i++) spring_torque[i] = model->K[i] * (theta[i] - q[i]);
     /* (1): M q'' + N = K (theta - q) */
-    if (rigid_forward_dynamics(&model->links, NULL, q, qd, spring_torque, dx + n) != RIGID_OK) return FLEX_ERR_NOT_SPD;
+    if (flex1_closed_applies(&model->links)) {
+        Flex1Closed f = flex1_closed_of(&model->links);
+        if (!(f.M > 0.0)) return FLEX_ERR_NOT_SPD;
+        dx[n] = flex1_closed_accel(&f, q[0], spring_torque[0]);
+    } else if (rigid_forward_dynamics(&model->links, NULL, q, qd, spring_torque, dx + n) != RIGID_OK) {
+        return FLEX_ERR_NOT_SPD;
+    }
     for (i = 0; i < n; i++) {
         dx[i] = qd[i];
         dx[2 * n + i] = thetad[i];
@@ -334,6 +352,14 @@ FlexStatus flex_feedback_terms(const FlexModel *model, FlexWorkspace *ws, const 
     int n = model->links.n, i;
     double N0[FLEX_MAX_DOF], rhs[FLEX_MAX_DOF], zero[FLEX_MAX_DOF] = {0.0};
     Jet qj[FLEX_MAX_DOF] = {{{0.0}}}, tau[FLEX_MAX_DOF];   /* initialized: gcc cannot see motion_jets fill it */
+    if (flex1_closed_applies(&model->links)) {   /* n = 1: constant M, N = g(q) (flex1_closed.h) */
+        Flex1Closed f = flex1_closed_of(&model->links);
+        if (!(f.M > 0.0)) return FLEX_ERR_NOT_SPD;
+        out->M[0] = f.M;
+        flex1_closed_feedback(&f, model->K[0], q[0], qd[0], spring[0], spring_rate[0], out->qdd, out->qddd,
+                              out->alpha);
+        return FLEX_OK;
+    }
     /* (11): q'' = -M^-1 (N(q, q') + K (q - theta)), with the rigid chain's M(q) and N */
     rigid_kinematics(&model->links, q, &ws->rigid_kin);
     rigid_mass_matrix_k(&model->links, &ws->rigid_kin, out->M);
@@ -530,8 +556,14 @@ FlexStatus flex_slave_observer_derivatives(const FlexSlaveController *c, FlexWor
     for (i = 0; i < n; i++)
         spring_torque[i] = p->K[i] * (ZB(z, FLEX_Z_THETA_HAT, n)[i] - ZB(z, FLEX_Z_Q_HAT, n)[i]);
     /* (23): -M^-1(q_s) (N(q_s, q^d) + K (q^ - theta^)) */
-    if (rigid_forward_dynamics(&p->links, NULL, q_s, ZB(z, FLEX_Z_QD_HAT, n), spring_torque, qdd_hat) != RIGID_OK)
+    if (flex1_closed_applies(&p->links)) {
+        Flex1Closed f = flex1_closed_of(&p->links);
+        if (!(f.M > 0.0)) return FLEX_ERR_NOT_SPD;
+        qdd_hat[0] = flex1_closed_accel(&f, q_s[0], spring_torque[0]);
+    } else if (rigid_forward_dynamics(&p->links, NULL, q_s, ZB(z, FLEX_Z_QD_HAT, n), spring_torque, qdd_hat) !=
+               RIGID_OK) {
         return FLEX_ERR_NOT_SPD;
+    }
     observer_derivatives(c, z, q_m, q_s, tau, qdd_hat, dz);
     return FLEX_OK;
 }
