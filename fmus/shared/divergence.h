@@ -6,11 +6,18 @@
 #include <math.h>
 
 #define DIVERGED_SPEED 1.0e4   /* |joint speed| in rad/s (m/s for a prismatic joint): no robot moves this fast */
+/* |joint position| in rad (m), the flexible FMUs' links and rotors (issue 24): 159 turns, no arm's joint or rotor
+ * (link side) turns this far; the n = 1 closed form (flex/flex1_closed.h) stays finite at any angle, so without it
+ * a divergent flex1 loop could wind up its angles with sin, cos still finite */
+#define DIVERGED_POSITION 1.0e3
 
-/* 1 (with a logged error) when x[0..n-1], named name[1..n], has an element that is not finite or, when speed is set,
- * beyond DIVERGED_SPEED. */
-static int state_diverged(ModelInstance *inst, double t, const char *name, const double *x, int n, int speed)
+enum { DIVERGE_FINITE = 0, DIVERGE_SPEED = 1, DIVERGE_POSITION = 2 };
+
+/* 1 (with a logged error) when x[0..n-1], named name[1..n], has an element that is not finite or, by kind, beyond
+ * DIVERGED_SPEED (DIVERGE_SPEED) or DIVERGED_POSITION (DIVERGE_POSITION). */
+static int state_diverged(ModelInstance *inst, double t, const char *name, const double *x, int n, int kind)
 {
+    double bound = kind == DIVERGE_SPEED ? DIVERGED_SPEED : DIVERGED_POSITION;
     int i;
     for (i = 0; i < n; i++) {
         if (!isfinite(x[i])) {
@@ -18,10 +25,10 @@ static int state_diverged(ModelInstance *inst, double t, const char *name, const
                           x[i]);
             return 1;
         }
-        if (speed && fabs(x[i]) > DIVERGED_SPEED) {
+        if (kind != DIVERGE_FINITE && fabs(x[i]) > bound) {
             fmu_log_error(inst, "doStep at t = %g: the solution diverged: %s[%d] = %g, beyond %g (no robot joint "
-                                "moves this fast): the loop is unstable at this step or with these gains", t, name,
-                          i + 1, x[i], DIVERGED_SPEED);
+                                "%s): the loop is unstable at this step or with these gains", t, name, i + 1, x[i],
+                          bound, kind == DIVERGE_SPEED ? "moves this fast" : "turns this far");
             return 1;
         }
     }

@@ -73,8 +73,10 @@ static void flex_plant_rhs(const void *ctx, double t, const double *x, double *d
 /* The state x = (q, q', theta, theta') at t leaves any robot's bound (divergence.h): logged, 1. */
 static int flex_diverged(ModelInstance *inst, double t, const double *x)
 {
-    return state_diverged(inst, t, "q", x, N, 0) || state_diverged(inst, t, "qd", x + N, N, 1)
-        || state_diverged(inst, t, "theta", x + 2 * N, N, 0) || state_diverged(inst, t, "thetad", x + 3 * N, N, 1);
+    return state_diverged(inst, t, "q", x, N, DIVERGE_POSITION)
+        || state_diverged(inst, t, "qd", x + N, N, DIVERGE_SPEED)
+        || state_diverged(inst, t, "theta", x + 2 * N, N, DIVERGE_POSITION)
+        || state_diverged(inst, t, "thetad", x + 3 * N, N, DIVERGE_SPEED);
 }
 
 /* One communication step; master may be NULL (plant). */

@@ -56,7 +56,8 @@ static void plant_outputs(ModelData *d)
 static int plant_diverged(ModelInstance *inst, double t)
 {
     const ModelData *d = fmu_data(inst);
-    return state_diverged(inst, t, "q", d->internal.q, N, 0) || state_diverged(inst, t, "qd", d->internal.qd, N, 1);
+    return state_diverged(inst, t, "q", d->internal.q, N, DIVERGE_FINITE) ||
+           state_diverged(inst, t, "qd", d->internal.qd, N, DIVERGE_SPEED);
 }
 
 static Status step_plant(ModelInstance *inst, double t, double h, const double *tau)

@@ -294,7 +294,9 @@ def readme(chain: Chain, role: str, flexible: bool = False) -> str:
             f"README); the chain parameters follow fmus/shared/{'chain_flex_family.h' if flexible else 'chain_family.h'}"
             " and src_c/rigid/serial_chain.h.\n"
             + ("Torque limit tau_max = the URDF <limit effort> of each joint (0 where it has none: no limit); "
-               "stuck_timeout 0.2 s: fmus/shared/torque_limit.md.\n" if role == "SlaveController" else ""))
+               "stuck_timeout 0.2 s" + ("" if flexible else "; residual test stuck_torque = 2 x URDF <dynamics "
+                                         "friction> + 1 % of the effort") +
+               ": fmus/shared/torque_limit.md.\n" if role == "SlaveController" else ""))
 
 
 def write_role(directory: Path, fmu_name: str, table: dict, binding: tuple[str, str], text: str) -> Path:

@@ -21,7 +21,7 @@ from .loop import Fmu
 from .test_any_step import CASES, IDS, RIGID_MASTERS, _table
 
 DIVERGED = re.compile(r"doStep at t = (\S+): the solution diverged: (q|qd|theta|thetad)\[(\d+)\] = ([^\s,]+)")
-BOUND = 1.0e4
+BOUND = {"qd": 1.0e4, "thetad": 1.0e4, "q": 1.0e3, "theta": 1.0e3}   # speeds; positions of the flexible FMUs
 
 
 def _diverge(name: str, fmi: int, tmp_path, values: dict) -> list[str]:
@@ -44,9 +44,9 @@ def _assert_divergence_named(errors: list[str], joints: int) -> None:
     assert not any("positive definite" in m for m in errors), errors
     match = DIVERGED.search(errors[0])
     assert match, errors
-    t, _, joint, value = float(match[1]), match[2], int(match[3]), float(match[4])
+    t, var, joint, value = float(match[1]), match[2], int(match[3]), float(match[4])
     assert 0.0 <= t <= 1.0 and 1 <= joint <= joints
-    assert not math.isfinite(value) or abs(value) > BOUND, errors[0]
+    assert not math.isfinite(value) or abs(value) > BOUND[var], errors[0]
 
 
 @pytest.mark.parametrize("name,fmi", CASES, ids=IDS)
@@ -64,3 +64,27 @@ def test_absurd_gains_are_reported_as_a_divergence(name, fmi, tmp_path):
     joints = int(_table(name)["fmu"]["joints"])
     values = {f"{p}[{j + 1}]": v for p, v in (("Kp", 1e9), ("tau_max", 0.0)) for j in range(joints)}
     _assert_divergence_named(_diverge(name, fmi, tmp_path, values), joints)
+
+
+@pytest.mark.parametrize("name", ["Flex1SlavePlant", "Flex2SlavePlant"])
+def test_a_link_wound_up_is_reported_at_the_position_bound(name, tmp_path):
+    """The flexible FMUs bound |q|, |theta| by 1e3 rad (divergence.h, issue 24: the n = 1 closed form stays finite
+    at any angle). A constant 500 N m on every rotor spins the links up against gravity and the rotor damping B: the
+    speed settles near tau / B (100 .. 250 rad/s), far below its bound 1e4 rad/s, while the angle passes 1e3 rad, and
+    doStep fails naming the variable."""
+    joints = int(_table(name)["fmu"]["joints"])
+    f = Fmu(archive(name, 2), "wind", tmp_path)
+    try:
+        for j in range(joints):
+            f.set(f"tau[{j + 1}]", 500.0)
+        f.enter_init(0.0)
+        f.slave.exitInitializationMode()
+        with pytest.raises(FMICallException):
+            for n in range(3000):   # 30 s at 10 ms
+                f.slave.doStep(currentCommunicationPoint=n * 0.01, communicationStepSize=0.01)
+        errors = [m for status, m in f.messages if status >= 3]
+    finally:
+        f.slave.freeInstance()
+    match = DIVERGED.search(errors[0])
+    assert match and match[2] in ("q", "theta") and abs(float(match[4])) > BOUND[match[2]], errors
+    assert "turns this far" in errors[0]
