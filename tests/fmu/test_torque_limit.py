@@ -162,6 +162,23 @@ def test_frozen_encoder_ends_in_safe_mode(family, tmp_path):
     print(f"{family}: freeze at 5 s, safe mode at {first_safe:.4f} s ({first_safe - 5.0:.4f} s after the freeze)")
 
 
+@pytest.mark.skipif("PandaSlaveController" not in fmus.TABLES or not fmu_path("PandaSlaveController").is_file(),
+                    reason="the generated Panda is not built (make robots)")
+def test_frozen_encoder_generated_rigid_robot(tmp_path):
+    """The Panda's generated rigid controller (the Arm2 table on the chain family): the same residual test.
+    Frozen at 3 s; safe mode stuck_timeout plus one step later (measured: also at 5 s; frozen at 1 s, while the
+    master has hardly moved, the first window's mean residual stays below its bound and the second decides, at
+    1.4005 s)."""
+    rec, messages = loop(tmp_path, "Panda", 3.25, freeze_at=3.0)
+    timeout = _timeout("Panda")
+    assert np.all(np.isfinite(rec["tau"])) and np.all(np.abs(rec["tau"]) <= _limits("Panda"))
+    assert not rec["safe"][rec["time"] < 3.0].any() and rec["safe"][-1] == 1
+    first_safe = rec["time"][np.argmax(rec["safe"] > 0)]
+    assert 3.0 + timeout <= first_safe <= 3.0 + timeout + H + 1e-9
+    assert any(RESIDUAL_MESSAGE in m for m in messages)
+    print(f"Panda: freeze at 3 s, safe mode at {first_safe:.4f} s ({first_safe - 3.0:.4f} s after the freeze)")
+
+
 def test_held_posture_with_still_encoder_is_not_stuck(tmp_path):
     """The residual test's false-positive case: a healthy slave that truly stands still. Arm2 holding a posture
     (traj_omega = 0) with a 12-bit slave encoder, Coulomb friction 3 N m in the plant (it sticks inside one count)
