@@ -4,7 +4,8 @@
  * recursion, flex/jet.h); feedback linearization (9)-(12); the master tracking law (15); the slave observers
  * (21), (23)-(24) and the slave law (17)-(20), gains k*I per joint (Assumption 4).
  * Pure functions over a const model and a caller-owned workspace: no allocation, no I/O.
- * Vectors are n long; matrices n x n row-major. The flex1 link of §8 is the n = 1 chain (flex_model_flex1). */
+ * Vectors are n long; matrices n x n row-major. The flex1 link of §8 is the n = 1 chain (flex_model_flex1); one
+ * revolute joint dispatches to the closed form of flex/flex1_closed.h. */
 #ifndef FLEX_FLEXIBLE_CHAIN_H
 #define FLEX_FLEXIBLE_CHAIN_H
 
@@ -59,6 +60,8 @@ void flex_mass_derivatives(const FlexModel *model, FlexWorkspace *ws, const doub
 /* N = C(q, q') q' + g(q) and N', N'' (the recursion on jets with zero link acceleration, with gravity). */
 void flex_bias_derivatives(const FlexModel *model, FlexWorkspace *ws, const double *q, const double *qd,
                            const double *qdd, const double *qddd, double N[3][FLEX_MAX_DOF]);
+/* Both of the above; for one revolute joint the closed form (flex1_closed.h), which the two above, always the
+ * jets, serve as reference for. */
 void flex_derivatives(const FlexModel *model, FlexWorkspace *ws, const double *q, const double *qd,
                       const double *qdd, const double *qddd, FlexDerivatives *out);
 
