@@ -32,7 +32,7 @@ int main(void)
     Cft4Params p = cft4_slave_params_default();
     RigidModel model;
     TorqueGuard g;
-    double q[4] = {0.1, 0.2, 0.3, 0.4}, tau[4] = {1, 2, 3, 4}, grav[4], M[16], still_zero[4], runs[3][5], sink = 0;
+    double q[4] = {0.1, 0.2, 0.3, 0.4}, tau[4] = {1, 2, 3, 4}, grav[4], M[16], runs[3][5], sink = 0;
     const double stuck_torque[4] = {60, 6, 9, 6};
     int r, k, i, calls = 2000000, ends = 200000;
     rigid_model_cft4(&p, &model);
@@ -64,7 +64,6 @@ int main(void)
         runs[2][r] = (cpu_now() - t0) / ends;
     }
     for (i = 0; i < 3; i++) qsort(runs[i], 5, sizeof runs[i][0], cmp);
-    (void)still_zero;
     (void)guard_reset; (void)guard_valid; (void)guard_clamp; (void)guard_step; (void)fmu_log_error;
     printf("{\"joints\": 4, \"moving_ns_per_step\": %.1f, \"still_ns_per_step\": %.1f, \"window_end_ns\": %.1f, "
            "\"sink\": %g}\n", 1e9 * runs[0][2], 1e9 * runs[1][2], 1e9 * runs[2][2], sink);

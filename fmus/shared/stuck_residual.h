@@ -77,10 +77,6 @@ static int guard_window_decide(ModelInstance *inst, TorqueGuard *g, int n, doubl
         double r = (g->win_p1[i] + g->win_q0[i] - g->win_q1[i] / (t - m)) / (0.5 * (t - a)) - grav[i];
         double b = tau_static[i] + GUARD_MODEL_TOL * fabs(grav[i]);
         for (k = 0; k < n; k++) b += (1.0 + GUARD_MODEL_TOL) * fabs(M[i * n + k]) * acc[k];
-#ifdef GUARD_DIAG
-        fmu_log_warning(inst, "DIAG t = %g joint %d window %g..%g r = %g bound = %g ratio = %g quantum %g",
-                        t, i + 1, a, t, r, b, fabs(r) / b, g->quantum[i]);
-#endif
         if (b > 0.0 && fabs(r) > worst * b) {
             worst = fabs(r) / b;
             worst_r = r;
