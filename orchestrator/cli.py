@@ -135,6 +135,15 @@ def _add_commands(parser: argparse.ArgumentParser, commands, common: argparse.Ar
     rbuild.add_argument("--trajectory", choices=("joint", "cartesian"), default="joint",
                         help="master's q_d: joint harmonics (default) or a Cartesian tip path through the inverse "
                              "kinematics (rigid only)")
+    for key, text in (("offset", "hold posture (offset of q_d)"), ("a1", "amplitudes of sin(w t)"),
+                      ("a2", "amplitudes of sin(2 w t)"), ("a3", "amplitudes of sin(3 w t)")):
+        rbuild.add_argument(f"--traj-{key}", dest=f"traj_{key}", metavar="X1,X2,...",
+                            help=f"master's {text}, one value per joint (default: designed for the robot)")
+    rbuild.add_argument("--traj-omega", type=float, dest="traj_omega", help="fundamental w of q_d [rad/s] "
+                        "(default 2 pi 0.2)")
+    rbuild.add_argument("--torque-fraction", type=float, default=0.5, dest="torque_fraction",
+                        help="share of each joint's effort limit the trajectory's inverse dynamics may need "
+                             "(default 0.5)")
     rbuild.add_argument("--dist", type=Path, help="FMU output folder (default fmus/dist)")
     rbuild.add_argument("--tables", type=Path, help="folder of the generated tables and C glue (default build/robots)")
     rbuild.add_argument("--scenario", type=Path, dest="skeleton",
@@ -379,7 +388,17 @@ def _robot_platforms(args) -> tuple[tuple[tuple[str, str], ...], str]:
 def _command_robot(args) -> int:
     from .robot.build import DEFAULT_CFLAGS, BuildOptions, build_robot
     platforms, platforms_line = _robot_platforms(args)
-    options = BuildOptions(name=args.name, joints=tuple(j.strip() for j in args.joints.split(",") if j.strip())
+    traj = {}
+    for key in ("offset", "a1", "a2", "a3"):
+        text = getattr(args, f"traj_{key}")
+        if text is not None:
+            try:
+                traj[f"traj_{key}"] = [float(x) for x in text.split(",")]
+            except ValueError:
+                raise RobotError(str(args.urdf), f"--traj-{key} '{text}': comma-separated numbers") from None
+    if args.traj_omega is not None:
+        traj["traj_omega"] = args.traj_omega
+    options = BuildOptions(name=args.name, traj=traj or None, torque_fraction=args.torque_fraction, joints=tuple(j.strip() for j in args.joints.split(",") if j.strip())
                            if args.joints else None, tip=args.tip, fmi=tuple(args.fmi or (2, 3)), step=args.step,
                            slave_mass_scale=args.slave_mass_scale, scenario=args.skeleton, force=args.force,
                            flexible=args.flexible, flex_params=args.flex_params, trajectory=args.trajectory,
@@ -395,9 +414,7 @@ def _command_robot(args) -> int:
         print(f"fmu:      {path}")
     print(platforms_line)
     print(f"scenario: {result.scenario}" + ("" if result.scenario_written else " (exists, kept; --force rewrites)"))
-    if not options.flexible:
-        print(f"gains: spectral radius of the sampled slave loop at h = {options.step:g} s: "
-              f"{result.spectral_radius:.6f}")
+    print(result.report(options.step))
     print(f"build time: {result.seconds:.1f} s")
     return 0
 

@@ -580,3 +580,336 @@ def propose_pid_gains(M0: np.ndarray, omega: float = 30.0) -> dict[str, tuple[fl
     diag = np.diag(np.asarray(M0, dtype=float))
     return {"Kp": tuple(float(x) for x in 2 * diag * omega ** 2), "Kd": tuple(float(x) for x in 2.5 * diag * omega),
             "Ki": tuple(float(x) for x in 0.5 * diag * omega ** 3)}
+
+
+# ---------------------------------------------------------------- gains for any arm (issue 25)
+#
+# Designed on the robot's linearization at several configurations along the master's trajectory (full M(q) and
+# dg/dq, the URDF viscous friction Bv in the plant, the sampled loops at their real periods), per joint:
+#   slave (2), (4), (6): Kp = m w^2, Kd = 2 m w, observers Lp1 = 2 w_o, Lp2 = w_o^2, w_o = min(OBSERVER_RATIO w, OBSERVER_STEP / h);
+#   master PID:          Kp = 2 m w^2, Kd = 2.5 m w, Ki = 0.5 m w^3 (poles -w, -w, -w/2 of m s^3 + Kd s^2 + ...);
+# m = the largest M_jj along the trajectory, w from the bandwidth floor, raised to the minimum stiffness that holds
+# the joint's Coulomb friction Bf1 to FRICTION_SHARE of the target (Kp >= Bf1 / (share target A_j)), then raised
+# per joint until the predicted ultimate |e_j| <= target A_j, as long as both sampled loops keep the step margin
+# (still stable at STEP_MARGIN x their period). The predicted ultimate |e| of the slave (linear, superposition):
+#   sum_k |H(e^{i k w h}) a_k|_j  (master harmonics a_k sin(k w t), H: q_m -> e of the sampled loop)
+#   + sum_l ||h_jl||_1 Bf1_l      (Coulomb friction as a bounded torque disturbance, h: impulse response d -> e)
+# maximized over the configurations.
+
+TARGET = 0.03             # predicted ultimate |e_j| <= 3 % of the joint's amplitude
+FRICTION_SHARE = 0.5      # share of that budget the Coulomb friction may take
+STEP_MARGIN = 1.5         # the sampled loops stay stable at 1.5 x their period
+OBSERVER_RATIO = 2.0
+OBSERVER_STEP = 0.25      # observer bandwidth w_o <= 0.25 / h (sampled measurements; the controller's own RK4)
+SLAVE_OMEGA = 20.0        # bandwidth floor [rad/s] of the slave controller
+MASTER_OMEGA = 30.0       # and of the master's PID
+RAISE = 1.3               # bandwidth factor per design iteration
+
+
+def _controller_io_matrices(M0: np.ndarray, g: RigidGains):
+    """The controller of _controller_matrices with its two inputs apart: c' = Ac c + Be e + Bq q_s,
+    tau = Cc c + De e + Dq q_s (e = q_s - q_m)."""
+    n = g.n
+    Minv = np.linalg.inv(M0)
+    Kp, Kd, L1, L2 = (np.diag(v) for v in (g.Kp, g.Kd, g.Lp1, g.Lp2))
+    Z = np.zeros((n, n))
+    Ac, _, Cc, _ = _controller_matrices(M0, g)
+    Be = np.vstack([L1, L2, Z, -Minv @ Kp])
+    Bq = np.vstack([Z, Z, L1, L2])
+    De = -2 * Kp - M0 @ L2
+    Dq = M0 @ L2
+    return Ac, Be, Bq, Cc, De, Dq
+
+
+def rigid_io_map(M0: np.ndarray, g: RigidGains, h: float, plant_substeps: int = 1, controller_substeps: int = 1,
+                 G: np.ndarray | None = None, Bv: Sequence[float] | None = None):
+    """The sampled loop with the master's position w = dq_m and a torque disturbance d on the plant as inputs:
+    x+ = F x + Bw w + Bd d, e = Ce x - w (x = [dq_s, dq_s', e_hat, ed_hat, qs_hat, qsd_hat], inputs held over h).
+    Bv: viscous friction of the plant (not in the controller's model)."""
+    M0 = np.asarray(M0, dtype=float)
+    n = g.n
+    G = np.zeros((n, n)) if G is None else np.asarray(G, dtype=float)
+    Ac, Be, Bq, Cc, De, Dq = _controller_io_matrices(M0, g)
+    Ap, Bp = _plant_matrices(M0, G)
+    if Bv is not None:
+        Ap[n:, n:] -= np.linalg.inv(M0) @ np.diag(np.asarray(Bv, dtype=float))
+    S = np.hstack([np.eye(n), np.zeros((n, n))])
+    Phi_p, Gamma_p = rk4_hold_matrices(Ap, Bp, h, plant_substeps)
+    Phi_c, Gamma_c = rk4_hold_matrices(Ac, np.hstack([Be, Bq]), h, controller_substeps)
+    Ge, Gq = Gamma_c[:, :n], Gamma_c[:, n:]
+    F = np.block([[Phi_p + Gamma_p @ (De + Dq + G) @ S, Gamma_p @ Cc], [(Ge + Gq) @ S, Phi_c]])
+    Bw = np.vstack([-Gamma_p @ De, -Ge])
+    Bd = np.vstack([Gamma_p, np.zeros((4 * n, n))])
+    Ce = np.hstack([np.eye(n), np.zeros((n, 5 * n))])
+    return F, Bw, Bd, Ce
+
+
+def _spectral_radius(F: np.ndarray) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(F))))
+
+
+def impulse_l1(F: np.ndarray, B: np.ndarray, C: np.ndarray, tolerance: float = 1e-6, limit: int = 200000) -> np.ndarray:
+    """sum_k |C F^k B| elementwise (the l1 norm of the impulse response of x+ = F x + B u, y = C x): the largest
+    |y_i| a disturbance |u_l| <= 1 can cause."""
+    X = B.copy()
+    total = np.zeros((C.shape[0], B.shape[1]))
+    first = None
+    for k in range(limit):
+        Y = np.abs(C @ X)
+        total += Y
+        size = float(np.max(np.abs(X)))
+        first = first or size or 1.0
+        if k > 10 and size <= tolerance * first:
+            break
+        X = F @ X
+    return total
+
+
+def harmonic_response(F, Bw, Ce, h: float, omega: float, harmonics: Sequence[Sequence[float]]) -> np.ndarray:
+    """sum_k |e_j| of the sampled loop driven by w = a_k sin(k omega t) (k = 1, 2, ...; a_k per joint)."""
+    out = np.zeros(Ce.shape[0])
+    eye = np.eye(len(F))
+    for k, a in enumerate(harmonics, start=1):
+        a = np.asarray(a, dtype=float)
+        if not np.any(a):
+            continue
+        z = np.exp(1j * k * omega * h)
+        out += np.abs(Ce @ np.linalg.solve(z * eye - F, Bw @ a) - a)
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class RigidPrediction:
+    ultimate: np.ndarray            # predicted ultimate |e| per joint (max over the configurations)
+    harmonic: np.ndarray            # of which the master's motion
+    friction: np.ndarray            # and the Coulomb friction
+    spectral_radius: float          # largest over the configurations, at h
+    stable_step: float              # smallest over the configurations: the first step where the radius reaches 1
+
+
+def largest_stable(radius, h: float, upper: float = 64.0) -> float:
+    """The smallest step s >= h of radius(s) >= 1 (bisection to 1 %), upper x h when none below; 0 if unstable at h."""
+    if radius(h) >= 1.0:
+        return 0.0
+    lo, hi = h, h
+    while radius(hi) < 1.0:
+        lo, hi = hi, 2 * hi
+        if hi > upper * h:
+            return upper * h
+    while hi - lo > 0.01 * lo:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if radius(mid) < 1.0 else (lo, mid)
+    return lo
+
+
+def predict_rigid(models: Sequence[tuple[np.ndarray, np.ndarray]], g: RigidGains, h: float, omega: float,
+                  harmonics: Sequence[Sequence[float]], Bv=None, Bf1=None, plant_substeps: int = 1,
+                  controller_substeps: int = 1, margin: bool = True) -> RigidPrediction:
+    """The slave loop's predicted ultimate |e| per joint and its sampled stability over the configurations
+    (M0, G) of `models`."""
+    n = g.n
+    Bf1 = np.zeros(n) if Bf1 is None else np.asarray(Bf1, dtype=float)
+    harm, fric = np.zeros(n), np.zeros(n)
+    rho, step = 0.0, math.inf
+    for M0, G in models:
+        F, Bw, Bd, Ce = rigid_io_map(M0, g, h, plant_substeps, controller_substeps, G, Bv)
+        r = _spectral_radius(F)
+        rho = max(rho, r)
+        if r >= 1.0:
+            return RigidPrediction(np.full(n, math.inf), np.full(n, math.inf), np.full(n, math.inf), r, 0.0)
+        harm = np.maximum(harm, harmonic_response(F, Bw, Ce, h, omega, harmonics))
+        if np.any(Bf1):
+            fric = np.maximum(fric, impulse_l1(F, Bd, Ce) @ Bf1)
+        if margin:
+            def radius(s, M0=M0, G=G):
+                return _spectral_radius(rigid_io_map(M0, g, s, max(1, math.ceil(plant_substeps * s / h - 1e-9)),
+                                                     max(1, math.ceil(controller_substeps * s / h - 1e-9)), G, Bv)[0])
+            step = min(step, largest_stable(radius, h))
+    return RigidPrediction(harm + fric, harm, fric, rho, step)
+
+
+def pid_sampled_map(M0: np.ndarray, Kp, Kd, Ki, T: float, plant_substeps: int = 1, G=None, Bv=None) -> np.ndarray:
+    """The master's sampled PID loop about a held q_d: x = [dq, dq', I], tau = -Kp dq - Kd dq' + Ki I held over T,
+    I+ = I - T dq (src_c/rigid/pid.c), plant M0 dq'' = tau - G dq - Bv dq' by RK4."""
+    M0 = np.asarray(M0, dtype=float)
+    n = len(M0)
+    G = np.zeros((n, n)) if G is None else np.asarray(G, dtype=float)
+    Ap, Bp = _plant_matrices(M0, G)
+    if Bv is not None:
+        Ap[n:, n:] -= np.linalg.inv(M0) @ np.diag(np.asarray(Bv, dtype=float))
+    Phi, Gamma = rk4_hold_matrices(Ap, Bp, T, plant_substeps)
+    K = np.hstack([np.diag(Kp), np.diag(Kd)])
+    S = np.hstack([np.eye(n), np.zeros((n, n))])
+    return np.block([[Phi - Gamma @ K, Gamma @ np.diag(Ki)], [-T * S, np.eye(n)]])
+
+
+def pid_stable_step(models, Kp, Kd, Ki, T: float, plant_substeps: int = 1, Bv=None) -> tuple[float, float]:
+    """(largest spectral radius at T, smallest first unstable period) of the master's sampled PID loop."""
+    rho, step = 0.0, math.inf
+    for M0, G in models:
+        rho = max(rho, _spectral_radius(pid_sampled_map(M0, Kp, Kd, Ki, T, plant_substeps, G, Bv)))
+        step = min(step, largest_stable(lambda s, M0=M0, G=G: _spectral_radius(pid_sampled_map(
+            M0, Kp, Kd, Ki, s, max(1, math.ceil(plant_substeps * s / T - 1e-9)), G, Bv)), T))
+    return rho, step
+
+
+def rk4_substeps(models, Bv, h: float, limit: float = 1.0) -> int:
+    """RK4 steps per internal step h so that the plant's own fastest mode (M^-1 Bv, M^-1 dg/dq) has |lambda| dt <=
+    limit (RK4 is stable to 2.78; a stiff viscous wrist of 1e-4 kg m^2 and 2 N m s/rad has 2e4 1/s)."""
+    fastest = 0.0
+    for M0, G in models:
+        n = len(M0)
+        Ap, _ = _plant_matrices(M0, G)
+        Ap[n:, n:] -= np.linalg.inv(M0) @ np.diag(np.asarray(Bv, dtype=float))
+        fastest = max(fastest, float(np.max(np.abs(np.linalg.eigvals(Ap)))))
+    return max(1, math.ceil(fastest * h / limit))
+
+
+@dataclasses.dataclass(frozen=True)
+class ArmDesign:
+    slave: RigidGains
+    pid: dict[str, tuple[float, ...]]
+    prediction: RigidPrediction
+    amplitude: np.ndarray
+    target: float
+    pid_radius: float
+    pid_stable_step: float
+    plant_substeps: int
+    master_substeps: int
+    warnings: tuple[str, ...]
+
+
+def _slave_gains(m: np.ndarray, w: np.ndarray, h: float) -> RigidGains:
+    wo = np.minimum(OBSERVER_RATIO * w, OBSERVER_STEP / h)
+    return RigidGains(tuple(float(x) for x in m * w ** 2), tuple(float(x) for x in 2 * m * w),
+                      tuple(float(x) for x in 2 * wo), tuple(float(x) for x in wo ** 2))
+
+
+def _pid_gains(m: np.ndarray, w: np.ndarray) -> dict[str, tuple[float, ...]]:
+    return {"Kp": tuple(float(x) for x in 2 * m * w ** 2), "Kd": tuple(float(x) for x in 2.5 * m * w),
+            "Ki": tuple(float(x) for x in 0.5 * m * w ** 3)}
+
+
+def design_arm_gains(slave_models, master_models, h: float, servo_period: float, omega: float,
+                     harmonics: Sequence[Sequence[float]], amplitude: Sequence[float], Bv, Bf1,
+                     names: Sequence[str] | None = None, target: float = TARGET,
+                     plant_substeps: int = 1, master_substeps: int = 1) -> ArmDesign:
+    """Slave and master gains of a generated robot (see the text above); models: (M0, G) at configurations along
+    the trajectory. The best gains found are returned with warnings naming the joints that miss the target."""
+    amplitude = np.asarray(amplitude, dtype=float)
+    Bv, Bf1 = np.asarray(Bv, dtype=float), np.asarray(Bf1, dtype=float)
+    n = len(amplitude)
+    names = list(names or [str(i + 1) for i in range(n)])
+    goal = target * amplitude
+    # slave
+    m = np.max([np.diag(M0) for M0, _ in slave_models], axis=0)
+    w = np.full(n, SLAVE_OMEGA)
+    friction_w = np.sqrt(Bf1 / np.maximum(FRICTION_SHARE * goal, 1e-12) / m)
+    w = np.maximum(w, friction_w)
+    best, capped, single = None, np.zeros(n, dtype=bool), False
+    for _ in range(60):
+        g = _slave_gains(m, w, h)
+        p = predict_rigid(slave_models, g, h, omega, harmonics, Bv, Bf1, plant_substeps, 1, margin=False)
+        stable = p.spectral_radius < 1.0 and all(
+            _spectral_radius(rigid_io_map(M0, g, STEP_MARGIN * h, plant_substeps, 1, G, Bv)[0]) < 1.0
+            for M0, G in slave_models)
+        if not stable:
+            if best is None:       # even the floor is unstable: lower every bandwidth
+                w = w / RAISE
+                continue
+            if single:             # raising the worst joint alone fails: it stays where it was
+                capped[worst] = True
+            single = True
+            w = best[1].copy()
+            p = best[2]
+        else:
+            best = (g, w.copy(), p)
+        miss = (p.ultimate > goal) & ~capped
+        if not np.any(miss):
+            break
+        if single:
+            worst = int(np.argmax(np.where(miss, p.ultimate / goal, 0.0)))
+            w[worst] *= RAISE
+        else:
+            w = np.where(miss, w * RAISE, w)
+    if best is None:
+        raise ValueError("no stable slave gains found (the mass matrix may be badly conditioned)")
+    g, w, _ = best
+    p = predict_rigid(slave_models, g, h, omega, harmonics, Bv, Bf1, plant_substeps, 1)
+    warnings = []
+    for i in np.flatnonzero(p.ultimate > goal):
+        reason = ("the Coulomb friction" if p.friction[i] > p.harmonic[i] else "the master's motion")
+        warnings.append(f"joint '{names[i]}': predicted ultimate |e| {p.ultimate[i]:.3g} above {target:.0%} of its "
+                        f"amplitude {amplitude[i]:.3g} (mostly {reason}); a higher bandwidth would make the sampled "
+                        f"loop at h = {h:g} s lose its stability margin (x{STEP_MARGIN:g} of the step)")
+    # master PID
+    mm = np.max([np.diag(M0) for M0, _ in master_models], axis=0)
+    wm = np.maximum(np.full(n, MASTER_OMEGA), np.sqrt(Bf1 / np.maximum(FRICTION_SHARE * goal, 1e-12) / (2 * mm)))
+    for _ in range(60):
+        pid = _pid_gains(mm, wm)
+        ok = all(_spectral_radius(pid_sampled_map(M0, pid["Kp"], pid["Kd"], pid["Ki"], STEP_MARGIN * servo_period,
+                                                  master_substeps, G, Bv)) < 1.0 for M0, G in master_models)
+        if ok:
+            break
+        wm = wm / 1.1
+    else:
+        raise ValueError("no stable master PID gains found")
+    rho_m, step_m = pid_stable_step(master_models, pid["Kp"], pid["Kd"], pid["Ki"], servo_period, master_substeps, Bv)
+    return ArmDesign(g, pid, p, amplitude, target, rho_m, step_m, plant_substeps, master_substeps, tuple(warnings))
+
+
+def format_arm_design(d: ArmDesign, names: Sequence[str], h: float, servo_period: float) -> str:
+    lines = [f"gains designed along the trajectory (target: predicted ultimate |e| <= {d.target:.0%} of each joint's "
+             "amplitude):",
+             "  joint                 amplitude   predicted |e|  (motion, friction)      %     Kp slave    Kp master"]
+    for i, name in enumerate(names):
+        p = d.prediction
+        lines.append(f"  {name:<20} {d.amplitude[i]:10.4g} {p.ultimate[i]:14.4g}  ({p.harmonic[i]:.3g}, "
+                     f"{p.friction[i]:.3g}) {100 * p.ultimate[i] / d.amplitude[i]:9.2f} {d.slave.Kp[i]:12.5g} "
+                     f"{d.pid['Kp'][i]:12.5g}")
+    lines.append(f"  slave loop (2), (4), (6) sampled at h = {h:g} s: spectral radius {d.prediction.spectral_radius:.6f}, "
+                 f"stable up to h = {d.prediction.stable_step:.3g} s (margin x{d.prediction.stable_step / h:.2f})")
+    lines.append(f"  master PID sampled at {servo_period:g} s: spectral radius {d.pid_radius:.6f}, stable up to "
+                 f"{d.pid_stable_step:.3g} s (margin x{d.pid_stable_step / servo_period:.2f})")
+    lines += [f"  WARNING: {w}" for w in d.warnings]
+    return "\n".join(lines)
+
+
+FLEX_TARGET = 0.05        # flexible family: predicted ultimate |e_j| <= 5 % of the joint's amplitude
+FLEX_ROOT_STEP = 0.2      # |fastest root of lambda(s) and D(s)| x h <= 0.2 (the sampled controller, RK4)
+
+
+def scale_flex_gains(g: FlexGains, alpha: float) -> FlexGains:
+    """Every root of lambda(s) (39) and of D(s) times alpha: gamma_k x alpha^k, k_j x alpha^(4 - j)."""
+    return FlexGains(k=tuple(k * alpha ** (4 - j) for j, k in enumerate(g.k)),
+                     gamma=tuple(x * alpha ** (k + 1) for k, x in enumerate(g.gamma)))
+
+
+def design_flex_gains(amplitude: Sequence[float], omega: float, h: float, higher: Sequence[Sequence[float]] = (),
+                      names: Sequence[str] | None = None, target: float = FLEX_TARGET,
+                      base: FlexGains | None = None) -> tuple[FlexGains, FlexReport, tuple[str, ...]]:
+    """§7 tuning for a generated robot: the §8 gains with all roots scaled by alpha >= 1 (steps of 5 %) until the
+    predicted ultimate |e_j| (linear map -D/lambda, per joint) is at most target x the joint's amplitude, while the
+    fastest root times h stays <= FLEX_ROOT_STEP. Returns the gains, their report and warnings."""
+    base = base or FlexGains.from_parameters({})
+    amplitude = np.asarray(amplitude, dtype=float)
+    n = len(amplitude)
+    names = list(names or [str(i + 1) for i in range(n)])
+    peak = np.array([max(abs(a) + sum(abs(x) for x in more), 1e-12)
+                     for a, more in zip(amplitude, list(higher) or [()] * n)])
+
+    def fastest(g: FlexGains) -> float:
+        return max(float(np.max(np.abs(np.roots(flex_lambda(g))))),
+                   float(np.max(np.abs(np.roots(flex_observer_polynomial(g))))))
+    alpha, g = 1.0, base
+    report = flex_report(g, amplitude, omega, n, higher)
+    while report.hurwitz and np.any(np.asarray(report.ultimate_amplitudes) > target * peak):
+        trial = scale_flex_gains(base, alpha * 1.05)
+        if fastest(trial) * h > FLEX_ROOT_STEP:
+            break
+        alpha, g = alpha * 1.05, trial
+        report = flex_report(g, amplitude, omega, n, higher)
+    warnings = tuple(f"joint '{names[i]}': predicted ultimate |e| {u:.3g} above {target:.0%} of its amplitude "
+                     f"{peak[i]:.3g}: faster gains would put the roots of lambda(s) past {FLEX_ROOT_STEP:g} / h"
+                     for i, u in enumerate(report.ultimate_amplitudes) if u is not None and u > target * peak[i])
+    return g, report, warnings

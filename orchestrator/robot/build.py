@@ -1,8 +1,10 @@
 """`orchestrator robot build ROBOT.urdf --name Panda`: a URDF -> the three FMUs (master robot, slave plant, slave
 controller, rigid: (2), (4), (6), (8)) and a scenario skeleton.
 
-Gains: the master PID from propose_pid_gains at the master's start, the slave controller's from
-propose_rigid_gains (stable sampled linearized loop at the chosen step, orchestrator.tuning). The slave is a copy
+Trajectory: orchestrator.robot.posture.design_trajectory (the whole period within a share of the effort limits, inside
+the position and velocity limits). Gains: orchestrator.tuning.design_arm_gains (rigid: master PID and slave
+controller on the linearization along the trajectory, to a predicted ultimate error) or design_flex_gains (§7,
+--flexible). The slave is a copy
 of the master with every link mass and inertia scaled by slave_mass_scale (default 1.15), the controller's own
 model = the slave's true parameters. Nothing is written when the URDF is rejected."""
 from __future__ import annotations
@@ -21,10 +23,12 @@ import numpy as np
 
 from ..errors import RobotError
 from ..stepsize import largest_stable_step
-from ..tuning import plant_rk4_steps, propose_pid_gains, propose_rigid_gains, rigid_report
+from ..tuning import (ArmDesign, FlexReport, design_arm_gains, design_flex_gains, format_arm_design,
+                      format_flex_report, rk4_substeps)
 from .cartesian import NOT_FLEXIBLE, cartesian_master_table, write_cartesian_master
 from .chainlib import ChainModel
-from .flex import FLEX_BINDING, flex_role_table, load_flex_params
+from .flex import FLEX_BINDING, flex_default_trajectory, flex_role_table, load_flex_params
+from .posture import FRACTION, TorqueUse, amplitudes, design_trajectory, samples
 from .tables import ROLES, chain_values, default_trajectory, readme, write_role, write_tables
 from .urdf import Chain, load_chain
 
@@ -62,6 +66,8 @@ class BuildOptions:
     platforms: tuple[tuple[str, str], ...] = ()   # (FMI 3 platform tuple, C compiler); () = x86_64-linux with cc
                                                   # (the CLI passes installed_platforms() unless --platform/--host-only)
     fmi3_scalar: bool = False             # also the scalar FMI 3 build into <dist>/fmi3-scalar (fmubuild --fmi3-scalar)
+    traj: dict | None = None              # the user's traj_offset, traj_a1..a3 (lists), traj_omega (kept, checked)
+    torque_fraction: float = FRACTION     # share of each effort limit the trajectory may need
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,6 +78,27 @@ class BuildResult:
     scenario_written: bool
     seconds: float
     spectral_radius: float
+    torque_use: TorqueUse | None = None
+    design: ArmDesign | None = None       # rigid: the gains' predicted errors and margins
+    flex_report: FlexReport | None = None
+    warnings: tuple[str, ...] = ()
+
+    def report(self, step: float) -> str:
+        """The lines `robot build` prints about the trajectory and the gains."""
+        lines = []
+        if self.torque_use is not None:
+            i = self.torque_use.worst
+            j = self.chain.joints[i]
+            lines.append(f"trajectory: worst torque use {100 * self.torque_use.use[i]:.1f} % of the effort limit at "
+                         f"joint '{j.name}' ({self.torque_use.needed[i]:.4g} of {j.effort or 0:g}, "
+                         f"{self.torque_use.robot[i]})")
+        names = [j.name for j in self.chain.joints]
+        if self.design is not None:
+            lines.append(format_arm_design(self.design, names, step, SERVO_PERIOD))
+        if self.flex_report is not None:
+            lines.append(format_flex_report(self.flex_report))
+            lines += [f"  WARNING: {w}" for w in self.warnings]
+        return "\n".join(lines)
 
 
 def _slave_start(chain: Chain, q0: list[float]) -> list[float]:
@@ -84,29 +111,37 @@ def _slave_start(chain: Chain, q0: list[float]) -> list[float]:
     return out
 
 
-def _gains(chain: Chain, options: BuildOptions, q0_master: list[float], q0_slave: list[float]):
-    master = ChainModel(chain_values(chain), -chain.gravity[2])
-    slave = ChainModel(chain_values(chain, options.slave_mass_scale), -chain.gravity[2])
-    pid = propose_pid_gains(master.mass_matrix(q0_master))
-    rigid, report = propose_rigid_gains(slave.mass_matrix(q0_slave), options.step, slave.gravity_jacobian(q0_slave))
-    gains = {"MasterRobot": {k: list(v) for k, v in pid.items()},
-             "SlaveController": {k: list(getattr(rigid, k)) for k in ("Kp", "Kd", "Lp1", "Lp2")}}
-    return gains, report.spectral_radius, _stable_step_max(rigid, slave, q0_slave, options.step)
+SERVO_PERIOD = 5e-4     # the master's servo_period and the plants' max_step (fmubuild's defaults)
+CONFIGURATIONS = 6      # points of one period where the loops are linearized
 
 
-def _stable_step_max(gains, slave, q0: list[float], step: float) -> float:
-    """The largest communication step of the proposed gains: the first crossing of spectral radius 1 of tune's
-    sampled linearized loop (the plant at its internal max_step of 0.5 ms), rounded down to 0.1 ms."""
-    M0, G = slave.mass_matrix(q0), slave.gravity_jacobian(q0)
-
-    def radius(h: float) -> float:
-        return rigid_report(M0, gains, h, q0, "proposed", plant_rk4_steps({"max_step": 5e-4}, h), 1, G).spectral_radius
-    return math.floor(largest_stable_step(radius, step) * 1e4) / 1e4
+def _models(chain: Chain, options: BuildOptions) -> dict[str, ChainModel]:
+    return {"master": ChainModel(chain_values(chain), -chain.gravity[2]),
+            "slave": ChainModel(chain_values(chain, options.slave_mass_scale), -chain.gravity[2])}
 
 
-def _flex_tables(chain: Chain, options: BuildOptions, q0_master: list[float], q0_slave: list[float]):
+def _design(chain: Chain, options: BuildOptions, models: dict[str, ChainModel], traj: dict):
+    """Slave and master gains designed along the trajectory (orchestrator.tuning.design_arm_gains), and the RK4 steps
+    per internal step (n_substeps) of the master and the slave plant that keep their own fastest mode resolved."""
+    _, q, _, _ = samples(traj, CONFIGURATIONS)
+    lin = {k: [(m.mass_matrix(x), m.gravity_jacobian(x)) for x in q] for k, m in models.items()}
+    bv = [j.damping for j in chain.joints]
+    plant = rk4_substeps(lin["slave"], bv, SERVO_PERIOD)
+    master = rk4_substeps(lin["master"], bv, SERVO_PERIOD)
+    design = design_arm_gains(lin["slave"], lin["master"], options.step, SERVO_PERIOD, float(traj["traj_omega"]),
+                              [traj[k] for k in ("traj_a1", "traj_a2", "traj_a3")], amplitudes(traj), bv,
+                              [j.friction for j in chain.joints], [j.name for j in chain.joints],
+                              plant_substeps=math.ceil(options.step / SERVO_PERIOD - 1e-9) * plant,
+                              master_substeps=master)
+    gains = {"MasterRobot": {k: list(v) for k, v in design.pid.items()},
+             "SlaveController": {k: list(getattr(design.slave, k)) for k in ("Kp", "Kd", "Lp1", "Lp2")}}
+    return design, gains, {"MasterRobot": {"n_substeps": master}, "SlavePlant": {"n_substeps": plant}}
+
+
+def _flex_tables(chain: Chain, options: BuildOptions, q0_master: list[float], q0_slave: list[float], traj: dict):
     """The flexible family's tables: rotors start where the springs hold the links at rest,
-    theta(0) = q(0) + K^-1 g(q(0)) (master with its masses, slave with its own), observers at the slave's start."""
+    theta(0) = q(0) + K^-1 g(q(0)) (master with its masses, slave with its own), observers at the slave's start;
+    the slave controller's gains from design_flex_gains (§7) for the master's single harmonic."""
     flex = load_flex_params(chain, options.flex_params)
     source = str(options.flex_params) if options.flex_params else (
         "the URDF's <dynamics K> with the TOML next to it" if Path(chain.file).with_suffix(".flex.toml").is_file()
@@ -120,10 +155,15 @@ def _flex_tables(chain: Chain, options: BuildOptions, q0_master: list[float], q0
               "SlavePlant": {"q0": q0_slave, "theta0": theta_slave},
               "SlaveController": {"q_hat0": q0_slave, "theta_hat0": theta_slave,
                                   "tau_max": [j.effort or 0.0 for j in chain.joints]}}   # URDF <limit effort>
+    ftraj = flex_default_trajectory(chain, traj)
+    gains, report, warnings = design_flex_gains(amplitudes(ftraj), float(ftraj["traj_omega"]), options.step,
+                                                names=[j.name for j in chain.joints])
+    scalars = {"SlaveController": {**{f"k{i}": k for i, k in enumerate(gains.k)},
+                                   **{f"gamma{i + 1}": x for i, x in enumerate(gains.gamma)}}}
     folders = {}
     for role in ROLES:
         table = flex_role_table(chain, options.name, role, flex, starts[role], options.step,
-                                options.slave_mass_scale)
+                                options.slave_mass_scale, ftraj, scalars.get(role))
         text = (readme(chain, role, flexible=True) +
                 f"Flexible joints (1)-(3): K = {flex['K']}, J = {flex['J']}, B = {flex['B']} (from {source}).\n")
         folders[role] = write_role(options.tables / options.name, f"{options.name}{role}", table, FLEX_BINDING[role],
@@ -249,18 +289,27 @@ def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
     if options.trajectory == "cartesian" and options.flexible:
         raise RobotError(str(urdf), NOT_FLEXIBLE)
     chain = load_chain(Path(urdf), options.joints, options.tip)      # every rejection happens before writing
-    traj = default_trajectory(chain)
+    if not 0 < options.torque_fraction <= 1:
+        raise RobotError(str(urdf), f"--torque-fraction {options.torque_fraction}: must be in (0, 1]")
+    models = _models(chain, options)
+    if options.trajectory == "cartesian":     # the tip path holds the nominal posture (orchestrator.robot.cartesian)
+        traj, use = default_trajectory(chain), None
+    else:
+        traj, use = design_trajectory(chain, models, options.traj, options.torque_fraction, str(urdf))
     q0_master = list(traj["traj_offset"])
     q0_slave = _slave_start(chain, q0_master)
+    design, flex_report, warnings = None, None, ()
     if options.flexible:
-        folders, flex_source = _flex_tables(chain, options, q0_master, q0_slave)
+        folders, flex_source, flex_report, warnings = _flex_tables(chain, options, q0_master, q0_slave, traj)
         rho = float("nan")
     else:
-        gains, rho, stable_step = _gains(chain, options, q0_master, q0_slave)
+        design, gains, scalars = _design(chain, options, models, traj)
+        rho, warnings = design.prediction.spectral_radius, design.warnings
+        stable_step = math.floor(design.prediction.stable_step * 1e4) / 1e4
         if options.trajectory == "cartesian":   # checked before anything is written
             cartesian_master_table(chain, options.name, gains["MasterRobot"], q0_master, options.step)
         folders = write_tables(chain, options.name, options.tables / options.name, gains, q0_master, q0_slave,
-                               options.step, options.slave_mass_scale, stable_step)
+                               options.step, options.slave_mass_scale, stable_step, traj, scalars)
         if options.trajectory == "cartesian":
             folders["MasterRobot"] = write_cartesian_master(chain, options.name, options.tables / options.name,
                                                             gains["MasterRobot"], q0_master, options.step)
@@ -290,4 +339,5 @@ def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
                                                options.slave_mass_scale, flex_source, fmus) if options.flexible else
                             scenario_text(chain, options.name, options.fmi[0], options.step,
                                           options.slave_mass_scale, options.trajectory, fmus))
-    return BuildResult(chain, tuple(built), scenario, written, time.perf_counter() - start, rho)
+    return BuildResult(chain, tuple(built), scenario, written, time.perf_counter() - start, rho, use, design,
+                       flex_report, tuple(warnings))

@@ -93,11 +93,11 @@ def load_flex_params(chain: Chain, path: Path | None) -> dict[str, list[float]]:
     return out
 
 
-def flex_default_trajectory(chain: Chain) -> dict[str, list | float]:
-    """The rigid masters' default (tables.default_trajectory) with one harmonic only (a2 = a3 = 0): the paper's
+def flex_default_trajectory(chain: Chain, traj: dict | None = None) -> dict[str, list | float]:
+    """The rigid masters' default (tables.default_trajectory, or traj) with one harmonic only (a2 = a3 = 0): the paper's
     §8 master follows a single sine, and the ultimate error of (17)-(24) grows with the fourth derivative of q_d,
     (k w)^4 for harmonic k (§7); a2, a3 stay parameters with the same names as the rigid masters'."""
-    traj = default_trajectory(chain)
+    traj = traj or default_trajectory(chain)
     return {**traj, "traj_a2": [0.0] * chain.n, "traj_a3": [0.0] * chain.n}
 
 
@@ -110,7 +110,7 @@ FLEX_INITIAL_DEPENDENCIES = {"MasterRobot": {
 
 
 def flex_role_table(chain: Chain, name: str, role: str, flex: dict[str, list[float]], starts: dict[str, list],
-                    step: float, mass_scale: float) -> dict:
+                    step: float, mass_scale: float, traj: dict | None = None, scalars: dict | None = None) -> dict:
     variables = []
     raw = tomllib.loads((ROOT / "fmus" / f"Flex1{role}" / "variables.toml").read_text())["variable"]
     for v in raw:
@@ -122,6 +122,8 @@ def flex_role_table(chain: Chain, name: str, role: str, flex: dict[str, list[flo
                 v["start"] = list(starts.get(v["name"], [0.0] * chain.n))
             if "unit" in v:
                 v["unit"] = _joint_units(chain, v["unit"] if isinstance(v["unit"], str) else v["unit"][0])
+        elif v["name"] in (scalars or {}):
+            v["start"] = scalars[v["name"]]
         if v["name"] == "q0":
             v.update(position_bounds(chain))
         variables.append(v)
@@ -134,7 +136,7 @@ def flex_role_table(chain: Chain, name: str, role: str, flex: dict[str, list[flo
                           "start": flex[key], **({"positive": True} if key != "B" else {"min": 0.0}),
                           "description": prefix + text})
     if role == "MasterRobot":
-        variables += master_trajectory_variables(chain, flex_default_trajectory(chain))
+        variables += master_trajectory_variables(chain, flex_default_trajectory(chain, traj))
     declare_initial_dependencies(variables, FLEX1_ROBOT, FLEX_INITIAL_DEPENDENCIES.get(role, {}))
     role_text = {"MasterRobot": "Flexible-joint master under feedback linearization (9)-(12) and tracking (15) of "
                                    "offset + sum a_k sin(k w t)",

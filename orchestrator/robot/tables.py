@@ -13,12 +13,12 @@ import math
 import tomllib
 from pathlib import Path
 
+from .posture import COULOMB_SHAPE, nominal_trajectory
 from .urdf import Chain
 
 ROOT = Path(__file__).resolve().parents[2]
 ROLES = ("MasterRobot", "SlavePlant", "SlaveController")
 ARM2_ROBOT = {"m1", "m2", "l1", "lc1", "lc2", "I1", "I2", "g0", "traj_omega"}
-COULOMB_SHAPE = 50.0        # w1 [s/rad] of (14) for a URDF <dynamics friction>: tanh(50 qd) ~ sign(qd)
 NO_LIMIT = 1.0e6            # q_min/q_max of a continuous joint
 SOURCES = ["rigid/serial_chain.c", "rigid/trajectory.c", "rigid/pid.c", "rigid/slave_controller.c",
            "rigid/sampled.c", "numerics/rk4.c", "sensors/encoder.c"]
@@ -96,19 +96,8 @@ def _joint_units(chain: Chain, unit: str) -> list[str] | str:
 
 
 def default_trajectory(chain: Chain) -> dict[str, list | float]:
-    """offset = middle of the position range (0 when unlimited), a1 = 10 % of the half range (at most 0.2),
-    a2 = a1 / 4, a3 = 0, omega = 2 pi 0.2 rad/s."""
-    offset, a1 = [], []
-    for j in chain.joints:
-        if j.lower is None:
-            offset.append(0.0)
-            a1.append(0.2 if not j.prismatic else 0.05)
-        else:
-            half = 0.5 * (j.upper - j.lower)
-            offset.append(0.5 * (j.lower + j.upper))
-            a1.append(min(0.1 * half, 0.2 if not j.prismatic else 0.05))
-    return {"traj_offset": offset, "traj_a1": a1, "traj_a2": [a / 4 for a in a1], "traj_a3": [0.0] * chain.n,
-            "traj_omega": 2 * math.pi * 0.2}
+    """The nominal trajectory (orchestrator.robot.posture.nominal_trajectory; `robot build` adapts it to the robot)."""
+    return nominal_trajectory(chain)
 
 
 def master_trajectory_variables(chain: Chain, traj: dict[str, list | float]) -> list[dict]:
@@ -181,8 +170,10 @@ def _load_arm2(role: str) -> list[dict]:
 
 
 def role_table(chain: Chain, name: str, role: str, gains: dict[str, list[float]], q0: list[float],
-               step: float, mass_scale: float = 1.0, stable_step_max: float = 0.0) -> dict:
-    """The variable table of one role (dict in the layout of fmus/*/variables.toml)."""
+               step: float, mass_scale: float = 1.0, stable_step_max: float = 0.0, traj: dict | None = None,
+               scalars: dict | None = None) -> dict:
+    """The variable table of one role (dict in the layout of fmus/*/variables.toml); traj: the master's trajectory
+    (default: the nominal one), scalars: start values of scalar parameters (n_substeps)."""
     variables = []
     for raw in _load_arm2(role):
         if raw["name"] in ARM2_ROBOT:
@@ -193,13 +184,15 @@ def role_table(chain: Chain, name: str, role: str, gains: dict[str, list[float]]
                 v["start"] = _vector_start(chain, v["name"], gains, q0, role)
             if "unit" in v:
                 v["unit"] = _joint_units(chain, v["unit"] if isinstance(v["unit"], str) else v["unit"][0])
+        elif v["name"] in (scalars or {}):
+            v["start"] = scalars[v["name"]]
         if v["name"] == "q0":
             v.update(position_bounds(chain))
         variables.append(v)
     variables += _chain_variables(chain, "Controller's model: " if role == "SlaveController" else "",
                                   1.0 if role == "MasterRobot" else mass_scale)
     if role == "MasterRobot":
-        variables += master_trajectory_variables(chain, default_trajectory(chain))
+        variables += master_trajectory_variables(chain, traj or default_trajectory(chain))
     declare_initial_dependencies(variables, ARM2_ROBOT, RIGID_INITIAL_DEPENDENCIES.get(role, {}))
     fmu_name = f"{name}{role}"
     role_text = {"MasterRobot": "Master robot under a sampled joint PID tracking offset + sum a_k sin(k w t)",
@@ -310,11 +303,14 @@ def write_role(directory: Path, fmu_name: str, table: dict, binding: tuple[str, 
 
 def write_tables(chain: Chain, name: str, directory: Path, gains: dict[str, dict[str, list[float]]],
                  q0_master: list[float], q0_slave: list[float], step: float,
-                 slave_mass_scale: float = 1.0, stable_step_max: float = 0.0) -> dict[str, Path]:
-    """Writes <directory>/<Name><Role>/{variables.toml, binding.c, binding.h, README.md}; returns the folders."""
+                 slave_mass_scale: float = 1.0, stable_step_max: float = 0.0, traj: dict | None = None,
+                 scalars: dict[str, dict] | None = None) -> dict[str, Path]:
+    """Writes <directory>/<Name><Role>/{variables.toml, binding.c, binding.h, README.md}; returns the folders.
+    scalars: per role, start values of scalar parameters."""
     folders = {}
     for role in ROLES:
         q0 = q0_master if role == "MasterRobot" else q0_slave
-        table = role_table(chain, name, role, gains.get(role, {}), q0, step, slave_mass_scale, stable_step_max)
+        table = role_table(chain, name, role, gains.get(role, {}), q0, step, slave_mass_scale, stable_step_max,
+                           traj, (scalars or {}).get(role))
         folders[role] = write_role(directory, f"{name}{role}", table, BINDING[role], readme(chain, role))
     return folders
