@@ -648,20 +648,24 @@ def _spectral_radius(F: np.ndarray) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(F))))
 
 
-def impulse_l1(F: np.ndarray, B: np.ndarray, C: np.ndarray, tolerance: float = 1e-6, limit: int = 200000) -> np.ndarray:
+def impulse_l1(F: np.ndarray, B: np.ndarray, C: np.ndarray, tolerance: float = 1e-5, limit: int = 200000,
+               chunk: int = 32) -> np.ndarray:
     """sum_k |C F^k B| elementwise (the l1 norm of the impulse response of x+ = F x + B u, y = C x): the largest
-    |y_i| a disturbance |u_l| <= 1 can cause."""
+    |y_i| a disturbance |u_l| <= 1 can cause. In chunks: W = [C; C F; ...; C F^(chunk-1)] times F^(chunk j) B."""
+    p = C.shape[0]
+    rows, power = [C], np.eye(len(F))
+    for _ in range(chunk - 1):
+        power = power @ F
+        rows.append(C @ power)
+    W, step = np.vstack(rows), power @ F
     X = B.copy()
-    total = np.zeros((C.shape[0], B.shape[1]))
-    first = None
-    for k in range(limit):
-        Y = np.abs(C @ X)
-        total += Y
-        size = float(np.max(np.abs(X)))
-        first = first or size or 1.0
-        if k > 10 and size <= tolerance * first:
+    total = np.zeros((p, B.shape[1]))
+    first = float(np.max(np.abs(X))) or 1.0
+    for _ in range(0, limit, chunk):
+        total += np.abs(W @ X).reshape(chunk, p, -1).sum(axis=0)
+        X = step @ X
+        if float(np.max(np.abs(X))) <= tolerance * first:
             break
-        X = F @ X
     return total
 
 

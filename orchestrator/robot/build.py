@@ -158,8 +158,12 @@ def _flex_tables(chain: Chain, options: BuildOptions, q0_master: list[float], q0
     ftraj = flex_default_trajectory(chain, traj)
     gains, report, warnings = design_flex_gains(amplitudes(ftraj), float(ftraj["traj_omega"]), options.step,
                                                 names=[j.name for j in chain.joints])
+    fast = _flex_fastest_mode(chain, options, K, flex, ftraj)
+    internal = max(1, math.ceil(fast * SERVO_PERIOD))         # RK4 |lambda| dt <= 1 (the plants' own modes)
     scalars = {"SlaveController": {**{f"k{i}": k for i, k in enumerate(gains.k)},
-                                   **{f"gamma{i + 1}": x for i, x in enumerate(gains.gamma)}}}
+                                   **{f"gamma{i + 1}": x for i, x in enumerate(gains.gamma)},
+                                   "n_substeps": max(1, math.ceil(fast * options.step))},
+               "MasterRobot": {"n_substeps": internal}, "SlavePlant": {"n_substeps": internal}}
     folders = {}
     for role in ROLES:
         table = flex_role_table(chain, options.name, role, flex, starts[role], options.step,
@@ -168,7 +172,27 @@ def _flex_tables(chain: Chain, options: BuildOptions, q0_master: list[float], q0
                 f"Flexible joints (1)-(3): K = {flex['K']}, J = {flex['J']}, B = {flex['B']} (from {source}).\n")
         folders[role] = write_role(options.tables / options.name, f"{options.name}{role}", table, FLEX_BINDING[role],
                                    text)
-    return folders, source
+    return folders, source, report, warnings
+
+
+def _flex_fastest_mode(chain: Chain, options: BuildOptions, K: np.ndarray, flex: dict, traj: dict) -> float:
+    """Largest |eigenvalue| of the linearized elastic-joint plant (1)-(2) along the trajectory, master and slave:
+    x = [q, theta, q', theta'], M q'' = K (theta - q) - G q, J theta'' = K (q - theta) - B theta'. A light link on a
+    stiff spring (a wrist of 1e-4 kg m^2 on 5e3 N m/rad: 7e3 1/s) needs RK4 substeps."""
+    n = chain.n
+    Kd, J, B = np.diag(K), np.diag(flex["J"]), np.diag(flex["B"])
+    Jinv = np.linalg.inv(J)
+    Z, I = np.zeros((n, n)), np.eye(n)
+    fastest = 0.0
+    _, q, _, _ = samples(traj, CONFIGURATIONS)
+    for model in _models(chain, options).values():
+        for x in q:
+            Minv = np.linalg.inv(model.mass_matrix(x))
+            A = np.block([[Z, Z, I, Z], [Z, Z, Z, I],
+                          [-Minv @ (Kd + model.gravity_jacobian(x)), Minv @ Kd, Z, Z],
+                          [Jinv @ Kd, -Jinv @ Kd, Z, -Jinv @ B]])
+            fastest = max(fastest, float(np.max(np.abs(np.linalg.eigvals(A)))))
+    return fastest
 
 
 def _fmi_headers() -> str:

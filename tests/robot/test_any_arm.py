@@ -1,0 +1,208 @@
+"""Issue 25: any arm coordinates out of the box. Four serial arms of example-robot-data besides Panda and UR5 (Unitree
+Z1 and SO-101 with their grippers locked, Kinova Jaco j2s6s200, UR3) and seeded random chains (n = 2...7, link masses
+over two orders of magnitude, friction from none to large, different effort limits), built with default options:
+the trajectory fits its share of the effort limits, the master is stable, the slave's ultimate max |e| (last period,
+5 s, of a 10 s run) is at most 10 % of every joint's amplitude, the torques stay inside the limits, doubling the
+slave's Kp lowers the worst joint's error; the same for --flexible (K, J, B from a TOML). Each robot is built once
+(FMI 2, host only) into a temporary folder."""
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator.errors import RobotError
+from orchestrator.robot.build import BuildOptions, _design, _models, build_robot
+from orchestrator.robot.chainlib import ChainModel
+from orchestrator.robot.examples import example_urdf
+from orchestrator.robot.posture import amplitudes, design_trajectory, samples
+from orchestrator.robot.tables import chain_values
+from orchestrator.robot.urdf import load_chain
+from tests.robot import urdfs
+
+ROBOTS = Path(example_urdf("panda")).parents[2]
+ARMS = {"Z1": ("z1_description/urdf/z1.urdf", {"tip": "link06"}),
+        "So101": ("so_arm_description/urdf/so101.urdf", {"tip": "gripper_link"}),
+        "Jaco": ("kinova_description/robots/kinova.urdf", {}),
+        "Ur3": ("ur_description/urdf/ur3_robot.urdf", {})}
+STOP, PERIOD = 10.0, 5.0
+FLEX = '[default]\nK = 5000.0\nJ = 0.1\nB = 1.0\n'
+
+
+def random_chain(n: int, seed: int) -> list[str]:
+    """A serial chain of n revolute joints: masses 0.1...10 kg (log-uniform), inertias m (0.02...0.15 m)^2,
+    link lengths 0.05...0.4 m, axes z or y with a random tilt, friction 0, 0.05, 0.5 or 2 N m and damping 0...1
+    N m s/rad, each effort limit 4...10 x the joint's static torque bound sum_{k >= i} m_k g r_ik."""
+    rng = np.random.default_rng(seed)
+    masses = 10 ** rng.uniform(-1, 1, n)
+    lengths = rng.uniform(0.05, 0.4, n)
+    parts = [urdfs.link("base", None)]
+    for i in range(n):
+        r = rng.uniform(0.02, 0.15)
+        m = masses[i]
+        parts.append(urdfs.link(f"l{i + 1}", float(m), inertia=f'ixx="{m * r * r:.6g}" ixy="0" ixz="0" '
+                                f'iyy="{m * r * r * 0.8:.6g}" iyz="0" izz="{m * r * r * 0.6:.6g}"',
+                                origin=f'<origin xyz="{0.5 * lengths[i]:.4g} 0 0" rpy="0 0 0"/>'))
+    for i in range(n):
+        reach = sum(masses[k] * 9.81 * sum(lengths[i:k + 1]) for k in range(i, n))
+        effort = max(1.0, reach * rng.uniform(4, 10))
+        friction = [0.0, 0.05, 0.5, 2.0][rng.integers(4)] * min(1.0, effort / 20)
+        damping = [0.0, 0.1, 1.0][rng.integers(3)]
+        axis = "0 0 1" if i % 2 == 0 else "0 1 0"
+        xyz = "0 0 0.1" if i == 0 else f"{lengths[i - 1]:.4g} 0 0"
+        parts.append(f'<joint name="j{i + 1}" type="revolute"><parent link="{"base" if i == 0 else f"l{i}"}"/>'
+                     f'<child link="l{i + 1}"/><origin xyz="{xyz}" rpy="{rng.uniform(-0.3, 0.3):.3f} 0 0"/>'
+                     f'<axis xyz="{axis}"/><limit lower="-2.5" upper="2.5" effort="{effort:.4g}" velocity="3"/>'
+                     f'<dynamics damping="{damping}" friction="{friction:.4g}"/></joint>')
+    return parts
+
+
+def _build(tmp: Path, name: str, urdf: Path, flexible: bool = False, **kw):
+    flex = None
+    if flexible:
+        flex = tmp / f"{name}.flex.toml"
+        flex.write_text(FLEX)
+    options = BuildOptions(name=name, fmi=(2,), dist=tmp / "dist", tables=tmp / "tables",
+                           scenario=tmp / f"{name}.toml", force=True, flexible=flexible, flex_params=flex, **kw)
+    return build_robot(urdf, options)
+
+
+def _run(scenario: Path, out: Path, overrides=()):
+    from orchestrator.execution import run_scenario
+    from orchestrator.scenario import load_scenario
+    sc = load_scenario(scenario)
+    sc.write_csv = sc.write_plots = False
+    sc.stop_time = STOP
+    result, memory, _ = run_scenario(sc, out, list(overrides))
+    assert result.completed, result.error
+    return memory
+
+
+def _measure(memory, n: int, effort) -> dict:
+    """Per joint over the last period: max |e|, amplitude of q_ref, max |tau| of the controller and the master,
+    max |q_ref - q| of the master."""
+    t = memory.time
+    last = t >= STOP - PERIOD
+    out = {k: [] for k in ("e", "amplitude", "tau", "master_tau", "master_error")}
+    for i in range(1, n + 1):
+        e = np.asarray(memory[f"controller.e[{i}]"])
+        assert np.all(np.isfinite(e)), i
+        ref = np.asarray(memory[f"master.q_ref[{i}]"])
+        out["e"].append(float(np.max(np.abs(e[last]))))
+        out["amplitude"].append(float(np.max(np.abs(ref - ref[0]))))
+        out["tau"].append(float(np.max(np.abs(np.asarray(memory[f"controller.tau[{i}]"])[last]))))
+        out["master_tau"].append(float(np.max(np.abs(np.asarray(memory[f"master.tau[{i}]"])[last]))))
+        out["master_error"].append(float(np.max(np.abs(ref - np.asarray(memory[f"master.q[{i}]"]))[last])))
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def _slave_kp(tmp: Path, name: str) -> list[float]:
+    table = tomllib.loads((tmp / "tables" / name / f"{name}SlaveController" / "variables.toml").read_text())
+    return next(v["start"] for v in table["variable"] if v["name"] == "Kp")
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory):
+    return tmp_path_factory.mktemp("any_arm")
+
+
+def _check_loop(workdir: Path, name: str, result, double: bool = True, share: float = 0.10) -> dict:
+    n = result.chain.n
+    effort = np.array([j.effort for j in result.chain.joints])
+    base = _measure(_run(result.scenario, workdir / f"out_{name}"), n, effort)
+    ratio = base["e"] / base["amplitude"]
+    print(f"{name}: ultimate max|e| / amplitude [%]:", [f"{100 * r:.2f}" for r in ratio])
+    if result.design is not None:
+        print(f"{name}: predicted ultimate |e| [rad]:", [f"{x:.3g}" for x in result.design.prediction.ultimate],
+              "measured:", [f"{x:.3g}" for x in base["e"]])
+    assert np.all(ratio <= share), ratio
+    assert np.all(base["tau"] < effort) and np.all(base["master_tau"] < effort), (base["tau"], base["master_tau"])
+    assert np.all(base["master_error"] < base["amplitude"]), base["master_error"]     # the master tracks q_d
+    if double:
+        kp = _slave_kp(workdir, name)
+        high = _measure(_run(result.scenario, workdir / f"out_{name}_2kp",
+                             [f"controller.Kp[{i + 1}]={2 * k!r}" for i, k in enumerate(kp)]), n, effort)
+        worst = int(np.argmax(ratio))
+        print(f"{name}: Kp doubled, worst joint {worst + 1}: {base['e'][worst]:.4g} -> {high['e'][worst]:.4g}")
+        assert high["e"][worst] < base["e"][worst]
+    return base
+
+
+@pytest.mark.parametrize("name", list(ARMS))
+def test_example_arm_coordinates_with_default_options(workdir, name):
+    file, kw = ARMS[name]
+    result = _build(workdir, name, ROBOTS / file, **kw)
+    assert max(result.torque_use.use) <= 0.5
+    assert result.design.prediction.stable_step >= 1.5 * 5e-4 and result.design.pid_stable_step >= 1.5 * 5e-4
+    _check_loop(workdir, name, result)
+
+
+@pytest.mark.parametrize("name", ["Jaco", "Z1"])
+def test_example_arm_flexible_synchronizes(workdir, name):
+    file, kw = ARMS[name]
+    result = _build(workdir, name + "Flex", ROBOTS / file, flexible=True, **kw)
+    assert result.flex_report.hurwitz
+    _check_loop(workdir, name + "Flex", result, double=False)
+
+
+@pytest.mark.parametrize("n", range(2, 8))
+def test_random_chain_design_meets_the_target(tmp_path, n):
+    """The design alone for chains of every length: the trajectory fits, both sampled loops keep the step margin, and
+    every joint's predicted ultimate |e| is within the 3 % target of its amplitude or the joint is named in a warning
+    (the prediction bounds the friction's share by the l1 norm: conservative)."""
+    urdf = urdfs.write(tmp_path / f"r{n}.urdf", random_chain(n, 100 + n))
+    chain = load_chain(urdf)
+    options = BuildOptions(name="R")
+    models = _models(chain, options)
+    traj, use = design_trajectory(chain, models)
+    assert np.max(use.use) <= 0.5
+    design, _, _ = _design(chain, options, models, traj)
+    assert design.prediction.stable_step >= 1.5 * 5e-4 and design.pid_stable_step >= 1.5 * 5e-4
+    target = design.target * amplitudes(traj)
+    for i, j in enumerate(chain.joints):
+        assert design.prediction.ultimate[i] <= target[i] or any(f"'{j.name}'" in w for w in design.warnings)
+    assert np.all(design.prediction.ultimate <= 0.15 * amplitudes(traj)), design.prediction.ultimate
+
+
+@pytest.mark.parametrize("n", [3, 6])
+def test_random_chain_coordinates_through_fmus(workdir, n):
+    urdf = urdfs.write(workdir / f"random{n}.urdf", random_chain(n, 100 + n))
+    result = _build(workdir, f"Random{n}", urdf)
+    _check_loop(workdir, f"Random{n}", result)
+
+
+def test_random_chain_flexible_synchronizes(workdir):
+    urdf = urdfs.write(workdir / "random4f.urdf", random_chain(4, 104))
+    result = _build(workdir, "Random4Flex", urdf, flexible=True)
+    _check_loop(workdir, "Random4Flex", result, double=False)
+
+
+def test_user_trajectory_that_cannot_fit_names_the_joint_and_the_torque(tmp_path):
+    file, kw = ARMS["Z1"]
+    with pytest.raises(RobotError, match=r"joint 'joint2': the trajectory needs [0-9.]+ N m .* against 50% of its "
+                                         r"effort limit 60"):
+        _build(tmp_path, "Bad", ROBOTS / file, traj={"traj_a1": [0.1] * 6, "traj_a2": [0.0] * 6, "traj_omega": 20.0},
+               **kw)
+    assert not (tmp_path / "tables").exists()
+
+
+def test_absurd_gains_fail_with_the_divergence_message(workdir):
+    """Slave Kp x 1e6 (the sampled loop far past its stable step): the run stops with the plant's divergence message
+    naming the variable."""
+    from orchestrator.execution import run_scenario
+    from orchestrator.scenario import load_scenario
+    name = "Ur3"
+    if not (workdir / f"{name}.toml").is_file():
+        file, kw = ARMS[name]
+        _build(workdir, name, ROBOTS / file, **kw)
+    sc = load_scenario(workdir / f"{name}.toml")
+    sc.write_csv = sc.write_plots = False
+    sc.stop_time = 0.5
+    kp = _slave_kp(workdir, name)
+    result, _, _ = run_scenario(sc, workdir / "out_diverge", [f"controller.Kp[{i + 1}]={1e6 * k!r}"
+                                                               for i, k in enumerate(kp)])
+    assert not result.completed
+    assert "diverged" in str(result.error) or "diverged" in (workdir / "out_diverge" / "fmu.log").read_text()
