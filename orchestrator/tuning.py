@@ -417,6 +417,7 @@ class TunedInstance:
     instance: str
     model: str
     report: FlexReport | RigidReport
+    prediction: str | None = None    # generated robots: predicted ultimate |e| per joint and the loop's margin
 
     @property
     def stable(self) -> bool:
@@ -425,7 +426,7 @@ class TunedInstance:
     def format(self) -> str:
         body = format_flex_report(self.report) if isinstance(self.report, FlexReport) \
             else format_rigid_report(self.report)
-        return f"[{self.instance}] {self.model}\n{body}"
+        return f"[{self.instance}] {self.model}\n{body}" + (f"\n{self.prediction}" if self.prediction else "")
 
 
 def merged_parameters(instance) -> dict[str, object]:
@@ -450,8 +451,13 @@ def tune_scenario(scenario, overrides: Sequence[str] = (), propose: bool = False
         if model in FLEX_CONTROLLERS or (_is_chain_controller(inst) and "gamma1" in inst.description.variables):
             tuned.append(TunedInstance(inst.name, model, _flex_instance_report(system, inst)))
         elif model in RIGID_CONTROLLERS or _is_chain_controller(inst):
-            tuned.append(TunedInstance(inst.name, model, _rigid_instance_report(system, inst, step, scenario.file,
-                                                                                propose)))
+            report = _rigid_instance_report(system, inst, step, scenario.file, propose)
+            if propose and _chain_trajectory(system, inst) is not None:    # generated robot: designed gains
+                gains = _chain_design(system, inst, step)
+                report = rigid_report(_chain_model(inst).mass_matrix(report.configuration), gains, step, report.configuration, report.family,
+                    plant_rk4_steps(merged_parameters(_driver_instance(system, f"{inst.name}.q_s[1]")), step), 1,
+                    _chain_model(inst).gravity_jacobian(report.configuration))
+            tuned.append(TunedInstance(inst.name, model, report, _chain_prediction(system, inst, report, step)))
     if not tuned:
         known = ", ".join([*FLEX_CONTROLLERS, *RIGID_CONTROLLERS])
         raise ScenarioError(str(scenario.file), "instances", f"no slave controller to tune (looked for FMUs {known})")
@@ -540,6 +546,70 @@ def _rigid_instance_report(system, inst, step: float, file, propose: bool = Fals
     return rigid_report(mass_matrix(model, q0), gains, step, q0, inst.description.model_identifier,
                         plant_rk4_steps(plant_values, step), int(values.get("n_substeps", 1)),
                         gravity_jacobian(model, q0))
+
+
+def _chain_model(inst) -> ChainModel:
+    cv = merged_parameters(inst)
+    return ChainModel(chain_values_from_parameters(cv), float(cv.get("g0", 9.81)))
+
+
+def _chain_trajectory(system, inst):
+    """(traj dict, omega, configurations, amplitudes) of the harmonic master driving a generated controller, or None."""
+    if not _is_chain_controller(inst):
+        return None
+    master = _driver_instance(system, f"{inst.name}.q_m[1]")
+    if master is None or _driver_instance(system, f"{inst.name}.q_s[1]") is None or \
+            "traj_omega" not in merged_parameters(master):
+        return None
+    mv = merged_parameters(master)
+    n = _joint_count(inst)
+    traj = {k: [_joint_value(mv, k, j, 0.0) for j in range(1, n + 1)]
+            for k in ("traj_offset", "traj_a1", "traj_a2", "traj_a3")}
+    omega = float(mv["traj_omega"])
+    period = 2 * math.pi / max(omega, 1e-9)
+    configurations = [np.asarray(traj["traj_offset"]) + sum(np.asarray(traj[f"traj_a{k}"]) * math.sin(k * omega * x)
+                                                            for k in (1, 2, 3)) for x in np.arange(6) * period / 6]
+    tt = np.linspace(0, period, 720, endpoint=False)
+    amp = [max(abs(sum(traj[f"traj_a{k}"][j] * math.sin(k * omega * x) for k in (1, 2, 3))) for x in tt) or 1e-12
+           for j in range(n)]
+    return traj, omega, configurations, amp
+
+
+def _chain_design(system, inst, step: float) -> RigidGains:
+    """design_arm_gains for a generated controller: its own model along the master's trajectory, the plant's friction."""
+    traj, omega, configurations, amp = _chain_trajectory(system, inst)
+    pv = merged_parameters(_driver_instance(system, f"{inst.name}.q_s[1]"))
+    n = len(amp)
+    model = _chain_model(inst)
+    lin = [(model.mass_matrix(q), model.gravity_jacobian(q)) for q in configurations]
+    bv = [_joint_value(pv, "Bv", j, 0.0) for j in range(1, n + 1)]
+    bf = [_joint_value(pv, "Bf1", j, 0.0) for j in range(1, n + 1)]
+    return design_arm_gains(lin, lin, step, 5e-4, omega, [traj[f"traj_a{k}"] for k in (1, 2, 3)], amp, bv, bf,
+                            plant_substeps=plant_rk4_steps(pv, step)).slave
+
+
+def _chain_prediction(system, inst, report: RigidReport, step: float) -> str | None:
+    """For a generated controller driven by a harmonic master (traj_omega): the predicted ultimate |e| per joint of
+    the report's gains (predict_rigid along the master's trajectory, the controller's model, the plant's Bv, Bf1)
+    and the sampled loop's step margin; None for other controllers."""
+    found = _chain_trajectory(system, inst)
+    if found is None:
+        return None
+    traj, omega, configurations, amp = found
+    pv, cv = merged_parameters(_driver_instance(system, f"{inst.name}.q_s[1]")), merged_parameters(inst)
+    n = report.gains.n
+    model = _chain_model(inst)
+    bv = [_joint_value(pv, "Bv", j, 0.0) for j in range(1, n + 1)]
+    bf = [_joint_value(pv, "Bf1", j, 0.0) for j in range(1, n + 1)]
+    p = predict_rigid([(model.mass_matrix(q), model.gravity_jacobian(q)) for q in configurations], report.gains, step,
+                      omega, [traj[f"traj_a{k}"] for k in (1, 2, 3)], bv, bf, plant_rk4_steps(pv, step),
+                      int(cv.get("n_substeps", 1)))
+    lines = ["  predicted ultimate |e| along the master's trajectory (linear, sampled; motion + Coulomb friction):"]
+    lines += [f"    joint {j + 1}: {p.ultimate[j]:.4g} rad = {100 * p.ultimate[j] / amp[j]:.2f} % of its amplitude "
+              f"{amp[j]:.4g}" for j in range(n)]
+    lines.append(f"  sampled loop stable up to h = {p.stable_step:.3g} s (margin x{p.stable_step / step:.2f} of the "
+                 f"step {step:g} s)")
+    return "\n".join(lines)
 
 
 def plant_rk4_steps(plant_values: dict, step: float) -> int:
