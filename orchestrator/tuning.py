@@ -797,7 +797,7 @@ def predict_rigid(models: Sequence[tuple[np.ndarray, np.ndarray]], g: RigidGains
         if margin:
             def radius(s, M0=M0, G=G):
                 return _spectral_radius(rigid_io_map(M0, g, s, max(1, math.ceil(plant_substeps * s / h - 1e-9)),
-                                                     max(1, math.ceil(controller_substeps * s / h - 1e-9)), G, Bv)[0])
+                                                     controller_substeps, G, Bv)[0])
             step = min(step, largest_stable(radius, h))
     return RigidPrediction(harm + fric, harm, fric, rho, step)
 
@@ -851,6 +851,14 @@ class ArmDesign:
     plant_substeps: int
     master_substeps: int
     warnings: tuple[str, ...]
+    controller_substeps: int = 1
+
+
+def controller_rk4_steps(models, g: RigidGains, h: float, limit: float = 1.0, most: int = 8) -> int:
+    """RK4 steps per communication step of the slave controller's observers (4), (6) so that their fastest mode
+    (the continuous controller matrix Ac with the full M^-1) has |lambda| dt <= limit; at most `most`."""
+    fastest = max(float(np.max(np.abs(np.linalg.eigvals(_controller_matrices(M0, g)[0])))) for M0, _ in models)
+    return int(min(most, max(1, math.ceil(fastest * h / limit))))
 
 
 def _slave_gains(m: np.ndarray, w: np.ndarray, h: float) -> RigidGains:
@@ -883,10 +891,11 @@ def design_arm_gains(slave_models, master_models, h: float, servo_period: float,
     best, capped, single = None, np.zeros(n, dtype=bool), False
     for _ in range(60):
         g = _slave_gains(m, w, h)
-        p = predict_rigid(slave_models, g, h, omega, harmonics, Bv, Bf1, plant_substeps, 1, margin=False)
+        cs = controller_rk4_steps(slave_models, g, h)
+        p = predict_rigid(slave_models, g, h, omega, harmonics, Bv, Bf1, plant_substeps, cs, margin=False)
         stable = p.spectral_radius < 1.0 and all(
-            _spectral_radius(rigid_io_map(M0, g, STEP_MARGIN * h, plant_substeps, 1, G, Bv)[0]) < 1.0
-            for M0, G in slave_models)
+            _spectral_radius(rigid_io_map(M0, g, STEP_MARGIN * h, math.ceil(STEP_MARGIN * plant_substeps), cs, G,
+                                          Bv)[0]) < 1.0 for M0, G in slave_models)
         if not stable:
             if best is None:       # even the floor is unstable: lower every bandwidth
                 w = w / RAISE
@@ -909,7 +918,8 @@ def design_arm_gains(slave_models, master_models, h: float, servo_period: float,
     if best is None:
         raise ValueError("no stable slave gains found (the mass matrix may be badly conditioned)")
     g, w, _ = best
-    p = predict_rigid(slave_models, g, h, omega, harmonics, Bv, Bf1, plant_substeps, 1)
+    cs = controller_rk4_steps(slave_models, g, h)
+    p = predict_rigid(slave_models, g, h, omega, harmonics, Bv, Bf1, plant_substeps, cs)
     warnings = []
     for i in np.flatnonzero(p.ultimate > goal):
         reason = ("the Coulomb friction" if p.friction[i] > p.harmonic[i] else "the master's motion")
@@ -929,7 +939,8 @@ def design_arm_gains(slave_models, master_models, h: float, servo_period: float,
     else:
         raise ValueError("no stable master PID gains found")
     rho_m, step_m = pid_stable_step(master_models, pid["Kp"], pid["Kd"], pid["Ki"], servo_period, master_substeps, Bv)
-    return ArmDesign(g, pid, p, amplitude, target, rho_m, step_m, plant_substeps, master_substeps, tuple(warnings))
+    return ArmDesign(g, pid, p, amplitude, target, rho_m, step_m, plant_substeps, master_substeps, tuple(warnings),
+                     cs)
 
 
 def format_arm_design(d: ArmDesign, names: Sequence[str], h: float, servo_period: float) -> str:
@@ -942,7 +953,8 @@ def format_arm_design(d: ArmDesign, names: Sequence[str], h: float, servo_period
                      f"{p.friction[i]:.3g}) {100 * p.ultimate[i] / d.amplitude[i]:9.2f} {d.slave.Kp[i]:12.5g} "
                      f"{d.pid['Kp'][i]:12.5g}")
     lines.append(f"  slave loop (2), (4), (6) sampled at h = {h:g} s: spectral radius {d.prediction.spectral_radius:.6f}, "
-                 f"stable up to h = {d.prediction.stable_step:.3g} s (margin x{d.prediction.stable_step / h:.2f})")
+                 f"stable up to h = {d.prediction.stable_step:.3g} s (margin x{d.prediction.stable_step / h:.2f}; RK4 steps: "
+                 f"controller {d.controller_substeps}, plant {d.plant_substeps} per step)")
     lines.append(f"  master PID sampled at {servo_period:g} s: spectral radius {d.pid_radius:.6f}, stable up to "
                  f"{d.pid_stable_step:.3g} s (margin x{d.pid_stable_step / servo_period:.2f})")
     lines += [f"  WARNING: {w}" for w in d.warnings]

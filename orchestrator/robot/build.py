@@ -135,7 +135,8 @@ def _design(chain: Chain, options: BuildOptions, models: dict[str, ChainModel], 
                               master_substeps=master)
     gains = {"MasterRobot": {k: list(v) for k, v in design.pid.items()},
              "SlaveController": {k: list(getattr(design.slave, k)) for k in ("Kp", "Kd", "Lp1", "Lp2")}}
-    return design, gains, {"MasterRobot": {"n_substeps": master}, "SlavePlant": {"n_substeps": plant}}
+    return design, gains, {"MasterRobot": {"n_substeps": master}, "SlavePlant": {"n_substeps": plant},
+                           "SlaveController": {"n_substeps": design.controller_substeps}}
 
 
 def _flex_tables(chain: Chain, options: BuildOptions, q0_master: list[float], q0_slave: list[float], traj: dict):

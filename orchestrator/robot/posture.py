@@ -125,9 +125,12 @@ def limit_violations(chain: Chain, traj: dict) -> list[str]:
     return out
 
 
-def _gravity_use(chain: Chain, model: ChainModel, effort: np.ndarray, q: np.ndarray) -> float:
+def _gravity_use(chain: Chain, model: ChainModel, effort: np.ndarray, q: np.ndarray, near: np.ndarray) -> float:
+    """max_j |g_j(q)| / effort_j, plus 1e-3 |q - near|^2 (ties, such as a vertical first axis, go to the posture
+    nearest the middle of the ranges)."""
     g = np.abs(model.gravity(q))
-    return float(np.max(np.where(effort > 0, g / np.where(effort > 0, effort, 1.0), 0.0)))
+    return float(np.max(np.where(effort > 0, g / np.where(effort > 0, effort, 1.0), 0.0))
+                 + 1e-3 * np.sum((q - near) ** 2))
 
 
 def search_offset(chain: Chain, model: ChainModel, start: np.ndarray, room: np.ndarray) -> np.ndarray:
@@ -144,14 +147,14 @@ def search_offset(chain: Chain, model: ChainModel, start: np.ndarray, room: np.n
     starts += [rng.uniform(box_lo, box_hi) for _ in range(6)]
     best_q, best = None, math.inf
     for q in starts:
-        value, step = _gravity_use(chain, model, effort, q), 0.5
+        value, step = _gravity_use(chain, model, effort, q, starts[0]), 0.5
         while step > 2e-3:
             moved = False
             for i in range(chain.n):
                 for sign in (1.0, -1.0):
                     trial = q.copy()
                     trial[i] = np.clip(trial[i] + sign * step, lo[i], hi[i])
-                    v = _gravity_use(chain, model, effort, trial)
+                    v = _gravity_use(chain, model, effort, trial, starts[0])
                     if v < value - 1e-12:
                         q, value, moved = trial, v, True
             if not moved:

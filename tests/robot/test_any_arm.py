@@ -1,5 +1,5 @@
 """Issue 25: any arm coordinates out of the box. Four serial arms of example-robot-data besides Panda and UR5 (Unitree
-Z1 and SO-101 with their grippers locked, Kinova Jaco j2s6s200, UR3) and seeded random chains (n = 2...7, link masses
+Z1 and SO-101 with their grippers locked, Kinova Jaco j2s6s200, UFactory xArm7) and seeded random chains (n = 2...7, link masses
 over two orders of magnitude, friction from none to large, different effort limits), built with default options:
 the trajectory fits its share of the effort limits, the master is stable, the slave's ultimate max |e| (last period,
 5 s, of a 10 s run) is at most 10 % of every joint's amplitude, the torques stay inside the limits, doubling the
@@ -27,7 +27,7 @@ ROBOTS = Path(example_urdf("panda")).parents[2]
 ARMS = {"Z1": ("z1_description/urdf/z1.urdf", {"tip": "link06"}),
         "So101": ("so_arm_description/urdf/so101.urdf", {"tip": "gripper_link"}),
         "Jaco": ("kinova_description/robots/kinova.urdf", {}),
-        "Ur3": ("ur_description/urdf/ur3_robot.urdf", {})}
+        "Xarm7": ("xarm_description/urdf/xarm7.urdf", {})}
 STOP, PERIOD = 10.0, 5.0
 FLEX = '[default]\nK = 5000.0\nJ = 0.1\nB = 1.0\n'
 
@@ -194,7 +194,7 @@ def test_absurd_gains_fail_with_the_divergence_message(workdir):
     naming the variable."""
     from orchestrator.execution import run_scenario
     from orchestrator.scenario import load_scenario
-    name = "Ur3"
+    name = "So101"
     if not (workdir / f"{name}.toml").is_file():
         file, kw = ARMS[name]
         _build(workdir, name, ROBOTS / file, **kw)
