@@ -661,7 +661,7 @@ def propose_pid_gains(M0: np.ndarray, omega: float = 30.0) -> dict[str, tuple[fl
 # m = the largest M_jj along the trajectory, w from the bandwidth floor, raised to the minimum stiffness that holds
 # the joint's Coulomb friction Bf1 to FRICTION_SHARE of the target (Kp >= Bf1 / (share target A_j)), then raised
 # per joint until the predicted ultimate |e_j| <= target A_j, as long as both sampled loops keep the step margin
-# (still stable at STEP_MARGIN x their period). The predicted ultimate |e| of the slave (linear, superposition):
+# (still stable at STEP_MARGIN x their period) and the slave's the gain margin (stable with GAIN_MARGIN x Kp). The predicted ultimate |e| of the slave (linear, superposition):
 #   sum_k |H(e^{i k w h}) a_k|_j  (master harmonics a_k sin(k w t), H: q_m -> e of the sampled loop)
 #   + sum_l ||h_jl||_1 Bf1_l      (Coulomb friction as a bounded torque disturbance, h: impulse response d -> e)
 # maximized over the configurations.
@@ -669,6 +669,7 @@ def propose_pid_gains(M0: np.ndarray, omega: float = 30.0) -> dict[str, tuple[fl
 TARGET = 0.03             # predicted ultimate |e_j| <= 3 % of the joint's amplitude
 FRICTION_SHARE = 0.5      # share of that budget the Coulomb friction may take
 STEP_MARGIN = 1.5         # the sampled loops stay stable at 1.5 x their period
+GAIN_MARGIN = 2.0         # and the slave's with every Kp doubled (the paper's claim: a higher Kp, a smaller e)
 OBSERVER_RATIO = 2.0
 OBSERVER_STEP = 0.25      # observer bandwidth w_o <= 0.25 / h (sampled measurements; the controller's own RK4)
 SLAVE_OMEGA = 20.0        # bandwidth floor [rad/s] of the slave controller
@@ -877,7 +878,10 @@ def design_arm_gains(slave_models, master_models, h: float, servo_period: float,
                      names: Sequence[str] | None = None, target: float = TARGET,
                      plant_substeps: int = 1, master_substeps: int = 1) -> ArmDesign:
     """Slave and master gains of a generated robot (see the text above); models: (M0, G) at configurations along
-    the trajectory. The best gains found are returned with warnings naming the joints that miss the target."""
+    the trajectory. The best gains found are returned with warnings naming the joints that miss the target.
+    The torque limits are left to the trajectory (it needs at most a share of them, posture.py) and to the
+    controllers' clamp: a large initial error saturates the slave's torque for a moment, which the observers,
+    given the clamped torque (fmus/shared/torque_limit.md), ride out."""
     amplitude = np.asarray(amplitude, dtype=float)
     Bv, Bf1 = np.asarray(Bv, dtype=float), np.asarray(Bf1, dtype=float)
     n = len(amplitude)
@@ -893,9 +897,12 @@ def design_arm_gains(slave_models, master_models, h: float, servo_period: float,
         g = _slave_gains(m, w, h)
         cs = controller_rk4_steps(slave_models, g, h)
         p = predict_rigid(slave_models, g, h, omega, harmonics, Bv, Bf1, plant_substeps, cs, margin=False)
+        doubled = dataclasses.replace(g, Kp=tuple(GAIN_MARGIN * k for k in g.Kp))
         stable = p.spectral_radius < 1.0 and all(
             _spectral_radius(rigid_io_map(M0, g, STEP_MARGIN * h, math.ceil(STEP_MARGIN * plant_substeps), cs, G,
-                                          Bv)[0]) < 1.0 for M0, G in slave_models)
+                                          Bv)[0]) < 1.0 and
+            _spectral_radius(rigid_io_map(M0, doubled, h, plant_substeps, cs, G, Bv)[0]) < 1.0
+            for M0, G in slave_models)
         if not stable:
             if best is None:       # even the floor is unstable: lower every bandwidth
                 w = w / RAISE
@@ -925,7 +932,8 @@ def design_arm_gains(slave_models, master_models, h: float, servo_period: float,
         reason = ("the Coulomb friction" if p.friction[i] > p.harmonic[i] else "the master's motion")
         warnings.append(f"joint '{names[i]}': predicted ultimate |e| {p.ultimate[i]:.3g} above {target:.0%} of its "
                         f"amplitude {amplitude[i]:.3g} (mostly {reason}); a higher bandwidth would make the sampled "
-                        f"loop at h = {h:g} s lose its stability margin (x{STEP_MARGIN:g} of the step)")
+                        f"loop at h = {h:g} s lose its stability margin (x{STEP_MARGIN:g} of the step, "
+                        f"x{GAIN_MARGIN:g} of Kp)")
     # master PID
     mm = np.max([np.diag(M0) for M0, _ in master_models], axis=0)
     wm = np.maximum(np.full(n, MASTER_OMEGA), np.sqrt(Bf1 / np.maximum(FRICTION_SHARE * goal, 1e-12) / (2 * mm)))
@@ -954,7 +962,7 @@ def format_arm_design(d: ArmDesign, names: Sequence[str], h: float, servo_period
                      f"{d.pid['Kp'][i]:12.5g}")
     lines.append(f"  slave loop (2), (4), (6) sampled at h = {h:g} s: spectral radius {d.prediction.spectral_radius:.6f}, "
                  f"stable up to h = {d.prediction.stable_step:.3g} s (margin x{d.prediction.stable_step / h:.2f}; RK4 steps: "
-                 f"controller {d.controller_substeps}, plant {d.plant_substeps} per step)")
+                 f"controller {d.controller_substeps}, plant {d.plant_substeps} per step; stable with Kp x{GAIN_MARGIN:g})")
     lines.append(f"  master PID sampled at {servo_period:g} s: spectral radius {d.pid_radius:.6f}, stable up to "
                  f"{d.pid_stable_step:.3g} s (margin x{d.pid_stable_step / servo_period:.2f})")
     lines += [f"  WARNING: {w}" for w in d.warnings]

@@ -120,7 +120,7 @@ def _models(chain: Chain, options: BuildOptions) -> dict[str, ChainModel]:
             "slave": ChainModel(chain_values(chain, options.slave_mass_scale), -chain.gravity[2])}
 
 
-def _design(chain: Chain, options: BuildOptions, models: dict[str, ChainModel], traj: dict):
+def _design(chain: Chain, options: BuildOptions, models: dict[str, ChainModel], traj: dict, q0_slave: list[float]):
     """Slave and master gains designed along the trajectory (orchestrator.tuning.design_arm_gains), and the RK4 steps
     per internal step (n_substeps) of the master and the slave plant that keep their own fastest mode resolved."""
     _, q, _, _ = samples(traj, CONFIGURATIONS)
@@ -134,7 +134,9 @@ def _design(chain: Chain, options: BuildOptions, models: dict[str, ChainModel], 
                               plant_substeps=math.ceil(options.step / SERVO_PERIOD - 1e-9) * plant,
                               master_substeps=master)
     gains = {"MasterRobot": {k: list(v) for k, v in design.pid.items()},
-             "SlaveController": {k: list(getattr(design.slave, k)) for k in ("Kp", "Kd", "Lp1", "Lp2")}}
+             "SlaveController": {**{k: list(getattr(design.slave, k)) for k in ("Kp", "Kd", "Lp1", "Lp2")},
+                                 # the observer starts at the first measured error, as the slave at q_s(0)
+                                 "e_hat0": [float(x) for x in np.subtract(q0_slave, traj["traj_offset"])]}}
     return design, gains, {"MasterRobot": {"n_substeps": master}, "SlavePlant": {"n_substeps": plant},
                            "SlaveController": {"n_substeps": design.controller_substeps}}
 
@@ -328,7 +330,7 @@ def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
         folders, flex_source, flex_report, warnings = _flex_tables(chain, options, q0_master, q0_slave, traj)
         rho = float("nan")
     else:
-        design, gains, scalars = _design(chain, options, models, traj)
+        design, gains, scalars = _design(chain, options, models, traj, q0_slave)
         rho, warnings = design.prediction.spectral_radius, design.warnings
         stable_step = math.floor(design.prediction.stable_step * 1e4) / 1e4
         if options.trajectory == "cartesian":   # checked before anything is written

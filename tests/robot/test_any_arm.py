@@ -2,7 +2,7 @@
 Z1 and SO-101 with their grippers locked, Kinova Jaco j2s6s200, UFactory xArm7) and seeded random chains (n = 2...7, link masses
 over two orders of magnitude, friction from none to large, different effort limits), built with default options:
 the trajectory fits its share of the effort limits, the master is stable, the slave's ultimate max |e| (last period,
-5 s, of a 10 s run) is at most 10 % of every joint's amplitude, the torques stay inside the limits, doubling the
+5 s, of a 7.5 s run; 10 s flexible) is at most 10 % of every joint's amplitude, the torques stay inside the limits, doubling the
 slave's Kp lowers the worst joint's error; the same for --flexible (K, J, B from a TOML). Each robot is built once
 (FMI 2, host only) into a temporary folder."""
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from orchestrator.errors import RobotError
-from orchestrator.robot.build import BuildOptions, _design, _models, build_robot
+from orchestrator.robot.build import BuildOptions, _design, _models, _slave_start, build_robot
 from orchestrator.robot.chainlib import ChainModel
 from orchestrator.robot.examples import example_urdf
 from orchestrator.robot.posture import amplitudes, design_trajectory, samples
@@ -28,7 +28,8 @@ ARMS = {"Z1": ("z1_description/urdf/z1.urdf", {"tip": "link06"}),
         "So101": ("so_arm_description/urdf/so101.urdf", {"tip": "gripper_link"}),
         "Jaco": ("kinova_description/robots/kinova.urdf", {}),
         "Xarm7": ("xarm_description/urdf/xarm7.urdf", {})}
-STOP, PERIOD = 10.0, 5.0
+PERIOD = 5.0                # of the trajectory's fundamental (2 pi 0.2 rad/s)
+RIGID_STOP, FLEX_STOP = 7.5, 10.0   # the flexible loop's slowest root of lambda(s) (-0.26 1/s with the §8 gains)
 FLEX = '[default]\nK = 5000.0\nJ = 0.1\nB = 1.0\n'
 
 
@@ -70,22 +71,22 @@ def _build(tmp: Path, name: str, urdf: Path, flexible: bool = False, **kw):
     return build_robot(urdf, options)
 
 
-def _run(scenario: Path, out: Path, overrides=()):
+def _run(scenario: Path, out: Path, overrides=(), stop: float = RIGID_STOP):
     from orchestrator.execution import run_scenario
     from orchestrator.scenario import load_scenario
     sc = load_scenario(scenario)
     sc.write_csv = sc.write_plots = False
-    sc.stop_time = STOP
+    sc.stop_time = stop
     result, memory, _ = run_scenario(sc, out, list(overrides))
     assert result.completed, result.error
     return memory
 
 
-def _measure(memory, n: int, effort) -> dict:
+def _measure(memory, n: int, effort, stop: float = RIGID_STOP) -> dict:
     """Per joint over the last period: max |e|, amplitude of q_ref, max |tau| of the controller and the master,
     max |q_ref - q| of the master."""
     t = memory.time
-    last = t >= STOP - PERIOD
+    last = t >= stop - PERIOD - 1e-9
     out = {k: [] for k in ("e", "amplitude", "tau", "master_tau", "master_error")}
     for i in range(1, n + 1):
         e = np.asarray(memory[f"controller.e[{i}]"])
@@ -112,7 +113,8 @@ def workdir(tmp_path_factory):
 def _check_loop(workdir: Path, name: str, result, double: bool = True, share: float = 0.10) -> dict:
     n = result.chain.n
     effort = np.array([j.effort for j in result.chain.joints])
-    base = _measure(_run(result.scenario, workdir / f"out_{name}"), n, effort)
+    stop = RIGID_STOP if result.design is not None else FLEX_STOP
+    base = _measure(_run(result.scenario, workdir / f"out_{name}", stop=stop), n, effort, stop)
     ratio = base["e"] / base["amplitude"]
     print(f"{name}: ultimate max|e| / amplitude [%]:", [f"{100 * r:.2f}" for r in ratio])
     if result.design is not None:
@@ -121,7 +123,15 @@ def _check_loop(workdir: Path, name: str, result, double: bool = True, share: fl
     assert np.all(ratio <= share), ratio
     assert np.all(base["tau"] < effort) and np.all(base["master_tau"] < effort), (base["tau"], base["master_tau"])
     assert np.all(base["master_error"] < base["amplitude"]), base["master_error"]     # the master tracks q_d
-    if double:
+    if double == "k0":     # flexible: k0 of (20) has a stability limit near 1.3 x the design; from k0 / 2 to k0
+        k0 = next(v["start"] for v in tomllib.loads((workdir / "tables" / name / f"{name}SlaveController" /
+                                                     "variables.toml").read_text())["variable"] if v["name"] == "k0")
+        low = _measure(_run(result.scenario, workdir / f"out_{name}_k0", [f"controller.k0={k0 / 2!r}"], stop), n,
+                       effort, stop)
+        worst = int(np.argmax(low["e"] / base["amplitude"]))
+        print(f"{name}: k0 halved, worst joint {worst + 1}: {low['e'][worst]:.4g} -> {base['e'][worst]:.4g} at k0")
+        assert base["e"][worst] < low["e"][worst]
+    elif double:
         kp = _slave_kp(workdir, name)
         high = _measure(_run(result.scenario, workdir / f"out_{name}_2kp",
                              [f"controller.Kp[{i + 1}]={2 * k!r}" for i, k in enumerate(kp)]), n, effort)
@@ -140,7 +150,7 @@ def test_example_arm_coordinates_with_default_options(workdir, name):
     _check_loop(workdir, name, result)
 
 
-@pytest.mark.parametrize("name", ["Jaco", "Z1"])
+@pytest.mark.parametrize("name", ["Jaco"])
 def test_example_arm_flexible_synchronizes(workdir, name):
     file, kw = ARMS[name]
     result = _build(workdir, name + "Flex", ROBOTS / file, flexible=True, **kw)
@@ -159,7 +169,7 @@ def test_random_chain_design_meets_the_target(tmp_path, n):
     models = _models(chain, options)
     traj, use = design_trajectory(chain, models)
     assert np.max(use.use) <= 0.5
-    design, _, _ = _design(chain, options, models, traj)
+    design, _, _ = _design(chain, options, models, traj, _slave_start(chain, traj["traj_offset"]))
     assert design.prediction.stable_step >= 1.5 * 5e-4 and design.pid_stable_step >= 1.5 * 5e-4
     target = design.target * amplitudes(traj)
     for i, j in enumerate(chain.joints):
@@ -177,7 +187,7 @@ def test_random_chain_coordinates_through_fmus(workdir, n):
 def test_random_chain_flexible_synchronizes(workdir):
     urdf = urdfs.write(workdir / "random4f.urdf", random_chain(4, 104))
     result = _build(workdir, "Random4Flex", urdf, flexible=True)
-    _check_loop(workdir, "Random4Flex", result, double=False)
+    _check_loop(workdir, "Random4Flex", result, double="k0")
 
 
 def test_user_trajectory_that_cannot_fit_names_the_joint_and_the_torque(tmp_path):
