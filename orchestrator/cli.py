@@ -288,7 +288,8 @@ def _command_tune(args) -> int:
         if hasattr(t.report, "gains"):
             print(f"[{t.instance}] proposed: " + " ".join(
                 f"--set {t.instance}.{k}[{i + 1}]={x:.6g}" for k in ("Kp", "Kd", "Lp1", "Lp2")
-                for i, x in enumerate(getattr(t.report.gains, k))))
+                for i, x in enumerate(getattr(t.report.gains, k)))
+                + (f" --set {t.instance}.n_substeps={t.substeps}" if t.substeps else ""))
     unstable = [t.instance for t in tuned if not t.stable]
     if unstable:
         print(f"orchestrator: warning: unstable gains in {', '.join(unstable)} (see WARNING lines)", file=sys.stderr)

@@ -418,6 +418,7 @@ class TunedInstance:
     model: str
     report: FlexReport | RigidReport
     prediction: str | None = None    # generated robots: predicted ultimate |e| per joint and the loop's margin
+    substeps: int | None = None      # --propose for a generated robot: the controller's n_substeps that goes with it
 
     @property
     def stable(self) -> bool:
@@ -452,12 +453,18 @@ def tune_scenario(scenario, overrides: Sequence[str] = (), propose: bool = False
             tuned.append(TunedInstance(inst.name, model, _flex_instance_report(system, inst)))
         elif model in RIGID_CONTROLLERS or _is_chain_controller(inst):
             report = _rigid_instance_report(system, inst, step, scenario.file, propose)
+            substeps = None
             if propose and _chain_trajectory(system, inst) is not None:    # generated robot: designed gains
-                gains = _chain_design(system, inst, step)
-                report = rigid_report(_chain_model(inst).mass_matrix(report.configuration), gains, step, report.configuration, report.family,
-                    plant_rk4_steps(merged_parameters(_driver_instance(system, f"{inst.name}.q_s[1]")), step), 1,
-                    _chain_model(inst).gravity_jacobian(report.configuration))
-            tuned.append(TunedInstance(inst.name, model, report, _chain_prediction(system, inst, report, step)))
+                design = _chain_design(system, inst, step)
+                substeps = design.controller_substeps
+                model_q = _chain_model(inst)
+                report = rigid_report(model_q.mass_matrix(report.configuration), design.slave, step,
+                                      report.configuration, report.family,
+                                      plant_rk4_steps(merged_parameters(_driver_instance(
+                                          system, f"{inst.name}.q_s[1]")), step), substeps,
+                                      model_q.gravity_jacobian(report.configuration))
+            tuned.append(TunedInstance(inst.name, model, report, _chain_prediction(system, inst, report, step,
+                                                                                   substeps), substeps))
     if not tuned:
         known = ", ".join([*FLEX_CONTROLLERS, *RIGID_CONTROLLERS])
         raise ScenarioError(str(scenario.file), "instances", f"no slave controller to tune (looked for FMUs {known})")
@@ -575,7 +582,7 @@ def _chain_trajectory(system, inst):
     return traj, omega, configurations, amp
 
 
-def _chain_design(system, inst, step: float) -> RigidGains:
+def _chain_design(system, inst, step: float) -> ArmDesign:
     """design_arm_gains for a generated controller: its own model along the master's trajectory, the plant's friction."""
     traj, omega, configurations, amp = _chain_trajectory(system, inst)
     pv = merged_parameters(_driver_instance(system, f"{inst.name}.q_s[1]"))
@@ -585,10 +592,10 @@ def _chain_design(system, inst, step: float) -> RigidGains:
     bv = [_joint_value(pv, "Bv", j, 0.0) for j in range(1, n + 1)]
     bf = [_joint_value(pv, "Bf1", j, 0.0) for j in range(1, n + 1)]
     return design_arm_gains(lin, lin, step, 5e-4, omega, [traj[f"traj_a{k}"] for k in (1, 2, 3)], amp, bv, bf,
-                            plant_substeps=plant_rk4_steps(pv, step)).slave
+                            plant_substeps=plant_rk4_steps(pv, step))
 
 
-def _chain_prediction(system, inst, report: RigidReport, step: float) -> str | None:
+def _chain_prediction(system, inst, report: RigidReport, step: float, substeps: int | None = None) -> str | None:
     """For a generated controller driven by a harmonic master (traj_omega): the predicted ultimate |e| per joint of
     the report's gains (predict_rigid along the master's trajectory, the controller's model, the plant's Bv, Bf1)
     and the sampled loop's step margin; None for other controllers."""
@@ -603,7 +610,7 @@ def _chain_prediction(system, inst, report: RigidReport, step: float) -> str | N
     bf = [_joint_value(pv, "Bf1", j, 0.0) for j in range(1, n + 1)]
     p = predict_rigid([(model.mass_matrix(q), model.gravity_jacobian(q)) for q in configurations], report.gains, step,
                       omega, [traj[f"traj_a{k}"] for k in (1, 2, 3)], bv, bf, plant_rk4_steps(pv, step),
-                      int(cv.get("n_substeps", 1)))
+                      substeps or int(cv.get("n_substeps", 1)))
     lines = ["  predicted ultimate |e| along the master's trajectory (linear, sampled; motion + Coulomb friction):"]
     lines += [f"    joint {j + 1}: {p.ultimate[j]:.4g} rad = {100 * p.ultimate[j] / amp[j]:.2f} % of its amplitude "
               f"{amp[j]:.4g}" for j in range(n)]
