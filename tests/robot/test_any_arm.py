@@ -215,4 +215,27 @@ def test_absurd_gains_fail_with_the_divergence_message(workdir):
     result, _, _ = run_scenario(sc, workdir / "out_diverge", [f"controller.Kp[{i + 1}]={1e6 * k!r}"
                                                                for i, k in enumerate(kp)])
     assert not result.completed
-    assert "diverged" in str(result.error) or "diverged" in (workdir / "out_diverge" / "fmu.log").read_text()
+    import re
+    assert re.search(r"the solution diverged: (q|qd)\[\d\] = ", str(result.error)), result.error
+
+
+def test_tune_prints_the_predicted_ultimate_error_and_the_margin(workdir, capsys):
+    """`tune` of a generated scenario: per joint the predicted ultimate |e| of the FMU's gains (the numbers the build
+    printed), the sampled loop's step margin; `--propose` gives the same gains with the controller's n_substeps."""
+    import re
+
+    from orchestrator.cli import main
+    name = "So101"
+    if not (workdir / f"{name}.toml").is_file():
+        file, kw = ARMS[name]
+        _build(workdir, name, ROBOTS / file, **kw)
+    assert main(["tune", str(workdir / f"{name}.toml")]) == 0
+    out = capsys.readouterr().out
+    predicted = [float(x) for x in re.findall(r"joint \d: ([0-9.e-]+) rad = ", out)]
+    assert len(predicted) == 5 and all(0 < p < 0.03 * 0.22 for p in predicted), out
+    assert re.search(r"sampled loop stable up to h = [0-9.e-]+ s \(margin x[0-9.]+ of the step", out)
+    assert main(["tune", str(workdir / f"{name}.toml"), "--propose"]) == 0
+    proposed = capsys.readouterr().out
+    kp = _slave_kp(workdir, name)
+    for i, k in enumerate(kp):
+        assert f"--set controller.Kp[{i + 1}]={k:.6g}" in proposed
