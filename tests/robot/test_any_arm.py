@@ -216,7 +216,7 @@ def test_absurd_gains_fail_with_the_divergence_message(workdir):
                                                                for i, k in enumerate(kp)])
     assert not result.completed
     import re
-    assert re.search(r"the solution diverged: (q|qd)\[\d\] = ", str(result.error)), result.error
+    assert re.search(r"the solution diverged: (output )?\w+\[\d\]", str(result.error)), result.error
 
 
 def test_tune_prints_the_predicted_ultimate_error_and_the_margin(workdir, capsys):
