@@ -583,7 +583,8 @@ def _chain_trajectory(system, inst):
 
 
 def _chain_design(system, inst, step: float) -> ArmDesign:
-    """design_arm_gains for a generated controller: its own model along the master's trajectory, the plant's friction."""
+    """design_arm_gains for a generated controller: its own model along the master's trajectory, the plant's
+    friction."""
     traj, omega, configurations, amp = _chain_trajectory(system, inst)
     pv = merged_parameters(_driver_instance(system, f"{inst.name}.q_s[1]"))
     n = len(amp)
@@ -663,12 +664,14 @@ def propose_pid_gains(M0: np.ndarray, omega: float = 30.0) -> dict[str, tuple[fl
 #
 # Designed on the robot's linearization at several configurations along the master's trajectory (full M(q) and
 # dg/dq, the URDF viscous friction Bv in the plant, the sampled loops at their real periods), per joint:
-#   slave (2), (4), (6): Kp = m w^2, Kd = 2 m w, observers Lp1 = 2 w_o, Lp2 = w_o^2, w_o = min(OBSERVER_RATIO w, OBSERVER_STEP / h);
+#   slave (2), (4), (6): Kp = m w^2, Kd = 2 m w, observers Lp1 = 2 w_o, Lp2 = w_o^2,
+#                        w_o = min(OBSERVER_RATIO w, OBSERVER_STEP / h);
 #   master PID:          Kp = 2 m w^2, Kd = 2.5 m w, Ki = 0.5 m w^3 (poles -w, -w, -w/2 of m s^3 + Kd s^2 + ...);
 # m = the largest M_jj along the trajectory, w from the bandwidth floor, raised to the minimum stiffness that holds
 # the joint's Coulomb friction Bf1 to FRICTION_SHARE of the target (Kp >= Bf1 / (share target A_j)), then raised
 # per joint until the predicted ultimate |e_j| <= target A_j, as long as both sampled loops keep the step margin
-# (still stable at STEP_MARGIN x their period) and the slave's the gain margin (stable with GAIN_MARGIN x Kp). The predicted ultimate |e| of the slave (linear, superposition):
+# (still stable at STEP_MARGIN x their period) and the slave's the gain margin (stable with GAIN_MARGIN x Kp).
+# The predicted ultimate |e| of the slave (linear, superposition):
 #   sum_k |H(e^{i k w h}) a_k|_j  (master harmonics a_k sin(k w t), H: q_m -> e of the sampled loop)
 #   + sum_l ||h_jl||_1 Bf1_l      (Coulomb friction as a bounded torque disturbance, h: impulse response d -> e)
 # maximized over the configurations.
@@ -967,9 +970,10 @@ def format_arm_design(d: ArmDesign, names: Sequence[str], h: float, servo_period
         lines.append(f"  {name:<20} {d.amplitude[i]:10.4g} {p.ultimate[i]:14.4g}  ({p.harmonic[i]:.3g}, "
                      f"{p.friction[i]:.3g}) {100 * p.ultimate[i] / d.amplitude[i]:9.2f} {d.slave.Kp[i]:12.5g} "
                      f"{d.pid['Kp'][i]:12.5g}")
-    lines.append(f"  slave loop (2), (4), (6) sampled at h = {h:g} s: spectral radius {d.prediction.spectral_radius:.6f}, "
-                 f"stable up to h = {d.prediction.stable_step:.3g} s (margin x{d.prediction.stable_step / h:.2f}; RK4 steps: "
-                 f"controller {d.controller_substeps}, plant {d.plant_substeps} per step; stable with Kp x{GAIN_MARGIN:g})")
+    lines.append(f"  slave loop (2), (4), (6) sampled at h = {h:g} s: spectral radius "
+                 f"{d.prediction.spectral_radius:.6f}, stable up to h = {d.prediction.stable_step:.3g} s (margin "
+                 f"x{d.prediction.stable_step / h:.2f}; RK4 steps: controller {d.controller_substeps}, plant "
+                 f"{d.plant_substeps} per step; stable with Kp x{GAIN_MARGIN:g})")
     lines.append(f"  master PID sampled at {servo_period:g} s: spectral radius {d.pid_radius:.6f}, stable up to "
                  f"{d.pid_stable_step:.3g} s (margin x{d.pid_stable_step / servo_period:.2f})")
     lines += [f"  WARNING: {w}" for w in d.warnings]

@@ -22,7 +22,6 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RobotError
-from ..stepsize import largest_stable_step
 from ..tuning import (ArmDesign, FlexReport, design_arm_gains, design_flex_gains, format_arm_design,
                       format_flex_report, rk4_substeps)
 from .cartesian import NOT_FLEXIBLE, cartesian_master_table, write_cartesian_master

@@ -1,13 +1,14 @@
-"""Issue 25: any arm coordinates out of the box. Four serial arms of example-robot-data besides Panda and UR5 (Unitree
-Z1 and SO-101 with their grippers locked, Kinova Jaco j2s6s200, UFactory xArm7) and seeded random chains (n = 2...7, link masses
-over two orders of magnitude, friction from none to large, different effort limits), built with default options:
-the trajectory fits its share of the effort limits, the master is stable, the slave's ultimate max |e| (last period,
-5 s, of a 7.5 s run; 10 s flexible) is at most 10 % of every joint's amplitude, the torques stay inside the limits, doubling the
-slave's Kp lowers the worst joint's error; the same for --flexible (K, J, B from a TOML). Each robot is built once
-(FMI 2, host only) into a temporary folder."""
+"""Issue 25: any arm coordinates out of the box. Four serial arms of example-robot-data besides Panda and UR5
+(Unitree Z1 and SO-101 with their grippers locked, Kinova Jaco j2s6s200, UFactory xArm7) and seeded random chains
+(n = 2...7, link masses over two orders of magnitude, friction from none to large, different effort limits), built
+with default options: the trajectory fits its share of the effort limits, the master is stable, the slave's
+ultimate max |e| (last period, 5 s, of a 7.5 s run; 10 s flexible) is at most 10 % of every joint's amplitude, the
+torques stay inside the limits, doubling the slave's Kp lowers the worst joint's error (flexible: k0 from half to
+the design); the same for --flexible (K, J, B from a TOML). Each robot is built once (FMI 2, host only) into a
+temporary folder."""
 from __future__ import annotations
 
-import math
+import re
 import tomllib
 from pathlib import Path
 
@@ -16,10 +17,8 @@ import pytest
 
 from orchestrator.errors import RobotError
 from orchestrator.robot.build import BuildOptions, _design, _models, _slave_start, build_robot
-from orchestrator.robot.chainlib import ChainModel
 from orchestrator.robot.examples import example_urdf
-from orchestrator.robot.posture import amplitudes, design_trajectory, samples
-from orchestrator.robot.tables import chain_values
+from orchestrator.robot.posture import amplitudes, design_trajectory
 from orchestrator.robot.urdf import load_chain
 from tests.robot import urdfs
 
@@ -190,13 +189,22 @@ def test_random_chain_flexible_synchronizes(workdir):
     _check_loop(workdir, "Random4Flex", result, double="k0")
 
 
-def test_user_trajectory_that_cannot_fit_names_the_joint_and_the_torque(tmp_path):
+def test_user_trajectory_that_cannot_fit_names_the_joint_and_the_torque(tmp_path, capsys):
+    """--traj-a1/--traj-a2/--traj-omega kept as given: 0.1 rad at 20 rad/s needs 97 N m on the Z1's joint 2 (the
+    slave's inverse dynamics) against 30 = 50 % of its 60 N m; the CLI exits non-zero before writing anything."""
+    from orchestrator.cli import main
     file, kw = ARMS["Z1"]
-    with pytest.raises(RobotError, match=r"joint 'joint2': the trajectory needs [0-9.]+ N m .* against 50% of its "
-                                         r"effort limit 60"):
-        _build(tmp_path, "Bad", ROBOTS / file, traj={"traj_a1": [0.1] * 6, "traj_a2": [0.0] * 6, "traj_omega": 20.0},
-               **kw)
-    assert not (tmp_path / "tables").exists()
+    code = main(["robot", "build", str(ROBOTS / file), "--name", "Bad", "--tip", kw["tip"], "--traj-a1",
+                 ",".join(["0.1"] * 6), "--traj-a2", ",".join(["0"] * 6), "--traj-omega", "20", "--fmi", "2",
+                 "--host-only", "--dist", str(tmp_path / "dist"), "--tables", str(tmp_path / "tables"),
+                 "--scenario", str(tmp_path / "bad.toml")])
+    err = capsys.readouterr().err
+    assert code != 0
+    assert re.search(r"the --traj-\* options do not fit: joint 'joint2': the trajectory needs 9\d\.\d+ N m \(slave, "
+                     r"at t = [0-9.]+ s\) against 50% of its effort limit 60 = 30", err), err
+    assert not (tmp_path / "tables").exists() and not (tmp_path / "bad.toml").exists()
+    with pytest.raises(RobotError, match="--traj-offset: 2 values for 6 joints"):
+        _build(tmp_path, "Bad", ROBOTS / file, traj={"traj_offset": [0.0, 0.0]}, **kw)
 
 
 def test_absurd_gains_fail_with_the_divergence_message(workdir):
@@ -215,15 +223,12 @@ def test_absurd_gains_fail_with_the_divergence_message(workdir):
     result, _, _ = run_scenario(sc, workdir / "out_diverge", [f"controller.Kp[{i + 1}]={1e6 * k!r}"
                                                                for i, k in enumerate(kp)])
     assert not result.completed
-    import re
     assert re.search(r"the solution diverged: (output )?\w+\[\d\]", str(result.error)), result.error
 
 
 def test_tune_prints_the_predicted_ultimate_error_and_the_margin(workdir, capsys):
     """`tune` of a generated scenario: per joint the predicted ultimate |e| of the FMU's gains (the numbers the build
     printed), the sampled loop's step margin; `--propose` gives the same gains with the controller's n_substeps."""
-    import re
-
     from orchestrator.cli import main
     name = "So101"
     if not (workdir / f"{name}.toml").is_file():
