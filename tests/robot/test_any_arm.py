@@ -30,6 +30,7 @@ ARMS = {"Z1": ("z1_description/urdf/z1.urdf", {"tip": "link06"}),
 PERIOD = 5.0                # of the trajectory's fundamental (2 pi 0.2 rad/s)
 RIGID_STOP, FLEX_STOP = 7.5, 10.0   # the flexible loop's slowest root of lambda(s) (-0.26 1/s with the §8 gains)
 FLEX = '[default]\nK = 5000.0\nJ = 0.1\nB = 1.0\n'
+SO101 = pytest.mark.xdist_group("any_arm_so101")    # the tests that reuse the So101 build run on one worker
 
 
 def random_chain(n: int, seed: int) -> list[str]:
@@ -140,7 +141,7 @@ def _check_loop(workdir: Path, name: str, result, double: bool = True, share: fl
     return base
 
 
-@pytest.mark.parametrize("name", list(ARMS))
+@pytest.mark.parametrize("name", [pytest.param(a, marks=SO101) if a == "So101" else a for a in ARMS])
 def test_example_arm_coordinates_with_default_options(workdir, name):
     file, kw = ARMS[name]
     result = _build(workdir, name, ROBOTS / file, **kw)
@@ -207,6 +208,7 @@ def test_user_trajectory_that_cannot_fit_names_the_joint_and_the_torque(tmp_path
         _build(tmp_path, "Bad", ROBOTS / file, traj={"traj_offset": [0.0, 0.0]}, **kw)
 
 
+@SO101
 def test_absurd_gains_fail_with_the_divergence_message(workdir):
     """Slave Kp x 1e6 (the sampled loop far past its stable step): the run stops with the plant's divergence message
     naming the variable."""
@@ -226,6 +228,7 @@ def test_absurd_gains_fail_with_the_divergence_message(workdir):
     assert re.search(r"the solution diverged: (output )?\w+\[\d\]", str(result.error)), result.error
 
 
+@SO101
 def test_tune_prints_the_predicted_ultimate_error_and_the_margin(workdir, capsys):
     """`tune` of a generated scenario: per joint the predicted ultimate |e| of the FMU's gains (the numbers the build
     printed), the sampled loop's step margin; `--propose` gives the same gains with the controller's n_substeps."""
