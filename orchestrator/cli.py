@@ -98,7 +98,8 @@ def _add_commands(parser: argparse.ArgumentParser, commands, common: argparse.Ar
     tune.add_argument("--set", action="append", default=[], dest="overrides", metavar="INSTANCE.VARIABLE=VALUE")
     tune.add_argument("--slaves", type=int, metavar="N", help="one master, N slaves (as for run)")
     tune.add_argument("--propose", action="store_true",
-                      help="rigid controllers: propose stable gains (2), (4), (6) at the scenario's step")
+                      help="rigid controllers: propose stable gains (2), (4), (6) at the scenario's step (a robot "
+                           "from a URDF: designed along its master's trajectory, as `robot build` does)")
 
     info = add("info", help="describe an FMU (a file or a built FMU's name); no FMU: the installation")
 

@@ -11,7 +11,7 @@ links against gravity) with the controller's observers on it (q_hat = q, theta_h
 velocities 0): an equilibrium of the loop when the controller's model is the plant's (drift reported).
 The spectral radius of that Jacobian against h gives the stable range at rest. For the rigid family it is an
 independent check of tune's linear model (tests/platforms/test_stable_step.py: Arm2 3.411 ms against tune's 3.42,
-Panda 0.848 ms as tune's 0.848, documented 0.8 rounded down). For the flexible family it is not the limit in
+Panda 1.544 ms against the design's 1.58, documented 1.5 rounded down). For the flexible family it is not the limit in
 operation: Flex2 gives 89 ms at rest while its loop with the master moving diverges at 30 ms, so the flexible
 controllers' limits are measured on their loops."""
 from __future__ import annotations

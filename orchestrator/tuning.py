@@ -7,6 +7,8 @@ Flexible joint (seed flexible_joint_synchronization):
   D(s) = s^4 + g1 s^3 + g2 s^2 + g3 s + g4, so q_m'''' = a w^4 sin(w t) gives the steady amplitude
   a w^4 |D(jw)/lambda(jw)| of e;
 - with the other gains fixed there is a finite stability limit in k0.
+Robots from a URDF (issue 25): design_arm_gains (rigid master PID and slave controller along the master's
+trajectory, to a predicted ultimate error, with step and gain margins) and design_flex_gains (§7 scaling).
 """
 from __future__ import annotations
 
@@ -630,7 +632,7 @@ def plant_rk4_steps(plant_values: dict, step: float) -> int:
     return internal * int(plant_values.get("n_substeps", 1))
 
 
-# ---------------------------------------------------------------- proposed gains (generated robots)
+# ---------------------------------------------------------------- proposed gains (hand-written rigid controllers)
 
 def propose_rigid_gains(M0: np.ndarray, h: float, G: np.ndarray | None = None, omega: float = 20.0,
                         observer_ratio: float = 2.0, plant_substeps: int = 1) -> tuple[RigidGains, RigidReport]:
@@ -650,14 +652,6 @@ def propose_rigid_gains(M0: np.ndarray, h: float, G: np.ndarray | None = None, o
             return gains, report
         omega /= 2
     raise ValueError("no stable gains found (the mass matrix may be badly conditioned)")
-
-
-def propose_pid_gains(M0: np.ndarray, omega: float = 30.0) -> dict[str, tuple[float, ...]]:
-    """Master joint PID per joint placing the poles of M_ii s^3 + Kd s^2 + Kp s + Ki at -omega, -omega,
-    -omega/2: Kd = 2.5 M_ii omega, Kp = 2 M_ii omega^2, Ki = 0.5 M_ii omega^3."""
-    diag = np.diag(np.asarray(M0, dtype=float))
-    return {"Kp": tuple(float(x) for x in 2 * diag * omega ** 2), "Kd": tuple(float(x) for x in 2.5 * diag * omega),
-            "Ki": tuple(float(x) for x in 0.5 * diag * omega ** 3)}
 
 
 # ---------------------------------------------------------------- gains for any arm (issue 25)

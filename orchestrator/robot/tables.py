@@ -129,7 +129,7 @@ def master_trajectory_variables(chain: Chain, traj: dict[str, list | float]) -> 
 def controller_stop_time(step: float, stable_step_max: float = 0.0) -> float:
     """Default experiment of a slave controller alone (its measurements then stand still). fmpy steps a default
     experiment at stepSize doubled until at most 1000 steps: 1000 step 2^k with the largest k <= 2 whose step
-    2^k stays within the controller's stable step (the Panda's 0.8 ms: 0.5 s at 0.5 ms), else 4000 steps (2 s at
+    2^k stays within the controller's stable step (the Panda's 1.5 ms: 1 s at 0.5 ms), else 4000 steps (2 s at
     0.5 ms), long enough for the torque limit and the stuck-measurement monitor (0.2 s) to act."""
     k = 2
     while k > 0 and stable_step_max and step * 2 ** k > stable_step_max:

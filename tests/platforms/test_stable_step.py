@@ -9,7 +9,7 @@
   computation, the spectral radius of the sampled loop linearized numerically on the FMUs themselves
   (orchestrator.stepsize: each Jacobian column from fresh instances started at a perturbed state), whose first
   crossing of 1 must lie within 8 % above the documented limit (the limit is rounded down; measured: Arm2 3.411 ms
-  against 3.42, Panda 0.848 ms against 0.8); and by the generated loop itself: bounded at the largest step the
+  against 3.42, Panda 1.544 ms against 1.5); and by the generated loop itself: bounded at the largest step the
   master's servo period allows inside the range, diverging at the first one beyond twice the limit.
 - The generated controller warns through the logger above its range, like the hand-written ones.
 """
