@@ -45,6 +45,17 @@ class Channel(abc.ABC):
     def close(self) -> None:
         pass
 
+    # checkpoints (orchestrator/checkpoint.py): a channel whose state can be saved says so and gives it
+    def checkpoint_support(self) -> str | None:
+        """None if the channel's state can be checkpointed, else why not."""
+        return f"the channel {type(self).__name__} cannot be checkpointed"
+
+    def checkpoint_state(self) -> dict:
+        raise NotImplementedError
+
+    def restore_state(self, state: dict) -> None:
+        raise NotImplementedError
+
 
 def _check_lengths(sources: Sequence[str], destinations: Sequence[str]) -> None:
     if len(sources) != len(destinations):
@@ -65,6 +76,15 @@ class DirectChannel(Channel):
 
     def receive(self, step, time):
         return self._latest
+
+    def checkpoint_support(self):
+        return None
+
+    def checkpoint_state(self):
+        return {"latest": None if self._latest is None else list(self._latest)}
+
+    def restore_state(self, state):
+        self._latest = None if state["latest"] is None else tuple(state["latest"])
 
 
 class ScaledChannel(DirectChannel):
@@ -104,6 +124,16 @@ class DelayChannel(Channel):
 
     def statistics(self):
         return {"delay_steps": self.k, "sent": self.sent}
+
+    def checkpoint_support(self):
+        return None
+
+    def checkpoint_state(self):
+        return {"fifo": [list(v) for v in self._fifo], "sent": self.sent}
+
+    def restore_state(self, state):
+        self._fifo = deque(tuple(v) for v in state["fifo"])
+        self.sent = int(state["sent"])
 
 
 @dataclass

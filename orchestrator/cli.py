@@ -68,6 +68,17 @@ def _add_commands(parser: argparse.ArgumentParser, commands, common: argparse.Ar
                           help="no FMU messages and no progress bar on the console (fmu.log still has them)")
     run.add_argument("--no-native", action="store_true",
                      help="step in Python even where the native (C) stepping loop applies")
+    run.add_argument("--checkpoint-every", type=float, dest="checkpoint_every", metavar="S",
+                     help="write a checkpoint every S simulated seconds (= checkpoint.every)")
+    run.add_argument("--checkpoint-wall-every", type=float, dest="checkpoint_wall_every", metavar="S",
+                     help="write a checkpoint every S wall-clock seconds (= checkpoint.wall_every)")
+    run.add_argument("--resume", action="store_true",
+                     help="continue the interrupted run of the results directory from its last checkpoint")
+
+    resume = add("resume", help="continue an interrupted checkpointed run: `orchestrator resume RESULTS_DIR`")
+    resume.add_argument("results", type=Path, help="the results directory of the interrupted run")
+    resume.add_argument("--no-progress", action="store_true", help="no progress bar")
+    resume.add_argument("-q", "--quiet", action="store_true", help="no FMU messages and no progress bar")
 
     validate = add("validate", help="check a scenario without running it")
     validate.add_argument("scenario", type=Path)
@@ -197,14 +208,32 @@ def _command_run(args) -> int:
     from .execution import run_scenario
     from .recorder import ProgressBar
     from .fmu import FmuMessages
+    for option in ("checkpoint_every", "checkpoint_wall_every"):
+        value = getattr(args, option, None)
+        if value is not None and not (value > 0 and value < float("inf")):
+            raise OutputError(f"--{option.replace('_', '-')}: must be a positive number of seconds, got {value}")
     scenario = load_with_options(args)
     progress = None if args.no_progress or args.quiet else ProgressBar()
     directory = args.output if args.output is not None else scenario.results_dir
     messages = FmuMessages(None if args.quiet else "info" if args.verbose else "warning")
+    command = {key: (str(v) if isinstance(v, Path) else v) for key, v in vars(args).items()
+               if key in RUN_OPTIONS}
+    command["scenario"], command["output"] = str(Path(args.scenario).resolve()), str(Path(directory).resolve())
     result, _, summary = run_scenario(scenario, directory, [], progress, plots=False if args.no_plots else None,
-                                      native=not args.no_native, messages=messages)
+                                      native=not args.no_native, messages=messages,
+                                      checkpoint_every=args.checkpoint_every,
+                                      checkpoint_wall_every=args.checkpoint_wall_every, resume=args.resume,
+                                      command=command, handle_signals=True)
     if progress is not None:
         progress.close()
+    resumed = summary.get("checkpoints", {}).get("resumed_from")
+    if resumed is not None:
+        for note in resumed.get("fell_back", []):
+            print(f"orchestrator: warning: {note}; resumed from {resumed['file']}", file=sys.stderr)
+        print(f"resumed from t={resumed['time']:.9g} s ({resumed['file']})")
+    if summary.get("status") == "interrupted":
+        print(f"orchestrator: {result.error}; resume with: orchestrator resume {directory}", file=sys.stderr)
+        return getattr(result.error, "exit_code", 130)
     if not result.completed:
         kept = f"; results up to t={result.time_reached:.9g} s kept in {directory / summary['results_csv']}" \
             if summary.get("results_csv") else ""
@@ -225,6 +254,32 @@ def _command_run(args) -> int:
                   f"RMS e last half = {joint['rms_error_last_half']:.4g}")
     print(f"wall time: {summary['wall_time']:.2f} s ({summary['wall_time_per_step_us']:.1f} us per step)")
     return 0
+
+
+# the options of `run` a checkpoint keeps, so that `orchestrator resume DIR` runs the same again
+RUN_OPTIONS = ("stop_time", "step", "overrides", "slaves", "formats", "no_plots", "no_native", "verbose",
+               "checkpoint_every", "checkpoint_wall_every", "allow_outside_sources")
+
+
+def _command_resume(args) -> int:
+    """`run` again with the options its checkpoint kept, resuming."""
+    from .checkpoint import load_checkpoint
+    from .errors import CheckpointError
+    from .outputs import WORK_NAME
+    work = Path(args.results) / WORK_NAME
+    if not work.is_dir():
+        raise CheckpointError(str(args.results), f"no interrupted checkpointed run there ({WORK_NAME} is missing)")
+    state, _, _ = load_checkpoint(work)
+    command = state.get("command") or {}
+    if "scenario" not in command:
+        raise CheckpointError(str(args.results), "the checkpoint does not say how the run was started")
+    run = _parser().parse_args(["run", command["scenario"]])
+    for key in RUN_OPTIONS:
+        if key in command:
+            setattr(run, key, command[key])
+    run.output, run.resume = Path(args.results), True
+    run.no_progress, run.quiet = args.no_progress, args.quiet
+    return _command_run(run)
 
 
 def _command_validate(args) -> int:
@@ -447,7 +502,7 @@ def _command_info_or_installation(args) -> int:
     return _command_info(args) if args.fmu is not None else _command_installation(args)
 
 
-COMMANDS = {"run": _command_run, "validate": _command_validate, "tune": _command_tune, "sweep": _command_sweep,
+COMMANDS = {"run": _command_run, "resume": _command_resume, "validate": _command_validate, "tune": _command_tune, "sweep": _command_sweep,
             "info": _command_info_or_installation, "export-ssp": _command_export, "hil": _command_hil,
             "fmus": _command_fmus, "robot": _command_robot}
 

@@ -84,9 +84,23 @@ class ChannelError(OrchestratorError):
 
 
 class InterruptedRun(OrchestratorError):
-    """The user stopped the run (Ctrl-C); results so far are kept."""
+    """The user stopped the run (Ctrl-C: exit 130, SIGTERM: 143); results so far are kept (or checkpointed)."""
 
     exit_code = 130
+
+    def __init__(self, message: str = "interrupted by the user", exit_code: int = 130):
+        super().__init__(message)
+        self.exit_code = exit_code
+
+
+class CheckpointError(OrchestratorError):
+    """A checkpoint cannot be written or resumed from: names the file (or the run) and the reason."""
+
+    exit_code = 7
+
+    def __init__(self, where: str, reason: str):
+        self.where, self.reason = where, reason
+        super().__init__(f"{where}: {reason}")
 
 
 class RobotError(OrchestratorError):

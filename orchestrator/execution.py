@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import ctypes
 import difflib
+import signal
+import threading
 import time as wallclock
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,7 +22,9 @@ import numpy as np
 
 from .algorithm import CHANNEL, GAUSS_SEIDEL, WRITE, Schedule, compile_schedule, steps_between
 from .channels import Channel
-from .errors import ChannelError, InterruptedRun, OrchestratorError, ScenarioError, ValidationError
+from .checkpoint import (CHECKPOINT_NAME, PREVIOUS_NAME, compare_fingerprints, fmu_fingerprint, load_checkpoint,
+                         scenario_fingerprint, write_checkpoint)
+from .errors import CheckpointError, ChannelError, InterruptedRun, OrchestratorError, ScenarioError, ValidationError
 from .fmu import CLOCK, LOG_NAME, STEP_TERMINATED, FmuMessages, FmuSlave
 from .metrics import _group_signals, compute_metrics, joint_index, metric_groups, metric_signals, worst_over_slaves
 from .native import native_loop
@@ -45,6 +49,22 @@ class RunSettings:
 
 
 @dataclass
+class CheckpointPlan:
+    """Checkpoints of one run (orchestrator/checkpoint.py): where, how often, and a checkpoint to resume from."""
+    directory: Path                      # the run's working directory (results.csv.tmp is there too)
+    every_steps: int | None = None       # a checkpoint every k communication steps (simulated time)
+    wall_every: float | None = None      # and/or every this many wall-clock seconds
+    fingerprint: dict = field(default_factory=dict)   # scenario and FMUs (checkpoint.compare_fingerprints)
+    command: dict = field(default_factory=dict)       # how `orchestrator resume` runs it again
+    resume: dict | None = None           # a loaded checkpoint: the run continues from it
+    written: list = field(default_factory=list)       # {step, time, bytes, seconds} per checkpoint written
+    restore_seconds: float = 0.0         # wall time of restoring the FMUs' and the master's state
+
+
+SIGNAL_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+
+@dataclass
 class RunResult:
     completed: bool
     steps_done: int            # communication steps completed
@@ -56,6 +76,7 @@ class RunResult:
     schedule: Schedule | None = None
     stepping: str = "python"   # "native", or "python: <why not native>"
     terminated: dict | None = None   # an FMU ended the run early: {instance, time, step, message}
+    checkpoints: CheckpointPlan | None = None
 
 
 def default_recorded(system: SystemStructure) -> list[str]:
@@ -245,6 +266,11 @@ class Execution:
         self.termination = Termination(self)
         self.wiring: Wiring | None = None
         self.stepping = "python"
+        self.checkpoints: CheckpointPlan | None = None   # set by run_scenario (--checkpoint-every, resume)
+        self.handle_signals = False      # SIGINT/SIGTERM end the run at the next point (a checkpoint first)
+        self.signal: int | None = None
+        self._start = 0                  # the first point stepped (> 0: resumed from a checkpoint)
+        self._last_checkpoint = 0.0
 
     # ----- initialization
 
@@ -266,30 +292,131 @@ class Execution:
         for slave in self._order:
             slave.exit_initialization()
 
-    def _start_observers(self, total: int, every: int) -> None:
+    def _start_observers(self, total: int, every: int, resumed: list | None = None) -> None:
         names = self.recorded + self.wiring.fault_names
         rows = total // every + 1 + (1 if total % every else 0)
-        for observer in self.observers:
+        for i, observer in enumerate(self.observers):
             if self.wiring.object_columns:      # columns of Python objects (strings, bytes, 64-bit ints)
                 observer.object_columns = self.wiring.object_columns
-            observer.start(names, rows)
+            if resumed is not None:
+                observer.resume(names, rows, resumed[i])
+            else:
+                observer.start(names, rows)
+
+    # ----- checkpoints and signals (orchestrator/checkpoint.py)
+
+    def checkpoint_problem(self, native) -> str | None:
+        """Why this run cannot be checkpointed (None: it can), before its first step."""
+        for name, slave in zip(self.schedule.instances, self._order):
+            description = getattr(slave, "description", None)
+            if not getattr(description, "can_serialize", False):
+                return f"instance '{name}': its FMU cannot serialize its state (canSerializeFMUstate = false)"
+        if native is not None:
+            reason = native.checkpoint_support()
+            if reason is not None:
+                return reason
+        else:
+            for channel in self.system.channels:
+                reason = channel.checkpoint_support()
+                if reason is not None:
+                    return reason
+            if self.system.after_transfer:
+                return "the system has after-transfer hooks stepped in Python"
+        for observer in self.observers:
+            reason = observer.checkpoint_support()
+            if reason is not None:
+                return reason
+        return None
+
+    def next_stop(self, n: int) -> int:
+        """The next point after n where the loop must give control back (a checkpoint due)."""
+        k = self.checkpoints.every_steps if self.checkpoints is not None else None
+        return (n // k + 1) * k if k else self.total_steps
+
+    def pause(self, n: int, native=None) -> None:
+        """At point n, after its transfers: a checkpoint when one is due; the end of the run after a signal."""
+        plan = self.checkpoints
+        if plan is not None and n > self._start:
+            k, wall = plan.every_steps, plan.wall_every
+            if (k and n % k == 0) or self.signal is not None or \
+                    (wall and wallclock.perf_counter() - self._last_checkpoint >= wall):
+                self.write_checkpoint(n, native)
+        if self.signal is not None:
+            name = signal.Signals(self.signal).name
+            t = self.settings.start_time + n * self.settings.step
+            saved = f"; checkpoint at t={t:.9g} s" if plan is not None else ""
+            raise InterruptedRun(f"interrupted by {name} at t={t:.9g} s{saved}", SIGNAL_EXIT.get(self.signal, 130))
+
+    def write_checkpoint(self, n: int, native=None) -> None:
+        plan, s = self.checkpoints, self.settings
+        started = wallclock.perf_counter()
+        state = {"step": n, "time": s.start_time + n * s.step, "total_steps": self.total_steps,
+                 "stepping": self.stepping, "fingerprint": plan.fingerprint, "command": plan.command,
+                 "instances": list(self.schedule.instances),
+                 "fmus": [slave.save_state() for slave in self._order],
+                 "blocks": [_block_state(block) for block in self.wiring.blocks],
+                 "channels": native.checkpoint_state() if native is not None else
+                 [channel.checkpoint_state() for channel in self.system.channels],
+                 "observers": [observer.checkpoint_state() for observer in self.observers]}
+        try:
+            path, size = write_checkpoint(plan.directory, state)
+        except OSError as e:
+            raise CheckpointError(str(plan.directory), f"cannot write the checkpoint ({e.strerror or e})") from None
+        now = wallclock.perf_counter()
+        plan.written.append({"step": n, "time": state["time"], "bytes": size, "seconds": now - started})
+        self._last_checkpoint = now
+
+    def _restore(self, state: dict, native) -> None:
+        """The FMUs' and the master's state of a checkpoint (the FMUs are initialized)."""
+        if list(state["instances"]) != list(self.schedule.instances):
+            raise CheckpointError("checkpoint", f"instances {state['instances']} differ from the run's "
+                                                f"{list(self.schedule.instances)}")
+        if state["stepping"].split(":")[0] != self.stepping.split(":")[0]:
+            raise CheckpointError("checkpoint", f"written by the {state['stepping']} loop, this run steps "
+                                                f"{self.stepping}")
+        for slave, data in zip(self._order, state["fmus"]):
+            slave.restore_state(data)
+        for block, data in zip(self.wiring.blocks, state["blocks"]):
+            _restore_block(block, data)
+        if native is not None:
+            native.restore_state(state["channels"])
+        else:
+            for channel, data in zip(self.system.channels, state["channels"]):
+                channel.restore_state(data)
+
+    def _install_signals(self):
+        if not self.handle_signals or threading.current_thread() is not threading.main_thread():
+            return None
+
+        def handler(signum, frame):
+            if self.signal is not None:     # a second one: stop now
+                raise KeyboardInterrupt
+            self.signal = signum
+        return {sig: signal.signal(sig, handler) for sig in SIGNAL_EXIT}
 
     # ----- the stepping loop
 
-    def _step_in_python(self, total: int, every: int):
-        """Points 0 .. total-1: transfers, the row at n % every == 0, doStep of every instance due.
+    def _step_in_python(self, total: int, every: int, start: int = 0):
+        """Points start .. total-1: transfers, the row at n % every == 0, doStep of every instance due.
         Returns None, or (point, instance index, status) when an FMU asked to end the run in its step there;
-        `self.position` follows the point reached."""
+        `self.position` follows the point reached. A resumed run (start > 0) has the transfers of `start`
+        restored from its checkpoint."""
         s = self.settings
         t0, h = s.start_time, s.step
         wiring, progress = self.wiring, self.progress
         ops, steppers = wiring.operations, wiring.steppers
         progress_every = max(1, total // 200)
-        for n in range(total):
+        watch = self.checkpoints is not None or self.handle_signals
+        stop = self.next_stop(start) if watch else total
+        for n in range(start, total):
             self.position = n
             t = t0 + n * h
-            for operation in ops:
-                operation(n, t)
+            if n != start or start == 0:
+                for operation in ops:
+                    operation(n, t)
+            if watch and n > start and (n == stop or self.signal is not None or n % 64 == 0):
+                self.pause(n)
+                stop = self.next_stop(n)
             if n % every == 0:
                 wiring.record(n, t)
             for i, (step, k, slave) in enumerate(steppers):
@@ -306,18 +433,31 @@ class Execution:
     def run(self) -> RunResult:
         s = self.settings
         t0, h, total, every = s.start_time, s.step, self.total_steps, max(1, s.record_every)
-        started = wallclock.perf_counter()
+        started = self._last_checkpoint = wallclock.perf_counter()
         self.position = 0
         native = None
         terminated = None
+        previous_handlers = self._install_signals()
         try:
             self._initialize()
-            self._start_observers(total, every)
+            plan = self.checkpoints
+            resume = plan.resume if plan is not None else None
             native, self.stepping = native_loop(self)
+            if plan is not None:
+                problem = self.checkpoint_problem(native)
+                if problem is not None:
+                    raise CheckpointError("checkpoints", f"this run cannot be checkpointed: {problem}")
+            if resume is not None:
+                restoring = wallclock.perf_counter()
+                self._restore(resume, native)
+                self._start = self.position = int(resume["step"])
+                plan.restore_seconds = wallclock.perf_counter() - restoring
+            self._start_observers(total, every, resume["observers"] if resume is not None else None)
+            watch = self if plan is not None or self.handle_signals else None
             if native is not None:
-                ended = native.run(self.observers, self.progress, total, every)
+                ended = native.run(self.observers, self.progress, total, every, self._start, watch)
             else:
-                ended = self._step_in_python(total, every)
+                ended = self._step_in_python(total, every, self._start)
             if ended is not None:
                 terminated = self.termination.finish(self.wiring, *ended)
                 n = self.position = ended[0] + 1
@@ -331,6 +471,9 @@ class Execution:
                 slave.terminate()
         except BaseException as e:  # keep what was recorded, then report (ours) or re-raise (a bug)
             return self._failed(e, native.position if native is not None else self.position, started)
+        finally:
+            for sig, handler in (previous_handlers or {}).items():
+                signal.signal(sig, handler)
         return self._completed(n, terminated, started)
 
     # ----- the end of the run
@@ -344,7 +487,7 @@ class Execution:
         reached = s.start_time + total * s.step if terminated is None else terminated["time"]
         result = RunResult(True, n, total, reached, wallclock.perf_counter() - started, None,
                            [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping,
-                           terminated)
+                           terminated, self.checkpoints)
         self._close()
         return result
 
@@ -355,10 +498,13 @@ class Execution:
         t0, h = s.start_time, s.step
         error = e if isinstance(e, OrchestratorError) else \
             InterruptedRun("interrupted by the user") if isinstance(e, KeyboardInterrupt) else e
-        for observer in self.observers:
-            observer.fail(n, t0 + n * h, str(error))
+        resumable = isinstance(error, InterruptedRun) and self.checkpoints is not None and self.checkpoints.written
+        if not resumable:          # (a run interrupted after a checkpoint keeps its files as they are, to resume)
+            for observer in self.observers:
+                observer.fail(n, t0 + n * h, str(error))
         result = RunResult(False, n, self.total_steps, t0 + n * h, wallclock.perf_counter() - started, error,
-                           [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping)
+                           [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping,
+                           checkpoints=self.checkpoints)
         self._close()
         if not isinstance(error, OrchestratorError):
             raise                      # (called while handling e)
@@ -369,6 +515,26 @@ class Execution:
             channel.close()
         for slave in self._order:
             slave.close()
+
+
+def _block_state(block):
+    """A value block's values as saved in a checkpoint: the raw bytes of a ctypes array, else a list."""
+    values = block.values
+    if isinstance(values, ctypes.Array):
+        return ctypes.string_at(ctypes.addressof(values), ctypes.sizeof(values))
+    return [values[i] for i in range(len(values))]
+
+
+def _restore_block(block, data) -> None:
+    values = block.values
+    if isinstance(values, ctypes.Array):
+        if len(data) != ctypes.sizeof(values):
+            raise CheckpointError("checkpoint", f"a value block of {block.names[0]}... has {len(data)} bytes, "
+                                                f"the run's {ctypes.sizeof(values)}")
+        ctypes.memmove(ctypes.addressof(values), data, len(data))
+        return
+    for i, value in enumerate(data):
+        values[i] = value
 
 
 def _float_view(block) -> bool:
@@ -497,8 +663,24 @@ class StreamingMetrics(Observer):
         if len(last):
             self.max_abs_last = np.fmax(self.max_abs_last, np.max(last, axis=0))
             self.nan_seen_last |= np.isnan(last).any(axis=0)
-            self.sum_squares += np.sum(last ** 2, axis=0)
+            # added row after row (np.cumsum is sequential): the same sum however the rows come in blocks
+            # (the native loop's calls, a run resumed from a checkpoint)
+            self.sum_squares = np.cumsum(np.vstack([self.sum_squares, last ** 2]), axis=0)[-1]
             self.count_last += len(last)
+
+    _STATE = ("max_abs", "max_abs_last", "nan_seen", "nan_seen_last", "sum_squares")
+
+    def checkpoint_support(self):
+        return None
+
+    def checkpoint_state(self):
+        return {**{k: getattr(self, k).copy() for k in self._STATE}, "count_last": self.count_last}
+
+    def resume(self, names, expected_rows, state):
+        self.start(names, expected_rows)
+        for k in self._STATE:
+            setattr(self, k, np.array(state[k]))
+        self.count_last = int(state["count_last"])
 
     def joint_metrics(self, signals: dict[str, list[str]]) -> list[dict]:
         index = {name: i for i, name in enumerate(self.signals)}
@@ -556,7 +738,9 @@ def load_slaves(system: SystemStructure, log=None) -> dict:
 
 
 def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] = (),
-                 progress=None, plots: bool | None = None, native: bool = True, messages=None):
+                 progress=None, plots: bool | None = None, native: bool = True, messages=None,
+                 checkpoint_every: float | None = None, checkpoint_wall_every: float | None = None,
+                 resume: bool = False, command: dict | None = None, handle_signals: bool = False):
     """Run a scenario end to end; returns (RunResult, MemoryRecorder, summary dict). The scenario given is not
     changed (the overrides go to a copy, so a second call does not carry the first's).
 
@@ -569,16 +753,36 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
     ended, and a directory holding someone else's files is refused before the run. A failed run
     (also one failing before the first step) still writes summary.json (status "failed", where it
     stopped) and results.partial.csv, then returns with result.completed False.
+
+    Checkpoints (orchestrator/checkpoint.py): checkpoint_every (simulated s) / checkpoint_wall_every (wall s),
+    default the scenario's [checkpoint] keys; the run then writes into DIR/.orchestrator-staging-checkpointed/,
+    which a killed or interrupted run leaves behind. resume=True continues the run left there from its last
+    complete checkpoint (refused if the scenario or an FMU changed). `command` is stored in the checkpoint (how
+    `orchestrator resume` runs it again). handle_signals: SIGINT/SIGTERM end the run at the next point, after a
+    last checkpoint (the files are kept for resume; summary.json says "interrupted"), exit 130/143.
     """
     scenario = apply_overrides(scenario, list(overrides))    # a copy: the scenario given is not changed
     system, recorded, settings = _prepare(scenario)
     settings.native = native
     directory = Path(output_dir) if output_dir is not None else scenario.results_dir
+    every = checkpoint_every if checkpoint_every is not None else getattr(scenario, "checkpoint_every", None)
+    wall_every = checkpoint_wall_every if checkpoint_wall_every is not None else \
+        getattr(scenario, "checkpoint_wall_every", None)
+    checkpointed = bool(every or wall_every or resume)
+    plan = None
+    if checkpointed:
+        plan = _checkpoint_plan(scenario, system, settings, every, wall_every, command)
     results = ResultsDirectory(directory)
-    staging = results.open()
+    staging = results.open(work=checkpointed, resume=resume)
+    notes: list[str] = []
+    if plan is not None:
+        plan.directory = staging
+        if resume:
+            plan.resume, loaded_from, notes = _load_resumable(staging, plan)
     messages = messages if messages is not None else FmuMessages()
+    result = None
     try:
-        messages.open_log(staging / LOG_NAME)
+        messages.open_log(staging / LOG_NAME, append=resume)
         scenario.output_dir = staging    # plug-ins resolve relative paths here (the CAN bus log)
         memory = MemoryRecorder(max_rows=MEMORY_ROWS)
         streaming = _streaming_metrics(scenario, system, settings, recorded)
@@ -588,13 +792,22 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
             observers.append(csv)
         binary = [BinaryRecorder(staging, name) for name in getattr(scenario, "formats", [])]
         observers += binary
-        result = _run_loaded(system, settings, observers, recorded, progress, messages)
+        result = _run_loaded(system, settings, observers, recorded, progress, messages, plan, handle_signals)
         messages.close()
         metrics = _metrics_of(scenario, system, memory, streaming, result)
         summary = build_summary(scenario, system, settings, result, metrics, csv.path if csv else None)
         if binary:
             summary["results_files"] = [b.path.name for b in binary if b.path is not None]
         summary["fmu_messages"] = messages.summary()
+        if plan is not None:
+            summary["checkpoints"] = _checkpoint_summary(plan, notes, loaded_from if resume else None)
+        if _resumable(result):
+            summary["status"] = "interrupted"
+            summary["resume"] = f"orchestrator resume {directory}"
+            results.keep_for_resume(summary)
+            return result, memory, summary
+        for name in (CHECKPOINT_NAME, PREVIOUS_NAME):      # a run that ended needs no checkpoint
+            (staging / name).unlink(missing_ok=True)
         if result.completed and (scenario.write_plots if plots is None else plots):
             summary["plots"] = [p.name for p in write_plots(scenario, memory, staging)]
         summary["files"] = sorted({p.name for p in staging.iterdir()} | {SUMMARY_NAME})
@@ -602,13 +815,73 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
         results.commit()
     finally:
         messages.close()
+        if _resumable(result) or (checkpointed and result is None):
+            results.staging = None        # kept: a checkpointed run stopped before its end can be resumed
         results.abandon()
         scenario.output_dir = directory
     return result, memory, summary
 
 
+def _resumable(result: RunResult | None) -> bool:
+    return result is not None and isinstance(result.error, InterruptedRun) and result.checkpoints is not None \
+        and bool(result.checkpoints.written)
+
+
+def _checkpoint_plan(scenario, system, settings: RunSettings, every, wall_every, command) -> CheckpointPlan:
+    """The checkpoints of a run, refused before it starts when an FMU cannot serialize its state or a results
+    format cannot be resumed."""
+    for name, inst in system.instances.items():
+        if not inst.description.can_serialize:
+            raise CheckpointError(f"instance '{name}' ({inst.description.path.name})",
+                                  "its FMU cannot serialize its state (canSerializeFMUstate = false): "
+                                  "this run cannot be checkpointed")
+    if getattr(scenario, "formats", None):
+        raise CheckpointError("recording.formats", f"{', '.join(scenario.formats)} cannot be resumed; "
+                                                   f"checkpointed runs write results.csv only")
+    steps = None
+    if every:
+        steps = max(1, round(every / settings.step))
+    fingerprint = {"scenario": scenario_fingerprint(_scenario_table(scenario), scenario.fleet.slaves),
+                   "fmus": fmu_fingerprint({n: i.description for n, i in system.instances.items()})}
+    return CheckpointPlan(Path("."), steps, wall_every or None, fingerprint, dict(command or {}))
+
+
+def _scenario_table(scenario) -> dict:
+    """The scenario as a table: its TOML (overrides applied), or its fields when it has none (SSP)."""
+    if scenario.raw:
+        return scenario.raw
+    import dataclasses
+    return {f.name: getattr(scenario, f.name) for f in dataclasses.fields(scenario)
+            if f.name not in ("raw", "origins", "file", "output_dir")}
+
+
+def _load_resumable(staging: Path, plan: CheckpointPlan):
+    """The last complete checkpoint of a run's working directory, refused if the scenario or an FMU changed."""
+    state, path, notes = load_checkpoint(staging)
+    reasons = compare_fingerprints(state.get("fingerprint", {}), plan.fingerprint)
+    if reasons:
+        raise CheckpointError(str(path), "cannot resume: " + "; ".join(reasons))
+    if not plan.command:
+        plan.command = state.get("command", {})
+    return state, path, notes
+
+
+def _checkpoint_summary(plan: CheckpointPlan, notes: list[str], loaded_from: Path | None) -> dict:
+    written = plan.written
+    out = {"every_steps": plan.every_steps, "wall_every": plan.wall_every, "written": len(written),
+           "bytes_last": written[-1]["bytes"] if written else 0,
+           "seconds_total": sum(w["seconds"] for w in written),
+           "last_time": written[-1]["time"] if written else None}
+    if loaded_from is not None:
+        out["resumed_from"] = {"file": loaded_from.name, "step": int(plan.resume["step"]),
+                               "time": float(plan.resume["time"]), "restore_seconds": plan.restore_seconds}
+        if notes:
+            out["resumed_from"]["fell_back"] = notes
+    return out
+
+
 def _run_loaded(system, settings: RunSettings, observers: list, recorded: list[str], progress,
-                messages=None) -> RunResult:
+                messages=None, plan: CheckpointPlan | None = None, handle_signals: bool = False) -> RunResult:
     """Load the FMUs and run; an FMU that cannot be loaded is a failed run at step 0 (not an exception)."""
     total = steps_between(settings.start_time, settings.stop_time, settings.step)
     try:
@@ -623,4 +896,5 @@ def _run_loaded(system, settings: RunSettings, observers: list, recorded: list[s
         for slave in slaves.values():
             slave.close()
         raise
+    execution.checkpoints, execution.handle_signals = plan, handle_signals
     return execution.run()

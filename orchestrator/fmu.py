@@ -64,8 +64,8 @@ class FmuMessages:
         """Instantiate with loggingOn (FMUs then also send their info/debug messages)."""
         return self.console == "info"
 
-    def open_log(self, path: Path) -> None:
-        self._file = open(path, "w", encoding="utf-8")
+    def open_log(self, path: Path, append: bool = False) -> None:
+        self._file = open(path, "a" if append else "w", encoding="utf-8")
 
     def close(self) -> None:
         if self._file is not None:
@@ -120,6 +120,7 @@ class FmuDescription:
     model_name: str = ""
     fmi_version_text: str = ""
     array_names: dict[str, tuple[str, ...]] = field(default_factory=dict)  # "q" -> ("q[1]", ...)
+    can_serialize: bool = False              # canSerializeFMUstate (FMI 2) / canSerializeFMUState (FMI 3)
 
     def with_causality(self, causality: str) -> list[Variable]:
         return [v for v in self.variables.values() if v.causality == causality]
@@ -283,7 +284,8 @@ def _cached_description(path: Path, mtime: float) -> FmuDescription:
         guid=md.guid if major == 2 else md.instantiationToken, variables=variables,
         feedthrough=_feedthrough(md, variables, names_of),
         default_step=float(step) if step is not None else None, model_name=md.modelName or "",
-        fmi_version_text=md.fmiVersion, array_names=arrays)
+        fmi_version_text=md.fmiVersion, array_names=arrays,
+        can_serialize=bool(md.coSimulation.canSerializeFMUstate and md.coSimulation.canGetAndSetFMUstate))
 
 
 def read_description(path: str | Path) -> FmuDescription:
@@ -580,6 +582,26 @@ class FmuState:
         if dll.fmi2GetRealStatus(component, 2, ctypes.byref(last)) > 1:                     # fmi2LastSuccessfulTime
             return t
         return float(last.value)
+
+    # ----- checkpoints (orchestrator/checkpoint.py)
+
+    def save_state(self) -> bytes:
+        """The instance's state, serialized by the FMU (fmi2SerializeFMUstate / fmi3SerializeFMUState)."""
+        v2 = self.description.fmi_version == 2
+        state = self._call("getFMUstate" if v2 else "getFMUState")
+        try:
+            return bytes(self._call("serializeFMUstate" if v2 else "serializeFMUState", state))
+        finally:
+            self._call("freeFMUstate" if v2 else "freeFMUState", state)
+
+    def restore_state(self, data: bytes) -> None:
+        """Back to a state save_state gave (the FMU checks it on deserialization: issue 14)."""
+        v2 = self.description.fmi_version == 2
+        state = self._call("deSerializeFMUstate" if v2 else "deserializeFMUState", bytes(data))
+        try:
+            self._call("setFMUstate" if v2 else "setFMUState", state)
+        finally:
+            self._call("freeFMUstate" if v2 else "freeFMUState", state)
 
     @property
     def step_function(self) -> str:

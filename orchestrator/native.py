@@ -230,10 +230,13 @@ class NativeLoop:
 
     # ----- stepping
 
-    def run(self, observers, progress: Callable[[int, int], None] | None, total: int, every: int):
+    def run(self, observers, progress: Callable[[int, int], None] | None, total: int, every: int, start: int = 0,
+            stops=None):
         """Transfers at 0, then steps 0 .. total-1 with every transfer, rows at n % every == 0 below total
         handed to `observers`; `position` follows the communication point reached (the failing one on an error).
         Returns None, or (point, instance index, status) when an FMU asked to end the run in its step there.
+        `start` > 0: a resumed run, its transfers at `start` restored from a checkpoint. `stops`: the execution's
+        `next_stop(n)` (a point the loop must return at) and `pause(n)` (called there: checkpoints, signals).
         """
         lib, ref = self.lib, self._ref
         progress_every = max(1, total // 200) if progress is not None else total
@@ -241,19 +244,22 @@ class NativeLoop:
         span = can.max_steps() if can is not None else total
         if self._callbacks:
             span = min(span, CALLBACK_ROWS * every)
-        self.position = 0
-        if can is not None:
-            can.before_call()
-        failed = lib.stepper_transfer(ref, 0)
-        if can is not None:
-            can.after_call()
-        if failed:
-            self._raise()
-        n = 0
+        self.position = start
+        if start == 0:
+            if can is not None:
+                can.before_call()
+            failed = lib.stepper_transfer(ref, 0)
+            if can is not None:
+                can.after_call()
+            if failed:
+                self._raise()
+        n = start
         while n < total:
             if progress is not None and n % progress_every == 0:
                 progress(n, total)
             end = min(total, (n // every + self.row_capacity) * every, (n // progress_every + 1) * progress_every, n + span)
+            if stops is not None:
+                end = min(end, stops.next_stop(n))
             if can is not None:
                 can.before_call()
             failed = lib.stepper_advance(ref, n, end)
@@ -266,7 +272,25 @@ class NativeLoop:
                     return ended
                 self._raise()
             n = self.position = end
+            if stops is not None and n < total:
+                stops.pause(n, self)
         return None
+
+    # ----- checkpoints (the C loop's own state: the CAN routes it steps; execution.py saves the rest)
+
+    def checkpoint_support(self) -> str | None:
+        if self.callback_reason is not None:
+            return f"its CAN routes run as Python callbacks ({self.callback_reason})"
+        if self.can is not None and self.can.node is not None:
+            return "a hil node's real-time loop"
+        return None
+
+    def checkpoint_state(self):
+        return self.can.checkpoint_state() if self.can is not None else None
+
+    def restore_state(self, state) -> None:
+        if self.can is not None:
+            self.can.restore_state(state)
 
     def _ended(self):
         """(point, instance, status) if the failure is an FMU asking to end the run (Termination.finish)."""

@@ -23,6 +23,7 @@ from pathlib import Path
 from .errors import OutputError
 
 STAGING_PREFIX = ".orchestrator-staging-"
+WORK_NAME = STAGING_PREFIX + "checkpointed"     # the staging directory of a checkpointed run (fixed name)
 SUMMARY = "summary.json"
 # every name a run may write (plots: orchestrator/plots.py; binary formats: recorder.py)
 RUN_FILES = ("results.csv", "results.partial.csv", "summary.json", "fmu.log", "positions.png", "error.png",
@@ -50,8 +51,10 @@ class ResultsDirectory:
     def _error(self, reason: str) -> OutputError:
         return OutputError(f"{self.option} {self.directory}: {reason}")
 
-    def open(self) -> Path:
-        """Check DIR, create it if needed, and return a fresh staging directory inside it."""
+    def open(self, work: bool = False, resume: bool = False) -> Path:
+        """Check DIR, create it if needed, and return a fresh staging directory inside it. work=True: the fixed
+        WORK_NAME of a checkpointed run (an interrupted or killed run leaves it for `orchestrator resume`),
+        fresh, or as it was left with resume=True."""
         directory = self.directory
         try:
             if directory.exists() and not directory.is_dir():
@@ -62,6 +65,19 @@ class ResultsDirectory:
         if not os.access(directory, os.W_OK | os.X_OK):
             raise self._error("permission denied (not writable)")
         self.previous_files = self._previous_run_files()
+        if work:
+            staging = directory / WORK_NAME
+            if resume:
+                if not staging.is_dir():
+                    raise self._error(f"no interrupted run to resume ({WORK_NAME} is missing)")
+            else:
+                shutil.rmtree(staging, ignore_errors=True)
+                try:
+                    staging.mkdir()
+                except OSError as e:
+                    raise self._error(f"cannot write there: {os_error_reason(e)}") from None
+            self.staging = staging
+            return staging
         try:
             self.staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=directory))
         except OSError as e:
@@ -122,6 +138,17 @@ class ResultsDirectory:
             self.staging.rmdir()
         self.staging = None
         return [n for n in names if n not in kept]
+
+    def keep_for_resume(self, summary: dict) -> None:
+        """An interrupted checkpointed run: its working directory stays for `orchestrator resume`; DIR gets its
+        summary.json (status interrupted), listing the previous run's files so they stay DIR's own."""
+        listed = sorted(self.previous_files | {SUMMARY})
+        data = {**summary, "files": listed}
+        temporary = self.directory / (SUMMARY + ".tmp")
+        temporary.write_text(json.dumps(data, indent=2, default=lambda v: v.item() if hasattr(v, "item") else str(v))
+                             + "\n", encoding="utf-8")
+        os.replace(temporary, self.directory / SUMMARY)
+        self.staging = None
 
     def abandon(self) -> None:
         """Remove the staging directory (the run did not end normally); DIR keeps the previous results."""

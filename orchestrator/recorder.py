@@ -50,6 +50,19 @@ class Observer(abc.ABC):
     def fail(self, step: int, time: float, reason: str) -> None:
         """The run stopped early at `step`; keep what was recorded."""
 
+    # checkpoints (orchestrator/checkpoint.py): an observer that can be resumed says so (None) and gives its state
+    def checkpoint_support(self) -> str | None:
+        """None if the observer can be checkpointed, else why not."""
+        return f"the observer {type(self).__name__} cannot be checkpointed"
+
+    def checkpoint_state(self) -> dict:
+        """Its state after the rows recorded so far (a file observer flushes and fsyncs first)."""
+        raise NotImplementedError
+
+    def resume(self, names: list[str], expected_rows: int, state: dict) -> None:
+        """Instead of `start` when a run resumes: back to `state`."""
+        raise NotImplementedError
+
 
 class MemoryRecorder(Observer):
     """Keeps the rows in a numpy array grown by doubling. With `max_rows`, a long run is kept decimated:
@@ -82,6 +95,33 @@ class MemoryRecorder(Observer):
     @property
     def decimated(self) -> bool:
         return self.stride > 1
+
+    def checkpoint_support(self):
+        return None
+
+    def checkpoint_state(self):
+        last = None if self._last is None else [self._last[0], self._last[1], np.asarray(self._last[2], dtype=float)
+                                                if not self._objects else list(self._last[2])]
+        return {"rows": self.rows, "data": self._data[: self.rows].copy(), "steps": self._steps[: self.rows].copy(),
+                "stride": self.stride, "seen": self._seen, "last": last,
+                "objects": {str(c): list(v) for c, v in self._objects.items()}}
+
+    def resume(self, names, expected_rows, state):
+        self.start(names, expected_rows)
+        rows = int(state["rows"])
+        while len(self._data) < rows:
+            self._grow_to(rows)
+        self._data[:rows] = state["data"]
+        self._steps[:rows] = state["steps"]
+        self.rows, self.stride, self._seen = rows, int(state["stride"]), int(state["seen"])
+        last = state["last"]
+        self._last = None if last is None else (int(last[0]), float(last[1]),
+                                                np.array(last[2], dtype=object if self._objects else float))
+        self._objects = {int(c): list(v) for c, v in state["objects"].items()}
+
+    def _grow_to(self, rows: int) -> None:
+        self._data = np.empty((max(rows, 1), self._data.shape[1]))
+        self._steps = np.empty(max(rows, 1), dtype=np.int64)
 
     def record_block(self, steps, times, rows):
         if self._objects:
@@ -244,6 +284,34 @@ class CsvRecorder(_ResultFile):
         self._count = 0
         self._last_flush = wallclock.monotonic()
 
+    def checkpoint_support(self):
+        return None
+
+    def checkpoint_state(self):
+        """The rows so far written, flushed and fsynced: the file's length."""
+        self._write_buffer()
+        os.fsync(self._file.fileno())
+        return {"bytes": self._file.tell()}
+
+    def resume(self, names, expected_rows, state):
+        """Continue results.csv.tmp cut back to the checkpoint's length (rows after it are written again)."""
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self._format = csv_formatter()
+        try:
+            self._file = open(self.temporary_path, "r+b")
+        except OSError as e:
+            raise OutputError(f"{self.temporary_path}: cannot resume the recording ({e.strerror or e})") from None
+        length = int(state["bytes"])
+        if self._file.seek(0, os.SEEK_END) < length:
+            self._file.close()
+            raise OutputError(f"{self.temporary_path}: shorter than the checkpoint's {length} bytes")
+        self._file.truncate(length)
+        self._file.seek(length)
+        self._buffer = np.empty((self.block_rows, len(names) + 1))
+        self._object_rows = [] if self.object_columns else None
+        self._count = 0
+        self._last_flush = wallclock.monotonic()
+
     def record(self, step, time, row):
         if self._object_rows is not None:      # strings, binaries, 64-bit integers: formatted one by one
             self._object_rows.append([time, *row])
@@ -334,6 +402,9 @@ class BinaryRecorder(_ResultFile):
 
     def record_block(self, steps, times, rows):
         self._buffer_block(times, rows)
+
+    def checkpoint_support(self):
+        return f"results.{BINARY_FORMATS[self.format_name]} (recording.formats) cannot be resumed; only results.csv"
 
     def _write_buffer(self):
         block = self._buffer[: self._count]

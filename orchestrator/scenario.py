@@ -53,6 +53,10 @@ on the rest of the scenario. Any key can be set from the command line with `--se
     replicate = ["slave", "controller"]  # the instances copied per slave as slave1..N, controller1..N
     parameters = {}              # one table per replica: [fleet.parameters.controller3] k0 = 70.0
 
+    [checkpoint]                 # checkpoints of the run (orchestrator/checkpoint.py; `orchestrator resume DIR`)
+    every = <none: no checkpoints>  # simulated s between checkpoints (`--checkpoint-every`)
+    wall_every = <none>          # wall-clock s between checkpoints (also with `every`: whichever comes first)
+
     [can]                        # encoder samples over a CAN bus: the keys of orchestrator/can/config.py
                                  # (an opaque table handed to the hook registered for "can" with
                                  # orchestrator.channels.register_section_hook; an error if none is)
@@ -139,6 +143,8 @@ class Scenario:
     plot_positions: list[str] = field(default_factory=lambda: list(DEFAULT_POSITIONS))
     plot_estimates: list[tuple[str, str]] = field(default_factory=lambda: [tuple(p) for p in DEFAULT_ESTIMATES])
     extra_sections: dict[str, dict] = field(default_factory=dict)   # e.g. {"can": {...}}
+    checkpoint_every: float | None = None        # simulated s between checkpoints (None: none)
+    checkpoint_wall_every: float | None = None   # wall-clock s between checkpoints
     fleet: FleetSpec = field(default_factory=FleetSpec)              # one master, N slaves
     raw: dict = field(default_factory=dict, repr=False)
     origins: dict = field(default_factory=dict, repr=False)          # key -> Override that set it
@@ -156,7 +162,7 @@ class Scenario:
 # ---------------------------------------------------------------- reading
 
 _TOP_KEYS = {"name", "description", "algorithm", "instances", "connections", "channels",
-             "recording", "metrics", "plots", "can", "fleet"}
+             "recording", "metrics", "plots", "checkpoint", "can", "fleet"}
 _OPAQUE_SECTIONS = ("can",)
 
 
@@ -303,6 +309,7 @@ def _parse_scenario(data: dict, path: Path) -> Scenario:
     _read_recording(scenario, _Reader(file, top.get("recording", (dict,), {}), "recording"), path.parent)
     _read_metrics(scenario, _Reader(file, top.get("metrics", (dict,), {}), "metrics"))
     _read_plots(scenario, _Reader(file, top.get("plots", (dict,), {}), "plots"))
+    _read_checkpoint(scenario, _Reader(file, top.get("checkpoint", (dict,), {}), "checkpoint"))
     scenario.extra_sections = {k: data[k] for k in _OPAQUE_SECTIONS if k in data}
     scenario.fleet = read_fleet(file, top.get("fleet", (dict,)))
     top.finish()
@@ -398,6 +405,12 @@ def _read_recording(scenario: Scenario, r: _Reader, base: Path) -> None:
                                                       f"{', '.join(RESULT_FORMATS)})")
     scenario.formats = list(dict.fromkeys(formats))
     scenario.write_plots = r.get("plots", (bool,), True)
+    r.finish()
+
+
+def _read_checkpoint(scenario: Scenario, r: _Reader) -> None:
+    scenario.checkpoint_every = r.positive("every")
+    scenario.checkpoint_wall_every = r.positive("wall_every")
     r.finish()
 
 

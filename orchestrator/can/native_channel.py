@@ -147,6 +147,36 @@ class NativeRouteState:
         """Age of every frame delivered so far (s)."""
         return np.concatenate(self.ages) if self.ages else np.zeros(0)
 
+    # ----- checkpoints: the C run state (injector queue, held frame, receiver, counters), draws, generator
+    def checkpoint_state(self) -> dict:
+        return {"struct": _struct_bytes(self.struct), "queue": _struct_bytes(self.queue), "draws": self.draws.copy(),
+                "rng": self.rng.bit_generator.state, "ages": self.frame_ages()}
+
+    def restore_state(self, state: dict) -> None:
+        _restore_struct(self.struct, state["struct"])
+        ctypes.memmove(ctypes.addressof(self.queue), state["queue"], ctypes.sizeof(self.queue))
+        self.draws[:] = state["draws"]
+        self.rng.bit_generator.state = state["rng"]
+        self.ages = [np.asarray(state["ages"], dtype=float)] if len(state["ages"]) else []
+
+
+def _struct_bytes(struct) -> bytes:
+    return ctypes.string_at(ctypes.addressof(struct), ctypes.sizeof(struct))
+
+
+def _restore_struct(struct, data: bytes) -> None:
+    """A ctypes struct back to saved bytes, but for its pointers (the buffers of this process)."""
+    if len(data) != ctypes.sizeof(struct):
+        raise ValueError(f"a saved {type(struct).__name__} has {len(data)} bytes, expected {ctypes.sizeof(struct)}")
+    kept = []
+    for name, kind in ((f[0], f[1]) for f in type(struct)._fields_):
+        if issubclass(kind, (ctypes._Pointer, ctypes.c_void_p)):
+            field = getattr(type(struct), name)
+            kept.append((field.offset, ctypes.string_at(ctypes.addressof(struct) + field.offset, field.size)))
+    ctypes.memmove(ctypes.addressof(struct), data, len(data))
+    for offset, raw in kept:
+        ctypes.memmove(ctypes.addressof(struct) + offset, raw, len(raw))
+
 
 class NativeChannels:
     """The routes and fault flags of a system, as C structs for the stepping loop.
@@ -262,6 +292,15 @@ class NativeChannels:
 
     def max_steps(self) -> int:
         return min((s.max_steps() for s in self.states), default=1 << 62)
+
+    def checkpoint_state(self) -> list[dict]:
+        return [state.checkpoint_state() for state in self.states]
+
+    def restore_state(self, saved: list[dict]) -> None:
+        if len(saved) != len(self.states):
+            raise ValueError(f"the checkpoint has {len(saved)} CAN routes, the run {len(self.states)}")
+        for state, values in zip(self.states, saved):
+            state.restore_state(values)
 
     def before_call(self) -> None:
         for state in self.states:
