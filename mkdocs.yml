@@ -44,6 +44,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Running scenarios: running.md
+  - Checkpoints and resume: checkpoints.md
   - The papers' studies: papers.md
   - Your robot from a URDF: robot-from-urdf.md
   - CAN fault studies and HIL: can-and-hil.md

@@ -103,6 +103,11 @@ def _add_commands(parser: argparse.ArgumentParser, commands, common: argparse.Ar
     sweep.add_argument("--no-run-csv", action="store_true", help="runs write summary.json only, no results.csv")
     sweep.add_argument("--plots", action="store_true", help="every run writes its PNG plots too")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sweep.add_argument("--resume", action="store_true",
+                       help="do not run again what the directory's sweep.csv has complete (same parameter values)")
+    sweep.add_argument("--retries", type=int, default=2,
+                       help="a run whose worker process died is run again on another worker this many times "
+                            "(default 2), then it is failed")
 
     tune = add("tune", help="gain checks of the slave controllers (§7; rigid linearized loop)")
     tune.add_argument("scenario", type=Path)
@@ -311,13 +316,15 @@ def _command_sweep(args) -> int:
     heatmap = [h.strip() for h in args.heatmap.split(",")] if args.heatmap else None
     result = run_sweep(args.scenario, axes, args.output, args.overrides, workers=args.workers,
                        scheduler=args.scheduler, progress=progress, heatmap=heatmap, stop_time=args.stop_time,
-                       step=args.step, slaves=args.slaves, write_csv=not args.no_run_csv, plots=args.plots)
+                       step=args.step, slaves=args.slaves, write_csv=not args.no_run_csv, plots=args.plots,
+                       resume=args.resume, retries=args.retries)
     if progress is not None:
         progress.close()
     counts = {}
     for row in result.rows:
         counts[row["status"]] = counts.get(row["status"], 0) + 1
-    print(f"{len(result.rows)} runs: " + ", ".join(f"{n} {status}" for status, n in sorted(counts.items())))
+    print(f"{len(result.rows)} runs: " + ", ".join(f"{n} {status}" for status, n in sorted(counts.items()))
+          + (f" ({result.reused} complete in the previous sweep, {result.ran} run now)" if args.resume else ""))
     print(f"table:   {result.csv_path}")
     if result.heatmap_path is not None:
         print(f"heatmap: {result.heatmap_path}")

@@ -266,6 +266,8 @@ class SweepResult:
     axes: list[GridAxis]
     csv_path: Path
     heatmap_path: Path | None
+    reused: int = 0            # --resume: rows taken from the previous sweep.csv (their runs were complete)
+    ran: int = 0               # runs done by this sweep
 
 
 def plan_requests(scenario_file: Path, axes: Sequence[GridAxis], output_dir: Path, overrides: Sequence[str] = (),
@@ -285,20 +287,40 @@ def check_requests(requests: Sequence[RunRequest]) -> None:
 def run_sweep(scenario_file: Path, axes: Sequence[GridAxis], output_dir: Path | None = None,
               overrides: Sequence[str] = (), workers: int = 2, scheduler: str | None = None,
               progress: Callable[[int, int], None] | None = None, heatmap: Sequence[str] | None = None,
-              **options) -> SweepResult:
-    """Run every combination on Dask; write sweep.csv and heatmap.png; return the rows (run order)."""
+              resume: bool = False, retries: int = 2, **options) -> SweepResult:
+    """Run every combination on Dask; write sweep.csv and heatmap.png; return the rows (run order).
+
+    sweep.csv is rewritten (atomically) after every finished run, the runs not finished yet as `pending`.
+    resume=True: the runs the previous sweep.csv of the directory has complete (status ok or diverged, its
+    summary.json there), identified by their parameter values, are not run again (a changed grid reuses what
+    matches); the sweep's other options (scenario, --set, stop time, step, slaves, outputs) must be the same.
+    retries: a run whose worker process died is run again on another worker this many times (the embedded
+    cluster's allowed-failures; Dask's task retries for an exception), then it is `failed` with the reason.
+    """
     problems = check_axes(axes)
     if problems:
         raise ScenarioError("--grid", None, "; ".join(problems))
+    if retries < 0:
+        raise ScenarioError("--retries", None, f"must be >= 0, got {retries}")
     scenario = load_scenario(scenario_file)
     directory = Path(output_dir) if output_dir is not None else Path("results") / f"{scenario.name}-sweep"
     requests = plan_requests(scenario_file, axes, directory, overrides, **options)
     check_requests(requests)
+    context = sweep_context(scenario_file, overrides, options)
+    rows: dict[int, dict] = reusable_rows(directory, requests, axes, context) if resume else {}
+    requests = _fresh_outputs(requests, rows)
     directory.mkdir(parents=True, exist_ok=True)
-    rows: dict[int, dict] = {}
+    _write_json_atomically(directory / SWEEP_JSON, context)
+    pending = [r for r in requests if r.index not in rows]
+    reused = len(rows)
+
+    def table() -> list[dict]:
+        return [rows.get(r.index) or _pending(r) for r in requests]
+    write_table(directory / SWEEP_CSV, table(), axes)
     try:
-        for row in _execute(requests, workers, scheduler):
+        for row in _execute(pending, workers, scheduler, retries):
             rows[row["run"]] = row
+            write_table(directory / SWEEP_CSV, table(), axes)
             if progress is not None:
                 progress(len(rows), len(requests))
     finally:
@@ -306,7 +328,97 @@ def run_sweep(scenario_file: Path, axes: Sequence[GridAxis], output_dir: Path | 
         csv_path = write_table(directory / SWEEP_CSV, ordered, axes)
     limits = predicted_k0_limits(scenario_file, axes, overrides, options.get("slaves"))
     heatmap_path = write_heatmap(directory / HEATMAP_PNG, ordered, axes, heatmap, limits)
-    return SweepResult(ordered, list(axes), csv_path, heatmap_path)
+    return SweepResult(ordered, list(axes), csv_path, heatmap_path, reused, len(pending))
+
+
+SWEEP_JSON = "sweep.json"          # the options of the sweep (what --resume compares)
+REUSABLE = (OK, DIVERGED)          # rows whose runs completed
+
+
+def sweep_context(scenario_file: Path, overrides: Sequence[str], options: dict) -> dict:
+    """What, besides the grid, decides a run's results (a resumed sweep must have the same)."""
+    import hashlib
+    keys = ("stop_time", "step", "slaves", "write_csv", "plots", "growth_limit")
+    return {"scenario": str(Path(scenario_file).resolve()),
+            "scenario_sha256": hashlib.sha256(Path(scenario_file).read_bytes()).hexdigest(),
+            "overrides": list(overrides), **{k: options.get(k) for k in keys if k in options}}
+
+
+def reusable_rows(directory: Path, requests: Sequence[RunRequest], axes: Sequence[GridAxis],
+                  context: dict) -> dict[int, dict]:
+    """The complete rows of the previous sweep.csv in DIR, by the index of the request with the same parameter
+    values (compared as written in the table)."""
+    path = directory / SWEEP_CSV
+    if not path.is_file():
+        return {}
+    previous = _read_json(directory / SWEEP_JSON)
+    if previous is not None:
+        changed = [k for k in sorted(set(previous) | set(context)) if previous.get(k) != context.get(k)]
+        if changed:
+            raise ScenarioError("--resume", None, f"the sweep in {directory} was run with other options "
+                                                  f"({', '.join(changed)} changed): run it without --resume")
+    with open(path, encoding="utf-8", newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader, [])
+        raw = [dict(zip(header, line)) for line in reader]
+    parsed = read_table(path)
+    if "status" not in header:
+        return {}
+    swept = header[1:header.index("status")]
+    by_key = {r.index: tuple(sorted((k, _key_text(_cell(v))) for k, v in r.parameters.items())) for r in requests}
+    found: dict[tuple, dict] = {}
+    for text, row in zip(raw, parsed):
+        key = tuple(sorted((k, _key_text(text[k])) for k in swept))
+        output = Path(text.get("output") or "")
+        if row["status"] in REUSABLE and (output / "summary.json").is_file():
+            found[key] = row
+    reused = {}
+    for request in requests:
+        row = found.get(by_key[request.index])
+        if row is not None:
+            reused[request.index] = {**row, "run": request.index, **request.parameters,
+                                     "error": row.get("error") or ""}
+    return reused
+
+
+def _key_text(text: str) -> str:
+    """A parameter value as compared between two grids: numbers by value (55 = 55.0), the rest as written."""
+    if text in ("True", "False"):
+        return text
+    try:
+        return repr(float(text))
+    except ValueError:
+        return text
+
+
+def _fresh_outputs(requests: Sequence[RunRequest], reused: dict[int, dict]) -> list[RunRequest]:
+    """The runs to do get a directory no reused row has (a changed grid numbers the runs anew)."""
+    taken = {str(Path(row["output"])) for row in reused.values()}
+    out = []
+    for request in requests:
+        if request.index not in reused and str(Path(request.output_dir)) in taken:
+            k = 2
+            while f"{request.output_dir}-{k}" in taken:
+                k += 1
+            request = dataclasses.replace(request, output_dir=f"{request.output_dir}-{k}")
+            taken.add(request.output_dir)
+        out.append(request)
+    return out
+
+
+def _read_json(path: Path):
+    import json
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def _write_json_atomically(path: Path, data: dict) -> None:
+    import json
+    temporary = path.with_name(path.name + ".tmp")
+    temporary.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    os.replace(temporary, path)
 
 
 def predicted_k0_limits(scenario_file: Path, axes: Sequence[GridAxis], overrides: Sequence[str] = (),
@@ -339,18 +451,28 @@ def _cancelled(request: RunRequest) -> dict:
             "output": request.output_dir}
 
 
-def _execute(requests: Sequence[RunRequest], workers: int, scheduler: str | None):
+def _pending(request: RunRequest) -> dict:
+    return {"run": request.index, **request.parameters, "status": "pending", "error": "not finished yet",
+            "output": request.output_dir}
+
+
+def _execute(requests: Sequence[RunRequest], workers: int, scheduler: str | None, retries: int = 2):
     """Yield the rows as the runs finish (any order)."""
-    from distributed import Client, LocalCluster, as_completed     # dask on first use (start-up time)
+    if not requests:
+        return
+    import dask                                                      # dask on first use (start-up time)
+    from distributed import Client, LocalCluster, as_completed
     if scheduler is None and workers < 1:
         raise ScenarioError("--workers", None, f"must be >= 1, got {workers}")
     cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=40)
+    if scheduler is None:      # a worker dying while running a task: the task goes to another one, `retries` times
+        with dask.config.set({"distributed.scheduler.allowed-failures": retries}):
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                   dashboard_address=None, silence_logs=40)
     try:
         with Client(cluster if cluster is not None else scheduler) as client:
-            futures = {client.submit(run_one, request, pure=False, key=f"sweep-run-{request.index}-{os.getpid()}"):
+            futures = {client.submit(run_one, request, pure=False, retries=retries,
+                                     key=f"sweep-run-{request.index}-{os.getpid()}"):
                        request for request in requests}
             for future in as_completed(futures):
                 yield _row_of(future, futures[future])
@@ -364,8 +486,11 @@ def _row_of(future, request: RunRequest) -> dict:
     if future.status == "finished":
         return future.result()
     error = future.exception()
-    return {"run": request.index, **request.parameters, "status": FAILED,
-            "error": f"{type(error).__name__}: {error}", "output": request.output_dir}
+    reason = f"{type(error).__name__}: {error}"
+    if type(error).__name__ == "KilledWorker":
+        reason = f"the run's worker process died every time it ran it (after the retries): {reason}"
+    return {"run": request.index, **request.parameters, "status": FAILED, "error": " ".join(reason.split()),
+            "output": request.output_dir}
 
 
 # ---------------------------------------------------------------- outputs

@@ -49,6 +49,12 @@ MODELS: dict[str, list[Var]] = {
         Var("t_end", "Float64", "parameter", 0.35, "fixed", "the time at which the FMU ends the simulation"),
         Var("rate", "Float64", "parameter", 2.0, "fixed", "slope of x"),
     ],
+    "Crasher": [
+        Var("y", "Float64", "output", 0.0, "continuous", "the time reached"),
+        Var("crash_at", "Float64", "parameter", 0.0, "fixed", "from this time on (> 0) the process aborts in doStep"),
+        Var("marker", "String", "parameter", "", "fixed",
+            "a file: abort only if it does not exist yet, and create it first (one crash); empty: every time"),
+    ],
     "Logger": [
         Var("y", "Float64", "output", 0.0, "continuous", "the time reached"),
         Var("steps", "Int32", "output", 0, "discrete", "doStep calls so far"),
