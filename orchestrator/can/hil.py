@@ -31,6 +31,7 @@ import copy
 import functools
 import math
 import json
+import signal
 import subprocess
 import sys
 import time
@@ -46,7 +47,7 @@ from orchestrator.scenario import apply_overrides, load_scenario
 
 from .errors import HilError
 from .integration import FaultFlagChannel, NodeLayout, RouteChannel, resolve_section, section_hook
-from .merge import merge_nodes, write_timing_plot
+from .merge import last_point, merge_nodes, write_timing_plot
 
 TIMING_NAME = "timing.json"
 SERIES_NAME = "timing.npz"       # per point: periods, work; per delivered frame: ages (for the histograms)
@@ -198,12 +199,24 @@ def _spawn(specs: list[dict]) -> list[tuple[dict, subprocess.Popen]]:
     return children
 
 
-def _wait_all(children, budget: float) -> None:
+def _wait_all(children, budget: float, grace: float = 5.0) -> None:
+    """Wait for every node; once one has died (killed, crashed), the others get `grace` s (the barrier or
+    receive timeout and a margin) to stop on their own, then a SIGINT (they end as failed runs, keeping their
+    results), then they are killed at the budget's end."""
     deadline = time.monotonic() + budget
+    interrupt_at = None
     try:
         while any(p.poll() is None for _, p in children):
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if now > deadline:
                 raise HilError(f"the node processes did not finish within {budget:.0f} s; stopped them")
+            if interrupt_at is None and any(p.returncode is not None and p.returncode < 0 for _, p in children):
+                interrupt_at = now + grace
+            elif interrupt_at is not None and now > interrupt_at:
+                for _, process in children:
+                    if process.poll() is None:
+                        process.send_signal(signal.SIGINT)
+                interrupt_at = math.inf
             time.sleep(0.05)
     finally:
         for _, process in children:          # always reap, also on Ctrl-C or an error
@@ -217,7 +230,27 @@ def _node_failure(spec: dict, process: subprocess.Popen) -> str:
     lines = [line for line in log.read_text(encoding="utf-8", errors="replace").splitlines() if line.strip()] \
         if log.is_file() else []
     last = lines[-1] if lines else "no output"
-    return f"node {spec['node']} ({', '.join(spec['nodes'][str(spec['node'])])}) exited with {process.returncode}: {last}"
+    name = f"node {spec['node']} ({', '.join(spec['nodes'][str(spec['node'])])})"
+    if process.returncode < 0:
+        reached = last_point(Path(spec["output"]))
+        point = f"its last recorded point t={reached:.9g} s" if reached is not None else "before recording a point"
+        return f"{name} died ({_signal_name(-process.returncode)}), {point}"
+    return f"{name} exited with {process.returncode}: {last}"
+
+
+def _signal_name(number: int) -> str:
+    try:
+        return f"killed by {signal.Signals(number).name}"
+    except ValueError:
+        return f"killed by signal {number}"
+
+
+def dead_nodes(children) -> list[dict]:
+    """The nodes whose process died (a signal), with the last point each recorded."""
+    return [{"node": spec["node"], "instances": spec["nodes"][str(spec["node"])],
+             "signal": _signal_name(-process.returncode).removeprefix("killed by "),
+             "last_time": last_point(Path(spec["output"]))}
+            for spec, process in children if process.returncode is not None and process.returncode < 0]
 
 
 def run_hil(scenario, output_dir: Path | None = None, overrides: list[str] = (), peer_timeout: float = 10.0,
@@ -236,8 +269,10 @@ def run_hil(scenario, output_dir: Path | None = None, overrides: list[str] = (),
     children = _spawn(specs)
     duration = settings.stop_time - settings.start_time
     steps = duration / settings.step
+    grace = (table.get("barrier_timeout", 5.0) if lockstep else
+             max([r.get("timeout") or 0.0 for r in table.get("route", [])] + [0.0])) + 2.0
     _wait_all(children, 2 * peer_timeout + 60 + (2e-3 * steps + table.get("barrier_timeout", 5.0) if lockstep
-                                                 else 3 * duration))
+                                                 else 3 * duration), grace)
     wall = time.monotonic() - started
     failures = [_node_failure(spec, p) for spec, p in children if p.returncode != 0]
     try:
@@ -248,6 +283,9 @@ def run_hil(scenario, output_dir: Path | None = None, overrides: list[str] = (),
         summary = {}                         # a node died before recording: its failure says why
     if summary:
         summary["hil"]["mode"] = "lockstep" if lockstep else "realtime"
+        dead = dead_nodes(children)
+        if dead:
+            summary["hil"]["dead_nodes"] = dead
         if not lockstep:
             plot = write_timing_plot([Path(spec["output"]) for spec in specs], directory / TIMING_PLOT,
                                      settings.step)

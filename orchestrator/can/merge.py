@@ -9,6 +9,7 @@ import numpy as np
 
 from orchestrator.execution import RunResult
 from orchestrator.metrics import compute_metrics
+from orchestrator.outputs import STAGING_PREFIX
 from orchestrator.plots import write_plots
 from orchestrator.recorder import CSV_NAME, PARTIAL_CSV_NAME, SUMMARY_NAME, CsvRecorder, MemoryRecorder
 from orchestrator.summary import build_summary
@@ -17,17 +18,30 @@ from .errors import HilError
 
 
 def read_node_results(directory: Path) -> tuple[list[str], np.ndarray, bool]:
-    """(column names without time, data with time first, completed) of one node's CSV."""
-    for name, completed in ((CSV_NAME, True), (PARTIAL_CSV_NAME, False)):
-        path = directory / name
+    """(column names without time, data with time first, completed) of one node's CSV; a node process that
+    died left its rows in its staging directory (`results.csv.tmp`, flushed so far; a cut last line dropped)."""
+    candidates = [(directory / CSV_NAME, True), (directory / PARTIAL_CSV_NAME, False)]
+    candidates += [(p, False) for p in sorted(directory.glob(f"{STAGING_PREFIX}*/{CSV_NAME}.tmp"))]
+    for path, completed in candidates:
         if path.is_file():
             with open(path, encoding="utf-8") as file:
                 header = file.readline().strip().split(",")
+                text = file.read()
+            lines = text.split("\n")[:-1]          # a last line without its newline was cut by the death: dropped
             with warnings.catch_warnings():          # a node that failed at once wrote only the header
                 warnings.simplefilter("ignore", UserWarning)
-                data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+                data = np.loadtxt(lines, delimiter=",", ndmin=2) if lines else np.zeros((0, len(header)))
             return header[1:], data.reshape(-1, len(header)), completed
     raise HilError(f"{directory}: the node wrote no results ({CSV_NAME} or {PARTIAL_CSV_NAME})")
+
+
+def last_point(directory: Path) -> float | None:
+    """The time of the last row a node recorded (None: none)."""
+    try:
+        _, data, _ = read_node_results(directory)
+    except HilError:
+        return None
+    return float(data[-1, 0]) if len(data) else None
 
 
 def merge_columns(parts: list[tuple[list[str], np.ndarray]], order: list[str]) -> tuple[list[str], np.ndarray]:
@@ -45,7 +59,9 @@ def merge_columns(parts: list[tuple[list[str], np.ndarray]], order: list[str]) -
     return names, np.column_stack([time] + [columns[n] for n in names])
 
 
-def _write(names: list[str], table: np.ndarray, directory: Path, csv: bool) -> tuple[MemoryRecorder, Path | None]:
+def _write(names: list[str], table: np.ndarray, directory: Path, csv: bool,
+           completed: bool = True) -> tuple[MemoryRecorder, Path | None]:
+    """The merged rows into memory and results.csv (results.partial.csv when a node did not complete)."""
     memory = MemoryRecorder()
     observers = [memory] + ([CsvRecorder(directory)] if csv else [])
     for observer in observers:
@@ -54,7 +70,10 @@ def _write(names: list[str], table: np.ndarray, directory: Path, csv: bool) -> t
         for observer in observers:
             observer.record(k, row[0], row[1:])
     for observer in observers:
-        observer.finish()
+        if completed:
+            observer.finish()
+        else:
+            observer.fail(len(table), table[-1, 0] if len(table) else 0.0, "a node did not complete")
     return memory, (observers[1].path if csv else None)
 
 
@@ -90,7 +109,7 @@ def merge_nodes(scenario, system, recorded, settings, specs, directory: Path, wa
                       "timing": {k: v for k, v in timing.items() if k not in ("node", "instances")}})
     order = list(recorded) + sorted({n for names, _ in parts for n in names if n.startswith("can.")})
     names, table = merge_columns(parts, order)
-    memory, csv_path = _write(names, table, directory, scenario.write_csv)
+    memory, csv_path = _write(names, table, directory, scenario.write_csv, completed and not failures)
     steps_done = int(round((table[-1, 0] - settings.start_time) / settings.step)) if len(table) else 0
     total = int(round((settings.stop_time - settings.start_time) / settings.step))
     result = RunResult(completed and not failures, steps_done, total, table[-1, 0] if len(table) else settings.start_time,

@@ -51,6 +51,7 @@ MODELS: dict[str, list[Var]] = {
     ],
     "Crasher": [
         Var("y", "Float64", "output", 0.0, "continuous", "the time reached"),
+        Var("u", "Float64", "input", 0.0, None, "not used (an input to connect it to another instance)"),
         Var("crash_at", "Float64", "parameter", 0.0, "fixed", "from this time on (> 0) the process aborts in doStep"),
         Var("marker", "String", "parameter", "", "fixed",
             "a file: abort only if it does not exist yet, and create it first (one crash); empty: every time"),
