@@ -97,11 +97,12 @@ def test_a_killed_sweep_resumed_runs_only_the_missing_runs(scenario, tmp_path):
     same_rows(rows, alone(scenario, [GridAxis("controller.k0", (55.0, 60.0, 65.0, 70.0, 75.0, 80.0))], tmp_path))
     kept = [r for r in left if r["status"] == OK]
     assert all(rows[r["run"]]["wall_time"] == r["wall_time"] for r in kept)      # not run again
-    # a changed grid reuses what matches (55 and 80; 90 is new and gets a directory no reused row has)
-    requests = plan_requests(scenario, [GridAxis("controller.k0", (55, 80, 90))], out, stop_time=STOP,
+    # a changed grid reuses what matches (55 and 80); 90, now run 0, does not get run-0000, which holds 55's results
+    requests = plan_requests(scenario, [GridAxis("controller.k0", (90, 55, 80))], out, stop_time=STOP,
                              write_csv=False)
     reused = reusable_rows(out, requests, [], json.loads((out / "sweep.json").read_text()))
-    assert sorted(reused) == [0, 1] and [reused[i]["wall_time"] for i in (0, 1)] == \
+    assert sorted(reused) == [1, 2] and [reused[i]["wall_time"] for i in (1, 2)] == \
         [rows[0]["wall_time"], rows[5]["wall_time"]]
+    assert reused[1]["output"] == rows[0]["output"] == str(out / "run-0000")
     fresh = _fresh_outputs(requests, reused)
-    assert fresh[2].output_dir not in {rows[i]["output"] for i in range(6)}
+    assert fresh[0].output_dir == str(out / "run-0000-2")
