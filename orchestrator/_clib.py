@@ -92,7 +92,7 @@ MAX_SIGNALS = 15
 MAX_BYTES = 64
 SEQ_MODULO = 256
 FLAG_MAX_ROUTES = 16
-NODE_MAX_KEYS, NODE_INBOX = 32, 64
+NODE_MAX_KEYS, NODE_INBOX = 32, 256
 TX_COUNT = 9      # sender counters: route.SENDER_COUNTS + faults.INJECTED (can_channel.h TX_COUNT)
 RX_COUNT = 13     # receiver counters: route.RouteReceiver.COUNTERS (can_channel.h RX_COUNT)
 
@@ -127,7 +127,7 @@ class Route(ctypes.Structure):
                 ("receiver", ctypes.c_int64 * RX_COUNT), ("bus_frames", ctypes.c_int64),
                 ("sends", ctypes.c_int32), ("receives", ctypes.c_int32), ("frame_fd", ctypes.c_int32),
                 ("extended", ctypes.c_int32), ("frame_id", ctypes.c_uint32), ("node_slot", ctypes.c_int32),
-                ("sender_phase", ctypes.c_double)]
+                ("sender_phase", ctypes.c_double), ("early", ctypes.c_int64), ("early_kept", ctypes.c_int32)]
 
 
 class Flag(ctypes.Structure):

@@ -137,7 +137,7 @@ class NativeRouteState:
             stats["sender"] = {**{k: sender[k] for k in SENDER_COUNTS}, "injected": {k: sender[k] for k in INJECTED},
                                "in_flight": int(s.queue_length + s.held)}
         if s.receives:
-            stats["receiver"] = {**receiver, "fault": int(s.fault), "fault_time": s.fault_time,
+            stats["receiver"] = {**receiver, "early": int(s.early), "fault": int(s.fault), "fault_time": s.fault_time,
                                  "age_p50": age["p50"], "age_p99": age["p99"], "age_max": age["max"]}
         stats["bus"] = bus if bus is not None else {"sent": bus_frames, "received": bus_frames, "foreign": 0,
                                                     "send_errors": 0}

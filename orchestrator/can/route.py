@@ -137,6 +137,8 @@ class RouteReceiver:
         self._gaps: set[int] = set()
         self._prev_now: float | None = None
         self.ages: list[float] = []
+        self._early: list[ReceivedFrame] = []     # frames stamped after the current point: kept until theirs
+        self.early = 0                            # frames that had to wait so (a stalled node catching up)
 
     def _unwrap(self, seq: int, now: float) -> int:
         newest = math.floor((now - self.timing.start_time) / self.timing.period + 1e-6) + self.slack_periods
@@ -223,10 +225,26 @@ class RouteReceiver:
             self.injector.submit(WireFrame(frame.frame_id, frame.data, frame.fd, now, frame.extended), now)
         return [ReceivedFrame(f.frame_id, f.data, f.fd, now, f.extended) for f in self.injector.release(now)]
 
+    def _ahead(self, received: ReceivedFrame, now: float, point: int) -> bool:
+        """Whether a frame is stamped after sample `point` (a node behind its deadlines reads frames the
+        others sent at later points); a frame that does not decode is judged (and refused) at once."""
+        try:
+            seq = self.codec.decode(received.data).seq
+        except FrameError:
+            return False
+        return self._unwrap(seq, now) > point
+
     def receive(self, step: int, now: float) -> list[float] | None:
         self.transport.poll(step, now)
         newest = None
-        for received in self._arrived(now):
+        point = step // self.timing.period_steps
+        waiting, self._early = self._early, []
+        kept = {id(f) for f in waiting}
+        for received in waiting + self._arrived(now):
+            if received.fd == self.route.fd and self._ahead(received, now, point):
+                self._early.append(received)
+                self.early += id(received) not in kept
+                continue
             frame = self._judge(received, now)
             if frame is not None:
                 newest = frame
@@ -251,7 +269,7 @@ class RouteReceiver:
         if self.injector is not None:
             extra["injected"] = dict(self.injector.counts)
             extra["in_flight"] = self.injector.pending()
-        return {**self.counts, **extra, "fault": int(self.fault), "fault_time": self.fault_time,
+        return {**self.counts, **extra, "early": self.early, "fault": int(self.fault), "fault_time": self.fault_time,
                 "age_p50": age["p50"], "age_p99": age["p99"], "age_max": age["max"]}
 
 

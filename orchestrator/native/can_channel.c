@@ -34,6 +34,8 @@ void can_route_reset(NativeRoute *r)
     r->fault_time = 0.0;
     r->prev_now = 0.0;
     r->fault = r->valid_run = r->has_prev = r->has_last_counts = 0;
+    r->early = 0;
+    r->early_kept = 0;
     for (int i = 0; i < CAN_SEQ_MODULO; i++)
         r->seen[i] = r->gaps[i] = NO_SAMPLE;
     r->n_ages = 0;
@@ -185,6 +187,16 @@ static int implausible(const NativeRoute *r, const int32_t *counts, int64_t n)
             return 1;
     }
     return 0;
+}
+
+/* RouteReceiver._ahead */
+int can_route_ahead(const NativeRoute *r, const uint8_t *data, int32_t length, int32_t fd, double now, int64_t point)
+{
+    int32_t counts[CAN_MAX_SIGNALS];
+    int64_t seq;
+    if ((fd != 0) != (r->frame_fd != 0) || length != r->length || decode(r, data, counts, &seq))
+        return 0;
+    return unwrap(r, seq, now) > point;
 }
 
 /* RouteReceiver._judge: 1 if delivered (counts filled) */

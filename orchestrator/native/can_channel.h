@@ -65,6 +65,9 @@ typedef struct {
     uint32_t frame_id;
     int32_t node_slot;                       /* index of the route's frame key in NativeNode */
     double sender_phase;                     /* s: the sending node samples this long after t0 + n*period */
+    /* hil node: frames stamped after the node's current point wait at the front of its inbox */
+    int64_t early;                           /* frames that waited so (counted once each) */
+    int32_t early_kept;                      /* how many wait at the front of the inbox now */
 } NativeRoute;
 
 /* CRC-8 SAE J1850 (poly 0x1D, init 0xFF, xorout 0xFF), as orchestrator/can/crc.py. */
@@ -86,6 +89,8 @@ int can_route_send(NativeRoute *r, int64_t step, double now, const double *value
 int can_route_pop_due(NativeRoute *r, double now, uint8_t *data);
 int can_route_judge(NativeRoute *r, const uint8_t *data, int32_t length, int32_t fd, double now, int32_t *counts,
                     int *error);
+/* 1 if a frame decodes and is stamped after sample `point` (hil: a node behind its deadlines catching up) */
+int can_route_ahead(const NativeRoute *r, const uint8_t *data, int32_t length, int32_t fd, double now, int64_t point);
 void can_route_end_point(NativeRoute *r, double now, int delivered, const int32_t *newest, double *positions);
 
 #endif

@@ -378,9 +378,17 @@ int can_node_route(NativeNode *node, NativeRoute *r, int64_t step, double now, c
         return CAN_OK;
     poll_bus(node, now);
     int32_t newest[CAN_MAX_SIGNALS], counts[CAN_MAX_SIGNALS];
-    int32_t key = r->node_slot;
+    int32_t key = r->node_slot, kept = 0;
+    int64_t point = step / r->period_steps;
     for (int32_t i = 0; i < node->inbox_length[key]; i++) {
         const CanFrame *f = &node->inbox[key][i];
+        if (can_route_ahead(r, f->data, f->length, f->fd, now, point)) {   /* waits for its point, in order */
+            r->early += i >= r->early_kept;
+            if (kept != i)
+                node->inbox[key][kept] = *f;
+            kept++;
+            continue;
+        }
         if (can_route_judge(r, f->data, f->length, f->fd, now, counts, &status)) {
             memcpy(newest, counts, sizeof(int32_t) * (size_t)r->n_signals);
             *delivered = 1;
@@ -388,7 +396,7 @@ int can_node_route(NativeNode *node, NativeRoute *r, int64_t step, double now, c
         if (status != CAN_OK)
             return status;
     }
-    node->inbox_length[key] = 0;
+    node->inbox_length[key] = r->early_kept = kept;
     can_route_end_point(r, now, *delivered, newest, positions);
     return CAN_OK;
 }

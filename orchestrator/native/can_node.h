@@ -16,7 +16,8 @@
 #include "can_channel.h"
 
 #define CAN_NODE_MAX_KEYS 32         /* frame keys (id, extended) this node sends or receives */
-#define CAN_NODE_INBOX 64            /* frames one receiving route may collect between two of its points */
+#define CAN_NODE_INBOX 256           /* frames one receiving route may collect between two of its points (a node
+                                      * stalled for 100 ms at a 0.5 ms period: 200; early ones wait there too) */
 #define CAN_NODE_WIRE 512            /* bytes of one packed frame (about 220 for 64 data bytes) */
 
 typedef struct {
