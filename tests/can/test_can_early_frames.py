@@ -13,7 +13,7 @@ import can
 from orchestrator.can.bus import NodeTransport, open_bus
 from orchestrator.can.codec import codec_for
 from orchestrator.can.route import CanChannel, message_spec
-from test_can_node_native import SCALE, STEP, NodeUnderTest, lib, pack_message, route_config  # noqa: F401
+from test_can_node_native import SCALE, STEP, NodeUnderTest, both_receive, lib, route_config  # noqa: F401
 
 STALL_AT, STALL = 100, 100           # points
 
@@ -40,12 +40,7 @@ def test_frames_from_later_points_wait_for_their_point(lib):  # noqa: F811
                 arriving, now = [frame(k) for k in range(n, n + STALL + 1)], (n + STALL) * STEP + phase
             else:                                   # catching up, back to back
                 arriving, now = [], (STALL_AT + STALL) * STEP + phase + (n - STALL_AT) * 1e-6
-            for message in arriving:
-                feeder.send(message)
-                native.theirs.send(pack_message(message))
-            expected = python.receive(n, now)
-            got = native.point(n, now)
-            assert got == (None if expected is None else list(expected)), n
+            got = both_receive(feeder, native, python, n, now, arriving)
             assert got is not None and round(got[0] / SCALE) == 1000 + 3 * n, n     # its own point's sample
         reference = python.statistics()["receiver"]
         assert native.state.statistics(0, {})["receiver"] == reference

@@ -248,6 +248,17 @@ def scripted_stream(route, steps: int, seed: int = 5):
     return stream
 
 
+def both_receive(feeder, native, python, n: int, now: float, arriving) -> list | None:
+    """The messages arriving at point n to both receiving ends; what they deliver (the same)."""
+    for message in arriving:
+        feeder.send(message)
+        native.theirs.send(pack_message(message))
+    expected = python.receive(n, now)
+    got = native.point(n, now)
+    assert got == (None if expected is None else list(expected)), n
+    return got
+
+
 def test_the_receiving_end_judges_and_counts_as_the_python_path(lib):
     route = route_config(max_velocity=[50.0], recovery_frames=2)
     steps, phase = 600, 0.4 * STEP
@@ -264,12 +275,7 @@ def test_the_receiving_end_judges_and_counts_as_the_python_path(lib):
     try:
         for n, arriving in enumerate(stream):
             now = n * STEP + phase
-            for message in arriving:
-                feeder.send(message)
-                native.theirs.send(pack_message(message))
-            expected = python.receive(n, now)
-            got = native.point(n, now)
-            assert got == (None if expected is None else list(expected)), n
+            both_receive(feeder, native, python, n, now, arriving)
             assert native.state.fault == python.receiver.fault, n
         stats = native.state.statistics(0, {})["receiver"]
         reference = python.statistics()["receiver"]
