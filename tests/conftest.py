@@ -74,6 +74,7 @@ SLOW = frozenset({
     "tests/robot/test_panda_loop.py", "tests/robot/test_panda_flex_loop.py", "tests/robot/test_cartesian.py",
     "tests/robot/test_tables.py", "tests/robot/test_tune.py", "tests/robot/test_flex_master_trajectory.py",
     "tests/robot/test_joint_limit_parameters.py", "tests/robot/test_free_fall.py",
+    "tests/orchestrator/test_checkpoints.py::test_a_urdf_robot_killed_and_resumed",     # needs `make robots`
 })
 
 
