@@ -266,3 +266,16 @@ def test_an_interrupt_without_checkpoints_keeps_the_partial_results(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed" and "SIGTERM" in summary["stopped_at"]["reason"]
     assert (out / "results.partial.csv").is_file() and not (out / WORK_NAME).exists()
+
+
+def test_scenario_keys_and_wall_clock_checkpoints_leave_the_results_as_they_were(tmp_path, killed_flex1):
+    """[checkpoint] wall_every (set like any scenario key) so small that every point the loop checks writes one."""
+    scenario, expected, _ = killed_flex1
+    out = tmp_path / "run"
+    assert cli.main(["run", str(scenario), "--output", str(out), *OPTIONS, "--no-native",
+                     "--set", "checkpoint.wall_every=1e-9"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["checkpoints"]["written"] >= STOP / STEP // 64 - 1      # the Python loop looks every 64 points
+    assert (out / "results.csv").read_bytes() == (expected / "results.csv").read_bytes()
+    assert summary["metrics"] == json.loads((expected / "summary.json").read_text())["metrics"]
+    assert not (out / WORK_NAME).exists() and not (out / CHECKPOINT_NAME).exists()
