@@ -111,10 +111,13 @@ build/cross/%-aarch64: $(STAMP) tests/c/host/portable.h tests/c/host/fmu_host.c 
 # The orchestrator's native stepping loop (orchestrator/_clib.py loads it with ctypes, orchestrator/native.py drives it).
 NATIVE_LIB := build/native/libstepper.so
 native: $(NATIVE_LIB)
-NATIVE_SRC := orchestrator/native/stepper.c orchestrator/native/can_channel.c orchestrator/native/can_node.c
-$(NATIVE_LIB): $(NATIVE_SRC) orchestrator/native/can_channel.h orchestrator/native/can_node.h $(STAMP)
+# src_c/lsbus: the LS-BUS operation codec and the CAN bus timing model, shared with CanBusSimulation.fmu (exported).
+LSBUS_SRC := src_c/lsbus/lsbus_ops.c src_c/lsbus/can_bus.c
+NATIVE_SRC := orchestrator/native/stepper.c orchestrator/native/can_channel.c orchestrator/native/can_node.c $(LSBUS_SRC)
+$(NATIVE_LIB): $(NATIVE_SRC) orchestrator/native/can_channel.h orchestrator/native/can_node.h $(wildcard src_c/lsbus/*.h) $(STAMP)
 	@mkdir -p $(@D)
-	$(CC) -std=c99 -O2 -fPIC $(WARN) -ffp-contract=off -fvisibility=hidden -shared -I"$(FMI_HEADERS)" -o $@ $(NATIVE_SRC) -lm
+	$(CC) -std=c99 -O2 -fPIC $(WARN) -ffp-contract=off -fvisibility=hidden -shared -I"$(FMI_HEADERS)" \
+	  '-DLSBUS_API=__attribute__((visibility("default")))' -o $@ $(NATIVE_SRC) -lm
 
 # The plain C floor of the benchmark: the flex1 FMUs wired and stepped by a C program.
 C_LOOP := build/bench/c_loop

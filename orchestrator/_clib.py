@@ -285,3 +285,106 @@ def crc8_function():
     function.restype = ctypes.c_int
     function.argtypes = [ctypes.c_char_p, ctypes.c_int32]
     return function
+
+
+# ---------------------------------------------------------------- LS-BUS codec and CAN bus model (src_c/lsbus)
+
+CAN_BUS_MAX_NODES, CAN_BUS_QUEUE_CAPACITY = 16, 64    # can_bus.h
+
+
+class LsbusOp(ctypes.Structure):
+    """lsbus_ops.h lsbus_op: one FMI-LS-BUS CAN operation (decode: `data` points into the caller's buffer)."""
+    _fields_ = [("op", ctypes.c_uint32), ("id", ctypes.c_uint32), ("ide", ctypes.c_uint8), ("rtr", ctypes.c_uint8),
+                ("brs", ctypes.c_uint8), ("esi", ctypes.c_uint8), ("sec", ctypes.c_uint8), ("sdt", ctypes.c_uint8),
+                ("vcid", ctypes.c_uint8), ("af", ctypes.c_uint32), ("data_length", ctypes.c_uint16),
+                ("data_offset", ctypes.c_uint32), ("data", ctypes.c_void_p), ("error_code", ctypes.c_uint8),
+                ("error_flag", ctypes.c_uint8), ("is_sender", ctypes.c_uint8), ("config_kind", ctypes.c_uint8),
+                ("baud_rate", ctypes.c_uint32), ("arbitration_lost_behavior", ctypes.c_uint8),
+                ("status", ctypes.c_uint8)]
+
+
+class CanFrame(ctypes.Structure):
+    """can_bus.h can_frame."""
+    _fields_ = [("id", ctypes.c_uint32), ("ide", ctypes.c_uint8), ("rtr", ctypes.c_uint8), ("fd", ctypes.c_uint8),
+                ("brs", ctypes.c_uint8), ("esi", ctypes.c_uint8), ("length", ctypes.c_uint16),
+                ("data", ctypes.c_uint8 * MAX_BYTES)]
+
+
+class CanFrameBits(ctypes.Structure):
+    """can_bus.h can_frame_bits: SOF to the end of the intermission, stuff bits included."""
+    _fields_ = [("total", ctypes.c_uint32), ("nominal", ctypes.c_uint32), ("data", ctypes.c_uint32),
+                ("stuff", ctypes.c_uint32), ("crc", ctypes.c_uint32)]
+
+
+class CanBusEvent(ctypes.Structure):
+    """can_bus.h can_bus_event (kind: 1 delivered, 2 bus error, 3 arbitration lost, 4 dropped)."""
+    _fields_ = [("kind", ctypes.c_int32), ("node", ctypes.c_int32), ("error_code", ctypes.c_uint8),
+                ("pad", ctypes.c_uint8 * 3), ("attempt", ctypes.c_uint32), ("time", ctypes.c_double),
+                ("start", ctypes.c_double), ("frame", CanFrame)]
+
+
+class CanBusPending(ctypes.Structure):
+    _fields_ = [("frame", CanFrame), ("queued", ctypes.c_double), ("order", ctypes.c_uint64),
+                ("attempt", ctypes.c_uint32), ("node", ctypes.c_int32)]
+
+
+class CanBus(ctypes.Structure):
+    """can_bus.h can_bus: configuration, state and accounting of one simulated CAN bus."""
+    _fields_ = [("baud_rate", ctypes.c_uint32), ("data_baud_rate", ctypes.c_uint32),
+                ("error_probability", ctypes.c_double), ("max_attempts", ctypes.c_uint32), ("nodes", ctypes.c_int32),
+                ("arbitration_lost_behavior", ctypes.c_uint8 * CAN_BUS_MAX_NODES),
+                ("status", ctypes.c_uint8 * CAN_BUS_MAX_NODES), ("rng", ctypes.c_uint64), ("now", ctypes.c_double),
+                ("free_at", ctypes.c_double), ("busy", ctypes.c_int32), ("current", CanBusPending),
+                ("current_start", ctypes.c_double), ("current_end", ctypes.c_double),
+                ("current_error", ctypes.c_int32), ("waiting", ctypes.c_uint32),
+                ("queue", CanBusPending * CAN_BUS_QUEUE_CAPACITY), ("submitted", ctypes.c_uint64),
+                ("busy_time", ctypes.c_double), ("bits", ctypes.c_uint64), ("delivered", ctypes.c_uint64),
+                ("bus_errors", ctypes.c_uint64), ("arbitration_lost", ctypes.c_uint64), ("dropped", ctypes.c_uint64)]
+
+
+_LSBUS_SIGNATURES = {
+    "lsbus_encoded_size": (ctypes.c_uint32, [ctypes.POINTER(LsbusOp)]),
+    "lsbus_encode": (ctypes.c_int, [ctypes.POINTER(LsbusOp), ctypes.c_void_p, ctypes.c_size_t,
+                                    ctypes.POINTER(ctypes.c_size_t)]),
+    "lsbus_decode": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_size_t, ctypes.POINTER(LsbusOp),
+                                    ctypes.POINTER(ctypes.c_size_t)]),
+    "lsbus_encode_format_error": (ctypes.c_int, [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p, ctypes.c_size_t,
+                                                 ctypes.POINTER(ctypes.c_size_t)]),
+    "lsbus_is_fd_length": (ctypes.c_int, [ctypes.c_uint32]),
+    "lsbus_strerror": (ctypes.c_char_p, [ctypes.c_int]),
+    "can_frame_bit_length": (ctypes.c_int, [ctypes.POINTER(CanFrame), ctypes.POINTER(CanFrameBits)]),
+    "can_frame_duration": (ctypes.c_double, [ctypes.POINTER(CanFrameBits), ctypes.c_uint32, ctypes.c_uint32]),
+    "can_crc_bits": (ctypes.c_uint32, [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_int, ctypes.c_uint32]),
+    "can_bus_init": (ctypes.c_int, [ctypes.POINTER(CanBus), ctypes.c_int32, ctypes.c_uint32, ctypes.c_uint32,
+                                    ctypes.c_double, ctypes.c_uint64]),
+    "can_bus_submit": (ctypes.c_int, [ctypes.POINTER(CanBus), ctypes.c_double, ctypes.c_int32,
+                                      ctypes.POINTER(CanFrame)]),
+    "can_bus_set_arbitration_lost_behavior": (ctypes.c_int, [ctypes.POINTER(CanBus), ctypes.c_int32, ctypes.c_uint8]),
+    "can_bus_set_status": (ctypes.c_int, [ctypes.POINTER(CanBus), ctypes.c_int32, ctypes.c_uint8]),
+    "can_bus_advance": (ctypes.c_int, [ctypes.POINTER(CanBus), ctypes.c_double, ctypes.POINTER(CanBusEvent),
+                                       ctypes.c_int]),
+    "can_bus_next_event_time": (ctypes.c_double, [ctypes.POINTER(CanBus)]),
+    "can_bus_load": (ctypes.c_double, [ctypes.POINTER(CanBus), ctypes.c_double]),
+    "can_bus_draw": (ctypes.c_double, [ctypes.POINTER(ctypes.c_uint64)]),
+}
+_LSBUS_SIZES = {"lsbus_op_sizeof": LsbusOp, "can_frame_sizeof": CanFrame, "can_bus_sizeof": CanBus,
+                "can_bus_event_sizeof": CanBusEvent}
+
+
+@lru_cache(maxsize=1)
+def lsbus_library() -> ctypes.CDLL | None:
+    """The native library with the src_c/lsbus functions typed (lsbus_ops.h, can_bus.h; contract in
+    src_c/lsbus/README.md), or None when it is not built. Raises NativeError if a structure's size differs."""
+    lib = load_library()
+    if lib is None:
+        return None
+    for name, struct in _LSBUS_SIZES.items():
+        function = getattr(lib, name)
+        function.restype, function.argtypes = ctypes.c_size_t, []
+        if function() != ctypes.sizeof(struct):
+            raise NativeError(f"{LIBRARY}: {struct.__name__} is {function()} bytes in C, {ctypes.sizeof(struct)} "
+                              f"in Python: rebuild it with `make native`")
+    for name, (restype, argtypes) in _LSBUS_SIGNATURES.items():
+        function = getattr(lib, name)
+        function.restype, function.argtypes = restype, argtypes
+    return lib

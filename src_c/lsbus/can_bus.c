@@ -1,0 +1,339 @@
+/* CAN frame bit length (ISO 11898-1 frame layout) and the bus model of can_bus.h. */
+#include "can_bus.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "lsbus_ops.h"
+
+#define MAX_RAW_BITS (39 + 64 * 8)                 /* SOF .. end of the data field, extended FD 64 bytes */
+#define MAX_STUFFED_BITS (MAX_RAW_BITS + MAX_RAW_BITS / 4 + 32)
+#define TAIL_BITS 13u                              /* CRC delimiter, ACK slot, ACK delimiter, EOF 7, IFS 3 */
+
+uint32_t can_crc_bits(const uint8_t *bits, size_t nbits, int width, uint32_t init) {
+    uint32_t poly, mask, crc = init;
+    size_t i;
+    switch (width) {
+    case 15: poly = 0x4599u; break;
+    case 17: poly = 0x1685Bu; break;
+    case 21: poly = 0x102899u; break;
+    default: return 0;
+    }
+    mask = (1u << width) - 1u;
+    for (i = 0; i < nbits; i++) {
+        uint32_t next = (uint32_t)(bits[i] & 1u) ^ ((crc >> (width - 1)) & 1u);
+        crc = (crc << 1) & mask;
+        if (next) crc ^= poly;
+    }
+    return crc;
+}
+
+static uint32_t put_bits(uint8_t *raw, uint32_t n, uint32_t value, int count) {
+    int k;
+    for (k = count - 1; k >= 0; k--) raw[n++] = (uint8_t)((value >> k) & 1u);
+    return n;
+}
+
+static uint32_t fd_dlc(uint32_t length) {
+    static const uint16_t codes[16] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64};
+    uint32_t c;
+    for (c = 0; c < 16; c++) if (codes[c] == length) return c;
+    return 16;
+}
+
+int can_frame_bit_length(const can_frame *f, can_frame_bits *out) {
+    uint8_t raw[MAX_RAW_BITS + 21], st[MAX_STUFFED_BITS];
+    uint32_t n = 0, data_from, m = 0, stuff = 0, stuff_data = 0, i, run = 0, nominal, data_bits, dlc;
+    uint8_t last = 2;
+    if (!f || !out) return CAN_BUS_E_FRAME;
+    memset(out, 0, sizeof *out);
+    if (f->ide > 1 || f->id > (f->ide ? 0x1FFFFFFFu : 0x7FFu)) return CAN_BUS_E_FRAME;
+    if (f->fd ? (f->rtr || !lsbus_is_fd_length(f->length)) : (f->length > 8 || f->brs || f->esi))
+        return CAN_BUS_E_FRAME;
+    dlc = f->fd ? fd_dlc(f->length) : f->length;
+    /* the unstuffed bits, SOF to the end of the data field (ISO 11898-1 frame formats CBFF/CEFF/FBFF/FEFF) */
+    raw[n++] = 0;                                             /* SOF */
+    if (f->ide) {
+        n = put_bits(raw, n, f->id >> 18, 11);                /* base identifier */
+        raw[n++] = 1; raw[n++] = 1;                           /* SRR, IDE */
+        n = put_bits(raw, n, f->id & 0x3FFFFu, 18);           /* identifier extension */
+    } else {
+        n = put_bits(raw, n, f->id, 11);
+    }
+    if (f->fd) {
+        raw[n++] = 0;                                         /* RRS */
+        if (!f->ide) raw[n++] = 0;                            /* IDE */
+        raw[n++] = 1; raw[n++] = 0;                           /* FDF, res */
+        raw[n++] = f->brs ? 1 : 0;                            /* BRS: its sample point switches the rate */
+        data_from = n;                                        /* ESI: first bit of the data phase */
+        raw[n++] = f->esi ? 1 : 0;
+    } else {
+        raw[n++] = f->rtr ? 1 : 0;                            /* RTR */
+        if (f->ide) raw[n++] = 0;                             /* r1 */
+        else raw[n++] = 0;                                    /* IDE */
+        raw[n++] = 0;                                         /* r0 (classic) */
+        data_from = 0xFFFFFFFFu;
+    }
+    n = put_bits(raw, n, dlc, 4);
+    if (!f->rtr)
+        for (i = 0; i < f->length; i++) n = put_bits(raw, n, f->data[i], 8);
+    if (!f->fd) {                                             /* CRC-15 over SOF .. data, unstuffed */
+        out->crc = can_crc_bits(raw, n, 15, 0);
+        n = put_bits(raw, n, out->crc, 15);
+    }
+    /* dynamic stuffing: after five equal bits a complement bit (classic: through the CRC sequence) */
+    for (i = 0; i < n; i++) {
+        if (run == 5) {
+            uint8_t s = (uint8_t)!last;
+            st[m++] = s; stuff++;
+            if (f->fd && f->brs && i >= data_from) stuff_data++;
+            last = s; run = 1;
+        }
+        st[m++] = raw[i];
+        if (raw[i] == last) run++;
+        else { last = raw[i]; run = 1; }
+    }
+    if (!f->fd) {
+        if (run == 5) { stuff++; m++; }                       /* a stuff bit after the last CRC bit */
+        out->total = m + TAIL_BITS;
+        out->nominal = out->total;
+        out->data = 0;
+        out->stuff = stuff;
+        return 0;
+    }
+    {   /* FD: stuff count (Gray code of the dynamic stuff bits mod 8, even parity), CRC-17/21 over the
+           stuffed bits and the stuff count, fixed stuff bits before the stuff count and after every 4 bits */
+        static const uint8_t gray[8] = {0, 1, 3, 2, 6, 7, 5, 4};
+        uint32_t g = gray[stuff % 8u], parity = ((g >> 2) ^ (g >> 1) ^ g) & 1u;
+        int width = f->length > 16 ? 21 : 17;
+        uint32_t fixed = width == 21 ? 7u : 6u;
+        uint32_t stuffed_arbitration = 0;
+        m = put_bits(st, m, (g << 1) | parity, 4);
+        out->crc = can_crc_bits(st, m, width, 1u << (width - 1));
+        /* the bits up to BRS, with their stuff bits */
+        stuffed_arbitration = data_from + (stuff - stuff_data);
+        if (!f->brs) stuffed_arbitration = m;                 /* no switch: everything at the nominal rate */
+        data_bits = m - stuffed_arbitration + fixed + (uint32_t)width;
+        nominal = stuffed_arbitration + TAIL_BITS;
+        if (!f->brs) { nominal += data_bits; data_bits = 0; }
+        out->nominal = nominal;
+        out->data = data_bits;
+        out->total = nominal + data_bits;
+        out->stuff = stuff + fixed;
+    }
+    return 0;
+}
+
+double can_frame_duration(const can_frame_bits *bits, uint32_t baud_rate, uint32_t data_baud_rate) {
+    if (!bits || baud_rate == 0) return 0.0;
+    if (data_baud_rate == 0) data_baud_rate = baud_rate;
+    return (double)bits->nominal / (double)baud_rate + (double)bits->data / (double)data_baud_rate;
+}
+
+/* ---- the bus ---- */
+
+double can_bus_draw(uint64_t *state) {   /* splitmix64 */
+    uint64_t z = (*state += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    z ^= z >> 31;
+    return (double)(z >> 11) * (1.0 / 9007199254740992.0);
+}
+
+size_t can_bus_sizeof(void) { return sizeof(can_bus); }
+size_t can_bus_event_sizeof(void) { return sizeof(can_bus_event); }
+size_t can_frame_sizeof(void) { return sizeof(can_frame); }
+
+int can_bus_init(can_bus *bus, int32_t nodes, uint32_t baud_rate, uint32_t data_baud_rate,
+                 double error_probability, uint64_t seed) {
+    int k;
+    if (!bus) return LSBUS_E_ARGUMENT;
+    if (nodes < 1 || nodes > CAN_BUS_MAX_NODES) return CAN_BUS_E_NODE;
+    if (!(error_probability >= 0.0 && error_probability <= 1.0)) return LSBUS_E_BAD_VALUE;
+    memset(bus, 0, sizeof *bus);
+    bus->nodes = nodes;
+    bus->baud_rate = baud_rate;
+    bus->data_baud_rate = data_baud_rate;
+    bus->error_probability = error_probability;
+    bus->max_attempts = CAN_BUS_DEFAULT_MAX_ATTEMPTS;
+    bus->rng = seed;
+    for (k = 0; k < CAN_BUS_MAX_NODES; k++) {
+        bus->arbitration_lost_behavior[k] = LSBUS_BUFFER_AND_RETRANSMIT;
+        bus->status[k] = LSBUS_ERROR_ACTIVE;
+    }
+    return 0;
+}
+
+int can_bus_submit(can_bus *bus, double t, int32_t node, const can_frame *frame) {
+    can_frame_bits bits;
+    can_bus_pending *p;
+    if (!bus || !frame) return LSBUS_E_ARGUMENT;
+    if (node < 0 || node >= bus->nodes) return CAN_BUS_E_NODE;
+    if (!isfinite(t) || t < bus->now) return CAN_BUS_E_TIME;
+    if (bus->status[node] == LSBUS_BUS_OFF) return CAN_BUS_E_BUS_OFF;
+    if (can_frame_bit_length(frame, &bits) != 0) return CAN_BUS_E_FRAME;
+    if (bus->waiting >= CAN_BUS_QUEUE_CAPACITY) return CAN_BUS_E_QUEUE_FULL;
+    p = &bus->queue[bus->waiting++];
+    p->frame = *frame;
+    p->queued = t;
+    p->order = bus->submitted++;
+    p->attempt = 1;
+    p->node = node;
+    return 0;
+}
+
+int can_bus_set_arbitration_lost_behavior(can_bus *bus, int32_t node, uint8_t behavior) {
+    if (!bus) return LSBUS_E_ARGUMENT;
+    if (node < 0 || node >= bus->nodes) return CAN_BUS_E_NODE;
+    if (behavior != LSBUS_BUFFER_AND_RETRANSMIT && behavior != LSBUS_DISCARD_AND_NOTIFY) return LSBUS_E_BAD_VALUE;
+    bus->arbitration_lost_behavior[node] = behavior;
+    return 0;
+}
+
+int can_bus_set_status(can_bus *bus, int32_t node, uint8_t status) {
+    if (!bus) return LSBUS_E_ARGUMENT;
+    if (node < 0 || node >= bus->nodes) return CAN_BUS_E_NODE;
+    if (status < LSBUS_ERROR_ACTIVE || status > LSBUS_BUS_OFF) return LSBUS_E_BAD_VALUE;
+    bus->status[node] = status;
+    return 0;
+}
+
+/* The arbitration field as it goes on the wire, as one number: lower wins (dominant 0). */
+static uint64_t arbitration_key(const can_bus *bus, const can_bus_pending *p) {
+    const can_frame *f = &p->frame;
+    uint64_t key;
+    if (f->ide)
+        key = ((uint64_t)(f->id >> 18) << 21) | (1u << 20) | (1u << 19) | ((uint64_t)(f->id & 0x3FFFFu) << 1) |
+              (f->fd ? 0u : f->rtr);                           /* base, SRR, IDE, extension, RTR/RRS */
+    else
+        key = ((uint64_t)f->id << 21) | ((uint64_t)(f->fd ? 0u : f->rtr) << 20);   /* base, RTR/RRS, IDE 0 */
+    /* an ERROR_PASSIVE node waits (suspend transmission): active nodes first */
+    if (bus->status[p->node] == LSBUS_ERROR_PASSIVE) key |= (uint64_t)1 << 40;
+    return key;
+}
+
+static int precedes(const can_bus *bus, const can_bus_pending *a, const can_bus_pending *b) {
+    uint64_t ka = arbitration_key(bus, a), kb = arbitration_key(bus, b);
+    if (ka != kb) return ka < kb;
+    return a->order < b->order;
+}
+
+static void remove_at(can_bus *bus, uint32_t i) {
+    memmove(&bus->queue[i], &bus->queue[i + 1], (bus->waiting - i - 1) * sizeof bus->queue[0]);
+    bus->waiting--;
+}
+
+double can_bus_next_event_time(const can_bus *bus) {
+    double first = INFINITY;
+    uint32_t i;
+    if (!bus) return -1.0;
+    if (bus->busy) return bus->current_end;
+    if (!bus->waiting) return -1.0;
+    for (i = 0; i < bus->waiting; i++) if (bus->queue[i].queued < first) first = bus->queue[i].queued;
+    return first > bus->free_at ? first : bus->free_at;
+}
+
+static void emit(can_bus_event *ev, int kind, const can_bus *bus, const can_bus_pending *p, double start,
+                 double time, uint8_t code) {
+    memset(ev, 0, sizeof *ev);
+    ev->kind = kind;
+    ev->node = p->node;
+    ev->error_code = code;
+    ev->attempt = p->attempt;
+    ev->start = start;
+    ev->time = time;
+    ev->frame = p->frame;
+    (void)bus;
+}
+
+int can_bus_advance(can_bus *bus, double t, can_bus_event *events, int capacity) {
+    int n = 0;
+    if (!bus || (capacity > 0 && !events) || capacity < 0) return LSBUS_E_ARGUMENT;
+    if (!isfinite(t) || t < bus->now) return CAN_BUS_E_TIME;
+    for (;;) {
+        if (bus->busy) {
+            can_bus_pending *p = &bus->current;
+            int receivers = 0, k, failed;
+            uint8_t code = LSBUS_BIT_ERROR;
+            if (bus->current_end > t) break;
+            for (k = 0; k < bus->nodes; k++)
+                if (k != p->node && bus->status[k] != LSBUS_BUS_OFF) receivers++;
+            failed = bus->current_error || receivers == 0;
+            if (!bus->current_error && receivers == 0) code = LSBUS_ACK_ERROR;   /* nobody acknowledges */
+            if (n + (failed && p->attempt >= bus->max_attempts ? 2 : 1) > capacity) break;
+            bus->now = bus->current_end;
+            bus->busy_time += bus->current_end - bus->current_start;
+            {
+                can_frame_bits bits;
+                can_frame_bit_length(&p->frame, &bits);
+                bus->bits += bits.total;
+            }
+            bus->free_at = bus->current_end;
+            bus->busy = 0;
+            if (!failed) {
+                emit(&events[n++], CAN_EV_DELIVERED, bus, p, bus->current_start, bus->current_end, 0);
+                bus->delivered++;
+                continue;
+            }
+            emit(&events[n++], CAN_EV_BUS_ERROR, bus, p, bus->current_start, bus->current_end, code);
+            bus->bus_errors++;
+            if (p->attempt >= bus->max_attempts) {
+                emit(&events[n++], CAN_EV_DROPPED, bus, p, bus->current_start, bus->current_end, code);
+                bus->dropped++;
+            } else if (bus->waiting < CAN_BUS_QUEUE_CAPACITY) {    /* retransmission: back to arbitration */
+                can_bus_pending *q = &bus->queue[bus->waiting++];
+                *q = *p;
+                q->attempt++;
+                q->queued = bus->current_end;
+            } else {
+                bus->dropped++;                                      /* cannot happen: its slot was freed */
+            }
+            continue;
+        }
+        if (!bus->waiting) break;
+        {
+            double start = can_bus_next_event_time(bus);
+            uint32_t i, winner = 0, losers = 0;
+            int found = 0;
+            can_frame_bits bits;
+            if (start > t) break;
+            for (i = 0; i < bus->waiting; i++) {
+                if (bus->queue[i].queued > start) continue;
+                if (!found || precedes(bus, &bus->queue[i], &bus->queue[winner])) winner = i;
+                found = 1;
+            }
+            for (i = 0; i < bus->waiting; i++)
+                if (i != winner && bus->queue[i].queued <= start &&
+                    bus->arbitration_lost_behavior[bus->queue[i].node] == LSBUS_DISCARD_AND_NOTIFY)
+                    losers++;
+            if (n + (int)losers > capacity) break;
+            bus->now = start;
+            bus->current = bus->queue[winner];
+            for (i = 0; i < bus->waiting; i++)                      /* losers that asked to be told */
+                if (i != winner && bus->queue[i].queued <= start &&
+                    bus->arbitration_lost_behavior[bus->queue[i].node] == LSBUS_DISCARD_AND_NOTIFY)
+                    emit(&events[n++], CAN_EV_ARBITRATION_LOST, bus, &bus->queue[i], start, start, 0);
+            for (i = bus->waiting; i-- > 0;) {
+                if (i == winner || bus->queue[i].queued > start ||
+                    bus->arbitration_lost_behavior[bus->queue[i].node] != LSBUS_DISCARD_AND_NOTIFY)
+                    continue;
+                bus->arbitration_lost++;
+                if (i < winner) winner--;
+                remove_at(bus, i);
+            }
+            remove_at(bus, winner);
+            can_frame_bit_length(&bus->current.frame, &bits);
+            bus->current_start = start;
+            bus->current_end = start + can_frame_duration(&bits, bus->baud_rate, bus->data_baud_rate);
+            bus->current_error = can_bus_draw(&bus->rng) < bus->error_probability;
+            bus->busy = 1;
+        }
+    }
+    bus->now = t > bus->now ? t : bus->now;
+    return n;
+}
+
+double can_bus_load(const can_bus *bus, double t) {
+    if (!bus || !(t > 0.0)) return 0.0;
+    return bus->busy_time / t;
+}
