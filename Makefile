@@ -10,7 +10,10 @@ WARN    := -Wall -Wextra -Wpedantic -Werror
 CFLAGS  := -std=c99 -O2 -fPIC $(WARN) -fvisibility=hidden
 SANFLAGS := -std=c99 -O1 -g -fPIC $(WARN) -fvisibility=hidden -fno-omit-frame-pointer -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=undefined,float-cast-overflow
 
-FMU_NAMES := $(patsubst fmus/%/variables.toml,%,$(wildcard fmus/*/variables.toml))
+# FMI 3-only FMUs (`fmi3_only = true` in their table: the FMI-LS-BUS nodes and bus simulation) have no FMI 2, scalar
+# or fuzz build; their archives go to fmus/dist/fmi3-lsbus/ (and build/asan/fmi3-lsbus/).
+LSBUS_NAMES := $(patsubst fmus/%/variables.toml,%,$(shell grep -l '^fmi3_only = true' fmus/*/variables.toml))
+FMU_NAMES := $(filter-out $(LSBUS_NAMES),$(patsubst fmus/%/variables.toml,%,$(wildcard fmus/*/variables.toml)))
 NUMERIC_SRC := $(shell find src_c -name '*.c' -not -path 'src_c/fmi/*' | sort)
 ALL_C := $(shell find src_c fmus -name '*.c' -o -name '*.h' | sort)
 FMUBUILD := fmus/fmubuild.py
@@ -28,7 +31,8 @@ PLATFORM_ARGS = $(foreach p,$(strip $(FMU_PLATFORMS)),--platform $(p)=$(PLATFORM
 PLATFORM_STAMP := build/fmu-platforms
 FMI2_FMUS := $(FMU_NAMES:%=fmus/dist/fmi2/%.fmu)
 FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
-ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
+LSBUS_FMUS := $(LSBUS_NAMES:%=fmus/dist/fmi3-lsbus/%.fmu)
+ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu) $(LSBUS_NAMES:%=build/asan/fmi3-lsbus/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
 .PHONY: all venv system-deps lint-imports fmus asan-fmus ctests host native c-loop run test test-quick clean bench bench-hil dist docs \
@@ -59,7 +63,7 @@ system-deps:
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
 	fi
 
-fmus: $(FMI2_FMUS) $(FMI3_FMUS)
+fmus: $(FMI2_FMUS) $(FMI3_FMUS) $(LSBUS_FMUS)
 	@echo "FMU binaries for: $(strip $(FMU_PLATFORMS))$(if $(filter-out $(FMU_PLATFORMS),x86_64-windows aarch64-linux), (not built: $(filter-out $(FMU_PLATFORMS),x86_64-windows aarch64-linux); the cross compilers come with make system-deps))"
 
 # Rewritten only when the platform list changes, so that a new cross compiler rebuilds the archives.
@@ -69,6 +73,9 @@ $(PLATFORM_STAMP): FORCE
 fmus/dist/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml $(PLATFORM_STAMP)
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ $(PLATFORM_ARGS) --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
 fmus/dist/fmi3/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml $(PLATFORM_STAMP)
+	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ $(PLATFORM_ARGS) --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
+
+fmus/dist/fmi3-lsbus/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml $(PLATFORM_STAMP)
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ $(PLATFORM_ARGS) --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
 
 # FMI 3 archives with scalar variables q[1], q[2], ... for importers without FMI 3 array support (README).
@@ -86,6 +93,8 @@ asan-fmus: $(ASAN_FMUS)
 build/asan/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined,float-cast-overflow --fmi-headers "$(FMI_HEADERS)"
 build/asan/fmi3/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
+	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined,float-cast-overflow --fmi-headers "$(FMI_HEADERS)"
+build/asan/fmi3-lsbus/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined,float-cast-overflow --fmi-headers "$(FMI_HEADERS)"
 
 # A plain C importer: loads an FMU binary with dlopen and drives it (sanitizer and valgrind runs, C floor benchmark).
@@ -112,7 +121,7 @@ build/cross/%-aarch64: $(STAMP) tests/c/host/portable.h tests/c/host/fmu_host.c 
 NATIVE_LIB := build/native/libstepper.so
 native: $(NATIVE_LIB)
 # src_c/lsbus: the LS-BUS operation codec and the CAN bus timing model, shared with CanBusSimulation.fmu (exported).
-LSBUS_SRC := src_c/lsbus/lsbus_ops.c src_c/lsbus/can_bus.c
+LSBUS_SRC := src_c/lsbus/lsbus_ops.c src_c/lsbus/can_bus.c src_c/lsbus/encoder_frame.c
 NATIVE_SRC := orchestrator/native/stepper.c orchestrator/native/can_channel.c orchestrator/native/can_node.c $(LSBUS_SRC)
 $(NATIVE_LIB): $(NATIVE_SRC) orchestrator/native/can_channel.h orchestrator/native/can_node.h $(wildcard src_c/lsbus/*.h) $(STAMP)
 	@mkdir -p $(@D)

@@ -68,15 +68,26 @@ UNITS: dict[str, dict[str, int]] = {
     "rad.s": {"rad": 1, "s": 1}, "m.s": {"m": 1, "s": 1}, "1": {},
 }
 TYPES = {"Float64": ("double", "TYPE_FLOAT64", "Real"), "Int32": ("int32_t", "TYPE_INT32", "Integer"),
-         "Boolean": ("int", "TYPE_BOOLEAN", "Boolean")}
+         "Boolean": ("int", "TYPE_BOOLEAN", "Boolean"),
+         "Binary": ("BinaryValue", "TYPE_BINARY", None), "Clock": ("int", "TYPE_CLOCK", None)}   # terminals only
+TABLE_TYPES = ("Float64", "Int32", "Boolean")
 CAUSALITIES = {"parameter": "CAUSALITY_PARAMETER", "input": "CAUSALITY_INPUT", "output": "CAUSALITY_OUTPUT",
-               "local": "CAUSALITY_LOCAL", "independent": "CAUSALITY_INDEPENDENT"}
+               "local": "CAUSALITY_LOCAL", "independent": "CAUSALITY_INDEPENDENT",
+               "structuralParameter": "CAUSALITY_STRUCTURAL_PARAMETER"}
+# FMI-LS-BUS network terminals ([[terminal]] of a table, FMI 3 only): each expands into its four member variables
+# (Binary Rx_Data / Tx_Data, Clock Rx_Clock / Tx_Clock), stored in ModelData.terminal[i] (src_c/fmi/fmu_model.h).
+LSBUS_MIME = 'application/org.fmi-standard.fmi-ls-bus.can; version="1.0.0"'
+LSBUS_VERSION = "1.0.0"
+TX_CLOCKS = ("triggered", "countdown")     # triggered output clock, or time-based countdown input clock
+TERMINAL_KEYS = {"name", "count", "tx_clock", "description"}
+TERMINAL_MEMBERS = ("Rx_Data", "Rx_Clock", "Tx_Data", "Tx_Clock")
+DEFAULT_BINARY_MAX_SIZE = 2048
 VARIABILITIES = {"constant": "VARIABILITY_CONSTANT", "fixed": "VARIABILITY_FIXED", "tunable": "VARIABILITY_TUNABLE",
                  "discrete": "VARIABILITY_DISCRETE", "continuous": "VARIABILITY_CONTINUOUS"}
 VAR_KEYS = {"name", "causality", "type", "vector", "unit", "start", "min", "max", "positive", "tunable",
-            "description", "depends_on", "initial_depends_on"}
+            "description", "depends_on", "initial_depends_on", "dimension"}
 FMU_KEYS = {"name", "description", "joints", "default_step", "stop_time", "sources", "documentation",
-            "stable_step_max"}
+            "stable_step_max", "fmi3_only", "event_mode", "bus_simulation", "binary_max_size"}
 
 # Internal rate (src_c/fmi/internal_rate.c): a parameter of one of these names makes the framework divide every
 # doStep into internal steps. servo_period: a sampled servo (PID, tracking law) runs on its own clock, ticks at
@@ -115,6 +126,16 @@ class Variable:
     initial_depends_on: tuple[str, ...] | None = None   # None: not declared (depends on every known)
     element_min: tuple[float, ...] | None = None   # per-element bounds of a vector (min/max: their envelope)
     element_max: tuple[float, ...] | None = None
+    dimension: str | None = None   # FMI 3: the structural parameter giving the array's size (dim = its maximum)
+    field: str | None = None       # C lvalue in ModelData when not the name (terminal members)
+    clocks: str | None = None      # Binary: the name of its clock
+    interval: str | None = None    # Clock: intervalVariability (triggered, countdown)
+    terminal: str | None = None    # LS-BUS terminal member: the terminal's name
+    member: str | None = None      # ... and the member (Rx_Data, Rx_Clock, Tx_Data, Tx_Clock)
+
+    @property
+    def c_field(self) -> str:
+        return self.field or self.name
 
     @property
     def count(self) -> int:
@@ -147,6 +168,11 @@ class FmuTable:
     guid: str
     folder: pathlib.Path
     stable_step_max: float = 0.0   # slave controllers: largest stable communication step of the default gains
+    fmi3_only: bool = False        # no FMI 2 build (LS-BUS FMUs: Binary and Clock variables)
+    event_mode: bool = False       # FMI 3 Event Mode, clocks (hasEventMode="true")
+    bus_simulation: bool = False   # fmi-ls-manifest.xml isBusSimulationFMU
+    binary_max_size: int = DEFAULT_BINARY_MAX_SIZE
+    terminals: tuple[tuple[str, str, str], ...] = ()   # (name, tx_clock, description) in ModelData.terminal order
 
     @property
     def internal_step(self) -> Variable | None:
@@ -165,10 +191,16 @@ def _variable(raw: dict, joints: int, where: str) -> Variable:
     name, causality, vtype = raw["name"], raw["causality"], raw.get("type", "Float64")
     if causality not in CAUSALITIES:
         raise TableError(f"{where} ({name}): causality must be one of {sorted(CAUSALITIES)}")
-    if vtype not in TYPES:
-        raise TableError(f"{where} ({name}): type must be one of {sorted(TYPES)}")
+    if vtype not in TABLE_TYPES:
+        raise TableError(f"{where} ({name}): type must be one of {sorted(TABLE_TYPES)} (Binary and Clock "
+                         f"variables come from [[terminal]])")
     unit = raw.get("unit")
     dim = joints if raw.get("vector", False) else 0
+    dimension = raw.get("dimension")
+    if dimension is not None and not raw.get("vector", False):
+        raise TableError(f"{where} ({name}): 'dimension' (a structural parameter's name) needs vector = true")
+    if causality == "structuralParameter" and (vtype != "Int32" or raw.get("vector", False)):
+        raise TableError(f"{where} ({name}): a structural parameter must be a scalar Int32")
     if isinstance(unit, list):
         if len(unit) != joints or not raw.get("vector", False):
             raise TableError(f"{where} ({name}): a list of units needs a vector variable and one unit per joint")
@@ -179,7 +211,7 @@ def _variable(raw: dict, joints: int, where: str) -> Variable:
     if vtype == "Float64" and unit is None:
         raise TableError(f"{where} ({name}): every Float64 variable needs a unit (use \"1\" if dimensionless)")
     start = raw.get("start")
-    if causality in ("parameter", "input"):
+    if causality in ("parameter", "input", "structuralParameter"):
         if start is None:
             raise TableError(f"{where} ({name}): parameters and inputs need a start value")
         values = list(start) if isinstance(start, list) else [start] * (dim or 1)
@@ -188,7 +220,7 @@ def _variable(raw: dict, joints: int, where: str) -> Variable:
         start = tuple(values)
     elif start is not None:
         raise TableError(f"{where} ({name}): outputs are calculated and take no start value")
-    if causality == "parameter":
+    if causality in ("parameter", "structuralParameter"):
         variability = "tunable" if raw.get("tunable", False) else "fixed"
     elif causality == "independent":
         variability = "continuous"
@@ -204,7 +236,7 @@ def _variable(raw: dict, joints: int, where: str) -> Variable:
                     max=max(element_max) if element_max else raw.get("max"), positive=bool(raw.get("positive", False)),
                     variability=variability, description=raw["description"],
                     depends_on=tuple(raw.get("depends_on", ())), element_min=element_min, element_max=element_max,
-                    initial_depends_on=_initial_dependencies(raw, dim, where))
+                    initial_depends_on=_initial_dependencies(raw, dim, where), dimension=dimension)
 
 
 def _initial_dependencies(raw: dict, dim: int, where: str):
@@ -251,7 +283,7 @@ def load_table(folder: pathlib.Path) -> FmuTable:
     except tomllib.TOMLDecodeError as exc:
         raise TableError(f"{path}: {exc}") from exc
     fmu = data.get("fmu", {})
-    unknown = (set(fmu) - FMU_KEYS) | (set(data) - {"fmu", "variable"})
+    unknown = (set(fmu) - FMU_KEYS) | (set(data) - {"fmu", "variable", "terminal"})
     if unknown:
         raise TableError(f"{path}: unknown keys {sorted(unknown)}")
     joints = int(fmu["joints"])
@@ -259,6 +291,8 @@ def load_table(folder: pathlib.Path) -> FmuTable:
                           "Simulation time", ())]
     for i, raw in enumerate(data.get("variable", [])):
         variables.append(_variable(raw, joints, f"{path}: variable #{i + 1}"))
+    terminals = _terminals(data.get("terminal", []), bool(fmu.get("event_mode", False)), path)
+    variables += _terminal_variables(terminals)
     declared = [v.name for v in variables if v.name in INTERNAL_STEP_KINDS]
     if len(declared) > 1:
         raise TableError(f"{path}: declares both {' and '.join(declared)}: an FMU has one internal rate")
@@ -277,6 +311,16 @@ def load_table(folder: pathlib.Path) -> FmuTable:
     if duplicates:
         raise TableError(f"{path}: duplicate variable names {sorted(duplicates)}")
     by_name = {v.name: v for v in variables}
+    for v in variables:
+        if v.dimension is not None:
+            known = by_name.get(v.dimension)
+            if known is None or known.causality != "structuralParameter":
+                raise TableError(f"{path}: {v.name}: dimension '{v.dimension}' is not a structural parameter")
+            if known.max != v.dim or not (known.min or 0) >= 0 or known.start[0] > v.dim:
+                raise TableError(f"{path}: {v.name}: structural parameter {known.name} needs min >= 0 and "
+                                 f"max = joints = {v.dim} (the storage of the array)")
+            if v.start is not None and len(set(v.start)) != 1:
+                raise TableError(f"{path}: {v.name}: an array sized by {known.name} takes one start value for all")
     for v in variables:
         if (v.depends_on or v.initial_depends_on is not None) and v.causality != "output":
             raise TableError(f"{path}: {v.name}: depends_on / initial_depends_on are only meaningful for outputs")
@@ -306,7 +350,50 @@ def load_table(folder: pathlib.Path) -> FmuTable:
                     default_step=float(fmu["default_step"]), stop_time=float(fmu["stop_time"]),
                     sources=tuple(fmu.get("sources", ())), documentation=fmu.get("documentation", ""),
                     variables=tuple(numbered), guid=guid, folder=folder,
-                    stable_step_max=float(fmu.get("stable_step_max", 0.0)))
+                    stable_step_max=float(fmu.get("stable_step_max", 0.0)),
+                    fmi3_only=bool(fmu.get("fmi3_only", False)) or bool(terminals),
+                    event_mode=bool(fmu.get("event_mode", False)), bus_simulation=bool(fmu.get("bus_simulation", False)),
+                    binary_max_size=int(fmu.get("binary_max_size", DEFAULT_BINARY_MAX_SIZE)), terminals=terminals)
+
+
+def _terminals(raw: list, event_mode: bool, path: pathlib.Path) -> tuple[tuple[str, str, str], ...]:
+    """[[terminal]] entries -> (name, tx_clock, description); name may hold {k} with count = K (Node1..NodeK)."""
+    out = []
+    for i, t in enumerate(raw):
+        where = f"{path}: terminal #{i + 1}"
+        unknown = set(t) - TERMINAL_KEYS
+        if unknown:
+            raise TableError(f"{where}: unknown keys {sorted(unknown)}")
+        if not event_mode:
+            raise TableError(f"{where}: a network terminal needs [fmu] event_mode = true (clocks)")
+        if t.get("tx_clock") not in TX_CLOCKS:
+            raise TableError(f"{where}: tx_clock must be one of {list(TX_CLOCKS)}")
+        count = int(t.get("count", 1))
+        if ("{k}" in t.get("name", "")) != (count > 1) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_{}]*", t.get("name", "")):
+            raise TableError(f"{where}: name must be an identifier, with {{k}} exactly when count > 1")
+        for k in range(1, count + 1):
+            out.append((t["name"].replace("{k}", str(k)), t["tx_clock"], t.get("description", "CAN bus terminal")))
+    names = [t[0] for t in out]
+    if len(set(names)) != len(names):
+        raise TableError(f"{path}: terminal names repeat")
+    return tuple(out)
+
+
+def _terminal_variables(terminals) -> list[Variable]:
+    out = []
+    for i, (name, tx_clock, description) in enumerate(terminals):
+        def member(m, causality, vtype, what, **kw):
+            return Variable(name=f"{name}.{m}", causality=causality, type=vtype, dim=0, unit=None,
+                            start=("",) if vtype == "Binary" and causality == "input" else None, min=None, max=None,
+                            positive=False, variability="discrete", description=f"{description}: {what}",
+                            depends_on=(), field=f"terminal[{i}].{m}", terminal=name, member=m, **kw)
+        out += [member("Rx_Data", "input", "Binary", "bus operations received", clocks=f"{name}.Rx_Clock"),
+                member("Rx_Clock", "input", "Clock", "ticks when Rx_Data holds operations", interval="triggered"),
+                member("Tx_Data", "output", "Binary", "bus operations to transmit", clocks=f"{name}.Tx_Clock"),
+                member("Tx_Clock", "output" if tx_clock == "triggered" else "input", "Clock",
+                       "ticks when Tx_Data holds operations" if tx_clock == "triggered"
+                       else "countdown clock of the next bus event (fmi3GetIntervalDecimal)", interval=tx_clock)]
+    return out
 
 
 # ---------------------------------------------------------------- C code
@@ -324,7 +411,17 @@ def generate_header(t: FmuTable, scalar: bool = False) -> str:
              "#ifndef MODEL_VARIABLES_H", "#define MODEL_VARIABLES_H", "#include <stdint.h>", '#include "binding.h"',
              f'#define MODEL_NAME "{t.name}"', f'#define MODEL_GUID "{t.guid}"', f"#define MODEL_NUM_JOINTS {t.joints}",
              f"#define MODEL_NUM_VARIABLES {len(t.variables)}",
-             f"#define MODEL_NUM_VRS {t.variables[-1].vr + t.variables[-1].count}"]
+             f"#define MODEL_NUM_VRS {t.variables[-1].vr + t.variables[-1].count}",
+             f"#define MODEL_HAS_EVENT_MODE {int(t.event_mode)}",
+             f"#define MODEL_NUM_TERMINALS {len(t.terminals)}",
+             f"#define MODEL_BINARY_MAX_SIZE {t.binary_max_size}",
+             f"#define MODEL_NUM_STRUCTURAL {sum(v.causality == 'structuralParameter' for v in t.variables)}"]
+    if t.terminals:   # before binding.h: its ModelInternal may hold Binary buffers too
+        lines.remove('#include "binding.h"')
+        lines += ["typedef struct { uint32_t size; uint8_t data[MODEL_BINARY_MAX_SIZE]; } BinaryValue;",
+                  "/* One LS-BUS network terminal: its four members (clocks: 1 active, 0 inactive). */",
+                  "typedef struct { BinaryValue Rx_Data, Tx_Data; int Rx_Clock, Tx_Clock; } TerminalData;",
+                  '#include "binding.h"']
     rate = t.internal_step   # src_c/fmi/internal_rate.c
     lines += [f"#define MODEL_INTERNAL_STEP_KIND {INTERNAL_STEP_KINDS[rate.name] if rate else 0}",
               f'#define MODEL_INTERNAL_STEP_NAME "{rate.name if rate else ""}"',
@@ -332,11 +429,16 @@ def generate_header(t: FmuTable, scalar: bool = False) -> str:
               f"#define MODEL_STABLE_STEP_MAX {t.stable_step_max!r}"]
     lines += ["#define FMI3_ARRAYS 0   /* scalar FMI 3 build: every element its own variable */"] if scalar else []
     lines += ["", "typedef enum {"]
-    lines += [f"    VR_{v.name} = {v.vr}," for v in t.variables]
+    lines += [f"    VR_{v.name.replace('.', '_')} = {v.vr}," for v in t.variables]
     lines += ["} ValueReference;", "", "typedef struct {"]
     for v in t.variables:
+        if v.field:
+            continue
         ctype = TYPES[v.type][0]
         lines.append(f"    {ctype} {v.name}{f'[{v.dim}]' if v.dim else ''};  /* {v.description} */")
+    if t.terminals:
+        lines.append(f"    TerminalData terminal[{len(t.terminals)}];  /* " +
+                     ", ".join(name for name, _, _ in t.terminals) + " */")
     lines += ["    ModelInternal internal;", "} ModelData;", "",
               "extern const VariableInfo model_variables[MODEL_NUM_VARIABLES];",
               "extern const short model_vr_variable[MODEL_NUM_VRS];",
@@ -354,22 +456,24 @@ def generate_source(t: FmuTable) -> str:
             if values:
                 lines.insert(-1, f"static const double model_{key}_{v.name}[{v.dim}] = "
                                  f"{{{', '.join(repr(x) for x in values)}}};")
+    vr_of = {v.name: v.vr for v in t.variables}
     for v in t.variables:
         lo = v.min if v.min is not None else (0.0 if v.positive else 0.0)
         has_min = int(v.min is not None or v.positive)
         hi = v.max if v.max is not None else 0.0
         lines.append(f'    {{"{v.name}", {v.vr}, {v.dim}, {TYPES[v.type][1]}, {CAUSALITIES[v.causality]}, '
-                     f"{VARIABILITIES[v.variability]}, offsetof(ModelData, {v.name}), {float(lo)!r}, {float(hi)!r}, "
+                     f"{VARIABILITIES[v.variability]}, offsetof(ModelData, {v.c_field}), {float(lo)!r}, {float(hi)!r}, "
                      f"{has_min}, {int(v.max is not None)}, {int(v.positive)}, "
                      f"{f'model_min_{v.name}' if v.element_min else 'NULL'}, "
-                     f"{f'model_max_{v.name}' if v.element_max else 'NULL'}}},")
+                     f"{f'model_max_{v.name}' if v.element_max else 'NULL'}, "
+                     f"{vr_of[v.dimension] if v.dimension else -1}}},")
     lines += ["};", "", "const short model_vr_variable[MODEL_NUM_VRS] = {"]
     lines += [f"    {i}," for i, v in enumerate(t.variables) for _ in range(v.count)]
     lines += ["};", "", "const unsigned char model_vr_element[MODEL_NUM_VRS] = {"]
     lines += [f"    {k}," for v in t.variables for k in range(v.count)]
     lines += ["};", "", "void model_set_start_values(ModelData *d)", "{"]
     for v in t.variables:
-        if v.start is None:
+        if v.start is None or v.type == "Binary":   # Binary starts empty (the reset zeroes ModelData)
             continue
         for k, x in enumerate(v.start):
             target = f"d->{v.name}[{k}]" if v.dim else f"d->{v.name}"
@@ -420,7 +524,9 @@ def _range_attrs(v: Variable, element: int | None = None) -> str:
 
 
 def _initial(v: Variable) -> str:
-    if v.causality == "parameter":
+    if v.type in ("Binary", "Clock"):
+        return ""
+    if v.causality in ("parameter", "structuralParameter"):
         return ' initial="exact"'
     if v.causality == "output":
         return ' initial="calculated"'
@@ -530,14 +636,30 @@ def model_description_fmi3(t: FmuTable, scalar: bool = False) -> str:
            f'description={quoteattr(t.description)} generationTool="robosync fmubuild" '
            'variableNamingConvention="structured">',
            f'  <CoSimulation modelIdentifier="{t.name}" canHandleVariableCommunicationStepSize="true" '
-           'canGetAndSetFMUState="true" canSerializeFMUState="true" hasEventMode="false" '
+           f'canGetAndSetFMUState="true" canSerializeFMUState="true" hasEventMode="{str(t.event_mode).lower()}" '
            'providesIntermediateUpdate="false" canReturnEarlyAfterIntermediateUpdate="false" '
            'maxOutputDerivativeOrder="0" providesDirectionalDerivatives="false"/>']
     out += _unit_definitions(t) + LOG_CATEGORIES
     out.append(f'  <DefaultExperiment startTime="0" stopTime="{t.stop_time!r}" stepSize="{t.default_step!r}"/>')
     out.append("  <ModelVariables>")
+    vr_by_name = {v.name: v.vr for v in t.variables}
     for v in t.variables:
         tag = v.type
+        if v.type == "Clock":
+            out.append(f'    <Clock name="{v.name}" valueReference="{v.vr}" description={quoteattr(v.description)} '
+                       f'causality="{v.causality}" variability="discrete" intervalVariability="{v.interval}"/>')
+            continue
+        if v.type == "Binary":
+            attrs = (f' name="{v.name}" valueReference="{v.vr}" description={quoteattr(v.description)} '
+                     f'causality="{v.causality}" variability="discrete" clocks="{vr_by_name[v.clocks]}" '
+                     f'mimeType={quoteattr(LSBUS_MIME)} maxSize="{t.binary_max_size}"')
+            if v.causality == "input":
+                out.append(f'    <Binary{attrs}><Start value=""/></Binary>')
+            else:
+                out.append(f"    <Binary{attrs}/>")
+            continue
+        if v.dimension and scalar:
+            raise TableError(f"{t.folder}: {v.name}: an array sized by a structural parameter has no scalar build")
         elements = list(enumerate(v.element_names())) if scalar else [(None, v.name)]
         for k, name in elements:
             description = v.description
@@ -549,8 +671,12 @@ def model_description_fmi3(t: FmuTable, scalar: bool = False) -> str:
             attrs += (f' unit="{unit}"' if unit and v.type == "Float64" else "") + _range_attrs(v, k)
             if v.start is not None:
                 values = v.start if k is None else (v.start[k],)
+                if v.dimension:   # as many start values as the structural parameter's start makes elements
+                    values = values[:int(next(x for x in t.variables if x.name == v.dimension).start[0])]
                 attrs += f' start="{" ".join(_xml_number(x, v.type) for x in values)}"'
-            if v.dim and k is None:
+            if v.dimension and k is None:
+                out.append(f'    <{tag}{attrs}><Dimension valueReference="{vr_by_name[v.dimension]}"/></{tag}>')
+            elif v.dim and k is None:
                 out.append(f'    <{tag}{attrs}><Dimension start="{v.dim}"/></{tag}>')
             else:
                 out.append(f"    <{tag}{attrs}/>")
@@ -559,6 +685,10 @@ def model_description_fmi3(t: FmuTable, scalar: bool = False) -> str:
     vr_of = {name: v.vr + k for v in t.variables for k, name in enumerate(v.element_names())}
     for tag, initial in (("Output", False), ("InitialUnknown", True)):
         for v in outputs:
+            if v.type in ("Binary", "Clock"):   # output clocks are initial unknowns, clocked outputs not
+                if not initial or v.type == "Clock":
+                    out.append(f'    <{tag} valueReference="{v.vr}"/>')
+                continue
             if scalar:
                 for k, name in enumerate(v.element_names()):
                     deps = element_dependencies(t, v, k, initial)
@@ -570,6 +700,32 @@ def model_description_fmi3(t: FmuTable, scalar: bool = False) -> str:
             out.append(f'    <{tag} valueReference="{v.vr}"{attrs}/>')
     out += ["  </ModelStructure>", "</fmiModelDescription>", ""]
     return "\n".join(out)
+
+
+def terminals_and_icons(t: FmuTable) -> str:
+    """terminalsAndIcons/terminalsAndIcons.xml: one FMI-LS-BUS network terminal per [[terminal]] entry."""
+    out = ['<?xml version="1.0" encoding="UTF-8"?>', '<fmiTerminalsAndIcons fmiVersion="3.0">', "  <Terminals>"]
+    for name, _, description in t.terminals:
+        out.append(f'    <Terminal terminalKind="org.fmi-ls-bus.network-terminal" matchingRule="org.fmi-ls-bus.transceiver" '
+                   f'name="{name}" description={quoteattr(description)}>')
+        for member in TERMINAL_MEMBERS:
+            out.append(f'      <TerminalMemberVariable variableKind="signal" variableName="{name}.{member}" '
+                       f'memberName="{member}"/>')
+        out.append("    </Terminal>")
+    out += ["  </Terminals>", "</fmiTerminalsAndIcons>", ""]
+    return "\n".join(out)
+
+
+def ls_bus_manifest(t: FmuTable) -> str:
+    """extra/org.fmi-standard.fmi-ls-bus/fmi-ls-manifest.xml."""
+    return "\n".join([
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        '<fmiLayeredStandardManifest xmlns:fmi-ls="http://fmi-standard.org/fmi-ls-manifest"',
+        '    fmi-ls:fmi-ls-name="org.fmi-standard.fmi-ls-bus"',
+        f'    fmi-ls:fmi-ls-version="{LSBUS_VERSION}"',
+        '    fmi-ls:fmi-ls-description="Layered Standard for the simulation of bus communication on a Physical Signal '
+        'Abstraction or Network Abstraction based level."',
+        f'    isBusSimulationFMU="{str(t.bus_simulation).lower()}"/>', ""])
 
 
 def build_description_fmi3(t: FmuTable, sources: list[str]) -> str:
@@ -627,7 +783,7 @@ def documentation_html(t: FmuTable, fmi: int) -> str:
     doc = (t.folder / t.documentation).read_text() if t.documentation else ""
     rows = []
     for v in t.variables:
-        start = "" if v.start is None else " ".join(_xml_number(x, v.type) for x in v.start)
+        start = "" if v.start is None or v.type == "Binary" else " ".join(_xml_number(x, v.type) for x in v.start)
         name = v.name + (f"[1..{v.dim}]" if v.dim else "")
         rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in
                                      (name, v.causality, v.variability, v.type,
@@ -692,6 +848,9 @@ def build(name: str, fmi: int, out: pathlib.Path, compilers: dict[str, str], cfl
     table = load_table(table_dir or ROOT / "fmus" / name)
     if table.name != name:
         raise TableError(f"{table.folder}/variables.toml: [fmu] name is '{table.name}', expected '{name}'")
+    if table.fmi3_only and fmi != 3:
+        raise TableError(f"{table.folder}/variables.toml: an FMI 3-only FMU (fmi3_only, or network terminals) has "
+                         f"no FMI {fmi} build")
     if scalar:   # another interface: another instantiation token
         table = dataclasses.replace(table, guid="{" + str(uuid.uuid5(uuid.NAMESPACE_URL, table.guid + ":scalar")) + "}")
     with tempfile.TemporaryDirectory() as tmp:
@@ -711,6 +870,12 @@ def build(name: str, fmi: int, out: pathlib.Path, compilers: dict[str, str], cfl
         else:
             (unzip / "modelDescription.xml").write_text(model_description_fmi3(table, scalar))
             (sources_dir / "buildDescription.xml").write_text(build_description_fmi3(table, sources))
+            if table.terminals:
+                (unzip / "terminalsAndIcons").mkdir()
+                (unzip / "terminalsAndIcons" / "terminalsAndIcons.xml").write_text(terminals_and_icons(table))
+                extra = unzip / "extra" / "org.fmi-standard.fmi-ls-bus"
+                extra.mkdir(parents=True)
+                (extra / "fmi-ls-manifest.xml").write_text(ls_bus_manifest(table))
         (unzip / "documentation").mkdir()
         (unzip / "documentation" / "index.html").write_text(documentation_html(table, fmi))
         out.parent.mkdir(parents=True, exist_ok=True)

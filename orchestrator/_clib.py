@@ -366,6 +366,13 @@ _LSBUS_SIGNATURES = {
     "can_bus_next_event_time": (ctypes.c_double, [ctypes.POINTER(CanBus)]),
     "can_bus_load": (ctypes.c_double, [ctypes.POINTER(CanBus), ctypes.c_double]),
     "can_bus_draw": (ctypes.c_double, [ctypes.POINTER(ctypes.c_uint64)]),
+    "enc_frame_encode": (ctypes.c_int, [ctypes.POINTER(ctypes.c_int32), ctypes.c_int, ctypes.c_int, ctypes.c_uint64,
+                                        ctypes.c_char_p, ctypes.c_size_t, ctypes.c_uint32, ctypes.c_char_p]),
+    "enc_frame_decode": (ctypes.c_int, [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_int, ctypes.c_int,
+                                        ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_uint8)]),
+    "enc_frame_verify": (ctypes.c_int, [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_char_p, ctypes.c_size_t,
+                                        ctypes.c_uint32, ctypes.c_uint64]),
+    "enc_crc8": (ctypes.c_uint8, [ctypes.c_char_p, ctypes.c_size_t]),
 }
 _LSBUS_SIZES = {"lsbus_op_sizeof": LsbusOp, "can_frame_sizeof": CanFrame, "can_bus_sizeof": CanBus,
                 "can_bus_event_sizeof": CanBusEvent}
@@ -373,7 +380,7 @@ _LSBUS_SIZES = {"lsbus_op_sizeof": LsbusOp, "can_frame_sizeof": CanFrame, "can_b
 
 @lru_cache(maxsize=1)
 def lsbus_library() -> ctypes.CDLL | None:
-    """The native library with the src_c/lsbus functions typed (lsbus_ops.h, can_bus.h; contract in
+    """The native library with the src_c/lsbus functions typed (lsbus_ops.h, can_bus.h, encoder_frame.h; contract in
     src_c/lsbus/README.md), or None when it is not built. Raises NativeError if a structure's size differs."""
     lib = load_library()
     if lib is None:

@@ -11,7 +11,7 @@
 typedef enum {
     F_SetDebugLogging, F_EnterInitializationMode, F_ExitInitializationMode, F_EnterEventMode, F_Terminate, F_Reset,
     F_Get, F_Set, F_FMUState, F_EnterConfigurationMode, F_ExitConfigurationMode, F_EnterStepMode, F_DoStep,
-    F_Unsupported, F_COUNT
+    F_UpdateDiscreteStates, F_Clock, F_Interval, F_Unsupported, F_COUNT
 } Fmi3Function;
 
 /* FMI3_ARRAYS 1 (default): vectors are FMI 3 arrays addressed by their first value reference. 0 (fmubuild
@@ -33,24 +33,37 @@ static int scalars_match(ModelInstance *inst, size_t nvr, size_t nValues, const 
 #endif
 
 #define ALL_BUT_FATAL (STATE_ANY & ~STATE_FATAL)
-#define VALUES_READABLE (STATE_INITIALIZATION | STATE_STEP | STATE_TERMINATED | STATE_ERROR)
+#define VALUES_READABLE (STATE_INITIALIZATION | STATE_STEP | STATE_TERMINATED | STATE_ERROR | STATE_EVENT)
+/* Event Mode only with MODEL_HAS_EVENT_MODE (LS-BUS FMUs, hasEventMode="true"; eventModeUsed); Configuration
+ * Mode only with structural parameters. */
+#if MODEL_HAS_EVENT_MODE
+#define EVENT_STATES STATE_EVENT
+#define ENTER_EVENT_FROM STATE_STEP
+#else
+#define EVENT_STATES 0u
+#define ENTER_EVENT_FROM 0u
+#endif
+#define CONFIGURABLE (MODEL_NUM_STRUCTURAL > 0 ? STATE_INSTANTIATED : 0u)
+#define CONFIGURING (MODEL_NUM_STRUCTURAL > 0 ? STATE_CONFIGURATION : 0u)
 
-/* The call sequence as data: the states in which each function may be called (no Event Mode: eventModeUsed
- * is not supported, hasEventMode="false"). */
+/* The call sequence as data: the states in which each function may be called. */
 static const struct { const char *name; unsigned allowed; } CALLS[F_COUNT] = {
     [F_SetDebugLogging]         = {"fmi3SetDebugLogging", ALL_BUT_FATAL},
     [F_EnterInitializationMode] = {"fmi3EnterInitializationMode", STATE_INSTANTIATED},
     [F_ExitInitializationMode]  = {"fmi3ExitInitializationMode", STATE_INITIALIZATION},
-    [F_EnterEventMode]          = {"fmi3EnterEventMode", 0},
-    [F_Terminate]               = {"fmi3Terminate", STATE_STEP},
+    [F_EnterEventMode]          = {"fmi3EnterEventMode", ENTER_EVENT_FROM},
+    [F_Terminate]               = {"fmi3Terminate", STATE_STEP | EVENT_STATES},
     [F_Reset]                   = {"fmi3Reset", ALL_BUT_FATAL},
     [F_Get]                     = {"fmi3Get", VALUES_READABLE},
     [F_Set]                     = {"fmi3Set", ALL_BUT_FATAL},   /* per-variable rules in instance_set */
     [F_FMUState]                = {"fmi3FMUState", ALL_BUT_FATAL},
-    [F_EnterConfigurationMode]  = {"fmi3EnterConfigurationMode", 0},
-    [F_ExitConfigurationMode]   = {"fmi3ExitConfigurationMode", 0},
-    [F_EnterStepMode]           = {"fmi3EnterStepMode", 0},
+    [F_EnterConfigurationMode]  = {"fmi3EnterConfigurationMode", CONFIGURABLE},
+    [F_ExitConfigurationMode]   = {"fmi3ExitConfigurationMode", CONFIGURING},
+    [F_EnterStepMode]           = {"fmi3EnterStepMode", EVENT_STATES},
     [F_DoStep]                  = {"fmi3DoStep", STATE_STEP},
+    [F_UpdateDiscreteStates]    = {"fmi3UpdateDiscreteStates", EVENT_STATES},
+    [F_Clock]                   = {"fmi3GetClock/fmi3SetClock", EVENT_STATES},
+    [F_Interval]                = {"fmi3GetIntervalDecimal", EVENT_STATES | (EVENT_STATES ? STATE_INITIALIZATION : 0u)},
     [F_Unsupported]             = {"fmi3", ALL_BUT_FATAL},
 };
 
@@ -137,7 +150,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     ModelInstance *inst;
     (void)resourcePath; (void)visible; (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
     (void)nRequiredIntermediateVariables; (void)intermediateUpdate;
-    if (!instantiationToken || strcmp(instantiationToken, MODEL_GUID) != 0 || eventModeUsed) {
+    if (!instantiationToken || strcmp(instantiationToken, MODEL_GUID) != 0 || (eventModeUsed && !MODEL_HAS_EVENT_MODE)) {
         if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
                                    eventModeUsed ? "fmi3InstantiateCoSimulation: event mode is not supported"
                                                  : "fmi3InstantiateCoSimulation: instantiationToken does not match");
@@ -153,6 +166,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
         return NULL;
     }
     inst->logging_on = loggingOn ? 1 : 0;
+    inst->event_mode_used = eventModeUsed ? 1 : 0;
     return inst;
 }
 
@@ -201,7 +215,12 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 fmi3Status fmi3EnterEventMode(fmi3Instance instance)
 {
     BEGIN(F_EnterEventMode);
-    return fmi3Error;
+    if (!inst->event_mode_used) {
+        fmu_log_error(inst, "fmi3EnterEventMode: the FMU was instantiated with eventModeUsed = false");
+        return fmi3Error;
+    }
+    inst->s.state = STATE_EVENT;
+    return fmi3OK;
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance)
@@ -326,6 +345,49 @@ NO_VARIABLES_SET(fmi3SetInt64, fmi3Int64)
 NO_VARIABLES_SET(fmi3SetUInt64, fmi3UInt64)
 NO_VARIABLES_SET(fmi3SetString, fmi3String)
 
+#if MODEL_NUM_TERMINALS
+fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, size_t valueSizes[],
+                         fmi3Binary values[], size_t nValues)
+{
+    BEGIN(F_Get);
+    return to_fmi3(instance_get_binary(inst, vr, nvr, valueSizes, values, nValues, "fmi3GetBinary"));
+}
+
+fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                         const size_t valueSizes[], const fmi3Binary values[], size_t nValues)
+{
+    BEGIN(F_Set);
+    return to_fmi3(instance_set_binary(inst, vr, nvr, valueSizes, values, nValues, "fmi3SetBinary"));
+}
+
+/* fmi3Clock is a C bool, the core exchanges int */
+fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[])
+{
+    int buffer[BOOL_CHUNK];
+    size_t i;
+    BEGIN(F_Clock);
+    if (nvr > BOOL_CHUNK || (nvr > 0 && !values)) {
+        fmu_log_error(inst, "fmi3GetClock: %zu clocks in one call (at most %d), or NULL values", nvr, BOOL_CHUNK);
+        return fmi3Error;
+    }
+    if (instance_get_clock(inst, vr, nvr, buffer, "fmi3GetClock")) return fmi3Error;
+    for (i = 0; i < nvr; i++) values[i] = buffer[i] ? fmi3ClockActive : fmi3ClockInactive;
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock values[])
+{
+    int buffer[BOOL_CHUNK];
+    size_t i;
+    BEGIN(F_Clock);
+    if (nvr > BOOL_CHUNK || (nvr > 0 && !values)) {
+        fmu_log_error(inst, "fmi3SetClock: %zu clocks in one call (at most %d), or NULL values", nvr, BOOL_CHUNK);
+        return fmi3Error;
+    }
+    for (i = 0; i < nvr; i++) buffer[i] = values[i] ? 1 : 0;
+    return to_fmi3(instance_set_clock(inst, vr, nvr, buffer, "fmi3SetClock"));
+}
+#else
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, size_t valueSizes[],
                          fmi3Binary values[], size_t nValues)
 {
@@ -357,6 +419,7 @@ fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], si
     (void)vr; (void)nvr; (void)values;
     UNSUPPORTED("fmi3SetClock", "this FMU has no clocks");
 }
+#endif
 
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference vr, size_t *n)
 {
@@ -439,6 +502,22 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
     UNSUPPORTED("fmi3GetAdjointDerivative", "not provided (providesAdjointDerivatives=false)");
 }
 
+#if MODEL_NUM_STRUCTURAL
+fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance)
+{
+    BEGIN(F_EnterConfigurationMode);
+    inst->s.state = STATE_CONFIGURATION;
+    return fmi3OK;
+}
+
+fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance)
+{
+    BEGIN(F_ExitConfigurationMode);
+    inst->s.state = STATE_INSTANTIATED;
+    inst->s.outputs_dirty = 1;
+    return fmi3OK;
+}
+#else
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance)
 {
     UNSUPPORTED("fmi3EnterConfigurationMode", "this FMU has no structural parameters");
@@ -448,13 +527,37 @@ fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance)
 {
     UNSUPPORTED("fmi3ExitConfigurationMode", "this FMU has no structural parameters");
 }
+#endif
 
+#if MODEL_HAS_EVENT_MODE
+fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                  fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])
+{
+    size_t i;
+    BEGIN(F_Interval);
+    if (nvr > 0 && (!vr || !intervals || !qualifiers)) {
+        fmu_log_error(inst, "fmi3GetIntervalDecimal: NULL argument");
+        return fmi3Error;
+    }
+    for (i = 0; i < nvr; i++) {
+        int qualifier = 0;
+        const VariableInfo *v = instance_clock(inst, vr[i], "fmi3GetIntervalDecimal");
+        if (!v) return fmi3Error;
+        instance_refresh(inst);
+        if (model_clock_interval(inst, vr[i], &intervals[i], &qualifier) >= STATUS_ERROR) return fmi3Error;
+        qualifiers[i] = qualifier == 2 ? fmi3IntervalChanged : qualifier == 1 ? fmi3IntervalUnchanged
+                                                                             : fmi3IntervalNotYetKnown;
+    }
+    return fmi3OK;
+}
+#else
 fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                   fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])
 {
     (void)vr; (void)nvr; (void)intervals; (void)qualifiers;
     UNSUPPORTED("fmi3GetIntervalDecimal", "this FMU has no clocks");
 }
+#endif
 
 fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                    fmi3UInt64 counters[], fmi3UInt64 resolutions[],
@@ -511,6 +614,27 @@ fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)
     UNSUPPORTED("fmi3EvaluateDiscreteStates", "no Event Mode in this Co-Simulation FMU");
 }
 
+#if MODEL_HAS_EVENT_MODE
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                    fmi3Boolean *valuesOfContinuousStatesChanged,
+                                    fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime)
+{
+    BEGIN(F_UpdateDiscreteStates);
+    if (!discreteStatesNeedUpdate || !terminateSimulation || !nominalsOfContinuousStatesChanged ||
+        !valuesOfContinuousStatesChanged || !nextEventTimeDefined || !nextEventTime) {
+        fmu_log_error(inst, "fmi3UpdateDiscreteStates: NULL output argument");
+        return fmi3Error;
+    }
+    *discreteStatesNeedUpdate = fmi3False;
+    *terminateSimulation = fmi3False;
+    *nominalsOfContinuousStatesChanged = fmi3False;
+    *valuesOfContinuousStatesChanged = fmi3False;
+    *nextEventTimeDefined = fmi3False;
+    *nextEventTime = 0.0;
+    return to_fmi3(instance_update_discrete_states(inst));
+}
+#else
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
                                     fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsOfContinuousStatesChanged,
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
@@ -520,6 +644,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     (void)valuesOfContinuousStatesChanged; (void)nextEventTimeDefined; (void)nextEventTime;
     UNSUPPORTED("fmi3UpdateDiscreteStates", "no Event Mode in this Co-Simulation FMU");
 }
+#endif
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
 {
@@ -587,7 +712,8 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nConti
 fmi3Status fmi3EnterStepMode(fmi3Instance instance)
 {
     BEGIN(F_EnterStepMode);
-    return fmi3Error;
+    instance_enter_step_mode(inst);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
@@ -610,7 +736,11 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         return fmi3Error;
     }
     status = instance_do_step(inst, currentCommunicationPoint, communicationStepSize, "fmi3DoStep");
+#if MODEL_HAS_EVENT_MODE
+    *eventHandlingNeeded = status < STATUS_ERROR && inst->event_mode_used && model_event_needed(inst);
+#else
     *eventHandlingNeeded = fmi3False;
+#endif
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
     *lastSuccessfulTime = inst->s.time;

@@ -14,8 +14,10 @@
 
 typedef enum { STATUS_OK = 0, STATUS_WARNING = 1, STATUS_DISCARD = 2, STATUS_ERROR = 3, STATUS_FATAL = 4 } Status;
 
-typedef enum { TYPE_FLOAT64, TYPE_INT32, TYPE_BOOLEAN } VariableType;
-typedef enum { CAUSALITY_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT, CAUSALITY_LOCAL, CAUSALITY_INDEPENDENT } Causality;
+/* Binary and Clock: the members of FMI-LS-BUS network terminals (FMI 3 only, ModelData.terminal[]). */
+typedef enum { TYPE_FLOAT64, TYPE_INT32, TYPE_BOOLEAN, TYPE_BINARY, TYPE_CLOCK } VariableType;
+typedef enum { CAUSALITY_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT, CAUSALITY_LOCAL, CAUSALITY_INDEPENDENT,
+               CAUSALITY_STRUCTURAL_PARAMETER } Causality;
 typedef enum { VARIABILITY_CONSTANT, VARIABILITY_FIXED, VARIABILITY_TUNABLE, VARIABILITY_DISCRETE,
                VARIABILITY_CONTINUOUS } Variability;
 
@@ -33,9 +35,13 @@ typedef struct {
     int has_min, has_max;
     int min_exclusive;      /* strictly greater than min (masses, stiffness, inertias) */
     const double *element_min, *element_max;   /* per-element bounds of a vector, or NULL: min, max for all */
+    int dim_vr;             /* FMI 3 array sized by a structural parameter: its vr (dim = the maximum); else -1 */
 } VariableInfo;
 
 typedef struct ModelInstance ModelInstance;
+
+/* The leading size field of a generated BinaryValue (uint32_t size; uint8_t data[MODEL_BINARY_MAX_SIZE]). */
+typedef struct { uint32_t size; } BinaryValueHeader;
 
 #include "model_variables.h"   /* generated: ModelData, ValueReference, MODEL_* macros, model_variables[] */
 
@@ -69,4 +75,28 @@ Status model_servo_sample(ModelInstance *inst, double t, double period);
 /* 1 while the servo holds the command of its last sample (the FMU time lies between two ticks), 0 on a tick:
  * there the next sample is due. */
 int fmu_servo_holding(ModelInstance *inst);
+
+/* 1 if the importer instantiated the FMU with eventModeUsed (FMI 3). */
+int fmu_event_mode_used(ModelInstance *inst);
+
+/* Elements an array has now (its structural parameter's value), or its fixed dim (1 for a scalar). */
+unsigned fmu_dim(const ModelData *d, const VariableInfo *v);
+
+#if MODEL_HAS_EVENT_MODE
+/* ---- FMUs with Event Mode and clocks (FMI-LS-BUS terminals), implemented by binding.c ----
+ * In Event Mode the importer sets Rx_Data and input clocks, then reads outputs: the framework calls
+ * model_update_outputs before a read whenever inputs changed (it must consume each clock activation once). */
+
+/* fmi3UpdateDiscreteStates: the importer has read this event's outputs (clear delivered Tx buffers). */
+Status model_update_discrete_states(ModelInstance *inst);
+
+/* After fmi3DoStep: 1 if the FMU needs an event (a triggered output clock will tick). */
+int model_event_needed(ModelInstance *inst);
+
+/* fmi3GetIntervalDecimal of countdown clock `vr`: *qualifier 0 not yet known, 1 unchanged, 2 changed. */
+Status model_clock_interval(ModelInstance *inst, unsigned vr, double *interval, int *qualifier);
+
+/* Leaving Event Mode (fmi3EnterStepMode): the framework then deactivates every clock. */
+void model_enter_step_mode(ModelInstance *inst);
+#endif
 #endif

@@ -32,6 +32,7 @@ static const char *state_name(unsigned state)
     case STATE_ERROR: return "Error";
     case STATE_FATAL: return "Fatal";
     case STATE_CONFIGURATION: return "Configuration Mode";
+    case STATE_EVENT: return "Event Mode";
     default: return "unknown";
     }
 }
@@ -82,6 +83,11 @@ void fmu_log_info(ModelInstance *inst, const char *fmt, ...)
 ModelData *fmu_data(ModelInstance *inst)
 {
     return &inst->s.data;
+}
+
+int fmu_event_mode_used(ModelInstance *inst)
+{
+    return inst->event_mode_used;
 }
 
 ModelInstance *instance_new(const char *name, LogSink sink, AllocFn alloc, FreeFn free_memory, void *adapter_data)
@@ -167,7 +173,7 @@ Status instance_exit_initialization(ModelInstance *inst, const char *function)
     }
     inst->s.outputs_dirty = 1;
     refresh(inst);
-    inst->s.state = STATE_STEP;
+    inst->s.state = inst->event_mode_used ? STATE_EVENT : STATE_STEP;
     return status;
 }
 
@@ -306,9 +312,17 @@ static const VariableInfo *resolve(unsigned vr, int arrays, unsigned *element)
     return &model_variables[index];
 }
 
-static unsigned count_of(const VariableInfo *v, int arrays)
+unsigned fmu_dim(const ModelData *d, const VariableInfo *v)
 {
-    return arrays ? (v->dim ? v->dim : 1) : 1;
+    int32_t n;
+    if (v->dim_vr < 0) return v->dim ? v->dim : 1;
+    n = *(const int32_t *)((const char *)d + model_variables[model_vr_variable[v->dim_vr]].offset);
+    return n < 0 ? 0u : (unsigned)n > v->dim ? v->dim : (unsigned)n;
+}
+
+static unsigned count_of(ModelInstance *inst, const VariableInfo *v, int arrays)
+{
+    return arrays ? fmu_dim(&inst->s.data, v) : 1;
 }
 
 static void *address(ModelInstance *inst, const VariableInfo *v, unsigned element)
@@ -334,7 +348,7 @@ static long check_layout(ModelInstance *inst, VariableType type, const unsigned 
                           type_name(type));
             return -1;
         }
-        used += count_of(v, arrays);
+        used += count_of(inst, v, arrays);
     }
     if (arrays && used != nvalues) {
         fmu_log_error(inst, "%s: %zu values given for %zu value references needing %zu", function, nvalues, nvr, used);
@@ -353,10 +367,10 @@ Status instance_get(ModelInstance *inst, VariableType type, const unsigned *vr, 
         return STATUS_ERROR;
     }
     if (check_layout(inst, type, vr, nvr, nvalues, arrays, function) < 0) return STATUS_ERROR;
-    if (inst->s.state & (STATE_INITIALIZATION | STATE_STEP | STATE_INSTANTIATED)) refresh(inst);
+    if (inst->s.state & (STATE_INITIALIZATION | STATE_STEP | STATE_INSTANTIATED | STATE_EVENT)) refresh(inst);
     for (i = 0; i < nvr; i++) {
         const VariableInfo *v = resolve(vr[i], arrays, &element);
-        for (k = 0; k < count_of(v, arrays); k++, out++) {
+        for (k = 0; k < count_of(inst, v, arrays); k++, out++) {
             const void *src = address(inst, v, element + k);
             if (type == TYPE_FLOAT64) ((double *)values)[out] = *(const double *)src;
             else if (type == TYPE_INT32) ((int32_t *)values)[out] = *(const int32_t *)src;
@@ -372,11 +386,15 @@ static int settable(ModelInstance *inst, const VariableInfo *v, const char *func
     unsigned allowed;
     switch (v->causality) {
     case CAUSALITY_INPUT:
-        allowed = STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEP;
+        allowed = STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEP | STATE_EVENT;
         break;
     case CAUSALITY_PARAMETER:
-        allowed = v->variability == VARIABILITY_TUNABLE ? STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEP
-                                                        : STATE_INSTANTIATED | STATE_INITIALIZATION;
+        allowed = v->variability == VARIABILITY_TUNABLE
+                      ? STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEP | STATE_EVENT
+                      : STATE_INSTANTIATED | STATE_INITIALIZATION;
+        break;
+    case CAUSALITY_STRUCTURAL_PARAMETER:   /* sizes arrays: only before initialization */
+        allowed = STATE_INSTANTIATED | STATE_CONFIGURATION;
         break;
     default:
         fmu_log_error(inst, "%s: variable %s is an %s and cannot be set", function, v->name,
@@ -427,7 +445,7 @@ Status instance_set(ModelInstance *inst, VariableType type, const unsigned *vr, 
     for (i = 0; i < nvr; i++) {   /* check everything first: a rejected call changes nothing */
         const VariableInfo *v = resolve(vr[i], arrays, &element);
         if (!settable(inst, v, function)) return STATUS_ERROR;
-        for (k = 0; k < count_of(v, arrays); k++, in++) {
+        for (k = 0; k < count_of(inst, v, arrays); k++, in++) {
             double x = type == TYPE_FLOAT64 ? ((const double *)values)[in]
                      : type == TYPE_INT32 ? (double)((const int32_t *)values)[in] : 0.0;
             if (type != TYPE_BOOLEAN && !value_valid(inst, v, element + k, x, function)) return STATUS_ERROR;
@@ -435,8 +453,8 @@ Status instance_set(ModelInstance *inst, VariableType type, const unsigned *vr, 
     }
     for (i = 0, in = 0; i < nvr; i++) {
         const VariableInfo *v = resolve(vr[i], arrays, &element);
-        if (v->causality == CAUSALITY_PARAMETER && (inst->s.state & STATE_STEP)) tunable_changed = 1;
-        for (k = 0; k < count_of(v, arrays); k++, in++) {
+        if (v->causality == CAUSALITY_PARAMETER && (inst->s.state & (STATE_STEP | STATE_EVENT))) tunable_changed = 1;
+        for (k = 0; k < count_of(inst, v, arrays); k++, in++) {
             void *dst = address(inst, v, element + k);
             if (type == TYPE_FLOAT64) *(double *)dst = ((const double *)values)[in];
             else if (type == TYPE_INT32) *(int32_t *)dst = ((const int32_t *)values)[in];
@@ -501,9 +519,18 @@ static int snapshot_values_valid(ModelInstance *inst, const InstanceSnapshot *c,
     for (i = 0; i < MODEL_NUM_VARIABLES; i++) {
         const VariableInfo *v = &model_variables[i];
         const char *base = (const char *)&c->data + v->offset;
-        int checked = v->causality == CAUSALITY_PARAMETER || v->causality == CAUSALITY_INPUT;
+        int checked = v->causality == CAUSALITY_PARAMETER || v->causality == CAUSALITY_INPUT ||
+                      v->causality == CAUSALITY_STRUCTURAL_PARAMETER;
+        if (v->type == TYPE_BINARY) {
+            if (((const BinaryValueHeader *)base)->size > MODEL_BINARY_MAX_SIZE) {
+                fmu_log_error(inst, "%s: FMU state refused: Binary %s holds %u bytes, more than maxSize %d", function,
+                              v->name, (unsigned)((const BinaryValueHeader *)base)->size, MODEL_BINARY_MAX_SIZE);
+                return 0;
+            }
+            continue;
+        }
         for (k = 0; k < (v->dim ? v->dim : 1); k++) {
-            if (v->type == TYPE_BOOLEAN) {
+            if (v->type == TYPE_BOOLEAN || v->type == TYPE_CLOCK) {
                 int b = ((const int *)base)[k];
                 if (b != 0 && b != 1) {
                     fmu_log_error(inst, "%s: FMU state refused: Boolean %s[%u] = %d is not 0 or 1", function, v->name,
@@ -524,6 +551,164 @@ static int snapshot_values_valid(ModelInstance *inst, const InstanceSnapshot *c,
     }
     return 1;
 }
+
+/* Binary / Clock access (only LS-BUS FMUs have such variables: elsewhere every vr is of another type). */
+
+const VariableInfo *instance_clock(ModelInstance *inst, unsigned vr, const char *function)
+{
+    unsigned element = 0;
+    const VariableInfo *v = resolve(vr, 1, &element);
+    if (!v || v->type != TYPE_CLOCK) {
+        fmu_log_error(inst, "%s: value reference %u is not a Clock", function, vr);
+        return NULL;
+    }
+    return v;
+}
+
+Status instance_get_binary(ModelInstance *inst, const unsigned *vr, size_t nvr, size_t sizes[],
+                           const unsigned char *values[], size_t nvalues, const char *function)
+{
+    size_t i;
+    unsigned element = 0;
+    if (nvr > 0 && (!vr || !values || !sizes)) {
+        fmu_log_error(inst, "%s: NULL argument", function);
+        return STATUS_ERROR;
+    }
+    if (nvr != nvalues) {
+        fmu_log_error(inst, "%s: %zu values for %zu scalar Binary variables", function, nvalues, nvr);
+        return STATUS_ERROR;
+    }
+    for (i = 0; i < nvr; i++) {
+        const VariableInfo *v = resolve(vr[i], 1, &element);
+        if (!v || v->type != TYPE_BINARY) {
+            fmu_log_error(inst, "%s: value reference %u is not a Binary variable", function, vr[i]);
+            return STATUS_ERROR;
+        }
+    }
+    refresh(inst);
+    for (i = 0; i < nvr; i++) {
+        const VariableInfo *v = resolve(vr[i], 1, &element);
+        const BinaryValueHeader *b = (const BinaryValueHeader *)((const char *)&inst->s.data + v->offset);
+        sizes[i] = b->size;
+        values[i] = (const unsigned char *)b + sizeof(uint32_t);
+    }
+    return STATUS_OK;
+}
+
+Status instance_set_binary(ModelInstance *inst, const unsigned *vr, size_t nvr, const size_t sizes[],
+                           const unsigned char *const values[], size_t nvalues, const char *function)
+{
+    size_t i;
+    unsigned element = 0;
+    if (nvr > 0 && (!vr || !values || !sizes)) {
+        fmu_log_error(inst, "%s: NULL argument", function);
+        return STATUS_ERROR;
+    }
+    if (nvr != nvalues) {
+        fmu_log_error(inst, "%s: %zu values for %zu scalar Binary variables", function, nvalues, nvr);
+        return STATUS_ERROR;
+    }
+    for (i = 0; i < nvr; i++) {   /* all checked before any is stored */
+        const VariableInfo *v = resolve(vr[i], 1, &element);
+        if (!v || v->type != TYPE_BINARY) {
+            fmu_log_error(inst, "%s: value reference %u is not a Binary variable", function, vr[i]);
+            return STATUS_ERROR;
+        }
+        if (!settable(inst, v, function)) return STATUS_ERROR;
+        if (sizes[i] > MODEL_BINARY_MAX_SIZE) {
+            fmu_log_error(inst, "%s: %s: %zu bytes exceed maxSize = %d", function, v->name, sizes[i],
+                          MODEL_BINARY_MAX_SIZE);
+            return STATUS_ERROR;
+        }
+        if (sizes[i] > 0 && !values[i]) {
+            fmu_log_error(inst, "%s: %s: NULL value of %zu bytes", function, v->name, sizes[i]);
+            return STATUS_ERROR;
+        }
+    }
+    for (i = 0; i < nvr; i++) {
+        const VariableInfo *v = resolve(vr[i], 1, &element);
+        BinaryValueHeader *b = (BinaryValueHeader *)((char *)&inst->s.data + v->offset);
+        b->size = (uint32_t)sizes[i];
+        if (sizes[i]) memcpy((char *)b + sizeof(uint32_t), values[i], sizes[i]);
+    }
+    inst->s.outputs_dirty = 1;
+    return STATUS_OK;
+}
+
+Status instance_get_clock(ModelInstance *inst, const unsigned *vr, size_t nvr, int values[], const char *function)
+{
+    size_t i;
+    if (nvr > 0 && (!vr || !values)) {
+        fmu_log_error(inst, "%s: NULL argument", function);
+        return STATUS_ERROR;
+    }
+    for (i = 0; i < nvr; i++)
+        if (!instance_clock(inst, vr[i], function)) return STATUS_ERROR;
+    refresh(inst);
+    for (i = 0; i < nvr; i++) {
+        const VariableInfo *v = instance_clock(inst, vr[i], function);
+        int *clock = (int *)((char *)&inst->s.data + v->offset);
+        values[i] = *clock;
+        if (v->causality == CAUSALITY_OUTPUT) *clock = 0;   /* an activation is reported once */
+    }
+    return STATUS_OK;
+}
+
+Status instance_set_clock(ModelInstance *inst, const unsigned *vr, size_t nvr, const int values[], const char *function)
+{
+    size_t i;
+    if (nvr > 0 && (!vr || !values)) {
+        fmu_log_error(inst, "%s: NULL argument", function);
+        return STATUS_ERROR;
+    }
+    for (i = 0; i < nvr; i++) {
+        const VariableInfo *v = instance_clock(inst, vr[i], function);
+        if (!v) return STATUS_ERROR;
+        if (v->causality != CAUSALITY_INPUT) {
+            fmu_log_error(inst, "%s: clock %s is an output clock and cannot be set", function, v->name);
+            return STATUS_ERROR;
+        }
+    }
+    for (i = 0; i < nvr; i++) {
+        const VariableInfo *v = instance_clock(inst, vr[i], function);
+        *(int *)((char *)&inst->s.data + v->offset) = values[i] ? 1 : 0;
+    }
+    inst->s.outputs_dirty = 1;
+    return STATUS_OK;
+}
+
+static void clear_clocks(ModelInstance *inst)
+{
+    int i;
+    for (i = 0; i < MODEL_NUM_VARIABLES; i++)
+        if (model_variables[i].type == TYPE_CLOCK) *(int *)((char *)&inst->s.data + model_variables[i].offset) = 0;
+}
+
+void instance_refresh(ModelInstance *inst)
+{
+    refresh(inst);
+}
+
+#if MODEL_HAS_EVENT_MODE
+Status instance_update_discrete_states(ModelInstance *inst)
+{
+    refresh(inst);
+    inst->s.outputs_dirty = 1;
+    return model_update_discrete_states(inst);
+}
+
+void instance_enter_step_mode(ModelInstance *inst)
+{
+    refresh(inst);
+    model_enter_step_mode(inst);
+    clear_clocks(inst);
+    inst->s.outputs_dirty = 1;
+    inst->s.state = STATE_STEP;
+}
+#else
+Status instance_update_discrete_states(ModelInstance *inst) { (void)inst; return STATUS_ERROR; }
+void instance_enter_step_mode(ModelInstance *inst) { clear_clocks(inst); inst->s.state = STATE_STEP; }
+#endif
 
 /* The servo tick counter against the time (after the values, since the period is one of them). */
 static int snapshot_clock_valid(ModelInstance *inst, const InstanceSnapshot *c, const char *function)

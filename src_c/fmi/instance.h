@@ -14,9 +14,10 @@ enum {
     STATE_TERMINATED     = 1u << 3,
     STATE_ERROR          = 1u << 4,
     STATE_FATAL          = 1u << 5,
-    STATE_CONFIGURATION  = 1u << 6   /* FMI 3 Configuration Mode (no structural parameters: nothing to do) */
+    STATE_CONFIGURATION  = 1u << 6,  /* FMI 3 Configuration Mode (structural parameters) */
+    STATE_EVENT          = 1u << 7   /* FMI 3 Event Mode (eventModeUsed, MODEL_HAS_EVENT_MODE) */
 };
-#define STATE_ANY 0x7Fu
+#define STATE_ANY 0xFFu
 
 typedef void (*LogSink)(ModelInstance *inst, Status status, const char *category, const char *message);
 typedef void *(*AllocFn)(ModelInstance *inst, size_t size);
@@ -43,6 +44,7 @@ struct ModelInstance {
     AllocFn alloc;
     FreeFn free_memory;
     void *adapter_data;   /* the adapter's callbacks / environment */
+    int event_mode_used;  /* FMI 3 instantiated with eventModeUsed: initialization ends in Event Mode */
 };
 
 ModelInstance *instance_new(const char *name, LogSink sink, AllocFn alloc, FreeFn free_memory, void *adapter_data);
@@ -74,6 +76,22 @@ Status instance_serialize(ModelInstance *inst, const void *state, unsigned char 
                           const char *function);
 Status instance_deserialize(ModelInstance *inst, const unsigned char *buffer, size_t size, void **state,
                             const char *function);
+
+/* Binary and Clock variables (LS-BUS terminals, FMI 3). A Binary read points into the instance (valid until the
+ * next call); reading an output clock returns its activation once. */
+Status instance_get_binary(ModelInstance *inst, const unsigned *vr, size_t nvr, size_t sizes[],
+                           const unsigned char *values[], size_t nvalues, const char *function);
+Status instance_set_binary(ModelInstance *inst, const unsigned *vr, size_t nvr, const size_t sizes[],
+                           const unsigned char *const values[], size_t nvalues, const char *function);
+Status instance_get_clock(ModelInstance *inst, const unsigned *vr, size_t nvr, int values[], const char *function);
+Status instance_set_clock(ModelInstance *inst, const unsigned *vr, size_t nvr, const int values[], const char *function);
+/* Event Mode: process pending inputs (refresh), then the model's update; leaving it clears every clock. */
+Status instance_update_discrete_states(ModelInstance *inst);
+void instance_enter_step_mode(ModelInstance *inst);
+/* Recompute the outputs if inputs changed (the model's update_outputs). */
+void instance_refresh(ModelInstance *inst);
+/* The clock variable of vr (Clock type), or NULL with a logged message. */
+const VariableInfo *instance_clock(ModelInstance *inst, unsigned vr, const char *function);
 
 /* Log with an explicit status and category. */
 void instance_log(ModelInstance *inst, Status status, const char *fmt, ...);
