@@ -97,7 +97,8 @@ def table_folders() -> dict[str, pathlib.Path]:
     """Every FMU's table folder: the hand-written fmus/<Name>/ and the robots `make robots` generated
     (build/robots/<Robot>/<Name>/)."""
     tables = sorted((ROOT / "fmus").glob("*/variables.toml")) + sorted((ROOT / "build" / "robots").glob("*/*/variables.toml"))
-    return {p.parent.name: p.parent for p in tables}
+    return {p.parent.name: p.parent for p in tables
+            if "fmi3_only = true" not in p.read_text()}   # LS-BUS FMUs: no FMI 2 build, nothing to run alone
 
 
 def write_layout(out: pathlib.Path, stop_time: float) -> list[pathlib.Path]:

@@ -8,8 +8,14 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 # checked by tests/robot (pinocchio free fall), which keeps the valgrind runs of this suite modest.
 SUITE_ROBOTS = ("Panda",)
 GENERATED = sorted((ROOT / "build" / "robots").glob("*/*/variables.toml"))
-TABLE_FILES = sorted((ROOT / "fmus").glob("*/variables.toml")) + [p for p in GENERATED
-                                                                  if p.parent.parent.name in SUITE_ROBOTS]
+# FMI-LS-BUS FMUs (fmi3_only tables with network terminals: fmus/dist/fmi3-lsbus/): not robots (no q / tau, no
+# FMI 2 build); the suites below leave them to their own cases in tests/lsbus/ (conformance, state, sanitizers,
+# platforms), which LSBUS_NAMES lists.
+LSBUS_TABLE_FILES = sorted(p for p in (ROOT / "fmus").glob("*/variables.toml")
+                           if "fmi3_only = true" in p.read_text())
+LSBUS_NAMES = [p.parent.name for p in LSBUS_TABLE_FILES]
+TABLE_FILES = sorted(p for p in (ROOT / "fmus").glob("*/variables.toml") if p not in LSBUS_TABLE_FILES) + \
+    [p for p in GENERATED if p.parent.parent.name in SUITE_ROBOTS]
 TABLES = {p.parent.name: tomllib.loads(p.read_text()) for p in TABLE_FILES}
 NOT_IN_SUITE = {p.parent.name for p in GENERATED if p.parent.parent.name not in SUITE_ROBOTS}
 # Generated robots whose sanitizer builds (build/asan, `make robots`) the AddressSanitizer tests also run and whose
@@ -40,13 +46,17 @@ VALGRIND_EXTRA_ARCHIVES = _extra_archives(VALGRIND_ROBOTS)
 NOT_IN_VALGRIND = NOT_IN_SUITE - {name for name, _ in VALGRIND_EXTRA_ARCHIVES}
 NAMES = sorted(TABLES)
 # The FMUs of `make fmus` (hand-written tables): every platform, the scalar FMI 3 build and the cross-check layout.
-HANDWRITTEN = sorted(p.parent.name for p in (ROOT / "fmus").glob("*/variables.toml"))
+HANDWRITTEN = sorted(p.parent.name for p in (ROOT / "fmus").glob("*/variables.toml") if p.parent.name not in LSBUS_NAMES)
 ARCHIVES = [(name, fmi) for name in NAMES for fmi in (2, 3)]
 ARCHIVE_IDS = [f"{name}-fmi{fmi}" for name, fmi in ARCHIVES]
 
 
 def archive(name: str, fmi: int, dist: pathlib.Path | None = None) -> pathlib.Path:
     return (dist or ROOT / "fmus" / "dist") / f"fmi{fmi}" / f"{name}.fmu"
+
+
+def lsbus_archive(name: str, dist: pathlib.Path | None = None) -> pathlib.Path:
+    return (dist or ROOT / "fmus" / "dist") / "fmi3-lsbus" / f"{name}.fmu"
 
 
 def variables(name: str, causality: str | None = None) -> list[dict]:
@@ -80,7 +90,8 @@ def fmubuild():
 def built_tables() -> dict:
     """Every FMU's table as fmubuild loads it (name -> fmubuild.FmuTable)."""
     build = fmubuild()
-    return {p.parent.name: build.load_table(p.parent) for p in sorted((ROOT / "fmus").glob("*/variables.toml"))}
+    return {p.parent.name: build.load_table(p.parent) for p in sorted((ROOT / "fmus").glob("*/variables.toml"))
+            if p.parent.name not in LSBUS_NAMES}
 
 
 def _start(name: str, var: str) -> list[float]:
