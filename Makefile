@@ -98,7 +98,7 @@ build/asan/fmi3-lsbus/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined,float-cast-overflow --fmi-headers "$(FMI_HEADERS)"
 
 # A plain C importer: loads an FMU binary with dlopen and drives it (sanitizer and valgrind runs, C floor benchmark).
-host: build/host/fmu_host build/host/fmu_host_asan
+host: build/host/fmu_host build/host/fmu_host_asan build/host/lsbus_host build/host/lsbus_host_asan
 build/host/fmu_host: tests/c/host/fmu_host.c tests/c/host/portable.h $(STAMP)
 	@mkdir -p $(@D)
 	$(CC) -std=c99 -O2 -g $(WARN) -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
@@ -106,14 +106,23 @@ build/host/fmu_host_asan: tests/c/host/fmu_host.c tests/c/host/portable.h $(STAM
 	@mkdir -p $(@D)
 	$(CC) -std=c99 -O1 -g $(WARN) -fsanitize=address,undefined -fno-omit-frame-pointer -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
 
+# The LS-BUS importer of the FMI-LS-BUS FMUs (Tx -> Rx directly or through CanBusSimulation; tests/lsbus).
+build/host/lsbus_host: tests/c/host/lsbus_host.c tests/c/host/portable.h $(STAMP)
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O2 -g $(WARN) -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
+build/host/lsbus_host_asan: tests/c/host/lsbus_host.c tests/c/host/portable.h $(STAMP)
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O1 -g $(WARN) -fsanitize=address,undefined -fno-omit-frame-pointer -I"$(FMI_HEADERS)" -o $@ $< -ldl -lm
+
 # The plain C importers cross-compiled for the other FMU platforms: Windows (run under wine64) and ARM Linux
 # (under qemu-aarch64 -L /usr/aarch64-linux-gnu) by tests/platforms/, against the archives' win64 / aarch64 binaries.
-CROSS_HOSTS := build/cross/fmu_host.exe build/cross/c_loop.exe build/cross/fmu_host-aarch64 build/cross/c_loop-aarch64
+CROSS_HOSTS := build/cross/fmu_host.exe build/cross/c_loop.exe build/cross/fmu_host-aarch64 build/cross/c_loop-aarch64 \
+               build/cross/lsbus_host.exe build/cross/lsbus_host-aarch64
 cross-hosts: $(CROSS_HOSTS)
-build/cross/%.exe: $(STAMP) tests/c/host/portable.h tests/c/host/fmu_host.c benchmarks/c_loop.c
+build/cross/%.exe: $(STAMP) tests/c/host/portable.h tests/c/host/fmu_host.c benchmarks/c_loop.c tests/c/host/lsbus_host.c
 	@mkdir -p $(@D)
 	$(MINGW_CC) -std=c99 -O2 $(WARN) -D__USE_MINGW_ANSI_STDIO=1 -ffp-contract=off -I"$(FMI_HEADERS)" -Itests/c/host -o $@ $(filter %/$*.c,$^)
-build/cross/%-aarch64: $(STAMP) tests/c/host/portable.h tests/c/host/fmu_host.c benchmarks/c_loop.c
+build/cross/%-aarch64: $(STAMP) tests/c/host/portable.h tests/c/host/fmu_host.c benchmarks/c_loop.c tests/c/host/lsbus_host.c
 	@mkdir -p $(@D)
 	$(ARM_CC) -std=c99 -O2 $(WARN) -ffp-contract=off -I"$(FMI_HEADERS)" -Itests/c/host -o $@ $(filter %/$*.c,$^) -ldl -lm
 
