@@ -336,7 +336,7 @@ class CanBus(ctypes.Structure):
                 ("status", ctypes.c_uint8 * CAN_BUS_MAX_NODES), ("rng", ctypes.c_uint64), ("now", ctypes.c_double),
                 ("free_at", ctypes.c_double), ("busy", ctypes.c_int32), ("current", CanBusPending),
                 ("current_start", ctypes.c_double), ("current_end", ctypes.c_double),
-                ("current_error", ctypes.c_int32), ("waiting", ctypes.c_uint32),
+                ("current_error", ctypes.c_int32), ("current_bits", ctypes.c_uint32), ("waiting", ctypes.c_uint32),
                 ("queue", CanBusPending * CAN_BUS_QUEUE_CAPACITY), ("submitted", ctypes.c_uint64),
                 ("busy_time", ctypes.c_double), ("bits", ctypes.c_uint64), ("delivered", ctypes.c_uint64),
                 ("bus_errors", ctypes.c_uint64), ("arbitration_lost", ctypes.c_uint64), ("dropped", ctypes.c_uint64)]

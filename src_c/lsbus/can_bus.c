@@ -263,11 +263,7 @@ int can_bus_advance(can_bus *bus, double t, can_bus_event *events, int capacity)
             if (n + (failed && p->attempt >= bus->max_attempts ? 2 : 1) > capacity) break;
             bus->now = bus->current_end;
             bus->busy_time += bus->current_end - bus->current_start;
-            {
-                can_frame_bits bits;
-                can_frame_bit_length(&p->frame, &bits);
-                bus->bits += bits.total;
-            }
+            bus->bits += bus->current_bits;
             bus->free_at = bus->current_end;
             bus->busy = 0;
             if (!failed) {
@@ -325,6 +321,7 @@ int can_bus_advance(can_bus *bus, double t, can_bus_event *events, int capacity)
             can_frame_bit_length(&bus->current.frame, &bits);
             bus->current_start = start;
             bus->current_end = start + can_frame_duration(&bits, bus->baud_rate, bus->data_baud_rate);
+            bus->current_bits = bits.total;
             bus->current_error = can_bus_draw(&bus->rng) < bus->error_probability;
             bus->busy = 1;
         }

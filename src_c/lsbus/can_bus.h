@@ -98,6 +98,7 @@ typedef struct {
     can_bus_pending current;
     double current_start, current_end;
     int32_t current_error;                       /* the current attempt will fail */
+    uint32_t current_bits;                       /* its bit length */
     uint32_t waiting;
     can_bus_pending queue[CAN_BUS_QUEUE_CAPACITY];
     uint64_t submitted;

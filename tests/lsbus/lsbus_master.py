@@ -92,14 +92,19 @@ class Master:
     def _route(self, due: set) -> bool:
         """One pass: tick due countdown clocks, move every active Tx_Data to its receiver. True if anything moved."""
         moved = False
+        ticking = set()
+        for (src, sterm, dst, dterm) in self.links:   # every due countdown clock first: they tick together
+            clock = f"{sterm}.Tx_Clock"
+            if clock in self.nodes[src].countdown and (src, clock) in due:
+                self.nodes[src].fmu.setClock([self.nodes[src].vr(clock)], [True])
+                due.discard((src, clock))
+                ticking.add((src, clock))
         for (src, sterm, dst, dterm) in self.links:
             s, d = self.nodes[src], self.nodes[dst]
             clock = f"{sterm}.Tx_Clock"
             if clock in s.countdown:
-                if (src, clock) not in due:
+                if (src, clock) not in ticking:
                     continue
-                s.fmu.setClock([s.vr(clock)], [True])
-                due.discard((src, clock))
                 active = True
             else:
                 active = s.fmu.getClock([s.vr(clock)])[0]
