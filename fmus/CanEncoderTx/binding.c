@@ -5,8 +5,6 @@
 #include <string.h>
 
 #include "fmi/fmu_model.h"
-#include "lsbus/encoder_frame.h"
-#include "lsbus_key.h"
 #include "lsbus_node.h"
 
 #define TERMINAL (fmu_data(inst)->terminal[0])
@@ -19,40 +17,14 @@ static uint32_t id32_of(const ModelData *d)
 Status model_check_parameters(ModelInstance *inst)
 {
     ModelData *d = fmu_data(inst);
-    if (!d->extended && d->frame_id > 0x7FF) {
-        fmu_log_error(inst, "frame_id = %d needs extended = true (standard identifiers are <= 0x7FF)", d->frame_id);
-        return STATUS_ERROR;
-    }
-    if (d->n > enc_frame_capacity(d->fd, d->auth)) {
-        fmu_log_error(inst, "n = %d joints do not fit a %s frame (at most %d)", d->n,
-                      d->fd ? (d->auth ? "authenticated CAN FD" : "CAN FD") : "classic CAN",
-                      enc_frame_capacity(d->fd, d->auth));
-        return STATUS_ERROR;
-    }
-    if (d->auth) {
-        char why[200];
-        if (!d->fd) {
-            fmu_log_error(inst, "auth = true needs fd = true (the MAC travels in a CAN FD frame)");
-            return STATUS_ERROR;
-        }
-        d->internal.key_length = (uint32_t)lsbus_load_key(d->internal.key, why, sizeof why);
-        if (!d->internal.key_length) {
-            fmu_log_error(inst, "%s", why);
-            return STATUS_ERROR;
-        }
-    }
-    return STATUS_OK;
+    return lsbus_node_check(inst, d->frame_id, d->extended, d->n, d->fd, d->auth, d->internal.key,
+                            &d->internal.key_length);
 }
 
 void model_initialize(ModelInstance *inst)
 {
     ModelData *d = fmu_data(inst);
-    uint8_t key[64];
-    uint32_t key_length = d->internal.key_length;
-    memcpy(key, d->internal.key, sizeof key);
-    memset(&d->internal, 0, sizeof d->internal);
-    memcpy(d->internal.key, key, sizeof key);
-    d->internal.key_length = key_length;
+    LSBUS_RESET_KEEPING_KEY(d->internal);
     d->internal.status = LSBUS_ERROR_ACTIVE;
     d->frames = d->confirmed = d->lost_arbitrations = d->bus_errors = d->dropped = 0;
     d->can_status = LSBUS_ERROR_ACTIVE;

@@ -5,7 +5,48 @@
 #define LSBUS_NODE_H
 #include <string.h>
 
+#include "lsbus/encoder_frame.h"
 #include "lsbus/lsbus_ops.h"
+#include "lsbus_key.h"
+
+/* The parameter checks of both nodes: the identifier's range, n against the frame's capacity, and with auth the
+ * key (loaded into key / key_length). */
+static Status lsbus_node_check(ModelInstance *inst, int32_t frame_id, int extended, int32_t n, int fd, int auth,
+                               uint8_t *key, uint32_t *key_length)
+{
+    if (!extended && frame_id > 0x7FF) {
+        fmu_log_error(inst, "frame_id = %d needs extended = true (standard identifiers are <= 0x7FF)", frame_id);
+        return STATUS_ERROR;
+    }
+    if (n > enc_frame_capacity(fd, auth)) {
+        fmu_log_error(inst, "n = %d joints do not fit a %s frame (at most %d)", n,
+                      fd ? (auth ? "authenticated CAN FD" : "CAN FD") : "classic CAN", enc_frame_capacity(fd, auth));
+        return STATUS_ERROR;
+    }
+    if (auth) {
+        char why[200];
+        if (!fd) {
+            fmu_log_error(inst, "auth = true needs fd = true (the MAC travels in a CAN FD frame)");
+            return STATUS_ERROR;
+        }
+        *key_length = (uint32_t)lsbus_load_key(key, why, sizeof why);
+        if (!*key_length) {
+            fmu_log_error(inst, "%s", why);
+            return STATUS_ERROR;
+        }
+    }
+    return STATUS_OK;
+}
+
+/* Zeroes a node's ModelInternal but keeps the key loaded by the parameter check. */
+#define LSBUS_RESET_KEEPING_KEY(internal) do {                                       \
+        uint8_t key_[sizeof (internal).key];                                          \
+        uint32_t key_length_ = (internal).key_length;                                 \
+        memcpy(key_, (internal).key, sizeof key_);                                    \
+        memset(&(internal), 0, sizeof (internal));                                    \
+        memcpy((internal).key, key_, sizeof key_);                                    \
+        (internal).key_length = key_length_;                                          \
+    } while (0)
 
 /* Appends `op` to the binary; 0, or -1 if it does not fit (nothing written). */
 static int lsbus_append(BinaryValue *b, const lsbus_op *op)

@@ -468,7 +468,8 @@ Status instance_set(ModelInstance *inst, VariableType type, const unsigned *vr, 
 
 /* ---- Validation of a restored FMU state: the same rules as a set call, field by field (issue 14) ---- */
 
-#define STATE_RESTORABLE (STATE_ANY & ~STATE_FATAL)   /* the states GetFMUState may be called in */
+/* the states GetFMUState may be called in (Event Mode only in an FMU that has it) */
+#define STATE_RESTORABLE (STATE_ANY & ~STATE_FATAL & ~(MODEL_HAS_EVENT_MODE ? 0u : (unsigned)STATE_EVENT))
 
 static int finite_field(ModelInstance *inst, double x, const char *field, const char *function)
 {
@@ -565,26 +566,36 @@ const VariableInfo *instance_clock(ModelInstance *inst, unsigned vr, const char 
     return v;
 }
 
-Status instance_get_binary(ModelInstance *inst, const unsigned *vr, size_t nvr, size_t sizes[],
-                           const unsigned char *values[], size_t nvalues, const char *function)
+/* The Binary variables of vr[0..nvr) (FMI 3 scalars: one value each), or -1 with a logged message. */
+static int binary_layout(ModelInstance *inst, const unsigned *vr, size_t nvr, const void *sizes, const void *values,
+                         size_t nvalues, const char *function)
 {
     size_t i;
     unsigned element = 0;
     if (nvr > 0 && (!vr || !values || !sizes)) {
         fmu_log_error(inst, "%s: NULL argument", function);
-        return STATUS_ERROR;
+        return -1;
     }
     if (nvr != nvalues) {
         fmu_log_error(inst, "%s: %zu values for %zu scalar Binary variables", function, nvalues, nvr);
-        return STATUS_ERROR;
+        return -1;
     }
     for (i = 0; i < nvr; i++) {
         const VariableInfo *v = resolve(vr[i], 1, &element);
         if (!v || v->type != TYPE_BINARY) {
             fmu_log_error(inst, "%s: value reference %u is not a Binary variable", function, vr[i]);
-            return STATUS_ERROR;
+            return -1;
         }
     }
+    return 0;
+}
+
+Status instance_get_binary(ModelInstance *inst, const unsigned *vr, size_t nvr, size_t sizes[],
+                           const unsigned char *values[], size_t nvalues, const char *function)
+{
+    size_t i;
+    unsigned element = 0;
+    if (binary_layout(inst, vr, nvr, sizes, values, nvalues, function)) return STATUS_ERROR;
     refresh(inst);
     for (i = 0; i < nvr; i++) {
         const VariableInfo *v = resolve(vr[i], 1, &element);
@@ -600,20 +611,9 @@ Status instance_set_binary(ModelInstance *inst, const unsigned *vr, size_t nvr, 
 {
     size_t i;
     unsigned element = 0;
-    if (nvr > 0 && (!vr || !values || !sizes)) {
-        fmu_log_error(inst, "%s: NULL argument", function);
-        return STATUS_ERROR;
-    }
-    if (nvr != nvalues) {
-        fmu_log_error(inst, "%s: %zu values for %zu scalar Binary variables", function, nvalues, nvr);
-        return STATUS_ERROR;
-    }
+    if (binary_layout(inst, vr, nvr, sizes, values, nvalues, function)) return STATUS_ERROR;
     for (i = 0; i < nvr; i++) {   /* all checked before any is stored */
         const VariableInfo *v = resolve(vr[i], 1, &element);
-        if (!v || v->type != TYPE_BINARY) {
-            fmu_log_error(inst, "%s: value reference %u is not a Binary variable", function, vr[i]);
-            return STATUS_ERROR;
-        }
         if (!settable(inst, v, function)) return STATUS_ERROR;
         if (sizes[i] > MODEL_BINARY_MAX_SIZE) {
             fmu_log_error(inst, "%s: %s: %zu bytes exceed maxSize = %d", function, v->name, sizes[i],
