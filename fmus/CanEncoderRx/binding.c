@@ -137,16 +137,9 @@ static void receive(ModelInstance *inst)
     CanErrorState e;
     size_t offset = 0;
     e.tec = d->internal.tec; e.rec = d->internal.rec; e.status = d->internal.status;
-    while (offset < rx->size) {
-        lsbus_op op;
-        size_t next;
-        int rc = lsbus_decode(rx->data, rx->size, offset, &op, &next), changed = 0;
-        if (rc != LSBUS_OK) {
-            fmu_log_warning(inst, "Rx_Data: operation at offset %zu refused (%s): the rest of the %u bytes is "
-                            "ignored", offset, lsbus_strerror(rc), (unsigned)rx->size);
-            break;
-        }
-        offset = next;
+    lsbus_op op;
+    while (lsbus_next_op(inst, rx, &offset, &op)) {
+        int changed = 0;
         if (op.op == LSBUS_OP_CAN_TRANSMIT || op.op == LSBUS_OP_CAN_FD_TRANSMIT) {
             judge(inst, &op);
             changed = can_error_event(&e, 0, 0, 0, 1);
@@ -184,27 +177,4 @@ int model_event_needed(ModelInstance *inst)
     return TERMINAL.Tx_Data.size > 0;   /* a Status change waiting */
 }
 
-Status model_update_discrete_states(ModelInstance *inst)
-{
-    TERMINAL.Tx_Data.size = 0;
-    TERMINAL.Tx_Clock = 0;
-    return STATUS_OK;
-}
-
-void model_enter_step_mode(ModelInstance *inst)
-{
-    (void)inst;
-}
-
-Status model_clock_interval(ModelInstance *inst, unsigned vr, double *interval, int *qualifier)
-{
-    (void)vr; (void)interval; (void)qualifier;
-    fmu_log_error(inst, "fmi3GetIntervalDecimal: this FMU has only triggered clocks");
-    return STATUS_ERROR;
-}
-
-Status model_servo_sample(ModelInstance *inst, double t, double period)
-{
-    (void)inst; (void)t; (void)period;
-    return STATUS_OK;
-}
+#include "lsbus_node_hooks.h"

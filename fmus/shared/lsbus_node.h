@@ -38,6 +38,23 @@ static Status lsbus_node_check(ModelInstance *inst, int32_t frame_id, int extend
     return STATUS_OK;
 }
 
+/* The next operation of a received binary: 1 and *op, or 0 at the end or at a malformed operation (logged: the
+ * rest is ignored). */
+static int lsbus_next_op(ModelInstance *inst, const BinaryValue *rx, size_t *offset, lsbus_op *op)
+{
+    size_t next;
+    int rc;
+    if (*offset >= rx->size) return 0;
+    rc = lsbus_decode(rx->data, rx->size, *offset, op, &next);
+    if (rc != LSBUS_OK) {
+        fmu_log_warning(inst, "Rx_Data: operation at offset %zu refused (%s): the rest of the %u bytes is ignored",
+                        *offset, lsbus_strerror(rc), (unsigned)rx->size);
+        return 0;
+    }
+    *offset = next;
+    return 1;
+}
+
 /* Zeroes a node's ModelInternal but keeps the key loaded by the parameter check. */
 #define LSBUS_RESET_KEEPING_KEY(internal) do {                                       \
         uint8_t key_[sizeof (internal).key];                                          \
