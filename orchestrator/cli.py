@@ -410,9 +410,10 @@ def _add_package_commands(parser: argparse.ArgumentParser, commands, info: argpa
     info.add_argument("fmu", type=Path, nargs="?",
                       help="an .fmu file, or a built FMU's name (Flex1SlaveController, fmi3/Flex1SlaveController)")
     fmus = commands.add_parser("fmus", help="list the built FMUs, or copy them out with --out DIR")
-    fmus.add_argument("--out", type=Path, metavar="DIR", help="copy them into DIR/fmi2/, DIR/fmi3/ and DIR/fmi3-scalar/")
-    fmus.add_argument("--fmi", choices=("2", "3", "3-scalar"), action="append", dest="versions",
-                      help="only this FMI version (repeatable; default all three)")
+    fmus.add_argument("--out", type=Path, metavar="DIR",
+                      help="copy them into DIR/fmi2/, DIR/fmi3/, DIR/fmi3-scalar/ and DIR/fmi3-lsbus/")
+    fmus.add_argument("--fmi", choices=("2", "3", "3-scalar", "3-lsbus"), action="append", dest="versions",
+                      help="only this FMI build (repeatable; default all four; 3-lsbus: the FMI-LS-BUS FMUs)")
 
 
 def _resolve_names(args) -> None:
@@ -424,7 +425,7 @@ def _resolve_names(args) -> None:
 
 
 def _command_fmus(args) -> int:
-    versions = tuple(f"fmi{v}" for v in (args.versions or ("2", "3", "3-scalar")))
+    versions = tuple(f"fmi{v}" for v in (args.versions or ("2", "3", "3-scalar", "3-lsbus")))
     files = copy_fmus(args.out, versions) if args.out is not None else \
         [f for f in fmu_files() if f.parent.name in versions]
     if not files:

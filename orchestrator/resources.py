@@ -99,7 +99,8 @@ def find_fmu(argument: str | Path) -> Path:
     return path
 
 
-def copy_fmus(destination: str | Path, versions: tuple[str, ...] = ("fmi2", "fmi3", "fmi3-scalar")) -> list[Path]:
+def copy_fmus(destination: str | Path,
+              versions: tuple[str, ...] = ("fmi2", "fmi3", "fmi3-scalar", "fmi3-lsbus")) -> list[Path]:
     """Copy the built FMUs into `destination/fmi2/`, `destination/fmi3/`; returns the copies."""
     files = [f for f in fmu_files() if f.parent.name in versions]
     if not files:
