@@ -189,6 +189,10 @@ def _dependency_order(system: SystemStructure, index: dict[str, int], connection
             edges[(READ, index[split_reference(reference)[0]])].add((CHANNEL, c))
         for reference in channel.destinations:
             edges[(CHANNEL, c)].add((WRITE, index[split_reference(reference)[0]]))
+        for name in channel.after_inputs_of:          # a channel moving its own values (LS-BUS)
+            edges[(WRITE, index[name])].add((CHANNEL, c))
+        for name in channel.before_outputs_of:
+            edges[(CHANNEL, c)].add((READ, index[name]))
     incoming = {node: 0 for node in nodes}
     for targets in edges.values():
         for target in targets:

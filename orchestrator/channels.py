@@ -15,7 +15,7 @@ from __future__ import annotations
 import abc
 import importlib
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 
@@ -24,6 +24,10 @@ class Channel(abc.ABC):
 
     sources: tuple[str, ...]       # "instance.variable" of source outputs, in order
     destinations: tuple[str, ...]  # "instance.variable" of destination inputs, same length
+    # a channel moving its values itself (an LS-BUS network) is ordered by instances instead: it runs after
+    # the inputs of `after_inputs_of` are set and before the outputs of `before_outputs_of` are read
+    after_inputs_of: tuple[str, ...] = ()
+    before_outputs_of: tuple[str, ...] = ()
 
     @abc.abstractmethod
     def send(self, step: int, time: float, values: Sequence[float]) -> None:
@@ -106,12 +110,38 @@ class DelayChannel(Channel):
         return {"delay_steps": self.k, "sent": self.sent}
 
 
+class Partition(abc.ABC):
+    """Instances a plug-in steps itself (an LS-BUS network: FMI 3 FMUs in event mode, with clocks, stepped
+    between clock ticks inside a communication step). The execution instantiates them with `event_mode`,
+    calls `bind` before the first transfer, `start` after initialization and `step` in place of their doStep
+    (at the place of the first of them in the schedule; the others are not stepped on their own)."""
+
+    instances: tuple[str, ...]
+
+    def event_mode(self, instance: str) -> bool:
+        """Whether `instance` is instantiated with eventModeUsed = true."""
+        return False
+
+    @abc.abstractmethod
+    def bind(self, slaves: dict) -> None:
+        """The loaded slaves by instance name, before initialization."""
+
+    @abc.abstractmethod
+    def start(self, time: float) -> None:
+        """After every instance left initialization mode."""
+
+    @abc.abstractmethod
+    def step(self, time: float, step: float) -> int:
+        """Every instance of the partition from `time` to `time + step`: an FMI status (0 OK)."""
+
+
 @dataclass
 class SectionChannels:
     """What a section hook may return instead of a plain list of channels."""
     channels: list[Channel]
     # called once per communication point, after every transfer (e.g. CAN finish_step)
     after_transfer: Callable[[int, float], None] | None = None
+    partitions: list[Partition] = field(default_factory=list)   # instances the plug-in steps itself
 
 
 # Scenario sections handled by plug-ins (e.g. "can" by orchestrator.can).

@@ -59,9 +59,9 @@ class RunResult:
 
 
 def default_recorded(system: SystemStructure) -> list[str]:
-    """Every output of every instance (but clocks), in instance order."""
+    """Every output of every instance (but clocks and the variables of clocks), in instance order."""
     return [f"{inst.name}.{v.name}" for inst in system.instances.values()
-            for v in inst.description.with_causality("output") if v.kind != CLOCK]
+            for v in inst.description.with_causality("output") if v.kind != CLOCK and not v.clocks]
 
 
 # kinds recorded through a float64 view of their block (exact); the others as Python objects
@@ -90,11 +90,28 @@ class Wiring:
         self.operations = [self.compile_operation(op) for op in schedule.operations]
         self.operations += [hook for hook in system.after_transfer]
         self.init_operations = [self.compile_operation(op) for op in init_schedule.operations if op.kind != CHANNEL]
-        self.steppers = [(slave.stepper(), k, slave) for slave, k in zip(order, schedule.step_multiples)]
+        self.steppers = self._steppers(system, schedule, order)
         self._record_columns = self._recording_gathers()
         self.fault_names = [name for ch in system.channels for name in ch.fault_outputs()]
         self.object_columns = frozenset(column for column, _, _ in self._object_gathers)
         self.row = np.zeros(len(recorded) + len(self.fault_names), dtype=object if self.object_columns else float)
+
+    @staticmethod
+    def _steppers(system: SystemStructure, schedule: Schedule, order: list) -> list:
+        """(doStep, step multiple, slave) per instance; a partition's instances (channels.Partition) are
+        stepped together by the partition at the place of its first instance."""
+        owner = {name: p for p in system.partitions for name in p.instances}
+        steppers, started = [], set()
+        for name, slave, k in zip(schedule.instances, order, schedule.step_multiples):
+            partition = owner.get(name)
+            if partition is None:
+                steppers.append((slave.stepper(), k, slave))
+            elif id(partition) in started:
+                steppers.append((_not_stepped, k, slave))
+            else:
+                started.add(id(partition))
+                steppers.append((partition.step, k, slave))
+        return steppers
 
     def _value_slot(self, slot):
         block = self.blocks[slot.block]
@@ -252,6 +269,10 @@ class Execution:
         """FMI initialization mode: instantiate, set up, parameters, enter; the runtime built; the inputs made
         consistent in dependency order; exit."""
         s = self.settings
+        for partition in self.system.partitions:       # plug-ins stepping their own instances (LS-BUS)
+            for name in partition.instances:
+                self.slaves[name].event_mode = partition.event_mode(name)
+            partition.bind(self.slaves)
         for name, slave in zip(self.schedule.instances, self._order):
             slave.instantiate()
             slave.setup(s.start_time, s.stop_time)
@@ -265,6 +286,8 @@ class Execution:
             operation(0, s.start_time)
         for slave in self._order:
             slave.exit_initialization()
+        for partition in self.system.partitions:
+            partition.start(s.start_time)
 
     def _start_observers(self, total: int, every: int) -> None:
         names = self.recorded + self.wiring.fault_names
@@ -369,6 +392,11 @@ class Execution:
             channel.close()
         for slave in self._order:
             slave.close()
+
+
+def _not_stepped(t: float, h: float) -> int:
+    """The doStep of an instance its partition steps (at the place of the partition's first instance)."""
+    return 0
 
 
 def _float_view(block) -> bool:

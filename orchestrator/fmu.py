@@ -105,6 +105,7 @@ class Variable:
     initial: str | None = None
     minimum: float | int | None = None   # declared min/max (numbers only)
     maximum: float | int | None = None
+    clocks: tuple[int, ...] = ()         # FMI 3: value references of the clocks it belongs to
 
 
 @dataclass(frozen=True)
@@ -192,7 +193,8 @@ def _variables(md) -> tuple[dict[str, Variable], dict[str, tuple[str, ...]], dic
         for i, name in enumerate(names):
             scalars[name] = Variable(name, kind, mv.causality, mv.variability, mv.valueReference, i,
                                      len(names), unit, starts[i], mv.description or "", mv.initial,
-                                     minimum, maximum)
+                                     minimum, maximum,
+                                     tuple(c.valueReference for c in getattr(mv, "clocks", None) or ()))
         if sizes:
             arrays[mv.name] = tuple(names)
         names_of[mv.name] = names
@@ -371,6 +373,7 @@ class FmuLoading:
                            f"cannot load the FMU binary ({e})") from e
         self._instantiated = False
         self._keep: list = []      # ctypes objects referenced by C (kept alive)
+        self.event_mode = False    # FMI 3: instantiated with eventModeUsed (set by a plug-in, e.g. LS-BUS)
 
     # ----- logging
 
@@ -410,7 +413,8 @@ class FmuLoading:
                 self._keep.append(callbacks)
                 self.fmu.instantiate(callbacks=callbacks, loggingOn=logging_on)
             else:
-                self.fmu.instantiate(loggingOn=logging_on, logMessage=lambda env, status, category, message:
+                self.fmu.instantiate(loggingOn=logging_on, eventModeUsed=self.event_mode,
+                                     logMessage=lambda env, status, category, message:
                                      self._log(status, category, message))
         except Exception as e:  # fmpy raises plain Exception when instantiation returns NULL
             raise FmuError(f"instance '{self.instance_name}'", f"instantiation failed ({e}) {self.last_message()}".strip()) from e

@@ -55,6 +55,8 @@ def why_not_native(execution) -> str | None:
     """None if `execution` can step natively, else the reason it steps in Python."""
     if not getattr(execution.settings, "native", True):
         return "turned off"
+    if execution.system.partitions:
+        return "instances stepped by a plug-in (an LS-BUS network: event mode and clocks)"
     for channel in execution.system.channels:
         if getattr(channel, "native_support", None) is None:
             return f"the system has channels ({type(channel).__name__}) that act at every step in Python"

@@ -57,6 +57,9 @@ on the rest of the scenario. Any key can be set from the command line with `--se
                                  # (an opaque table handed to the hook registered for "can" with
                                  # orchestrator.channels.register_section_hook; an error if none is)
 
+    [lsbus]                      # FMI-LS-BUS networks, one table per network: the keys of
+                                 # orchestrator/lsbus/config.py (an opaque table, like [can])
+
 Errors name the file, the key and the reason (`ScenarioError`).
 """
 from __future__ import annotations
@@ -157,7 +160,7 @@ class Scenario:
 
 _TOP_KEYS = {"name", "description", "algorithm", "instances", "connections", "channels",
              "recording", "metrics", "plots", "can", "fleet"}
-_OPAQUE_SECTIONS = ("can",)
+_OPAQUE_SECTIONS = ("can", "lsbus")
 
 
 class _Reader:
@@ -758,6 +761,7 @@ def _build_system(scenario: Scenario):
         system.channels += list(made.channels)
         if made.after_transfer is not None:
             system.after_transfer.append(made.after_transfer)
+        system.partitions += list(made.partitions)
     return system, problems
 
 

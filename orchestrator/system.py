@@ -63,6 +63,7 @@ class SystemStructure:
     channels: list[Channel] = field(default_factory=list)
     # called once per communication point after all transfers: fn(step, time)
     after_transfer: list = field(default_factory=list)
+    partitions: list = field(default_factory=list)     # channels.Partition: instances a plug-in steps
 
     def lookup(self, reference: str) -> Variable | None:
         instance, variable = split_reference(reference)
@@ -281,6 +282,8 @@ def _check_unconnected_inputs(system: SystemStructure) -> list[Problem]:
     for inst in system.instances.values():
         for var in inst.description.with_causality("input"):
             reference = f"{inst.name}.{var.name}"
+            if var.kind == "clock" or var.clocks:     # clocks and clocked inputs: a plug-in's (LS-BUS) or refused
+                continue
             if reference not in driven and var.start is None and var.name not in inst.parameters:
                 problems.append(Problem(inst.where, f"input '{var.name}' is not connected and has no start value"))
     return problems

@@ -6,7 +6,10 @@ Every operation: an 8-byte header, little-endian uint32 OP code and uint32 Total
     0x10 CAN Transmit     ID u32, Ide u8, Rtr u8, DataLength u16, Data    Total = 16 + DL
     0x11 CAN FD Transmit  ID u32, Ide u8, Brs u8, Esi u8, DataLength u16, Data   17 + DL
     0x20 Confirm          ID u32                                               12
+    0x30 Arbitration Lost ID u32                                               12
     0x31 Bus Error        ID u32, ErrorCode u8, ErrorFlag u8, IsSender u8      15
+    0x40 Configuration    Kind u8, Baud Rate u32 (kinds 1..3)                 13
+                          or Arbitration Lost Behavior u8 (kind 4)             10
     0x41 Status           Status u8                                            9
 
 Booleans are 0x00 (FALSE) / 0x01 (TRUE). A Rx_Data/Tx_Data buffer holds operations back to
@@ -35,7 +38,9 @@ class OpCode(enum.IntEnum):
     CAN_TRANSMIT = 0x10
     CAN_FD_TRANSMIT = 0x11
     CONFIRM = 0x20
+    ARBITRATION_LOST = 0x30
     BUS_ERROR = 0x31
+    CONFIGURATION = 0x40
     STATUS = 0x41
 
 
@@ -82,6 +87,17 @@ class Confirm:
 
 
 @dataclasses.dataclass(frozen=True)
+class ArbitrationLost:
+    id: int
+
+
+@dataclasses.dataclass(frozen=True)
+class Configuration:
+    kind: int                 # 1 CAN baud rate, 2 CAN FD baud rate, 3 CAN XL baud rate, 4 arbitration-lost behaviour
+    value: int                # bit/s (kinds 1..3), or 1 buffer and retransmit / 2 discard and notify (kind 4)
+
+
+@dataclasses.dataclass(frozen=True)
 class BusError:
     id: int
     error_code: ErrorCode
@@ -94,7 +110,7 @@ class Status:
     status: StatusKind
 
 
-Operation = CanTransmit | CanFdTransmit | Confirm | BusError | Status
+Operation = CanTransmit | CanFdTransmit | Confirm | ArbitrationLost | Configuration | BusError | Status
 
 
 def _check_id(op_id: int, ide: bool) -> None:
@@ -119,6 +135,13 @@ def encode(op: Operation) -> bytes:
         code = OpCode.CAN_FD_TRANSMIT
     elif isinstance(op, Confirm):
         body, code = _ID.pack(op.id), OpCode.CONFIRM
+    elif isinstance(op, ArbitrationLost):
+        body, code = _ID.pack(op.id), OpCode.ARBITRATION_LOST
+    elif isinstance(op, Configuration):
+        if op.kind not in (1, 2, 3, 4):
+            raise LsBusError(f"Configuration kind {op.kind}: not 1..4")
+        body = struct.pack("<BI" if op.kind < 4 else "<BB", op.kind, op.value)
+        code = OpCode.CONFIGURATION
     elif isinstance(op, BusError):
         body = _BUS_ERROR.pack(op.id, ErrorCode(op.error_code), ErrorFlag(op.error_flag), int(op.is_sender))
         code = OpCode.BUS_ERROR
@@ -170,6 +193,14 @@ def decode(buffer: bytes, offset: int = 0) -> tuple[Operation, int]:
             if len(body) != _ID.size:
                 raise LsBusError(f"offset {offset}: Confirm Total Length {total}, expected 12")
             return Confirm(_ID.unpack(body)[0]), end
+        if code == OpCode.ARBITRATION_LOST:
+            if len(body) != _ID.size:
+                raise LsBusError(f"offset {offset}: Arbitration Lost Total Length {total}, expected 12")
+            return ArbitrationLost(_ID.unpack(body)[0]), end
+        if code == OpCode.CONFIGURATION:
+            if len(body) not in (2, 5) or body[0] not in (1, 2, 3, 4) or (len(body) == 5) != (body[0] < 4):
+                raise LsBusError(f"offset {offset}: Configuration Total Length {total} for kind {body[:1].hex()}")
+            return Configuration(body[0], struct.unpack_from("<I" if body[0] < 4 else "<B", body, 1)[0]), end
         if code == OpCode.BUS_ERROR:
             if len(body) != _BUS_ERROR.size:
                 raise LsBusError(f"offset {offset}: Bus Error Total Length {total}, expected 15")

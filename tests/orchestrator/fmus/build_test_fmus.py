@@ -227,6 +227,86 @@ def build(name: str, fmi: int, out: Path, headers: Path, cc: str) -> Path:
         return target
 
 
+# ---------------------------------------------------------------- LS-BUS CAN nodes (lsbus/LsNode.c, own glue)
+
+LS_MIME = 'application/org.fmi-standard.fmi-ls-bus.can; version="1.0.0"'
+LS_NODES = {"LsNode": False, "LsNodeCountdown": True}     # name -> Tx_Clock is a countdown input clock
+
+
+def lsbus_model_description(name: str, countdown: bool) -> str:
+    mime = quoteattr(LS_MIME)
+    tx_clock = ('<Clock name="CanBus.Tx_Clock" valueReference="12" causality="input" variability="discrete" '
+                'intervalVariability="countdown"/>' if countdown else
+                '<Clock name="CanBus.Tx_Clock" valueReference="12" causality="output" variability="discrete" '
+                'intervalVariability="triggered"/>')
+    rows = [
+        '<Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>',
+        '<Int32 name="value" valueReference="1" causality="input" variability="discrete" start="0"/>',
+        '<Int32 name="frame_id" valueReference="2" causality="parameter" variability="fixed" start="257"/>',
+        '<Int32 name="rx_id" valueReference="3" causality="parameter" variability="fixed" start="-1"/>',
+        '<Boolean name="send" valueReference="4" causality="parameter" variability="fixed" start="true"/>',
+        '<Float64 name="period" valueReference="5" causality="parameter" variability="fixed" start="0"/>',
+        '<Int32 name="received_value" valueReference="6" causality="output" variability="discrete" initial="exact" start="0"/>',
+        '<Int32 name="received" valueReference="7" causality="output" variability="discrete" initial="exact" start="0"/>',
+        '<Int32 name="confirmed" valueReference="8" causality="output" variability="discrete" initial="exact" start="0"/>',
+        '<Int32 name="bus_errors" valueReference="9" causality="output" variability="discrete" initial="exact" start="0"/>',
+        '<Float64 name="rx_time" valueReference="10" causality="output" variability="discrete" initial="exact" start="0"/>',
+        f'<Binary name="CanBus.Tx_Data" valueReference="11" causality="output" variability="discrete" '
+        f'initial="calculated" clocks="12" mimeType={mime}/>',
+        tx_clock,
+        f'<Binary name="CanBus.Rx_Data" valueReference="13" causality="input" variability="discrete" clocks="14" '
+        f'mimeType={mime}><Start value=""/></Binary>',
+        '<Clock name="CanBus.Rx_Clock" valueReference="14" causality="input" variability="discrete" '
+        'intervalVariability="triggered"/>',
+    ]
+    outputs = "".join(f'<Output valueReference="{vr}"/>' for vr in (6, 7, 8, 9, 10, 11) + (() if countdown else (12,)))
+    return (f'<?xml version="1.0" encoding="UTF-8"?>\n'
+            f'<fmiModelDescription fmiVersion="3.0" modelName="{name}" instantiationToken="{_guid(name, 3)}" '
+            f'description="orchestrator LS-BUS test node" generationTool="build_test_fmus.py" '
+            f'variableNamingConvention="structured">\n'
+            f'  <CoSimulation modelIdentifier="{name}" canHandleVariableCommunicationStepSize="true" '
+            f'hasEventMode="true"/>\n'
+            f'  <DefaultExperiment startTime="0" stopTime="1" stepSize="0.001"/>\n'
+            f'  <ModelVariables>\n    ' + "\n    ".join(rows) + "\n  </ModelVariables>\n"
+            f'  <ModelStructure>{outputs}</ModelStructure>\n</fmiModelDescription>\n')
+
+
+LS_TERMINALS = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiTerminalsAndIcons fmiVersion="3.0">
+  <Terminals>
+    <Terminal name="CanBus" terminalKind="org.fmi-ls-bus.network-terminal" matchingRule="org.fmi-ls-bus.transceiver">
+      <TerminalMemberVariable variableName="CanBus.Tx_Data" memberName="Tx_Data" variableKind="signal"/>
+      <TerminalMemberVariable variableName="CanBus.Tx_Clock" memberName="Tx_Clock" variableKind="signal"/>
+      <TerminalMemberVariable variableName="CanBus.Rx_Data" memberName="Rx_Data" variableKind="signal"/>
+      <TerminalMemberVariable variableName="CanBus.Rx_Clock" memberName="Rx_Clock" variableKind="signal"/>
+    </Terminal>
+  </Terminals>
+</fmiTerminalsAndIcons>
+"""
+LS_MANIFEST = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiLayeredStandardManifest xmlns:fmi-ls="http://fmi-standard.org/fmi-ls-manifest" fmi-ls:fmi-ls-name="org.fmi-standard.fmi-ls-bus"
+  fmi-ls:fmi-ls-version="1.0.0" fmi-ls:fmi-ls-description="FMI-LS-BUS CAN node" isBusSimulationFMU="false"/>
+"""
+
+
+def build_lsbus(name: str, countdown: bool, out: Path, headers: Path, cc: str) -> Path:
+    with tempfile.TemporaryDirectory(prefix=f"testfmu-{name}-") as temporary:
+        library = Path(temporary) / f"{name}.so"
+        defines = ["-DCOUNTDOWN"] if countdown else []
+        subprocess.run([cc, *CFLAGS, *defines, "-shared", f"-I{headers}", "-o", str(library),
+                        str(HERE / "lsbus" / "LsNode.c")], check=True)
+        target = out / "fmi3" / f"{name}.fmu"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        partial = target.with_suffix(".fmu.tmp")
+        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+            archive.writestr("modelDescription.xml", lsbus_model_description(name, countdown))
+            archive.writestr("terminalsAndIcons/terminalsAndIcons.xml", LS_TERMINALS)
+            archive.writestr("extra/org.fmi-standard.fmi-ls-bus/fmi-ls-manifest.xml", LS_MANIFEST)
+            archive.write(library, f"binaries/x86_64-linux/{name}.so")
+        partial.replace(target)
+        return target
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
@@ -239,6 +319,8 @@ def main(argv: list[str] | None = None) -> int:
     for name in MODELS:
         for fmi in (2, 3):
             print(f"  TEST FMU  {build(name, fmi, args.out, args.fmi_headers, args.cc)}")
+    for name, countdown in LS_NODES.items():
+        print(f"  TEST FMU  {build_lsbus(name, countdown, args.out, args.fmi_headers, args.cc)}")
     return 0
 
 

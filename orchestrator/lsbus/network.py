@@ -1,0 +1,325 @@
+"""One FMI-LS-BUS network at run time: the importer's event sequence and the stepping of its FMUs.
+
+Every member FMU (the instances holding the network's terminals, and a bus simulation FMU) is instantiated with
+eventModeUsed = true and stepped by the network (`NetworkPartition`, a channels.Partition), never alone.
+
+An event at time t (all members in Event Mode): due countdown Tx_Clocks are set; every active Tx_Data is read
+(a triggered output Tx_Clock is active when fmi3GetClock says so) and handed on: bus = "direct" to the other
+terminal's Rx_Data, a bus FMU's node terminal to its partner, the integrated bus to the C timing model
+(orchestrator/_clib.py, src_c/lsbus/can_bus.c) whose events due at t become Confirm / Transmit / Bus Error /
+Arbitration Lost operations; each Rx_Data set is followed by its Rx_Clock. This repeats until no Tx_Clock is
+active (a bus FMU forwards in the same event). The countdown intervals are read (fmi3GetIntervalDecimal, qualifier
+Changed: the next tick), and, once the outputs are read, fmi3UpdateDiscreteStates and fmi3EnterStepMode.
+
+At a communication point the event runs as the network's channel (`NetworkChannel`), after the inputs of the
+members are set and before their outputs are read, so a frame sent at t_n carries the inputs of t_n and an ideal
+bus delivers it at t_n. Inside a communication step the members are stepped together from event to event (the
+next countdown tick, the bus's next frame end), each event handled in place; an event due at the end of the step
+waits for the communication point.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+from pathlib import Path
+
+from orchestrator.channels import Channel, Partition
+from orchestrator.errors import ChannelError, FmuCallError
+
+from orchestrator.can import lsbus as ops
+
+from .config import NetworkSpec, TerminalRef
+
+MAX_ITERATIONS = 64          # Tx -> Rx hand-overs within one event (a bus FMU forwards in the same event)
+COUNTERS = ("received", "corrupted", "lost", "duplicated", "reordered", "implausible", "foreign", "auth_errors",
+            "confirmed", "bus_errors", "fault")
+
+
+class Network:
+    """The state shared by a network's channel and partition."""
+
+    def __init__(self, spec: NetworkSpec, system, output_dir: Path | None):
+        self.spec, self.system = spec, system
+        self.members = spec.members
+        self.slaves: dict = {}
+        self.in_event = False
+        self.terminals = spec.terminals + spec.bus_terminals
+        self.partner: dict[int, list[int]] = {}
+        n = len(spec.terminals)
+        if spec.bus == "direct":
+            self.partner = {0: [1], 1: [0]}
+        elif spec.bus_terminals:
+            self.partner = {**{i: [n + i] for i in range(n)}, **{n + i: [i] for i in range(n)}}
+        self.next_tick: dict[int, float] = {}        # terminal index -> next countdown tick
+        self.ticked = [0.0] * len(self.terminals)    # Tx_Clock ticked at the last event (recorded 0/1)
+        self.frames = self.delivered = 0
+        self.bus = None
+        if spec.bus == "integrated":
+            from .bus import CBus                     # the C timing model through _clib (ctypes)
+            self.bus = CBus(len(spec.terminals), spec.baud_rate, spec.data_baud_rate, spec.error_probability,
+                            spec.seed)
+        self.log_path = None
+        if spec.log:
+            path = Path(spec.log)
+            self.log_path = path if path.is_absolute() else (output_dir or Path(".")) / path
+        self.logger = None
+        self.time = 0.0
+
+    # ----- FMI calls
+
+    def _fmu(self, instance: str):
+        return self.slaves[instance].fmu
+
+    def _call(self, instance: str, function: str, *args, time=None):
+        from fmpy.fmi1 import FMICallException
+        try:
+            return getattr(self._fmu(instance), function)(*args)
+        except FMICallException as e:
+            raise self.slaves[instance].error(e.function, e.status, time) from e
+
+    def enter_event_mode(self, t: float) -> None:
+        for name in self.members:
+            self._call(name, "enterEventMode", time=t)
+        self.in_event = True
+
+    def leave_event_mode(self, t: float) -> None:
+        """fmi3UpdateDiscreteStates until no member needs another, then fmi3EnterStepMode."""
+        for name in self.members:
+            for _ in range(MAX_ITERATIONS):
+                need, terminate, *_ = self._call(name, "updateDiscreteStates", time=t)
+                if not need:
+                    break
+            else:
+                raise ChannelError(f"lsbus.{self.spec.name}: '{name}' still needs discrete-state updates after "
+                                   f"{MAX_ITERATIONS} fmi3UpdateDiscreteStates at t={t:.9g} s")
+        for name in self.members:
+            self._call(name, "enterStepMode", time=t)
+        self.in_event = False
+
+    # ----- the event
+
+    def event(self, t: float) -> None:
+        """The LS-BUS exchange at time t, all members in Event Mode (module docstring)."""
+        self.time = t
+        self.ticked = [0.0] * len(self.terminals)
+        due = [i for i, tick in self.next_tick.items() if tick <= t + self._eps(t)]
+        for i in due:
+            term = self.terminals[i]
+            self._call(term.instance, "setClock", [term.vrs["Tx_Clock"]], [True], time=t)
+            del self.next_tick[i]
+        pending_countdown = set(due)
+        for _ in range(MAX_ITERATIONS):
+            inbox: dict[int, list[bytes]] = {}
+            sent = False
+            for i, term in enumerate(self.terminals):
+                if term.countdown:
+                    active = i in pending_countdown
+                else:
+                    active = bool(self._call(term.instance, "getClock", [term.vrs["Tx_Clock"]], time=t)[0])
+                if not active:
+                    continue
+                self.ticked[i] = 1.0
+                data = self._call(term.instance, "getBinary", [term.vrs["Tx_Data"]], time=t)[0] or b""
+                sent = True
+                self._route(i, data, t, inbox)
+            pending_countdown = set()
+            if self.bus is not None:
+                self._bus_events(t, inbox)
+            for i, parts in inbox.items():
+                term = self.terminals[i]
+                self._call(term.instance, "setBinary", [term.vrs["Rx_Data"]], [b"".join(parts)], time=t)
+                self._call(term.instance, "setClock", [term.vrs["Rx_Clock"]], [True], time=t)
+            if not sent and not inbox:
+                break
+        else:
+            raise ChannelError(f"lsbus.{self.spec.name}: Tx_Clocks still active after {MAX_ITERATIONS} hand-overs "
+                               f"at t={t:.9g} s")
+        self._read_intervals(t)
+
+    def _route(self, i: int, data: bytes, t: float, inbox: dict) -> None:
+        if not data:
+            return
+        if self.bus is None:
+            for j in self.partner.get(i, []):
+                inbox.setdefault(j, []).append(data)
+            if i < len(self.spec.terminals):
+                self._log(data, t, rx=False)
+            return
+        try:
+            operations = ops.decode_all(data)
+        except ops.LsBusError as e:
+            raise ChannelError(f"lsbus.{self.spec.name}: Tx_Data of '{self.terminals[i].instance}."
+                               f"{self.terminals[i].terminal}' at t={t:.9g} s: {e}") from None
+        for op in operations:
+            if isinstance(op, (ops.CanTransmit, ops.CanFdTransmit)):
+                self.bus.submit(t, i, op)
+                self.frames += 1
+                self._log(ops.encode(op), t, rx=False)
+            elif isinstance(op, ops.Configuration) and op.kind == 4:
+                self.bus.set_arbitration_lost_behavior(i, op.value)
+
+    def _bus_events(self, t: float, inbox: dict) -> None:
+        for kind, node, frame, code in self.bus.advance(t):
+            if kind == 1:                                   # delivered: Confirm to the sender, the frame to others
+                self.delivered += 1
+                inbox.setdefault(node, []).append(ops.encode(ops.Confirm(frame.id)))
+                data = ops.encode(frame)
+                for j in range(len(self.spec.terminals)):
+                    if j != node:
+                        inbox.setdefault(j, []).append(data)
+                self._log(data, t, rx=True)
+            elif kind == 2:                                 # bus error: every node is told, the sender as sender
+                for j in range(len(self.spec.terminals)):
+                    inbox.setdefault(j, []).append(ops.encode(ops.BusError(
+                        frame.id, ops.ErrorCode(code), ops.ErrorFlag.PRIMARY_ERROR_FLAG, j == node)))
+            elif kind == 3:
+                inbox.setdefault(node, []).append(ops.encode(ops.ArbitrationLost(frame.id)))
+
+    def _read_intervals(self, t: float) -> None:
+        for i, term in enumerate(self.terminals):
+            if not term.countdown:
+                continue
+            intervals, qualifiers = (ctypes.c_double * 1)(), (ctypes.c_int * 1)()
+            vr = (ctypes.c_uint32 * 1)(term.vrs["Tx_Clock"])
+            self._call(term.instance, "getIntervalDecimal", vr, intervals, qualifiers, time=t)
+            if qualifiers[0] == 2:                          # fmi3IntervalChanged
+                if not intervals[0] > 0 or not math.isfinite(intervals[0]):
+                    raise ChannelError(f"lsbus.{self.spec.name}: '{term.instance}' gave the countdown interval "
+                                       f"{intervals[0]!r} s at t={t:.9g} s")
+                self.next_tick[i] = t + intervals[0]
+
+    # ----- time
+
+    @staticmethod
+    def _eps(t: float) -> float:
+        return 1e-12 * max(1.0, abs(t))
+
+    def next_event(self, after: float) -> float:
+        times = [tick for tick in self.next_tick.values()]
+        if self.bus is not None:
+            nxt = self.bus.next_event_time()
+            if nxt >= 0:
+                times.append(nxt)
+        times = [x for x in times if x > after + self._eps(after)]
+        return min(times) if times else math.inf
+
+    def due(self, t: float) -> bool:
+        if any(tick <= t + self._eps(t) for tick in self.next_tick.values()):
+            return True
+        if self.bus is not None:
+            nxt = self.bus.next_event_time()
+            return 0 <= nxt <= t + self._eps(t)
+        return False
+
+    # ----- log and results
+
+    def _log(self, data: bytes, t: float, rx: bool) -> None:
+        if self.log_path is None:
+            return
+        import can                                          # python-can writers, only with a log
+        if self.logger is None:
+            self.log_path.parent.mkdir(parents=True, exist_ok=True)
+            self.logger = can.Logger(str(self.log_path))
+        for op in ops.decode_all(data):
+            if isinstance(op, (ops.CanTransmit, ops.CanFdTransmit)):
+                msg = ops.to_message(op, timestamp=t)
+                msg.is_rx, msg.channel = rx, self.spec.name
+                self.logger.on_message_received(msg)
+
+    def statistics(self) -> dict:
+        stats = {"network": self.spec.name, "bus": self.spec.bus, "baud_rate": self.spec.baud_rate}
+        if self.bus is not None:
+            stats.update(self.bus.statistics(self.time))
+        else:
+            stats["frames"] = None
+        receivers = {}
+        for term in self.spec.terminals:
+            slave = self.slaves.get(term.instance)
+            if slave is None:
+                continue
+            names = [n for n in COUNTERS if n in slave.description.variables]
+            try:
+                receivers[term.instance] = {n: slave.get(n) for n in names}
+            except Exception:   # noqa: BLE001 (a freed instance: no counters)
+                continue
+        stats["nodes"] = receivers
+        return stats
+
+    def close(self) -> None:
+        if self.logger is not None:
+            self.logger.stop()
+            self.logger = None
+
+
+class NetworkChannel(Channel):
+    """The event of a communication point, at its place in the schedule (after the members' inputs are set,
+    before their outputs are read); records each Tx_Clock as a 0/1 column lsbus.<network>.<instance>.Tx_Clock."""
+
+    def __init__(self, network: Network):
+        self.network = network
+        self.sources = self.destinations = ()
+        self.after_inputs_of = self.before_outputs_of = network.members
+        self._columns = [f"lsbus.{network.spec.name}.{t.instance}.{t.terminal}.Tx_Clock" for t in network.terminals]
+
+    def send(self, step, time, values):
+        if self.network.in_event:
+            self.network.event(time)
+
+    def receive(self, step, time):
+        return None
+
+    def fault_outputs(self) -> dict[str, float]:
+        return dict(zip(self._columns, self.network.ticked))
+
+    def statistics(self) -> dict:
+        return self.network.statistics()
+
+    def close(self) -> None:
+        self.network.close()
+
+
+class NetworkPartition(Partition):
+    """The members of a network, stepped together between its events."""
+
+    def __init__(self, network: Network):
+        self.network = network
+        self.instances = network.members
+        self._steppers = {}
+
+    def event_mode(self, instance: str) -> bool:
+        return True
+
+    def bind(self, slaves: dict) -> None:
+        self.network.slaves = {name: slaves[name] for name in self.instances}
+
+    def start(self, time: float) -> None:
+        self.network.in_event = True                  # with eventModeUsed, Event Mode follows initialization
+        self.network.time = time
+
+    def step(self, time: float, step: float) -> int:
+        net = self.network
+        if not self._steppers:
+            self._steppers = {name: net._fmu(name) for name in self.instances}
+        if net.in_event:
+            net.leave_event_mode(time)
+        end = time + step
+        t = time
+        while t < end - net._eps(end):
+            target = min(end, net.next_event(t))
+            needs = False
+            for name, fmu in self._steppers.items():
+                try:
+                    event, terminate, early, last = fmu.doStep(t, target - t)
+                except Exception as e:
+                    status = getattr(e, "status", 3)
+                    raise net.slaves[name].error("fmi3DoStep", status, t) from e
+                if terminate:
+                    raise FmuCallError(name, "fmi3DoStep", 0, "the FMU requested termination", t, None)
+                needs = needs or event
+            t = target
+            if needs or net.due(t):
+                net.enter_event_mode(t)
+                if t < end - net._eps(end):          # inside the communication step: handled here
+                    net.event(t)
+                    net.leave_event_mode(t)
+        return 0
