@@ -27,6 +27,7 @@ from orchestrator.channels import Channel, Partition
 from orchestrator.errors import ChannelError, FmuCallError
 
 from orchestrator.can import lsbus as ops
+from orchestrator.can.bus import BusLog
 
 from .config import NetworkSpec, TerminalRef
 
@@ -216,15 +217,13 @@ class Network:
     def _log(self, data: bytes, t: float, rx: bool) -> None:
         if self.log_path is None:
             return
-        import can                                          # python-can writers, only with a log
-        if self.logger is None:
-            self.log_path.parent.mkdir(parents=True, exist_ok=True)
-            self.logger = can.Logger(str(self.log_path))
+        if self.logger is None:                            # python-can's writers (orchestrator.can.bus)
+            self.logger = BusLog(self.log_path)
         for op in ops.decode_all(data):
             if isinstance(op, (ops.CanTransmit, ops.CanFdTransmit)):
                 msg = ops.to_message(op, timestamp=t)
                 msg.is_rx, msg.channel = rx, self.spec.name
-                self.logger.on_message_received(msg)
+                self.logger.write(msg)
 
     def statistics(self) -> dict:
         stats = {"network": self.spec.name, "bus": self.spec.bus, "baud_rate": self.spec.baud_rate}
@@ -247,7 +246,7 @@ class Network:
 
     def close(self) -> None:
         if self.logger is not None:
-            self.logger.stop()
+            self.logger.close()
             self.logger = None
 
 
