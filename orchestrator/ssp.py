@@ -1,7 +1,8 @@
 """SSP 1.0 archives: export a scenario (SystemStructure.ssd + FMUs under resources/), and read one back.
 
 The .ssd carries the standard parts: components, connectors, connections,
-inline parameter bindings (ssv:ParameterSet), DefaultExperiment, plus two
+inline parameter bindings (ssv:ParameterSet), DefaultExperiment, the connections of the four members of
+every FMI-LS-BUS network terminal (a channel's `ssp_connections()`; clocks as untyped connectors), plus two
 annotations: the OSP one (`osp:FixedStepAlgorithm baseStepSize`, read by
 libcosim) and ours (`org.robosync.orchestrator`: algorithm kind, step,
 step multiples, recording, metrics, plots as JSON) so that `orchestrator run
@@ -26,6 +27,8 @@ SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 OUR_ANNOTATION = "org.robosync.orchestrator"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
+PLUG_IN_SECTIONS = ("lsbus",)       # carried in our annotation (an SSP importer sees the connections)
+PLUG_IN_CONNECTION = "FMI-LS-BUS terminal member"
 _SSV_TYPES = {"real": "Real", "float32": "Real", "bool": "Boolean", "string": "String", "binary": "String",
               **{k: "Integer" for k in ("int", "int8", "uint8", "int16", "uint16", "uint32", "int64", "uint64",
                                         "enum")}}     # Binary values travel as hex strings
@@ -63,8 +66,14 @@ def export_ssp(scenario: Scenario, output: Path) -> Path:
     ET.SubElement(algorithm, _q(OSP, "FixedStepAlgorithm"), {"baseStepSize": repr(settings.step)})
     ours = ET.SubElement(annotations, _q(SSC, "Annotation"), {"type": OUR_ANNOTATION})
     ours.text = json.dumps(_settings_annotation(scenario, system, settings, recorded))
-    if system.channels:
+    if any(not hasattr(ch, "ssp_connections") for ch in system.channels):
         raise SspError(f"{scenario.file}: channels cannot be exported to SSP (SSP has no equivalent)")
+    for channel in system.channels:          # a plug-in's network (LS-BUS): its terminals' member connections
+        for source, destination in channel.ssp_connections():
+            (se, sc), (ee, ec) = source.split(".", 1), destination.split(".", 1)
+            ET.SubElement(connections, _q(SSD, "Connection"), {"startElement": se, "startConnector": sc,
+                                                               "endElement": ee, "endConnector": ec,
+                                                               "description": PLUG_IN_CONNECTION})
     ET.indent(root)
     output.parent.mkdir(parents=True, exist_ok=True)
     temporary = output.with_name(output.name + ".tmp")
@@ -101,6 +110,8 @@ def _component(parent, inst, source: str) -> None:
         if var.causality in ("input", "output") and var.kind in _SSV_TYPES:
             connector = ET.SubElement(connectors, _q(SSD, "Connector"), {"name": var.name, "kind": var.causality})
             ET.SubElement(connector, _q(SSC, _SSV_TYPES[var.kind]))
+        elif var.causality in ("input", "output") and var.kind == "clock":    # SSP 1.0: no type, the FMU's
+            ET.SubElement(connectors, _q(SSD, "Connector"), {"name": var.name, "kind": var.causality})
     if not inst.parameters:
         return
     bindings = ET.SubElement(component, _q(SSD, "ParameterBindings"))
@@ -131,7 +142,8 @@ def _settings_annotation(scenario, system, settings, recorded) -> dict:
             "error": scenario.error_signal, "torque": scenario.torque_signal,
             "metrics_explicit": scenario.metrics_explicit,
             "plot_positions": scenario.plot_positions, "plot_estimates": [list(p) for p in scenario.plot_estimates],
-            "write_csv": scenario.write_csv, "write_plots": scenario.write_plots}
+            "write_csv": scenario.write_csv, "write_plots": scenario.write_plots,
+            "sections": {k: v for k, v in scenario.extra_sections.items() if k in PLUG_IN_SECTIONS}}
 
 
 # ---------------------------------------------------------------- import
@@ -191,6 +203,8 @@ def _load_unpacked(path: Path, base: Path, allow_outside_sources: bool) -> Scena
                                                     source, int(multiples.get(instance, 1)),
                                                     _parameters(path, component))
     for c in system.iter(_q(SSD, "Connection")):
+        if c.get("description") == PLUG_IN_CONNECTION and settings.get("sections"):
+            continue                            # carried by the plug-in's section (the annotation)
         scenario.connections.append(ConnectionSpec(f"{c.get('startElement')}.{c.get('startConnector')}",
                                                    f"{c.get('endElement')}.{c.get('endConnector')}",
                                                    f"{path}: SystemStructure.ssd connection"))
@@ -273,4 +287,5 @@ def _apply_settings(scenario: Scenario, settings: dict) -> None:
     scenario.plot_estimates = [tuple(p) for p in settings.get("plot_estimates", scenario.plot_estimates)]
     scenario.write_csv = settings.get("write_csv", True)
     scenario.write_plots = settings.get("write_plots", True)
+    scenario.extra_sections.update(settings.get("sections", {}))
 

@@ -66,6 +66,12 @@ class Network:
         self.logger = None
         self.time = 0.0
 
+    def member_names(self, term: TerminalRef) -> dict[str, str]:
+        """member -> variable name of a terminal."""
+        variables = self.system.instances[term.instance].description.variables
+        by_vr = {v.vr: v.name for v in variables.values()}
+        return {m: by_vr[vr] for m, vr in term.vrs.items()}
+
     # ----- FMI calls
 
     def _fmu(self, instance: str):
@@ -169,10 +175,11 @@ class Network:
                     if j != node:
                         inbox.setdefault(j, []).append(data)
                 self._log(data, t, rx=True)
-            elif kind == 2:                                 # bus error: every node is told, the sender as sender
+            elif kind == 2:              # bus error: the sender (primary error flag) and the others (secondary)
                 for j in range(len(self.spec.terminals)):
-                    inbox.setdefault(j, []).append(ops.encode(ops.BusError(
-                        frame.id, ops.ErrorCode(code), ops.ErrorFlag.PRIMARY_ERROR_FLAG, j == node)))
+                    flag = ops.ErrorFlag.PRIMARY_ERROR_FLAG if j == node else ops.ErrorFlag.SECONDARY_ERROR_FLAG
+                    inbox.setdefault(j, []).append(ops.encode(ops.BusError(frame.id, ops.ErrorCode(code), flag,
+                                                                           j == node)))
             elif kind == 3:
                 inbox.setdefault(node, []).append(ops.encode(ops.ArbitrationLost(frame.id)))
 
@@ -269,6 +276,26 @@ class NetworkChannel(Channel):
 
     def fault_outputs(self) -> dict[str, float]:
         return dict(zip(self._columns, self.network.ticked))
+
+    def ssp_connections(self) -> list[tuple[str, str]]:
+        """The network as SSP connections of its terminals' members (orchestrator/ssp.py): Tx_Data -> Rx_Data and
+        a triggered Tx_Clock -> Rx_Clock of each pair of wired terminals (direct, or node <-> bus FMU terminal).
+        The integrated bus has no SSP element: its terminals are wired to each other only when there are two."""
+        net = self.network
+        pairs = {i: js for i, js in net.partner.items()}
+        if net.spec.bus == "integrated" and len(net.terminals) == 2:
+            pairs = {0: [1], 1: [0]}
+        connections = []
+        for i, js in pairs.items():
+            a = net.terminals[i]
+            for j in js:
+                b = net.terminals[j]
+                names_a, names_b = net.member_names(a), net.member_names(b)
+                connections.append((f"{a.instance}.{names_a['Tx_Data']}", f"{b.instance}.{names_b['Rx_Data']}"))
+                if not a.countdown:
+                    connections.append((f"{a.instance}.{names_a['Tx_Clock']}",
+                                        f"{b.instance}.{names_b['Rx_Clock']}"))
+        return connections
 
     def statistics(self) -> dict:
         return self.network.statistics()

@@ -115,3 +115,24 @@ def test_a_terminal_that_is_not_an_lsbus_terminal_is_refused(tmp_path):
     path.write_text(scenario_text('[lsbus.can1]\nterminals = ["src.CanBus", "b.CanBus"]\nbus = "direct"'))
     with pytest.raises(ValidationError, match=r"lsbus\.can1\.terminals\[0\].*'src' has no network terminal"):
         prepare(load_scenario(path))
+
+
+def test_export_ssp_keeps_the_terminal_members_and_runs_again(tmp_path):
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    from orchestrator.ssp import SSD, export_ssp, load_ssp
+    path = tmp_path / "lsbus.toml"
+    path.write_text(scenario_text(DIRECT))
+    archive = export_ssp(load_scenario(path), tmp_path / "lsbus.ssp")
+    root = ET.fromstring(zipfile.ZipFile(archive).read("SystemStructure.ssd"))
+    wired = {(c.get("startElement") + "." + c.get("startConnector"), c.get("endElement") + "." + c.get("endConnector"))
+             for c in root.iter(f"{{{SSD}}}Connection")}
+    assert wired == {("src.steps", "a.value"),
+                     ("a.CanBus.Tx_Data", "b.CanBus.Rx_Data"), ("a.CanBus.Tx_Clock", "b.CanBus.Rx_Clock"),
+                     ("b.CanBus.Tx_Data", "a.CanBus.Rx_Data"), ("b.CanBus.Tx_Clock", "a.CanBus.Rx_Clock")}
+    again = load_ssp(archive)
+    again.write_plots = False
+    result, memory, _ = run_scenario(again, tmp_path / "from_ssp")
+    assert result.completed, result.error
+    assert np.array_equal(memory["b.received_value"], memory["src.steps"])
