@@ -21,9 +21,8 @@ def lsbus_hook(table: dict, system, scenario) -> SectionChannels:
     if problems:
         raise ValidationError(problems)
     channels, partitions = [], []
-    output_dir = getattr(scenario, "output_dir", None)
     for spec in networks:
-        network = Network(spec, system, output_dir)
+        network = Network(spec, system, scenario)
         channels.append(NetworkChannel(network))
         partitions.append(NetworkPartition(network))
     return SectionChannels(channels, None, partitions)

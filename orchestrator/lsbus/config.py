@@ -161,6 +161,18 @@ def parse_section(table, system, file: str) -> tuple[list[NetworkSpec], list[Pro
                                     float(keys["error_probability"]), keys["seed"], keys["log"]))
     problems += _unconnected_clocks(system, networks, file)
     for network in networks:
+        clipped = (network.bus == "integrated" and network.baud_rate > 0) or \
+            any(t.countdown for t in network.terminals + network.bus_terminals)
+        for member in network.members:
+            fmu = read_terminals(system.instances[member].description.path)
+            if not fmu.event_mode:
+                problems.append(Problem(f"{file}: lsbus.{network.name}", f"instance '{member}' has no event mode "
+                                                                         f"(CoSimulation hasEventMode)"))
+            if clipped and not fmu.variable_steps:
+                problems.append(Problem(f"{file}: lsbus.{network.name}",
+                                        f"instance '{member}' is stepped between clock ticks but does not declare "
+                                        f"canHandleVariableCommunicationStepSize"))
+    for network in networks:
         for member in network.members:
             if system.instances[member].step_multiple != 1:
                 problems.append(Problem(f"{file}: instances.{member}.step_multiple",

@@ -39,7 +39,7 @@ COUNTERS = ("received", "corrupted", "lost", "duplicated", "reordered", "implaus
 class Network:
     """The state shared by a network's channel and partition."""
 
-    def __init__(self, spec: NetworkSpec, system, output_dir: Path | None):
+    def __init__(self, spec: NetworkSpec, system, scenario=None):
         self.spec, self.system = spec, system
         self.members = spec.members
         self.slaves: dict = {}
@@ -59,10 +59,7 @@ class Network:
             from .bus import CBus                     # the C timing model through _clib (ctypes)
             self.bus = CBus(len(spec.terminals), spec.baud_rate, spec.data_baud_rate, spec.error_probability,
                             spec.seed)
-        self.log_path = None
-        if spec.log:
-            path = Path(spec.log)
-            self.log_path = path if path.is_absolute() else (output_dir or Path(".")) / path
+        self.scenario = scenario          # a relative log goes to its output_dir of the run (resolved when opened)
         self.logger = None
         self.time = 0.0
 
@@ -222,10 +219,12 @@ class Network:
     # ----- log and results
 
     def _log(self, data: bytes, t: float, rx: bool) -> None:
-        if self.log_path is None:
+        if not self.spec.log:
             return
         if self.logger is None:                            # python-can's writers (orchestrator.can.bus)
-            self.logger = BusLog(self.log_path)
+            path = Path(self.spec.log)
+            base = getattr(self.scenario, "output_dir", None)
+            self.logger = BusLog(path if path.is_absolute() or base is None else Path(base) / path)
         for op in ops.decode_all(data):
             if isinstance(op, (ops.CanTransmit, ops.CanFdTransmit)):
                 msg = ops.to_message(op, timestamp=t)
