@@ -1,11 +1,12 @@
 """The scenario file reference of the guide, generated from the schema code (so it cannot drift).
 
 The key tables are the `key = default  # meaning` blocks of the docstrings of `orchestrator.scenario`
-and `orchestrator.can.config`. They are checked against the code before anything is written:
+, `orchestrator.can.config` and `orchestrator.lsbus.config`. They are checked against the code before anything is written:
 
 - scenario: a probe scenario is parsed with `orchestrator.scenario._Reader` traced, which gives every key
   the readers take, its type, default and whether it is required; `[fleet]` against `fleet.FLEET_DEFAULTS`;
-- `[can]`: against `BUS_DEFAULTS`, `ROUTE_DEFAULTS` and `ROUTE_REQUIRED` of `orchestrator/can/config.py`.
+- `[can]`: against `BUS_DEFAULTS`, `ROUTE_DEFAULTS` and `ROUTE_REQUIRED` of `orchestrator/can/config.py`;
+- `[lsbus.<network>]`: against `NETWORK_DEFAULTS` and `NETWORK_REQUIRED` of `orchestrator/lsbus/config.py`.
 
 A key read but not documented, documented but not read, or documented with another default is a
 `ReferenceDrift` (and `make docs` fails). The mkdocs hook (`docs/hooks.py`) puts the tables into
@@ -153,7 +154,7 @@ def scenario_sections() -> dict[str, Section]:
     if tables != documented_tables:
         problems.append(f"sections: read {sorted(tables)}, documented {sorted(documented_tables)}")
     for name, section in sections.items():
-        if name in ("fleet", "can"):
+        if name in ("fleet", "can", "lsbus"):
             continue
         read = {k: c for (s, k), c in calls.items() if s == name and not (s == "" and k in tables)}
         problems += _compare(name, section, read)
@@ -209,6 +210,19 @@ def can_sections() -> dict[str, Section]:
     if problems:
         raise ReferenceDrift("orchestrator/can/config.py docstring vs the code:\n  " + "\n  ".join(problems))
     return {"can": bus, "can.route": route}
+
+
+def lsbus_sections() -> dict[str, Section]:
+    from orchestrator.lsbus import config
+    sections = parse_block(config.__doc__)
+    network = sections.get("lsbus.<network>")
+    if network is None:
+        raise ReferenceDrift("orchestrator/lsbus/config.py docstring: needs a [lsbus.<network>] block")
+    problems = _compare_defaults("lsbus.<network>", network, config.NETWORK_DEFAULTS, config.NETWORK_REQUIRED,
+                                 config.NetworkSpec)
+    if problems:
+        raise ReferenceDrift("orchestrator/lsbus/config.py docstring vs the code:\n  " + "\n  ".join(problems))
+    return {"lsbus.<network>": network}
 
 
 def _annotation_type(config_class, name: str) -> str:
@@ -274,10 +288,14 @@ def scenario_markdown() -> str:
     return "\n\n".join(parts) + "\n"
 
 
-def can_markdown() -> str:
-    sections = can_sections()
+def can_markdown(sections: dict[str, Section] | None = None) -> str:
+    sections = can_sections() if sections is None else sections
     return "\n\n".join(f"### `{_title(s)}`\n\n{_cell(s.description)}\n\n{section_table(s)}".replace("\n\n\n", "\n\n")
                        for s in sections.values()) + "\n"
+
+
+def lsbus_markdown() -> str:
+    return can_markdown(lsbus_sections())
 
 
 def scenarios_markdown() -> str:
@@ -292,7 +310,8 @@ def scenarios_markdown() -> str:
 def main() -> int:
     sys.path.insert(0, str(ROOT))
     try:
-        print("## Scenario\n\n" + scenario_markdown() + "\n## CAN\n\n" + can_markdown())
+        print("## Scenario\n\n" + scenario_markdown() + "\n## CAN\n\n" + can_markdown() +
+              "\n## FMI-LS-BUS\n\n" + lsbus_markdown())
     except ReferenceDrift as e:
         print(f"gen_reference: {e}", file=sys.stderr)
         return 1

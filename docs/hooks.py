@@ -24,6 +24,7 @@ import gen_reference    # noqa: E402
 
 MARKERS = {"<!-- generated: scenario -->": gen_reference.scenario_markdown,
            "<!-- generated: can -->": gen_reference.can_markdown,
+           "<!-- generated: lsbus -->": gen_reference.lsbus_markdown,
            "<!-- generated: scenarios -->": gen_reference.scenarios_markdown}
 
 
