@@ -47,6 +47,7 @@ nav:
   - The papers' studies: papers.md
   - Your robot from a URDF: robot-from-urdf.md
   - CAN fault studies and HIL: can-and-hil.md
+  - CAN networks as FMI-LS-BUS: lsbus.md
   - Our FMUs in other tools: other-tools.md
   - Scenario file reference: scenario-reference.md
   - Python API and pytest plugin: python-api.md

@@ -49,6 +49,10 @@ VIOLATIONS = [
      "orchestrator.scenario is not allowed to import orchestrator.can"),
     ("can/route.py", "from . import integration", "The CAN adapter's layers",
      "orchestrator.can.route is not allowed to import orchestrator.can.integration"),
+    ("execution.py", "import orchestrator.lsbus", "The core does not import the LS-BUS importer",
+     "orchestrator.execution is not allowed to import orchestrator.lsbus"),
+    ("lsbus/terminals.py", "from . import network", "The LS-BUS importer's layers",
+     "orchestrator.lsbus.terminals is not allowed to import orchestrator.lsbus.network"),
     ("system.py", "import cantools", "python-can and cantools are imported by the CAN adapter only",
      "orchestrator.system -> cantools"),
 ]
