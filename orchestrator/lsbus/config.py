@@ -185,9 +185,10 @@ def _unconnected_clocks(system, networks: list[NetworkSpec], file: str) -> list[
     """Clocks of FMI 3 instances that no network terminal holds (the importer would never tick them)."""
     held = {(t.instance, vr) for n in networks for t in n.terminals + n.bus_terminals
             for m, vr in t.vrs.items() if m.endswith("Clock")}
+    buses = {n.bus for n in networks}
     problems = []
     for name, inst in system.instances.items():
-        if inst.description.fmi_version != 3:
+        if inst.description.fmi_version != 3 or name in buses:   # a bus FMU's unused node terminals stay idle
             continue
         clocks = [v for v in inst.description.variables.values() if v.kind == "clock"]
         for clock in clocks:

@@ -43,6 +43,7 @@ class Network:
         self.spec, self.system = spec, system
         self.members = spec.members
         self.slaves: dict = {}
+        self.calls: dict[str, Fmi3Calls] = {}
         self.in_event = False
         self.terminals = spec.terminals + spec.bus_terminals
         self.partner: dict[int, list[int]] = {}
@@ -71,33 +72,22 @@ class Network:
 
     # ----- FMI calls
 
-    def _fmu(self, instance: str):
-        return self.slaves[instance].fmu
-
-    def _call(self, instance: str, function: str, *args, time=None):
-        from fmpy.fmi1 import FMICallException
-        try:
-            return getattr(self._fmu(instance), function)(*args)
-        except FMICallException as e:
-            raise self.slaves[instance].error(e.function, e.status, time) from e
-
     def enter_event_mode(self, t: float) -> None:
-        for name in self.members:
-            self._call(name, "enterEventMode", time=t)
+        for calls in self.calls.values():
+            calls.enter_event_mode(t)
         self.in_event = True
 
     def leave_event_mode(self, t: float) -> None:
         """fmi3UpdateDiscreteStates until no member needs another, then fmi3EnterStepMode."""
-        for name in self.members:
+        for name, calls in self.calls.items():
             for _ in range(MAX_ITERATIONS):
-                need, terminate, *_ = self._call(name, "updateDiscreteStates", time=t)
-                if not need:
+                if not calls.update_discrete_states(t):
                     break
             else:
                 raise ChannelError(f"lsbus.{self.spec.name}: '{name}' still needs discrete-state updates after "
                                    f"{MAX_ITERATIONS} fmi3UpdateDiscreteStates at t={t:.9g} s")
-        for name in self.members:
-            self._call(name, "enterStepMode", time=t)
+        for calls in self.calls.values():
+            calls.enter_step_mode(t)
         self.in_event = False
 
     # ----- the event
@@ -109,7 +99,7 @@ class Network:
         due = [i for i, tick in self.next_tick.items() if tick <= t + self._eps(t)]
         for i in due:
             term = self.terminals[i]
-            self._call(term.instance, "setClock", [term.vrs["Tx_Clock"]], [True], time=t)
+            self.calls[term.instance].set_clock(term.vrs["Tx_Clock"], t)
             del self.next_tick[i]
         pending_countdown = set(due)
         for _ in range(MAX_ITERATIONS):
@@ -119,11 +109,11 @@ class Network:
                 if term.countdown:
                     active = i in pending_countdown
                 else:
-                    active = bool(self._call(term.instance, "getClock", [term.vrs["Tx_Clock"]], time=t)[0])
+                    active = self.calls[term.instance].get_clock(term.vrs["Tx_Clock"], t)
                 if not active:
                     continue
                 self.ticked[i] = 1.0
-                data = self._call(term.instance, "getBinary", [term.vrs["Tx_Data"]], time=t)[0] or b""
+                data = self.calls[term.instance].get_binary(term.vrs["Tx_Data"], t)
                 sent = True
                 self._route(i, data, t, inbox)
             pending_countdown = set()
@@ -131,8 +121,9 @@ class Network:
                 self._bus_events(t, inbox)
             for i, parts in inbox.items():
                 term = self.terminals[i]
-                self._call(term.instance, "setBinary", [term.vrs["Rx_Data"]], [b"".join(parts)], time=t)
-                self._call(term.instance, "setClock", [term.vrs["Rx_Clock"]], [True], time=t)
+                calls = self.calls[term.instance]
+                calls.set_binary(term.vrs["Rx_Data"], b"".join(parts), t)
+                calls.set_clock(term.vrs["Rx_Clock"], t)
             if not sent and not inbox:
                 break
         else:
@@ -184,14 +175,12 @@ class Network:
         for i, term in enumerate(self.terminals):
             if not term.countdown:
                 continue
-            intervals, qualifiers = (ctypes.c_double * 1)(), (ctypes.c_int * 1)()
-            vr = (ctypes.c_uint32 * 1)(term.vrs["Tx_Clock"])
-            self._call(term.instance, "getIntervalDecimal", vr, intervals, qualifiers, time=t)
-            if qualifiers[0] == 2:                          # fmi3IntervalChanged
-                if not intervals[0] > 0 or not math.isfinite(intervals[0]):
+            interval, qualifier = self.calls[term.instance].interval(term.vrs["Tx_Clock"], t)
+            if qualifier == 2:                              # fmi3IntervalChanged
+                if not interval > 0 or not math.isfinite(interval):
                     raise ChannelError(f"lsbus.{self.spec.name}: '{term.instance}' gave the countdown interval "
-                                       f"{intervals[0]!r} s at t={t:.9g} s")
-                self.next_tick[i] = t + intervals[0]
+                                       f"{interval!r} s at t={t:.9g} s")
+                self.next_tick[i] = t + interval
 
     # ----- time
 
@@ -309,7 +298,6 @@ class NetworkPartition(Partition):
     def __init__(self, network: Network):
         self.network = network
         self.instances = network.members
-        self._steppers = {}
 
     def event_mode(self, instance: str) -> bool:
         return True
@@ -317,14 +305,17 @@ class NetworkPartition(Partition):
     def bind(self, slaves: dict) -> None:
         self.network.slaves = {name: slaves[name] for name in self.instances}
 
+    def _bind_calls(self) -> None:
+        self.network.calls = {name: Fmi3Calls(self.network.slaves[name]) for name in self.instances}
+
     def start(self, time: float) -> None:
+        self._bind_calls()                            # (the instances exist now)
         self.network.in_event = True                  # with eventModeUsed, Event Mode follows initialization
         self.network.time = time
 
     def step(self, time: float, step: float) -> int:
         net = self.network
-        if not self._steppers:
-            self._steppers = {name: net._fmu(name) for name in self.instances}
+        calls = list(net.calls.values())
         if net.in_event:
             net.leave_event_mode(time)
         end = time + step
@@ -332,15 +323,8 @@ class NetworkPartition(Partition):
         while t < end - net._eps(end):
             target = min(end, net.next_event(t))
             needs = False
-            for name, fmu in self._steppers.items():
-                try:
-                    event, terminate, early, last = fmu.doStep(t, target - t)
-                except Exception as e:
-                    status = getattr(e, "status", 3)
-                    raise net.slaves[name].error("fmi3DoStep", status, t) from e
-                if terminate:
-                    raise FmuCallError(name, "fmi3DoStep", 0, "the FMU requested termination", t, None)
-                needs = needs or event
+            for c in calls:
+                needs = c.do_step(t, target - t) or needs
             t = target
             if needs or net.due(t):
                 net.enter_event_mode(t)
@@ -348,3 +332,87 @@ class NetworkPartition(Partition):
                     net.event(t)
                     net.leave_event_mode(t)
         return 0
+
+
+class Fmi3Calls:
+    """The FMI 3 calls of one member, bound once to its C functions (as FmuSlave.stepper does for doStep):
+    each status checked, an error raised with the FMU's last message."""
+
+    def __init__(self, slave):
+        from fmpy.fmi3 import fmi3Binary
+        self.slave = slave
+        dll, self.component = slave.fmu.dll, slave.fmu.component
+        self.fn = {name: getattr(dll, name) for name in (
+            "fmi3EnterEventMode", "fmi3EnterStepMode", "fmi3UpdateDiscreteStates", "fmi3GetClock", "fmi3SetClock",
+            "fmi3GetBinary", "fmi3SetBinary", "fmi3GetIntervalDecimal", "fmi3DoStep")}
+        self.vr = (ctypes.c_uint32 * 1)()
+        self.clock = (ctypes.c_bool * 1)()
+        self.active = (ctypes.c_bool * 1)(True)
+        self.flags = [ctypes.c_bool() for _ in range(5)]
+        self.refs = [ctypes.byref(f) for f in self.flags]
+        self.time_value = ctypes.c_double()
+        self.time_ref = ctypes.byref(self.time_value)
+        self.size = (ctypes.c_size_t * 1)()
+        self.binary = (fmi3Binary * 1)()
+        self.binary_type = fmi3Binary
+        self.interval_value = (ctypes.c_double * 1)()
+        self.qualifier = (ctypes.c_int * 1)()
+
+    def _check(self, function: str, status: int, t: float) -> None:
+        if status > 1:
+            raise self.slave.error(function, status, t)
+
+    def enter_event_mode(self, t: float) -> None:
+        self._check("fmi3EnterEventMode", self.fn["fmi3EnterEventMode"](self.component), t)
+
+    def enter_step_mode(self, t: float) -> None:
+        self._check("fmi3EnterStepMode", self.fn["fmi3EnterStepMode"](self.component), t)
+
+    def update_discrete_states(self, t: float) -> bool:
+        """True while the FMU needs another update."""
+        r = self.refs
+        self._check("fmi3UpdateDiscreteStates",
+                    self.fn["fmi3UpdateDiscreteStates"](self.component, r[0], r[1], r[2], r[3], r[4], self.time_ref),
+                    t)
+        if self.flags[1].value:
+            raise FmuCallError(self.slave.instance_name, "fmi3UpdateDiscreteStates", 0,
+                               "the FMU requested termination " + self.slave.last_message(), t, None)
+        return self.flags[0].value
+
+    def get_clock(self, vr: int, t: float) -> bool:
+        self.vr[0] = vr
+        self._check("fmi3GetClock", self.fn["fmi3GetClock"](self.component, self.vr, 1, self.clock), t)
+        return bool(self.clock[0])
+
+    def set_clock(self, vr: int, t: float) -> None:
+        self.vr[0] = vr
+        self._check("fmi3SetClock", self.fn["fmi3SetClock"](self.component, self.vr, 1, self.active), t)
+
+    def get_binary(self, vr: int, t: float) -> bytes:
+        self.vr[0] = vr
+        self._check("fmi3GetBinary", self.fn["fmi3GetBinary"](self.component, self.vr, 1, self.size, self.binary, 1),
+                    t)
+        return ctypes.string_at(self.binary[0], self.size[0]) if self.binary[0] and self.size[0] else b""
+
+    def set_binary(self, vr: int, data: bytes, t: float) -> None:
+        self.vr[0] = vr
+        buffer = (ctypes.c_uint8 * max(1, len(data))).from_buffer_copy(data.ljust(1, b"\0"))
+        self.size[0] = len(data)
+        values = (self.binary_type * 1)(ctypes.cast(buffer, self.binary_type))
+        self._check("fmi3SetBinary", self.fn["fmi3SetBinary"](self.component, self.vr, 1, self.size, values, 1), t)
+
+    def interval(self, vr: int, t: float) -> tuple[float, int]:
+        self.vr[0] = vr
+        self._check("fmi3GetIntervalDecimal", self.fn["fmi3GetIntervalDecimal"](
+            self.component, self.vr, 1, self.interval_value, self.qualifier), t)
+        return self.interval_value[0], self.qualifier[0]
+
+    def do_step(self, t: float, h: float) -> bool:
+        """doStep(t, h); True if the FMU asks for event handling."""
+        r = self.refs
+        status = self.fn["fmi3DoStep"](self.component, t, h, True, r[0], r[1], r[2], self.time_ref)
+        self._check("fmi3DoStep", status, t)
+        if self.flags[1].value:
+            raise FmuCallError(self.slave.instance_name, "fmi3DoStep", 0,
+                               "the FMU requested termination " + self.slave.last_message(), t, None)
+        return self.flags[0].value
