@@ -159,11 +159,13 @@ def _parse_start(text: str | None, kind: str, count: int) -> list:
     return values
 
 
-def _array_size(variable, by_vr: dict) -> list[int]:
+def _array_size(variable, by_vr: dict, structural: dict | None = None) -> list[int]:
     sizes = []
     for dim in variable.dimensions:
         if dim.start is not None:
             sizes.append(int(dim.start))
+        elif structural and by_vr[dim.valueReference].name in structural:    # a structural parameter set
+            sizes.append(int(structural[by_vr[dim.valueReference].name]))
         else:
             sizes.append(int(by_vr[dim.valueReference].start))
     return sizes
@@ -178,14 +180,15 @@ def _scalar_names(base: str, sizes: list[int]) -> list[str]:
     return [f"{base}[{','.join(map(str, idx))}]" for idx in indices]
 
 
-def _variables(md) -> tuple[dict[str, Variable], dict[str, tuple[str, ...]], dict[str, list[str]]]:
+def _variables(md, structural: dict | None = None) -> tuple[dict[str, Variable], dict[str, tuple[str, ...]],
+                                                            dict[str, list[str]]]:
     by_vr = {v.valueReference: v for v in md.modelVariables}
     scalars: dict[str, Variable] = {}
     arrays: dict[str, tuple[str, ...]] = {}
     names_of: dict[str, list[str]] = {}
     for mv in md.modelVariables:
         kind = _KINDS.get(mv.type, mv.type)
-        sizes = _array_size(mv, by_vr) if mv.dimensions else []
+        sizes = _array_size(mv, by_vr, structural) if mv.dimensions else []
         names = _scalar_names(mv.name, sizes)
         starts = _parse_start(mv.start, kind, len(names)) if kind in MOVABLE_KINDS else [None] * len(names)
         unit = mv.unit or (mv.declaredType.unit if mv.declaredType is not None else None)
@@ -263,7 +266,7 @@ def _read_confined(path: Path):
 
 
 @lru_cache(maxsize=64)
-def _cached_description(path: Path, mtime: float) -> FmuDescription:
+def _cached_description(path: Path, mtime: float, structural: tuple = ()) -> FmuDescription:
     try:
         md = _read_confined(path)
     except FmuError:
@@ -274,7 +277,7 @@ def _cached_description(path: Path, mtime: float) -> FmuDescription:
         raise FmuError(f"FMU file '{path}'", f"invalid modelDescription.xml ({e})") from e
     if md.coSimulation is None:
         raise FmuError(f"FMU file '{path}'", "does not support Co-Simulation")
-    variables, arrays, names_of = _variables(md)
+    variables, arrays, names_of = _variables(md, dict(structural))
     arrays = {**_indexed_groups(variables), **arrays}
     major = md.fmiMajorVersion
     if major not in (2, 3):
@@ -288,12 +291,19 @@ def _cached_description(path: Path, mtime: float) -> FmuDescription:
         fmi_version_text=md.fmiVersion, array_names=arrays)
 
 
-def read_description(path: str | Path) -> FmuDescription:
-    """Read (once per file and modification time) the description of an FMU file."""
+def read_description(path: str | Path, structural: dict | None = None) -> FmuDescription:
+    """Read (once per file and modification time) the description of an FMU file; `structural`: values of FMI 3
+    structural parameters that size arrays (e.g. {"n": 4}), the arrays then have these sizes."""
     path = Path(path).resolve()
     if not path.is_file():
         raise FmuError(f"FMU file '{path}'", "not found")
-    return _cached_description(path, path.stat().st_mtime)
+    return _cached_description(path, path.stat().st_mtime, tuple(sorted((structural or {}).items())))
+
+
+def structural_sizes(description: FmuDescription, parameters: dict) -> dict:
+    """The parameters given that are FMI 3 structural parameters (integers: they may size arrays)."""
+    return {k: v for k, v in parameters.items() if isinstance(v, int) and not isinstance(v, bool)
+            and (var := description.variables.get(k)) is not None and var.causality == "structuralParameter"}
 
 
 # ---------------------------------------------------------------- running instance

@@ -77,7 +77,7 @@ from typing import Any
 from .channels import DelayChannel, DirectChannel, ScaledChannel, SectionChannels, find_section_hook
 from .errors import FmuError, OrchestratorError, ScenarioError
 from .fleet import DEFAULT_REPLICATED, FleetSpec, _expand_in_place, override_targets, read_fleet
-from .fmu import read_description
+from .fmu import read_description, structural_sizes
 from .system import Connection, Instance, Problem, SystemStructure
 
 __all__ = ["Scenario", "InstanceSpec", "ConnectionSpec", "ChannelSpec", "load_scenario", "parse_scenario",
@@ -733,6 +733,9 @@ def _build_system(scenario: Scenario):
         where = f"{file}: instances.{spec.name}"
         try:
             description = read_description(spec.fmu)
+            sizes = structural_sizes(description, spec.parameters)
+            if sizes:                          # FMI 3 arrays sized by structural parameters set here
+                description = read_description(spec.fmu, sizes)
         except FmuError as e:
             raise FmuError(f"{where}.fmu", f"{e.reason} (FMU '{spec.fmu_text}')") from e
         instance = Instance(spec.name, description, {}, spec.step_multiple, where, spec.fmu_text)

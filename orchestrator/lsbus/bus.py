@@ -11,6 +11,9 @@ from orchestrator.errors import ChannelError
 from orchestrator.can import lsbus as ops
 
 EVENTS = 64
+REASONS = {-20: "a frame the bus model does not have", -21: "node index out of range",
+           -22: "64 frames wait already: the bus is overloaded (lower the frame rate or raise baud_rate)",
+           -23: "the node is bus off", -24: "time going backwards"}     # can_bus.h enum can_bus_result
 
 
 class CBus:
@@ -27,7 +30,8 @@ class CBus:
 
     def _check(self, result: int, function: str) -> int:
         if result < 0:
-            raise ChannelError(f"integrated LS-BUS bus: {function} returned {result}")
+            reason = REASONS.get(result, "")
+            raise ChannelError(f"integrated LS-BUS bus: {function} returned {result}" + (f" ({reason})" if reason else ""))
         return result
 
     def submit(self, t: float, node: int, op) -> None:

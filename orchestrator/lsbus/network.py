@@ -32,6 +32,7 @@ from orchestrator.can.bus import BusLog
 from .config import NetworkSpec, TerminalRef
 
 MAX_ITERATIONS = 64          # Tx -> Rx hand-overs within one event (a bus FMU forwards in the same event)
+BUS_OUTPUTS = ("frames", "bus_load", "bus_errors", "arbitration_lost", "dropped")
 COUNTERS = ("received", "corrupted", "lost", "duplicated", "reordered", "implausible", "foreign", "auth_errors",
             "confirmed", "bus_errors", "fault")
 
@@ -62,6 +63,7 @@ class Network:
                             spec.seed)
         self.scenario = scenario          # a relative log goes to its output_dir of the run (resolved when opened)
         self.logger = None
+        self._logged_at, self._logged = None, set()
         self.time = 0.0
 
     def member_names(self, term: TerminalRef) -> dict[str, str]:
@@ -137,8 +139,8 @@ class Network:
         if self.bus is None:
             for j in self.partner.get(i, []):
                 inbox.setdefault(j, []).append(data)
-            if i < len(self.spec.terminals):
-                self._log(data, t, rx=False)
+            if self.spec.log:          # a bus FMU's frames to a node: logged once per frame and instant, as Rx
+                self._log(data, t, rx=i >= len(self.spec.terminals))
             return
         try:
             operations = ops.decode_all(data)
@@ -214,18 +216,30 @@ class Network:
             path = Path(self.spec.log)
             base = getattr(self.scenario, "output_dir", None)
             self.logger = BusLog(path if path.is_absolute() or base is None else Path(base) / path)
+        if t != self._logged_at:
+            self._logged_at, self._logged = t, set()
         for op in ops.decode_all(data):
             if isinstance(op, (ops.CanTransmit, ops.CanFdTransmit)):
+                if rx and self.bus is None:
+                    if op in self._logged:
+                        continue
+                    self._logged.add(op)
                 msg = ops.to_message(op, timestamp=t)
                 msg.is_rx, msg.channel = rx, self.spec.name
                 self.logger.write(msg)
 
     def statistics(self) -> dict:
-        stats = {"network": self.spec.name, "bus": self.spec.bus, "baud_rate": self.spec.baud_rate}
+        stats = {"network": self.spec.name, "bus": self.spec.bus}
+        if self.bus is not None:
+            stats["baud_rate"] = self.spec.baud_rate
         if self.bus is not None:
             stats.update(self.bus.statistics(self.time))
-        else:
-            stats["frames"] = None
+        elif self.spec.bus in self.slaves:                  # a bus FMU: its own counters where it has them
+            slave = self.slaves[self.spec.bus]
+            try:
+                stats.update({n: slave.get(n) for n in BUS_OUTPUTS if n in slave.description.variables})
+            except Exception:   # noqa: BLE001 (a freed instance: no counters)
+                pass
         receivers = {}
         for term in self.spec.terminals:
             slave = self.slaves.get(term.instance)
