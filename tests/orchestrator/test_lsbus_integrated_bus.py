@@ -11,6 +11,8 @@ from conftest import ROOT
 from orchestrator.execution import run_scenario
 from orchestrator.scenario import load_scenario
 
+from lsbus_reference import classic_frame_bits, splitmix_draws
+
 STEP, STOP = 0.001, 0.01
 
 
@@ -28,50 +30,10 @@ def native_library():
         pytest.fail("build/native/libstepper.so is missing: run `make native` first")
 
 
-# ---------------------------------------------------------------- the independent references
-
-def crc15(bits: list[int]) -> list[int]:
-    crc = 0
-    for bit in bits:
-        feedback = bit ^ (crc >> 14 & 1)
-        crc = (crc << 1) & 0x7FFF
-        if feedback:
-            crc ^= 0x4599
-    return [crc >> (14 - i) & 1 for i in range(15)]
-
-
-def classic_frame_bits(frame_id: int, data: bytes) -> int:
-    """Bits of a classic base data frame, SOF to the end of the intermission (ISO 11898-1)."""
-    bits = [0] + [frame_id >> (10 - i) & 1 for i in range(11)] + [0, 0, 0]        # SOF, id, RTR, IDE, r0
-    bits += [len(data) >> (3 - i) & 1 for i in range(4)]
-    bits += [byte >> (7 - i) & 1 for byte in data for i in range(8)]
-    bits += crc15(bits)
-    stuffed, run, last = 0, 0, None
-    for bit in bits:                 # a complement bit after 5 equal bits; it counts in the next run
-        run = run + 1 if bit == last else 1
-        last = bit
-        if run == 5:
-            stuffed += 1
-            last, run = 1 - bit, 1
-    return len(bits) + stuffed + 1 + 2 + 7 + 3       # CRC delimiter, ACK slot + delimiter, EOF, intermission
-
-
 def test_the_reference_bit_length_of_a_known_frame():
     # id 0x000, no data: SOF..DLC = 19 dominant bits and the CRC-15 of zeros, 15 more: 34 zeros, a recessive
     # stuff bit after every 5 of them (the stuff bit starts the next run): 6; 34 + 6 + 13 = 53
     assert classic_frame_bits(0x000, b"") == 53
-
-
-def splitmix_draws(seed: int):
-    state = seed
-    mask = (1 << 64) - 1
-    while True:
-        state = (state + 0x9E3779B97F4A7C15) & mask
-        z = state
-        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & mask
-        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & mask
-        z ^= z >> 31
-        yield (z >> 11) / 2.0 ** 53
 
 
 # ---------------------------------------------------------------- runs
