@@ -6,11 +6,12 @@ stuck_timeout = 0 (limit and monitor off). The start transient holds the largest
 | scenarios                                  | switched off             | compared columns                   |
 |--------------------------------------------|--------------------------|------------------------------------|
 | arm2*, cft4*, flex1*, flex2*, panda_flex   | tau_max, stuck_timeout   | every recorded column, exactly     |
-| panda, panda_cart, ur5 (LIMITED)           | stuck_timeout            | every recorded column, exactly     |
+| panda, panda_cart, ur5, cft4_lsbus (LIMITED) | stuck_timeout          | every recorded column, exactly     |
 
 The rigid generated robots' scenarios start beyond the URDF effort: the old code clamped there too (tau_max =
 effort since the robots were generated), so the limit acts in their first 0.1 s (shown below) and only the monitor
-is switched off for them. Scenarios needing a host network (hil) are left out; those whose FMUs are not built
+is switched off for them. In cft4_lsbus the controller sees q_m = q_s = 0 until the first CAN FD frames arrive
+(1.4 ms: CanEncoderRx outputs 0 before its first frame), so its torques sit at the limit then. Scenarios needing a host network (hil) are left out; those whose FMUs are not built
 (`make robots`) are skipped."""
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ from tests.fmu import fmus
 
 SCENARIOS = sorted(p.stem for p in (fmus.ROOT / "scenarios").glob("*.toml"))
 STOP = 1.0
-LIMITED = {"panda", "panda_cart", "ur5"}
+LIMITED = {"panda", "panda_cart", "ur5", "cft4_lsbus"}
 
 
 def _controllers(scenario) -> dict[str, list[float]]:
