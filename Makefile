@@ -130,7 +130,7 @@ $(C_LOOP): benchmarks/c_loop.c tests/c/host/portable.h $(STAMP)
 TEST_FMU_DIR := tests/orchestrator/fmus
 TEST_FMU_STAMP := build/test_fmus/.built
 test-fmus: $(TEST_FMU_STAMP)
-$(TEST_FMU_STAMP): $(STAMP) $(wildcard $(TEST_FMU_DIR)/*.c $(TEST_FMU_DIR)/*.h $(TEST_FMU_DIR)/*.py $(TEST_FMU_DIR)/models/*.c $(TEST_FMU_DIR)/lsbus/*.c)
+$(TEST_FMU_STAMP): $(STAMP) $(wildcard $(TEST_FMU_DIR)/*.c $(TEST_FMU_DIR)/*.h $(TEST_FMU_DIR)/*.py $(TEST_FMU_DIR)/models/*.c $(TEST_FMU_DIR)/lsbus/*.c $(TEST_FMU_DIR)/*.inc)
 	$(PY) $(TEST_FMU_DIR)/build_test_fmus.py --out build/test_fmus --fmi-headers "$(FMI_HEADERS)" --cc "$(CC)"
 	@touch $@
 

@@ -293,7 +293,7 @@ def build_lsbus(name: str, countdown: bool, out: Path, headers: Path, cc: str) -
     with tempfile.TemporaryDirectory(prefix=f"testfmu-{name}-") as temporary:
         library = Path(temporary) / f"{name}.so"
         defines = ["-DCOUNTDOWN"] if countdown else []
-        subprocess.run([cc, *CFLAGS, *defines, "-shared", f"-I{headers}", "-o", str(library),
+        subprocess.run([cc, *CFLAGS, *defines, "-shared", f"-I{headers}", f"-I{HERE}", "-o", str(library),
                         str(HERE / "lsbus" / "LsNode.c")], check=True)
         target = out / "fmi3" / f"{name}.fmu"
         target.parent.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,65 @@
+"""FMI-LS-BUS benchmark (not a test): wall time of scenarios/flex1_lsbus.toml (integrated bus at 500 kbit/s and
+ideal) and flex1_lsbus_bus_fmu.toml against flex1_can.toml and the direct flex1 run of the same quantized
+positions; the cost per communication step and per frame; the bus load of flex1_lsbus and cft4_lsbus at
+500 kbit/s and 1 Mbit/s.
+
+    .venv/bin/python benchmarks/bench_lsbus.py [--stop T]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from orchestrator.execution import run_scenario  # noqa: E402
+from orchestrator.scenario import load_scenario  # noqa: E402
+
+R = 9.587379924285257e-05
+
+
+def run(name: str, stop: float, overrides=(), **network) -> tuple[float, dict]:
+    scenario = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+    scenario.stop_time = stop
+    scenario.write_csv = scenario.write_plots = False
+    if network:
+        scenario.extra_sections["lsbus"]["can1"].update(network)
+    with tempfile.TemporaryDirectory() as out:
+        result, _, summary = run_scenario(scenario, Path(out), list(overrides))
+    assert result.completed, result.error
+    return result.wall_time, summary
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--stop", type=float, default=30.0, help="simulated seconds of the flex1 runs")
+    args = parser.parse_args()
+    stop, steps = args.stop, round(args.stop / 0.0005)
+    figures = {}
+    direct, _ = run("flex1", stop, [f"master.encoder_resolution[1]={R!r}", f"slave.encoder_resolution[1]={R!r}"])
+    figures["flex1 direct (native) [s]"] = direct
+    figures["flex1_can [s]"] = run("flex1_can", stop)[0]
+    timed, summary = run("flex1_lsbus", stop)
+    figures["flex1_lsbus 500 kbit/s [s]"] = timed
+    figures["flex1_lsbus ideal bus [s]"] = run("flex1_lsbus", stop, baud_rate=0)[0]
+    figures["flex1_lsbus_bus_fmu [s]"] = run("flex1_lsbus_bus_fmu", stop)[0]
+    figures["flex1_lsbus / direct"] = timed / direct
+    frames = summary["channels"][0]["frames"]
+    figures["flex1_lsbus us per step"] = timed / steps * 1e6
+    figures["flex1_lsbus us per frame (over direct)"] = (timed - direct) / frames * 1e6
+    short = min(stop, 2.0)
+    for name in ("flex1_lsbus", "cft4_lsbus"):
+        for baud in (500_000, 1_000_000):
+            load = run(name, short, baud_rate=baud)[1]["channels"][0]["bus_load"]
+            figures[f"{name} bus load at {baud // 1000} kbit/s"] = load
+    print(json.dumps(figures, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
