@@ -95,30 +95,28 @@ class Network:
     # ----- the event
 
     def event(self, t: float) -> None:
-        """The LS-BUS exchange at time t, all members in Event Mode (module docstring)."""
+        """The LS-BUS exchange at time t, all members in Event Mode (module docstring). A Tx_Clock can only
+        become active again in the same event at a terminal that was just given Rx_Data (or a countdown clock
+        set again: an interval of 0), so after the first round only those are asked."""
         self.time = t
         self.ticked = [0.0] * len(self.terminals)
-        due = [i for i, tick in self.next_tick.items() if tick <= t + self._eps(t)]
-        for i in due:
-            term = self.terminals[i]
-            self.calls[term.instance].set_clock(term.vrs["Tx_Clock"], t)
-            del self.next_tick[i]
-        pending_countdown = set(due)
+        asked = range(len(self.terminals))
         for _ in range(MAX_ITERATIONS):
+            due = [i for i, tick in self.next_tick.items() if tick <= t + self._eps(t)]
+            for i in due:
+                term = self.terminals[i]
+                self.calls[term.instance].set_clock(term.vrs["Tx_Clock"], t)
+                del self.next_tick[i]
             inbox: dict[int, list[bytes]] = {}
-            sent = False
-            for i, term in enumerate(self.terminals):
+            for i in sorted({*asked, *due}):
+                term = self.terminals[i]
                 if term.countdown:
-                    active = i in pending_countdown
-                else:
-                    active = self.calls[term.instance].get_clock(term.vrs["Tx_Clock"], t)
-                if not active:
+                    if i not in due:
+                        continue
+                elif not self.calls[term.instance].get_clock(term.vrs["Tx_Clock"], t):
                     continue
                 self.ticked[i] = 1.0
-                data = self.calls[term.instance].get_binary(term.vrs["Tx_Data"], t)
-                sent = True
-                self._route(i, data, t, inbox)
-            pending_countdown = set()
+                self._route(i, self.calls[term.instance].get_binary(term.vrs["Tx_Data"], t), t, inbox)
             if self.bus is not None:
                 self._bus_events(t, inbox)
             for i, parts in inbox.items():
@@ -126,12 +124,12 @@ class Network:
                 calls = self.calls[term.instance]
                 calls.set_binary(term.vrs["Rx_Data"], b"".join(parts), t)
                 calls.set_clock(term.vrs["Rx_Clock"], t)
-            if not sent and not inbox:
-                break
-        else:
-            raise ChannelError(f"lsbus.{self.spec.name}: Tx_Clocks still active after {MAX_ITERATIONS} hand-overs "
-                               f"at t={t:.9g} s")
-        self._read_intervals(t)
+            self._read_intervals(t)
+            asked = set(inbox)
+            if not asked and not any(tick <= t + self._eps(t) for tick in self.next_tick.values()):
+                return
+        raise ChannelError(f"lsbus.{self.spec.name}: Tx_Clocks still active after {MAX_ITERATIONS} hand-overs "
+                           f"at t={t:.9g} s")
 
     def _route(self, i: int, data: bytes, t: float, inbox: dict) -> None:
         if not data:
@@ -179,7 +177,7 @@ class Network:
                 continue
             interval, qualifier = self.calls[term.instance].interval(term.vrs["Tx_Clock"], t)
             if qualifier == 2:                              # fmi3IntervalChanged
-                if not interval > 0 or not math.isfinite(interval):
+                if not interval >= 0 or not math.isfinite(interval):
                     raise ChannelError(f"lsbus.{self.spec.name}: '{term.instance}' gave the countdown interval "
                                        f"{interval!r} s at t={t:.9g} s")
                 self.next_tick[i] = t + interval
