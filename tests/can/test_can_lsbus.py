@@ -19,6 +19,9 @@ VECTORS = [
     (lsbus.BusError(0x101, lsbus.ErrorCode.CRC_ERROR, lsbus.ErrorFlag.PRIMARY_ERROR_FLAG, True),
      "31000000" "0f000000" "01010000" "04" "01" "01"),
     (lsbus.Status(lsbus.StatusKind.BUS_OFF), "41000000" "09000000" "03"),
+    (lsbus.ArbitrationLost(0x102), "30000000" "0c000000" "02010000"),
+    (lsbus.Configuration(1, 500000), "40000000" "0d000000" "01" "20a10700"),       # CAN baud rate, bit/s
+    (lsbus.Configuration(4, 2), "40000000" "0a000000" "04" "02"),          # arbitration lost: discard, notify
 ]
 
 
@@ -48,6 +51,8 @@ def test_fd_frame_of_64_bytes():
     ("99000000" "08000000", "OP code"),
     ("41000000" "09000000" "07", "StatusKind"),
     ("20000000" "0d000000" "0101000000", "Confirm"),
+    ("40000000" "0a000000" "01" "20", "Configuration"),                  # a baud rate needs 4 bytes
+    ("40000000" "0d000000" "05" "20a10700", "Configuration"),            # no kind 5
 ])
 def test_malformed_buffers_raise_a_clear_error(hexbytes, why):
     with pytest.raises(LsBusError, match=why):
