@@ -49,13 +49,13 @@ def main() -> int:
     figures["flex1_lsbus ideal bus [s]"] = run("flex1_lsbus", stop, baud_rate=0)[0]
     figures["flex1_lsbus_bus_fmu [s]"] = run("flex1_lsbus_bus_fmu", stop)[0]
     figures["flex1_lsbus / direct"] = timed / direct
-    frames = summary["channels"][0]["frames"]
+    frames = next(c for c in summary["channels"] if c.get("network"))["frames"]
     figures["flex1_lsbus us per step"] = timed / steps * 1e6
     figures["flex1_lsbus us per frame (over direct)"] = (timed - direct) / frames * 1e6
     short = min(stop, 2.0)
     for name in ("flex1_lsbus", "cft4_lsbus"):
         for baud in (500_000, 1_000_000):
-            load = run(name, short, baud_rate=baud)[1]["channels"][0]["bus_load"]
+            load = next(c for c in run(name, short, baud_rate=baud)[1]["channels"] if c.get("network"))["bus_load"]
             figures[f"{name} bus load at {baud // 1000} kbit/s"] = load
     print(json.dumps(figures, indent=2))
     return 0

@@ -32,6 +32,12 @@ def lsbus_scenario(name: str, stop: float, **network):
     return scenario
 
 
+def network(summary) -> dict:
+    """The statistics of the network can1 in summary.json."""
+    stats, = [c for c in summary["channels"] if c.get("network") == "can1"]
+    return stats
+
+
 def run(scenario, directory: Path, overrides=()):
     result, memory, summary = run_scenario(scenario, directory, list(overrides))
     assert result.completed, result.error
@@ -85,7 +91,7 @@ def test_each_frame_arrives_after_its_bit_length_the_lower_id_first(timed):
                                                          abs=1e-6)
         checked += 1
     assert checked >= 98
-    assert summary["channels"][0]["frames"] == len(received)
+    assert network(summary)["frames"] == len(received)
 
 
 def test_the_bus_fmu_gives_the_integrated_bus_delivery_times_and_results(timed):
@@ -95,8 +101,8 @@ def test_the_bus_fmu_gives_the_integrated_bus_delivery_times_and_results(timed):
         if not name.startswith("lsbus.") and name in bus_fmu[0].names:
             assert np.array_equal(integrated[0][name], bus_fmu[0][name]), name
     for key in ("frames", "bus_errors"):
-        assert bus_fmu[1]["channels"][0][key] == integrated[1]["channels"][0][key], key
-    assert bus_fmu[1]["channels"][0]["bus_load"] == pytest.approx(integrated[1]["channels"][0]["bus_load"],
+        assert network(bus_fmu[1])[key] == network(integrated[1])[key], key
+    assert network(bus_fmu[1])["bus_load"] == pytest.approx(network(integrated[1])["bus_load"],
                                                                    rel=1e-12)
 
 
@@ -132,6 +138,6 @@ def test_bus_errors_and_a_silent_sender_give_the_counters_and_the_safe_behaviour
             errors += 1
             start = free
     assert errors > 0
-    assert summary["channels"][0]["bus_errors"] == errors
+    assert network(summary)["bus_errors"] == errors
     assert memory["tx_slave.bus_errors"][-1] == errors
     assert memory["rx_slave.received"][-1] == delivered and memory["rx_slave.lost"][-1] == 0
