@@ -1,38 +1,65 @@
-"""Cost per frame of the FMI-LS-BUS FMUs (issue 20): the plain C importer tests/c/host/lsbus_host.c runs
-CanEncoderTx -> CanEncoderRx directly and through CanBusSimulation (one frame per 0.5 ms step, 500 kbit/s), and
-benchmarks/lsbus_bus_cost.c times the bus model alone. Needs `make fmus host`. Prints microseconds per frame."""
+"""FMI-LS-BUS benchmark (not a test): wall time of scenarios/flex1_lsbus.toml (integrated bus at 500 kbit/s and
+ideal) and flex1_lsbus_bus_fmu.toml against flex1_can.toml and the direct flex1 run of the same quantized
+positions; the cost per communication step and per frame; the bus load of flex1_lsbus and cft4_lsbus at
+500 kbit/s and 1 Mbit/s.
+
+    .venv/bin/python benchmarks/bench_lsbus.py [--stop T]
+"""
 from __future__ import annotations
 
-import pathlib
-import subprocess
+import argparse
+import json
+import os
 import sys
 import tempfile
+from pathlib import Path
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tests.lsbus.test_lsbus_hosts import HOST, _unpacked, arguments  # noqa: E402  (the hosts' argument list)
-import tests.lsbus.test_lsbus_hosts as hosts  # noqa: E402
+from orchestrator.execution import run_scenario  # noqa: E402
+from orchestrator.scenario import load_scenario  # noqa: E402
 
-STEPS = 100000
+R = 9.587379924285257e-05
 
 
-def main() -> None:
-    hosts.STEPS = STEPS
-    with tempfile.TemporaryDirectory() as tmp:
-        u = _unpacked(pathlib.Path(tmp))
-        for bus in (False, True):
-            out = subprocess.run([str(HOST), *arguments(u, "x86_64-linux", bus)], capture_output=True, text=True,
-                                 check=True)
-            us = float(out.stderr.split("us_per_step")[1])
-            print(f"{'Tx -> CanBusSimulation -> Rx' if bus else 'Tx -> Rx directly':30s} {us:7.3f} us per frame "
-                  f"(both nodes{' and the bus FMU' if bus else ''}, events included)")
-        binary = pathlib.Path(tmp) / "lsbus_bus_cost"
-        subprocess.run(["gcc", "-std=c99", "-O2", f"-I{ROOT / 'src_c'}", "-o", str(binary),
-                        str(ROOT / "benchmarks" / "lsbus_bus_cost.c"), str(ROOT / "src_c" / "lsbus" / "can_bus.c"),
-                        str(ROOT / "src_c" / "lsbus" / "lsbus_ops.c"), "-lm"], check=True)
-        print(subprocess.run([str(binary)], capture_output=True, text=True, check=True).stdout.strip())
+def run(name: str, stop: float, overrides=(), **network) -> tuple[float, dict]:
+    scenario = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+    scenario.stop_time = stop
+    scenario.write_csv = scenario.write_plots = False
+    if network:
+        scenario.extra_sections["lsbus"]["can1"].update(network)
+    with tempfile.TemporaryDirectory() as out:
+        result, _, summary = run_scenario(scenario, Path(out), list(overrides))
+    assert result.completed, result.error
+    return result.wall_time, summary
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--stop", type=float, default=30.0, help="simulated seconds of the flex1 runs")
+    args = parser.parse_args()
+    stop, steps = args.stop, round(args.stop / 0.0005)
+    figures = {}
+    direct, _ = run("flex1", stop, [f"master.encoder_resolution[1]={R!r}", f"slave.encoder_resolution[1]={R!r}"])
+    figures["flex1 direct (native) [s]"] = direct
+    figures["flex1_can [s]"] = run("flex1_can", stop)[0]
+    timed, summary = run("flex1_lsbus", stop)
+    figures["flex1_lsbus 500 kbit/s [s]"] = timed
+    figures["flex1_lsbus ideal bus [s]"] = run("flex1_lsbus", stop, baud_rate=0)[0]
+    figures["flex1_lsbus_bus_fmu [s]"] = run("flex1_lsbus_bus_fmu", stop)[0]
+    figures["flex1_lsbus / direct"] = timed / direct
+    frames = next(c for c in summary["channels"] if c.get("network"))["frames"]
+    figures["flex1_lsbus us per step"] = timed / steps * 1e6
+    figures["flex1_lsbus us per frame (over direct)"] = (timed - direct) / frames * 1e6
+    short = min(stop, 2.0)
+    for name in ("flex1_lsbus", "cft4_lsbus"):
+        for baud in (500_000, 1_000_000):
+            load = next(c for c in run(name, short, baud_rate=baud)[1]["channels"] if c.get("network"))["bus_load"]
+            figures[f"{name} bus load at {baud // 1000} kbit/s"] = load
+    print(json.dumps(figures, indent=2))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

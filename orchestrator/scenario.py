@@ -61,6 +61,9 @@ on the rest of the scenario. Any key can be set from the command line with `--se
                                  # (an opaque table handed to the hook registered for "can" with
                                  # orchestrator.channels.register_section_hook; an error if none is)
 
+    [lsbus]                      # FMI-LS-BUS networks, one table per network: the keys of
+                                 # orchestrator/lsbus/config.py (an opaque table, like [can])
+
 Errors name the file, the key and the reason (`ScenarioError`).
 """
 from __future__ import annotations
@@ -78,7 +81,7 @@ from typing import Any
 from .channels import DelayChannel, DirectChannel, ScaledChannel, SectionChannels, find_section_hook
 from .errors import FmuError, OrchestratorError, ScenarioError
 from .fleet import DEFAULT_REPLICATED, FleetSpec, _expand_in_place, override_targets, read_fleet
-from .fmu import read_description
+from .fmu import read_description, structural_sizes
 from .system import Connection, Instance, Problem, SystemStructure
 
 __all__ = ["Scenario", "InstanceSpec", "ConnectionSpec", "ChannelSpec", "load_scenario", "parse_scenario",
@@ -163,7 +166,7 @@ class Scenario:
 
 _TOP_KEYS = {"name", "description", "algorithm", "instances", "connections", "channels",
              "recording", "metrics", "plots", "checkpoint", "can", "fleet"}
-_OPAQUE_SECTIONS = ("can",)
+_OPAQUE_SECTIONS = ("can", "lsbus")
 
 
 class _Reader:
@@ -743,6 +746,9 @@ def _build_system(scenario: Scenario):
         where = f"{file}: instances.{spec.name}"
         try:
             description = read_description(spec.fmu)
+            sizes = structural_sizes(description, spec.parameters)
+            if sizes:                          # FMI 3 arrays sized by structural parameters set here
+                description = read_description(spec.fmu, sizes)
         except FmuError as e:
             raise FmuError(f"{where}.fmu", f"{e.reason} (FMU '{spec.fmu_text}')") from e
         instance = Instance(spec.name, description, {}, spec.step_multiple, where, spec.fmu_text)
@@ -771,6 +777,7 @@ def _build_system(scenario: Scenario):
         system.channels += list(made.channels)
         if made.after_transfer is not None:
             system.after_transfer.append(made.after_transfer)
+        system.partitions += list(made.partitions)
     return system, problems
 
 
