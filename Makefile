@@ -111,10 +111,12 @@ build/cross/%-aarch64: $(STAMP) tests/c/host/portable.h tests/c/host/fmu_host.c 
 # The orchestrator's native stepping loop (orchestrator/_clib.py loads it with ctypes, orchestrator/native.py drives it).
 NATIVE_LIB := build/native/libstepper.so
 native: $(NATIVE_LIB)
-NATIVE_SRC := orchestrator/native/stepper.c orchestrator/native/can_channel.c orchestrator/native/can_node.c
-$(NATIVE_LIB): $(NATIVE_SRC) orchestrator/native/can_channel.h orchestrator/native/can_node.h $(STAMP)
+NATIVE_SRC := orchestrator/native/stepper.c orchestrator/native/can_channel.c orchestrator/native/can_node.c \
+              orchestrator/native/pool.c
+NATIVE_HDR := orchestrator/native/can_channel.h orchestrator/native/can_node.h orchestrator/native/pool.h
+$(NATIVE_LIB): $(NATIVE_SRC) $(NATIVE_HDR) $(STAMP)
 	@mkdir -p $(@D)
-	$(CC) -std=c99 -O2 -fPIC $(WARN) -ffp-contract=off -fvisibility=hidden -shared -I"$(FMI_HEADERS)" -o $@ $(NATIVE_SRC) -lm
+	$(CC) -std=c99 -O2 -fPIC $(WARN) -ffp-contract=off -fvisibility=hidden -shared -pthread -I"$(FMI_HEADERS)" -o $@ $(NATIVE_SRC) -lm
 
 # The plain C floor of the benchmark: the flex1 FMUs wired and stepped by a C program.
 C_LOOP := build/bench/c_loop

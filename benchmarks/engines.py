@@ -86,13 +86,18 @@ class LoopTimer:
         pass
 
 
-def run_orchestrator(stop_time: float, algorithm: str, native: bool, slaves: int) -> tuple[np.ndarray, dict]:
+def run_orchestrator(stop_time: float, algorithm: str, native: bool, slaves: int,
+                     threads: int | None = None) -> tuple[np.ndarray, dict]:
     from orchestrator.execution import Execution, load_slaves, prepare
     from orchestrator.recorder import MemoryRecorder
     system, recorded, settings = prepare(flex1(stop_time, algorithm, slaves))
     settings.native = native
+    if threads is not None:
+        settings.threads = threads
     memory, timer = MemoryRecorder(), LoopTimer()
+    cpu = time.process_time()         # every thread of the process
     result = Execution(system, load_slaves(system), settings, [memory, timer], recorded).run()
+    cpu = time.process_time() - cpu
     if not result.completed:
         raise BenchmarkError(f"the orchestrator failed: {result.error}")
     expected = "native" if native else "python"
@@ -102,7 +107,8 @@ def run_orchestrator(stop_time: float, algorithm: str, native: bool, slaves: int
         raise BenchmarkError(f"recorded {memory.names}, expected {list(RECORDED)}")
     rows = np.column_stack([memory.time] + [memory[n] for n in memory.names])
     return rows, {"wall_s": result.wall_time, "loop_s": timer.seconds, "steps": result.total_steps,
-                  "stepping": result.stepping, "columns": len(recorded)}
+                  "stepping": result.stepping, "columns": len(recorded), "cpu_s": cpu,
+                  "threads": getattr(result, "threads", 1)}
 
 
 def run_ecospy(stop_time: float) -> tuple[np.ndarray, dict]:
@@ -237,10 +243,10 @@ def peak_rss_kb() -> int:
     return -1
 
 
-def run(engine: str, stop_time: float, slaves: int) -> tuple[np.ndarray, dict]:
+def run(engine: str, stop_time: float, slaves: int, threads: int | None = None) -> tuple[np.ndarray, dict]:
     if engine.startswith("orchestrator-"):
         algorithm = "jacobi" if engine.endswith("-jacobi") else "gauss-seidel"
-        return run_orchestrator(stop_time, algorithm, "-native" in engine, slaves)
+        return run_orchestrator(stop_time, algorithm, "-native" in engine, slaves, threads)
     if slaves != 1:
         raise BenchmarkError(f"{engine} runs the 3-FMU system only (--slaves 1)")
     return {"ecospy": run_ecospy, "libcosimpy": run_libcosimpy, "c-loop": run_c_loop}[engine](stop_time)
@@ -252,9 +258,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("output", type=Path, help="recorded rows (.npy)")
     parser.add_argument("--stop-time", type=float, default=300.0)
     parser.add_argument("--slaves", type=int, default=1)
+    parser.add_argument("--threads", type=int, default=None, help="orchestrator: threads of the native loop "
+                        "(default: its own default, the cores available)")
+    parser.add_argument("--spin-ns", type=int, default=None, help="orchestrator: spin time of the pool's waits")
     args = parser.parse_args(argv)
+    if args.spin_ns is not None:
+        import orchestrator.native
+        orchestrator.native.SPIN_NS = args.spin_ns
     try:
-        rows, measured = run(args.engine, args.stop_time, args.slaves)
+        rows, measured = run(args.engine, args.stop_time, args.slaves, args.threads)
     except BenchmarkError as e:
         print(f"engines: error: {args.engine}: {e}", file=sys.stderr)
         return 1

@@ -55,7 +55,8 @@ class Operation(ctypes.Structure):
 
 class Instance(ctypes.Structure):
     _fields_ = [("fmi_version", ctypes.c_int32), ("step_multiple", ctypes.c_int32),
-                ("component", ctypes.c_void_p), ("do_step", ctypes.c_void_p)]
+                ("component", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
+                ("status", ctypes.c_int32), ("terminated", ctypes.c_int32)]
 
 
 class Failure(ctypes.Structure):
@@ -80,7 +81,7 @@ class System(ctypes.Structure):
                 ("n_flags", ctypes.c_int32), ("flags", ctypes.c_void_p),
                 ("fault_columns", ctypes.POINTER(ctypes.c_int32)), ("n_fault_columns", ctypes.c_int32),
                 ("callback", ctypes.c_void_p), ("fault_values", ctypes.POINTER(ctypes.c_double)),
-                ("node", ctypes.c_void_p)]
+                ("node", ctypes.c_void_p), ("pool", ctypes.c_void_p)]
 
 
 CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int32, ctypes.c_int64)   # (callback index, step) -> 0 / 1
@@ -198,6 +199,10 @@ def load_library(path: Path = LIBRARY) -> ctypes.CDLL | None:
         function = getattr(lib, name)
         function.restype = ctypes.c_int
         function.argtypes = [ctypes.POINTER(System), *extra]
+    lib.stepper_pool_start.restype = ctypes.c_int32
+    lib.stepper_pool_start.argtypes = [ctypes.POINTER(System), ctypes.c_int32, ctypes.c_int64]
+    lib.stepper_pool_stop.restype = ctypes.c_int64
+    lib.stepper_pool_stop.argtypes = [ctypes.POINTER(System)]
     lib.stepper_reset_routes.restype = None
     lib.stepper_reset_routes.argtypes = [ctypes.POINTER(System)]
     lib.stepper_wire_pack.restype = ctypes.c_int32       # can_node.c, also driven by the tests

@@ -68,6 +68,9 @@ def _add_commands(parser: argparse.ArgumentParser, commands, common: argparse.Ar
                           help="no FMU messages and no progress bar on the console (fmu.log still has them)")
     run.add_argument("--no-native", action="store_true",
                      help="step in Python even where the native (C) stepping loop applies")
+    run.add_argument("--threads", type=int, metavar="N",
+                     help="threads stepping the FMUs in the native loop (= algorithm.threads; default: the cores "
+                          "available; 1: sequential)")
 
     validate = add("validate", help="check a scenario without running it")
     validate.add_argument("scenario", type=Path)
@@ -171,10 +174,11 @@ def load_any(path: Path, allow_outside_sources: bool = False):
 
 
 def option_overrides(args) -> list:
-    """--stop-time, --step and every --set as Overrides, in that order (validated like the file)."""
+    """--stop-time, --step, --threads and every --set as Overrides, in that order (validated like the file)."""
     from .scenario import Override, parse_override
     overrides = []
-    for option, key in (("stop_time", "algorithm.stop_time"), ("step", "algorithm.step")):
+    for option, key in (("stop_time", "algorithm.stop_time"), ("step", "algorithm.step"),
+                        ("threads", "algorithm.threads")):
         value = getattr(args, option, None)
         if value is not None:
             overrides.append(Override(key, value, "--" + option.replace("_", "-"), show_key=False))

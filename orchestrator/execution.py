@@ -42,6 +42,7 @@ class RunSettings:
     algorithm: str = GAUSS_SEIDEL
     record_every: int = 1      # record every k-th communication point (the last one always)
     native: bool = True        # step in C (orchestrator/native.py) where that applies
+    threads: int | None = None # threads of the native step phase (None: the cores available, 1: sequential)
 
 
 @dataclass
@@ -56,6 +57,7 @@ class RunResult:
     schedule: Schedule | None = None
     stepping: str = "python"   # "native", or "python: <why not native>"
     terminated: dict | None = None   # an FMU ended the run early: {instance, time, step, message}
+    threads: int = 1           # threads that stepped the FMUs (the native loop's pool; 1: sequential)
 
 
 def default_recorded(system: SystemStructure) -> list[str]:
@@ -204,17 +206,19 @@ class Termination:
             return s.start_time + (n + k) * s.step          # the step was completed: its grid point
         return end
 
-    def finish(self, wiring: Wiring, n: int, index: int, status: int) -> dict:
+    def finish(self, wiring: Wiring, n: int, index: int, status: int, stepped: list[int] | None = None) -> dict:
         """An FMU asked to end the run in its step at point n: the other instances due at n still step (so
         every output is at the same point), then the outputs are read once more (inputs are not set) and
-        recorded as the last row, at the time the terminating FMU's results are valid for."""
+        recorded as the last row, at the time the terminating FMU's results are valid for. `stepped`: the
+        statuses of the instances' steps at n when they all stepped already (the native loop's threads)."""
         s = self.settings
         t = s.start_time + n * s.step
         slave = self.order[index]
         end_time = self.valid_until(slave, status, n)
-        for step, k, other in wiring.steppers[index + 1:]:
+        for j, (step, k, other) in enumerate(wiring.steppers[index + 1:], index + 1):
             if n % k == 0:
-                other_status = step(t, (k if n + k <= self.total_steps else self.total_steps - n) * s.step)
+                other_status = stepped[j] if stepped is not None else \
+                    step(t, (k if n + k <= self.total_steps else self.total_steps - n) * s.step)
                 if (other_status > 1 or other_status == STEP_TERMINATED) and \
                         self.valid_until(other, other_status, n) is None:
                     raise other.error(other.step_function, other_status, t, n)
@@ -245,6 +249,7 @@ class Execution:
         self.termination = Termination(self)
         self.wiring: Wiring | None = None
         self.stepping = "python"
+        self.threads = 1
 
     # ----- initialization
 
@@ -344,7 +349,7 @@ class Execution:
         reached = s.start_time + total * s.step if terminated is None else terminated["time"]
         result = RunResult(True, n, total, reached, wallclock.perf_counter() - started, None,
                            [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping,
-                           terminated)
+                           terminated, self.threads)
         self._close()
         return result
 
@@ -358,7 +363,8 @@ class Execution:
         for observer in self.observers:
             observer.fail(n, t0 + n * h, str(error))
         result = RunResult(False, n, self.total_steps, t0 + n * h, wallclock.perf_counter() - started, error,
-                           [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping)
+                           [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping,
+                           threads=self.threads)
         self._close()
         if not isinstance(error, OrchestratorError):
             raise                      # (called while handling e)
@@ -439,7 +445,8 @@ def _prepare(scenario):
     if "algorithm.stop_time" not in scenario.origins and "algorithm.step" in scenario.origins:
         where = override_origin(scenario, "algorithm.step")
     steps_between(scenario.start_time, scenario.stop_time, step, where)
-    settings = RunSettings(scenario.stop_time, step, scenario.start_time, scenario.algorithm, every)
+    settings = RunSettings(scenario.stop_time, step, scenario.start_time, scenario.algorithm, every,
+                           threads=scenario.threads)
     return system, recorded, settings
 
 
@@ -556,11 +563,14 @@ def load_slaves(system: SystemStructure, log=None) -> dict:
 
 
 def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] = (),
-                 progress=None, plots: bool | None = None, native: bool = True, messages=None):
+                 progress=None, plots: bool | None = None, native: bool = True, messages=None,
+                 default_threads: int | None = None):
     """Run a scenario end to end; returns (RunResult, MemoryRecorder, summary dict). The scenario given is not
     changed (the overrides go to a copy, so a second call does not carry the first's).
 
     native=False steps in Python even where the native (C) stepping path applies.
+    default_threads: threads of the native step phase when the scenario sets no `algorithm.threads` (None:
+    the cores available).
     messages: an fmu.FmuMessages for the FMUs' log messages (default: warnings and errors on stderr);
     every message also goes to fmu.log, the counts to summary.json `fmu_messages`.
 
@@ -573,6 +583,8 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
     scenario = apply_overrides(scenario, list(overrides))    # a copy: the scenario given is not changed
     system, recorded, settings = _prepare(scenario)
     settings.native = native
+    if settings.threads is None:
+        settings.threads = default_threads
     directory = Path(output_dir) if output_dir is not None else scenario.results_dir
     results = ResultsDirectory(directory)
     staging = results.open()

@@ -24,6 +24,7 @@ so the stepping path imports nothing of a plug-in.
 from __future__ import annotations
 
 import ctypes
+import os
 from typing import Callable
 
 import numpy as np
@@ -39,6 +40,15 @@ __all__ = ["NativeLoop", "native_loop", "why_not_native", "callback_reason", "lo
 
 CALLBACK_ROWS = 16        # rows per call when Python callbacks run (hil nodes: short pauses between points)
 ROW_CAPACITY = 512        # rows handed to the observers per call (bounds the time between two returns)
+SPIN_NS = 5_000           # a waiting thread of the step phase spins this long, then sleeps (pool.c)
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity), the default of `algorithm.threads`."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
 
 
 def callback_reason(execution) -> str | None:
@@ -93,6 +103,7 @@ class NativeLoop:
     def __init__(self, lib: ctypes.CDLL, execution):
         self.lib, self.execution = lib, execution
         self.position = 0
+        self.threads = 1
         plan = native_plan(execution.schedule, execution.system)
         slaves = execution._order
         self._keep: list = []
@@ -236,6 +247,17 @@ class NativeLoop:
         Returns None, or (point, instance index, status) when an FMU asked to end the run in its step there.
         """
         lib, ref = self.lib, self._ref
+        wanted = self.execution.settings.threads or available_cores()
+        threads = min(wanted, self.system.n_instances)
+        self.threads = lib.stepper_pool_start(ref, threads, SPIN_NS) if threads > 1 else 1
+        self.execution.threads = self.threads
+        try:
+            return self._run(observers, progress, total, every)
+        finally:
+            lib.stepper_pool_stop(ref)
+
+    def _run(self, observers, progress, total: int, every: int):
+        lib, ref = self.lib, self._ref
         progress_every = max(1, total // 200) if progress is not None else total
         can = self.can
         span = can.max_steps() if can is not None else total
@@ -269,7 +291,8 @@ class NativeLoop:
         return None
 
     def _ended(self):
-        """(point, instance, status) if the failure is an FMU asking to end the run (Termination.finish)."""
+        """(point, instance, status[, statuses]) if the failure is an FMU asking to end the run
+        (Termination.finish); with threads, every instance due there stepped: their statuses come along."""
         failure = self.system.failure
         if failure.where != FAILED_STEP or not (failure.terminated or failure.status == 2):
             return None
@@ -278,6 +301,10 @@ class NativeLoop:
         if self.execution.termination.valid_until(slave, status, failure.step) is None:
             return None
         self.position = failure.step
+        if self.threads > 1:
+            statuses = [STEP_TERMINATED if inst.terminated else inst.status for inst in self.system.instances[:len(
+                self.execution._order)]]
+            return failure.step, failure.instance, status, statuses
         return failure.step, failure.instance, status
 
     def _deliver(self, observers, first: int, every: int) -> None:

@@ -81,6 +81,7 @@ __all__ = ["Scenario", "InstanceSpec", "ConnectionSpec", "ChannelSpec", "load_sc
            "apply_overrides", "parse_override", "parse_value", "build_system", "expand_reference"]
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+MAX_THREADS = 64          # algorithm.threads, --threads
 RESULT_FORMATS = ("parquet", "hdf5", "mat")
 CHANNEL_KINDS = ("direct", "delay", "scaled")
 DEFAULT_POSITIONS = ("master.q_ref", "master.q", "slave.q")
@@ -125,6 +126,7 @@ class Scenario:
     channels: list[ChannelSpec] = field(default_factory=list)
     algorithm: str = "gauss-seidel"
     step: float | None = None
+    threads: int | None = None               # threads of the native step phase; None = the cores available
     start_time: float = 0.0
     description: str = ""
     record: list[str] | None = None          # None = every output
@@ -296,7 +298,7 @@ def _parse_scenario(data: dict, path: Path) -> Scenario:
     scenario = Scenario(file=path, name=name, stop_time=0.0, instances={}, raw=data,
                         description=top.get("description", (str,), ""))
     _read_algorithm(scenario, _Reader(file, top.get("algorithm", (dict,), required=True), "algorithm",
-                                       ("kind", "step", "start_time", "stop_time")))
+                                       ("kind", "step", "start_time", "stop_time", "threads")))
     _read_instances(scenario, file, top.get("instances", (dict,), required=True), path.parent)
     _read_connections(scenario, file, top.get("connections", (list,), []))
     _read_channels(scenario, file, top.get("channels", (list,), []))
@@ -320,6 +322,10 @@ def _read_algorithm(scenario: Scenario, r: _Reader) -> None:
     if not scenario.stop_time > scenario.start_time:
         raise ScenarioError(r.file, r.key("stop_time"),
                             f"must be after start_time ({scenario.start_time}), got {scenario.stop_time}")
+    threads = r.get("threads", (int,), None)
+    if threads is not None and not 1 <= threads <= MAX_THREADS:
+        raise ScenarioError(r.file, r.key("threads"), f"must be between 1 and {MAX_THREADS}, got {threads}")
+    scenario.threads = threads
     r.finish()
 
 
@@ -668,6 +674,8 @@ def _apply_to_fields(scenario: Scenario, overrides: list[Override]) -> None:
     algorithm = {"kind": scenario.algorithm, "start_time": scenario.start_time, "stop_time": scenario.stop_time}
     if scenario.step is not None:
         algorithm["step"] = scenario.step
+    if scenario.threads is not None:
+        algorithm["threads"] = scenario.threads
     recording = {} if scenario.record_interval is None else {"interval": scenario.record_interval}
     sections = {"algorithm": algorithm, "recording": recording}
     names = {re.sub(r"\d+$", "", n) for n in scenario.instances} | set(scenario.instances)

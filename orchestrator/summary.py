@@ -17,6 +17,7 @@ def build_summary(scenario, system, settings, result, metrics: dict, csv_path: P
                  for inst in system.instances.values()],
         "algorithm": settings.algorithm,
         "stepping": result.stepping,
+        "threads": result.threads,
         "step": settings.step,
         "start_time": settings.start_time,
         "stop_time": settings.stop_time,

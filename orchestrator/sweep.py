@@ -174,7 +174,8 @@ def run_one(request: RunRequest) -> dict:
         scenario = load_for_run(request)
         result, memory, summary = run_scenario(scenario, Path(request.output_dir),
                                                [*_instance_overrides(request.overrides),
-                                                *overrides_of(request.parameters)])
+                                                *overrides_of(request.parameters)],
+                                               default_threads=1)      # the sweep's processes share the cores
     except OrchestratorError as e:
         return {**row, **_failure(str(e))}
     row.update(metric_columns(summary["metrics"]))

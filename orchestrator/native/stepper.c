@@ -7,7 +7,9 @@
  *   are moved (get for outputs, set for inputs); then every instance due at n steps over min(k, total - n) * h.
  * Rows of the recorded values are written into a buffer Python owns, handed to its observers after each call.
  * CAN routes of the adapter (virtual bus, lockstep) run as channel operations in can_channel.c.
- * The library never allocates and never prints (its FMI 2 logger proxy formats into a stack buffer); on a status
+ * The step phase can run on worker threads (pool.c, stepper_pool_start): the instances due at a point depend on
+ * one another only through the transfers, which stay on the calling thread in the schedule's order.
+ * The library allocates only the pool (once per run) and never prints (its FMI 2 logger proxy formats into a stack buffer); on a status
  * above Warning it stops at once and says where in
  * NativeFailure, so Python can raise the error the Python loop would raise. */
 #include <stdbool.h>
@@ -19,6 +21,7 @@
 
 #include "can_channel.h"
 #include "can_node.h"
+#include "pool.h"
 
 #define STEPPER_EXPORT __attribute__((visibility("default")))
 
@@ -74,6 +77,8 @@ typedef struct {
     int32_t step_multiple;
     void *component;
     AnyFunction do_step;     /* fmi2DoStep or fmi3DoStep */
+    int32_t status;          /* of its last doStep (written by the thread that stepped it) */
+    int32_t terminated;      /* FMI 3: terminate asked in its last doStep */
 } NativeInstance;
 
 typedef struct {
@@ -118,6 +123,7 @@ typedef struct {
     NativeCallback callback; /* runs OPERATION_CALLBACK operations in Python */
     double *fault_values;
     NativeNode *node;        /* hil node (can_node.c): routes on the bus socket, wall-clock pacing; or NULL */
+    StepPool *pool;          /* worker threads of the step phase (pool.c), or NULL: sequential */
 } NativeSystem;
 
 /* ------------------------------------------------------------------------------------------- value moves */
@@ -261,27 +267,73 @@ STEPPER_EXPORT int stepper_transfer(NativeSystem *s, int64_t n)
 
 /* -------------------------------------------------------------------------------------------- stepping */
 
-static int step_instance(NativeSystem *s, int32_t i, int64_t n)
+/* One doStep of instance i at point n; its status in the instance (only this instance is written). */
+static void step_one(const NativeSystem *s, int32_t i, int64_t n)
 {
-    const NativeInstance *inst = &s->instances[i];
+    NativeInstance *inst = &s->instances[i];
     int64_t k = inst->step_multiple;
     double t = s->t0 + (double)n * s->h;
     double h = (double)(n + k <= s->total_steps ? k : s->total_steps - n) * s->h;
-    int status;
     if (inst->fmi_version == 2) {
-        status = ((fmi2DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi2True);
-        return status > STATUS_WARNING ? fail(s, FAILED_STEP, n, i, -1, status) : 0;
+        inst->status = ((fmi2DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi2True);
+        inst->terminated = 0;
+        return;
     }
     fmi3Boolean event_needed = fmi3False, terminate = fmi3False, early_return = fmi3False;
     fmi3Float64 last_time = 0.0;
-    status = ((fmi3DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi3True, &event_needed, &terminate,
-                                               &early_return, &last_time);
-    if (status > STATUS_DISCARD || (status == STATUS_DISCARD && !terminate))
+    inst->status = ((fmi3DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi3True, &event_needed, &terminate,
+                                                     &early_return, &last_time);
+    inst->terminated = terminate ? 1 : 0;
+}
+
+/* The outcome of instance i's last doStep at n: 0, or 1 with NativeSystem.failure set. */
+static int step_outcome(NativeSystem *s, int32_t i, int64_t n)
+{
+    const NativeInstance *inst = &s->instances[i];
+    int status = inst->status;
+    if (inst->fmi_version == 2)
+        return status > STATUS_WARNING ? fail(s, FAILED_STEP, n, i, -1, status) : 0;
+    if (status > STATUS_DISCARD || (status == STATUS_DISCARD && !inst->terminated))
         return fail(s, FAILED_STEP, n, i, -1, status);
-    if (terminate) {
+    if (inst->terminated) {
         fail(s, FAILED_STEP, n, i, -1, status);
         s->failure.terminated = 1;
         return 1;
+    }
+    return 0;
+}
+
+typedef struct {
+    const NativeSystem *s;
+    int64_t n;
+} StepJob;
+
+static void step_task(void *context, int32_t i)
+{
+    const StepJob *job = context;
+    if (job->n % job->s->instances[i].step_multiple == 0)
+        step_one(job->s, i, job->n);
+}
+
+/* The step phase at n: every due instance steps (on the pool's threads when there is one: they depend on one
+ * another only through the transfers, which run before and after on this thread). The first failing instance
+ * in instance order is reported; without a pool the ones after it do not step (as in the Python loop). */
+static int step_all(NativeSystem *s, int64_t n)
+{
+    if (s->pool != NULL) {
+        StepJob job = {s, n};
+        pool_run(s->pool, step_task, &job, s->n_instances);
+        for (int32_t i = 0; i < s->n_instances; i++)
+            if (n % s->instances[i].step_multiple == 0 && step_outcome(s, i, n))
+                return 1;
+        return 0;
+    }
+    for (int32_t i = 0; i < s->n_instances; i++) {
+        if (n % s->instances[i].step_multiple == 0) {
+            step_one(s, i, n);
+            if (step_outcome(s, i, n))
+                return 1;
+        }
     }
     return 0;
 }
@@ -321,14 +373,29 @@ STEPPER_EXPORT int stepper_advance(NativeSystem *s, int64_t n_begin, int64_t n_e
             can_node_sleep(s->node, n);                  /* hil: until the deadline of point n + 1 */
         if (n % s->record_every == 0 && s->n_rows < s->row_capacity)
             record_row(s);
-        for (int32_t i = 0; i < s->n_instances; i++) {
-            if (n % s->instances[i].step_multiple == 0 && step_instance(s, i, n))
-                return 1;
-        }
+        if (step_all(s, n))
+            return 1;
         if (stepper_transfer(s, n + 1))
             return 1;
     }
     return 0;
+}
+
+/* The step phase on n_threads threads (the caller and n_threads - 1 workers) until stepper_pool_stop;
+ * returns the number of threads that will step (1: no pool, sequential). */
+STEPPER_EXPORT int32_t stepper_pool_start(NativeSystem *s, int32_t n_threads, int64_t spin_ns)
+{
+    if (s->pool == NULL && n_threads > 1 && s->n_instances <= POOL_MAX_TASKS)
+        s->pool = pool_start(n_threads, spin_ns);
+    return s->pool != NULL ? n_threads : 1;
+}
+
+STEPPER_EXPORT int64_t stepper_pool_stop(NativeSystem *s)
+{
+    int64_t sleeps = pool_sleeps(s->pool);
+    pool_stop(s->pool);
+    s->pool = NULL;
+    return sleeps;
 }
 
 /* CRC-8 SAE J1850 for the Python codec (orchestrator/can/crc.py), one call per frame. */
