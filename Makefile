@@ -31,7 +31,7 @@ FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
 ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
-.PHONY: all venv system-deps lint-imports fmus asan-fmus ctests host native c-loop run test test-quick clean bench bench-hil dist docs \
+.PHONY: all venv system-deps lint-imports fmus asan-fmus ctests host native tsan c-loop run test test-quick clean bench bench-hil dist docs \
         chain-bench robots chain-lib test-fmus fmus-scalar cross-check cross-hosts FORCE
 all: fmus
 
@@ -118,6 +118,18 @@ $(NATIVE_LIB): $(NATIVE_SRC) $(NATIVE_HDR) $(STAMP)
 	@mkdir -p $(@D)
 	$(CC) -std=c99 -O2 -fPIC $(WARN) -ffp-contract=off -fvisibility=hidden -shared -pthread -I"$(FMI_HEADERS)" -o $@ $(NATIVE_SRC) -lm
 
+# ThreadSanitizer (issue 24): the native library and the flex1 FMUs (FMI 2, host) built with -fsanitize=thread;
+# tests/native/test_thread_sanitizer.py steps a fleet of them on threads (Python with libtsan preloaded).
+TSAN_FLAGS := -std=c99 -O1 -g -fPIC $(WARN) -fvisibility=hidden -fno-omit-frame-pointer -fsanitize=thread
+TSAN_LIB := build/tsan/libstepper.so
+TSAN_FMUS := $(patsubst %,build/tsan/fmi2/%.fmu,Flex1MasterRobot Flex1SlavePlant Flex1SlaveController)
+tsan: $(TSAN_LIB) $(TSAN_FMUS)
+$(TSAN_LIB): $(NATIVE_SRC) $(NATIVE_HDR) $(STAMP)
+	@mkdir -p $(@D)
+	$(CC) $(TSAN_FLAGS) -ffp-contract=off -shared -pthread -I"$(FMI_HEADERS)" -o $@ $(NATIVE_SRC) -lm
+build/tsan/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
+	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ --cc "$(CC)" --cflags "$(TSAN_FLAGS)" --ldflags=-fsanitize=thread --fmi-headers "$(FMI_HEADERS)"
+
 # The plain C floor of the benchmark: the flex1 FMUs wired and stepped by a C program.
 C_LOOP := build/bench/c_loop
 c-loop: $(C_LOOP)
@@ -188,7 +200,7 @@ run: fmus native
 JOBS ?= 2
 # The longest chains (the robots: plain, then sanitizer build; the fuzz builds) first in the list: make prefers them
 # (a job waiting for the venv or a stamp is passed over, so the order is a preference, not a guarantee).
-TEST_BUILDS := robots fuzz asan-fmus fmus fmus-scalar ctests host cross-hosts native c-loop chain-lib test-fmus lint-imports docs
+TEST_BUILDS := robots fuzz asan-fmus fmus fmus-scalar ctests host cross-hosts native tsan c-loop chain-lib test-fmus lint-imports docs
 QUICK_BUILDS := fmus native c-loop host ctests chain-lib test-fmus
 PYTEST_XDIST = -n $(JOBS) --dist loadgroup
 PYTEST_ARGS ?=

@@ -520,13 +520,9 @@ static size_t format_digits(char *out, int negative, uint64_t digits, int expone
 
 static long double power_of_ten(int n)     /* exact for 0 <= n <= 27 (5^27 < 2^64) */
 {
-    static long double table[28];
-    static int ready = 0;
-    if (!ready) {
-        long double p = 1.0L;
-        for (int i = 0; i < 28; i++) { table[i] = p; p *= 10.0L; }
-        ready = 1;
-    }
+    static const long double table[28] = {     /* constant: no state shared by threads */
+        1e0L, 1e1L, 1e2L, 1e3L, 1e4L, 1e5L, 1e6L, 1e7L, 1e8L, 1e9L, 1e10L, 1e11L, 1e12L, 1e13L, 1e14L,
+        1e15L, 1e16L, 1e17L, 1e18L, 1e19L, 1e20L, 1e21L, 1e22L, 1e23L, 1e24L, 1e25L, 1e26L, 1e27L};
     return n < 28 ? table[n] : powl(10.0L, (long double)n);
 }
 

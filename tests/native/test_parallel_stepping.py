@@ -1,0 +1,169 @@
+"""Parallel stepping (issue 24): the native loop's step phase on a pool of threads (orchestrator/native/pool.c)
+writes the same results, byte for byte, as the sequential loop, for every shipped scenario and a fleet, under
+both algorithms; a failing or terminating FMU ends the run as it does sequentially; `--threads` and
+`algorithm.threads` are checked like the other keys; summary.json says how many threads stepped."""
+from __future__ import annotations
+
+import ctypes
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator import native
+from orchestrator.errors import ScenarioError
+from orchestrator.execution import Execution, load_slaves, prepare, run_scenario
+from orchestrator.recorder import MemoryRecorder
+from orchestrator.resources import scenario_names
+from orchestrator.scenario import apply_overrides, load_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIOS = ROOT / "scenarios"
+# the hil scenarios run as separate real-time node processes on a bus (tests/can/test_can_hil*.py)
+NOT_HERE = {"cft4_hil", "flex1_hil"}
+DO_STEP2 = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+DO_STEP3 = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool,
+                            ctypes.POINTER(ctypes.c_bool), ctypes.POINTER(ctypes.c_bool),
+                            ctypes.POINTER(ctypes.c_bool), ctypes.POINTER(ctypes.c_double))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def built():
+    if not native.LIBRARY.is_file():
+        pytest.fail("build/native/libstepper.so is missing: run `make native` first")
+
+
+def csv_and_summary(tmp_path: Path, name: str, threads: int, stop: float, extra=()) -> tuple[bytes, dict]:
+    scenario = load_scenario(SCENARIOS / f"{name}.toml")
+    missing = [spec.fmu for spec in scenario.instances.values() if not Path(spec.fmu).is_file()]
+    if missing:
+        pytest.fail(f"{missing[0]} is missing: run `make fmus robots` first")
+    out = tmp_path / f"{name}-{threads}"
+    result, _, summary = run_scenario(scenario, out, [f"algorithm.stop_time={stop}", f"algorithm.threads={threads}",
+                                                      *extra], plots=False)
+    assert result.completed, result.error
+    return (out / "results.csv").read_bytes(), summary
+
+
+@pytest.mark.parametrize("name", [n for n in scenario_names() if n not in NOT_HERE])
+def test_every_scenario_writes_the_same_csv_on_one_two_and_four_threads(tmp_path, name):
+    one, summary_one = csv_and_summary(tmp_path, name, 1, 0.1)
+    assert summary_one["threads"] == 1 and len(one.splitlines()) > 10
+    for threads in (2, 4):
+        many, summary = csv_and_summary(tmp_path, name, threads, 0.1)
+        assert summary["stepping"].startswith("native"), summary["stepping"]
+        assert summary["threads"] == min(threads, len(summary["fmus"]))
+        assert many == one, threads
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_a_fleet_writes_the_same_csv_on_one_two_and_four_threads(tmp_path, algorithm):
+    """flex1_fleet: 16 slaves, 33 FMUs; more threads than cores is allowed (only slower)."""
+    extra = [f"algorithm.kind={algorithm}"]
+    one, _ = csv_and_summary(tmp_path, "flex1_fleet", 1, 0.05, extra)
+    for threads in (2, 4):
+        many, summary = csv_and_summary(tmp_path, "flex1_fleet", threads, 0.05, extra)
+        assert summary["threads"] == threads and summary["algorithm"] == algorithm
+        assert many == one, threads
+
+
+def test_threads_are_capped_by_the_instances_and_default_to_the_cores(tmp_path):
+    _, summary = csv_and_summary(tmp_path, "flex1", 8, 0.01)
+    assert summary["threads"] == 3                                   # three FMUs: three threads at most
+    scenario = load_scenario(SCENARIOS / "flex1.toml")
+    result, _, summary = run_scenario(scenario, tmp_path / "default", ["algorithm.stop_time=0.01"], plots=False)
+    assert summary["threads"] == min(3, native.available_cores()) == result.threads
+    result, _, summary = run_scenario(scenario, tmp_path / "python", ["algorithm.stop_time=0.01"], plots=False,
+                                      native=False)
+    assert summary["threads"] == 1 and summary["stepping"] == "python: turned off"
+
+
+@pytest.mark.parametrize("value", ["0", "65", "2.5", "true"])
+def test_a_bad_thread_count_names_the_key(value):
+    scenario = load_scenario(SCENARIOS / "flex1.toml")
+    with pytest.raises(ScenarioError, match="algorithm.threads"):
+        apply_overrides(scenario, [f"algorithm.threads={value}"])
+
+
+def test_a_bad_threads_option_is_refused(tmp_path):
+    run = [sys.executable, "-m", "orchestrator", "run", str(SCENARIOS / "flex1.toml"), "--stop-time", "0.01",
+           "--no-plots", "--no-progress"]
+    proc = subprocess.run(run + ["--threads", "0", "--output", str(tmp_path / "bad")], capture_output=True,
+                          text=True, timeout=120, cwd=tmp_path)
+    assert proc.returncode != 0 and "--threads" in proc.stderr and "between 1 and" in proc.stderr, proc.stderr
+
+
+# ---------------------------------------------------------------- the end of a run on threads
+
+def flex1(versions=(2, 2, 2), stop=0.2):
+    names = {"master": "Flex1MasterRobot", "slave": "Flex1SlavePlant", "controller": "Flex1SlaveController"}
+    s = load_scenario(SCENARIOS / "flex1.toml")
+    s.stop_time, s.record_interval = stop, 0.001
+    s.write_csv = s.write_plots = False
+    for (instance, name), version in zip(names.items(), versions):
+        s.instances[instance].fmu = str(ROOT / "fmus" / "dist" / f"fmi{version}" / f"{name}.fmu")
+    return s
+
+
+def run_flex1(s, threads: int):
+    system, recorded, settings = prepare(s)
+    settings.threads = threads
+    memory = MemoryRecorder()
+    result = Execution(system, load_slaves(system), settings, [memory], recorded).run()
+    assert result.stepping == "native" and result.threads == threads
+    return result, memory
+
+
+def wrap_first_step(monkeypatch, fmi_version: int, after: int, outcome: str):
+    """The master's doStep (instance 0) through a Python wrapper: from call `after` on it fails (`error`) or
+    asks to terminate (`terminate`, FMI 3). The instances after it step all the same on other threads."""
+    init = native.NativeLoop.__init__
+
+    def init_with_wrapped_step(self, lib, execution):
+        init(self, lib, execution)
+        calls = []
+        if fmi_version == 2:
+            real = DO_STEP2(self.system.instances[0].do_step)
+
+            def step(instance, t, h, no_set_state):
+                calls.append(t)
+                status = real(instance, t, h, no_set_state)
+                return 3 if len(calls) > after else status
+            callback = DO_STEP2(step)
+        else:
+            real = DO_STEP3(self.system.instances[0].do_step)
+
+            def step(instance, t, h, no_set_state, event, terminate, early, last):
+                calls.append(t)
+                status = real(instance, t, h, no_set_state, event, terminate, early, last)
+                terminate[0] = len(calls) > after
+                return status
+            callback = DO_STEP3(step)
+        self._keep.append(callback)
+        self.system.instances[0].do_step = ctypes.cast(callback, ctypes.c_void_p).value
+    monkeypatch.setattr(native.NativeLoop, "__init__", init_with_wrapped_step)
+
+
+def same_rows(a: MemoryRecorder, b: MemoryRecorder) -> bool:
+    return list(a.steps) == list(b.steps) and all(np.array_equal(a[n], b[n]) for n in a.names)
+
+
+def test_a_failing_step_ends_the_run_as_on_one_thread(monkeypatch):
+    wrap_first_step(monkeypatch, 2, 40, "error")
+    runs = [run_flex1(flex1(), threads) for threads in (1, 2)]
+    (one, one_rows), (two, two_rows) = runs
+    assert not one.completed and not two.completed
+    assert str(one.error) == str(two.error) and "fmi2DoStep" in str(one.error) and one.steps_done == 40
+    assert two.steps_done == 40 and same_rows(one_rows, two_rows)
+
+
+def test_a_terminating_fmu_ends_the_run_as_on_one_thread(monkeypatch):
+    """The master (first in order) asks to terminate: sequentially Python steps the instances after it
+    (Termination.finish); on threads they stepped already, and the last row is the same."""
+    wrap_first_step(monkeypatch, 3, 40, "terminate")
+    (one, one_rows), (two, two_rows) = [run_flex1(flex1(versions=(3, 2, 2)), threads) for threads in (1, 2)]
+    assert one.completed and two.completed and one.terminated == two.terminated
+    assert one.terminated["instance"] == "master" and one.terminated["step"] == 40
+    assert same_rows(one_rows, two_rows) and one_rows.steps[-1] == 41
