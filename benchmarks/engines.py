@@ -126,16 +126,16 @@ def run_ecospy(stop_time: float) -> tuple[np.ndarray, dict]:
     identifiers = [r.replace(".", "::", 1) for r in RECORDED]
     steps = round(stop_time / STEP)
     rows = np.empty((steps // RECORD_EVERY + 1, len(RECORDED) + 1))
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     simulation.init(parameter_set="benchmark")
     rows[0] = [simulation.get_time(), *(simulation.get_real(i) for i in identifiers)]
     for r in range(1, len(rows)):
         simulation.step(RECORD_EVERY)
         rows[r] = [simulation.get_time(), *(simulation.get_real(i) for i in identifiers)]
     simulation.terminate()
-    wall = time.perf_counter() - started
+    wall, cpu = time.perf_counter() - started, time.process_time() - cpu
     simulation.free()
-    return rows, {"wall_s": wall, "steps": steps}
+    return rows, {"wall_s": wall, "steps": steps, "cpu_s": cpu}
 
 
 def run_libcosimpy(stop_time: float) -> tuple[np.ndarray, dict]:

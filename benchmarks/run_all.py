@@ -161,6 +161,8 @@ def targets(engines: dict) -> list[dict]:
          "value": native / engines[fastest_peer]["us_per_step"], "limit": 1.0},
         {"target": "native path within 2x of the plain C loop", "value": native / c_floor, "limit": 2.0},
         {"target": "Python-stepped path, us per communication step", "value": python, "limit": 15.0},
+        {"target": "native / ecospy, both with their default threads (issue 24)",
+         "value": native / engines["ecospy"]["us_per_step"], "limit": 0.5},
     ]
 
 
@@ -169,12 +171,15 @@ def print_tables(report: dict) -> None:
     native = engines[REFERENCE]["us_per_step"]
     print(f"\nflex1: 3 FMI 2 FMUs, step {report['step']} s, {report['stop_time']:g} s simulated "
           f"({engines[REFERENCE]['steps']} steps), {len(RECORDED)} outputs every 10 ms; best of {report['repeat']}")
-    print(f"{'engine':<28}{'algorithm':<32}{'wall s':>9}{'us/step':>10}{'peak MB':>10}{'/native':>9}  trajectory")
+    print(f"{'engine':<28}{'algorithm':<32}{'wall s':>9}{'cpu s':>8}{'threads':>8}{'us/step':>10}{'peak MB':>10}"
+          f"{'/native':>9}  trajectory")
     for name, m in engines.items():
         check = report["trajectories"].get(name)
         verdict = "reference" if check is None else ("same" if check["ok"] else "DIFFERENT")
-        print(f"{name:<28}{ALGORITHM[name]:<32}{m['wall_s']:>9.3f}{m['us_per_step']:>10.3f}"
-              f"{m['peak_rss_kb'] / 1024:>10.1f}{m['us_per_step'] / native:>9.2f}  {verdict}")
+        cpu = f"{m['cpu_s']:.3f}" if "cpu_s" in m else "-"
+        print(f"{name:<28}{ALGORITHM[name]:<32}{m['wall_s']:>9.3f}{cpu:>8}{str(m.get('threads', '-')):>8}"
+              f"{m['us_per_step']:>10.3f}{m['peak_rss_kb'] / 1024:>10.1f}{m['us_per_step'] / native:>9.2f}  {verdict}")
+    print(f"load average before / after: {report['load_before']:.2f} / {report['load_after']:.2f}")
     print("\ntargets:")
     for t in report["targets"]:
         print(f"  {t['target']}: {t['value']:.3g} (limit {t['limit']:g}) {'met' if t['met'] else 'MISSED'}")
@@ -212,7 +217,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     started = time.perf_counter()
     report = {"stop_time": args.stop_time, "step": 0.0005, "record_interval": 0.01, "recorded": list(RECORDED),
-              "repeat": args.repeat, "machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M:%S")}
+              "repeat": args.repeat, "machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+              "load_before": os.getloadavg()[0]}
     try:
         with tempfile.TemporaryDirectory() as tmp:
             rows, engines = {}, {}
@@ -229,6 +235,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     report["targets"] = [dict(t, met=t["value"] <= t["limit"]) for t in targets(report["engines"])]
     report["benchmark_wall_s"] = time.perf_counter() - started
+    report["load_after"] = os.getloadavg()[0]
     report["output"] = os.path.relpath(args.output)
     args.output.write_text(json.dumps(report, indent=2) + "\n")
     print_tables(report)

@@ -81,7 +81,7 @@ class System(ctypes.Structure):
                 ("n_flags", ctypes.c_int32), ("flags", ctypes.c_void_p),
                 ("fault_columns", ctypes.POINTER(ctypes.c_int32)), ("n_fault_columns", ctypes.c_int32),
                 ("callback", ctypes.c_void_p), ("fault_values", ctypes.POINTER(ctypes.c_double)),
-                ("node", ctypes.c_void_p), ("pool", ctypes.c_void_p)]
+                ("node", ctypes.c_void_p), ("parallel", ctypes.c_void_p)]
 
 
 CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int32, ctypes.c_int64)   # (callback index, step) -> 0 / 1

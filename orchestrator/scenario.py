@@ -14,6 +14,7 @@ on the rest of the scenario. Any key can be set from the command line with `--se
     step = <the smallest default step of the FMUs>  # s, the communication step
     start_time = 0.0             # s
     stop_time = <required>       # s, after start_time
+    threads = <the cores available>  # threads stepping the FMUs in the native loop (1 to 64; 1: sequential)
 
     [instances.<name>]           # one FMU instance; <name> is an identifier (letters, digits, '_')
     fmu = <required>             # path of the .fmu, relative to this file

@@ -51,7 +51,7 @@ static void futex_wake(int32_t *word, int32_t count)
     syscall(SYS_futex, word, FUTEX_WAKE_PRIVATE, count, NULL, NULL, 0);
 }
 
-static int64_t now_ns(void)
+int64_t pool_now_ns(void)
 {
     struct timespec t;
     clock_gettime(CLOCK_MONOTONIC, &t);
@@ -73,7 +73,7 @@ static int spin(const int32_t *word, int32_t value, int equal, int64_t spin_ns)
         if ((__atomic_load_n(word, __ATOMIC_ACQUIRE) == value) == equal)
             return 1;
         if ((i & 63) == 0) {
-            int64_t t = now_ns();
+            int64_t t = pool_now_ns();
             if (i == 0)
                 start = t;
             else if (t - start >= spin_ns)
@@ -188,6 +188,11 @@ StepPool *pool_start(int32_t n_threads, int64_t spin_ns)
         p->n_threads++;
     }
     return p;
+}
+
+int32_t pool_threads(const StepPool *p)
+{
+    return p == NULL ? 1 : p->n_threads;
 }
 
 int64_t pool_sleeps(const StepPool *p)

@@ -19,7 +19,10 @@ typedef struct StepPool StepPool;
 StepPool *pool_start(int32_t n_threads, int64_t spin_ns);
 void pool_run(StepPool *pool, PoolTask task, void *context, int32_t n_tasks);
 void pool_stop(StepPool *pool);
+int32_t pool_threads(const StepPool *pool);
 /* counters for the benchmark: sleeps of the workers and of the caller (futex waits) */
 int64_t pool_sleeps(const StepPool *pool);
+/* CLOCK_MONOTONIC in ns (for the step phase's timing) */
+int64_t pool_now_ns(void);
 
 #endif

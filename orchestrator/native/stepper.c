@@ -15,6 +15,7 @@
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <stdlib.h>
 
 #include "fmi2FunctionTypes.h"
 #include "fmi3FunctionTypes.h"
@@ -31,6 +32,8 @@ typedef void (*AnyFunction)(void);
 enum { KIND_REAL = 0, KIND_INT = 1, KIND_BOOL = 2 };
 enum { FAILED_NOWHERE = 0, FAILED_TRANSFER = 1, FAILED_STEP = 2, FAILED_CHANNEL = 3, FAILED_CALLBACK = 4 };
 enum { OPERATION_TRANSFER = 0, OPERATION_ROUTE = 1, OPERATION_FLAG = 2, OPERATION_CALLBACK = 3 };
+
+typedef struct StepPhase StepPhase;
 
 /* A Python operation (a channel the C side cannot run, an after-transfer hook): 0 = done, else failed. */
 typedef int (*NativeCallback)(int32_t index, int64_t n);
@@ -123,7 +126,7 @@ typedef struct {
     NativeCallback callback; /* runs OPERATION_CALLBACK operations in Python */
     double *fault_values;
     NativeNode *node;        /* hil node (can_node.c): routes on the bus socket, wall-clock pacing; or NULL */
-    StepPool *pool;          /* worker threads of the step phase (pool.c), or NULL: sequential */
+    StepPhase *parallel;     /* the step phase on threads (stepper_pool_start), or NULL: sequential */
 } NativeSystem;
 
 /* ------------------------------------------------------------------------------------------- value moves */
@@ -303,16 +306,43 @@ static int step_outcome(NativeSystem *s, int32_t i, int64_t n)
     return 0;
 }
 
-typedef struct {
+/* The step phase on threads: the pool (pool.c) and the order the instances are handed out in, the costliest
+ * first (longest processing time first: the last ones taken are short, the threads end close together). The
+ * cost of each doStep is timed at every TIMED_EVERY-th point and the order sorted again after it. */
+#define TIMED_EVERY 64
+struct StepPhase {
+    StepPool *pool;
     const NativeSystem *s;
-    int64_t n;
-} StepJob;
+    int32_t *order;          /* task -> instance */
+    double *cost;            /* ns per doStep of each instance, a moving average (written by its stepper) */
+    int64_t n;               /* the point being stepped (written before pool_run) */
+    int timed;
+};
 
-static void step_task(void *context, int32_t i)
+static void step_task(void *context, int32_t task)
 {
-    const StepJob *job = context;
-    if (job->n % job->s->instances[i].step_multiple == 0)
-        step_one(job->s, i, job->n);
+    StepPhase *phase = context;
+    int32_t i = phase->order[task];
+    if (phase->n % phase->s->instances[i].step_multiple)
+        return;
+    if (!phase->timed) {
+        step_one(phase->s, i, phase->n);
+        return;
+    }
+    int64_t started = pool_now_ns();
+    step_one(phase->s, i, phase->n);
+    double took = (double)(pool_now_ns() - started);
+    phase->cost[i] = phase->cost[i] > 0.0 ? 0.75 * phase->cost[i] + 0.25 * took : took;
+}
+
+static void sort_by_cost(StepPhase *phase, int32_t count)
+{
+    for (int32_t a = 1; a < count; a++) {        /* insertion sort: the order changes little */
+        int32_t i = phase->order[a], b = a;
+        for (; b > 0 && phase->cost[phase->order[b - 1]] < phase->cost[i]; b--)
+            phase->order[b] = phase->order[b - 1];
+        phase->order[b] = i;
+    }
 }
 
 /* The step phase at n: every due instance steps (on the pool's threads when there is one: they depend on one
@@ -320,9 +350,13 @@ static void step_task(void *context, int32_t i)
  * in instance order is reported; without a pool the ones after it do not step (as in the Python loop). */
 static int step_all(NativeSystem *s, int64_t n)
 {
-    if (s->pool != NULL) {
-        StepJob job = {s, n};
-        pool_run(s->pool, step_task, &job, s->n_instances);
+    StepPhase *phase = s->parallel;
+    if (phase != NULL) {
+        phase->n = n;
+        phase->timed = n % TIMED_EVERY == 0;
+        pool_run(phase->pool, step_task, phase, s->n_instances);
+        if (phase->timed)
+            sort_by_cost(phase, s->n_instances);
         for (int32_t i = 0; i < s->n_instances; i++)
             if (n % s->instances[i].step_multiple == 0 && step_outcome(s, i, n))
                 return 1;
@@ -383,19 +417,39 @@ STEPPER_EXPORT int stepper_advance(NativeSystem *s, int64_t n_begin, int64_t n_e
 
 /* The step phase on n_threads threads (the caller and n_threads - 1 workers) until stepper_pool_stop;
  * returns the number of threads that will step (1: no pool, sequential). */
-STEPPER_EXPORT int32_t stepper_pool_start(NativeSystem *s, int32_t n_threads, int64_t spin_ns)
-{
-    if (s->pool == NULL && n_threads > 1 && s->n_instances <= POOL_MAX_TASKS)
-        s->pool = pool_start(n_threads, spin_ns);
-    return s->pool != NULL ? n_threads : 1;
-}
-
 STEPPER_EXPORT int64_t stepper_pool_stop(NativeSystem *s)
 {
-    int64_t sleeps = pool_sleeps(s->pool);
-    pool_stop(s->pool);
-    s->pool = NULL;
+    StepPhase *phase = s->parallel;
+    if (phase == NULL)
+        return 0;
+    int64_t sleeps = pool_sleeps(phase->pool);
+    pool_stop(phase->pool);
+    free(phase->order);
+    free(phase->cost);
+    free(phase);
+    s->parallel = NULL;
     return sleeps;
+}
+
+STEPPER_EXPORT int32_t stepper_pool_start(NativeSystem *s, int32_t n_threads, int64_t spin_ns)
+{
+    if (s->parallel != NULL || n_threads < 2 || s->n_instances < 2 || s->n_instances > POOL_MAX_TASKS)
+        return s->parallel != NULL ? pool_threads(s->parallel->pool) : 1;
+    StepPhase *phase = calloc(1, sizeof *phase);
+    if (phase == NULL)
+        return 1;
+    s->parallel = phase;
+    phase->s = s;
+    phase->order = malloc((size_t)s->n_instances * sizeof *phase->order);
+    phase->cost = calloc((size_t)s->n_instances, sizeof *phase->cost);
+    phase->pool = phase->order != NULL && phase->cost != NULL ? pool_start(n_threads, spin_ns) : NULL;
+    if (phase->pool == NULL) {
+        stepper_pool_stop(s);
+        return 1;
+    }
+    for (int32_t i = 0; i < s->n_instances; i++)
+        phase->order[i] = i;
+    return pool_threads(phase->pool);
 }
 
 /* CRC-8 SAE J1850 for the Python codec (orchestrator/can/crc.py), one call per frame. */
