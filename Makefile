@@ -31,7 +31,7 @@ FMI3_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3/%.fmu)
 ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
-.PHONY: all venv system-deps lint-imports fmus asan-fmus ctests host native tsan c-loop run test test-quick clean bench bench-hil dist docs \
+.PHONY: all venv system-deps lint-imports fmus asan-fmus ctests host native tsan pool-cost c-loop run test test-quick clean bench bench-hil dist docs \
         chain-bench robots chain-lib test-fmus fmus-scalar cross-check cross-hosts FORCE
 all: fmus
 
@@ -129,6 +129,13 @@ $(TSAN_LIB): $(NATIVE_SRC) $(NATIVE_HDR) $(STAMP)
 	$(CC) $(TSAN_FLAGS) -ffp-contract=off -shared -pthread -I"$(FMI_HEADERS)" -o $@ $(NATIVE_SRC) -lm
 build/tsan/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ --cc "$(CC)" --cflags "$(TSAN_FLAGS)" --ldflags=-fsanitize=thread --fmi-headers "$(FMI_HEADERS)"
+
+# The cost of the step phase's pool without FMUs (benchmarks/pool_cost.c; not a test).
+POOL_COST := build/bench/pool_cost
+pool-cost: $(POOL_COST)
+$(POOL_COST): benchmarks/pool_cost.c orchestrator/native/pool.c orchestrator/native/pool.h
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O2 $(WARN) -pthread -Iorchestrator/native -o $@ benchmarks/pool_cost.c orchestrator/native/pool.c
 
 # The plain C floor of the benchmark: the flex1 FMUs wired and stepped by a C program.
 C_LOOP := build/bench/c_loop

@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/bench_threads.py [--slaves 16] [--stop-time 5] [--repeat 5] [--threads 2]
                                                 [--spin-ns 50000 ...] [--output FILE]
 
-One process per run (benchmarks/engines.py orchestrator-native --slaves N --threads T), sequential and threaded
+One process per run (benchmarks/engines.py orchestrator-native --slaves N --threads T), sequential, threaded
+(adaptive, the default: threads where the probe finds them faster) and threaded at every point,
 runs alternating, so that a change in the machine's load hits both. Per run: the stepping loop's wall time
 (end of initialization to the end of the run), the process's CPU time (every thread) and the load average
 before it. Prints per variant the best and the median, the ratio threaded / sequential of both, and whether the
@@ -39,9 +40,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="also the threaded runs with these spin times of the pool (pool.c)")
     parser.add_argument("--output", type=Path, default=None, help="the measurements as JSON")
     args = parser.parse_args(argv)
-    variants = {"sequential": ["--threads", "1"], f"threads={args.threads}": ["--threads", str(args.threads)]}
+    t = str(args.threads)
+    variants = {"sequential": ["--threads", "1"], f"threads={t}": ["--threads", t],
+                f"threads={t}, every point": ["--threads", t, "--always-threads"]}
     for spin in args.spin_ns:
-        variants[f"threads={args.threads}, spin {spin} ns"] = ["--threads", str(args.threads), "--spin-ns", str(spin)]
+        variants[f"threads={t}, every point, spin {spin} ns"] = ["--threads", t, "--always-threads", "--spin-ns",
+                                                                 str(spin)]
     runs: dict[str, list[dict]] = {key: [] for key in variants}
     identical = True
     with tempfile.TemporaryDirectory() as tmp:
@@ -62,12 +66,13 @@ def main(argv: list[str] | None = None) -> int:
     base = None
     print(f"flex1 fleet N={args.slaves} ({1 + 2 * args.slaves} FMUs), {args.stop_time:g} s, {args.repeat} runs "
           f"each, {report['cores']} cores; rows identical: {identical}")
-    print(f"{'variant':34s} {'threads':>7s} {'loop best':>10s} {'median':>8s} {'cpu median':>10s} "
+    print(f"{'variant':40s} {'threads':>7s} {'on threads':>10s} {'loop best':>10s} {'median':>8s} {'cpu median':>10s} "
           f"{'us/step':>8s} {'ratio':>6s} {'load':>5s}")
     for key, measured in runs.items():
         loops = [m["loop_s"] for m in measured]
         cpus = [m["cpu_s"] for m in measured]
-        entry = {"threads": measured[0]["threads"], "loop_best_s": min(loops), "loop_median_s": statistics.median(loops),
+        entry = {"threads": measured[0]["threads"], "steps_on_threads": [m["steps_on_threads"] for m in measured],
+                 "loop_best_s": min(loops), "loop_median_s": statistics.median(loops),
                  "cpu_median_s": statistics.median(cpus), "steps": measured[0]["steps"],
                  "load_before": [m["load_before"] for m in measured], "loop_s": loops, "cpu_s": cpus}
         if base is None:
@@ -75,7 +80,8 @@ def main(argv: list[str] | None = None) -> int:
         entry["ratio_best"] = entry["loop_best_s"] / base["loop_best_s"]
         entry["ratio_median"] = entry["loop_median_s"] / base["loop_median_s"]
         report["variants"][key] = entry
-        print(f"{key:34s} {entry['threads']:7d} {entry['loop_best_s']:9.3f}s {entry['loop_median_s']:7.3f}s "
+        share = statistics.mean(entry["steps_on_threads"]) / entry["steps"]
+        print(f"{key:40s} {entry['threads']:7d} {100 * share:9.0f}% {entry['loop_best_s']:9.3f}s {entry['loop_median_s']:7.3f}s "
               f"{entry['cpu_median_s']:9.3f}s {1e6 * entry['loop_best_s'] / entry['steps']:8.1f} "
               f"{entry['ratio_best']:6.2f} {statistics.mean(entry['load_before']):5.1f}")
     threaded = report["variants"][f"threads={args.threads}"]

@@ -108,7 +108,7 @@ def run_orchestrator(stop_time: float, algorithm: str, native: bool, slaves: int
     rows = np.column_stack([memory.time] + [memory[n] for n in memory.names])
     return rows, {"wall_s": result.wall_time, "loop_s": timer.seconds, "steps": result.total_steps,
                   "stepping": result.stepping, "columns": len(recorded), "cpu_s": cpu,
-                  "threads": getattr(result, "threads", 1)}
+                  "threads": getattr(result, "threads", 1), "steps_on_threads": getattr(result, "steps_on_threads", 0)}
 
 
 def run_ecospy(stop_time: float) -> tuple[np.ndarray, dict]:
@@ -261,10 +261,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=None, help="orchestrator: threads of the native loop "
                         "(default: its own default, the cores available)")
     parser.add_argument("--spin-ns", type=int, default=None, help="orchestrator: spin time of the pool's waits")
+    parser.add_argument("--always-threads", action="store_true",
+                        help="orchestrator: every point on the threads (not only where they are faster)")
     args = parser.parse_args(argv)
+    import orchestrator.native
     if args.spin_ns is not None:
-        import orchestrator.native
         orchestrator.native.SPIN_NS = args.spin_ns
+    if args.always_threads:
+        orchestrator.native.ADAPTIVE = False
     try:
         rows, measured = run(args.engine, args.stop_time, args.slaves, args.threads)
     except BenchmarkError as e:

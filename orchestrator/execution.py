@@ -58,6 +58,7 @@ class RunResult:
     stepping: str = "python"   # "native", or "python: <why not native>"
     terminated: dict | None = None   # an FMU ended the run early: {instance, time, step, message}
     threads: int = 1           # threads that stepped the FMUs (the native loop's pool; 1: sequential)
+    steps_on_threads: int = 0  # communication steps stepped on them (where they were faster, native.ADAPTIVE)
 
 
 def default_recorded(system: SystemStructure) -> list[str]:
@@ -249,7 +250,7 @@ class Execution:
         self.termination = Termination(self)
         self.wiring: Wiring | None = None
         self.stepping = "python"
-        self.threads = 1
+        self.threads, self.steps_on_threads = 1, 0
 
     # ----- initialization
 
@@ -349,7 +350,7 @@ class Execution:
         reached = s.start_time + total * s.step if terminated is None else terminated["time"]
         result = RunResult(True, n, total, reached, wallclock.perf_counter() - started, None,
                            [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping,
-                           terminated, self.threads)
+                           terminated, self.threads, self.steps_on_threads)
         self._close()
         return result
 
@@ -364,7 +365,7 @@ class Execution:
             observer.fail(n, t0 + n * h, str(error))
         result = RunResult(False, n, self.total_steps, t0 + n * h, wallclock.perf_counter() - started, error,
                            [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping,
-                           threads=self.threads)
+                           threads=self.threads, steps_on_threads=self.steps_on_threads)
         self._close()
         if not isinstance(error, OrchestratorError):
             raise                      # (called while handling e)

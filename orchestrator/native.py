@@ -41,6 +41,7 @@ __all__ = ["NativeLoop", "native_loop", "why_not_native", "callback_reason", "lo
 CALLBACK_ROWS = 16        # rows per call when Python callbacks run (hil nodes: short pauses between points)
 ROW_CAPACITY = 512        # rows handed to the observers per call (bounds the time between two returns)
 SPIN_NS = 5_000           # a waiting thread of the step phase spins this long, then sleeps (pool.c)
+ADAPTIVE = True           # threads only where they are faster (probed every 8192 points, stepper.c PROBE_EVERY)
 
 
 def available_cores() -> int:
@@ -249,12 +250,12 @@ class NativeLoop:
         lib, ref = self.lib, self._ref
         wanted = self.execution.settings.threads or available_cores()
         threads = min(wanted, self.system.n_instances)
-        self.threads = lib.stepper_pool_start(ref, threads, SPIN_NS) if threads > 1 else 1
+        self.threads = lib.stepper_pool_start(ref, threads, SPIN_NS, int(ADAPTIVE)) if threads > 1 else 1
         self.execution.threads = self.threads
         try:
             return self._run(observers, progress, total, every)
         finally:
-            lib.stepper_pool_stop(ref)
+            self.execution.steps_on_threads = lib.stepper_pool_stop(ref)
 
     def _run(self, observers, progress, total: int, every: int):
         lib, ref = self.lib, self._ref
@@ -301,7 +302,7 @@ class NativeLoop:
         if self.execution.termination.valid_until(slave, status, failure.step) is None:
             return None
         self.position = failure.step
-        if self.threads > 1:
+        if self.lib.stepper_stepped_all(self._ref):
             statuses = [STEP_TERMINATED if inst.terminated else inst.status for inst in self.system.instances[:len(
                 self.execution._order)]]
             return failure.step, failure.instance, status, statuses

@@ -18,6 +18,7 @@ def build_summary(scenario, system, settings, result, metrics: dict, csv_path: P
         "algorithm": settings.algorithm,
         "stepping": result.stepping,
         "threads": result.threads,
+        "steps_on_threads": result.steps_on_threads,
         "step": settings.step,
         "start_time": settings.start_time,
         "stop_time": settings.stop_time,

@@ -310,6 +310,11 @@ static int step_outcome(NativeSystem *s, int32_t i, int64_t n)
  * first (longest processing time first: the last ones taken are short, the threads end close together). The
  * cost of each doStep is timed at every TIMED_EVERY-th point and the order sorted again after it. */
 #define TIMED_EVERY 64
+/* Adaptive: threads help only where the machine runs them at the same time. Every PROBE_EVERY points, PROBE_POINTS
+ * points on the threads, then PROBE_POINTS sequential, each timed whole (steps, transfers, row); the faster mode
+ * steps until the next probe. Either mode computes the same numbers. */
+#define PROBE_EVERY 8192
+#define PROBE_POINTS 256
 struct StepPhase {
     StepPool *pool;
     const NativeSystem *s;
@@ -317,6 +322,10 @@ struct StepPhase {
     double *cost;            /* ns per doStep of each instance, a moving average (written by its stepper) */
     int64_t n;               /* the point being stepped (written before pool_run) */
     int timed;
+    int adaptive, on_threads, last_on_threads;
+    int previous_mode;
+    int64_t previous_n, previous_start, probe_ns[2], probe_points[2];
+    int64_t points_on_threads;
 };
 
 static void step_task(void *context, int32_t task)
@@ -345,13 +354,39 @@ static void sort_by_cost(StepPhase *phase, int32_t count)
     }
 }
 
+/* Whether point n steps on the threads (PROBE_EVERY). */
+static int on_threads(StepPhase *phase, int64_t n)
+{
+    int64_t cycle = n % PROBE_EVERY;
+    if (!phase->adaptive || cycle > 2 * PROBE_POINTS)
+        return phase->on_threads;
+    int64_t now = pool_now_ns();
+    if (cycle == 0)
+        phase->probe_ns[0] = phase->probe_ns[1] = phase->probe_points[0] = phase->probe_points[1] = 0;
+    else if (n == phase->previous_n + 1) {           /* the whole previous point (no return to Python between) */
+        phase->probe_ns[phase->previous_mode] += now - phase->previous_start;
+        phase->probe_points[phase->previous_mode]++;
+    }
+    phase->previous_n = n;
+    phase->previous_start = now;
+    if (cycle == 2 * PROBE_POINTS) {                 /* mean ns per point: threads [1] against sequential [0] */
+        if (phase->probe_points[0] > 0 && phase->probe_points[1] > 0)
+            phase->on_threads = (double)phase->probe_ns[1] / (double)phase->probe_points[1] <=
+                                (double)phase->probe_ns[0] / (double)phase->probe_points[0];
+        return phase->on_threads;
+    }
+    phase->previous_mode = cycle < PROBE_POINTS;
+    return phase->previous_mode;
+}
+
 /* The step phase at n: every due instance steps (on the pool's threads when there is one: they depend on one
  * another only through the transfers, which run before and after on this thread). The first failing instance
  * in instance order is reported; without a pool the ones after it do not step (as in the Python loop). */
 static int step_all(NativeSystem *s, int64_t n)
 {
     StepPhase *phase = s->parallel;
-    if (phase != NULL) {
+    if (phase != NULL && (phase->last_on_threads = on_threads(phase, n)) != 0) {
+        phase->points_on_threads++;
         phase->n = n;
         phase->timed = n % TIMED_EVERY == 0;
         pool_run(phase->pool, step_task, phase, s->n_instances);
@@ -415,23 +450,30 @@ STEPPER_EXPORT int stepper_advance(NativeSystem *s, int64_t n_begin, int64_t n_e
     return 0;
 }
 
-/* The step phase on n_threads threads (the caller and n_threads - 1 workers) until stepper_pool_stop;
- * returns the number of threads that will step (1: no pool, sequential). */
+/* Whether the last step phase ran on the threads (every instance due there stepped, also after a failing one). */
+STEPPER_EXPORT int32_t stepper_stepped_all(const NativeSystem *s)
+{
+    return s->parallel != NULL && s->parallel->last_on_threads;
+}
+
+/* Ends the threads of the step phase; returns the number of points stepped on them. */
 STEPPER_EXPORT int64_t stepper_pool_stop(NativeSystem *s)
 {
     StepPhase *phase = s->parallel;
     if (phase == NULL)
         return 0;
-    int64_t sleeps = pool_sleeps(phase->pool);
+    int64_t points = phase->points_on_threads;
     pool_stop(phase->pool);
     free(phase->order);
     free(phase->cost);
     free(phase);
     s->parallel = NULL;
-    return sleeps;
+    return points;
 }
 
-STEPPER_EXPORT int32_t stepper_pool_start(NativeSystem *s, int32_t n_threads, int64_t spin_ns)
+/* The step phase on n_threads threads (the caller and n_threads - 1 workers) until stepper_pool_stop, always
+ * or (adaptive) where they are faster; returns the number of threads (1: no pool, sequential). */
+STEPPER_EXPORT int32_t stepper_pool_start(NativeSystem *s, int32_t n_threads, int64_t spin_ns, int32_t adaptive)
 {
     if (s->parallel != NULL || n_threads < 2 || s->n_instances < 2 || s->n_instances > POOL_MAX_TASKS)
         return s->parallel != NULL ? pool_threads(s->parallel->pool) : 1;
@@ -440,6 +482,9 @@ STEPPER_EXPORT int32_t stepper_pool_start(NativeSystem *s, int32_t n_threads, in
         return 1;
     s->parallel = phase;
     phase->s = s;
+    phase->adaptive = adaptive != 0;
+    phase->on_threads = 1;
+    phase->previous_n = -2;
     phase->order = malloc((size_t)s->n_instances * sizeof *phase->order);
     phase->cost = calloc((size_t)s->n_instances, sizeof *phase->cost);
     phase->pool = phase->order != NULL && phase->cost != NULL ? pool_start(n_threads, spin_ns) : NULL;

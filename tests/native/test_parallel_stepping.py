@@ -35,6 +35,12 @@ def built():
         pytest.fail("build/native/libstepper.so is missing: run `make native` first")
 
 
+@pytest.fixture(autouse=True)
+def always_on_threads(monkeypatch):
+    """Every point on the threads (not only where the probe finds them faster: test_adaptive_... below)."""
+    monkeypatch.setattr(native, "ADAPTIVE", False)
+
+
 def csv_and_summary(tmp_path: Path, name: str, threads: int, stop: float, extra=()) -> tuple[bytes, dict]:
     scenario = load_scenario(SCENARIOS / f"{name}.toml")
     missing = [spec.fmu for spec in scenario.instances.values() if not Path(spec.fmu).is_file()]
@@ -55,6 +61,7 @@ def test_every_scenario_writes_the_same_csv_on_one_two_and_four_threads(tmp_path
         many, summary = csv_and_summary(tmp_path, name, threads, 0.1)
         assert summary["stepping"].startswith("native"), summary["stepping"]
         assert summary["threads"] == min(threads, len(summary["fmus"]))
+        assert summary["steps_on_threads"] == summary["steps"] and summary_one["steps_on_threads"] == 0
         assert many == one, threads
 
 
@@ -67,6 +74,16 @@ def test_a_fleet_writes_the_same_csv_on_one_two_and_four_threads(tmp_path, algor
         many, summary = csv_and_summary(tmp_path, "flex1_fleet", threads, 0.05, extra)
         assert summary["threads"] == threads and summary["algorithm"] == algorithm
         assert many == one, threads
+
+
+def test_adaptive_threads_step_where_the_probe_finds_them_faster(tmp_path, monkeypatch):
+    """The default: points 0-255 on the threads, 256-511 sequential, then the faster mode (stepper.c
+    PROBE_EVERY); the bytes are the same whichever the machine's load made it choose."""
+    monkeypatch.setattr(native, "ADAPTIVE", True)
+    one, _ = csv_and_summary(tmp_path, "flex1_fleet", 1, 0.5, ["recording.interval=0.01"])
+    two, summary = csv_and_summary(tmp_path, "flex1_fleet", 2, 0.5, ["recording.interval=0.01"])
+    assert summary["steps"] == 1000 and summary["steps_on_threads"] in (256, 256 + 1000 - 512)
+    assert two == one
 
 
 def test_threads_are_capped_by_the_instances_and_default_to_the_cores(tmp_path):

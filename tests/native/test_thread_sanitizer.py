@@ -24,6 +24,7 @@ import numpy as np
 from orchestrator import _clib, native
 lib = _clib.load_library(Path(sys.argv[1]))
 native.load_library = lambda: lib                      # the sanitized library steps
+native.ADAPTIVE = False                                # every point on the threads
 from orchestrator.execution import Execution, load_slaves, prepare
 from orchestrator.recorder import MemoryRecorder
 from orchestrator.scenario import load_scenario
