@@ -208,7 +208,7 @@ JOBS ?= 2
 # The longest chains (the robots: plain, then sanitizer build; the fuzz builds) first in the list: make prefers them
 # (a job waiting for the venv or a stamp is passed over, so the order is a preference, not a guarantee).
 TEST_BUILDS := robots fuzz asan-fmus fmus fmus-scalar ctests host cross-hosts native tsan c-loop chain-lib test-fmus lint-imports docs
-QUICK_BUILDS := fmus native c-loop host ctests chain-lib test-fmus
+QUICK_BUILDS := fmus native tsan c-loop host ctests chain-lib test-fmus
 PYTEST_XDIST = -n $(JOBS) --dist loadgroup
 PYTEST_ARGS ?=
 test:

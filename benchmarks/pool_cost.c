@@ -13,10 +13,10 @@
 
 static volatile double sink[64 * 256];
 
-static void work(void *context, int32_t task)
+static __attribute__((noinline)) void work(void *context, int32_t task)
 {
-    int32_t loops = *(const int32_t *)context;
-    double x = task + 1.0;
+    int32_t loops = *(const volatile int32_t *)context;
+    double x = task + sink[task * 8];            /* read: not hoisted out of the rounds */
     for (int32_t i = 0; i < loops; i++)
         x = x * 0.999999 + 1e-6;
     sink[task * 8] = x;              /* one cache line per task */
