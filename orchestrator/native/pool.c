@@ -31,7 +31,7 @@ struct StepPool {
     pthread_t *threads;
     PoolTask task;           /* the job of the current run (written before the ticket is published) */
     void *context;
-    int32_t run;
+    uint32_t run;            /* wraps (unsigned) */
     int32_t stop;
     uint64_t ticket __attribute__((aligned(LINE)));
     int32_t epoch __attribute__((aligned(LINE)));      /* workers wait on it */
