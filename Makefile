@@ -35,7 +35,7 @@ LSBUS_FMUS := $(LSBUS_NAMES:%=fmus/dist/fmi3-lsbus/%.fmu)
 ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/%.fmu) $(LSBUS_NAMES:%=build/asan/fmi3-lsbus/%.fmu)
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
-.PHONY: all venv system-deps lint-imports fmus asan-fmus ctests host native c-loop run test test-quick clean bench bench-hil dist docs \
+.PHONY: all venv system-deps lint-imports fmus asan-fmus ctests host native tsan pool-cost c-loop run test test-quick clean bench bench-hil dist docs \
         chain-bench robots chain-lib test-fmus fmus-scalar cross-check cross-hosts FORCE
 all: fmus
 
@@ -131,11 +131,34 @@ NATIVE_LIB := build/native/libstepper.so
 native: $(NATIVE_LIB)
 # src_c/lsbus: the LS-BUS operation codec and the CAN bus timing model, shared with CanBusSimulation.fmu (exported).
 LSBUS_SRC := src_c/lsbus/lsbus_ops.c src_c/lsbus/can_bus.c src_c/lsbus/encoder_frame.c
-NATIVE_SRC := orchestrator/native/stepper.c orchestrator/native/can_channel.c orchestrator/native/can_node.c $(LSBUS_SRC)
-$(NATIVE_LIB): $(NATIVE_SRC) orchestrator/native/can_channel.h orchestrator/native/can_node.h $(wildcard src_c/lsbus/*.h) $(STAMP)
+LSBUS_EXPORT := '-DLSBUS_API=__attribute__((visibility("default")))'
+NATIVE_SRC := orchestrator/native/stepper.c orchestrator/native/can_channel.c orchestrator/native/can_node.c \
+              orchestrator/native/pool.c $(LSBUS_SRC)
+NATIVE_HDR := orchestrator/native/can_channel.h orchestrator/native/can_node.h orchestrator/native/pool.h \
+              $(wildcard src_c/lsbus/*.h)
+$(NATIVE_LIB): $(NATIVE_SRC) $(NATIVE_HDR) $(STAMP)
 	@mkdir -p $(@D)
-	$(CC) -std=c99 -O2 -fPIC $(WARN) -ffp-contract=off -fvisibility=hidden -shared -I"$(FMI_HEADERS)" \
-	  '-DLSBUS_API=__attribute__((visibility("default")))' -o $@ $(NATIVE_SRC) -lm
+	$(CC) -std=c99 -O2 -fPIC $(WARN) -ffp-contract=off -fvisibility=hidden -shared -pthread -I"$(FMI_HEADERS)" \
+	  $(LSBUS_EXPORT) -o $@ $(NATIVE_SRC) -lm
+
+# ThreadSanitizer (issue 24): the native library and the flex1 FMUs (FMI 2, host) built with -fsanitize=thread;
+# tests/native/test_thread_sanitizer.py steps a fleet of them on threads (Python with libtsan preloaded).
+TSAN_FLAGS := -std=c99 -O1 -g -fPIC $(WARN) -fvisibility=hidden -fno-omit-frame-pointer -fsanitize=thread
+TSAN_LIB := build/tsan/libstepper.so
+TSAN_FMUS := $(patsubst %,build/tsan/fmi2/%.fmu,Flex1MasterRobot Flex1SlavePlant Flex1SlaveController)
+tsan: $(TSAN_LIB) $(TSAN_FMUS)
+$(TSAN_LIB): $(NATIVE_SRC) $(NATIVE_HDR) $(STAMP)
+	@mkdir -p $(@D)
+	$(CC) $(TSAN_FLAGS) -ffp-contract=off -shared -pthread -I"$(FMI_HEADERS)" $(LSBUS_EXPORT) -o $@ $(NATIVE_SRC) -lm
+build/tsan/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
+	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ --cc "$(CC)" --cflags "$(TSAN_FLAGS)" --ldflags=-fsanitize=thread --fmi-headers "$(FMI_HEADERS)"
+
+# The cost of the step phase's pool without FMUs (benchmarks/pool_cost.c; not a test).
+POOL_COST := build/bench/pool_cost
+pool-cost: $(POOL_COST)
+$(POOL_COST): benchmarks/pool_cost.c orchestrator/native/pool.c orchestrator/native/pool.h
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O2 $(WARN) -pthread -Iorchestrator/native -o $@ benchmarks/pool_cost.c orchestrator/native/pool.c
 
 # The plain C floor of the benchmark: the flex1 FMUs wired and stepped by a C program.
 C_LOOP := build/bench/c_loop
@@ -212,8 +235,8 @@ run: fmus native
 JOBS ?= 2
 # The longest chains (the robots: plain, then sanitizer build; the fuzz builds) first in the list: make prefers them
 # (a job waiting for the venv or a stamp is passed over, so the order is a preference, not a guarantee).
-TEST_BUILDS := robots fuzz asan-fmus fmus fmus-scalar ctests host cross-hosts native c-loop chain-lib test-fmus lint-imports docs
-QUICK_BUILDS := fmus native c-loop host ctests chain-lib test-fmus
+TEST_BUILDS := robots fuzz asan-fmus fmus fmus-scalar ctests host cross-hosts native tsan c-loop chain-lib test-fmus lint-imports docs
+QUICK_BUILDS := fmus native tsan c-loop host ctests chain-lib test-fmus
 PYTEST_XDIST = -n $(JOBS) --dist loadgroup
 PYTEST_ARGS ?=
 test:

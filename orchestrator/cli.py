@@ -75,6 +75,10 @@ def _add_commands(parser: argparse.ArgumentParser, commands, common: argparse.Ar
     run.add_argument("--resume", action="store_true",
                      help="continue the interrupted run of the results directory from its last checkpoint")
 
+    run.add_argument("--threads", type=int, metavar="N",
+                     help="threads stepping the FMUs in the native loop (= algorithm.threads; default: the cores "
+                          "available; 1: sequential)")
+
     resume = add("resume", help="continue an interrupted checkpointed run: `orchestrator resume RESULTS_DIR`")
     resume.add_argument("results", type=Path, help="the results directory of the interrupted run")
     resume.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -197,10 +201,11 @@ def load_any(path: Path, allow_outside_sources: bool = False):
 
 
 def option_overrides(args) -> list:
-    """--stop-time, --step and every --set as Overrides, in that order (validated like the file)."""
+    """--stop-time, --step, --threads and every --set as Overrides, in that order (validated like the file)."""
     from .scenario import Override, parse_override
     overrides = []
-    for option, key in (("stop_time", "algorithm.stop_time"), ("step", "algorithm.step")):
+    for option, key in (("stop_time", "algorithm.stop_time"), ("step", "algorithm.step"),
+                        ("threads", "algorithm.threads")):
         value = getattr(args, option, None)
         if value is not None:
             overrides.append(Override(key, value, "--" + option.replace("_", "-"), show_key=False))

@@ -46,6 +46,7 @@ class RunSettings:
     algorithm: str = GAUSS_SEIDEL
     record_every: int = 1      # record every k-th communication point (the last one always)
     native: bool = True        # step in C (orchestrator/native.py) where that applies
+    threads: int | None = None # threads of the native step phase (None: the cores available, 1: sequential)
 
 
 @dataclass
@@ -77,6 +78,8 @@ class RunResult:
     stepping: str = "python"   # "native", or "python: <why not native>"
     terminated: dict | None = None   # an FMU ended the run early: {instance, time, step, message}
     checkpoints: CheckpointPlan | None = None
+    threads: int = 1           # threads that stepped the FMUs (the native loop's pool; 1: sequential)
+    steps_on_threads: int = 0  # communication steps stepped on them (where they were faster, native.ADAPTIVE)
 
 
 def default_recorded(system: SystemStructure) -> list[str]:
@@ -242,17 +245,19 @@ class Termination:
             return s.start_time + (n + k) * s.step          # the step was completed: its grid point
         return end
 
-    def finish(self, wiring: Wiring, n: int, index: int, status: int) -> dict:
+    def finish(self, wiring: Wiring, n: int, index: int, status: int, stepped: list[int] | None = None) -> dict:
         """An FMU asked to end the run in its step at point n: the other instances due at n still step (so
         every output is at the same point), then the outputs are read once more (inputs are not set) and
-        recorded as the last row, at the time the terminating FMU's results are valid for."""
+        recorded as the last row, at the time the terminating FMU's results are valid for. `stepped`: the
+        statuses of the instances' steps at n when they all stepped already (the native loop's threads)."""
         s = self.settings
         t = s.start_time + n * s.step
         slave = self.order[index]
         end_time = self.valid_until(slave, status, n)
-        for step, k, other in wiring.steppers[index + 1:]:
+        for j, (step, k, other) in enumerate(wiring.steppers[index + 1:], index + 1):
             if n % k == 0:
-                other_status = step(t, (k if n + k <= self.total_steps else self.total_steps - n) * s.step)
+                other_status = stepped[j] if stepped is not None else \
+                    step(t, (k if n + k <= self.total_steps else self.total_steps - n) * s.step)
                 if (other_status > 1 or other_status == STEP_TERMINATED) and \
                         self.valid_until(other, other_status, n) is None:
                     raise other.error(other.step_function, other_status, t, n)
@@ -288,6 +293,7 @@ class Execution:
         self.signal: int | None = None
         self._start = 0                  # the first point stepped (> 0: resumed from a checkpoint)
         self._last_checkpoint = 0.0
+        self.threads, self.steps_on_threads = 1, 0
 
     # ----- initialization
 
@@ -510,7 +516,7 @@ class Execution:
         reached = s.start_time + total * s.step if terminated is None else terminated["time"]
         result = RunResult(True, n, total, reached, wallclock.perf_counter() - started, None,
                            [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping,
-                           terminated, self.checkpoints)
+                           terminated, self.checkpoints, self.threads, self.steps_on_threads)
         self._close()
         return result
 
@@ -527,7 +533,8 @@ class Execution:
                 observer.fail(n, t0 + n * h, str(error))
         result = RunResult(False, n, self.total_steps, t0 + n * h, wallclock.perf_counter() - started, error,
                            [ch.statistics() for ch in self.system.channels], self.schedule, self.stepping,
-                           checkpoints=self.checkpoints)
+                           checkpoints=self.checkpoints, threads=self.threads,
+                           steps_on_threads=self.steps_on_threads)
         self._close()
         if not isinstance(error, OrchestratorError):
             raise                      # (called while handling e)
@@ -633,7 +640,8 @@ def _prepare(scenario):
     if "algorithm.stop_time" not in scenario.origins and "algorithm.step" in scenario.origins:
         where = override_origin(scenario, "algorithm.step")
     steps_between(scenario.start_time, scenario.stop_time, step, where)
-    settings = RunSettings(scenario.stop_time, step, scenario.start_time, scenario.algorithm, every)
+    settings = RunSettings(scenario.stop_time, step, scenario.start_time, scenario.algorithm, every,
+                           threads=scenario.threads)
     return system, recorded, settings
 
 
@@ -768,11 +776,14 @@ def load_slaves(system: SystemStructure, log=None) -> dict:
 def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] = (),
                  progress=None, plots: bool | None = None, native: bool = True, messages=None,
                  checkpoint_every: float | None = None, checkpoint_wall_every: float | None = None,
-                 resume: bool = False, command: dict | None = None, handle_signals: bool = False):
+                 resume: bool = False, command: dict | None = None, handle_signals: bool = False,
+                 default_threads: int | None = None):
     """Run a scenario end to end; returns (RunResult, MemoryRecorder, summary dict). The scenario given is not
     changed (the overrides go to a copy, so a second call does not carry the first's).
 
     native=False steps in Python even where the native (C) stepping path applies.
+    default_threads: threads of the native step phase when the scenario sets no `algorithm.threads` (None:
+    the cores available).
     messages: an fmu.FmuMessages for the FMUs' log messages (default: warnings and errors on stderr);
     every message also goes to fmu.log, the counts to summary.json `fmu_messages`.
 
@@ -792,6 +803,8 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
     scenario = apply_overrides(scenario, list(overrides))    # a copy: the scenario given is not changed
     system, recorded, settings = _prepare(scenario)
     settings.native = native
+    if settings.threads is None:
+        settings.threads = default_threads
     directory = Path(output_dir) if output_dir is not None else scenario.results_dir
     every = checkpoint_every if checkpoint_every is not None else getattr(scenario, "checkpoint_every", None)
     wall_every = checkpoint_wall_every if checkpoint_wall_every is not None else \

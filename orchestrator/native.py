@@ -5,7 +5,10 @@ FMI function pointers of the FMUs fmpy loaded, their instance pointers, the valu
 execution's own IoBlocks and the compiled schedule (`algorithm.native_plan`). It steps until the next
 point where Python must act (a recording point, a progress report, the end) and returns; Python records
 from the same buffers with its own recorder and calls again. The C loop makes the same calls in the
-same order with the same arithmetic as the Python loop, so results are bit-identical.
+same order with the same arithmetic as the Python loop, so results are bit-identical. The step phase of
+each point can run on a pool of threads (`algorithm.threads`, default: the cores available; stepper.c
+StepPhase, pool.c): the transfers stay on the calling thread in the schedule's order, so the results are the
+same bytes on any number of threads. The Python loop steps sequentially.
 
 It applies to systems of FmuSlave instances whose connections are all direct, or go through CAN
 routes the native CAN channel can step (orchestrator/can/native_channel.py: one process, `virtual` bus,
@@ -24,6 +27,7 @@ so the stepping path imports nothing of a plug-in.
 from __future__ import annotations
 
 import ctypes
+import os
 from typing import Callable
 
 import numpy as np
@@ -39,6 +43,16 @@ __all__ = ["NativeLoop", "native_loop", "why_not_native", "callback_reason", "lo
 
 CALLBACK_ROWS = 16        # rows per call when Python callbacks run (hil nodes: short pauses between points)
 ROW_CAPACITY = 512        # rows handed to the observers per call (bounds the time between two returns)
+SPIN_NS = 5_000           # a waiting thread of the step phase spins this long, then sleeps (pool.c)
+ADAPTIVE = True           # threads only where they are faster (probed every 8192 points, stepper.c PROBE_EVERY)
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity), the default of `algorithm.threads`."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
 
 
 def callback_reason(execution) -> str | None:
@@ -95,6 +109,7 @@ class NativeLoop:
     def __init__(self, lib: ctypes.CDLL, execution):
         self.lib, self.execution = lib, execution
         self.position = 0
+        self.threads = 1
         plan = native_plan(execution.schedule, execution.system)
         slaves = execution._order
         self._keep: list = []
@@ -241,6 +256,17 @@ class NativeLoop:
         `next_stop(n)` (a point the loop must return at) and `pause(n)` (called there: checkpoints, signals).
         """
         lib, ref = self.lib, self._ref
+        wanted = self.execution.settings.threads or available_cores()
+        threads = min(wanted, self.system.n_instances)
+        self.threads = lib.stepper_pool_start(ref, threads, SPIN_NS, int(ADAPTIVE)) if threads > 1 else 1
+        self.execution.threads = self.threads
+        try:
+            return self._run(observers, progress, total, every)
+        finally:
+            self.execution.steps_on_threads = lib.stepper_pool_stop(ref)
+
+    def _run(self, observers, progress, total: int, every: int):
+        lib, ref = self.lib, self._ref
         progress_every = max(1, total // 200) if progress is not None else total
         can = self.can
         span = can.max_steps() if can is not None else total
@@ -295,7 +321,8 @@ class NativeLoop:
             self.can.restore_state(state)
 
     def _ended(self):
-        """(point, instance, status) if the failure is an FMU asking to end the run (Termination.finish)."""
+        """(point, instance, status[, statuses]) if the failure is an FMU asking to end the run
+        (Termination.finish); with threads, every instance due there stepped: their statuses come along."""
         failure = self.system.failure
         if failure.where != FAILED_STEP or not (failure.terminated or failure.status == 2):
             return None
@@ -304,6 +331,10 @@ class NativeLoop:
         if self.execution.termination.valid_until(slave, status, failure.step) is None:
             return None
         self.position = failure.step
+        if self.lib.stepper_stepped_all(self._ref):
+            statuses = [STEP_TERMINATED if inst.terminated else inst.status for inst in self.system.instances[:len(
+                self.execution._order)]]
+            return failure.step, failure.instance, status, statuses
         return failure.step, failure.instance, status
 
     def _deliver(self, observers, first: int, every: int) -> None:

@@ -7,18 +7,22 @@
  *   are moved (get for outputs, set for inputs); then every instance due at n steps over min(k, total - n) * h.
  * Rows of the recorded values are written into a buffer Python owns, handed to its observers after each call.
  * CAN routes of the adapter (virtual bus, lockstep) run as channel operations in can_channel.c.
- * The library never allocates and never prints (its FMI 2 logger proxy formats into a stack buffer); on a status
+ * The step phase can run on worker threads (pool.c, stepper_pool_start): the instances due at a point depend on
+ * one another only through the transfers, which stay on the calling thread in the schedule's order.
+ * The library allocates only the pool (once per run) and never prints (its FMI 2 logger proxy formats into a stack buffer); on a status
  * above Warning it stops at once and says where in
  * NativeFailure, so Python can raise the error the Python loop would raise. */
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <stdlib.h>
 
 #include "fmi2FunctionTypes.h"
 #include "fmi3FunctionTypes.h"
 
 #include "can_channel.h"
 #include "can_node.h"
+#include "pool.h"
 
 #define STEPPER_EXPORT __attribute__((visibility("default")))
 
@@ -28,6 +32,8 @@ typedef void (*AnyFunction)(void);
 enum { KIND_REAL = 0, KIND_INT = 1, KIND_BOOL = 2 };
 enum { FAILED_NOWHERE = 0, FAILED_TRANSFER = 1, FAILED_STEP = 2, FAILED_CHANNEL = 3, FAILED_CALLBACK = 4 };
 enum { OPERATION_TRANSFER = 0, OPERATION_ROUTE = 1, OPERATION_FLAG = 2, OPERATION_CALLBACK = 3 };
+
+typedef struct StepPhase StepPhase;
 
 /* A Python operation (a channel the C side cannot run, an after-transfer hook): 0 = done, else failed. */
 typedef int (*NativeCallback)(int32_t index, int64_t n);
@@ -74,6 +80,8 @@ typedef struct {
     int32_t step_multiple;
     void *component;
     AnyFunction do_step;     /* fmi2DoStep or fmi3DoStep */
+    int32_t status;          /* of its last doStep (written by the thread that stepped it) */
+    int32_t terminated;      /* FMI 3: terminate asked in its last doStep */
 } NativeInstance;
 
 typedef struct {
@@ -118,6 +126,7 @@ typedef struct {
     NativeCallback callback; /* runs OPERATION_CALLBACK operations in Python */
     double *fault_values;
     NativeNode *node;        /* hil node (can_node.c): routes on the bus socket, wall-clock pacing; or NULL */
+    StepPhase *parallel;     /* the step phase on threads (stepper_pool_start), or NULL: sequential */
 } NativeSystem;
 
 /* ------------------------------------------------------------------------------------------- value moves */
@@ -261,27 +270,139 @@ STEPPER_EXPORT int stepper_transfer(NativeSystem *s, int64_t n)
 
 /* -------------------------------------------------------------------------------------------- stepping */
 
-static int step_instance(NativeSystem *s, int32_t i, int64_t n)
+/* One doStep of instance i at point n; its status in the instance (only this instance is written). */
+static void step_one(const NativeSystem *s, int32_t i, int64_t n)
 {
-    const NativeInstance *inst = &s->instances[i];
+    NativeInstance *inst = &s->instances[i];
     int64_t k = inst->step_multiple;
     double t = s->t0 + (double)n * s->h;
     double h = (double)(n + k <= s->total_steps ? k : s->total_steps - n) * s->h;
-    int status;
     if (inst->fmi_version == 2) {
-        status = ((fmi2DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi2True);
-        return status > STATUS_WARNING ? fail(s, FAILED_STEP, n, i, -1, status) : 0;
+        inst->status = ((fmi2DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi2True);
+        inst->terminated = 0;
+        return;
     }
     fmi3Boolean event_needed = fmi3False, terminate = fmi3False, early_return = fmi3False;
     fmi3Float64 last_time = 0.0;
-    status = ((fmi3DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi3True, &event_needed, &terminate,
-                                               &early_return, &last_time);
-    if (status > STATUS_DISCARD || (status == STATUS_DISCARD && !terminate))
+    inst->status = ((fmi3DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi3True, &event_needed, &terminate,
+                                                     &early_return, &last_time);
+    inst->terminated = terminate ? 1 : 0;
+}
+
+/* The outcome of instance i's last doStep at n: 0, or 1 with NativeSystem.failure set. */
+static int step_outcome(NativeSystem *s, int32_t i, int64_t n)
+{
+    const NativeInstance *inst = &s->instances[i];
+    int status = inst->status;
+    if (inst->fmi_version == 2)
+        return status > STATUS_WARNING ? fail(s, FAILED_STEP, n, i, -1, status) : 0;
+    if (status > STATUS_DISCARD || (status == STATUS_DISCARD && !inst->terminated))
         return fail(s, FAILED_STEP, n, i, -1, status);
-    if (terminate) {
+    if (inst->terminated) {
         fail(s, FAILED_STEP, n, i, -1, status);
         s->failure.terminated = 1;
         return 1;
+    }
+    return 0;
+}
+
+/* The step phase on threads: the pool (pool.c) and the order the instances are handed out in, the costliest
+ * first (longest processing time first: the last ones taken are short, the threads end close together). The
+ * cost of each doStep is timed at every TIMED_EVERY-th point and the order sorted again after it. */
+#define TIMED_EVERY 64
+/* Adaptive: threads help only where the machine runs them at the same time. Every PROBE_EVERY points, PROBE_POINTS
+ * points on the threads, then PROBE_POINTS sequential, each timed whole (steps, transfers, row); the faster mode
+ * steps until the next probe. Either mode computes the same numbers. */
+#define PROBE_EVERY 8192
+#define PROBE_POINTS 256
+struct StepPhase {
+    StepPool *pool;
+    const NativeSystem *s;
+    int32_t *order;          /* task -> instance */
+    double *cost;            /* ns per doStep of each instance, a moving average (written by its stepper) */
+    int64_t n;               /* the point being stepped (written before pool_run) */
+    int timed;
+    int adaptive, on_threads, last_on_threads;
+    int previous_mode;
+    int64_t previous_n, previous_start, probe_ns[2], probe_points[2];
+    int64_t points_on_threads;
+};
+
+static void step_task(void *context, int32_t task)
+{
+    StepPhase *phase = context;
+    int32_t i = phase->order[task];
+    if (phase->n % phase->s->instances[i].step_multiple)
+        return;
+    if (!phase->timed) {
+        step_one(phase->s, i, phase->n);
+        return;
+    }
+    int64_t started = pool_now_ns();
+    step_one(phase->s, i, phase->n);
+    double took = (double)(pool_now_ns() - started);
+    phase->cost[i] = phase->cost[i] > 0.0 ? 0.75 * phase->cost[i] + 0.25 * took : took;
+}
+
+static void sort_by_cost(StepPhase *phase, int32_t count)
+{
+    for (int32_t a = 1; a < count; a++) {        /* insertion sort: the order changes little */
+        int32_t i = phase->order[a], b = a;
+        for (; b > 0 && phase->cost[phase->order[b - 1]] < phase->cost[i]; b--)
+            phase->order[b] = phase->order[b - 1];
+        phase->order[b] = i;
+    }
+}
+
+/* Whether point n steps on the threads (PROBE_EVERY). */
+static int on_threads(StepPhase *phase, int64_t n)
+{
+    int64_t cycle = n % PROBE_EVERY;
+    if (!phase->adaptive || cycle > 2 * PROBE_POINTS)
+        return phase->on_threads;
+    int64_t now = pool_now_ns();
+    if (cycle == 0)
+        phase->probe_ns[0] = phase->probe_ns[1] = phase->probe_points[0] = phase->probe_points[1] = 0;
+    else if (n == phase->previous_n + 1) {           /* the whole previous point (no return to Python between) */
+        phase->probe_ns[phase->previous_mode] += now - phase->previous_start;
+        phase->probe_points[phase->previous_mode]++;
+    }
+    phase->previous_n = n;
+    phase->previous_start = now;
+    if (cycle == 2 * PROBE_POINTS) {                 /* mean ns per point: threads [1] against sequential [0] */
+        if (phase->probe_points[0] > 0 && phase->probe_points[1] > 0)
+            phase->on_threads = (double)phase->probe_ns[1] / (double)phase->probe_points[1] <=
+                                (double)phase->probe_ns[0] / (double)phase->probe_points[0];
+        return phase->on_threads;
+    }
+    phase->previous_mode = cycle < PROBE_POINTS;
+    return phase->previous_mode;
+}
+
+/* The step phase at n: every due instance steps (on the pool's threads when there is one: they depend on one
+ * another only through the transfers, which run before and after on this thread). The first failing instance
+ * in instance order is reported; without a pool the ones after it do not step (as in the Python loop). */
+static int step_all(NativeSystem *s, int64_t n)
+{
+    StepPhase *phase = s->parallel;
+    if (phase != NULL && (phase->last_on_threads = on_threads(phase, n)) != 0) {
+        phase->points_on_threads++;
+        phase->n = n;
+        phase->timed = n % TIMED_EVERY == 0;
+        pool_run(phase->pool, step_task, phase, s->n_instances);
+        if (phase->timed)
+            sort_by_cost(phase, s->n_instances);
+        for (int32_t i = 0; i < s->n_instances; i++)
+            if (n % s->instances[i].step_multiple == 0 && step_outcome(s, i, n))
+                return 1;
+        return 0;
+    }
+    for (int32_t i = 0; i < s->n_instances; i++) {
+        if (n % s->instances[i].step_multiple == 0) {
+            step_one(s, i, n);
+            if (step_outcome(s, i, n))
+                return 1;
+        }
     }
     return 0;
 }
@@ -321,14 +442,59 @@ STEPPER_EXPORT int stepper_advance(NativeSystem *s, int64_t n_begin, int64_t n_e
             can_node_sleep(s->node, n);                  /* hil: until the deadline of point n + 1 */
         if (n % s->record_every == 0 && s->n_rows < s->row_capacity)
             record_row(s);
-        for (int32_t i = 0; i < s->n_instances; i++) {
-            if (n % s->instances[i].step_multiple == 0 && step_instance(s, i, n))
-                return 1;
-        }
+        if (step_all(s, n))
+            return 1;
         if (stepper_transfer(s, n + 1))
             return 1;
     }
     return 0;
+}
+
+/* Whether the last step phase ran on the threads (every instance due there stepped, also after a failing one). */
+STEPPER_EXPORT int32_t stepper_stepped_all(const NativeSystem *s)
+{
+    return s->parallel != NULL && s->parallel->last_on_threads;
+}
+
+/* Ends the threads of the step phase; returns the number of points stepped on them. */
+STEPPER_EXPORT int64_t stepper_pool_stop(NativeSystem *s)
+{
+    StepPhase *phase = s->parallel;
+    if (phase == NULL)
+        return 0;
+    int64_t points = phase->points_on_threads;
+    pool_stop(phase->pool);
+    free(phase->order);
+    free(phase->cost);
+    free(phase);
+    s->parallel = NULL;
+    return points;
+}
+
+/* The step phase on n_threads threads (the caller and n_threads - 1 workers) until stepper_pool_stop, always
+ * or (adaptive) where they are faster; returns the number of threads (1: no pool, sequential). */
+STEPPER_EXPORT int32_t stepper_pool_start(NativeSystem *s, int32_t n_threads, int64_t spin_ns, int32_t adaptive)
+{
+    if (s->parallel != NULL || n_threads < 2 || s->n_instances < 2 || s->n_instances > POOL_MAX_TASKS)
+        return s->parallel != NULL ? pool_threads(s->parallel->pool) : 1;
+    StepPhase *phase = calloc(1, sizeof *phase);
+    if (phase == NULL)
+        return 1;
+    s->parallel = phase;
+    phase->s = s;
+    phase->adaptive = adaptive != 0;
+    phase->on_threads = 1;
+    phase->previous_n = -2;
+    phase->order = malloc((size_t)s->n_instances * sizeof *phase->order);
+    phase->cost = calloc((size_t)s->n_instances, sizeof *phase->cost);
+    phase->pool = phase->order != NULL && phase->cost != NULL ? pool_start(n_threads, spin_ns) : NULL;
+    if (phase->pool == NULL) {
+        stepper_pool_stop(s);
+        return 1;
+    }
+    for (int32_t i = 0; i < s->n_instances; i++)
+        phase->order[i] = i;
+    return pool_threads(phase->pool);
 }
 
 /* CRC-8 SAE J1850 for the Python codec (orchestrator/can/crc.py), one call per frame. */
@@ -453,13 +619,9 @@ static size_t format_digits(char *out, int negative, uint64_t digits, int expone
 
 static long double power_of_ten(int n)     /* exact for 0 <= n <= 27 (5^27 < 2^64) */
 {
-    static long double table[28];
-    static int ready = 0;
-    if (!ready) {
-        long double p = 1.0L;
-        for (int i = 0; i < 28; i++) { table[i] = p; p *= 10.0L; }
-        ready = 1;
-    }
+    static const long double table[28] = {     /* constant: no state shared by threads */
+        1e0L, 1e1L, 1e2L, 1e3L, 1e4L, 1e5L, 1e6L, 1e7L, 1e8L, 1e9L, 1e10L, 1e11L, 1e12L, 1e13L, 1e14L,
+        1e15L, 1e16L, 1e17L, 1e18L, 1e19L, 1e20L, 1e21L, 1e22L, 1e23L, 1e24L, 1e25L, 1e26L, 1e27L};
     return n < 28 ? table[n] : powl(10.0L, (long double)n);
 }
 
