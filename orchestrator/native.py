@@ -261,11 +261,11 @@ class NativeLoop:
         self.threads = lib.stepper_pool_start(ref, threads, SPIN_NS, int(ADAPTIVE)) if threads > 1 else 1
         self.execution.threads = self.threads
         try:
-            return self._run(observers, progress, total, every)
+            return self._run(observers, progress, total, every, start, stops)
         finally:
             self.execution.steps_on_threads = lib.stepper_pool_stop(ref)
 
-    def _run(self, observers, progress, total: int, every: int):
+    def _run(self, observers, progress, total: int, every: int, start: int, stops):
         lib, ref = self.lib, self._ref
         progress_every = max(1, total // 200) if progress is not None else total
         can = self.can
