@@ -30,11 +30,12 @@ class _Joint(ctypes.Structure):
 
 
 class _Model(ctypes.Structure):
-    _fields_ = [("n", ctypes.c_int), ("joint", _Joint * MAX_DOF), ("gravity", _D3)]
+    _fields_ = [("n", ctypes.c_int), ("joint", _Joint * MAX_DOF), ("gravity", _D3), ("code", ctypes.c_void_p)]
 
 
 class _Kinematics(ctypes.Structure):
-    _fields_ = [("R", _D9 * MAX_DOF), ("p", _D3 * MAX_DOF), ("Rw", _D9 * MAX_DOF), ("pw", _D3 * MAX_DOF)]
+    _fields_ = [("R", _D9 * MAX_DOF), ("p", _D3 * MAX_DOF), ("Rw", _D9 * MAX_DOF), ("pw", _D3 * MAX_DOF),
+                ("q", ctypes.c_double * MAX_DOF)]
 
 
 class _IkTask(ctypes.Structure):

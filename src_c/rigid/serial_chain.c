@@ -1,4 +1,5 @@
 #include "rigid/serial_chain.h"
+#include "rigid/chain_code.h"
 #include <math.h>
 #include <stddef.h>
 
@@ -78,6 +79,11 @@ void rigid_axis_rotation(const double axis[3], double angle, double R[9])
 void rigid_kinematics(const RigidModel *model, const double *q, RigidKinematics *kin)
 {
     int i, k;
+    if (model->code != NULL) {
+        model->code->kinematics(q, kin);
+        return;
+    }
+    for (i = 0; i < model->n; i++) kin->q[i] = q[i];
     for (i = 0; i < model->n; i++) {
         const RigidJoint *j = &model->joint[i];
         if (j->type == RIGID_REVOLUTE) {
@@ -158,6 +164,10 @@ void rigid_inverse_dynamics_k(const RigidModel *model, const RigidKinematics *ki
     double F[RIGID_MAX_DOF][3], N[RIGID_MAX_DOF][3], f[3] = {0, 0, 0}, nt[3] = {0, 0, 0};
     LinkMotion motion = {{0, 0, 0}, {0, 0, 0}, {0, 0, 0}};
     int n = model->n, i, k;
+    if (model->code != NULL) {
+        (with_gravity ? model->code->rnea : model->code->rnea0)(kin->q, qd, qdd, tau);
+        return;
+    }
     /* base acceleration -g replaces the gravity force on every link */
     if (with_gravity) for (k = 0; k < 3; k++) motion.a[k] = -model->gravity[k];
     for (i = 0; i < n; i++) {
@@ -225,6 +235,10 @@ void rigid_mass_matrix_k(const RigidModel *model, const RigidKinematics *kin, do
 {
     int n = model->n, i, j, k;
     double z[RIGID_MAX_DOF][3];
+    if (model->code != NULL) {
+        model->code->mass_matrix(kin->q, M);
+        return;
+    }
     for (i = 0; i < n * n; i++) M[i] = 0.0;
     for (j = 0; j < n; j++) joint_axis_world(model, kin, j, z[j]);
     for (k = 0; k < n; k++) {
@@ -265,6 +279,10 @@ void rigid_gravity_k(const RigidModel *model, const RigidKinematics *kin, double
 {
     int n = model->n, j, k;
     double z[RIGID_MAX_DOF][3];
+    if (model->code != NULL) {
+        model->code->gravity(kin->q, g);
+        return;
+    }
     for (j = 0; j < n; j++) {
         joint_axis_world(model, kin, j, z[j]);
         g[j] = 0.0;
@@ -292,6 +310,10 @@ void rigid_gravity(const RigidModel *model, const double *q, double *g)
 void rigid_bias_k(const RigidModel *model, const RigidKinematics *kin, const double *v, double *c)
 {
     double zero[RIGID_MAX_DOF] = {0};
+    if (model->code != NULL) {
+        model->code->bias(kin->q, v, c);
+        return;
+    }
     rigid_inverse_dynamics_k(model, kin, v, zero, 0, c);
 }
 
@@ -396,6 +418,11 @@ RigidStatus rigid_forward_dynamics(const RigidModel *model, const RigidFriction 
     double zero[RIGID_MAX_DOF] = {0}, h[RIGID_MAX_DOF], f[RIGID_MAX_DOF], rhs[RIGID_MAX_DOF];
     RigidStatus status;
     int i, n = model->n;
+    if (model->code != NULL) {   /* articulated bodies: the same q'' without forming M */
+        rigid_friction(friction, n, qd, f);
+        for (i = 0; i < n; i++) rhs[i] = tau[i] - f[i];
+        return model->code->aba(q, qd, rhs, qdd);
+    }
     rigid_kinematics(model, q, &kin);
     rigid_mass_matrix_k(model, &kin, M);
     status = rigid_cholesky(n, M, L);

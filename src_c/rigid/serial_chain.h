@@ -36,10 +36,14 @@ typedef struct {
     double rotor_inertia;    /* reflected actuator inertia J_motor * N^2, added to M[i][i] [kg m^2 or kg] */
 } RigidJoint;
 
+struct RigidChainCode;   /* straight-line code generated for one robot (rigid/chain_code.h) */
+
 typedef struct {
     int n;
     RigidJoint joint[RIGID_MAX_DOF];
     double gravity[3];       /* gravitational acceleration in the base frame, e.g. (0, 0, -9.81) [m/s^2] */
+    const struct RigidChainCode *code;   /* NULL: the generic recursions below; else the generated code of
+                                          * exactly this model (rigid_chain_code_attach), same results */
 } RigidModel;
 
 /* Friction (14), per joint: f = Bv q' + Bf1 tanh(w1 q') + Bf2 tanh(w2 q')  (1 - 2/(1 + e^(2wx)) = tanh(wx)). */
@@ -51,6 +55,7 @@ typedef struct {
 typedef struct {
     double R[RIGID_MAX_DOF][9], p[RIGID_MAX_DOF][3];    /* frame i in frame i-1 */
     double Rw[RIGID_MAX_DOF][9], pw[RIGID_MAX_DOF][3];  /* frame i in the base */
+    double q[RIGID_MAX_DOF];                            /* the configuration (read by generated code) */
 } RigidKinematics;
 
 /* RIGID_OK or the first problem found (see RigidStatus). */

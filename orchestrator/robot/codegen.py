@@ -1,0 +1,705 @@
+"""Per-robot C99 for the serial chain of src_c/rigid/serial_chain.h (issue 24 item 1).
+
+From the numeric chain of one robot (joint types, axes, fixed transforms, masses, centres of mass, inertias,
+rotor inertias, gravity) this writes straight-line C: the recursions unrolled, every product with a zero or a
+one of the tables folded away, every subexpression computed once (hash-consed expression graph, dead code
+dropped). Functions per robot: kinematics, RNEA (with / without gravity), C(q, q')q' + g, C(q, q')q', g(q),
+M(q) (composite rigid bodies), forward dynamics (articulated bodies) and the RNEA on Taylor jets of
+flex/jet.h (M', M'', N', N'' of the flexible controller). Symbol-free: the algebra runs on Python floats
+(constants of the robot) and names of C temporaries (values known only at run time).
+
+The generated file defines one `RigidChainCode` per robot (src_c/rigid/chain_code.h) and
+`rigid_chain_code_attach(model)`, which points model->code at the code generated for exactly that model
+(every number equal) and leaves it NULL otherwise (the generic chain then runs)."""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+REVOLUTE, PRISMATIC = 0, 1
+
+
+@dataclass(frozen=True)
+class Joint:
+    type: int
+    axis: tuple[float, ...]
+    rot: tuple[float, ...]
+    origin: tuple[float, ...]
+    mass: float
+    com: tuple[float, ...]
+    inertia: tuple[float, ...]
+    rotor_inertia: float
+
+
+@dataclass(frozen=True)
+class Model:
+    joints: tuple[Joint, ...]
+    gravity: tuple[float, float, float]
+
+    @property
+    def n(self) -> int:
+        return len(self.joints)
+
+
+IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+
+
+def _joint(type_: int, axis, origin=(0.0, 0.0, 0.0), mass=0.0, com=(0.0, 0.0, 0.0), inertia=(0.0,) * 9,
+           rotor=0.0, rot=IDENTITY) -> Joint:
+    return Joint(type_, tuple(map(float, axis)), tuple(map(float, rot)), tuple(map(float, origin)), float(mass),
+                 tuple(map(float, com)), tuple(map(float, inertia)), float(rotor))
+
+
+def _diag(a, b, c):
+    return (a, 0.0, 0.0, 0.0, b, 0.0, 0.0, 0.0, c)
+
+
+# ---- the hand-written families (the builders of src_c/rigid/robots.c and src_c/flex/flexible_chain.c,
+# operation for operation, so that the numbers agree bit for bit with the FMU's own model) ----
+
+def model_arm2(p: dict) -> Model:
+    return Model((_joint(REVOLUTE, (0, 0, 1), mass=p["m1"], com=(p["lc1"], 0, 0), inertia=_diag(0.0, 0.0, p["I1"])),
+                  _joint(REVOLUTE, (0, 0, 1), (p["l1"], 0, 0), p["m2"], (p["lc2"], 0, 0), _diag(0.0, 0.0, p["I2"]))),
+                 (0.0, -p["g0"], 0.0))
+
+
+def model_cft4(p: dict, rotor: bool = True) -> Model:
+    m5t = p["m5"] + p["m_tool"]
+    c5t = (p["m5"] * p["c5"] + p["m_tool"] * p["l5"]) / m5t if m5t > 0.0 else 0.0
+    I5t = p["I5"] + p["m5"] * (p["c5"] - c5t) * (p["c5"] - c5t) + p["m_tool"] * (p["l5"] - c5t) * (p["l5"] - c5t)
+    mi = p["motor_inertia"] if rotor else [0.0] * 4
+    r = [mi[i] * p["gear_ratio"][i] * p["gear_ratio"][i] for i in range(4)]
+    return Model((_joint(PRISMATIC, (1, 0, 0), mass=p["m1"], rotor=r[0]),
+                  _joint(REVOLUTE, (0, 0, 1), (0, 0, p["shoulder_height"]), p["m2"], (p["c2"], 0, 0),
+                         _diag(p["I2"], p["I2"], p["I2"]), r[1]),
+                  _joint(REVOLUTE, (0, -1, 0), mass=p["m4"], com=(p["c4"], 0, 0), inertia=_diag(0.0, p["I4"], p["I4"]),
+                         rotor=r[2]),
+                  _joint(REVOLUTE, (0, -1, 0), (p["l4"], 0, 0), m5t, (c5t, 0, 0), _diag(0.0, I5t, I5t), r[3])),
+                 (0.0, 0.0, -p["g0"]))
+
+
+def model_flex1(p: dict) -> Model:
+    izz = p["M"] - 0.25 * p["m"] * p["l"] * p["l"]
+    return Model((_joint(REVOLUTE, (0, 0, 1), mass=p["m"], com=(0.5 * p["l"], 0, 0), inertia=_diag(0.0, 0.0, izz)),),
+                 (p["g0"], 0.0, 0.0))
+
+
+def model_chain(values: dict[str, Sequence[float]], g0: float) -> Model:
+    """The chain of a generated (URDF) table, as fmus/shared/chain_links.h reads it."""
+    joints = []
+    for i in range(len(values["mass"])):
+        v = {k: float(values[k][i]) for k in values}
+        xy, xz, yz = v["inertia_xy"], v["inertia_xz"], v["inertia_yz"]
+        joints.append(Joint(PRISMATIC if v["joint_type"] == PRISMATIC else REVOLUTE,
+                            (v["axis_x"], v["axis_y"], v["axis_z"]),
+                            tuple(v[f"rot_{r}{c}"] for r in "123" for c in "123"),
+                            (v["origin_x"], v["origin_y"], v["origin_z"]), v["mass"],
+                            (v["com_x"], v["com_y"], v["com_z"]),
+                            (v["inertia_xx"], xy, xz, xy, v["inertia_yy"], yz, xz, yz, v["inertia_zz"]),
+                            v["rotor_inertia"]))
+    return Model(tuple(joints), (0.0, 0.0, -float(g0)))
+
+
+FAMILY_HEADER = re.compile(r'#include\s+"(\w+)_family\.h"')
+
+
+def model_of_table(starts: dict[str, tuple], folder: Path) -> Model | None:
+    """The model an FMU builds at its start values (fmus/shared/<family>_family.h), or None (no chain)."""
+    text = "".join(p.read_text() for p in sorted(folder.glob("binding.[ch]")))
+    m = FAMILY_HEADER.search(text)
+    if m is None:
+        return None
+    fam = m.group(1)
+    s = {k: (v[0] if len(v) == 1 else list(v)) for k, v in starts.items()}
+    if fam == "arm2" or fam == "flex2":
+        return model_arm2(s)
+    if fam == "cft4":
+        return model_cft4(s)
+    if fam == "cft4flex":
+        return model_cft4(s, rotor=False)
+    if fam == "flex1":
+        return model_flex1(s)
+    if fam in ("chain", "chain_flex"):
+        return model_chain({k: list(v) for k, v in starts.items() if k in _CHAIN_KEYS}, s["g0"])
+    return None
+
+
+_CHAIN_KEYS = {"joint_type", "axis_x", "axis_y", "axis_z", *(f"rot_{r}{c}" for r in "123" for c in "123"),
+               "origin_x", "origin_y", "origin_z", "mass", "com_x", "com_y", "com_z", "inertia_xx", "inertia_xy",
+               "inertia_xz", "inertia_yy", "inertia_yz", "inertia_zz", "rotor_inertia"}
+
+
+# ---- expression graph over doubles: Python floats are constants, strings name C temporaries ----
+
+def _lit(x: float) -> str:
+    if x == 0.0:
+        return "0.0"
+    r = repr(float(x))
+    return r if ("e" in r or "." in r or "n" in r) else r + ".0"
+
+
+class Graph:
+    """Straight-line code of one C function. Values: float (a constant) or str (a C expression name)."""
+
+    def __init__(self) -> None:
+        self.defs: dict[str, tuple[str, str]] = {}   # name -> (expression text, operand names)
+        self.order: list[str] = []
+        self.deps: dict[str, tuple[str, ...]] = {}
+        self.memo: dict[tuple, str] = {}
+        self.count = 0
+
+    def _node(self, key: tuple, text: str, deps: tuple[str, ...]):
+        name = self.memo.get(key)
+        if name is None:
+            name = f"t{self.count}"
+            self.count += 1
+            self.memo[key] = name
+            self.defs[name] = text
+            self.deps[name] = deps
+            self.order.append(name)
+        return name
+
+    @staticmethod
+    def _s(x) -> str:
+        return _lit(x) if isinstance(x, float) else x
+
+    def input(self, text: str) -> str:
+        return self._node(("in", text), text, ())
+
+    def add(self, a, b):
+        if isinstance(a, float) and isinstance(b, float):
+            return a + b
+        if isinstance(a, float) and a == 0.0:
+            return b
+        if isinstance(b, float) and b == 0.0:
+            return a
+        if isinstance(a, float):
+            a, b = b, a
+        key = ("+",) + tuple(sorted((str(a), str(b)))) if isinstance(b, str) else ("+", a, b)
+        return self._node(key, f"{self._s(a)} + {self._s(b)}", tuple(x for x in (a, b) if isinstance(x, str)))
+
+    def sub(self, a, b):
+        if isinstance(a, float) and isinstance(b, float):
+            return a - b
+        if isinstance(b, float) and b == 0.0:
+            return a
+        if isinstance(a, float) and a == 0.0:
+            return self.neg(b)
+        if isinstance(b, float):
+            return self.add(a, -b)
+        return self._node(("-", a, b), f"{self._s(a)} - {b}", tuple(x for x in (a, b) if isinstance(x, str)))
+
+    def neg(self, a):
+        if isinstance(a, float):
+            return -a
+        return self._node(("neg", a), f"-{a}", (a,))
+
+    def mul(self, a, b):
+        if isinstance(a, float) and isinstance(b, float):
+            return a * b
+        if isinstance(a, float):
+            a, b = b, a
+        if isinstance(b, float):
+            if b == 0.0:
+                return 0.0
+            if b == 1.0:
+                return a
+            if b == -1.0:
+                return self.neg(a)
+            return self._node(("*", a, b), f"{_lit(b)} * {a}", (a,))
+        key = ("*",) + tuple(sorted((a, b)))
+        return self._node(key, f"{a} * {b}", (a, b))
+
+    def div(self, a, b):
+        if isinstance(a, float) and isinstance(b, float):
+            return a / b
+        if isinstance(b, float):
+            return self.mul(a, 1.0 / b) if b in (1.0, -1.0, 2.0, 0.5, 4.0, 0.25) else \
+                self._node(("/", a, b), f"{a} / {_lit(b)}", (a,))
+        return self._node(("/", a, b), f"{self._s(a)} / {b}", tuple(x for x in (a, b) if isinstance(x, str)))
+
+    def sin(self, a):
+        return math.sin(a) if isinstance(a, float) else self._node(("sin", a), f"sin({a})", (a,))
+
+    def cos(self, a):
+        return math.cos(a) if isinstance(a, float) else self._node(("cos", a), f"cos({a})", (a,))
+
+    def emit(self, outputs: list[tuple[str, object]], guards: Sequence[tuple[str, str]] = ()) -> list[str]:
+        """C statements: the live temporaries, then `target = value;` for every output. guards: (name, stmt)
+        placed right after the temporary name is defined (checks that return early)."""
+        live: set[str] = set()
+        stack = [v for _, v in outputs if isinstance(v, str)] + [g for g, _ in guards]
+        while stack:
+            x = stack.pop()
+            if x in live:
+                continue
+            live.add(x)
+            stack.extend(self.deps[x])
+        after = {}
+        for g, stmt in guards:
+            after.setdefault(g, []).append(stmt)
+        lines = []
+        for name in self.order:
+            if name in live:
+                lines.append(f"    const double {name} = {self.defs[name]};")
+                lines += [f"    {s}" for s in after.get(name, [])]
+        lines += [f"    {t} = {self._s(v)};" for t, v in outputs]
+        return lines
+
+
+# ---- jets (flex/jet.h, JET_LEN 3) as three scalars, so zero coefficients fold as well ----
+
+class JetAlgebra:
+    """Truncated power series c0 + c1 t + c2 t^2 over a Graph; values are 3-tuples."""
+
+    def __init__(self, g: Graph) -> None:
+        self.g = g
+
+    def const(self, x):
+        return (x, 0.0, 0.0)
+
+    def add(self, a, b):
+        return tuple(self.g.add(x, y) for x, y in zip(a, b))
+
+    def sub(self, a, b):
+        return tuple(self.g.sub(x, y) for x, y in zip(a, b))
+
+    def neg(self, a):
+        return tuple(self.g.neg(x) for x in a)
+
+    def scale(self, a, s: float):
+        return tuple(self.g.mul(x, s) for x in a)
+
+    def mul(self, a, b):
+        g = self.g
+        return (g.mul(a[0], b[0]), g.add(g.mul(a[0], b[1]), g.mul(a[1], b[0])),
+                g.add(g.add(g.mul(a[0], b[2]), g.mul(a[1], b[1])), g.mul(a[2], b[0])))
+
+    def sincos(self, a):
+        g = self.g
+        s0, c0 = g.sin(a[0]), g.cos(a[0])
+        s1, c1 = g.mul(a[1], c0), g.neg(g.mul(a[1], s0))
+        s2 = g.mul(g.add(g.mul(a[1], c1), g.mul(g.mul(a[2], 2.0), c0)), 0.5)
+        c2 = g.mul(g.neg(g.add(g.mul(a[1], s1), g.mul(g.mul(a[2], 2.0), s0))), 0.5)
+        return (s0, s1, s2), (c0, c1, c2)
+
+
+class ScalarAlgebra:
+    """Doubles over a Graph, with the JetAlgebra interface."""
+
+    def __init__(self, g: Graph) -> None:
+        self.g = g
+
+    def const(self, x):
+        return float(x)
+
+    def add(self, a, b):
+        return self.g.add(a, b)
+
+    def sub(self, a, b):
+        return self.g.sub(a, b)
+
+    def neg(self, a):
+        return self.g.neg(a)
+
+    def scale(self, a, s: float):
+        return self.g.mul(a, float(s))
+
+    def mul(self, a, b):
+        return self.g.mul(a, b)
+
+    def sincos(self, a):
+        return self.g.sin(a), self.g.cos(a)
+
+
+# ---- 3-vector algebra over an algebra A ----
+
+def _cross(A, a, b):
+    return [A.sub(A.mul(a[1], b[2]), A.mul(a[2], b[1])), A.sub(A.mul(a[2], b[0]), A.mul(a[0], b[2])),
+            A.sub(A.mul(a[0], b[1]), A.mul(a[1], b[0]))]
+
+
+def _dot(A, a, b):
+    return A.add(A.add(A.mul(a[0], b[0]), A.mul(a[1], b[1])), A.mul(a[2], b[2]))
+
+
+def _mv(A, M, x):
+    return [A.add(A.add(A.mul(M[3 * i], x[0]), A.mul(M[3 * i + 1], x[1])), A.mul(M[3 * i + 2], x[2])) for i in range(3)]
+
+
+def _mtv(A, M, x):
+    return [A.add(A.add(A.mul(M[i], x[0]), A.mul(M[3 + i], x[1])), A.mul(M[6 + i], x[2])) for i in range(3)]
+
+
+def _mm(A, P, Q):
+    return [A.add(A.add(A.mul(P[3 * i], Q[j]), A.mul(P[3 * i + 1], Q[3 + j])), A.mul(P[3 * i + 2], Q[6 + j]))
+            for i in range(3) for j in range(3)]
+
+
+def _c(A, v):
+    return [A.const(float(x)) for x in v]
+
+
+def joint_rotation(A, j: Joint, q):
+    """Rotation of frame i in its parent at joint value q (revolute) or the fixed rotation (prismatic)."""
+    rot = _c(A, j.rot)
+    if j.type == PRISMATIC:
+        return rot
+    s, c = A.sincos(q)
+    x, y, z = j.axis
+    axes = [k for k in range(3) if j.axis[k] != 0.0]
+    if len(axes) == 1 and abs(j.axis[axes[0]]) == 1.0:   # about +-e_k: the exact rotation, no 1 - c terms
+        k = axes[0]
+        sg = s if j.axis[k] > 0 else A.neg(s)
+        ms, one, zero = A.neg(sg), A.const(1.0), A.const(0.0)
+        Rq = ([one, zero, zero, zero, c, ms, zero, sg, c], [c, zero, sg, zero, one, zero, ms, zero, c],
+              [c, ms, zero, sg, c, zero, zero, zero, one])[k]
+    else:   # Rodrigues, as rigid_axis_rotation
+        v = A.sub(A.const(1.0), c)
+        Rq = [A.add(c, A.scale(v, x * x)), A.sub(A.scale(v, x * y), A.scale(s, z)), A.add(A.scale(v, x * z), A.scale(s, y)),
+              A.add(A.scale(v, y * x), A.scale(s, z)), A.add(c, A.scale(v, y * y)), A.sub(A.scale(v, y * z), A.scale(s, x)),
+              A.sub(A.scale(v, z * x), A.scale(s, y)), A.add(A.scale(v, z * y), A.scale(s, x)), A.add(c, A.scale(v, z * z))]
+    if j.rot == IDENTITY:
+        return Rq
+    return _mm(A, rot, Rq)
+
+
+def link_poses(A, model: Model, q):
+    """(R_i, p_i) of every frame in its parent."""
+    out = []
+    for i, j in enumerate(model.joints):
+        R = joint_rotation(A, j, q[i])
+        if j.type == PRISMATIC:
+            d = [j.rot[3 * r] * j.axis[0] + j.rot[3 * r + 1] * j.axis[1] + j.rot[3 * r + 2] * j.axis[2] for r in range(3)]
+            p = [A.add(A.const(j.origin[r]), A.scale(q[i], d[r])) for r in range(3)]
+        else:
+            p = _c(A, j.origin)
+        out.append((R, p))
+    return out
+
+
+def rnea(A, model: Model, poses, qd, qdd, with_gravity: bool):
+    """Recursive Newton-Euler in link frames, the recursion of rigid_inverse_dynamics_k (rotor inertia included)."""
+    n = model.n
+    zero3 = [A.const(0.0)] * 3
+    w, wd = zero3, zero3
+    a = [A.const(-x if with_gravity else 0.0) for x in model.gravity]
+    F, Nm = [], []
+    for i, j in enumerate(model.joints):
+        R, p = poses[i]
+        t1 = _cross(A, wd, p)
+        ab = [A.add(A.add(x, y), z) for x, y, z in zip(_cross(A, w, _cross(A, w, p)), a, t1)]
+        a = _mtv(A, R, ab)
+        w = _mtv(A, R, w)
+        wd = _mtv(A, R, wd)
+        zqd = [A.scale(qd[i], ax) for ax in j.axis]
+        t1 = _cross(A, w, zqd)
+        if j.type == REVOLUTE:
+            w = [A.add(x, y) for x, y in zip(w, zqd)]
+            wd = [A.add(x, A.add(A.scale(qdd[i], ax), y)) for x, ax, y in zip(wd, j.axis, t1)]
+        else:
+            a = [A.add(x, A.add(A.scale(qdd[i], ax), A.scale(y, 2.0))) for x, ax, y in zip(a, j.axis, t1)]
+        com = _c(A, j.com)
+        ac = [A.add(A.add(x, y), z) for x, y, z in zip(a, _cross(A, wd, com), _cross(A, w, _cross(A, w, com)))]
+        F.append([A.scale(x, j.mass) for x in ac])
+        I = _c(A, j.inertia)
+        Nm.append([A.add(x, y) for x, y in zip(_mv(A, I, wd), _cross(A, w, _mv(A, I, w)))])
+    tau = [None] * n
+    f = nt = None
+    for i in range(n - 1, -1, -1):
+        j = model.joints[i]
+        if f is not None:
+            R, p = poses[i + 1]
+            fc = _mv(A, R, f)
+            nc = [A.add(x, y) for x, y in zip(_mv(A, R, nt), _cross(A, p, fc))]
+        else:
+            fc = nc = zero3
+        t1 = _cross(A, _c(A, j.com), F[i])
+        f = [A.add(x, y) for x, y in zip(F[i], fc)]
+        nt = [A.add(x, A.add(y, z)) for x, y, z in zip(Nm[i], nc, t1)]
+        tau[i] = A.add(_dot(A, _c(A, j.axis), nt if j.type == REVOLUTE else f), A.scale(qdd[i], j.rotor_inertia))
+    return tau
+
+
+def world_poses(A, poses):
+    Rw, pw = [], []
+    for i, (R, p) in enumerate(poses):
+        if i == 0:
+            Rw.append(R)
+            pw.append(p)
+        else:
+            Rw.append(_mm(A, Rw[-1], R))
+            pw.append([A.add(x, y) for x, y in zip(pw[-1], _mv(A, Rw[-2], p))])
+    return Rw, pw
+
+
+def crba(A, model: Model, poses):
+    """M(q) by composite rigid bodies: composite mass, first moment and inertia about each frame origin."""
+    n = model.n
+    comp = []
+    for j in model.joints:
+        m, c = j.mass, j.com
+        h = [m * x for x in c]
+        cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
+        Io = [j.inertia[3 * r + k] + m * ((cc if r == k else 0.0) - c[r] * c[k]) for r in range(3) for k in range(3)]
+        comp.append([A.const(m), _c(A, h), _c(A, Io)])
+    for i in range(n - 1, 0, -1):   # child i into parent i-1: I' = R I R' + m (p.p 1 - p p') + 2 (p.h) 1 - p h' - h p'
+        R, p = poses[i]
+        m, h, I = comp[i]
+        hp = _mv(A, R, h)
+        RIR = _mm(A, _mm(A, R, I), [R[0], R[3], R[6], R[1], R[4], R[7], R[2], R[5], R[8]])
+        pp, ph = _dot(A, p, p), _dot(A, p, hp)
+        add = [A.add(RIR[3 * r + k], A.sub(A.sub(A.add(A.mul(m, A.sub(pp if r == k else A.const(0.0), A.mul(p[r], p[k]))),
+                                                         A.scale(ph, 2.0) if r == k else A.const(0.0)),
+                                                   A.mul(p[r], hp[k])), A.mul(hp[r], p[k])))
+               for r in range(3) for k in range(3)]
+        P = comp[i - 1]
+        P[0] = A.add(P[0], m)
+        P[1] = [A.add(x, A.add(A.mul(m, y), z)) for x, y, z in zip(P[1], p, hp)]
+        P[2] = [A.add(x, y) for x, y in zip(P[2], add)]
+    M = [[A.const(0.0)] * n for _ in range(n)]
+    for i in range(n):
+        j = model.joints[i]
+        m, h, I = comp[i]
+        ax = _c(A, j.axis)
+        if j.type == REVOLUTE:   # unit rotation about the axis through the origin: moment I a, force a x h
+            nf, ff = _mv(A, I, ax), _cross(A, ax, h)
+        else:                    # unit translation: moment h x a, force m a
+            nf, ff = _cross(A, h, ax), [A.scale(m, x) for x in j.axis]
+        for k in range(i, -1, -1):
+            jk = model.joints[k]
+            ak = _c(A, jk.axis)
+            M[i][k] = _dot(A, ak, nf if jk.type == REVOLUTE else ff)
+            if k > 0:   # express the wrench in frame k-1, moment about its origin
+                R, p = poses[k]
+                ff = _mv(A, R, ff)
+                nf = [A.add(x, y) for x, y in zip(_mv(A, R, nf), _cross(A, p, ff))]
+        M[i][i] = A.add(M[i][i], A.const(j.rotor_inertia))
+    return M
+
+
+# ---- articulated bodies (spatial 6-vectors [angular; linear], link frames) ----
+
+def _spatial_inertia(j: Joint):
+    m, c = j.mass, j.com
+    h = [m * x for x in c]
+    cc = sum(x * x for x in c)
+    Io = [[j.inertia[3 * r + k] + m * ((cc if r == k else 0.0) - c[r] * c[k]) for k in range(3)] for r in range(3)]
+    H = [[0.0, -h[2], h[1]], [h[2], 0.0, -h[0]], [-h[1], h[0], 0.0]]   # [h]x
+    S = [[0.0] * 6 for _ in range(6)]
+    for r in range(3):
+        for k in range(3):
+            S[r][k] = Io[r][k]
+            S[r][3 + k] = H[r][k]
+            S[3 + r][k] = -H[r][k]   # [h]x' = -[h]x
+            S[3 + r][3 + k] = m if r == k else 0.0
+    return [[float(x) for x in row] for row in S]
+
+
+def aba(g: Graph, model: Model, poses, qd, tau):
+    """Forward dynamics q'' = M^-1 (tau - C q' - g): returns (qdd, pivots D_i) (all D_i > 0 iff M is SPD)."""
+    A = ScalarAlgebra(g)
+    n = model.n
+    zero = 0.0
+
+    def motion_to_child(R, p, m):      # X m: w' = R'w, v' = R'(v - p x w)
+        return _mtv(A, R, m[:3]) + _mtv(A, R, [A.sub(x, y) for x, y in zip(m[3:], _cross(A, p, m[:3]))])
+
+    def force_to_parent(R, p, f):      # X* ' f: f = R f', n = R n' + p x f
+        ff = _mv(A, R, f[3:])
+        return [A.add(x, y) for x, y in zip(_mv(A, R, f[:3]), _cross(A, p, ff))] + ff
+
+    def crm(v, m):                     # v x m (motion)
+        w, u = v[:3], v[3:]
+        return _cross(A, w, m[:3]) + [A.add(x, y) for x, y in zip(_cross(A, w, m[3:]), _cross(A, u, m[:3]))]
+
+    def crf(v, f):                     # v x* f (force)
+        w, u = v[:3], v[3:]
+        return [A.add(x, y) for x, y in zip(_cross(A, w, f[:3]), _cross(A, u, f[3:]))] + _cross(A, w, f[3:])
+
+    def mat6v(M, x):
+        out = []
+        for r in range(6):
+            s = 0.0
+            for k in range(6):
+                s = A.add(s, A.mul(M[r][k], x[k]))
+            out.append(s)
+        return out
+
+    def to_parent_inertia(R, p, I):    # X' I X with X = [R' 0; -R'[p]x R']
+        # columns of X: X e_k; rows of X': transpose. Compute Y = I X, then X' Y.
+        cols = []
+        for k in range(6):
+            e = [0.0] * 6
+            e[k] = 1.0
+            cols.append(motion_to_child(R, p, e))
+        Y = [[sum_terms([A.mul(I[r][s], cols[k][s]) for s in range(6)]) for k in range(6)] for r in range(6)]
+        out = [[None] * 6 for _ in range(6)]
+        for r in range(6):
+            for k in range(r, 6):
+                out[r][k] = out[k][r] = sum_terms([A.mul(cols[r][s], Y[s][k]) for s in range(6)])
+        return out
+
+    def sum_terms(ts):
+        s = 0.0
+        for t in ts:
+            s = A.add(s, t)
+        return s
+
+    S = []
+    for j in model.joints:
+        ax = [float(x) for x in j.axis]
+        S.append(ax + [0.0] * 3 if j.type == REVOLUTE else [0.0] * 3 + ax)
+    v = [zero] * 6
+    vs, cs, IA, pA = [], [], [], []
+    for i, j in enumerate(model.joints):
+        R, p = poses[i]
+        vJ = [A.mul(qd[i], s) for s in S[i]]
+        vi = [A.add(x, y) for x, y in zip(motion_to_child(R, p, v), vJ)]
+        ci = crm(vi, vJ)
+        I = _spatial_inertia(j)
+        vs.append(vi)
+        cs.append(ci)
+        IA.append([row[:] for row in I])
+        pA.append(crf(vi, mat6v(I, vi)))
+        v = vi
+    U, D, Dinv, u = [None] * n, [None] * n, [None] * n, [None] * n
+    for i in range(n - 1, -1, -1):
+        j = model.joints[i]
+        U[i] = mat6v(IA[i], S[i])
+        D[i] = A.add(sum_terms([A.mul(x, s) for x, s in zip(U[i], S[i])]), float(j.rotor_inertia))
+        Dinv[i] = g.div(1.0, D[i])
+        u[i] = A.sub(tau[i], sum_terms([A.mul(x, s) for x, s in zip(pA[i], S[i])]))
+        if i > 0:
+            R, p = poses[i]
+            Ia = [[A.sub(IA[i][r][k], A.mul(A.mul(U[i][r], U[i][k]), Dinv[i])) for k in range(6)] for r in range(6)]
+            ud = A.mul(u[i], Dinv[i])
+            pa = [A.add(A.add(x, y), A.mul(z, ud)) for x, y, z in zip(pA[i], mat6v(Ia, cs[i]), U[i])]
+            Ip = to_parent_inertia(R, p, Ia)
+            IA[i - 1] = [[A.add(IA[i - 1][r][k], Ip[r][k]) for k in range(6)] for r in range(6)]
+            pA[i - 1] = [A.add(x, y) for x, y in zip(pA[i - 1], force_to_parent(R, p, pa))]
+    a = [0.0] * 3 + [-float(x) for x in model.gravity]   # base acceleration -g replaces gravity
+    qdd = [None] * n
+    for i in range(n):
+        R, p = poses[i]
+        ai = [A.add(x, y) for x, y in zip(motion_to_child(R, p, a), cs[i])]
+        qdd[i] = A.mul(A.sub(u[i], sum_terms([A.mul(x, y) for x, y in zip(U[i], ai)])), Dinv[i])
+        a = [A.add(x, A.mul(qdd[i], s)) for x, s in zip(ai, S[i])]
+    return qdd, D
+
+
+# ---- C text ----
+
+def _model_initializer(model: Model) -> str:
+    def arr(v):
+        return "{" + ", ".join(_lit(float(x)) for x in v) + "}"
+    joints = []
+    for j in model.joints:
+        joints.append(f"{{{'RIGID_PRISMATIC' if j.type == PRISMATIC else 'RIGID_REVOLUTE'}, {arr(j.axis)}, {arr(j.rot)}, "
+                      f"{arr(j.origin)}, {_lit(j.mass)}, {arr(j.com)}, {arr(j.inertia)}, {_lit(j.rotor_inertia)}}}")
+    return (f"{{{model.n}, {{\n        " + ",\n        ".join(joints) + f"}},\n    {arr(model.gravity)}, NULL}}")
+
+
+def _function(name: str, params: str, g: Graph, outputs, guards=(), ret: str | None = None) -> list[str]:
+    body = g.emit(outputs, guards)
+    head = f"static {'RigidStatus' if ret else 'void'} {name}({params})"
+    return [head, "{"] + body + ([f"    return {ret};"] if ret else []) + ["}", ""]
+
+
+def _inputs(g: Graph, name: str, n: int):
+    return [g.input(f"{name}[{i}]") for i in range(n)]
+
+
+def robot_functions(model: Model, prefix: str) -> list[str]:
+    n = model.n
+    out: list[str] = []
+    # kinematics: R, p and Rw, pw (chain_ik.c and the Jacobians read them)
+    g = Graph()
+    A = ScalarAlgebra(g)
+    q = _inputs(g, "q", n)
+    poses = link_poses(A, model, q)
+    Rw, pw = world_poses(A, poses)
+    outs = [(f"kin->q[{i}]", q[i]) for i in range(n)]
+    for i in range(n):
+        outs += [(f"kin->R[{i}][{k}]", poses[i][0][k]) for k in range(9)]
+        outs += [(f"kin->p[{i}][{k}]", poses[i][1][k]) for k in range(3)]
+        outs += [(f"kin->Rw[{i}][{k}]", Rw[i][k]) for k in range(9)]
+        outs += [(f"kin->pw[{i}][{k}]", pw[i][k]) for k in range(3)]
+    out += _function(f"{prefix}_kinematics", "const double *q, RigidKinematics *kin", g, outs)
+    # RNEA variants: (name, q' known zero, q'' known zero, gravity)
+    for name, zqd, zqdd, grav in (("rnea", False, False, True), ("rnea0", False, False, False),
+                                  ("nle", False, True, True), ("bias", False, True, False),
+                                  ("gravity", True, True, True)):
+        g = Graph()
+        A = ScalarAlgebra(g)
+        q = _inputs(g, "q", n)
+        qd = [0.0] * n if zqd else _inputs(g, "qd", n)
+        qdd = [0.0] * n if zqdd else _inputs(g, "qdd", n)
+        tau = rnea(A, model, link_poses(A, model, q), qd, qdd, grav)
+        params = "const double *q" + ("" if zqd else ", const double *qd") + ("" if zqdd else ", const double *qdd")
+        out += _function(f"{prefix}_{name}", params + ", double *tau", g, [(f"tau[{i}]", tau[i]) for i in range(n)])
+    g = Graph()
+    A = ScalarAlgebra(g)
+    q = _inputs(g, "q", n)
+    M = crba(A, model, link_poses(A, model, q))
+    outs = [(f"M[{i * n + k}]", M[max(i, k)][min(i, k)]) for i in range(n) for k in range(n)]
+    out += _function(f"{prefix}_mass_matrix", "const double *q, double *M", g, outs)
+    g = Graph()
+    q, qd, tau = _inputs(g, "q", n), _inputs(g, "qd", n), _inputs(g, "tau", n)
+    qdd, D = aba(g, model, link_poses(ScalarAlgebra(g), model, q), qd, tau)
+    guards = [(d, f"if (!({d} > 0.0) || !isfinite({d})) return RIGID_ERR_NOT_SPD;") for d in D if isinstance(d, str)]
+    out += _function(f"{prefix}_aba", "const double *q, const double *qd, const double *tau, double *qdd", g,
+                     [(f"qdd[{i}]", qdd[i]) for i in range(n)], guards, ret="RIGID_OK")
+    # RNEA with gravity on jets of q, q', q'' (flex_feedback_terms, flex_bias_derivatives)
+    g = Graph()
+    J = JetAlgebra(g)
+    qj = [tuple(g.input(f"q[{i}].c[{k}]") for k in range(3)) for i in range(n)]
+    qdj = [tuple(g.input(f"qd[{i}].c[{k}]") for k in range(3)) for i in range(n)]
+    qddj = [tuple(g.input(f"qdd[{i}].c[{k}]") for k in range(3)) for i in range(n)]
+    tau = rnea(J, model, link_poses(J, model, qj), qdj, qddj, True)
+    out += _function(f"{prefix}_jet_rnea", "const Jet *q, const Jet *qd, const Jet *qdd, Jet *tau", g,
+                     [(f"tau[{i}].c[{k}]", tau[i][k]) for i in range(n) for k in range(3)])
+    return out
+
+
+def _same_function() -> list[str]:
+    return ["/* every number of the chain equal (== : 0.0 and -0.0 alike) */",
+            "static int same_model(const RigidModel *a, const RigidModel *b)", "{", "    int i, k;",
+            "    if (a->n != b->n) return 0;",
+            "    for (k = 0; k < 3; k++) if (a->gravity[k] != b->gravity[k]) return 0;",
+            "    for (i = 0; i < a->n; i++) {",
+            "        const RigidJoint *x = &a->joint[i], *y = &b->joint[i];",
+            "        if (x->type != y->type || x->mass != y->mass || x->rotor_inertia != y->rotor_inertia) return 0;",
+            "        for (k = 0; k < 3; k++)",
+            "            if (x->axis[k] != y->axis[k] || x->origin[k] != y->origin[k] || x->com[k] != y->com[k]) return 0;",
+            "        for (k = 0; k < 9; k++) if (x->rot[k] != y->rot[k] || x->inertia[k] != y->inertia[k]) return 0;",
+            "    }", "    return 1;", "}", ""]
+
+
+def generate(models: Sequence[tuple[str, Model]], header: str = "rigid/chain_code.h") -> str:
+    """The C source for the named models (names: C identifiers)."""
+    lines = ["/* Generated by orchestrator/robot/codegen.py: do not edit. */", f'#include "{header}"',
+             "#include <math.h>", "#include <stddef.h>", ""]
+    seen: dict[Model, str] = {}
+    entries = []
+    for name, model in models:
+        if model in seen or not 1 <= model.n <= 7:
+            continue
+        seen[model] = name
+        lines += robot_functions(model, name)
+        lines += [f"static const RigidModel {name}_model = {_model_initializer(model)};", "",
+                  f"static const RigidChainCode {name}_code = {{&{name}_model, {name}_kinematics, {name}_rnea, "
+                  f"{name}_rnea0, {name}_nle, {name}_bias, {name}_gravity, {name}_mass_matrix, {name}_aba, "
+                  f"{name}_jet_rnea}};", ""]
+        entries.append(name)
+    lines += [f"const RigidChainCode *const rigid_chain_codes[] = {{{', '.join('&' + e + '_code' for e in entries)}"
+              f"{', ' if entries else ''}NULL}};", ""]
+    lines += _same_function()
+    lines += ["void rigid_chain_code_attach(RigidModel *model)", "{", "    int i;", "    model->code = NULL;",
+              "    for (i = 0; rigid_chain_codes[i] != NULL; i++)",
+              "        if (same_model(model, rigid_chain_codes[i]->model)) {",
+              "            model->code = rigid_chain_codes[i];", "            return;", "        }", "}", ""]
+    return "\n".join(lines)

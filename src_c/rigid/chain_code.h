@@ -1,0 +1,28 @@
+/* Straight-line code of one robot's chain, generated at build time (orchestrator/robot/codegen.py) from the
+ * numbers of its RigidModel: the same functions as serial_chain.h, same results to rounding. A model uses it
+ * when model->code points here; rigid_chain_code_attach (in the generated file) sets that pointer for a model
+ * equal in every number to one it was generated for, and clears it otherwise. */
+#ifndef RIGID_CHAIN_CODE_H
+#define RIGID_CHAIN_CODE_H
+#include "flex/jet.h"
+#include "rigid/serial_chain.h"
+
+typedef struct RigidChainCode {
+    const RigidModel *model;                                             /* the model it was generated for */
+    void (*kinematics)(const double *q, RigidKinematics *kin);           /* R, p, Rw, pw and q */
+    void (*rnea)(const double *q, const double *qd, const double *qdd, double *tau);    /* with gravity */
+    void (*rnea0)(const double *q, const double *qd, const double *qdd, double *tau);   /* without */
+    void (*nle)(const double *q, const double *qd, double *tau);         /* C(q, q') q' + g(q) */
+    void (*bias)(const double *q, const double *qd, double *tau);        /* C(q, q') q' */
+    void (*gravity)(const double *q, double *tau);                       /* g(q) */
+    void (*mass_matrix)(const double *q, double *M);                     /* n x n row-major, rotor inertias in */
+    RigidStatus (*aba)(const double *q, const double *qd, const double *tau, double *qdd);   /* articulated
+                                                                          * bodies; RIGID_ERR_NOT_SPD */
+    void (*jet_rnea)(const Jet *q, const Jet *qd, const Jet *qdd, Jet *tau);   /* RNEA with gravity on jets */
+} RigidChainCode;
+
+/* Defined by the generated file; NULL-terminated list of its robots. */
+extern const RigidChainCode *const rigid_chain_codes[];
+/* model->code = the generated code of a model equal to *model, or NULL. */
+void rigid_chain_code_attach(RigidModel *model);
+#endif
