@@ -658,10 +658,23 @@ def stage_sources(t: FmuTable, fmi: int, staging: pathlib.Path, scalar: bool = F
         if extra.suffix in (".c", ".h"):
             shutil.copy2(extra, staging / extra.name)
             rel.append(extra.name)
+    rel += chain_code_source(t, staging)
     (staging / "model_variables.h").write_text(generate_header(t, scalar))
     (staging / "model_variables.c").write_text(generate_source(t))
     rel += ["model_variables.h", "model_variables.c"]
     return sorted(set(rel))
+
+
+def chain_code_source(t: FmuTable, staging: pathlib.Path) -> list[str]:
+    """The robot's generated chain code (orchestrator/robot/codegen.py) for an FMU over a family adapter."""
+    sys.path.insert(0, str(ROOT))
+    from orchestrator.robot import codegen
+    starts = {v.name: v.start for v in t.variables if v.start is not None}
+    if codegen.FAMILY_HEADER.search("".join(p.read_text() for p in sorted(t.folder.glob("binding.[ch]")))) is None:
+        return []
+    model = codegen.model_of_table(starts, t.folder)
+    (staging / "rigid_chain_code.c").write_text(codegen.generate([("robot", model)] if model else []))
+    return ["rigid_chain_code.c"]
 
 
 def compile_command(sources_dir: pathlib.Path, sources: list[str], out: pathlib.Path, cc: str, flags: list[str],

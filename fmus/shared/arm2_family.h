@@ -3,6 +3,7 @@
 #ifndef ARM2_FAMILY_H
 #define ARM2_FAMILY_H
 #include <string.h>
+#include "rigid/chain_code.h"
 #include "rigid/robots.h"
 #include "rigid/sampled.h"
 #include "sensors/encoder.h"
@@ -21,7 +22,9 @@ static Arm2Params arm2_params_of(const ModelData *d)
 static RigidStatus model_of(const ModelData *d, RigidModel *model)
 {
     Arm2Params p = arm2_params_of(d);
-    return rigid_model_arm2(&p, model);
+    RigidStatus s = rigid_model_arm2(&p, model);
+    rigid_chain_code_attach(model);   /* the generated code when the parameters are the defaults */
+    return s;
 }
 
 #endif

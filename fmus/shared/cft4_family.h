@@ -4,6 +4,7 @@
 #ifndef CFT4_FAMILY_H
 #define CFT4_FAMILY_H
 #include <string.h>
+#include "rigid/chain_code.h"
 #include "rigid/robots.h"
 #include "rigid/sampled.h"
 #include "sensors/encoder.h"
@@ -28,7 +29,9 @@ static Cft4Params cft4_params_of(const ModelData *d)
 static RigidStatus model_of(const ModelData *d, RigidModel *model)
 {
     Cft4Params p = cft4_params_of(d);
-    return rigid_model_cft4(&p, model);
+    RigidStatus s = rigid_model_cft4(&p, model);
+    rigid_chain_code_attach(model);   /* the generated code when the parameters are the defaults */
+    return s;
 }
 
 #endif

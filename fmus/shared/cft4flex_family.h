@@ -4,6 +4,7 @@
 #ifndef CFT4FLEX_FAMILY_H
 #define CFT4FLEX_FAMILY_H
 #include <string.h>
+#include "rigid/chain_code.h"
 #include "flex/flexible_chain.h"
 #include "rigid/robots.h"
 
@@ -20,6 +21,7 @@ static FlexStatus model_of(const ModelData *d, FlexModel *model)
     p.m5 = d->m5; p.c5 = d->c5; p.I5 = d->I5; p.m_tool = d->m_tool; p.g0 = d->g0;
     for (i = 0; i < N; i++) p.gear_ratio[i] = d->gear_ratio[i];   /* motor_inertia stays 0: links only */
     if (rigid_model_cft4(&p, &model->links) != RIGID_OK) return FLEX_ERR_LINKS;
+    rigid_chain_code_attach(&model->links);   /* the generated code when the parameters are the defaults */
     for (i = 0; i < N; i++) {
         model->K[i] = d->K[i];
         model->B[i] = d->B[i];

@@ -4,12 +4,14 @@
 #ifndef CHAIN_FAMILY_H
 #define CHAIN_FAMILY_H
 #include "chain_links.h"
+#include "rigid/chain_code.h"
 #include "rigid/sampled.h"
 #include "sensors/encoder.h"
 
 static RigidStatus model_of(const ModelData *d, RigidModel *model)
 {
     chain_links_of(d, model);
+    rigid_chain_code_attach(model);   /* the generated code when the parameters are the defaults */
     return rigid_model_check(model);
 }
 

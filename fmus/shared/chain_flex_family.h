@@ -5,12 +5,14 @@
 #define CHAIN_FLEX_FAMILY_H
 #include "chain_links.h"
 #include "flex/flexible_chain.h"
+#include "rigid/chain_code.h"
 
 static FlexStatus model_of(const ModelData *d, FlexModel *model)
 {
     int i;
     memset(model, 0, sizeof *model);
     chain_links_of(d, &model->links);
+    rigid_chain_code_attach(&model->links);   /* the generated code when the parameters are the defaults */
     for (i = 0; i < N; i++) {
         model->K[i] = d->K[i];
         model->B[i] = d->B[i];

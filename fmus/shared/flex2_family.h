@@ -3,6 +3,7 @@
 #ifndef FLEX2_FAMILY_H
 #define FLEX2_FAMILY_H
 #include <string.h>
+#include "rigid/chain_code.h"
 #include "flex/flexible_chain.h"
 #include "rigid/robots.h"
 
@@ -17,6 +18,7 @@ static FlexStatus model_of(const ModelData *d, FlexModel *model)
     p.m1 = d->m1; p.m2 = d->m2; p.l1 = d->l1; p.lc1 = d->lc1; p.lc2 = d->lc2; p.I1 = d->I1; p.I2 = d->I2;
     p.g0 = d->g0;
     if (rigid_model_arm2(&p, &model->links) != RIGID_OK) return FLEX_ERR_LINKS;
+    rigid_chain_code_attach(&model->links);   /* the generated code when the parameters are the defaults */
     for (i = 0; i < N; i++) {
         model->K[i] = d->K[i];
         model->B[i] = d->B[i];
