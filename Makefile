@@ -32,7 +32,7 @@ ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
 .PHONY: all venv system-deps lint-imports fmus asan-fmus ctests host native c-loop run test test-quick clean bench bench-hil dist docs \
-        chain-bench robots chain-lib test-fmus fmus-scalar cross-check cross-hosts FORCE
+        chain-bench bench-dynamics robots chain-lib test-fmus fmus-scalar cross-check cross-hosts FORCE
 all: fmus
 
 venv: $(STAMP)
@@ -264,6 +264,13 @@ chain-bench: $(CHAIN_BENCH)
 $(CHAIN_BENCH): benchmarks/chain_cost.c $(NUMERIC_SRC) $(shell find src_c -name '*.h')
 	@mkdir -p $(@D)
 	$(CC) -std=c99 -O2 $(WARN) -Isrc_c -Itests/c -o $@ $< $(NUMERIC_SRC) -lm
+
+# pinocchio's rnea, crba, aba, computeRNEADerivatives next to our generated and generic chain code (issue 24 item 4;
+# benchmarks/bench_dynamics.py, benchmarks/results.json). Needs Eigen's headers (Debian libeigen3-dev; the pin wheel
+# ships none). Not part of `make test`.
+bench-dynamics: $(STAMP)
+	@test -f /usr/include/eigen3/Eigen/Core || { apt-get update -qq && apt-get install -y -qq libeigen3-dev; }
+	$(PY) benchmarks/bench_dynamics.py
 
 # ---- the installable package and its API reference (issue 15)
 # dist/robosync-<version>.tar.gz and dist/robosync-<version>-py3-none-<platform>.whl, with the FMUs (every platform

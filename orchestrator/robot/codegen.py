@@ -605,6 +605,8 @@ def _model_initializer(model: Model) -> str:
 
 def _function(name: str, params: str, g: Graph, outputs, guards=(), ret: str | None = None) -> list[str]:
     body = g.emit(outputs, guards)
+    names = [x.strip().split("*")[-1] for x in params.split(",")]
+    body = ["    " + " ".join(f"(void){x};" for x in names)] + body   # a robot need not read every input
     head = f"static {'RigidStatus' if ret else 'void'} {name}({params})"
     return [head, "{"] + body + ([f"    return {ret};"] if ret else []) + ["}", ""]
 
@@ -703,3 +705,23 @@ def generate(models: Sequence[tuple[str, Model]], header: str = "rigid/chain_cod
               "        if (same_model(model, rigid_chain_codes[i]->model)) {",
               "            model->code = rigid_chain_codes[i];", "            return;", "        }", "}", ""]
     return "\n".join(lines)
+
+
+def model_urdf(model: Model, name: str) -> str:
+    """The chain as a URDF (base link, one link per joint; rotor inertias and gravity are not URDF data)."""
+    def rpy(R):   # R = Rz(yaw) Ry(pitch) Rx(roll)
+        return (math.atan2(R[7], R[8]), math.atan2(-R[6], math.hypot(R[7], R[8])), math.atan2(R[3], R[0]))
+
+    def v(x):
+        return " ".join(repr(float(a)) for a in x)
+    out = [f'<robot name="{name}">', '  <link name="base"/>']
+    for i, j in enumerate(model.joints):
+        I = j.inertia
+        out += [f'  <link name="link{i + 1}"><inertial><origin xyz="{v(j.com)}" rpy="0 0 0"/><mass value="{j.mass!r}"/>'
+                f'<inertia ixx="{I[0]!r}" ixy="{I[1]!r}" ixz="{I[2]!r}" iyy="{I[4]!r}" iyz="{I[5]!r}" izz="{I[8]!r}"/>'
+                '</inertial></link>',
+                f'  <joint name="j{i + 1}" type="{"prismatic" if j.type == PRISMATIC else "revolute"}">'
+                f'<parent link="{"base" if i == 0 else f"link{i}"}"/><child link="link{i + 1}"/>'
+                f'<origin xyz="{v(j.origin)}" rpy="{v(rpy(j.rot))}"/><axis xyz="{v(j.axis)}"/>'
+                '<limit lower="-10" upper="10" effort="1000" velocity="100"/></joint>']
+    return "\n".join(out + ["</robot>", ""])

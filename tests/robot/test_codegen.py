@@ -1,0 +1,98 @@
+"""Generated per-robot chain code (orchestrator/robot/codegen.py, issue 24 item 1) against the generic recursions
+of src_c/rigid/serial_chain.c and src_c/flex/flexible_chain.c, the reference: kinematics, RNEA with and without
+gravity, C q' + g, C q', g, M, forward dynamics (articulated bodies against Cholesky of M), the RNEA on jets
+(N, N', N'') and the flexible feedback terms (11), (12), (10), at 100 random states per robot: every family's
+FMU model at its start values, Panda and UR5 from their URDFs (PandaFlex and PandaCart run the Panda chain).
+And: every hand-written robot FMU runs on generated code at its start values (the exact-match dispatch)."""
+from __future__ import annotations
+
+import pathlib
+import re
+import subprocess
+import sys
+
+import pytest
+
+from orchestrator.robot import codegen
+from orchestrator.robot.examples import example_urdf
+from orchestrator.robot.tables import chain_values
+from orchestrator.robot.urdf import load_chain
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+SRC = ROOT / "src_c"
+TOOLS = ROOT / "tests" / "c" / "tools"
+RELATIVE = 1e-12
+sys.path.insert(0, str(ROOT / "fmus"))
+import fmubuild  # noqa: E402
+
+FAMILY_FMUS = sorted(p.name for p in (ROOT / "fmus").iterdir()
+                     if (p / "binding.c").exists() and codegen.FAMILY_HEADER.search((p / "binding.c").read_text()))
+
+
+def _fmu_model(name: str) -> codegen.Model:
+    table = fmubuild.load_table(ROOT / "fmus" / name)
+    return codegen.model_of_table({v.name: v.start for v in table.variables if v.start is not None}, table.folder)
+
+
+def _models() -> list[tuple[str, codegen.Model]]:
+    models = [(name.lower(), _fmu_model(name)) for name in FAMILY_FMUS]
+    for robot, kwargs in (("panda", {"tip": "panda_link8"}), ("ur5", {})):
+        chain = load_chain(example_urdf(robot), **kwargs)
+        models.append((robot, codegen.model_chain(chain_values(chain), 9.81)))
+        models.append((robot + "_slave", codegen.model_chain(chain_values(chain, 1.15), 9.81)))
+    return models
+
+
+@pytest.fixture(scope="module")
+def check_binary(tmp_path_factory):
+    out = tmp_path_factory.mktemp("codegen")
+    models = _models()
+    (out / "gen.c").write_text(codegen.generate(models))
+    unique = []   # generate() drops repeated models: the names of the ones it kept, in order
+    for name, m in models:
+        if m not in [u for _, u in unique]:
+            unique.append((name, m))
+    binary = out / "check"
+    subprocess.run(["cc", "-std=c99", "-O1", "-Wall", "-Wextra", "-Wpedantic", "-Werror", f"-I{SRC}", "-o", str(binary),
+                    str(TOOLS / "codegen_check.c"), str(out / "gen.c"), str(SRC / "rigid" / "serial_chain.c"),
+                    str(SRC / "flex" / "flexible_chain.c"), str(SRC / "numerics" / "rk4.c"), "-lm"],
+                   check=True, capture_output=True, text=True)
+    return binary, [name for name, _ in unique]
+
+
+def test_generated_code_equals_generic_chain(check_binary):
+    binary, names = check_binary
+    lines = subprocess.run([str(binary), "100"], check=True, capture_output=True, text=True).stdout.split("\n")
+    worst: dict[str, float] = {}
+    for line in filter(None, lines):
+        index, function, err = line.split()
+        worst[f"{names[int(index)]}.{function}"] = float(err)
+    assert len(worst) == 11 * len(names)
+    print({k: f"{v:.1e}" for k, v in worst.items() if v > 1e-15})
+    bad = {k: v for k, v in worst.items() if not v <= RELATIVE}
+    assert not bad, bad
+
+
+def test_generated_code_folds_constants():
+    """A planar arm about z: no product with the zero entries of the axes, inertias or offsets survives."""
+    arm2 = _fmu_model("Arm2SlavePlant")
+    text = codegen.generate([("arm2", arm2)])
+    assert " * 0.0" not in text and "0.0 * " not in text
+    body = text.split("static void arm2_gravity(")[1].split("}")[0]
+    assert body.count("cos(") + body.count("sin(") <= 4   # sin/cos of q1, q2 only
+    assert body.count(" = ") < 40   # two terms of g = dU/dq, a few products each
+
+
+@pytest.mark.parametrize("name", FAMILY_FMUS)
+def test_fmu_runs_generated_code_at_its_start_values(name, tmp_path):
+    table = fmubuild.load_table(ROOT / "fmus" / name)
+    sources = fmubuild.stage_sources(table, 2, tmp_path)
+    family = re.search(r'#include "(\w+_family)\.h"', (tmp_path / "binding.c").read_text()).group(1)
+    flex = ["-DFLEX"] if family in ("flex1_family", "flex2_family", "cft4flex_family", "chain_flex_family") else []
+    c_files = [str(tmp_path / s) for s in sources if s.endswith(".c") and not s.startswith("fmi/") and s != "binding.c"]
+    import fmpy
+    headers = pathlib.Path(fmpy.__file__).parent / "c-code"
+    subprocess.run(["cc", "-std=c99", "-O0", f"-I{tmp_path}", f"-I{headers}", f'-DFAMILY="{family}.h"', *flex,
+                    "-o", str(tmp_path / "attach"), str(TOOLS / "attach_check.c"), *c_files, "-lm"],
+                   check=True, capture_output=True, text=True)
+    assert subprocess.run([str(tmp_path / "attach")], capture_output=True, text=True).stdout.strip() == "1"
