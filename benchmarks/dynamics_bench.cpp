@@ -81,7 +81,7 @@ int main(int argc, char **argv)
         code->aba(q[s].data(), v[s].data(), tau[s].data(), out);
         for (int i = 0; i < n; i++) err_aba = std::max(err_aba, std::fabs(out[i] - f[i]) / (f.cwiseAbs().maxCoeff()));
         pinocchio::crba(model, data, q[s]);
-        code->mass_matrix(q[s].data(), out);
+        code->crba(q[s].data(), out);
         for (int i = 0; i < n; i++)
             for (int j = i; j < n; j++)
                 err_crba = std::max(err_crba, std::fabs(out[i * n + j] - data.M(i, j)) / data.M.cwiseAbs().maxCoeff());
@@ -96,7 +96,7 @@ int main(int argc, char **argv)
     }, calls / 4, batches);
     auto g_rnea = median_ns([&](int s) { code->rnea(q[s].data(), v[s].data(), a[s].data(), out); sink = out[0]; },
                             calls, batches);
-    auto g_crba = median_ns([&](int s) { code->mass_matrix(q[s].data(), out); sink = out[0]; }, calls, batches);
+    auto g_crba = median_ns([&](int s) { code->crba(q[s].data(), out); sink = out[0]; }, calls, batches);
     auto g_aba = median_ns([&](int s) { sink = code->aba(q[s].data(), v[s].data(), tau[s].data(), out) + out[0]; },
                            calls, batches);
     auto c_rnea = median_ns([&](int s) {

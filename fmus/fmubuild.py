@@ -673,7 +673,9 @@ def chain_code_source(t: FmuTable, staging: pathlib.Path) -> list[str]:
     if codegen.FAMILY_HEADER.search("".join(p.read_text() for p in sorted(t.folder.glob("binding.[ch]")))) is None:
         return []
     model = codegen.model_of_table(starts, t.folder)
-    (staging / "rigid_chain_code.c").write_text(codegen.generate([("robot", model)] if model else []))
+    functions = codegen.FLEX_FMU if "K" in starts else codegen.RIGID_FMU   # the flexible tables have K
+    (staging / "rigid_chain_code.c").write_text(codegen.generate([("robot", model)] if model else [],
+                                                                 functions=functions))
     return ["rigid_chain_code.c"]
 
 

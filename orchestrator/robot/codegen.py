@@ -350,18 +350,11 @@ def joint_rotation(A, j: Joint, q):
         return rot
     s, c = A.sincos(q)
     x, y, z = j.axis
-    axes = [k for k in range(3) if j.axis[k] != 0.0]
-    if len(axes) == 1 and abs(j.axis[axes[0]]) == 1.0:   # about +-e_k: the exact rotation, no 1 - c terms
-        k = axes[0]
-        sg = s if j.axis[k] > 0 else A.neg(s)
-        ms, one, zero = A.neg(sg), A.const(1.0), A.const(0.0)
-        Rq = ([one, zero, zero, zero, c, ms, zero, sg, c], [c, zero, sg, zero, one, zero, ms, zero, c],
-              [c, ms, zero, sg, c, zero, zero, zero, one])[k]
-    else:   # Rodrigues, as rigid_axis_rotation
-        v = A.sub(A.const(1.0), c)
-        Rq = [A.add(c, A.scale(v, x * x)), A.sub(A.scale(v, x * y), A.scale(s, z)), A.add(A.scale(v, x * z), A.scale(s, y)),
-              A.add(A.scale(v, y * x), A.scale(s, z)), A.add(c, A.scale(v, y * y)), A.sub(A.scale(v, y * z), A.scale(s, x)),
-              A.sub(A.scale(v, z * x), A.scale(s, y)), A.add(A.scale(v, z * y), A.scale(s, x)), A.add(c, A.scale(v, z * z))]
+    # Rodrigues, as rigid_axis_rotation (the same rounding: c + (1 - c) on the axis' diagonal)
+    v = A.sub(A.const(1.0), c)
+    Rq = [A.add(c, A.scale(v, x * x)), A.sub(A.scale(v, x * y), A.scale(s, z)), A.add(A.scale(v, x * z), A.scale(s, y)),
+          A.add(A.scale(v, y * x), A.scale(s, z)), A.add(c, A.scale(v, y * y)), A.sub(A.scale(v, y * z), A.scale(s, x)),
+          A.sub(A.scale(v, z * x), A.scale(s, y)), A.add(A.scale(v, z * y), A.scale(s, x)), A.add(c, A.scale(v, z * z))]
     if j.rot == IDENTITY:
         return Rq
     return _mm(A, rot, Rq)
@@ -382,8 +375,12 @@ def link_poses(A, model: Model, q):
 
 
 def rnea(A, model: Model, poses, qd, qdd, with_gravity: bool):
-    """Recursive Newton-Euler in link frames, the recursion of rigid_inverse_dynamics_k (rotor inertia included)."""
+    """Recursive Newton-Euler in link frames: the recursion of rigid_inverse_dynamics_k (rotor inertia included),
+    operation for operation (folded zeros and ones are exact), so the results agree bit for bit; on jets the
+    order of flexible_chain.c's jet_inverse_dynamics."""
     n = model.n
+    jets = isinstance(A, JetAlgebra)
+    sums = ((lambda x, y, z: A.add(x, A.add(y, z))) if jets else (lambda x, y, z: A.add(A.add(x, y), z)))
     zero3 = [A.const(0.0)] * 3
     w, wd = zero3, zero3
     a = [A.const(-x if with_gravity else 0.0) for x in model.gravity]
@@ -391,7 +388,7 @@ def rnea(A, model: Model, poses, qd, qdd, with_gravity: bool):
     for i, j in enumerate(model.joints):
         R, p = poses[i]
         t1 = _cross(A, wd, p)
-        ab = [A.add(A.add(x, y), z) for x, y, z in zip(_cross(A, w, _cross(A, w, p)), a, t1)]
+        ab = [A.add(x, A.add(y, z)) for x, y, z in zip(_cross(A, w, _cross(A, w, p)), a, t1)]
         a = _mtv(A, R, ab)
         w = _mtv(A, R, w)
         wd = _mtv(A, R, wd)
@@ -403,7 +400,7 @@ def rnea(A, model: Model, poses, qd, qdd, with_gravity: bool):
         else:
             a = [A.add(x, A.add(A.scale(qdd[i], ax), A.scale(y, 2.0))) for x, ax, y in zip(a, j.axis, t1)]
         com = _c(A, j.com)
-        ac = [A.add(A.add(x, y), z) for x, y, z in zip(a, _cross(A, wd, com), _cross(A, w, _cross(A, w, com)))]
+        ac = [sums(x, y, z) for x, y, z in zip(a, _cross(A, wd, com), _cross(A, w, _cross(A, w, com)))]
         F.append([A.scale(x, j.mass) for x in ac])
         I = _c(A, j.inertia)
         Nm.append([A.add(x, y) for x, y in zip(_mv(A, I, wd), _cross(A, w, _mv(A, I, w)))])
@@ -419,7 +416,7 @@ def rnea(A, model: Model, poses, qd, qdd, with_gravity: bool):
             fc = nc = zero3
         t1 = _cross(A, _c(A, j.com), F[i])
         f = [A.add(x, y) for x, y in zip(F[i], fc)]
-        nt = [A.add(x, A.add(y, z)) for x, y, z in zip(Nm[i], nc, t1)]
+        nt = [sums(x, y, z) for x, y, z in zip(Nm[i], nc, t1)]
         tau[i] = A.add(_dot(A, _c(A, j.axis), nt if j.type == REVOLUTE else f), A.scale(qdd[i], j.rotor_inertia))
     return tau
 
@@ -434,6 +431,53 @@ def world_poses(A, poses):
             Rw.append(_mm(A, Rw[-1], R))
             pw.append([A.add(x, y) for x, y in zip(pw[-1], _mv(A, Rw[-2], p))])
     return Rw, pw
+
+
+def _com_world(A, model, Rw, pw, k):
+    d = _mv(A, Rw[k], _c(A, model.joints[k].com))
+    return [A.add(x, y) for x, y in zip(pw[k], d)]
+
+
+def _jv(A, model, pw, z, j, c):
+    if model.joints[j].type == REVOLUTE:
+        return _cross(A, z[j], [A.sub(x, y) for x, y in zip(c, pw[j])])
+    return z[j]
+
+
+def jacobian_mass_matrix(A, model: Model, poses):
+    """M = sum_k m_k Jv'Jv + Jw' I_k Jw (+ rotor diagonal): rigid_mass_matrix_k operation for operation."""
+    n = model.n
+    Rw, pw = world_poses(A, poses)
+    z = [_mv(A, Rw[j], _c(A, model.joints[j].axis)) for j in range(n)]
+    M = [[A.const(0.0)] * n for _ in range(n)]
+    for k in range(n):
+        link = model.joints[k]
+        c = _com_world(A, model, Rw, pw, k)
+        Jv, Jw, IJ = [], [], []
+        for j in range(k + 1):
+            Jv.append(_jv(A, model, pw, z, j, c))
+            Jw.append(_mtv(A, Rw[k], z[j]) if model.joints[j].type == REVOLUTE else [A.const(0.0)] * 3)
+            IJ.append(_mv(A, _c(A, link.inertia), Jw[j]))
+        for i in range(k + 1):
+            for j in range(i + 1):
+                mij = A.add(A.scale(_dot(A, Jv[i], Jv[j]), link.mass), _dot(A, Jw[i], IJ[j]))
+                M[i][j] = A.add(M[i][j], mij)
+    for i in range(n):
+        M[i][i] = A.add(M[i][i], A.const(model.joints[i].rotor_inertia))
+    return M
+
+
+def jacobian_gravity(A, model: Model, poses):
+    """g_j = -sum_k m_k gravity . dc_k/dq_j: rigid_gravity_k operation for operation."""
+    n = model.n
+    Rw, pw = world_poses(A, poses)
+    z = [_mv(A, Rw[j], _c(A, model.joints[j].axis)) for j in range(n)]
+    g = [A.const(0.0)] * n
+    for k in range(n):
+        c = _com_world(A, model, Rw, pw, k)
+        for j in range(k + 1):
+            g[j] = A.sub(g[j], A.scale(_dot(A, _c(A, model.gravity), _jv(A, model, pw, z, j, c)), model.joints[k].mass))
+    return g
 
 
 def crba(A, model: Model, poses):
@@ -615,7 +659,16 @@ def _inputs(g: Graph, name: str, n: int):
     return [g.input(f"{name}[{i}]") for i in range(n)]
 
 
-def robot_functions(model: Model, prefix: str) -> list[str]:
+ALL = ("kinematics", "rnea", "rnea0", "nle", "bias", "gravity", "mass_matrix", "crba", "aba", "jet_rnea")
+# What the FMUs call (src_c/rigid/sampled.c, slave_controller.c, flex/flexible_chain.c): no RNEA with a general q''.
+# Without crba and aba: M from the Jacobians and forward dynamics by Cholesky, as the generic chain, so that the
+# FMUs' results stay bit for bit those of the generic chain (the flexible loops amplify any rounding difference).
+RIGID_FMU = ("kinematics", "nle", "bias", "gravity", "mass_matrix")
+FLEX_FMU = RIGID_FMU + ("jet_rnea",)
+
+
+def robot_functions(model: Model, prefix: str, functions: Sequence[str] = ALL) -> list[str]:
+    """The C functions of one robot; those not in `functions` are left out (NULL: the generic code runs)."""
     n = model.n
     out: list[str] = []
     # kinematics: R, p and Rw, pw (chain_ik.c and the Jacobians read them)
@@ -631,30 +684,41 @@ def robot_functions(model: Model, prefix: str) -> list[str]:
         outs += [(f"kin->Rw[{i}][{k}]", Rw[i][k]) for k in range(9)]
         outs += [(f"kin->pw[{i}][{k}]", pw[i][k]) for k in range(3)]
     out += _function(f"{prefix}_kinematics", "const double *q, RigidKinematics *kin", g, outs)
+    if "kinematics" not in functions:
+        raise ValueError("the kinematics is always generated: the generic functions read its poses")
     # RNEA variants: (name, q' known zero, q'' known zero, gravity)
     for name, zqd, zqdd, grav in (("rnea", False, False, True), ("rnea0", False, False, False),
                                   ("nle", False, True, True), ("bias", False, True, False),
                                   ("gravity", True, True, True)):
+        if name not in functions:
+            continue
         g = Graph()
         A = ScalarAlgebra(g)
         q = _inputs(g, "q", n)
         qd = [0.0] * n if zqd else _inputs(g, "qd", n)
         qdd = [0.0] * n if zqdd else _inputs(g, "qdd", n)
-        tau = rnea(A, model, link_poses(A, model, q), qd, qdd, grav)
+        poses = link_poses(A, model, q)
+        tau = jacobian_gravity(A, model, poses) if name == "gravity" else rnea(A, model, poses, qd, qdd, grav)
         params = "const double *q" + ("" if zqd else ", const double *qd") + ("" if zqdd else ", const double *qdd")
         out += _function(f"{prefix}_{name}", params + ", double *tau", g, [(f"tau[{i}]", tau[i]) for i in range(n)])
-    g = Graph()
-    A = ScalarAlgebra(g)
-    q = _inputs(g, "q", n)
-    M = crba(A, model, link_poses(A, model, q))
-    outs = [(f"M[{i * n + k}]", M[max(i, k)][min(i, k)]) for i in range(n) for k in range(n)]
-    out += _function(f"{prefix}_mass_matrix", "const double *q, double *M", g, outs)
-    g = Graph()
-    q, qd, tau = _inputs(g, "q", n), _inputs(g, "qd", n), _inputs(g, "tau", n)
-    qdd, D = aba(g, model, link_poses(ScalarAlgebra(g), model, q), qd, tau)
-    guards = [(d, f"if (!({d} > 0.0) || !isfinite({d})) return RIGID_ERR_NOT_SPD;") for d in D if isinstance(d, str)]
-    out += _function(f"{prefix}_aba", "const double *q, const double *qd, const double *tau, double *qdd", g,
-                     [(f"qdd[{i}]", qdd[i]) for i in range(n)], guards, ret="RIGID_OK")
+    for name, algorithm in (("mass_matrix", jacobian_mass_matrix), ("crba", crba)):
+        if name not in functions:
+            continue
+        g = Graph()
+        A = ScalarAlgebra(g)
+        q = _inputs(g, "q", n)
+        M = algorithm(A, model, link_poses(A, model, q))
+        outs = [(f"M[{i * n + k}]", M[max(i, k)][min(i, k)]) for i in range(n) for k in range(n)]
+        out += _function(f"{prefix}_{name}", "const double *q, double *M", g, outs)
+    if "aba" in functions:
+        g = Graph()
+        q, qd, tau = _inputs(g, "q", n), _inputs(g, "qd", n), _inputs(g, "tau", n)
+        qdd, D = aba(g, model, link_poses(ScalarAlgebra(g), model, q), qd, tau)
+        guards = [(d, f"if (!({d} > 0.0) || !isfinite({d})) return RIGID_ERR_NOT_SPD;") for d in D if isinstance(d, str)]
+        out += _function(f"{prefix}_aba", "const double *q, const double *qd, const double *tau, double *qdd", g,
+                         [(f"qdd[{i}]", qdd[i]) for i in range(n)], guards, ret="RIGID_OK")
+    if "jet_rnea" not in functions:
+        return out
     # RNEA with gravity on jets of q, q', q'' (flex_feedback_terms, flex_bias_derivatives)
     g = Graph()
     J = JetAlgebra(g)
@@ -681,8 +745,9 @@ def _same_function() -> list[str]:
             "    }", "    return 1;", "}", ""]
 
 
-def generate(models: Sequence[tuple[str, Model]], header: str = "rigid/chain_code.h") -> str:
-    """The C source for the named models (names: C identifiers)."""
+def generate(models: Sequence[tuple[str, Model]], header: str = "rigid/chain_code.h",
+             functions: Sequence[str] = ALL) -> str:
+    """The C source for the named models (names: C identifiers); `functions`: which of ALL to write."""
     lines = ["/* Generated by orchestrator/robot/codegen.py: do not edit. */", f'#include "{header}"',
              "#include <math.h>", "#include <stddef.h>", ""]
     seen: dict[Model, str] = {}
@@ -691,11 +756,10 @@ def generate(models: Sequence[tuple[str, Model]], header: str = "rigid/chain_cod
         if model in seen or not 1 <= model.n <= 7:
             continue
         seen[model] = name
-        lines += robot_functions(model, name)
+        lines += robot_functions(model, name, functions)
+        pointers = ", ".join(f"{name}_{f}" if f in functions else "NULL" for f in ALL)
         lines += [f"static const RigidModel {name}_model = {_model_initializer(model)};", "",
-                  f"static const RigidChainCode {name}_code = {{&{name}_model, {name}_kinematics, {name}_rnea, "
-                  f"{name}_rnea0, {name}_nle, {name}_bias, {name}_gravity, {name}_mass_matrix, {name}_aba, "
-                  f"{name}_jet_rnea}};", ""]
+                  f"static const RigidChainCode {name}_code = {{&{name}_model, {pointers}}};", ""]
         entries.append(name)
     lines += [f"const RigidChainCode *const rigid_chain_codes[] = {{{', '.join('&' + e + '_code' for e in entries)}"
               f"{', ' if entries else ''}NULL}};", ""]

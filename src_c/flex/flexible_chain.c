@@ -56,7 +56,7 @@ static void jet_kinematics(const RigidModel *model, const Jet *q, FlexJetKinemat
 {
     int i, r, c;
     for (i = 0; i < model->n; i++) kin->q[i] = q[i];
-    if (model->code != NULL) return;   /* the generated RNEA computes its own poses */
+    if (model->code != NULL && model->code->jet_rnea != NULL) return;   /* it computes its own poses */
     for (i = 0; i < model->n; i++) {
         const RigidJoint *j = &model->joint[i];
         if (j->type == RIGID_REVOLUTE) {
@@ -140,7 +140,7 @@ static void jet_inverse_dynamics(const RigidModel *model, const FlexJetKinematic
     Jet F[FLEX_MAX_DOF][3], Nm[FLEX_MAX_DOF][3], f[3], nt[3];
     JetMotion motion;
     int n = model->n, i, k;
-    if (model->code != NULL) {   /* generated: with gravity only (flex_mass_derivatives runs generic) */
+    if (model->code != NULL && model->code->jet_rnea != NULL) {   /* generated: with gravity only (flex_mass_derivatives runs generic) */
         model->code->jet_rnea(kin->q, qd, qdd, tau);
         return;
     }

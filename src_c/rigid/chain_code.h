@@ -15,7 +15,9 @@ typedef struct RigidChainCode {
     void (*nle)(const double *q, const double *qd, double *tau);         /* C(q, q') q' + g(q) */
     void (*bias)(const double *q, const double *qd, double *tau);        /* C(q, q') q' */
     void (*gravity)(const double *q, double *tau);                       /* g(q) */
-    void (*mass_matrix)(const double *q, double *M);                     /* n x n row-major, rotor inertias in */
+    void (*mass_matrix)(const double *q, double *M);                     /* n x n row-major, rotor inertias in;
+                                                                          * from the Jacobians, as the generic */
+    void (*crba)(const double *q, double *M);                            /* the same M by composite bodies */
     RigidStatus (*aba)(const double *q, const double *qd, const double *tau, double *qdd);   /* articulated
                                                                           * bodies; RIGID_ERR_NOT_SPD */
     void (*jet_rnea)(const Jet *q, const Jet *qd, const Jet *qdd, Jet *tau);   /* RNEA with gravity on jets */

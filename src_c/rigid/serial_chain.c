@@ -164,9 +164,19 @@ void rigid_inverse_dynamics_k(const RigidModel *model, const RigidKinematics *ki
     double F[RIGID_MAX_DOF][3], N[RIGID_MAX_DOF][3], f[3] = {0, 0, 0}, nt[3] = {0, 0, 0};
     LinkMotion motion = {{0, 0, 0}, {0, 0, 0}, {0, 0, 0}};
     int n = model->n, i, k;
-    if (model->code != NULL) {
-        (with_gravity ? model->code->rnea : model->code->rnea0)(kin->q, qd, qdd, tau);
-        return;
+    if (model->code != NULL) {   /* q'' = 0 (C q' + g, C q'): the shorter generated functions */
+        const RigidChainCode *c = model->code;
+        void (*at_rest)(const double *, const double *, double *) = with_gravity ? c->nle : c->bias;
+        void (*full)(const double *, const double *, const double *, double *) = with_gravity ? c->rnea : c->rnea0;
+        for (i = 0; i < n && qdd[i] == 0.0; i++) {}
+        if (at_rest != NULL && i == n) {
+            at_rest(kin->q, qd, tau);
+            return;
+        }
+        if (full != NULL) {
+            full(kin->q, qd, qdd, tau);
+            return;
+        }
     }
     /* base acceleration -g replaces the gravity force on every link */
     if (with_gravity) for (k = 0; k < 3; k++) motion.a[k] = -model->gravity[k];
@@ -235,7 +245,7 @@ void rigid_mass_matrix_k(const RigidModel *model, const RigidKinematics *kin, do
 {
     int n = model->n, i, j, k;
     double z[RIGID_MAX_DOF][3];
-    if (model->code != NULL) {
+    if (model->code != NULL && model->code->mass_matrix != NULL) {
         model->code->mass_matrix(kin->q, M);
         return;
     }
@@ -279,7 +289,7 @@ void rigid_gravity_k(const RigidModel *model, const RigidKinematics *kin, double
 {
     int n = model->n, j, k;
     double z[RIGID_MAX_DOF][3];
-    if (model->code != NULL) {
+    if (model->code != NULL && model->code->gravity != NULL) {
         model->code->gravity(kin->q, g);
         return;
     }
@@ -310,7 +320,7 @@ void rigid_gravity(const RigidModel *model, const double *q, double *g)
 void rigid_bias_k(const RigidModel *model, const RigidKinematics *kin, const double *v, double *c)
 {
     double zero[RIGID_MAX_DOF] = {0};
-    if (model->code != NULL) {
+    if (model->code != NULL && model->code->bias != NULL) {
         model->code->bias(kin->q, v, c);
         return;
     }
@@ -418,7 +428,7 @@ RigidStatus rigid_forward_dynamics(const RigidModel *model, const RigidFriction 
     double zero[RIGID_MAX_DOF] = {0}, h[RIGID_MAX_DOF], f[RIGID_MAX_DOF], rhs[RIGID_MAX_DOF];
     RigidStatus status;
     int i, n = model->n;
-    if (model->code != NULL) {   /* articulated bodies: the same q'' without forming M */
+    if (model->code != NULL && model->code->aba != NULL) {   /* articulated bodies: the same q'' without forming M */
         rigid_friction(friction, n, qd, f);
         for (i = 0; i < n; i++) rhs[i] = tau[i] - f[i];
         return model->code->aba(q, qd, rhs, qdd);

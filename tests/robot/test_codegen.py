@@ -67,7 +67,7 @@ def test_generated_code_equals_generic_chain(check_binary):
     for line in filter(None, lines):
         index, function, err = line.split()
         worst[f"{names[int(index)]}.{function}"] = float(err)
-    assert len(worst) == 11 * len(names)
+    assert len(worst) == 12 * len(names)
     print({k: f"{v:.1e}" for k, v in worst.items() if v > 1e-15})
     bad = {k: v for k, v in worst.items() if not v <= RELATIVE}
     assert not bad, bad

@@ -18,7 +18,7 @@ static double uniform(double lo, double hi)
 
 static double worst[16];
 static const char *NAMES[] = {"kinematics", "rnea", "rnea0", "nle", "bias", "gravity", "mass_matrix", "aba",
-                              "jet_rnea", "feedback", "coriolis"};
+                              "jet_rnea", "feedback", "coriolis", "crba"};
 
 static void compare(int which, const double *a, const double *b, int len)
 {
@@ -101,11 +101,16 @@ int main(int argc, char **argv)
             compare(9, fa.qdd, fb.qdd, n);
             compare(9, fa.qddd, fb.qddd, n);
             compare(9, fa.alpha, fb.alpha, n);
+            if (gen.code->crba != NULL) {
+                gen.code->crba(q, a);
+                rigid_mass_matrix(&ref, q, b);
+                compare(11, a, b, n * n);
+            }
             rigid_coriolis_product(&gen, q, qd, qdd, a);
             rigid_coriolis_product(&ref, q, qd, qdd, b);
             compare(10, a, b, n);
         }
-        for (i = 0; i < 11; i++) printf("%d %s %.3e\n", r, NAMES[i], worst[i]);
+        for (i = 0; i < 12; i++) printf("%d %s %.3e\n", r, NAMES[i], worst[i]);
     }
     return 0;
 }
