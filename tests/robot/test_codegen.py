@@ -83,9 +83,15 @@ def test_generated_code_folds_constants():
     assert body.count(" = ") < 40   # two terms of g = dU/dq, a few products each
 
 
-@pytest.mark.parametrize("name", FAMILY_FMUS)
-def test_fmu_runs_generated_code_at_its_start_values(name, tmp_path):
-    table = fmubuild.load_table(ROOT / "fmus" / name)
+ROBOT_TABLES = sorted(p.parent for p in (ROOT / "build" / "robots").glob("*/*/variables.toml"))
+
+
+@pytest.mark.parametrize("folder", [ROOT / "fmus" / n for n in FAMILY_FMUS] + ROBOT_TABLES,
+                         ids=FAMILY_FMUS + [p.name for p in ROBOT_TABLES])
+def test_fmu_runs_generated_code_at_its_start_values(folder, tmp_path):
+    """The model an FMU builds at its start values is the one its generated code was made for (hand-written
+    families, and the URDF robots' tables of `make robots` when built)."""
+    table = fmubuild.load_table(folder)
     sources = fmubuild.stage_sources(table, 2, tmp_path)
     family = re.search(r'#include "(\w+_family)\.h"', (tmp_path / "binding.c").read_text()).group(1)
     flex = ["-DFLEX"] if family in ("flex1_family", "flex2_family", "cft4flex_family", "chain_flex_family") else []
