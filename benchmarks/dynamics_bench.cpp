@@ -71,17 +71,21 @@ int main(int argc, char **argv)
         for (int i = 0; i < n; i++) q[s][i] = u(rng), v[s][i] = u(rng), a[s][i] = 2 * u(rng), tau[s][i] = 10 * u(rng);
     }
     double out[RIGID_MAX_DOF * RIGID_MAX_DOF];
+    RigidKinematics kin;
     // agreement on the first states (same robot, same numbers): relative differences
     double err_rnea = 0.0, err_aba = 0.0, err_crba = 0.0;
     for (int s = 0; s < 8; s++) {
         Eigen::VectorXd r = pinocchio::rnea(model, data, q[s], v[s], a[s]);
-        code->rnea(q[s].data(), v[s].data(), a[s].data(), out);
+        code->kinematics(q[s].data(), &kin);
+        code->rnea(&kin, v[s].data(), a[s].data(), out);
         for (int i = 0; i < n; i++) err_rnea = std::max(err_rnea, std::fabs(out[i] - r[i]) / (r.cwiseAbs().maxCoeff()));
         Eigen::VectorXd f = pinocchio::aba(model, data, q[s], v[s], tau[s]);
-        code->aba(q[s].data(), v[s].data(), tau[s].data(), out);
+        code->kinematics(q[s].data(), &kin);
+        code->aba(&kin, v[s].data(), tau[s].data(), out);
         for (int i = 0; i < n; i++) err_aba = std::max(err_aba, std::fabs(out[i] - f[i]) / (f.cwiseAbs().maxCoeff()));
         pinocchio::crba(model, data, q[s]);
-        code->crba(q[s].data(), out);
+        code->kinematics(q[s].data(), &kin);
+        code->crba(&kin, out);
         for (int i = 0; i < n; i++)
             for (int j = i; j < n; j++)
                 err_crba = std::max(err_crba, std::fabs(out[i * n + j] - data.M(i, j)) / data.M.cwiseAbs().maxCoeff());
@@ -94,10 +98,21 @@ int main(int argc, char **argv)
         pinocchio::computeRNEADerivatives(model, data, q[s], v[s], a[s]);
         sink = data.dtau_dq(0, 0);
     }, calls / 4, batches);
-    auto g_rnea = median_ns([&](int s) { code->rnea(q[s].data(), v[s].data(), a[s].data(), out); sink = out[0]; },
+    auto g_rnea = median_ns([&](int s) {
+        code->kinematics(q[s].data(), &kin);   // the poses: part of the call, as in pinocchio's rnea
+        code->rnea(&kin, v[s].data(), a[s].data(), out);
+        sink = out[0];
+    },
                             calls, batches);
-    auto g_crba = median_ns([&](int s) { code->crba(q[s].data(), out); sink = out[0]; }, calls, batches);
-    auto g_aba = median_ns([&](int s) { sink = code->aba(q[s].data(), v[s].data(), tau[s].data(), out) + out[0]; },
+    auto g_crba = median_ns([&](int s) {
+        code->kinematics(q[s].data(), &kin);
+        code->crba(&kin, out);
+        sink = out[0];
+    }, calls, batches);
+    auto g_aba = median_ns([&](int s) {
+        code->kinematics(q[s].data(), &kin);
+        sink = code->aba(&kin, v[s].data(), tau[s].data(), out) + out[0];
+    },
                            calls, batches);
     auto c_rnea = median_ns([&](int s) {
         rigid_inverse_dynamics(&generic, q[s].data(), v[s].data(), a[s].data(), 1, out);

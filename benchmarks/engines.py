@@ -168,16 +168,18 @@ def run_libcosimpy(stop_time: float) -> tuple[np.ndarray, dict]:
     return rows, {"wall_s": wall, "steps": steps}
 
 
-def c_loop_plan(stop_time: float, directory: Path) -> Path:
-    """The plan file of build/bench/c_loop: the flex1 FMUs unpacked, parameters, links in Gauss-Seidel order."""
+def c_loop_plan(stop_time: float, directory: Path, scenario=None, recorded=RECORDED) -> Path:
+    """The plan file of build/bench/c_loop: the flex1 FMUs (or those of `scenario`, a loaded scenario) unpacked,
+    parameters, links in Gauss-Seidel order."""
     import fmpy
     from orchestrator.algorithm import GAUSS_SEIDEL, compile_schedule
     from orchestrator.execution import prepare
     from orchestrator.fmu import BOOL, REAL, read_description
-    scenario = flex1(stop_time)
+    step = STEP if scenario is None else scenario.step
+    scenario = scenario or flex1(stop_time)
     system, _, _ = prepare(scenario)
     names = list(system.instances)
-    lines = [f"step {STEP!r}", f"steps {round(stop_time / STEP)}", f"record_every {RECORD_EVERY}"]
+    lines = [f"step {step!r}", f"steps {round(stop_time / step)}", f"record_every {RECORD_EVERY}"]
     described = {}
     for name, path, _ in instances(scenario):
         d = read_description(path)
@@ -204,7 +206,7 @@ def c_loop_plan(stop_time: float, directory: Path) -> Path:
             lines.append(f"link {names.index(source_instance)} {described[source_instance].variables[source_variable].vr} "
                          f"{names.index(destination_instance)} "
                          f"{described[destination_instance].variables[destination_variable].vr}")
-    for reference in RECORDED:
+    for reference in recorded:
         instance, variable = reference.split(".", 1)
         lines.append(f"record {names.index(instance)} {described[instance].variables[variable].vr}")
     plan_path = directory / "plan.txt"

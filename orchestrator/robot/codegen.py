@@ -444,10 +444,10 @@ def _jv(A, model, pw, z, j, c):
     return z[j]
 
 
-def jacobian_mass_matrix(A, model: Model, poses):
+def jacobian_mass_matrix(A, model: Model, poses, world=None):
     """M = sum_k m_k Jv'Jv + Jw' I_k Jw (+ rotor diagonal): rigid_mass_matrix_k operation for operation."""
     n = model.n
-    Rw, pw = world_poses(A, poses)
+    Rw, pw = world or world_poses(A, poses)
     z = [_mv(A, Rw[j], _c(A, model.joints[j].axis)) for j in range(n)]
     M = [[A.const(0.0)] * n for _ in range(n)]
     for k in range(n):
@@ -467,10 +467,10 @@ def jacobian_mass_matrix(A, model: Model, poses):
     return M
 
 
-def jacobian_gravity(A, model: Model, poses):
+def jacobian_gravity(A, model: Model, poses, world=None):
     """g_j = -sum_k m_k gravity . dc_k/dq_j: rigid_gravity_k operation for operation."""
     n = model.n
-    Rw, pw = world_poses(A, poses)
+    Rw, pw = world or world_poses(A, poses)
     z = [_mv(A, Rw[j], _c(A, model.joints[j].axis)) for j in range(n)]
     g = [A.const(0.0)] * n
     for k in range(n):
@@ -659,12 +659,13 @@ def _inputs(g: Graph, name: str, n: int):
     return [g.input(f"{name}[{i}]") for i in range(n)]
 
 
-ALL = ("kinematics", "rnea", "rnea0", "nle", "bias", "gravity", "mass_matrix", "crba", "aba", "jet_rnea")
+ALL = ("kinematics", "rnea", "rnea0", "nle", "bias", "gravity", "mass_matrix", "crba", "aba", "jet_kinematics",
+       "jet_rnea")
 # What the FMUs call (src_c/rigid/sampled.c, slave_controller.c, flex/flexible_chain.c): no RNEA with a general q''.
 # Without crba and aba: M from the Jacobians and forward dynamics by Cholesky, as the generic chain, so that the
 # FMUs' results stay bit for bit those of the generic chain (the flexible loops amplify any rounding difference).
 RIGID_FMU = ("kinematics", "nle", "bias", "gravity", "mass_matrix")
-FLEX_FMU = RIGID_FMU + ("jet_rnea",)
+FLEX_FMU = RIGID_FMU + ("jet_kinematics", "jet_rnea")
 
 
 def robot_functions(model: Model, prefix: str, functions: Sequence[str] = ALL) -> list[str]:
@@ -686,7 +687,17 @@ def robot_functions(model: Model, prefix: str, functions: Sequence[str] = ALL) -
     out += _function(f"{prefix}_kinematics", "const double *q, RigidKinematics *kin", g, outs)
     if "kinematics" not in functions:
         raise ValueError("the kinematics is always generated: the generic functions read its poses")
-    # RNEA variants: (name, q' known zero, q'' known zero, gravity)
+
+    def kin_inputs(g: Graph):
+        """The poses as the generated kinematics leaves them in *kin: its constant entries folded in again."""
+        def get(v, text):
+            return v if isinstance(v, float) else g.input(text)
+        P = [([get(R[k], f"kin->R[{i}][{k}]") for k in range(9)], [get(p[k], f"kin->p[{i}][{k}]") for k in range(3)])
+             for i, (R, p) in enumerate(poses)]
+        W = ([[get(Rw[i][k], f"kin->Rw[{i}][{k}]") for k in range(9)] for i in range(n)],
+             [[get(pw[i][k], f"kin->pw[{i}][{k}]") for k in range(3)] for i in range(n)])
+        return P, W
+    # RNEA variants: (name, q' known zero, q'' known zero, gravity), over the poses of rigid_kinematics
     for name, zqd, zqdd, grav in (("rnea", False, False, True), ("rnea0", False, False, False),
                                   ("nle", False, True, True), ("bias", False, True, False),
                                   ("gravity", True, True, True)):
@@ -694,39 +705,52 @@ def robot_functions(model: Model, prefix: str, functions: Sequence[str] = ALL) -
             continue
         g = Graph()
         A = ScalarAlgebra(g)
-        q = _inputs(g, "q", n)
         qd = [0.0] * n if zqd else _inputs(g, "qd", n)
         qdd = [0.0] * n if zqdd else _inputs(g, "qdd", n)
-        poses = link_poses(A, model, q)
-        tau = jacobian_gravity(A, model, poses) if name == "gravity" else rnea(A, model, poses, qd, qdd, grav)
-        params = "const double *q" + ("" if zqd else ", const double *qd") + ("" if zqdd else ", const double *qdd")
+        P, W = kin_inputs(g)
+        tau = jacobian_gravity(A, model, P, W) if name == "gravity" else rnea(A, model, P, qd, qdd, grav)
+        params = "const RigidKinematics *kin" + ("" if zqd else ", const double *qd") + \
+            ("" if zqdd else ", const double *qdd")
         out += _function(f"{prefix}_{name}", params + ", double *tau", g, [(f"tau[{i}]", tau[i]) for i in range(n)])
     for name, algorithm in (("mass_matrix", jacobian_mass_matrix), ("crba", crba)):
         if name not in functions:
             continue
         g = Graph()
         A = ScalarAlgebra(g)
-        q = _inputs(g, "q", n)
-        M = algorithm(A, model, link_poses(A, model, q))
+        P, W = kin_inputs(g)
+        M = algorithm(A, model, P, W) if algorithm is jacobian_mass_matrix else algorithm(A, model, P)
         outs = [(f"M[{i * n + k}]", M[max(i, k)][min(i, k)]) for i in range(n) for k in range(n)]
-        out += _function(f"{prefix}_{name}", "const double *q, double *M", g, outs)
+        out += _function(f"{prefix}_{name}", "const RigidKinematics *kin, double *M", g, outs)
     if "aba" in functions:
         g = Graph()
-        q, qd, tau = _inputs(g, "q", n), _inputs(g, "qd", n), _inputs(g, "tau", n)
-        qdd, D = aba(g, model, link_poses(ScalarAlgebra(g), model, q), qd, tau)
+        qd, tau = _inputs(g, "qd", n), _inputs(g, "tau", n)
+        qdd, D = aba(g, model, kin_inputs(g)[0], qd, tau)
         guards = [(d, f"if (!({d} > 0.0) || !isfinite({d})) return RIGID_ERR_NOT_SPD;") for d in D if isinstance(d, str)]
-        out += _function(f"{prefix}_aba", "const double *q, const double *qd, const double *tau, double *qdd", g,
-                         [(f"qdd[{i}]", qdd[i]) for i in range(n)], guards, ret="RIGID_OK")
-    if "jet_rnea" not in functions:
+        out += _function(f"{prefix}_aba", "const RigidKinematics *kin, const double *qd, const double *tau, double *qdd",
+                         g, [(f"qdd[{i}]", qdd[i]) for i in range(n)], guards, ret="RIGID_OK")
+    if "jet_rnea" not in functions:   # the pair: jet_rnea reads what jet_kinematics writes
         return out
-    # RNEA with gravity on jets of q, q', q'' (flex_feedback_terms, flex_bias_derivatives)
+    # jet kinematics (FlexJetKinematics) and the RNEA with gravity on jets over it (flex_feedback_terms, ...)
     g = Graph()
     J = JetAlgebra(g)
     qj = [tuple(g.input(f"q[{i}].c[{k}]") for k in range(3)) for i in range(n)]
+    jposes = link_poses(J, model, qj)
+    outs = [(f"kin->q[{i}].c[{c}]", qj[i][c]) for i in range(n) for c in range(3)]
+    for i, (R, p) in enumerate(jposes):
+        outs += [(f"kin->R[{i}][{k}].c[{c}]", R[k][c]) for k in range(9) for c in range(3)]
+        outs += [(f"kin->p[{i}][{k}].c[{c}]", p[k][c]) for k in range(3) for c in range(3)]
+    out += _function(f"{prefix}_jet_kinematics", "const Jet *q, FlexJetKinematics *kin", g, outs)
+    g = Graph()
+    J = JetAlgebra(g)
+
+    def get(v, text):
+        return tuple(x if isinstance(x, float) else g.input(f"{text}.c[{c}]") for c, x in enumerate(v))
+    P = [([get(R[k], f"kin->R[{i}][{k}]") for k in range(9)], [get(p[k], f"kin->p[{i}][{k}]") for k in range(3)])
+         for i, (R, p) in enumerate(jposes)]
     qdj = [tuple(g.input(f"qd[{i}].c[{k}]") for k in range(3)) for i in range(n)]
     qddj = [tuple(g.input(f"qdd[{i}].c[{k}]") for k in range(3)) for i in range(n)]
-    tau = rnea(J, model, link_poses(J, model, qj), qdj, qddj, True)
-    out += _function(f"{prefix}_jet_rnea", "const Jet *q, const Jet *qd, const Jet *qdd, Jet *tau", g,
+    tau = rnea(J, model, P, qdj, qddj, True)
+    out += _function(f"{prefix}_jet_rnea", "const FlexJetKinematics *kin, const Jet *qd, const Jet *qdd, Jet *tau", g,
                      [(f"tau[{i}].c[{k}]", tau[i][k]) for i in range(n) for k in range(3)])
     return out
 

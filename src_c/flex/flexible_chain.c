@@ -55,8 +55,11 @@ static void cm_vec(const double A[9], const Jet x[3], Jet y[3])
 static void jet_kinematics(const RigidModel *model, const Jet *q, FlexJetKinematics *kin)
 {
     int i, r, c;
+    if (model->code != NULL && model->code->jet_kinematics != NULL) {
+        model->code->jet_kinematics(q, kin);
+        return;
+    }
     for (i = 0; i < model->n; i++) kin->q[i] = q[i];
-    if (model->code != NULL && model->code->jet_rnea != NULL) return;   /* it computes its own poses */
     for (i = 0; i < model->n; i++) {
         const RigidJoint *j = &model->joint[i];
         if (j->type == RIGID_REVOLUTE) {
@@ -140,8 +143,8 @@ static void jet_inverse_dynamics(const RigidModel *model, const FlexJetKinematic
     Jet F[FLEX_MAX_DOF][3], Nm[FLEX_MAX_DOF][3], f[3], nt[3];
     JetMotion motion;
     int n = model->n, i, k;
-    if (model->code != NULL && model->code->jet_rnea != NULL) {   /* generated: with gravity only (flex_mass_derivatives runs generic) */
-        model->code->jet_rnea(kin->q, qd, qdd, tau);
+    if (model->code != NULL && model->code->jet_rnea != NULL && with_gravity) {   /* generated: with gravity */
+        model->code->jet_rnea(kin, qd, qdd, tau);
         return;
     }
     for (k = 0; k < 3; k++) {
@@ -190,16 +193,14 @@ void flex_mass_derivatives(const FlexModel *model, FlexWorkspace *ws, const doub
                            const double *qdd, double M[3][FLEX_MAX_DOF * FLEX_MAX_DOF])
 {
     Jet qj[FLEX_MAX_DOF], zero[FLEX_MAX_DOF], unit[FLEX_MAX_DOF], col[FLEX_MAX_DOF];
-    RigidModel links = model->links;   /* the generic recursion: the generated jet RNEA has gravity in */
     int n = model->links.n, i, j;
-    links.code = NULL;
     motion_jets(n, q, qd, qdd, qj);
-    jet_kinematics(&links, qj, &ws->kin);
+    jet_kinematics(&model->links, qj, &ws->kin);
     for (i = 0; i < FLEX_MAX_DOF; i++) zero[i] = unit[i] = jet_const(0.0);
     for (j = 0; j < n; j++) {
         /* column j of M(q(t)): tau for q' = 0, q'' = e_j, no gravity */
         unit[j] = jet_const(1.0);
-        jet_inverse_dynamics(&links, &ws->kin, zero, unit, 0, col);
+        jet_inverse_dynamics(&model->links, &ws->kin, zero, unit, 0, col);
         unit[j] = jet_const(0.0);
         for (i = 0; i < n; i++) {
             M[0][i * n + j] = col[i].c[0];

@@ -32,7 +32,7 @@ typedef struct {
 /* Link poses along a motion, as jets (flex/jet.h). */
 typedef struct {
     Jet R[FLEX_MAX_DOF][9], p[FLEX_MAX_DOF][3];
-    Jet q[FLEX_MAX_DOF];   /* the motion q(t) (read by generated code) */
+    Jet q[FLEX_MAX_DOF];   /* the motion q(t) */
 } FlexJetKinematics;
 
 /* Scratch memory of the chain algorithms; no state survives between calls. */

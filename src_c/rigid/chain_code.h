@@ -4,23 +4,25 @@
  * equal in every number to one it was generated for, and clears it otherwise. */
 #ifndef RIGID_CHAIN_CODE_H
 #define RIGID_CHAIN_CODE_H
-#include "flex/jet.h"
+#include "flex/flexible_chain.h"
 #include "rigid/serial_chain.h"
 
 typedef struct RigidChainCode {
     const RigidModel *model;                                             /* the model it was generated for */
     void (*kinematics)(const double *q, RigidKinematics *kin);           /* R, p, Rw, pw and q */
-    void (*rnea)(const double *q, const double *qd, const double *qdd, double *tau);    /* with gravity */
-    void (*rnea0)(const double *q, const double *qd, const double *qdd, double *tau);   /* without */
-    void (*nle)(const double *q, const double *qd, double *tau);         /* C(q, q') q' + g(q) */
-    void (*bias)(const double *q, const double *qd, double *tau);        /* C(q, q') q' */
-    void (*gravity)(const double *q, double *tau);                       /* g(q) */
-    void (*mass_matrix)(const double *q, double *M);                     /* n x n row-major, rotor inertias in;
-                                                                          * from the Jacobians, as the generic */
-    void (*crba)(const double *q, double *M);                            /* the same M by composite bodies */
-    RigidStatus (*aba)(const double *q, const double *qd, const double *tau, double *qdd);   /* articulated
-                                                                          * bodies; RIGID_ERR_NOT_SPD */
-    void (*jet_rnea)(const Jet *q, const Jet *qd, const Jet *qdd, Jet *tau);   /* RNEA with gravity on jets */
+    /* the rest over the poses of kinematics (one pass per configuration, as the generic *_k functions) */
+    void (*rnea)(const RigidKinematics *kin, const double *qd, const double *qdd, double *tau);    /* gravity */
+    void (*rnea0)(const RigidKinematics *kin, const double *qd, const double *qdd, double *tau);   /* without */
+    void (*nle)(const RigidKinematics *kin, const double *qd, double *tau);     /* C(q, q') q' + g(q) */
+    void (*bias)(const RigidKinematics *kin, const double *qd, double *tau);    /* C(q, q') q' */
+    void (*gravity)(const RigidKinematics *kin, double *tau);                   /* g(q) */
+    void (*mass_matrix)(const RigidKinematics *kin, double *M);   /* n x n row-major, rotor inertias in; from
+                                                                   * the Jacobians, as the generic */
+    void (*crba)(const RigidKinematics *kin, double *M);          /* the same M by composite bodies */
+    RigidStatus (*aba)(const RigidKinematics *kin, const double *qd, const double *tau, double *qdd);
+                                                                  /* articulated bodies; RIGID_ERR_NOT_SPD */
+    void (*jet_kinematics)(const Jet *q, FlexJetKinematics *kin);       /* poses along a motion (jets) */
+    void (*jet_rnea)(const FlexJetKinematics *kin, const Jet *qd, const Jet *qdd, Jet *tau);   /* with gravity */
 } RigidChainCode;
 
 /* Defined by the generated file; NULL-terminated list of its robots. */

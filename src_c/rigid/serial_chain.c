@@ -166,15 +166,15 @@ void rigid_inverse_dynamics_k(const RigidModel *model, const RigidKinematics *ki
     int n = model->n, i, k;
     if (model->code != NULL) {   /* q'' = 0 (C q' + g, C q'): the shorter generated functions */
         const RigidChainCode *c = model->code;
-        void (*at_rest)(const double *, const double *, double *) = with_gravity ? c->nle : c->bias;
-        void (*full)(const double *, const double *, const double *, double *) = with_gravity ? c->rnea : c->rnea0;
+        void (*at_rest)(const RigidKinematics *, const double *, double *) = with_gravity ? c->nle : c->bias;
+        void (*full)(const RigidKinematics *, const double *, const double *, double *) = with_gravity ? c->rnea : c->rnea0;
         for (i = 0; i < n && qdd[i] == 0.0; i++) {}
         if (at_rest != NULL && i == n) {
-            at_rest(kin->q, qd, tau);
+            at_rest(kin, qd, tau);
             return;
         }
         if (full != NULL) {
-            full(kin->q, qd, qdd, tau);
+            full(kin, qd, qdd, tau);
             return;
         }
     }
@@ -246,7 +246,7 @@ void rigid_mass_matrix_k(const RigidModel *model, const RigidKinematics *kin, do
     int n = model->n, i, j, k;
     double z[RIGID_MAX_DOF][3];
     if (model->code != NULL && model->code->mass_matrix != NULL) {
-        model->code->mass_matrix(kin->q, M);
+        model->code->mass_matrix(kin, M);
         return;
     }
     for (i = 0; i < n * n; i++) M[i] = 0.0;
@@ -290,7 +290,7 @@ void rigid_gravity_k(const RigidModel *model, const RigidKinematics *kin, double
     int n = model->n, j, k;
     double z[RIGID_MAX_DOF][3];
     if (model->code != NULL && model->code->gravity != NULL) {
-        model->code->gravity(kin->q, g);
+        model->code->gravity(kin, g);
         return;
     }
     for (j = 0; j < n; j++) {
@@ -321,7 +321,7 @@ void rigid_bias_k(const RigidModel *model, const RigidKinematics *kin, const dou
 {
     double zero[RIGID_MAX_DOF] = {0};
     if (model->code != NULL && model->code->bias != NULL) {
-        model->code->bias(kin->q, v, c);
+        model->code->bias(kin, v, c);
         return;
     }
     rigid_inverse_dynamics_k(model, kin, v, zero, 0, c);
@@ -431,7 +431,8 @@ RigidStatus rigid_forward_dynamics(const RigidModel *model, const RigidFriction 
     if (model->code != NULL && model->code->aba != NULL) {   /* articulated bodies: the same q'' without forming M */
         rigid_friction(friction, n, qd, f);
         for (i = 0; i < n; i++) rhs[i] = tau[i] - f[i];
-        return model->code->aba(q, qd, rhs, qdd);
+        model->code->kinematics(q, &kin);
+        return model->code->aba(&kin, qd, rhs, qdd);
     }
     rigid_kinematics(model, q, &kin);
     rigid_mass_matrix_k(model, &kin, M);

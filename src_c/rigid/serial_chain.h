@@ -55,7 +55,7 @@ typedef struct {
 typedef struct {
     double R[RIGID_MAX_DOF][9], p[RIGID_MAX_DOF][3];    /* frame i in frame i-1 */
     double Rw[RIGID_MAX_DOF][9], pw[RIGID_MAX_DOF][3];  /* frame i in the base */
-    double q[RIGID_MAX_DOF];                            /* the configuration (read by generated code) */
+    double q[RIGID_MAX_DOF];                            /* the configuration */
 } RigidKinematics;
 
 /* RIGID_OK or the first problem found (see RigidStatus). */

@@ -102,7 +102,8 @@ int main(int argc, char **argv)
             compare(9, fa.qddd, fb.qddd, n);
             compare(9, fa.alpha, fb.alpha, n);
             if (gen.code->crba != NULL) {
-                gen.code->crba(q, a);
+                rigid_kinematics(&gen, q, &ka);
+                gen.code->crba(&ka, a);
                 rigid_mass_matrix(&ref, q, b);
                 compare(11, a, b, n * n);
             }
