@@ -3,8 +3,8 @@
  * in data. Plants add the friction (14) parameters of their tables (shared/rigid_plant_role.h). */
 #ifndef CHAIN_FAMILY_H
 #define CHAIN_FAMILY_H
+#include "rigid/chain_code.h"   /* before chain_links.h: its N macro */
 #include "chain_links.h"
-#include "rigid/chain_code.h"
 #include "rigid/sampled.h"
 #include "sensors/encoder.h"
 

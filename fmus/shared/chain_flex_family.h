@@ -3,9 +3,9 @@
  * rotor inertia J (diagonal). Used with the flex role templates (shared/flex_*_role.h). */
 #ifndef CHAIN_FLEX_FAMILY_H
 #define CHAIN_FLEX_FAMILY_H
-#include "chain_links.h"
 #include "flex/flexible_chain.h"
-#include "rigid/chain_code.h"
+#include "rigid/chain_code.h"   /* before chain_links.h: its N macro */
+#include "chain_links.h"
 
 static FlexStatus model_of(const ModelData *d, FlexModel *model)
 {
