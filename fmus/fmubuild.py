@@ -673,6 +673,8 @@ def chain_code_source(t: FmuTable, staging: pathlib.Path) -> list[str]:
     if codegen.FAMILY_HEADER.search("".join(p.read_text() for p in sorted(t.folder.glob("binding.[ch]")))) is None:
         return []
     model = codegen.model_of_table(starts, t.folder)
+    # bit for bit the generic chain's results (M from the Jacobians, forward dynamics by Cholesky): the loops
+    # amplify any rounding difference (the Panda's by composite bodies moved master.tau by 10 N m at t = 4.6 s)
     functions = codegen.FLEX_FMU if "K" in starts else codegen.RIGID_FMU   # the flexible tables have K
     (staging / "rigid_chain_code.c").write_text(codegen.generate([("robot", model)] if model else [],
                                                                  functions=functions))
