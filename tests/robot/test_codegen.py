@@ -6,6 +6,7 @@ FMU model at its start values, Panda and UR5 from their URDFs (PandaFlex and Pan
 And: every hand-written robot FMU runs on generated code at its start values (the exact-match dispatch)."""
 from __future__ import annotations
 
+import json
 import pathlib
 import re
 import subprocess
@@ -71,6 +72,9 @@ def test_generated_code_equals_generic_chain(check_binary):
     print({k: f"{v:.1e}" for k, v in worst.items() if v > 1e-15})
     bad = {k: v for k, v in worst.items() if not v <= RELATIVE}
     assert not bad, bad
+    # all but the two other algorithms (composite bodies, articulated bodies) keep the generic's operation order
+    inexact = {k: v for k, v in worst.items() if v != 0.0 and k.split(".")[1] not in ("crba", "aba")}
+    assert not inexact, inexact
 
 
 def test_generated_code_folds_constants():
@@ -102,3 +106,35 @@ def test_fmu_runs_generated_code_at_its_start_values(folder, tmp_path):
                     "-o", str(tmp_path / "attach"), str(TOOLS / "attach_check.c"), *c_files, "-lm"],
                    check=True, capture_output=True, text=True)
     assert subprocess.run([str(tmp_path / "attach")], capture_output=True, text=True).stdout.strip() == "1"
+
+
+@pytest.mark.parametrize("scenario", ["flex2", "cft4"])
+def test_fmus_on_generated_code_give_the_generic_chains_results(scenario, tmp_path, monkeypatch):
+    """The shipped FMUs (generated code) against the same FMUs built on the generic chain alone (a generated file
+    with no robot: rigid_chain_code_attach leaves every model on the generic chain), 1 s of the scenario: the
+    recorded results are bit for bit the same (the generated code keeps the generic chain's operation order)."""
+    import fmpy
+    import tomllib
+
+    def generic_only(table, staging):
+        (staging / "rigid_chain_code.c").write_text(codegen.generate([]))
+        return ["rigid_chain_code.c"]
+    monkeypatch.setattr(fmubuild, "chain_code_source", generic_only)
+    spec = tomllib.loads((ROOT / "scenarios" / f"{scenario}.toml").read_text())
+    sets = []
+    for instance, entry in spec["instances"].items():
+        name = pathlib.Path(entry["fmu"]).stem
+        assert (ROOT / "fmus" / "dist" / "fmi2" / f"{name}.fmu").exists(), "run `make fmus` first"
+        out = tmp_path / f"{name}.fmu"
+        fmubuild.build(name, 2, out, {fmubuild.HOST_PLATFORM: "gcc"}, "-std=c99 -O2 -fPIC -fvisibility=hidden", "",
+                       str(pathlib.Path(fmpy.__file__).parent / "c-code"))
+        sets += ["--set", f"instances.{instance}.fmu={out}"]
+    results = []
+    for tag, extra in (("generated", []), ("generic", sets)):
+        subprocess.run([sys.executable, "-m", "orchestrator", "run", str(ROOT / "scenarios" / f"{scenario}.toml"),
+                        "--stop-time", "1", "--no-plots", "-q", "--no-progress", "--output", str(tmp_path / tag),
+                        *extra], check=True, capture_output=True, text=True, cwd=ROOT)
+        results.append((tmp_path / tag / "results.csv").read_text())
+    summary = json.loads((tmp_path / "generic" / "summary.json").read_text())
+    assert all(pathlib.Path(f["file"]).parent == tmp_path for f in summary["fmus"])   # the generic builds ran
+    assert results[0] == results[1]
