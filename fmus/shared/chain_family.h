@@ -3,6 +3,7 @@
  * in data. Plants add the friction (14) parameters of their tables (shared/rigid_plant_role.h). */
 #ifndef CHAIN_FAMILY_H
 #define CHAIN_FAMILY_H
+#include "rigid/chain_code.h"   /* before chain_links.h: its N macro */
 #include "chain_links.h"
 #include "rigid/sampled.h"
 #include "sensors/encoder.h"
@@ -10,6 +11,7 @@
 static RigidStatus model_of(const ModelData *d, RigidModel *model)
 {
     chain_links_of(d, model);
+    rigid_chain_code_attach(model);   /* the generated code when the parameters are the defaults */
     return rigid_model_check(model);
 }
 

@@ -1,5 +1,6 @@
 #include "flex/flexible_chain.h"
 #include "flex/flex1_closed.h"
+#include "rigid/chain_code.h"
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
@@ -55,6 +56,11 @@ static void cm_vec(const double A[9], const Jet x[3], Jet y[3])
 static void jet_kinematics(const RigidModel *model, const Jet *q, FlexJetKinematics *kin)
 {
     int i, r, c;
+    if (model->code != NULL && model->code->jet_kinematics != NULL) {
+        model->code->jet_kinematics(q, kin);
+        return;
+    }
+    for (i = 0; i < model->n; i++) kin->q[i] = q[i];
     for (i = 0; i < model->n; i++) {
         const RigidJoint *j = &model->joint[i];
         if (j->type == RIGID_REVOLUTE) {
@@ -138,6 +144,10 @@ static void jet_inverse_dynamics(const RigidModel *model, const FlexJetKinematic
     Jet F[FLEX_MAX_DOF][3], Nm[FLEX_MAX_DOF][3], f[3], nt[3];
     JetMotion motion;
     int n = model->n, i, k;
+    if (model->code != NULL && model->code->jet_rnea != NULL && with_gravity) {   /* generated: with gravity */
+        model->code->jet_rnea(kin, qd, qdd, tau);
+        return;
+    }
     for (k = 0; k < 3; k++) {
         motion.w[k] = motion.wd[k] = jet_const(0.0);
         motion.a[k] = jet_const(with_gravity ? -model->gravity[k] : 0.0);   /* base acceleration -g */
