@@ -181,6 +181,7 @@ ctests: $(CTEST_BINS)
 CTEST_SRC := $(NUMERIC_SRC) src_c/fmi/internal_rate.c
 CTEST_CFLAGS := -std=c99 -O1 -g $(WARN) -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=float-cast-overflow -fno-omit-frame-pointer -Isrc_c -Itests/c
 CTEST_OBJ := $(CTEST_SRC:%.c=build/ctest-obj/%.o)   # each numerics source compiled once, linked into every test
+.SECONDARY: $(CTEST_OBJ)                               # kept: a second make does not compile them again
 build/ctest-obj/%.o: %.c $(shell find src_c tests/c -name '*.h')
 	@mkdir -p $(@D)
 	$(CC) $(CTEST_CFLAGS) -c -o $@ $<
