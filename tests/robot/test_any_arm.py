@@ -177,7 +177,7 @@ def test_random_chain_design_meets_the_target(tmp_path, n):
     assert np.all(design.prediction.ultimate <= 0.15 * amplitudes(traj)), design.prediction.ultimate
 
 
-@pytest.mark.parametrize("n", [3, 6])
+@pytest.mark.parametrize("n", range(2, 8))
 def test_random_chain_coordinates_through_fmus(workdir, n):
     urdf = urdfs.write(workdir / f"random{n}.urdf", random_chain(n, 100 + n))
     result = _build(workdir, f"Random{n}", urdf)
