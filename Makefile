@@ -210,7 +210,12 @@ fuzz-deps:
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
 	fi
 
-fuzz: fuzz-deps $(STAMP) build/fuzz/fmi2_fuzz build/fuzz/fmi3_fuzz $(FUZZ_UNPACKED)
+fuzz: fuzz-deps $(STAMP) build/fuzz/fmi2_fuzz build/fuzz/fmi3_fuzz build/fuzz/lsbus_fuzz $(FUZZ_UNPACKED)
+
+# the FMI-LS-BUS operation codec alone (decode, canonical re-encode, Format Error of a refusal)
+build/fuzz/lsbus_fuzz: fuzz/lsbus_fuzz.c src_c/lsbus/lsbus_ops.c src_c/lsbus/lsbus_ops.h | fuzz-deps
+	@mkdir -p $(@D)
+	$(FUZZ_CC) -std=c99 -O1 -g $(WARN) -Isrc_c/lsbus -fsanitize=fuzzer $(FUZZ_SAN) -o $@ fuzz/lsbus_fuzz.c src_c/lsbus/lsbus_ops.c
 
 build/fuzz/fmi%_fuzz: fuzz/fmi_fuzz.c $(STAMP) | fuzz-deps
 	@mkdir -p $(@D)

@@ -1,6 +1,6 @@
 """Run the fuzz harnesses for a bounded time and report executions, coverage and findings.
 
-    python -m fuzz.run all|fmi2|fmi3|can|scenario [--seconds N]      (default N: $FUZZ_TIME or 600)
+    python -m fuzz.run all|fmi2|fmi3|lsbus|can|scenario [--seconds N]      (default N: $FUZZ_TIME or 600)
 
 Each harness starts from its seed corpus fuzz/corpus/<name>/ (read only) plus a working corpus
 build/fuzz/corpus/<name>/ (kept between runs); a crash, leak, timeout (one input over 25 s) or out-of-memory
@@ -37,6 +37,7 @@ class Harness:
 HARNESSES = {
     "fmi2": Harness("fmi2", (str(BUILD / "fmi2_fuzz"),), {**ASAN, "FUZZ_FMU_DIR": str(BUILD / "fmi2")}),
     "fmi3": Harness("fmi3", (str(BUILD / "fmi3_fuzz"),), {**ASAN, "FUZZ_FMU_DIR": str(BUILD / "fmi3")}),
+    "lsbus": Harness("lsbus", (str(BUILD / "lsbus_fuzz"),), ASAN),
     "can": Harness("can", (sys.executable, "-m", "fuzz.can_fuzz"), {}),
     "scenario": Harness("scenario", (sys.executable, "-m", "fuzz.scenario_fuzz"), {}),
 }

@@ -1,7 +1,7 @@
 """Each fuzz harness (fuzz/) runs for a short bounded time from its seed corpus and must end clean: no crash,
 sanitizer report (ASan, UBSan with float-cast-overflow, LeakSanitizer), uncaught Python exception, timeout or
 out-of-memory. Each run first replays its whole seed corpus (fuzz/corpus/, the inputs of earlier campaigns and
-findings: checked), then mutates for its budget; the budgets add up to 1 minute (FUZZ_TEST_SECONDS=N overrides
+findings: checked), then mutates for its budget; the budgets add up to 65 s (FUZZ_TEST_SECONDS=N overrides
 each); a longer campaign is `make fuzz-long FUZZ_TIME=3600`. A slow machine only makes fewer executions, never a
 failure."""
 from __future__ import annotations
@@ -13,7 +13,7 @@ import pytest
 
 from fuzz import run as fuzz_run
 
-SECONDS = {"fmi2": 20, "fmi3": 20, "can": 10, "scenario": 10}
+SECONDS = {"fmi2": 20, "fmi3": 20, "lsbus": 5, "can": 10, "scenario": 10}
 
 
 @pytest.mark.parametrize("name", list(SECONDS))
