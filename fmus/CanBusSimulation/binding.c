@@ -182,6 +182,9 @@ void model_update_outputs(ModelInstance *inst)
         m->start = now;
     }
     if (now < m->bus.now) now = m->bus.now;   /* a restored state or a rounding: time never goes back */
+    for (k = 0; k < d->nodes; k++)   /* a countdown tick comes at t + interval: the announced instant up to rounding */
+        if (d->terminal[k].Tx_Clock && m->reported[k] > now && m->reported[k] - now <= 1e-12 * (now > 1.0 ? now : 1.0))
+            now = m->reported[k];
     for (k = 0; k < d->nodes; k++)
         if (d->terminal[k].Rx_Clock) take_operations(inst, k, now);
     configure(inst);

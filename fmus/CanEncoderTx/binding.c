@@ -1,6 +1,7 @@
 /* CanEncoderTx: FMI-LS-BUS CAN node sending encoder counts (README.md). Tx_Clock is a triggered output clock:
- * the frames of a step go out at its end (eventHandlingNeeded), Rx_Data brings Confirm / Arbitration Lost /
- * Bus Error from a bus simulation. The frame layout is src_c/lsbus/encoder_frame.h (orchestrator/can/encoders.dbc). */
+ * it ticks at the end of a step holding a frame (eventHandlingNeeded); with Event Mode the frame is built at the
+ * first read of the event (Tx_Clock or Tx_Data, after the importer set this event's inputs) from count as it is
+ * then, once per tick. Rx_Data brings Confirm / Arbitration Lost / Bus Error from a bus simulation. The frame layout is src_c/lsbus/encoder_frame.h (orchestrator/can/encoders.dbc). */
 #include <math.h>
 #include <string.h>
 
@@ -26,13 +27,16 @@ void model_initialize(ModelInstance *inst)
     ModelData *d = fmu_data(inst);
     LSBUS_RESET_KEEPING_KEY(d->internal);
     d->internal.status = LSBUS_ERROR_ACTIVE;
+    d->internal.pending = 0;
     d->frames = d->confirmed = d->lost_arbitrations = d->bus_errors = d->dropped = 0;
     d->can_status = LSBUS_ERROR_ACTIVE;
-    /* the Configuration goes out in the first Event Mode, right after initialization */
+    /* the Configuration goes out in the first Event Mode, right after initialization, with the frame of the start
+     * time (count as set there): a sample at every communication point t_0, t_1, ... */
     TERMINAL.Tx_Data.size = 0;
     lsbus_append_configuration(&TERMINAL.Tx_Data, (uint32_t)d->baud_rate, d->fd, (uint32_t)d->data_baud_rate,
                                d->arbitration_lost == 1 ? LSBUS_BUFFER_AND_RETRANSMIT : LSBUS_DISCARD_AND_NOTIFY);
     TERMINAL.Tx_Clock = 1;
+    if (fmu_event_mode_used(inst)) d->internal.pending = 1;
 }
 
 static void set_status(ModelInstance *inst, CanErrorState *e)
@@ -75,11 +79,6 @@ static void receive(ModelInstance *inst)
     TERMINAL.Rx_Clock = 0;   /* consumed */
 }
 
-void model_update_outputs(ModelInstance *inst)
-{
-    if (TERMINAL.Rx_Clock) receive(inst);
-}
-
 static void send_frame(ModelInstance *inst)
 {
     ModelData *d = fmu_data(inst);
@@ -109,6 +108,36 @@ static void send_frame(ModelInstance *inst)
     d->internal.event_needed = 1;
 }
 
+/* In Event Mode: the frames due at this tick, from the count of now (a second read gets the same bytes). */
+static void build_pending(ModelInstance *inst)
+{
+    ModelData *d = fmu_data(inst);
+    if (d->internal.pending > 0 && fmu_in_event_mode(inst)) {
+        int32_t k, pending = d->internal.pending;
+        d->internal.pending = 0;
+        for (k = 0; k < pending; k++) send_frame(inst);
+        d->internal.event_needed = 0;   /* the event is already under way */
+    }
+}
+
+void model_update_outputs(ModelInstance *inst)
+{
+    build_pending(inst);
+    if (TERMINAL.Rx_Clock) receive(inst);
+}
+
+/* A frame due: built now without Event Mode (nobody else reads it), else at the event's first read. */
+static void frame_due(ModelInstance *inst)
+{
+    ModelData *d = fmu_data(inst);
+    if (!fmu_event_mode_used(inst)) {
+        send_frame(inst);
+        return;
+    }
+    d->internal.pending++;
+    d->internal.event_needed = 1;
+}
+
 Status model_do_step(ModelInstance *inst, double t, double h)
 {
     ModelData *d = fmu_data(inst);
@@ -135,10 +164,10 @@ Status model_do_step(ModelInstance *inst, double t, double h)
     if (d->period > 0.0) {   /* ticks start + k period, k >= 1, in (t, t + h] (within 1e-9 of a period) */
         while (d->internal.start + (double)(d->internal.ticks + 1) * d->period <= end + 1e-9 * d->period) {
             d->internal.ticks++;
-            send_frame(inst);
+            frame_due(inst);
         }
     } else {
-        send_frame(inst);
+        frame_due(inst);
     }
     if (d->internal.event_needed) TERMINAL.Tx_Clock = 1;
     return STATUS_OK;
@@ -152,4 +181,6 @@ int model_event_needed(ModelInstance *inst)
     return needed;
 }
 
+/* an event whose Tx_Data nobody read: its frames are built (sequence counter, frames) and dropped with it */
+#define LSBUS_NODE_FLUSH(inst) build_pending(inst)
 #include "lsbus_node_hooks.h"

@@ -220,6 +220,7 @@ fmi3Status fmi3EnterEventMode(fmi3Instance instance)
         return fmi3Error;
     }
     inst->s.state = STATE_EVENT;
+    inst->s.outputs_dirty = 1;   /* outputs of the event are computed from the inputs set in it */
     return fmi3OK;
 }
 

@@ -79,6 +79,9 @@ int fmu_servo_holding(ModelInstance *inst);
 /* 1 if the importer instantiated the FMU with eventModeUsed (FMI 3). */
 int fmu_event_mode_used(ModelInstance *inst);
 
+/* 1 while the FMU is in FMI 3 Event Mode. */
+int fmu_in_event_mode(ModelInstance *inst);
+
 /* Elements an array has now (its structural parameter's value), or its fixed dim (1 for a scalar). */
 unsigned fmu_dim(const ModelData *d, const VariableInfo *v);
 

@@ -90,6 +90,11 @@ int fmu_event_mode_used(ModelInstance *inst)
     return inst->event_mode_used;
 }
 
+int fmu_in_event_mode(ModelInstance *inst)
+{
+    return inst->s.state == STATE_EVENT;
+}
+
 ModelInstance *instance_new(const char *name, LogSink sink, AllocFn alloc, FreeFn free_memory, void *adapter_data)
 {
     ModelInstance *inst = (ModelInstance *)calloc(1, sizeof *inst);
@@ -174,6 +179,7 @@ Status instance_exit_initialization(ModelInstance *inst, const char *function)
     inst->s.outputs_dirty = 1;
     refresh(inst);
     inst->s.state = inst->event_mode_used ? STATE_EVENT : STATE_STEP;
+    inst->s.outputs_dirty = inst->event_mode_used;   /* Event Mode: its outputs follow the inputs set in it */
     return status;
 }
 

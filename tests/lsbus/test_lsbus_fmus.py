@@ -128,14 +128,15 @@ def test_direct_counts_arrive_and_faults_are_counted():
             m.set("tx", "count", counts)
         m.run_until(0.01, 0.0005, before_step=feed)
         got = counters(m)
-        # received: 20 - 1 dropped + 1 duplicate; lost: the dropped sample and the corrupted one (its sample never
-        # arrived valid); the held frame was first counted lost, then reordered
-        assert got == {"received": 20 - 1 + 1, "corrupted": 1, "lost": 2, "duplicated": 1, "reordered": 1,
+        # received: the frame of the initial event (count's start values, sample 0) + 20 - 1 dropped + 1 duplicate;
+        # lost: the dropped sample and the corrupted one (its sample never arrived valid); the held frame was
+        # first counted lost, then reordered
+        assert got == {"received": 1 + 20 - 1 + 1, "corrupted": 1, "lost": 2, "duplicated": 1, "reordered": 1,
                        "implausible": 0, "foreign": 1, "auth_errors": 0}
         assert m.get_int("rx", "count", 2) == sent[-1]
         assert m.get_real("rx", "q", 2) == [sent[-1][0] * 0.001, sent[-1][1] * -0.25]
         assert not m.get_bool("rx", "fault")
-        assert m.get_int("tx", "frames") == [20]
+        assert m.get_int("tx", "frames") == [1 + 20]
     finally:
         m.close()
 
@@ -177,7 +178,7 @@ def test_through_the_bus_fmu_with_seeded_errors():
     def tap(src, dst, data):
         if src == "bus" and dst == "rx":
             arrivals.extend((m.time, op) for op in _ops(data) if isinstance(op, lsbus.CanTransmit))
-        if src == "tx" and m.time > 0.010 + 1e-12:      # 20 frames (0.5 .. 10 ms), then silence: all arrive
+        if src == "tx" and m.time > 0.010 + 1e-12:      # 21 frames (0, 0.5 .. 10 ms), then silence: all arrive
             return _encode_all(op for op in _ops(data) if not isinstance(op, lsbus.CanTransmit))
         return data
 
@@ -194,10 +195,11 @@ def test_through_the_bus_fmu_with_seeded_errors():
         for _ in range(delivered):          # each delivered frame: failed attempts until a draw >= p
             while next(draws) < p:
                 expected_errors += 1
-        assert delivered == 20 and errors == expected_errors > 0
+        assert delivered == 21 and errors == expected_errors > 0
         assert m.get_int("tx", "bus_errors") == [errors] and m.get_int("tx", "confirmed") == [delivered]
-        # in order, each with the counts set at the start of the step it was sent at the end of
-        assert [op.data[0] for _, op in arrivals] == [(50 * k) & 0xFF for k in range(20)]
+        # in order: the frame of the initial event (count's start value 0), then each with the count this master
+        # set at the start of the step it was sent at the end of (it sets the next inputs after the event)
+        assert [op.data[0] for _, op in arrivals] == [0] + [(50 * k) & 0xFF for k in range(20)]
         got = counters(m)
         assert got["received"] == delivered and got["lost"] == got["duplicated"] == got["corrupted"] == 0
         assert m.get_int("bus", "bus_baud_rate") == [500000]
@@ -206,12 +208,13 @@ def test_through_the_bus_fmu_with_seeded_errors():
         ctypes.memmove(f.data, arrivals[0][1].data, 8)
         bits = _clib.CanFrameBits()
         assert lib.can_frame_bit_length(ctypes.byref(f), ctypes.byref(bits)) == 0
-        # the first frame: sent at 0.5 ms; it arrives one frame time (per failed attempt one more) later
+        # the first frame: sent at 0 (the initial event); it arrives one frame time (per failed attempt one more)
+        # later
         first_attempts = 1
         draws = splitmix64_draws(seed)
         while next(draws) < p:
             first_attempts += 1
-        assert arrivals[0][0] == pytest.approx(0.0005 + first_attempts * bits.total / 500000, abs=1e-12)
+        assert arrivals[0][0] == pytest.approx(first_attempts * bits.total / 500000, abs=1e-12)
     finally:
         m.close()
 
@@ -224,7 +227,7 @@ def test_auth_frames_verify_and_a_wrong_key_is_counted(monkeypatch):
                structural={"tx": {"n": 4}, "rx": {"n": 4}}, parameters={"tx": params, "rx": params})
     try:
         m.run_until(0.005, 0.0005, before_step=lambda m: m.set("tx", "count", [1, 2, 3, int(m.time * 1e4)]))
-        assert counters(m)["received"] == 10 and counters(m)["auth_errors"] == 0
+        assert counters(m)["received"] == 1 + 10 and counters(m)["auth_errors"] == 0     # + the initial event's
         assert m.get_int("rx", "count", 4) == [1, 2, 3, 45]
     finally:
         m.close()

@@ -2,8 +2,8 @@
 CanBusSimulation, with one FMU-state round trip of the receiver): their sanitizer builds (build/asan/fmi3-lsbus,
 AddressSanitizer + UBSan), valgrind on the dist binaries, and the Windows (wine) and ARM Linux (qemu) binaries of
 the archives, which must print what the x86_64-linux binaries print. What they print is known without running:
-every frame received (one per step; through the bus the last is still on the bus at the end), no fault counter
-set, and the last count is the input of the last delivered step, 7 k - 3."""
+every frame received (one in the initial event, then one per step; through the bus the last is still on the bus
+at the end), no fault counter set, and the last count is the input of the last delivered step, 7 k - 3."""
 from __future__ import annotations
 
 import os
@@ -52,9 +52,10 @@ def arguments(u: dict, platform: str, bus: bool, path=lambda p: str(p)) -> list[
 
 
 def expected(bus: bool) -> str:
-    received = STEPS - 1 if bus else STEPS          # through the bus the last frame is still in flight
+    steps = STEPS - 1 if bus else STEPS             # through the bus the last frame is still in flight
+    received = 1 + steps                            # + the frame of the initial event (count's start value)
     return (f"received {received} corrupted 0 lost 0 duplicated 0 reordered 0 implausible 0 foreign 0 "
-            f"auth_errors 0 last {7 * (received - 1) - 3}")
+            f"auth_errors 0 last {7 * (steps - 1) - 3}")
 
 
 def run(command: list[str], env=None) -> subprocess.CompletedProcess:

@@ -11,7 +11,7 @@ import pytest
 
 from conftest import ROOT
 from orchestrator.execution import run_scenario
-from orchestrator.scenario import ChannelSpec, load_scenario
+from orchestrator.scenario import load_scenario
 
 from lsbus_reference import classic_frame_bits, read_candump, splitmix_draws
 
@@ -44,23 +44,21 @@ def run(scenario, directory: Path, overrides=()):
     return memory, summary
 
 
-def test_an_ideal_bus_is_the_direct_run_of_the_quantized_positions_one_step_later(tmp_path):
-    """CanEncoderTx samples count at the end of its step (the input held over it), so a frame sent at t_n+1
-    carries count(t_n): with baud_rate = 0 the run equals flex1 with the quantized positions delayed by one step,
-    bit for bit (what [can] gives with a one-step latency, tests/can/test_can_flex1.py)."""
+def test_an_ideal_bus_is_the_direct_run_of_the_quantized_positions(tmp_path):
+    """CanEncoderTx builds its frame in the event at t_n from count(t_n) (the importer sets the inputs before it
+    reads Tx_Data), an ideal bus (baud_rate = 0) delivers it at t_n: the run equals flex1 with the quantized
+    positions wired directly (encoder_resolution, no channel, no delay), bit for bit."""
     over_bus, _ = run(lsbus_scenario("flex1_lsbus", 0.5, baud_rate=0), tmp_path / "lsbus")
     direct = load_scenario(ROOT / "scenarios" / "flex1.toml")
     direct.stop_time, direct.record_interval = 0.5, None
     direct.write_csv = direct.write_plots = False
     direct.record = COMPARED
-    measured = ("controller.q_m", "controller.q_s")
-    direct.connections = [c for c in direct.connections if c.destination not in measured]
-    direct.channels += [ChannelSpec("delay", ["master.q", "slave.q"], list(measured), steps=1)]
-    delayed, _ = run(direct, tmp_path / "direct", [f"master.encoder_resolution[1]={R!r}",
-                                                   f"slave.encoder_resolution[1]={R!r}"])
+    assert not direct.channels                   # master.q -> controller.q_m, slave.q -> controller.q_s
+    quantized, _ = run(direct, tmp_path / "direct", [f"master.encoder_resolution[1]={R!r}",
+                                                     f"slave.encoder_resolution[1]={R!r}"])
     assert len(np.unique(over_bus["controller.q_m[1]"])) > 20
     for name in COMPARED:
-        assert np.array_equal(over_bus[name], delayed[name]), name
+        assert np.array_equal(over_bus[name], quantized[name]), name
 
 
 @pytest.fixture(scope="module")
@@ -79,7 +77,7 @@ def test_each_frame_arrives_after_its_bit_length_the_lower_id_first(timed):
     baud = 500_000
     sent = [(t, i, d) for t, i, d, k in log if k == "T"]
     received = {(i, d): t for t, i, d, k in log if k == "R"}
-    assert len(sent) == 2 * 100 and len(received) >= 2 * 99     # 2 frames at the end of every step
+    assert len(sent) == 2 * 101 and len(received) >= 2 * 100    # 2 frames at t = 0 and at the end of every step
     checked = 0
     for t, i, d in sent:
         if i != 0x101 or (i, d) not in received:
@@ -90,7 +88,7 @@ def test_each_frame_arrives_after_its_bit_length_the_lower_id_first(timed):
         assert received[(0x102, other)] == pytest.approx(t + first + classic_frame_bits(0x102, other) / baud,
                                                          abs=1e-6)
         checked += 1
-    assert checked >= 98
+    assert checked >= 99
     assert network(summary)["frames"] == len(received)
 
 
