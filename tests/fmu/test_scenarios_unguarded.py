@@ -11,7 +11,7 @@ stuck_timeout = 0 (limit and monitor off). The start transient holds the largest
 The rigid generated robots' scenarios start beyond the URDF effort: the old code clamped there too (tau_max =
 effort since the robots were generated), so the limit acts in their first 0.1 s (shown below) and only the monitor
 is switched off for them. In cft4_lsbus the controller sees q_m = q_s = 0 until the first CAN FD frames arrive
-(1.4 ms: CanEncoderRx outputs 0 before its first frame), so its torques sit at the limit then. Scenarios needing a host network (hil) are left out; those whose FMUs are not built
+(0.5 / 1 ms: CanEncoderRx outputs 0 before its first frame), so its torques sit at the limit then. Scenarios needing a host network (hil) are left out; those whose FMUs are not built
 (`make robots`) are skipped."""
 from __future__ import annotations
 
