@@ -141,6 +141,38 @@ def test_direct_counts_arrive_and_faults_are_counted():
         m.close()
 
 
+def test_the_frame_carries_the_count_set_in_the_event_once_per_tick():
+    """CanEncoderTx builds a tick's frame at the event's first read from count as the importer set it there (not
+    the count held over the step); a second read of Tx_Data in the same event returns the same bytes (a count
+    set in between does not enter it); the sequence counter moves by one per frame. The classic frame of
+    orchestrator/can/encoders.dbc: two signed 24-bit little-endian counts, byte 6 the sequence counter."""
+    m = Master({"tx": archive("CanEncoderTx")}, [], structural={"tx": {"n": 2}})
+    try:
+        node = m.nodes["tx"]
+        fmu, tx_data, tx_clock = node.fmu, node.vr("CanBus.Tx_Data"), node.vr("CanBus.Tx_Clock")
+        h, sequences = 0.0005, []
+        for k in range(3):
+            m.set("tx", "count", [-100 - k, 3])                     # held over the step
+            event, *_ = fmu.doStep(k * h, h)
+            assert event
+            fmu.enterEventMode()
+            m.set("tx", "count", [1000 * (k + 1), -7 - k])          # the inputs of t_k+1, set in the event
+            assert fmu.getClock([tx_clock])[0]
+            first = fmu.getBinary([tx_data])[0]
+            m.set("tx", "count", [5, 5])
+            assert fmu.getBinary([tx_data])[0] == first
+            frame, = [op for op in _ops(first) if isinstance(op, lsbus.CanTransmit)]
+            counts = [int.from_bytes(frame.data[3 * j:3 * j + 3], "little", signed=True) for j in (0, 1)]
+            assert counts == [1000 * (k + 1), -7 - k]
+            sequences.append(frame.data[6])
+            fmu.updateDiscreteStates()
+            fmu.enterStepMode()
+        assert sequences == [1, 2, 3]          # 0: the frame of the initial event
+        assert m.get_int("tx", "frames") == [1 + 3]
+    finally:
+        m.close()
+
+
 def test_timeout_fault_of_a_silent_sender():
     """The sender stops after 5 ms (its frames removed): fault rises once timeout (2 ms) has passed."""
     m = Master({"tx": archive("CanEncoderTx"), "rx": archive("CanEncoderRx")}, DIRECT,
