@@ -250,7 +250,7 @@ test:
 	@$(MAKE) --no-print-directory fuzz-deps
 	@start=$$(date +%s); $(MAKE) --no-print-directory -j$(JOBS) $(STAMP) ctests && \
 	  $(MAKE) --no-print-directory -j$(JOBS) $(TEST_BUILDS) && echo "make test: builds $$(($$(date +%s) - start)) s"
-	$(PY) -m pytest -q $(PYTEST_XDIST) $(PYTEST_ARGS) tests
+	$(PY) -m pytest -q --durations=25 $(PYTEST_XDIST) $(PYTEST_ARGS) tests
 
 test-quick: $(STAMP)
 	@$(MAKE) --no-print-directory -j$(JOBS) $(QUICK_BUILDS)
