@@ -150,7 +150,8 @@ def test_example_arm_coordinates_with_default_options(workdir, name):
     _check_loop(workdir, name, result)
 
 
-@pytest.mark.parametrize("name", ["Jaco"])
+# --flexible on the xArm7 does not coordinate yet (ultimate |e| 18 % and 27 % of joints 1 and 3): issue 25 stays open
+@pytest.mark.parametrize("name", [pytest.param(a, marks=SO101) if a == "So101" else a for a in ("Z1", "So101", "Jaco")])
 def test_example_arm_flexible_synchronizes(workdir, name):
     file, kw = ARMS[name]
     result = _build(workdir, name + "Flex", ROBOTS / file, flexible=True, **kw)
