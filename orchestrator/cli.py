@@ -153,6 +153,9 @@ def _add_commands(parser: argparse.ArgumentParser, commands, common: argparse.Ar
                         help="flexible-joint family: controller (17)-(24) (K, J, B from --flex-params)")
     rbuild.add_argument("--flex-params", type=Path, dest="flex_params",
                         help="TOML with K, J, B per joint (default: <urdf>.flex.toml next to the URDF)")
+    rbuild.add_argument("--flex-gains", choices=("design", "paper"), default="design", dest="flex_gains",
+                        help="--flexible: gains by root placement of lambda(s) along the trajectory (default) or the "
+                             "§8 gains of the paper (checked and predicted alike)")
     rbuild.add_argument("--trajectory", choices=("joint", "cartesian"), default="joint",
                         help="master's q_d: joint harmonics (default) or a Cartesian tip path through the inverse "
                              "kinematics (rigid only)")
@@ -348,12 +351,16 @@ def _command_sweep(args) -> int:
 
 def _command_tune(args) -> int:
     """Print the checks of every slave controller; exit status 1 if any loop is unstable."""
-    from .tuning import tune_scenario
+    from .tuning import FlexGains, tune_scenario
     scenario = load_with_options(args)
     tuned = tune_scenario(scenario, [], propose=args.propose)
     print("\n\n".join(t.format() for t in tuned))
     for t in tuned if args.propose else ():
-        if hasattr(t.report, "gains"):
+        if isinstance(t.report.gains, FlexGains):
+            print(f"[{t.instance}] proposed: " + " ".join(
+                [f"--set {t.instance}.k{i}={x:.6g}" for i, x in enumerate(t.report.gains.k)] +
+                [f"--set {t.instance}.gamma{i + 1}={x:.6g}" for i, x in enumerate(t.report.gains.gamma)]))
+        elif hasattr(t.report, "gains"):
             print(f"[{t.instance}] proposed: " + " ".join(
                 f"--set {t.instance}.{k}[{i + 1}]={x:.6g}" for k in ("Kp", "Kd", "Lp1", "Lp2")
                 for i, x in enumerate(getattr(t.report.gains, k)))
@@ -470,7 +477,8 @@ def _command_robot(args) -> int:
     options = BuildOptions(name=args.name, traj=traj or None, torque_fraction=args.torque_fraction, joints=tuple(j.strip() for j in args.joints.split(",") if j.strip())
                            if args.joints else None, tip=args.tip, fmi=tuple(args.fmi or (2, 3)), step=args.step,
                            slave_mass_scale=args.slave_mass_scale, scenario=args.skeleton, force=args.force,
-                           flexible=args.flexible, flex_params=args.flex_params, trajectory=args.trajectory,
+                           flexible=args.flexible, flex_params=args.flex_params, flex_gains=args.flex_gains,
+                           trajectory=args.trajectory,
                            cflags=args.cflags or DEFAULT_CFLAGS, ldflags=args.ldflags,
                            platforms=platforms, fmi3_scalar=args.fmi3_scalar,
                            **({"dist": args.dist} if args.dist else {}),

@@ -8,7 +8,7 @@ Flexible joint (seed flexible_joint_synchronization):
   a w^4 |D(jw)/lambda(jw)| of e;
 - with the other gains fixed there is a finite stability limit in k0.
 Robots from a URDF (issue 25): design_arm_gains (rigid master PID and slave controller along the master's
-trajectory, to a predicted ultimate error, with step and gain margins) and design_flex_gains (§7 scaling).
+trajectory, to a predicted ultimate error, with step and gain margins) and design_flex_gains (§7 by root placement of lambda(s)).
 """
 from __future__ import annotations
 
@@ -452,7 +452,10 @@ def tune_scenario(scenario, overrides: Sequence[str] = (), propose: bool = False
     for inst in system.instances.values():
         model = inst.description.model_identifier
         if model in FLEX_CONTROLLERS or (_is_chain_controller(inst) and "gamma1" in inst.description.variables):
-            tuned.append(TunedInstance(inst.name, model, _flex_instance_report(system, inst)))
+            report = _flex_instance_report(system, inst)
+            if propose and _chain_trajectory(system, inst) is not None:    # generated robot: the designed gains
+                report = _flex_instance_report(system, inst, _flex_chain_design(system, inst, step).gains)
+            tuned.append(TunedInstance(inst.name, model, report, _flex_chain_prediction(system, inst, report, step)))
         elif model in RIGID_CONTROLLERS or _is_chain_controller(inst):
             report = _rigid_instance_report(system, inst, step, scenario.file, propose)
             substeps = None
@@ -512,11 +515,12 @@ def _joint_count(inst) -> int:
     return len(start) if isinstance(start, (list, tuple)) else 1
 
 
-def _flex_instance_report(system, inst) -> FlexReport:
+def _flex_instance_report(system, inst, gains: FlexGains | None = None) -> FlexReport:
+    """§7 checks of a flexible controller with its merged parameters (or the given gains)."""
     values = merged_parameters(inst)
-    gains = FlexGains.from_parameters({k: float(values[k]) for k in (*(f"k{i}" for i in range(4)),
-                                                                      *(f"gamma{i}" for i in range(1, 5)))
-                                       if k in values})
+    gains = gains or FlexGains.from_parameters({k: float(values[k]) for k in (*(f"k{i}" for i in range(4)),
+                                                                              *(f"gamma{i}" for i in range(1, 5)))
+                                                if k in values})
     joints = _joint_count(inst)
     master = _driver_instance(system, f"{inst.name}.q_m[1]")
     amplitudes, omegas, higher = [0.5] * joints, [1.0] * joints, []
@@ -618,6 +622,39 @@ def _chain_prediction(system, inst, report: RigidReport, step: float, substeps: 
     lines += [f"    joint {j + 1}: {p.ultimate[j]:.4g} rad = {100 * p.ultimate[j] / amp[j]:.2f} % of its amplitude "
               f"{amp[j]:.4g}" for j in range(n)]
     lines.append(f"  sampled loop stable up to h = {p.stable_step:.3g} s (margin x{p.stable_step / step:.2f} of the "
+                 f"step {step:g} s)")
+    return "\n".join(lines)
+
+
+def _flex_chain_design(system, inst, step: float) -> "FlexDesign":
+    """design_flex_gains for a generated flexible controller: its own model (M(q) along the master's trajectory, K,
+    J, B), tau_max as the effort limits, the slave's start offset (q_hat0 - the trajectory's offset); the trajectory's
+    own torque is not known here (0)."""
+    traj, omega, configurations, amp = _chain_trajectory(system, inst)
+    cv = merged_parameters(inst)
+    n = len(amp)
+    model = _chain_model(inst)
+
+    def vector(name: str, default: float = 0.0) -> list[float]:
+        return [_joint_value(cv, name, j, default) for j in range(1, n + 1)]
+    return design_flex_gains(amp, omega, step, [model.mass_matrix(q) for q in configurations], vector("K", 1.0),
+                             vector("J", 1.0), vector("B"), vector("tau_max"),
+                             np.subtract(vector("q_hat0"), traj["traj_offset"]))
+
+
+def _flex_chain_prediction(system, inst, report: FlexReport, step: float) -> str | None:
+    """For a generated flexible controller driven by a harmonic master: the predicted ultimate |e| per joint as a
+    share of its amplitude and the sampled error loop's step margin (flex_sampled_radius, the FMU's n_substeps)."""
+    found = _chain_trajectory(system, inst)
+    if found is None or not report.hurwitz:
+        return None
+    amp = found[3]
+    substeps = max(1, int(merged_parameters(inst).get("n_substeps", 1)))
+    stable = largest_stable(lambda s: flex_sampled_radius(report.gains, s, substeps), step)
+    lines = ["  predicted ultimate |e| along the master's trajectory (linear map -D/lambda):"]
+    lines += [f"    joint {j + 1}: {u:.4g} rad = {100 * u / amp[j]:.2f} % of its amplitude {amp[j]:.4g}"
+              for j, u in enumerate(report.ultimate_amplitudes)]
+    lines.append(f"  sampled error loop (20)-(21) stable up to h = {stable:.3g} s (margin x{stable / step:.2f} of the "
                  f"step {step:g} s)")
     return "\n".join(lines)
 
@@ -974,41 +1011,221 @@ def format_arm_design(d: ArmDesign, names: Sequence[str], h: float, servo_period
     return "\n".join(lines)
 
 
-FLEX_TARGET = 0.05        # flexible family: predicted ultimate |e_j| <= 5 % of the joint's amplitude
-FLEX_ROOT_STEP = 0.2      # |fastest root of lambda(s) and D(s)| x h <= 0.2 (the sampled controller, RK4)
+FLEX_TARGET = 0.03        # flexible family: predicted ultimate |e_j| <= 3 % of the joint's amplitude
+FLEX_BANDWIDTH = 2.0      # and the closed loop's slowest root at least 2 1/s (the start settles in the first period)
+FLEX_ROOTS = (1.0, 1.3, 1.6, 1.9, 3.0, 3.5, 4.0, 4.5)   # roots of lambda(s) at -w x these: distinct (a repeated
+# root splits by the perturbation's 4th root under sampling), the last four (the observer's) 3 x faster
+FLEX_ROOT_STEP = 0.2      # |fastest root of lambda(s)| x h <= 0.2 (the sampled controller, RK4)
 
 
-def scale_flex_gains(g: FlexGains, alpha: float) -> FlexGains:
-    """Every root of lambda(s) (39) and of D(s) times alpha: gamma_k x alpha^k, k_j x alpha^(4 - j)."""
-    return FlexGains(k=tuple(k * alpha ** (4 - j) for j, k in enumerate(g.k)),
-                     gamma=tuple(x * alpha ** (k + 1) for k, x in enumerate(g.gamma)))
+def place_flex_gains(coefficients: Sequence[float]) -> FlexGains:
+    """k0..k3, gamma1..gamma4 whose lambda(s) of (39) is the given monic degree-8 polynomial (highest power first).
+    gamma1..3 are its s^7..s^5 coefficients; given gamma4 the s^3..s^0 ones fix k0..k3 one by one, and the s^4 one
+    leaves a scalar equation in gamma4 (bisection over its sign changes; the first solution with every gain
+    positive is taken). ValueError when there is none."""
+    c = np.asarray(coefficients, dtype=float)
+    if c.shape != (9,) or c[0] != 1.0:
+        raise ValueError("place_flex_gains: a monic polynomial of degree 8 expected")
+    g1, g2, g3 = (float(x) for x in c[1:4])
+
+    def ks(g4: float) -> tuple[float, float, float, float]:
+        k0 = c[8] / g4
+        k1 = (c[7] - k0 * g3) / g4
+        k2 = (c[6] - k0 * g2 - k1 * g3) / g4
+        return float(k0), float(k1), float(k2), float((c[5] - k0 * g1 - k1 * g2 - k2 * g3) / g4)
+
+    def residual(g4: float) -> float:
+        _, k1, k2, k3 = ks(g4)
+        return g4 + k1 * g1 + k2 * g2 + k3 * g3 - c[4]
+    grid = np.logspace(-6, 16, 2000) * max(1.0, abs(c[8]) ** 0.5)
+    values = np.array([residual(x) for x in grid])
+    for i in np.flatnonzero(np.sign(values[:-1]) != np.sign(values[1:])):
+        lo, hi = float(grid[i]), float(grid[i + 1])
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if np.sign(residual(mid)) == np.sign(residual(lo)) else (lo, mid)
+        g = FlexGains(k=ks(0.5 * (lo + hi)), gamma=(g1, g2, g3, 0.5 * (lo + hi)))
+        if min(g.k) > 0 and min(g.gamma) > 0:
+            return g
+    raise ValueError("no positive k0..k3, gamma1..gamma4 give this lambda(s)")
 
 
-def design_flex_gains(amplitude: Sequence[float], omega: float, h: float, higher: Sequence[Sequence[float]] = (),
-                      names: Sequence[str] | None = None, target: float = FLEX_TARGET,
-                      base: FlexGains | None = None) -> tuple[FlexGains, FlexReport, tuple[str, ...]]:
-    """§7 tuning for a generated robot: the §8 gains with all roots scaled by alpha >= 1 (steps of 5 %) until the
-    predicted ultimate |e_j| (linear map -D/lambda, per joint) is at most target x the joint's amplitude, while the
-    fastest root times h stays <= FLEX_ROOT_STEP. Returns the gains, their report and warnings."""
-    base = base or FlexGains.from_parameters({})
+def flex_error_matrices(g: FlexGains):
+    """The linear synchronization-error loop of one joint under the exact linearization (q_s'''' = v by (17), the
+    link/rotor observers (23)-(24) converged): x = [e, e', e'', e''', e^, w1, w2, w3], v = a x of (20) with the
+    observer (21); x' = A x + Bw q_m''''. Its characteristic polynomial is lambda(s) of (39)."""
+    k0, k1, k2, k3 = g.k
+    g1, g2, g3, g4 = g.gamma
+    through = k3 * g3 + k2 * g2 + k1 * g1        # the e~ = e - e^ terms of (20)
+    a = np.array([-through, 0.0, 0.0, 0.0, through - k0, -k1, -k2, -k3])
+    A = np.zeros((8, 8))
+    A[0, 1] = A[1, 2] = A[2, 3] = 1.0
+    A[3] = a
+    for r, gain in enumerate((g1, g2, g3, g4)):
+        A[4 + r, 0], A[4 + r, 4] = gain, -gain
+        if r < 3:
+            A[4 + r, 5 + r] = 1.0
+    Bw = np.zeros(8)
+    Bw[3] = -1.0
+    return A, Bw, a
+
+
+def _hold(A: np.ndarray, B: np.ndarray, h: float):
+    """Exact discretization of x' = A x + B u, u held over h."""
+    from scipy.linalg import expm
+    m = B.shape[1]
+    big = expm(np.block([[A, B], [np.zeros((m, len(A) + m))]]) * h)
+    return big[:len(A), :len(A)], big[:len(A), len(A):]
+
+
+def flex_sampled_radius(g: FlexGains, h: float, substeps: int = 8) -> float:
+    """Spectral radius of the error loop sampled at h as the FMU runs it: v from the samples, held over the step
+    (as the torque is); the observer (21) integrated over the step (RK4, `substeps`) seeing e(t_k) + s w1(s) at s
+    into the step (flex_slave_step extrapolates the sample with the observer's own estimate of e')."""
+    A, _, a = flex_error_matrices(g)
+    phi_p, gam_p = _hold(np.eye(4, k=1), np.eye(4)[:, 3:4], h)     # e..e''' integrators, v enters e''''
+    Ao, Bo = A[4:, 4:], A[4:, 0]
+
+    def rate(s: float) -> np.ndarray:                 # d/ds [x_c, e_k] with e seen = e_k + s w1
+        out = np.zeros((5, 5))
+        out[:4, :4] = Ao
+        out[:4, 1] += s * Bo
+        out[:4, 4] = Bo
+        return out
+    d, X = h / substeps, np.eye(5)
+    for i in range(substeps):
+        s0 = i * d
+        k1 = rate(s0) @ X
+        k2 = rate(s0 + d / 2) @ (X + d / 2 * k1)
+        k3 = rate(s0 + d / 2) @ (X + d / 2 * k2)
+        k4 = rate(s0 + d) @ (X + d * k3)
+        X = X + d / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    F = np.zeros((8, 8))
+    F[:4, :4] = phi_p
+    F[:4] += gam_p @ a[None, :]
+    F[4:, 4:] = X[:4, :4]
+    F[4:, 0] = X[:4, 4]
+    return _spectral_radius(F)
+
+
+def flex_transient_peaks(g: FlexGains) -> np.ndarray:
+    """max |e'|, |e''|, |e''''| of the error loop from e(0) = 1 (the slave's start offset), the rest 0 (modal
+    solution on a grid of a tenth of the fastest time constant over 12 slowest ones; distinct roots)."""
+    A, _, _ = flex_error_matrices(g)
+    roots, vectors = np.linalg.eig(A)
+    span = 12.0 / float(np.min(np.abs(roots.real)))
+    t = np.arange(0.0, span, min(0.1 / float(np.max(np.abs(roots))), span / 400))
+    x = ((vectors * np.exp(np.outer(t, roots))[:, None, :]) @ np.linalg.solve(vectors, np.eye(8)[0])).real
+    return np.max(np.abs(np.column_stack([x[:, 1], x[:, 2], x @ A[3]])), axis=0)
+
+
+def flex_peak_torque(g: FlexGains, masses: Sequence[np.ndarray], K, J, B, offset, need) -> np.ndarray:
+    """Per joint: need (the trajectory's own torque) + the start transient of the linearized slave,
+    tau ~ (M + J) e'' + J K^-1 M e'''' + B e' (tau = K (theta - q) + B theta' + J theta'' of (2) with
+    K (theta - q) = M q'' + N of (1)), e_k(t) = offset_k phi(t) of the error loop, M(q) over the configurations."""
+    p1, p2, p4 = flex_transient_peaks(g)
+    K, J, B, offset = (np.asarray(x, dtype=float) for x in (K, J, B, offset))
+    out = np.zeros(len(K))
+    for M in masses:
+        m = np.abs(np.asarray(M)) @ np.abs(offset)
+        out = np.maximum(out, (m + J * np.abs(offset)) * p2 + J / K * m * p4 + B * np.abs(offset) * p1)
+    return np.asarray(need, dtype=float) + out
+
+
+@dataclasses.dataclass(frozen=True)
+class FlexDesign:
+    gains: FlexGains
+    report: FlexReport
+    bandwidth: float                # w: the slowest root of lambda(s) is -w
+    amplitude: np.ndarray
+    target: float
+    torque: np.ndarray              # predicted peak |tau_j| (the trajectory's + the start's transient)
+    effort: np.ndarray
+    spectral_radius: float          # of the sampled error loop at h
+    stable_step: float
+    warnings: tuple[str, ...]
+
+
+def flex_root_gains(w: float) -> FlexGains:
+    """The gains of lambda(s) = prod (s + r w), r in FLEX_ROOTS."""
+    return place_flex_gains(np.poly(-w * np.asarray(FLEX_ROOTS)))
+
+
+def design_flex_gains(amplitude: Sequence[float], omega: float, h: float, masses: Sequence[np.ndarray], K, J, B,
+                      effort, offset, need=None, names: Sequence[str] | None = None,
+                      target: float = FLEX_TARGET, fixed: FlexGains | None = None) -> FlexDesign:
+    """§7 tuning of a generated robot by root placement, lambda(s) = prod (s + r w) (flex_root_gains): w
+    raised from FLEX_BANDWIDTH in steps of 5 % until every joint's predicted ultimate |e_j| (the linear map
+    -D/lambda) is at most target x its amplitude, while the sampled loop keeps its margin (fastest root x h <=
+    FLEX_ROOT_STEP, stable at STEP_MARGIN x h) and every joint's predicted peak torque (flex_peak_torque: M(q)
+    along the trajectory, the joint's K, J, B, the slave's start offset) stays within its effort limit. Gains are
+    the same for every joint (Assumption 4), so the most demanding joint sets w and the most limited one caps it;
+    warnings name the joints that miss. fixed: those gains instead (no search), predicted and checked alike."""
     amplitude = np.asarray(amplitude, dtype=float)
     n = len(amplitude)
     names = list(names or [str(i + 1) for i in range(n)])
-    peak = np.array([max(abs(a) + sum(abs(x) for x in more), 1e-12)
-                     for a, more in zip(amplitude, list(higher) or [()] * n)])
+    effort = np.asarray([e if e and e > 0 else math.inf for e in effort], dtype=float)
+    if fixed is not None:
+        return _flex_fixed_design(fixed, amplitude, omega, h, masses, K, J, B, effort, offset, need, names, target)
+    need = np.zeros(n) if need is None else np.asarray(need, dtype=float)
 
-    def fastest(g: FlexGains) -> float:
-        return max(float(np.max(np.abs(np.roots(flex_lambda(g))))),
-                   float(np.max(np.abs(np.roots(flex_observer_polynomial(g))))))
-    alpha, g = 1.0, base
-    report = flex_report(g, amplitude, omega, n, higher)
-    while report.hurwitz and np.any(np.asarray(report.ultimate_amplitudes) > target * peak):
-        trial = scale_flex_gains(base, alpha * 1.05)
-        if fastest(trial) * h > FLEX_ROOT_STEP:
+    def limit(w: float) -> str | None:
+        g = flex_root_gains(w)
+        if max(FLEX_ROOTS) * w * h > FLEX_ROOT_STEP or flex_sampled_radius(g, STEP_MARGIN * h) >= 1.0:
+            return (f"the sampled loop's margin at h = {h:g} s (fastest root x h <= {FLEX_ROOT_STEP:g}, stable at "
+                    f"x{STEP_MARGIN:g} of the step)")
+        over = np.flatnonzero(flex_peak_torque(g, masses, K, J, B, offset, need) > effort)
+        return f"the effort limit of joint '{names[over[0]]}' ({effort[over[0]]:g})" if len(over) else None
+    w, reason = FLEX_BANDWIDTH, limit(FLEX_BANDWIDTH)
+    floor_fails = reason is not None
+    while reason is None:
+        report = flex_report(flex_root_gains(w), amplitude, omega, n)
+        if np.all(np.asarray(report.ultimate_amplitudes) <= target * amplitude):
             break
-        alpha, g = alpha * 1.05, trial
-        report = flex_report(g, amplitude, omega, n, higher)
-    warnings = tuple(f"joint '{names[i]}': predicted ultimate |e| {u:.3g} above {target:.0%} of its amplitude "
-                     f"{peak[i]:.3g}: faster gains would put the roots of lambda(s) past {FLEX_ROOT_STEP:g} / h"
-                     for i, u in enumerate(report.ultimate_amplitudes) if u is not None and u > target * peak[i])
-    return g, report, warnings
+        reason = limit(w * 1.05)
+        if reason is None:
+            w *= 1.05
+    g = flex_root_gains(w)
+    report = flex_report(g, amplitude, omega, n)
+    warnings = [f"joint '{names[i]}': predicted ultimate |e| {u:.3g} above {target:.0%} of its amplitude "
+                f"{amplitude[i]:.3g}: a faster lambda(s) would exceed {reason}"
+                for i, u in enumerate(report.ultimate_amplitudes) if u is not None and u > target * amplitude[i]]
+    if floor_fails:
+        warnings.append(f"the bandwidth floor w = {w:g} 1/s already exceeds {reason}")
+    return FlexDesign(g, report, w, amplitude, target, flex_peak_torque(g, masses, K, J, B, offset, need), effort,
+                      flex_sampled_radius(g, h), largest_stable(lambda s: flex_sampled_radius(g, s), h),
+                      tuple(warnings))
+
+
+def _flex_fixed_design(g: FlexGains, amplitude, omega, h, masses, K, J, B, effort, offset, need, names,
+                       target) -> FlexDesign:
+    n = len(amplitude)
+    need = np.zeros(n) if need is None else np.asarray(need, dtype=float)
+    report = flex_report(g, amplitude, omega, n)
+    warnings = list(report.warnings)
+    if not report.hurwitz:
+        return FlexDesign(g, report, math.nan, amplitude, target, np.full(n, math.inf), effort, math.inf, 0.0,
+                          tuple(warnings))
+    torque = flex_peak_torque(g, masses, K, J, B, offset, need)
+    warnings += [f"joint '{names[i]}': predicted ultimate |e| {u:.3g} above {target:.0%} of its amplitude "
+                 f"{amplitude[i]:.3g}" for i, u in enumerate(report.ultimate_amplitudes) if u > target * amplitude[i]]
+    warnings += [f"joint '{names[i]}': predicted peak torque {torque[i]:.3g} above its effort limit {effort[i]:g}"
+                 for i in np.flatnonzero(torque > effort)]
+    slowest = float(np.min(np.abs(report.roots.real)))
+    return FlexDesign(g, report, slowest, amplitude, target, torque, effort, flex_sampled_radius(g, h),
+                      largest_stable(lambda s: flex_sampled_radius(g, s), h), tuple(warnings))
+
+
+def format_flex_design(d: FlexDesign, names: Sequence[str], h: float) -> str:
+    lines = [f"flexible gains by root placement: roots of lambda(s) at -w x ({', '.join(f'{r:g}' for r in FLEX_ROOTS)}), w = "
+             f"{d.bandwidth:.4g} 1/s (target: predicted ultimate |e| <= {d.target:.0%} of each joint's amplitude, "
+             f"w >= {FLEX_BANDWIDTH:g} 1/s)",
+             "  joint                 amplitude   predicted |e|       %   predicted peak |tau|   effort"]
+    for i, name in enumerate(names):
+        u = d.report.ultimate_amplitudes[i]
+        lines.append(f"  {name:<20} {d.amplitude[i]:10.4g} {u:14.4g} {100 * u / d.amplitude[i]:7.2f} "
+                     f"{d.torque[i]:22.4g} {d.effort[i]:8g}")
+    lines.append(f"  error loop (20)-(21) sampled at h = {h:g} s (v held): spectral radius {d.spectral_radius:.6f}, "
+                 f"stable up to h = {d.stable_step:.3g} s (margin x{d.stable_step / h:.2f})")
+    lines += [f"  WARNING: {w}" for w in d.warnings]
+    return "\n".join(lines)

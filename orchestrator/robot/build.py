@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RobotError
-from ..tuning import (ArmDesign, FlexReport, design_arm_gains, design_flex_gains, format_arm_design,
-                      format_flex_report, rk4_substeps)
+from ..tuning import (ArmDesign, FlexDesign, FlexGains, FlexReport, design_arm_gains, design_flex_gains,
+                      format_arm_design, format_flex_design, format_flex_report, rk4_substeps)
 from .cartesian import NOT_FLEXIBLE, cartesian_master_table, write_cartesian_master
 from .chainlib import ChainModel
 from .flex import FLEX_BINDING, flex_default_trajectory, flex_role_table, load_flex_params
@@ -58,6 +58,7 @@ class BuildOptions:
     force: bool = False
     flexible: bool = False                # flexible-joint family (17)-(24) instead of the rigid (2)-(8)
     flex_params: Path | None = None       # K, J, B per joint (orchestrator.robot.flex)
+    flex_gains: str = "design"            # flexible: "design" (root placement, design_flex_gains) or "paper" (§8)
     trajectory: str = "joint"             # master's q_d: "joint" harmonics or "cartesian" tip path (rigid only)
     cc: str = "gcc"
     cflags: str = DEFAULT_CFLAGS
@@ -81,6 +82,7 @@ class BuildResult:
     design: ArmDesign | None = None       # rigid: the gains' predicted errors and margins
     flex_report: FlexReport | None = None
     warnings: tuple[str, ...] = ()
+    flex_design: FlexDesign | None = None     # flexible: the root placement, predicted errors, torques, margin
 
     def report(self, step: float) -> str:
         """The lines `robot build` prints about the trajectory and the gains."""
@@ -96,7 +98,8 @@ class BuildResult:
             lines.append(format_arm_design(self.design, names, step, SERVO_PERIOD))
         if self.flex_report is not None:
             lines.append(format_flex_report(self.flex_report))
-            lines += [f"  WARNING: {w}" for w in self.warnings]
+        if self.flex_design is not None:
+            lines.append(format_flex_design(self.flex_design, names, step))
         return "\n".join(lines)
 
 
@@ -140,10 +143,12 @@ def _design(chain: Chain, options: BuildOptions, models: dict[str, ChainModel], 
                            "SlaveController": {"n_substeps": design.controller_substeps}}
 
 
-def _flex_tables(chain: Chain, options: BuildOptions, q0_master: list[float], q0_slave: list[float], traj: dict):
+def _flex_tables(chain: Chain, options: BuildOptions, q0_master: list[float], q0_slave: list[float], traj: dict,
+                 use: TorqueUse | None = None):
     """The flexible family's tables: rotors start where the springs hold the links at rest,
     theta(0) = q(0) + K^-1 g(q(0)) (master with its masses, slave with its own), observers at the slave's start;
-    the slave controller's gains from design_flex_gains (§7) for the master's single harmonic."""
+    the slave controller's gains from design_flex_gains (§7, root placement) for the master's single harmonic, the
+    slave's M(q) along it and each joint's K, J, B and effort limit."""
     flex = load_flex_params(chain, options.flex_params)
     source = str(options.flex_params) if options.flex_params else (
         "the URDF's <dynamics K> with the TOML next to it" if Path(chain.file).with_suffix(".flex.toml").is_file()
@@ -158,8 +163,14 @@ def _flex_tables(chain: Chain, options: BuildOptions, q0_master: list[float], q0
               "SlaveController": {"q_hat0": q0_slave, "theta_hat0": theta_slave,
                                   "tau_max": [j.effort or 0.0 for j in chain.joints]}}   # URDF <limit effort>
     ftraj = flex_default_trajectory(chain, traj)
-    gains, report, warnings = design_flex_gains(amplitudes(ftraj), float(ftraj["traj_omega"]), options.step,
-                                                names=[j.name for j in chain.joints])
+    _, q, _, _ = samples(ftraj, CONFIGURATIONS)
+    slave = _models(chain, options)["slave"]
+    design = design_flex_gains(amplitudes(ftraj), float(ftraj["traj_omega"]), options.step,
+                               [slave.mass_matrix(x) for x in q], K, flex["J"], flex["B"],
+                               [j.effort or 0.0 for j in chain.joints], np.subtract(q0_slave, q0_master),
+                               None if use is None else use.needed, [j.name for j in chain.joints],
+                               fixed=FlexGains.from_parameters({}) if options.flex_gains == "paper" else None)
+    gains = design.gains
     fast = _flex_fastest_mode(chain, options, K, flex, ftraj)
     internal = max(1, math.ceil(fast * SERVO_PERIOD))         # RK4 |lambda| dt <= 1 (the plants' own modes)
     scalars = {"SlaveController": {**{f"k{i}": k for i, k in enumerate(gains.k)},
@@ -174,7 +185,7 @@ def _flex_tables(chain: Chain, options: BuildOptions, q0_master: list[float], q0
                 f"Flexible joints (1)-(3): K = {flex['K']}, J = {flex['J']}, B = {flex['B']} (from {source}).\n")
         folders[role] = write_role(options.tables / options.name, f"{options.name}{role}", table, FLEX_BINDING[role],
                                    text)
-    return folders, source, report, warnings
+    return folders, source, design
 
 
 def _flex_fastest_mode(chain: Chain, options: BuildOptions, K: np.ndarray, flex: dict, traj: dict) -> float:
@@ -227,14 +238,15 @@ def fmu_folder_text(dist: Path, fmi: int, scenario: Path) -> str:
 
 
 def flex_scenario_text(chain: Chain, name: str, fmi: int, step: float, scale: float, flex_source: str,
-                       fmus: str | None = None) -> str:
+                       fmus: str | None = None, gains: str = "design") -> str:
     text = scenario_text(chain, name, fmi, step, scale, fmus=fmus)
     head, _, rest = text.partition("name = ")
     head = (f"# Flexible-joint synchronization (seed \"flexible_joint_synchronization\") on the {chain.n}-joint robot\n"
             f"# '{chain.robot}' with elastic joints, generated from {Path(chain.file).name} by `orchestrator robot build "
             f"--name {name} --flexible`\n# (chain {chain.base} -> {chain.tip}; K, J, B: {flex_source}). Master: feedback "
             f"linearization (9)-(12) and tracking (15);\n# slave = the same robot with link masses and inertias x "
-            f"{scale:g}; slave controller (17)-(24) with the gains of §8.\n")
+            f"{scale:g}; slave controller (17)-(24) with "
+            f"{'the gains of §8' if gains == 'paper' else 'gains by root placement of lambda(s) (§7)'}.\n")
     rest = rest.replace("rigid master-slave", "flexible-joint").replace("coordinated with the master",
                                                                            "synchronized with the master")
     body = "name = " + rest
@@ -312,6 +324,8 @@ def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
         raise RobotError(str(urdf), f"--step {options.step}: must be a positive number of seconds")
     if options.trajectory not in ("joint", "cartesian"):
         raise RobotError(str(urdf), f"--trajectory {options.trajectory}: 'joint' or 'cartesian'")
+    if options.flex_gains not in ("design", "paper"):
+        raise RobotError(str(urdf), f"--flex-gains {options.flex_gains}: 'design' or 'paper'")
     if options.trajectory == "cartesian" and options.flexible:
         raise RobotError(str(urdf), NOT_FLEXIBLE)
     chain = load_chain(Path(urdf), options.joints, options.tip)      # every rejection happens before writing
@@ -324,10 +338,11 @@ def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
         traj, use = design_trajectory(chain, models, options.traj, options.torque_fraction, str(urdf))
     q0_master = list(traj["traj_offset"])
     q0_slave = _slave_start(chain, q0_master)
-    design, flex_report, warnings = None, None, ()
+    design, flex_report, flex_design, warnings = None, None, None, ()
     if options.flexible:
-        folders, flex_source, flex_report, warnings = _flex_tables(chain, options, q0_master, q0_slave, traj)
-        rho = float("nan")
+        folders, flex_source, flex_design = _flex_tables(chain, options, q0_master, q0_slave, traj, use)
+        flex_report, warnings = flex_design.report, flex_design.warnings
+        rho = flex_design.spectral_radius
     else:
         design, gains, scalars = _design(chain, options, models, traj, q0_slave)
         rho, warnings = design.prediction.spectral_radius, design.warnings
@@ -362,8 +377,9 @@ def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
         scenario.parent.mkdir(parents=True, exist_ok=True)
         fmus = fmu_folder_text(options.dist, options.fmi[0], scenario)
         scenario.write_text(flex_scenario_text(chain, options.name, options.fmi[0], options.step,
-                                               options.slave_mass_scale, flex_source, fmus) if options.flexible else
+                                               options.slave_mass_scale, flex_source, fmus, options.flex_gains)
+                            if options.flexible else
                             scenario_text(chain, options.name, options.fmi[0], options.step,
                                           options.slave_mass_scale, options.trajectory, fmus))
     return BuildResult(chain, tuple(built), scenario, written, time.perf_counter() - start, rho, use, design,
-                       flex_report, tuple(warnings))
+                       flex_report, tuple(warnings), flex_design)

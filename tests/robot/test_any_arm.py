@@ -3,8 +3,8 @@
 (n = 2...7, link masses over two orders of magnitude, friction from none to large, different effort limits), built
 with default options: the trajectory fits its share of the effort limits, the master is stable, the slave's
 ultimate max |e| (last period, 5 s, of a 7.5 s run; 10 s flexible) is at most 10 % of every joint's amplitude, the
-torques stay inside the limits, doubling the slave's Kp lowers the worst joint's error (flexible: k0 from half to
-the design); the same for --flexible (K, J, B from a TOML). Each robot is built once (FMI 2, host only) into a
+torques stay inside the limits, doubling the slave's Kp lowers the worst joint's error (flexible: k0 of (20)
+doubled); the same for --flexible (K, J, B from a TOML; gains by root placement of lambda(s), tuning.design_flex_gains). Each robot is built once (FMI 2, host only) into a
 temporary folder."""
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ ARMS = {"Z1": ("z1_description/urdf/z1.urdf", {"tip": "link06"}),
         "Jaco": ("kinova_description/robots/kinova.urdf", {}),
         "Xarm7": ("xarm_description/urdf/xarm7.urdf", {})}
 PERIOD = 5.0                # of the trajectory's fundamental (2 pi 0.2 rad/s)
-RIGID_STOP, FLEX_STOP = 7.5, 10.0   # the flexible loop's slowest root of lambda(s) (-0.26 1/s with the §8 gains)
+RIGID_STOP, FLEX_STOP = 7.5, 10.0   # flexible: k0 doubled moves the slowest root of lambda(s) to -0.3 w (-0.8 1/s)
 FLEX = '[default]\nK = 5000.0\nJ = 0.1\nB = 1.0\n'
 SO101 = pytest.mark.xdist_group("any_arm_so101")    # the tests that reuse the So101 build run on one worker
 
@@ -117,20 +117,20 @@ def _check_loop(workdir: Path, name: str, result, double: bool = True, share: fl
     base = _measure(_run(result.scenario, workdir / f"out_{name}", stop=stop), n, effort, stop)
     ratio = base["e"] / base["amplitude"]
     print(f"{name}: ultimate max|e| / amplitude [%]:", [f"{100 * r:.2f}" for r in ratio])
-    if result.design is not None:
-        print(f"{name}: predicted ultimate |e| [rad]:", [f"{x:.3g}" for x in result.design.prediction.ultimate],
-              "measured:", [f"{x:.3g}" for x in base["e"]])
+    predicted = result.design.prediction.ultimate if result.design is not None else \
+        np.asarray(result.flex_design.report.ultimate_amplitudes)
+    print(f"{name}: predicted ultimate |e| / amplitude [%]:", [f"{100 * x:.2f}" for x in predicted / base["amplitude"]])
     assert np.all(ratio <= share), ratio
     assert np.all(base["tau"] < effort) and np.all(base["master_tau"] < effort), (base["tau"], base["master_tau"])
     assert np.all(base["master_error"] < base["amplitude"]), base["master_error"]     # the master tracks q_d
-    if double == "k0":     # flexible: k0 of (20) has a stability limit near 1.3 x the design; from k0 / 2 to k0
+    if double == "k0":     # flexible: k0 of (20) doubled (its stability limit is 3.3 x the design's, tuning.FLEX_ROOTS)
         k0 = next(v["start"] for v in tomllib.loads((workdir / "tables" / name / f"{name}SlaveController" /
                                                      "variables.toml").read_text())["variable"] if v["name"] == "k0")
-        low = _measure(_run(result.scenario, workdir / f"out_{name}_k0", [f"controller.k0={k0 / 2!r}"], stop), n,
-                       effort, stop)
-        worst = int(np.argmax(low["e"] / base["amplitude"]))
-        print(f"{name}: k0 halved, worst joint {worst + 1}: {low['e'][worst]:.4g} -> {base['e'][worst]:.4g} at k0")
-        assert base["e"][worst] < low["e"][worst]
+        high = _measure(_run(result.scenario, workdir / f"out_{name}_k0", [f"controller.k0={2 * k0!r}"], stop), n,
+                        effort, stop)
+        worst = int(np.argmax(ratio))
+        print(f"{name}: k0 doubled, worst joint {worst + 1}: {base['e'][worst]:.4g} -> {high['e'][worst]:.4g}")
+        assert high["e"][worst] < base["e"][worst]
     elif double:
         kp = _slave_kp(workdir, name)
         high = _measure(_run(result.scenario, workdir / f"out_{name}_2kp",
@@ -150,13 +150,13 @@ def test_example_arm_coordinates_with_default_options(workdir, name):
     _check_loop(workdir, name, result)
 
 
-# --flexible on the xArm7 does not coordinate yet (ultimate |e| 18 % and 27 % of joints 1 and 3): issue 25 stays open
-@pytest.mark.parametrize("name", [pytest.param(a, marks=SO101) if a == "So101" else a for a in ("Z1", "So101", "Jaco")])
+@pytest.mark.parametrize("name", [pytest.param(a, marks=SO101) if a == "So101" else a for a in ARMS])
 def test_example_arm_flexible_synchronizes(workdir, name):
     file, kw = ARMS[name]
     result = _build(workdir, name + "Flex", ROBOTS / file, flexible=True, **kw)
-    assert result.flex_report.hurwitz
-    _check_loop(workdir, name + "Flex", result, double=False)
+    assert result.flex_report.hurwitz and not result.flex_design.warnings
+    assert result.flex_design.stable_step >= 1.5 * 5e-4
+    _check_loop(workdir, name + "Flex", result, double="k0")
 
 
 @pytest.mark.parametrize("n", range(2, 8))
@@ -248,3 +248,27 @@ def test_tune_prints_the_predicted_ultimate_error_and_the_margin(workdir, capsys
     kp = _slave_kp(workdir, name)
     for i, k in enumerate(kp):
         assert f"--set controller.Kp[{i + 1}]={k:.6g}" in proposed
+
+
+def test_tune_prints_the_flexible_prediction_and_proposes_the_design(workdir, capsys):
+    """`tune` of a generated flexible scenario: per joint the predicted ultimate |e| the build printed (its
+    design), the sampled error loop's margin; `--propose` gives the FMU's own k0..k3, gamma1..gamma4 (the same
+    design from the controller's parameters)."""
+    from orchestrator.cli import main
+    name = "Z1Flex"
+    file, kw = ARMS["Z1"]
+    result = _build(workdir, name, ROBOTS / file, flexible=True, **kw) if not (workdir / f"{name}.toml").is_file() \
+        else None
+    assert main(["tune", str(workdir / f"{name}.toml")]) == 0
+    out = capsys.readouterr().out
+    predicted = [float(x) for x in re.findall(r"joint \d: ([0-9.e-]+) rad = ", out)]
+    assert len(predicted) == 6 and all(0 < p < 0.03 * 0.2 for p in predicted), out
+    if result is not None:
+        assert np.allclose(predicted, result.flex_design.report.ultimate_amplitudes, rtol=1e-3)
+    assert re.search(r"sampled error loop \(20\)-\(21\) stable up to h = [0-9.e-]+ s \(margin x[0-9.]+ of the step", out)
+    assert main(["tune", str(workdir / f"{name}.toml"), "--propose"]) == 0
+    proposed = capsys.readouterr().out
+    table = tomllib.loads((workdir / "tables" / name / f"{name}SlaveController" / "variables.toml").read_text())
+    for v in table["variable"]:
+        if re.fullmatch(r"k[0-3]|gamma[1-4]", v["name"]):
+            assert f"--set controller.{v['name']}={v['start']:.6g}" in proposed, v["name"]

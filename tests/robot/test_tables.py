@@ -88,7 +88,8 @@ def test_committed_flexible_scenario_is_the_generated_skeleton():
     from orchestrator.robot.build import flex_scenario_text
     chain = load_chain(example_urdf("panda"), tip="panda_link8")
     committed = (ROOT / "scenarios" / "panda_flex.toml").read_text()
-    assert committed == flex_scenario_text(chain, "PandaFlex", 2, 0.0005, 1.15, "robots/panda.flex.toml")
+    assert committed == flex_scenario_text(chain, "PandaFlex", 2, 0.0005, 1.15, "robots/panda.flex.toml",
+                                           gains="paper")     # make robots: --flex-gains paper
 
 
 def test_flexible_rotors_start_where_the_springs_hold_gravity():

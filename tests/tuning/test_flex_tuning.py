@@ -66,3 +66,62 @@ def test_simulated_loop_confirms_the_k0_limit():
 
     assert late_over_early(0.9 * limit) < 2.0
     assert late_over_early(1.15 * limit) > 10.0
+
+
+# ---------------------------------------------------------------- root placement (generated robots, issue 25)
+
+def test_root_placement_recovers_the_paper_gains_from_their_lambda():
+    """(39) solved back for k0..k3, gamma1..gamma4 from the §8 gains' own lambda(s): the §8 values."""
+    from orchestrator.tuning import place_flex_gains
+    g = place_flex_gains(flex_lambda(PAPER))
+    assert np.allclose(g.k, PAPER.k, rtol=1e-9) and np.allclose(g.gamma, PAPER.gamma, rtol=1e-9)
+
+
+def test_placed_gains_have_the_asked_roots_and_bad_input_is_refused():
+    from orchestrator.tuning import FLEX_ROOTS, flex_root_gains, place_flex_gains
+    for w in (0.5, 2.0, 7.0, 40.0):
+        roots = np.sort(np.roots(flex_lambda(flex_root_gains(w))).real)
+        assert np.allclose(roots, np.sort(-w * np.asarray(FLEX_ROOTS)), rtol=1e-6)
+    with pytest.raises(ValueError, match="monic"):
+        place_flex_gains([2.0, 1, 1, 1, 1, 1, 1, 1, 1])
+    with pytest.raises(ValueError, match="no positive"):
+        place_flex_gains(np.poly([1.0, -1, -2, -3, -4, -5, -6, -7]))   # a root in the right half-plane
+
+
+def test_error_loop_is_lambda_with_the_map_minus_D_over_lambda():
+    """The 8-state error loop used by the design: det(sI - A) = lambda(s) of (39), and its transfer from q_m'''' to
+    e is -D(s)/lambda(s) of §7 (scipy's ss2tf)."""
+    from scipy import signal
+
+    from orchestrator.tuning import flex_error_matrices, flex_observer_polynomial, flex_root_gains
+    for g in (PAPER, flex_root_gains(3.0)):
+        A, Bw, _ = flex_error_matrices(g)
+        num, den = signal.ss2tf(A, Bw[:, None], np.eye(8)[:1], np.zeros((1, 1)))
+        assert np.allclose(den, flex_lambda(g), rtol=1e-7)
+        assert np.allclose(num[0][-5:] / -flex_observer_polynomial(g), 1.0, rtol=1e-6)
+        assert np.allclose(num[0][:-5], 0.0, atol=1e-6 * np.max(np.abs(num)))
+
+
+def test_sampled_error_loop_tends_to_the_continuous_one():
+    """As h -> 0 the sampled loop's radius tends to exp(h max Re lambda) (its first-order error is O(h^2))."""
+    from orchestrator.tuning import flex_root_gains, flex_sampled_radius
+    g = flex_root_gains(3.0)
+    for h in (1e-6, 1e-5):
+        assert flex_sampled_radius(g, h) == pytest.approx(np.exp(-3.0 * h), abs=50 * (3e3 * h) ** 2 * 1e-3)
+    assert flex_sampled_radius(g, 0.1) > 1.0       # a tenth of a second: the observer's 13.5 1/s x h > 1
+
+
+def test_design_meets_the_target_with_the_smallest_bandwidth_and_names_the_torque_limit():
+    """On a 2-joint toy (diagonal M): every predicted ultimate |e| within 3 % of the amplitude and 5 % less bandwidth
+    misses it; an effort limit below the start transient's torque caps w and is named."""
+    from orchestrator.tuning import FLEX_TARGET, design_flex_gains, flex_root_gains
+    args = dict(amplitude=[0.2, 0.1], omega=2 * np.pi * 0.2, h=5e-4, masses=[np.diag([2.0, 0.5])], K=[5e3, 5e3],
+                J=[0.1, 0.1], B=[1.0, 1.0], offset=[0.05, 0.05], names=["a", "b"])
+    d = design_flex_gains(effort=[100.0, 100.0], **args)
+    assert not d.warnings and d.stable_step >= 1.5 * 5e-4
+    assert all(u <= FLEX_TARGET * a for u, a in zip(d.report.ultimate_amplitudes, d.amplitude))
+    slower = flex_report(flex_root_gains(d.bandwidth / 1.05), d.amplitude, args["omega"], 2)
+    assert any(u > FLEX_TARGET * a for u, a in zip(slower.ultimate_amplitudes, d.amplitude))
+    capped = design_flex_gains(effort=[100.0, 0.9 * d.torque[1]], **args)
+    assert capped.bandwidth < d.bandwidth and np.all(capped.torque <= capped.effort)
+    assert any("effort limit of joint 'b'" in w for w in capped.warnings), capped.warnings
