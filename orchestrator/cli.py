@@ -357,6 +357,8 @@ def _command_tune(args) -> int:
     print("\n\n".join(t.format() for t in tuned))
     for t in tuned if args.propose else ():
         if isinstance(t.report.gains, FlexGains):
+            if t.prediction is None:     # hand-written flexible controllers: no design to propose
+                continue
             print(f"[{t.instance}] proposed: " + " ".join(
                 [f"--set {t.instance}.k{i}={x:.6g}" for i, x in enumerate(t.report.gains.k)] +
                 [f"--set {t.instance}.gamma{i + 1}={x:.6g}" for i, x in enumerate(t.report.gains.gamma)]))

@@ -8,7 +8,8 @@ Flexible joint (seed flexible_joint_synchronization):
   a w^4 |D(jw)/lambda(jw)| of e;
 - with the other gains fixed there is a finite stability limit in k0.
 Robots from a URDF (issue 25): design_arm_gains (rigid master PID and slave controller along the master's
-trajectory, to a predicted ultimate error, with step and gain margins) and design_flex_gains (§7 by root placement of lambda(s)).
+trajectory, to a predicted ultimate error, with step and gain margins) and design_flex_gains (§7, root placement
+of lambda(s) to a predicted ultimate error, with the sampled error loop's margin and the effort limits).
 """
 from __future__ import annotations
 
@@ -1144,6 +1145,7 @@ class FlexDesign:
     spectral_radius: float          # of the sampled error loop at h
     stable_step: float
     warnings: tuple[str, ...]
+    placed: bool = True             # False: given gains (--flex-gains paper), bandwidth = |slowest root|
 
 
 def flex_root_gains(w: float) -> FlexGains:
@@ -1205,7 +1207,7 @@ def _flex_fixed_design(g: FlexGains, amplitude, omega, h, masses, K, J, B, effor
     warnings = list(report.warnings)
     if not report.hurwitz:
         return FlexDesign(g, report, math.nan, amplitude, target, np.full(n, math.inf), effort, math.inf, 0.0,
-                          tuple(warnings))
+                          tuple(warnings), placed=False)
     torque = flex_peak_torque(g, masses, K, J, B, offset, need)
     warnings += [f"joint '{names[i]}': predicted ultimate |e| {u:.3g} above {target:.0%} of its amplitude "
                  f"{amplitude[i]:.3g}" for i, u in enumerate(report.ultimate_amplitudes) if u > target * amplitude[i]]
@@ -1213,13 +1215,16 @@ def _flex_fixed_design(g: FlexGains, amplitude, omega, h, masses, K, J, B, effor
                  for i in np.flatnonzero(torque > effort)]
     slowest = float(np.min(np.abs(report.roots.real)))
     return FlexDesign(g, report, slowest, amplitude, target, torque, effort, flex_sampled_radius(g, h),
-                      largest_stable(lambda s: flex_sampled_radius(g, s), h), tuple(warnings))
+                      largest_stable(lambda s: flex_sampled_radius(g, s), h), tuple(warnings), placed=False)
 
 
 def format_flex_design(d: FlexDesign, names: Sequence[str], h: float) -> str:
-    lines = [f"flexible gains by root placement: roots of lambda(s) at -w x ({', '.join(f'{r:g}' for r in FLEX_ROOTS)}), w = "
-             f"{d.bandwidth:.4g} 1/s (target: predicted ultimate |e| <= {d.target:.0%} of each joint's amplitude, "
-             f"w >= {FLEX_BANDWIDTH:g} 1/s)",
+    head = (f"flexible gains by root placement: roots of lambda(s) at -w x ({', '.join(f'{r:g}' for r in FLEX_ROOTS)}"
+            f"), w = {d.bandwidth:.4g} 1/s (target: predicted ultimate |e| <= {d.target:.0%} of each joint's "
+            f"amplitude, w >= {FLEX_BANDWIDTH:g} 1/s)" if d.placed else
+            f"flexible gains as given: slowest root of lambda(s) {-d.bandwidth:.4g} 1/s (target: predicted ultimate "
+            f"|e| <= {d.target:.0%} of each joint's amplitude)")
+    lines = [head,
              "  joint                 amplitude   predicted |e|       %   predicted peak |tau|   effort"]
     for i, name in enumerate(names):
         u = d.report.ultimate_amplitudes[i]

@@ -4,7 +4,8 @@
 with default options: the trajectory fits its share of the effort limits, the master is stable, the slave's
 ultimate max |e| (last period, 5 s, of a 7.5 s run; 10 s flexible) is at most 10 % of every joint's amplitude, the
 torques stay inside the limits, doubling the slave's Kp lowers the worst joint's error (flexible: k0 of (20)
-doubled); the same for --flexible (K, J, B from a TOML; gains by root placement of lambda(s), tuning.design_flex_gains). Each robot is built once (FMI 2, host only) into a
+doubled); the same for --flexible (K, J, B from a TOML; gains by root placement of lambda(s),
+tuning.design_flex_gains). Each robot is built once (FMI 2, host only) into a
 temporary folder."""
 from __future__ import annotations
 
@@ -265,7 +266,8 @@ def test_tune_prints_the_flexible_prediction_and_proposes_the_design(workdir, ca
     assert len(predicted) == 6 and all(0 < p < 0.03 * 0.2 for p in predicted), out
     if result is not None:
         assert np.allclose(predicted, result.flex_design.report.ultimate_amplitudes, rtol=1e-3)
-    assert re.search(r"sampled error loop \(20\)-\(21\) stable up to h = [0-9.e-]+ s \(margin x[0-9.]+ of the step", out)
+    assert re.search(r"sampled error loop \(20\)-\(21\) stable up to h = [0-9.e-]+ s \(margin x[0-9.]+ of the "
+                     r"step", out)
     assert main(["tune", str(workdir / f"{name}.toml"), "--propose"]) == 0
     proposed = capsys.readouterr().out
     table = tomllib.loads((workdir / "tables" / name / f"{name}SlaveController" / "variables.toml").read_text())
