@@ -1179,7 +1179,10 @@ def design_flex_gains(amplitude: Sequence[float], omega: float, h: float, masses
         over = np.flatnonzero(flex_peak_torque(g, masses, K, J, B, offset, need) > effort)
         return f"the effort limit of joint '{names[over[0]]}' ({effort[over[0]]:g})" if len(over) else None
     w, reason = FLEX_BANDWIDTH, limit(FLEX_BANDWIDTH)
-    floor_fails = reason is not None
+    floor_fails = reason
+    while reason is not None and w > 1e-3 * FLEX_BANDWIDTH:     # even the floor is too fast: lower w
+        w /= 1.05
+        reason = limit(w)
     while reason is None:
         report = flex_report(flex_root_gains(w), amplitude, omega, n)
         if np.all(np.asarray(report.ultimate_amplitudes) <= target * amplitude):
@@ -1193,7 +1196,8 @@ def design_flex_gains(amplitude: Sequence[float], omega: float, h: float, masses
                 f"{amplitude[i]:.3g}: a faster lambda(s) would exceed {reason}"
                 for i, u in enumerate(report.ultimate_amplitudes) if u is not None and u > target * amplitude[i]]
     if floor_fails:
-        warnings.append(f"the bandwidth floor w = {w:g} 1/s already exceeds {reason}")
+        warnings.append(f"the bandwidth floor w = {FLEX_BANDWIDTH:g} 1/s exceeds {floor_fails}: w lowered to "
+                        f"{w:.4g} 1/s (the start settles more slowly)")
     return FlexDesign(g, report, w, amplitude, target, flex_peak_torque(g, masses, K, J, B, offset, need), effort,
                       flex_sampled_radius(g, h), largest_stable(lambda s: flex_sampled_radius(g, s), h),
                       tuple(warnings))

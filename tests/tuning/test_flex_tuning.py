@@ -125,3 +125,10 @@ def test_design_meets_the_target_with_the_smallest_bandwidth_and_names_the_torqu
     capped = design_flex_gains(effort=[100.0, 0.9 * d.torque[1]], **args)
     assert capped.bandwidth < d.bandwidth and np.all(capped.torque <= capped.effort)
     assert any("effort limit of joint 'b'" in w for w in capped.warnings), capped.warnings
+
+
+def test_design_lowers_the_bandwidth_below_the_floor_when_the_torque_needs_it():
+    from orchestrator.tuning import FLEX_BANDWIDTH, design_flex_gains
+    d = design_flex_gains([0.2], 2 * np.pi * 0.2, 5e-4, [np.array([[50.0]])], [5e3], [0.1], [1.0], [30.0], [0.05])
+    assert d.bandwidth < FLEX_BANDWIDTH and d.torque[0] <= 30.0
+    assert any("w lowered to" in w for w in d.warnings), d.warnings
