@@ -1,6 +1,7 @@
 """Issue 25: any arm coordinates out of the box. Four serial arms of example-robot-data besides Panda and UR5
 (Unitree Z1 and SO-101 with their grippers locked, Kinova Jaco j2s6s200, UFactory xArm7) and seeded random chains
-(n = 2...7, link masses over two orders of magnitude, friction from none to large, different effort limits), built
+(n = 2...7; flexible: n = 2, 4, 7; link masses over two orders of magnitude, friction from none to large, different
+effort limits), built
 with default options: the trajectory fits its share of the effort limits, the master is stable, the slave's
 ultimate max |e| (last period, 5 s, of a 7.5 s run; 10 s flexible) is at most 10 % of every joint's amplitude, the
 torques stay inside the limits, doubling the slave's Kp lowers the worst joint's error (flexible: k0 of (20)
@@ -186,10 +187,12 @@ def test_random_chain_coordinates_through_fmus(workdir, n):
     _check_loop(workdir, f"Random{n}", result)
 
 
-def test_random_chain_flexible_synchronizes(workdir):
-    urdf = urdfs.write(workdir / "random4f.urdf", random_chain(4, 104))
-    result = _build(workdir, "Random4Flex", urdf, flexible=True)
-    _check_loop(workdir, "Random4Flex", result, double="k0")
+@pytest.mark.parametrize("n", (2, 4, 7))
+def test_random_chain_flexible_synchronizes(workdir, n):
+    urdf = urdfs.write(workdir / f"random{n}f.urdf", random_chain(n, 100 + n))
+    result = _build(workdir, f"Random{n}Flex", urdf, flexible=True)
+    assert result.flex_report.hurwitz and not result.flex_design.warnings
+    _check_loop(workdir, f"Random{n}Flex", result, double="k0")
 
 
 def test_user_trajectory_that_cannot_fit_names_the_joint_and_the_torque(tmp_path, capsys):
