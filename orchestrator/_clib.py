@@ -200,7 +200,8 @@ def load_library(path: Path = LIBRARY) -> ctypes.CDLL | None:
         function.restype = ctypes.c_int
         function.argtypes = [ctypes.POINTER(System), *extra]
     lib.stepper_pool_start.restype = ctypes.c_int32
-    lib.stepper_pool_start.argtypes = [ctypes.POINTER(System), ctypes.c_int32, ctypes.c_int64, ctypes.c_int32]
+    lib.stepper_pool_start.argtypes = [ctypes.POINTER(System), ctypes.c_int32, ctypes.c_int64, ctypes.c_int32,
+                                       ctypes.c_int32]
     lib.stepper_pool_stop.restype = ctypes.c_int64
     lib.stepper_pool_stop.argtypes = [ctypes.POINTER(System)]
     lib.stepper_stepped_all.restype = ctypes.c_int32

@@ -45,6 +45,7 @@ CALLBACK_ROWS = 16        # rows per call when Python callbacks run (hil nodes: 
 ROW_CAPACITY = 512        # rows handed to the observers per call (bounds the time between two returns)
 SPIN_NS = 5_000           # a waiting thread of the step phase spins this long, then sleeps (pool.c)
 ADAPTIVE = True           # threads only where they are faster (probed every 8192 points, stepper.c PROBE_EVERY)
+FUSED = True              # the threads run the transfers of their chunks too, where every operation is a transfer
 
 
 def available_cores() -> int:
@@ -258,7 +259,8 @@ class NativeLoop:
         lib, ref = self.lib, self._ref
         wanted = self.execution.settings.threads or available_cores()
         threads = min(wanted, self.system.n_instances)
-        self.threads = lib.stepper_pool_start(ref, threads, SPIN_NS, int(ADAPTIVE)) if threads > 1 else 1
+        self.threads = lib.stepper_pool_start(ref, threads, SPIN_NS, int(ADAPTIVE), int(FUSED)) \
+            if threads > 1 else 1
         self.execution.threads = self.threads
         try:
             return self._run(observers, progress, total, every, start, stops)

@@ -11,6 +11,7 @@
 #include "pool.h"
 
 #include <limits.h>
+#include <sched.h>
 #include <linux/futex.h>
 #include <pthread.h>
 #include <stdlib.h>
@@ -80,6 +81,15 @@ static int spin(const int32_t *word, int32_t value, int equal, int64_t spin_ns)
                 return 0;
         }
         relax();
+    }
+}
+
+void pool_wait_for(const int64_t *word, int64_t value)
+{
+    for (uint32_t i = 1; __atomic_load_n(word, __ATOMIC_ACQUIRE) != value; i++) {
+        relax();
+        if ((i & 4095) == 0)
+            sched_yield();           /* its writer may wait for this core */
     }
 }
 

@@ -22,6 +22,9 @@ void pool_stop(StepPool *pool);
 int32_t pool_threads(const StepPool *pool);
 /* counters for the benchmark: sleeps of the workers and of the caller (futex waits) */
 int64_t pool_sleeps(const StepPool *pool);
+/* Waits until *word == value (acquire): spins with pause, yields the core after a while (never sleeps: the
+ * word's writer is another task of the same run, which some thread runs to its end). */
+void pool_wait_for(const int64_t *word, int64_t value);
 /* CLOCK_MONOTONIC in ns (for the step phase's timing) */
 int64_t pool_now_ns(void);
 

@@ -12,6 +12,7 @@
  * The library allocates only the pool (once per run) and never prints (its FMI 2 logger proxy formats into a stack buffer); on a status
  * above Warning it stops at once and says where in
  * NativeFailure, so Python can raise the error the Python loop would raise. */
+#define _POSIX_C_SOURCE 200112L   /* posix_memalign */
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
@@ -315,6 +316,13 @@ static int step_outcome(NativeSystem *s, int32_t i, int64_t n)
  * steps until the next probe. Either mode computes the same numbers. */
 #define PROBE_EVERY 8192
 #define PROBE_POINTS 256
+typedef struct {
+    int64_t region __attribute__((aligned(64)));     /* the last fused region the operation ran in */
+} OperationMark;
+typedef struct {
+    int32_t operation __attribute__((aligned(64)));  /* the chunk's first failing operation in this region, -1 */
+    int32_t block, status;
+} ChunkFailure;
 struct StepPhase {
     StepPool *pool;
     const NativeSystem *s;
@@ -326,6 +334,21 @@ struct StepPhase {
     int previous_mode;
     int64_t previous_n, previous_start, probe_ns[2], probe_points[2];
     int64_t points_on_threads;
+    /* fused (fused_point): chunks of clusters, marks of the operations */
+    int fused;
+    int32_t n_chunks, n_clusters;
+    int32_t *chunk_of;       /* instance -> chunk (pool task) */
+    int32_t *cluster_of;     /* instance -> cluster */
+    int32_t *dep_first, *deps;       /* operation j waits for deps[dep_first[j] .. dep_first[j + 1]) */
+    int32_t *has_sets;       /* operation j sets inputs */
+    double *op_cost;         /* ns per run of each operation, a moving average (written by its chunk) */
+    double *scratch;         /* n_clusters costs + n_chunks loads */
+    int32_t *cluster_order, *cluster_chunk, *chunk_by_rank;
+    OperationMark *marks;
+    ChunkFailure *failures;
+    int64_t region;          /* fused points so far (the marks' value) */
+    int64_t stepped;         /* chunks done with their steps in this region */
+    int32_t abort_sets;      /* a step failed or asked to terminate: no set runs in this region */
 };
 
 static void step_task(void *context, int32_t task)
@@ -382,11 +405,10 @@ static int on_threads(StepPhase *phase, int64_t n)
 /* The step phase at n: every due instance steps (on the pool's threads when there is one: they depend on one
  * another only through the transfers, which run before and after on this thread). The first failing instance
  * in instance order is reported; without a pool the ones after it do not step (as in the Python loop). */
-static int step_all(NativeSystem *s, int64_t n)
+static int step_all(NativeSystem *s, int64_t n, int threads)
 {
     StepPhase *phase = s->parallel;
-    if (phase != NULL && (phase->last_on_threads = on_threads(phase, n)) != 0) {
-        phase->points_on_threads++;
+    if (threads) {
         phase->n = n;
         phase->timed = n % TIMED_EVERY == 0;
         pool_run(phase->pool, step_task, phase, s->n_instances);
@@ -405,6 +427,350 @@ static int step_all(NativeSystem *s, int64_t n)
         }
     }
     return 0;
+}
+
+/* ---------------------------------------------------------------------------- the fused step phase
+ * Where every operation is a transfer (no channel, no Python callback, no hil node), the threads run the
+ * transfers too: pool task k is chunk k of the instances; at point n it steps them, then runs their operations
+ * of n + 1 (those on its instances) in the schedule's order. An operation that copies from a block another
+ * chunk gets, or gets a block another chunk's operation copies from, waits for that operation's mark of this
+ * region (the schedule's order is a topological one: no cycle). No set runs before every chunk has stepped,
+ * none after a step that failed or asked to terminate, so a run ending at n leaves the FMUs as the sequential
+ * loop does (their outputs read again by Termination.finish are the same). Same calls, same values, each on
+ * one thread: the same bytes as the sequential loop. Chunks are clusters of connected instances (a source
+ * feeding several instances joins none of them), dealt out by measured cost, longest first, dealt again when
+ * that shortens the longest chunk by REDEAL. */
+#define REDEAL 0.95
+
+static void fused_steps(StepPhase *phase, int32_t k)
+{
+    const NativeSystem *s = phase->s;
+    int64_t n = phase->n;
+    for (int32_t i = 0; i < s->n_instances; i++) {
+        if (phase->chunk_of[i] != k || n % s->instances[i].step_multiple)
+            continue;
+        int64_t started = phase->timed ? pool_now_ns() : 0;
+        step_one(s, i, n);
+        if (phase->timed) {
+            double took = (double)(pool_now_ns() - started);
+            phase->cost[i] = phase->cost[i] > 0.0 ? 0.75 * phase->cost[i] + 0.25 * took : took;
+        }
+        if (s->instances[i].status > STATUS_WARNING || s->instances[i].terminated)
+            __atomic_store_n(&phase->abort_sets, 1, __ATOMIC_RELAXED);
+    }
+    __atomic_add_fetch(&phase->stepped, 1, __ATOMIC_ACQ_REL);
+}
+
+static void fused_transfers(StepPhase *phase, int32_t k)
+{
+    const NativeSystem *s = phase->s;
+    int64_t next = phase->n + 1, region = phase->region;
+    ChunkFailure *failure = &phase->failures[k];
+    failure->operation = -1;
+    int gated = 0, stop = 0;
+    for (int32_t j = 0; j < s->n_operations; j++) {
+        const NativeOperation *op = &s->operations[j];
+        if (phase->chunk_of[op->instance] != k || next % op->every)
+            continue;
+        for (int32_t d = phase->dep_first[j]; d < phase->dep_first[j + 1]; d++)
+            if (next % s->operations[phase->deps[d]].every == 0)
+                pool_wait_for(&phase->marks[phase->deps[d]].region, region);
+        if (phase->has_sets[j] && !gated) {
+            pool_wait_for(&phase->stepped, phase->n_chunks);
+            gated = 1;
+            stop |= __atomic_load_n(&phase->abort_sets, __ATOMIC_RELAXED);
+        }
+        int64_t started = phase->timed ? pool_now_ns() : 0;
+        for (int32_t c = 0; !stop && c < op->n_copies; c++)
+            copy_value(s, &s->copies[op->first_copy + c]);
+        for (int32_t b = 0; !stop && b < op->n_blocks; b++) {
+            int32_t block = s->operation_blocks[op->first_block + b];
+            int status = block_call(&s->blocks[block]);
+            if (status > STATUS_WARNING) {
+                *failure = (ChunkFailure){.operation = j, .block = block, .status = status};
+                stop = 1;
+            }
+        }
+        if (phase->timed) {
+            double took = (double)(pool_now_ns() - started);
+            phase->op_cost[j] = phase->op_cost[j] > 0.0 ? 0.75 * phase->op_cost[j] + 0.25 * took : took;
+        }
+        __atomic_store_n(&phase->marks[j].region, region, __ATOMIC_RELEASE);
+    }
+}
+
+/* Task t < n_chunks steps chunk t; task n_chunks + r runs the transfers of the chunk of rank r. Any thread
+ * takes the next task (pool.c), so a task waits only for tasks taken before it (the steps, the transfers of
+ * lower rank: chunk_rank orders the chunks' dependencies), which some running thread holds. */
+static void fused_task(void *context, int32_t task)
+{
+    StepPhase *phase = context;
+    if (task < phase->n_chunks)
+        fused_steps(phase, task);
+    else
+        fused_transfers(phase, phase->chunk_by_rank[task - phase->n_chunks]);
+}
+
+/* chunk_by_rank: the chunks in an order where every operation waits only for operations of its own chunk or of
+ * chunks before it; 0 if there is none (a cycle between chunks). */
+static int rank_chunks(StepPhase *phase)
+{
+    const NativeSystem *s = phase->s;
+    int32_t placed = 0, *rank = phase->chunk_by_rank;
+    while (placed < phase->n_chunks) {
+        int32_t found = -1;
+        for (int32_t k = 0; k < phase->n_chunks && found < 0; k++) {
+            int ready = 1;
+            for (int32_t r = 0; r < placed && ready; r++)
+                ready = rank[r] != k;
+            for (int32_t j = 0; j < s->n_operations && ready; j++) {
+                if (phase->chunk_of[s->operations[j].instance] != k)
+                    continue;
+                for (int32_t d = phase->dep_first[j]; d < phase->dep_first[j + 1] && ready; d++) {
+                    int32_t other = phase->chunk_of[s->operations[phase->deps[d]].instance];
+                    int before = other == k;
+                    for (int32_t r = 0; r < placed && !before; r++)
+                        before = rank[r] == other;
+                    ready = before;
+                }
+            }
+            if (ready)
+                found = k;
+        }
+        if (found < 0)
+            return 0;
+        rank[placed++] = found;
+    }
+    return 1;
+}
+
+/* The longest chunk's cost with the clusters in cluster_chunk. */
+static double longest_chunk(const StepPhase *phase, const double *cluster_cost)
+{
+    double *load = phase->scratch + phase->n_clusters, longest = 0.0;
+    for (int32_t k = 0; k < phase->n_chunks; k++)
+        load[k] = 0.0;
+    for (int32_t c = 0; c < phase->n_clusters; c++)
+        load[phase->cluster_chunk[c]] += cluster_cost[c];
+    for (int32_t k = 0; k < phase->n_chunks; k++)
+        longest = load[k] > longest ? load[k] : longest;
+    return longest;
+}
+
+/* Deals the clusters to the chunks again by their measured cost (longest processing time first). */
+static void deal_chunks(StepPhase *phase)
+{
+    const NativeSystem *s = phase->s;
+    double *cost = phase->scratch, *load = phase->scratch + phase->n_clusters;
+    for (int32_t c = 0; c < phase->n_clusters; c++)
+        cost[c] = 0.0;
+    for (int32_t i = 0; i < s->n_instances; i++)
+        cost[phase->cluster_of[i]] += phase->cost[i];
+    for (int32_t j = 0; j < s->n_operations; j++)
+        cost[phase->cluster_of[s->operations[j].instance]] += phase->op_cost[j];
+    double before = longest_chunk(phase, cost);
+    int32_t *order = phase->cluster_order;
+    for (int32_t a = 1; a < phase->n_clusters; a++) {     /* insertion sort, costliest first */
+        int32_t c = order[a], b = a;
+        for (; b > 0 && cost[order[b - 1]] < cost[c]; b--)
+            order[b] = order[b - 1];
+        order[b] = c;
+    }
+    int32_t *previous = phase->cluster_chunk + phase->n_clusters;
+    for (int32_t c = 0; c < phase->n_clusters; c++)
+        previous[c] = phase->cluster_chunk[c];
+    for (int32_t k = 0; k < phase->n_chunks; k++)
+        load[k] = 0.0;
+    for (int32_t a = 0; a < phase->n_clusters; a++) {
+        int32_t best = 0;
+        for (int32_t k = 1; k < phase->n_chunks; k++)
+            best = load[k] < load[best] ? k : best;
+        phase->cluster_chunk[order[a]] = best;
+        load[best] += cost[order[a]];
+    }
+    if (longest_chunk(phase, cost) < REDEAL * before) {
+        for (int32_t i = 0; i < s->n_instances; i++)
+            phase->chunk_of[i] = phase->cluster_chunk[phase->cluster_of[i]];
+        if (rank_chunks(phase))
+            return;
+    }
+    for (int32_t c = 0; c < phase->n_clusters; c++)      /* kept (or back: the new deal has a cycle) */
+        phase->cluster_chunk[c] = previous[c];
+    for (int32_t i = 0; i < s->n_instances; i++)
+        phase->chunk_of[i] = phase->cluster_chunk[phase->cluster_of[i]];
+    rank_chunks(phase);
+}
+
+/* Point n fused: the steps at n and the transfers of n + 1 on the threads. 0, or 1 with the failure set: the
+ * first failing step in instance order, else the first failing transfer in the schedule's order. */
+static int fused_point(NativeSystem *s, int64_t n)
+{
+    StepPhase *phase = s->parallel;
+    phase->region++;
+    phase->n = n;
+    phase->timed = n % TIMED_EVERY == 0;
+    phase->stepped = 0;
+    phase->abort_sets = 0;
+    pool_run(phase->pool, fused_task, phase, 2 * phase->n_chunks);
+    if (phase->timed)
+        deal_chunks(phase);
+    for (int32_t i = 0; i < s->n_instances; i++)
+        if (n % s->instances[i].step_multiple == 0 && step_outcome(s, i, n))
+            return 1;
+    const ChunkFailure *first = NULL;
+    for (int32_t k = 0; k < phase->n_chunks; k++) {
+        const ChunkFailure *f = &phase->failures[k];
+        if (f->operation >= 0 && (first == NULL || f->operation < first->operation))
+            first = f;
+    }
+    if (first != NULL)
+        return fail(s, FAILED_TRANSFER, n + 1, s->operations[first->operation].instance, first->block,
+                    first->status);
+    return 0;
+}
+
+static int32_t find_root(int32_t *parent, int32_t i)
+{
+    while (parent[i] != i)
+        i = parent[i] = parent[parent[i]];
+    return i;
+}
+
+/* The fused phase's tables (clusters, chunks, dependencies), if the system allows it: 1 if fused. */
+static int fused_start(StepPhase *phase, int32_t n_threads)
+{
+    const NativeSystem *s = phase->s;
+    int32_t ni = s->n_instances, no = s->n_operations, nb = s->n_blocks;
+    if (s->node != NULL)
+        return 0;
+    for (int32_t j = 0; j < no; j++)
+        if (s->operations[j].kind != OPERATION_TRANSFER)
+            return 0;
+    int32_t *getter = malloc((size_t)(nb > 0 ? nb : 1) * sizeof *getter);
+    int32_t *parent = malloc((size_t)ni * sizeof *parent);
+    phase->chunk_of = malloc((size_t)ni * sizeof *phase->chunk_of);
+    phase->cluster_of = malloc((size_t)ni * sizeof *phase->cluster_of);
+    phase->dep_first = calloc((size_t)no + 1, sizeof *phase->dep_first);
+    phase->has_sets = calloc((size_t)(no > 0 ? no : 1), sizeof *phase->has_sets);
+    phase->op_cost = calloc((size_t)(no > 0 ? no : 1), sizeof *phase->op_cost);
+    int ok = getter != NULL && parent != NULL && phase->chunk_of != NULL &&
+             phase->cluster_of != NULL && phase->dep_first != NULL && phase->has_sets != NULL && phase->op_cost != NULL;
+    for (int32_t b = 0; ok && b < nb; b++)
+        getter[b] = -1;
+    for (int32_t j = 0; ok && j < no; j++) {                 /* who gets each output block (one operation) */
+        const NativeOperation *op = &s->operations[j];
+        for (int32_t b = 0; b < op->n_blocks; b++) {
+            int32_t block = s->operation_blocks[op->first_block + b];
+            if (s->blocks[block].is_input)
+                phase->has_sets[j] = 1;
+            else if (getter[block] >= 0)
+                ok = 0;
+            else
+                getter[block] = j;
+        }
+    }
+    /* dependencies: j copies from a block got before it, or gets a block copied from before it (counted in
+     * dep_first, then written at fill) */
+    int32_t *fill = ok ? malloc((size_t)(no > 0 ? no : 1) * sizeof *fill) : NULL;
+    ok = ok && fill != NULL;
+    for (int pass = 0; ok && pass < 2; pass++) {
+        for (int32_t j = 0; j < no; j++) {
+            const NativeOperation *op = &s->operations[j];
+            for (int32_t c = 0; c < op->n_copies; c++) {
+                int32_t g = getter[s->copies[op->first_copy + c].source_block];
+                if (g < 0 || g == j)
+                    continue;
+                int32_t waiter = g < j ? j : g, waited = g < j ? g : j;
+                if (pass)
+                    phase->deps[fill[waiter]++] = waited;
+                else
+                    phase->dep_first[waiter + 1]++;
+            }
+        }
+        if (pass)
+            break;
+        for (int32_t j = 0; j < no; j++) {
+            phase->dep_first[j + 1] += phase->dep_first[j];
+            fill[j] = phase->dep_first[j];
+        }
+        phase->deps = malloc((size_t)(phase->dep_first[no] > 0 ? phase->dep_first[no] : 1) * sizeof *phase->deps);
+        ok = phase->deps != NULL;
+    }
+    free(fill);
+    /* clusters: instances joined by their copies, except from a source feeding several instances */
+    for (int32_t i = 0; ok && i < ni; i++)
+        parent[i] = i;
+    int32_t *first_fed = ok ? malloc((size_t)ni * sizeof *first_fed) : NULL;
+    ok = ok && first_fed != NULL;
+    for (int32_t i = 0; ok && i < ni; i++)
+        first_fed[i] = -1;                              /* -2: feeds several */
+    for (int32_t pass = 0; ok && pass < 2; pass++)
+        for (int32_t j = 0; j < no; j++) {
+            const NativeOperation *op = &s->operations[j];
+            for (int32_t c = 0; c < op->n_copies; c++) {
+                int32_t source = s->blocks[s->copies[op->first_copy + c].source_block].instance;
+                if (source == op->instance)
+                    continue;
+                if (pass == 0)
+                    first_fed[source] = first_fed[source] == -1 || first_fed[source] == op->instance
+                                      ? op->instance : -2;
+                else if (first_fed[source] >= 0)
+                    parent[find_root(parent, source)] = find_root(parent, op->instance);
+            }
+        }
+    free(first_fed);
+    phase->n_clusters = 0;
+    for (int32_t i = 0; ok && i < ni; i++)
+        if (find_root(parent, i) == i)
+            phase->cluster_of[i] = phase->n_clusters++;
+    for (int32_t i = 0; ok && i < ni; i++)
+        phase->cluster_of[i] = phase->cluster_of[find_root(parent, i)];
+    if (ok && phase->n_clusters < n_threads) {          /* too few: every instance its own */
+        for (int32_t i = 0; i < ni; i++)
+            phase->cluster_of[i] = i;
+        phase->n_clusters = ni;
+    }
+    free(getter);
+    free(parent);
+    if (!ok)
+        return 0;
+    phase->n_chunks = n_threads < phase->n_clusters ? n_threads : phase->n_clusters;
+    phase->scratch = malloc((size_t)(phase->n_clusters + phase->n_chunks) * sizeof *phase->scratch);
+    phase->cluster_order = malloc((size_t)phase->n_clusters * sizeof *phase->cluster_order);
+    phase->cluster_chunk = malloc(2 * (size_t)phase->n_clusters * sizeof *phase->cluster_chunk);
+    phase->chunk_by_rank = malloc((size_t)phase->n_chunks * sizeof *phase->chunk_by_rank);
+    if (posix_memalign((void **)&phase->marks, 64, (size_t)(no > 0 ? no : 1) * sizeof *phase->marks) != 0)
+        phase->marks = NULL;
+    if (posix_memalign((void **)&phase->failures, 64, (size_t)phase->n_chunks * sizeof *phase->failures) != 0)
+        phase->failures = NULL;
+    if (phase->scratch == NULL || phase->cluster_order == NULL || phase->cluster_chunk == NULL ||
+        phase->marks == NULL || phase->failures == NULL || phase->chunk_by_rank == NULL)
+        return 0;
+    for (int32_t j = 0; j < no; j++)
+        phase->marks[j].region = 0;
+    for (int32_t c = 0; c < phase->n_clusters; c++) {    /* before any timing: contiguous, even counts */
+        phase->cluster_order[c] = c;
+        phase->cluster_chunk[c] = (int32_t)((int64_t)c * phase->n_chunks / phase->n_clusters);
+    }
+    for (int32_t i = 0; i < ni; i++)
+        phase->chunk_of[i] = phase->cluster_chunk[phase->cluster_of[i]];
+    return rank_chunks(phase);
+}
+
+static void fused_free(StepPhase *phase)
+{
+    free(phase->chunk_of);
+    free(phase->cluster_of);
+    free(phase->dep_first);
+    free(phase->deps);
+    free(phase->has_sets);
+    free(phase->op_cost);
+    free(phase->scratch);
+    free(phase->cluster_order);
+    free(phase->cluster_chunk);
+    free(phase->chunk_by_rank);
+    free(phase->marks);
+    free(phase->failures);
 }
 
 /* A recorded value as a double, whatever the block's type (as numpy converts it in the Python recorder). */
@@ -442,7 +808,17 @@ STEPPER_EXPORT int stepper_advance(NativeSystem *s, int64_t n_begin, int64_t n_e
             can_node_sleep(s->node, n);                  /* hil: until the deadline of point n + 1 */
         if (n % s->record_every == 0 && s->n_rows < s->row_capacity)
             record_row(s);
-        if (step_all(s, n))
+        StepPhase *phase = s->parallel;
+        int threads = phase != NULL && (phase->last_on_threads = on_threads(phase, n)) != 0;
+        phase = threads ? phase : NULL;
+        if (phase != NULL)
+            phase->points_on_threads++;
+        if (phase != NULL && phase->fused) {
+            if (fused_point(s, n))
+                return 1;
+            continue;
+        }
+        if (step_all(s, n, threads))
             return 1;
         if (stepper_transfer(s, n + 1))
             return 1;
@@ -464,6 +840,7 @@ STEPPER_EXPORT int64_t stepper_pool_stop(NativeSystem *s)
         return 0;
     int64_t points = phase->points_on_threads;
     pool_stop(phase->pool);
+    fused_free(phase);
     free(phase->order);
     free(phase->cost);
     free(phase);
@@ -473,7 +850,8 @@ STEPPER_EXPORT int64_t stepper_pool_stop(NativeSystem *s)
 
 /* The step phase on n_threads threads (the caller and n_threads - 1 workers) until stepper_pool_stop, always
  * or (adaptive) where they are faster; returns the number of threads (1: no pool, sequential). */
-STEPPER_EXPORT int32_t stepper_pool_start(NativeSystem *s, int32_t n_threads, int64_t spin_ns, int32_t adaptive)
+STEPPER_EXPORT int32_t stepper_pool_start(NativeSystem *s, int32_t n_threads, int64_t spin_ns, int32_t adaptive,
+                                          int32_t fused)
 {
     if (s->parallel != NULL || n_threads < 2 || s->n_instances < 2 || s->n_instances > POOL_MAX_TASKS)
         return s->parallel != NULL ? pool_threads(s->parallel->pool) : 1;
@@ -494,6 +872,8 @@ STEPPER_EXPORT int32_t stepper_pool_start(NativeSystem *s, int32_t n_threads, in
     }
     for (int32_t i = 0; i < s->n_instances; i++)
         phase->order[i] = i;
+    if (fused)
+        phase->fused = fused_start(phase, pool_threads(phase->pool));
     return pool_threads(phase->pool);
 }
 

@@ -185,3 +185,30 @@ def test_a_terminating_fmu_ends_the_run_as_on_one_thread(monkeypatch):
     assert one.completed and two.completed and one.terminated == two.terminated
     assert one.terminated["instance"] == "master" and one.terminated["step"] == 40
     assert same_rows(one_rows, two_rows) and one_rows.steps[-1] == 41
+
+
+SET_REAL2 = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint32), ctypes.c_size_t,
+                             ctypes.POINTER(ctypes.c_double))
+
+
+def test_a_failing_set_ends_the_run_as_on_one_thread(monkeypatch):
+    """The threads run the transfers of their chunks too (stepper.c fused_point): a set refused from its 30th
+    call on ends the run with the sequential loop's error and rows, and no chunk waits for ever."""
+    init = native.NativeLoop.__init__
+
+    def init_with_failing_set(self, lib, execution):
+        init(self, lib, execution)
+        block = next(b for b in self.system.blocks if b.is_input and b.kind == 0 and b.instance == 2)
+        real, calls = SET_REAL2(block.function), []
+
+        def set_real(instance, vrs, count, values):
+            calls.append(1)
+            return 3 if len(calls) >= 30 else real(instance, vrs, count, values)
+        callback = SET_REAL2(set_real)
+        self._keep.append(callback)
+        block.function = ctypes.cast(callback, ctypes.c_void_p).value
+    monkeypatch.setattr(native.NativeLoop, "__init__", init_with_failing_set)
+    (one, one_rows), (two, two_rows) = [run_flex1(flex1(), threads) for threads in (1, 2)]
+    assert not one.completed and not two.completed
+    assert str(one.error) == str(two.error) and "fmi2SetReal" in str(one.error)
+    assert one.steps_done == two.steps_done and same_rows(one_rows, two_rows)
