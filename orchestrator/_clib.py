@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ctypes
 import sys
+import threading
 from functools import lru_cache
 from pathlib import Path
 from typing import Callable
@@ -271,13 +272,20 @@ def csv_formatter():
         return None
     function = lib.stepper_format_csv
     function.restype = ctypes.c_size_t
-    function.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int32, ctypes.c_char_p, ctypes.c_size_t]
+    function.argtypes = [ctypes.c_void_p, ctypes.c_int64, ctypes.c_int32, ctypes.c_void_p, ctypes.c_size_t]
+
+    local = threading.local()   # a buffer per thread, reused: a recorder formats blocks of one size (no zeroing)
 
     def format_rows(rows: np.ndarray) -> bytes:
         rows = np.ascontiguousarray(rows, dtype=np.float64)
-        buffer = ctypes.create_string_buffer(34 * rows.size + 64)
-        written = function(rows.ctypes.data, rows.shape[0], rows.shape[1], buffer, len(buffer))
-        return buffer.raw[:written]
+        buffer = getattr(local, "buffer", b"")
+        if len(buffer) < 34 * rows.size + 64:
+            buffer = local.buffer = bytearray(34 * rows.size + 64)
+        with memoryview(buffer) as view:
+            target = (ctypes.c_char * len(buffer)).from_buffer(buffer)
+            written = function(rows.ctypes.data, rows.shape[0], rows.shape[1], target, len(buffer))
+            del target
+            return bytes(view[:written])
     return format_rows
 
 

@@ -41,6 +41,7 @@ import stat
 import tempfile
 import zipfile
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -252,9 +253,11 @@ def read_member(archive: str | Path, name: str, max_bytes: int | None = None,
     raise ArchiveError(archive, f"no {name} in the archive")
 
 
-def extract(archive: str | Path, prefix: str = "orchestrator-", bounds: ArchiveLimits | None = None) -> Path:
+def extract(archive: str | Path, prefix: str = "orchestrator-", bounds: ArchiveLimits | None = None,
+            keep: Callable[[tuple[str, ...]], bool] | None = None) -> Path:
     """Unpack into a new private temporary directory and return it; the caller removes it (`remove`).
-    On any error nothing is left behind."""
+    `keep(parts)`: unpack only the members it accepts (every member is checked all the same). On any error
+    nothing is left behind."""
     archive = Path(archive)
     bounds = bounds or limits()
     root = Path(tempfile.mkdtemp(prefix=prefix))
@@ -263,6 +266,8 @@ def extract(archive: str | Path, prefix: str = "orchestrator-", bounds: ArchiveL
             checked = members(archive, zf, bounds)
             budget = bounds.max_total_bytes
             for member in checked:
+                if keep is not None and not keep(member.parts):
+                    continue
                 target = root.joinpath(*member.parts)
                 if member.is_dir:
                     target.mkdir(parents=True, exist_ok=True)
@@ -309,6 +314,15 @@ def check_model_identifier(identifier: str | None, where: str) -> str:
         raise ArchiveError(where, f"modelIdentifier {identifier!r} refused: it must be a C identifier "
                            f"(letters, digits, '_', at most 200 characters), so the binary stays inside the archive")
     return identifier
+
+
+def loadable_member(parts: tuple[str, ...]) -> bool:
+    """Whether a member is needed to load and run the FMU on this host: all but sources/, documentation/ and the
+    binaries of other platforms (FmuLoading loads binary_path only; resources/ and the rest stay)."""
+    from fmpy import platform, platform_tuple
+    if not parts or parts[0] in ("sources", "documentation"):
+        return False
+    return parts[0] != "binaries" or len(parts) < 3 or parts[1] in (platform, platform_tuple)
 
 
 def binary_path(unpacked: str | Path, identifier: str, fmi_version: int, where: str) -> Path:

@@ -335,7 +335,7 @@ class _UnpackedArchives:
             directory, users = self._dirs.get(key, (None, 0))
             if directory is None:   # confined, size-limited unpacking (orchestrator/archive.py)
                 try:
-                    directory = str(archive.extract(key, prefix="orchestrator-fmu-"))
+                    directory = str(archive.extract(key, prefix="orchestrator-fmu-", keep=archive.loadable_member))
                 except archive.ArchiveError as e:
                     raise FmuError(f"FMU file '{key}'", e.reason) from None
             self._dirs[key] = (directory, users + 1)

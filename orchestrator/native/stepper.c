@@ -1012,7 +1012,9 @@ static size_t format_double(char *out, double v)
     if (v == 0.0) { if (signbit(v)) { memcpy(out, "-0", 2); return 2; } out[0] = '0'; return 1; }
     {
         long double x = fabsl((long double)v), scaled, fraction;
-        int exponent = (int)floor(log10(fabs(v)));
+        int e2;
+        frexp(v, &e2);                                       /* 2^(e2-1) <= |v| < 2^e2 */
+        int exponent = (int)floor((e2 - 1) * 0.30102999566398120);   /* floor(log10|v|) or one less */
         for (int attempt = 0; attempt < 3; attempt++) {
             int shift = 16 - exponent;
             scaled = shift >= 0 ? x * power_of_ten(shift) : x / power_of_ten(-shift);
@@ -1020,7 +1022,8 @@ static size_t format_double(char *out, double v)
             if (scaled >= 1e17L) { exponent++; continue; }
             break;
         }
-        fraction = scaled - floorl(scaled);
+        uint64_t whole = scaled >= 1e16L && scaled < 1e17L ? (uint64_t)scaled : 0;   /* = floorl(scaled) */
+        fraction = scaled - (long double)whole;
         /* error of scaled: one rounding (2^-64 relative: < 0.006 units) with an exact power of ten, about
          * three times that with powl's */
         if (scaled < 1e16L || scaled >= 1e17L ||
@@ -1029,7 +1032,7 @@ static size_t format_double(char *out, double v)
             return n > 0 ? (size_t)n : 0;
         }
         {
-            uint64_t digits = (uint64_t)floorl(scaled + 0.5L);
+            uint64_t digits = whole + (fraction > 0.5L);      /* = floorl(scaled + 0.5L) away from the half */
             if (digits >= 100000000000000000ULL) { digits /= 10; exponent++; }
             return format_digits(out, signbit(v) != 0, digits, exponent);
         }

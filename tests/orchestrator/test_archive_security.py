@@ -340,3 +340,21 @@ def test_the_byte_count_while_writing_stops_a_member_larger_than_declared():
         archive._copy(Path("x.fmu"), Liar(), archive.Member(info, ("resources", "big"), False), written.append,
                       budget=10_000)
     assert sum(map(len, written)) <= 1000
+
+
+def test_an_fmu_is_unpacked_without_its_sources_and_other_platforms_binaries():
+    """FmuLoading unpacks only what loading and running needs (archive.loadable_member): the model description
+    and this platform's binary, not sources/, documentation/ or the binaries of other platforms."""
+    from fmpy import platform
+    path = fmu_path(2, "Flex1MasterRobot")
+    with zipfile.ZipFile(path) as zf:
+        names = zf.namelist()
+    assert any(n.startswith("sources/") for n in names) and any(n.startswith("binaries/win64/") for n in names)
+    root = archive.extract(path, keep=archive.loadable_member)
+    try:
+        unpacked = {p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file()}
+    finally:
+        archive.remove(root)
+    assert "modelDescription.xml" in unpacked and f"binaries/{platform}/Flex1MasterRobot.so" in unpacked
+    assert not any(n.split("/")[0] in ("sources", "documentation") for n in unpacked)
+    assert all(n.split("/")[1] == platform for n in unpacked if n.startswith("binaries/"))
