@@ -29,7 +29,7 @@ from .fmu import CLOCK, LOG_NAME, STEP_TERMINATED, FmuMessages, FmuSlave
 from .metrics import _group_signals, compute_metrics, joint_index, metric_groups, metric_signals, worst_over_slaves
 from .native import native_loop
 from .outputs import ResultsDirectory
-from .plots import write_plots
+from .plots import preload_pyplot, write_plots
 from .recorder import SUMMARY_NAME, BinaryRecorder, CsvRecorder, MemoryRecorder, Observer, write_json_atomically
 from .scenario import _blame, _build_system, apply_overrides, blame_problems, expand_reference, override_origin
 from .summary import build_summary
@@ -833,6 +833,8 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
             observers.append(csv)
         binary = [BinaryRecorder(staging, name) for name in getattr(scenario, "formats", [])]
         observers += binary
+        if scenario.write_plots if plots is None else plots:
+            preload_pyplot()
         result = _run_loaded(system, settings, observers, recorded, progress, messages, plan, handle_signals)
         messages.close()
         metrics = _metrics_of(scenario, system, memory, streaming, result)

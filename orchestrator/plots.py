@@ -1,21 +1,46 @@
 """PNG plots like the papers' figures (matplotlib, Agg backend)."""
 from __future__ import annotations
 
+import threading
 from functools import lru_cache
 from pathlib import Path
 
 from .fleet import metric_groups
 from .metrics import joint_index
 
+_preloading: threading.Thread | None = None
+
 
 @lru_cache(maxsize=1)
-def _pyplot():
-    """matplotlib.pyplot on the Agg backend, imported at the first plot (it takes ~1 s: a run without plots,
-    `orchestrator validate` and the tests importing orchestrator.execution do not pay it)."""
+def _import_pyplot():
+    """matplotlib.pyplot on the Agg backend, imported at the first plot or by preload_pyplot (it takes ~0.5 to 1 s:
+    a run without plots, `orchestrator validate` and the tests importing orchestrator.execution do not pay it)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
+
+
+def _pyplot():
+    if _preloading is not None:
+        _preloading.join()
+    return _import_pyplot()     # raises here what the preloading thread met
+
+
+def _preload() -> None:
+    try:
+        _import_pyplot()
+    except Exception:           # noqa: BLE001 - raised again by the plotting thread's own call
+        pass
+
+
+def preload_pyplot() -> None:
+    """Start importing matplotlib on a thread of its own (start-up time: a run that will plot imports it while
+    its native loop steps, in C without the GIL, on the other core); the first plot waits for it."""
+    global _preloading
+    if _preloading is None and _import_pyplot.cache_info().currsize == 0:
+        _preloading = threading.Thread(target=_preload, name="orchestrator-import-matplotlib")
+        _preloading.start()
 
 
 def _elements(memory, reference: str) -> list[str]:
