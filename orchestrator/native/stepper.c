@@ -8,7 +8,8 @@
  * Rows of the recorded values are written into a buffer Python owns, handed to its observers after each call.
  * CAN routes of the adapter (virtual bus, lockstep) run as channel operations in can_channel.c.
  * The step phase can run on worker threads (pool.c, stepper_pool_start): the instances due at a point depend on
- * one another only through the transfers, which stay on the calling thread in the schedule's order.
+ * one another only through the transfers, which stay on the calling thread in the schedule's order, or (fused,
+ * where every operation is a transfer) run on the threads too, chunk by chunk (fused_point).
  * The library allocates only the pool (once per run) and never prints (its FMI 2 logger proxy formats into a stack buffer); on a status
  * above Warning it stops at once and says where in
  * NativeFailure, so Python can raise the error the Python loop would raise. */
@@ -345,6 +346,7 @@ struct StepPhase {
     double *scratch;         /* n_clusters costs + n_chunks loads */
     int32_t *cluster_order, *cluster_chunk, *chunk_by_rank;
     OperationMark *marks;
+    OperationMark *chunk_stepped;   /* per chunk: the last region its steps are done in */
     ChunkFailure *failures;
     int64_t region;          /* fused points so far (the marks' value) */
     int64_t stepped;         /* chunks done with their steps in this region */
@@ -458,6 +460,7 @@ static void fused_steps(StepPhase *phase, int32_t k)
         if (s->instances[i].status > STATUS_WARNING || s->instances[i].terminated)
             __atomic_store_n(&phase->abort_sets, 1, __ATOMIC_RELAXED);
     }
+    __atomic_store_n(&phase->chunk_stepped[k].region, phase->region, __ATOMIC_RELEASE);
     __atomic_add_fetch(&phase->stepped, 1, __ATOMIC_ACQ_REL);
 }
 
@@ -468,6 +471,7 @@ static void fused_transfers(StepPhase *phase, int32_t k)
     ChunkFailure *failure = &phase->failures[k];
     failure->operation = -1;
     int gated = 0, stop = 0;
+    pool_wait_for(&phase->chunk_stepped[k].region, region);   /* its gets read the states its steps wrote */
     for (int32_t j = 0; j < s->n_operations; j++) {
         const NativeOperation *op = &s->operations[j];
         if (phase->chunk_of[op->instance] != k || next % op->every)
@@ -500,8 +504,8 @@ static void fused_transfers(StepPhase *phase, int32_t k)
 }
 
 /* Task t < n_chunks steps chunk t; task n_chunks + r runs the transfers of the chunk of rank r. Any thread
- * takes the next task (pool.c), so a task waits only for tasks taken before it (the steps, the transfers of
- * lower rank: chunk_rank orders the chunks' dependencies), which some running thread holds. */
+ * takes the next task (pool.c), so a task waits only for tasks taken before it (its chunk's steps, every
+ * chunk's steps before a set, the transfers of lower rank: rank_chunks), which some running thread holds. */
 static void fused_task(void *context, int32_t task)
 {
     StepPhase *phase = context;
@@ -743,11 +747,15 @@ static int fused_start(StepPhase *phase, int32_t n_threads)
         phase->marks = NULL;
     if (posix_memalign((void **)&phase->failures, 64, (size_t)phase->n_chunks * sizeof *phase->failures) != 0)
         phase->failures = NULL;
+    if (posix_memalign((void **)&phase->chunk_stepped, 64, (size_t)phase->n_chunks * sizeof *phase->chunk_stepped))
+        phase->chunk_stepped = NULL;
     if (phase->scratch == NULL || phase->cluster_order == NULL || phase->cluster_chunk == NULL ||
-        phase->marks == NULL || phase->failures == NULL || phase->chunk_by_rank == NULL)
+        phase->marks == NULL || phase->failures == NULL || phase->chunk_by_rank == NULL || phase->chunk_stepped == NULL)
         return 0;
     for (int32_t j = 0; j < no; j++)
         phase->marks[j].region = 0;
+    for (int32_t k = 0; k < phase->n_chunks; k++)
+        phase->chunk_stepped[k].region = 0;
     for (int32_t c = 0; c < phase->n_clusters; c++) {    /* before any timing: contiguous, even counts */
         phase->cluster_order[c] = c;
         phase->cluster_chunk[c] = (int32_t)((int64_t)c * phase->n_chunks / phase->n_clusters);
@@ -770,6 +778,7 @@ static void fused_free(StepPhase *phase)
     free(phase->cluster_chunk);
     free(phase->chunk_by_rank);
     free(phase->marks);
+    free(phase->chunk_stepped);
     free(phase->failures);
 }
 
