@@ -7,8 +7,10 @@ point where Python must act (a recording point, a progress report, the end) and 
 from the same buffers with its own recorder and calls again. The C loop makes the same calls in the
 same order with the same arithmetic as the Python loop, so results are bit-identical. The step phase of
 each point can run on a pool of threads (`algorithm.threads`, default: the cores available; stepper.c
-StepPhase, pool.c): the transfers stay on the calling thread in the schedule's order, so the results are the
-same bytes on any number of threads. The Python loop steps sequentially.
+StepPhase, pool.c); where every operation is a transfer the threads run the transfers of their instances too
+(FUSED, stepper.c fused_point: cross-thread copies wait for their source's get), else the transfers stay on the
+calling thread in the schedule's order; the results are the same bytes on any number of threads. The Python
+loop steps sequentially.
 
 It applies to systems of FmuSlave instances whose connections are all direct, or go through CAN
 routes the native CAN channel can step (orchestrator/can/native_channel.py: one process, `virtual` bus,
@@ -45,6 +47,7 @@ CALLBACK_ROWS = 16        # rows per call when Python callbacks run (hil nodes: 
 ROW_CAPACITY = 512        # rows handed to the observers per call (bounds the time between two returns)
 SPIN_NS = 5_000           # a waiting thread of the step phase spins this long, then sleeps (pool.c)
 ADAPTIVE = True           # threads only where they are faster (probed every 8192 points, stepper.c PROBE_EVERY)
+FUSED = True              # the threads run the transfers of their chunks too, where every operation is a transfer
 
 
 def available_cores() -> int:
@@ -258,7 +261,8 @@ class NativeLoop:
         lib, ref = self.lib, self._ref
         wanted = self.execution.settings.threads or available_cores()
         threads = min(wanted, self.system.n_instances)
-        self.threads = lib.stepper_pool_start(ref, threads, SPIN_NS, int(ADAPTIVE)) if threads > 1 else 1
+        self.threads = lib.stepper_pool_start(ref, threads, SPIN_NS, int(ADAPTIVE), int(FUSED)) \
+            if threads > 1 else 1
         self.execution.threads = self.threads
         try:
             return self._run(observers, progress, total, every, start, stops)
