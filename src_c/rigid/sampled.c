@@ -48,57 +48,56 @@ RigidStatus rigid_plant_step(const RigidModel *model, const RigidFriction *frict
 
 typedef struct {
     const RigidModel *model;
+    const RigidSlaveFrame *frame;
     const RigidSlaveGains *gains;
     const double *q_m, *q_s;
     const double *deficit_accel;   /* M_s^-1(q_s) tau_deficit, or NULL */
-    RigidStatus *status;
 } SlaveContext;
 
 static void slave_rhs(const void *ctx, double t, const double *z, double *dz)
 {
     const SlaveContext *c = (const SlaveContext *)ctx;
-    RigidStatus s;
     int i;
     (void)t;
-    s = rigid_slave_observer_derivatives(c->model, c->gains, z, c->q_m, c->q_s, dz);
-    if (s == RIGID_OK && c->deficit_accel != NULL)   /* e'' and q_s'' of the saturated loop (sampled.h) */
+    /* cannot fail: the frame (the only failure, M_s not SPD) was checked by the caller */
+    (void)rigid_slave_observer_derivatives_f(c->model, c->frame, c->gains, z, c->q_m, c->q_s, dz);
+    if (c->deficit_accel != NULL)   /* e'' and q_s'' of the saturated loop (sampled.h) */
         for (i = 0; i < c->model->n; i++) {
             dz[c->model->n + i] += c->deficit_accel[i];
             dz[3 * c->model->n + i] += c->deficit_accel[i];
         }
-    if (s != RIGID_OK) {
-        if (*c->status == RIGID_OK) *c->status = s;
-        for (i = 0; i < 4 * c->model->n; i++) dz[i] = 0.0;
-    }
 }
 
 RigidStatus rigid_slave_step(const RigidModel *model, const RigidSlaveGains *gains, double *z, const double *q_m,
                              const double *q_s, const double *tau_deficit, double h, int substeps, Rk4Workspace *w)
 {
-    double x[4 * RIGID_MAX_DOF], accel[RIGID_MAX_DOF];
-    RigidStatus status = RIGID_OK;
+    RigidSlaveFrame frame;
+    RigidStatus status = rigid_slave_frame(model, q_s, &frame);
+    return status != RIGID_OK ? status
+                              : rigid_slave_step_f(model, &frame, gains, z, q_m, q_s, tau_deficit, h, substeps, w);
+}
+
+RigidStatus rigid_slave_step_f(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
+                               double *z, const double *q_m, const double *q_s, const double *tau_deficit, double h,
+                               int substeps, Rk4Workspace *w)
+{
+    double accel[RIGID_MAX_DOF];
     SlaveContext ctx;
-    int i, nz = 4 * model->n, any = 0;
-    for (i = 0; i < nz; i++) x[i] = z[i];
+    int i, any = 0;
+    if (model == NULL || frame == NULL || gains == NULL || z == NULL || q_m == NULL || q_s == NULL || w == NULL)
+        return RIGID_ERR_ARGUMENT;
+    if (model->n < 1 || model->n > RIGID_MAX_DOF) return RIGID_ERR_DOF;
     ctx.model = model;
+    ctx.frame = frame;
     ctx.gains = gains;
     ctx.q_m = q_m;
     ctx.q_s = q_s;
     ctx.deficit_accel = NULL;
-    ctx.status = &status;
     for (i = 0; tau_deficit != NULL && i < model->n; i++) any |= tau_deficit[i] != 0.0;
     if (any) {   /* q_s is held over the step, so M_s(q_s)^-1 tau_deficit is too */
-        RigidKinematics kin;
-        double M[RIGID_MAX_DOF * RIGID_MAX_DOF], L[RIGID_MAX_DOF * RIGID_MAX_DOF];
-        rigid_kinematics(model, q_s, &kin);
-        rigid_mass_matrix_k(model, &kin, M);
-        status = rigid_cholesky(model->n, M, L);
-        if (status != RIGID_OK) return status;
-        rigid_cholesky_solve(model->n, L, tau_deficit, accel);
+        rigid_cholesky_solve(model->n, frame->L, tau_deficit, accel);
         ctx.deficit_accel = accel;
     }
-    rk4_integrate(slave_rhs, &ctx, 0.0, h, substeps, nz, x, w);
-    if (status != RIGID_OK) return status;
-    for (i = 0; i < nz; i++) z[i] = x[i];
+    rk4_integrate(slave_rhs, &ctx, 0.0, h, substeps, 4 * model->n, z, w);
     return RIGID_OK;
 }

@@ -17,4 +17,9 @@ RigidStatus rigid_plant_step(const RigidModel *model, const RigidFriction *frict
  * torque the plant receives, and their error dynamics stay those of the unsaturated design. */
 RigidStatus rigid_slave_step(const RigidModel *model, const RigidSlaveGains *gains, double *z, const double *q_m,
                              const double *q_s, const double *tau_deficit, double h, int substeps, Rk4Workspace *w);
+/* The same over a frame of rigid_slave_frame(model, q_s) (held with q_s: computed once per step, or kept from the
+ * outputs' evaluation at the same q_s); cannot fail on a valid frame. */
+RigidStatus rigid_slave_step_f(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
+                               double *z, const double *q_m, const double *q_s, const double *tau_deficit, double h,
+                               int substeps, Rk4Workspace *w);
 #endif

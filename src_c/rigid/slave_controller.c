@@ -27,26 +27,34 @@ static SlaveSignals slave_signals(int n, const double *z, const double *q_m, con
     return s;
 }
 
-static RigidStatus slave_compute(const RigidModel *model, const RigidSlaveGains *k, const double *z,
-                                 const double *q_m, const double *q_s, int want, RigidSlaveOutput *out)
+RigidStatus rigid_slave_frame(const RigidModel *model, const double *q_s, RigidSlaveFrame *frame)
 {
-    RigidKinematics kin;
-    double M[RIGID_MAX_DOF * RIGID_MAX_DOF], L[RIGID_MAX_DOF * RIGID_MAX_DOF];
+    if (model == NULL || q_s == NULL || frame == NULL) return RIGID_ERR_ARGUMENT;
+    if (model->n < 1 || model->n > RIGID_MAX_DOF) return RIGID_ERR_DOF;
+    rigid_kinematics(model, q_s, &frame->kin);
+    rigid_mass_matrix_k(model, &frame->kin, frame->M);
+    return rigid_cholesky(model->n, frame->M, frame->L);
+}
+
+static RigidStatus slave_compute(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *k,
+                                 const double *z, const double *q_m, const double *q_s, int want,
+                                 RigidSlaveOutput *out)
+{
+    const RigidKinematics *kin;
+    const double *M, *L;
     double C_ed[RIGID_MAX_DOF] = {0}, rhs[RIGID_MAX_DOF] = {0}, sol[RIGID_MAX_DOF];
     SlaveSignals s;
-    RigidStatus status;
     int n, i;
-    if (model == NULL || k == NULL || z == NULL || q_m == NULL || q_s == NULL || out == NULL)
+    if (model == NULL || frame == NULL || k == NULL || z == NULL || q_m == NULL || q_s == NULL || out == NULL)
         return RIGID_ERR_ARGUMENT;
     n = model->n;
     if (n < 1 || n > RIGID_MAX_DOF) return RIGID_ERR_DOF;
     s = slave_signals(n, z, q_m, q_s);
-    rigid_kinematics(model, q_s, &kin);
-    rigid_mass_matrix_k(model, &kin, M);
-    status = rigid_cholesky(n, M, L);
-    if (status != RIGID_OK) return status;
+    kin = &frame->kin;
+    M = frame->M;
+    L = frame->L;
     /* C_s(q_s, q^sd) e^d, shared by both observers and (2) */
-    rigid_coriolis_product_k(model, &kin, s.qsd_hat, s.ed_hat, C_ed);
+    rigid_coriolis_product_k(model, kin, s.qsd_hat, s.ed_hat, C_ed);
 
     if (want & WANT_DZ) {
         /* (4) */
@@ -76,8 +84,8 @@ static RigidStatus slave_compute(const RigidModel *model, const RigidSlaveGains 
     if (want & WANT_TORQUE) {
         /* (2), with C_s(q_s, q^sd) q^md = c(q_s, q^sd) - C_s(q_s, q^sd) e^d by bilinearity */
         double c_sd[RIGID_MAX_DOF], g[RIGID_MAX_DOF];
-        rigid_bias_k(model, &kin, s.qsd_hat, c_sd);
-        rigid_gravity_k(model, &kin, g);
+        rigid_bias_k(model, kin, s.qsd_hat, c_sd);
+        rigid_gravity_k(model, kin, g);
         for (i = 0; i < n; i++) {
             double Mq = 0.0;
             int j;
@@ -88,6 +96,18 @@ static RigidStatus slave_compute(const RigidModel *model, const RigidSlaveGains 
     return RIGID_OK;
 }
 
+/* slave_compute over a frame computed here (the functions without _f) */
+static RigidStatus slave_compute_at(const RigidModel *model, const RigidSlaveGains *k, const double *z,
+                                    const double *q_m, const double *q_s, int want, RigidSlaveOutput *out)
+{
+    RigidSlaveFrame frame;
+    RigidStatus status;
+    if (model == NULL || k == NULL || z == NULL || q_m == NULL || q_s == NULL || out == NULL)
+        return RIGID_ERR_ARGUMENT;
+    status = rigid_slave_frame(model, q_s, &frame);
+    return status != RIGID_OK ? status : slave_compute(model, &frame, k, z, q_m, q_s, want, out);
+}
+
 RigidStatus rigid_slave_observer_derivatives(const RigidModel *model, const RigidSlaveGains *gains, const double *z,
                                              const double *q_m, const double *q_s, double *dz)
 {
@@ -95,7 +115,7 @@ RigidStatus rigid_slave_observer_derivatives(const RigidModel *model, const Rigi
     RigidStatus status;
     int i;
     if (dz == NULL) return RIGID_ERR_ARGUMENT;
-    status = slave_compute(model, gains, z, q_m, q_s, WANT_DZ, &out);
+    status = slave_compute_at(model, gains, z, q_m, q_s, WANT_DZ, &out);
     if (status == RIGID_OK)
         for (i = 0; i < 4 * model->n; i++) dz[i] = out.dz[i];
     return status;
@@ -108,7 +128,7 @@ RigidStatus rigid_slave_estimates(const RigidModel *model, const RigidSlaveGains
     RigidStatus status;
     int i;
     if (qmd == NULL || qmdd == NULL) return RIGID_ERR_ARGUMENT;
-    status = slave_compute(model, gains, z, q_m, q_s, WANT_ESTIMATES, &out);
+    status = slave_compute_at(model, gains, z, q_m, q_s, WANT_ESTIMATES, &out);
     if (status == RIGID_OK)
         for (i = 0; i < model->n; i++) {
             qmd[i] = out.qmd[i];
@@ -124,7 +144,7 @@ RigidStatus rigid_slave_torque(const RigidModel *model, const RigidSlaveGains *g
     RigidStatus status;
     int i;
     if (tau == NULL) return RIGID_ERR_ARGUMENT;
-    status = slave_compute(model, gains, z, q_m, q_s, WANT_TORQUE, &out);
+    status = slave_compute_at(model, gains, z, q_m, q_s, WANT_TORQUE, &out);
     if (status == RIGID_OK)
         for (i = 0; i < model->n; i++) tau[i] = out.tau[i];
     return status;
@@ -133,5 +153,25 @@ RigidStatus rigid_slave_torque(const RigidModel *model, const RigidSlaveGains *g
 RigidStatus rigid_slave_evaluate(const RigidModel *model, const RigidSlaveGains *gains, const double *z,
                                  const double *q_m, const double *q_s, RigidSlaveOutput *out)
 {
-    return slave_compute(model, gains, z, q_m, q_s, WANT_DZ | WANT_ESTIMATES | WANT_TORQUE, out);
+    return slave_compute_at(model, gains, z, q_m, q_s, WANT_DZ | WANT_ESTIMATES | WANT_TORQUE, out);
+}
+
+RigidStatus rigid_slave_observer_derivatives_f(const RigidModel *model, const RigidSlaveFrame *frame,
+                                               const RigidSlaveGains *gains, const double *z, const double *q_m,
+                                               const double *q_s, double *dz)
+{
+    RigidSlaveOutput out;
+    RigidStatus status;
+    int i;
+    if (dz == NULL) return RIGID_ERR_ARGUMENT;
+    status = slave_compute(model, frame, gains, z, q_m, q_s, WANT_DZ, &out);
+    if (status == RIGID_OK)
+        for (i = 0; i < 4 * model->n; i++) dz[i] = out.dz[i];
+    return status;
+}
+
+RigidStatus rigid_slave_evaluate_f(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
+                                   const double *z, const double *q_m, const double *q_s, RigidSlaveOutput *out)
+{
+    return slave_compute(model, frame, gains, z, q_m, q_s, WANT_DZ | WANT_ESTIMATES | WANT_TORQUE, out);
 }

@@ -29,7 +29,17 @@ typedef struct {
     double tau[RIGID_MAX_DOF];          /* control (2) */
 } RigidSlaveOutput;
 
+/* What the controller needs of its model at one q_s: the kinematics, M_s(q_s) and its Cholesky factor. q_s is
+ * held over a sampling period, so one frame serves every observer evaluation of the step (the same numbers as
+ * computing them in each evaluation). */
+typedef struct {
+    RigidKinematics kin;
+    double M[RIGID_MAX_DOF * RIGID_MAX_DOF], L[RIGID_MAX_DOF * RIGID_MAX_DOF];
+} RigidSlaveFrame;
+
 /* RIGID_OK, or RIGID_ERR_NOT_SPD when M_s(q_s) is not positive definite (outputs then unspecified). */
+RigidStatus rigid_slave_frame(const RigidModel *model, const double *q_s, RigidSlaveFrame *frame);
+
 RigidStatus rigid_slave_observer_derivatives(const RigidModel *model, const RigidSlaveGains *gains, const double *z,
                                              const double *q_m, const double *q_s, double *dz);
 RigidStatus rigid_slave_estimates(const RigidModel *model, const RigidSlaveGains *gains, const double *z,
@@ -39,4 +49,10 @@ RigidStatus rigid_slave_torque(const RigidModel *model, const RigidSlaveGains *g
 /* All of the above at once (one kinematic pass, one Cholesky factorization, three RNEA passes). */
 RigidStatus rigid_slave_evaluate(const RigidModel *model, const RigidSlaveGains *gains, const double *z,
                                  const double *q_m, const double *q_s, RigidSlaveOutput *out);
+/* The same over a frame of rigid_slave_frame(model, q_s): no kinematics, M_s or factorization computed. */
+RigidStatus rigid_slave_observer_derivatives_f(const RigidModel *model, const RigidSlaveFrame *frame,
+                                               const RigidSlaveGains *gains, const double *z, const double *q_m,
+                                               const double *q_s, double *dz);
+RigidStatus rigid_slave_evaluate_f(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
+                                   const double *z, const double *q_m, const double *q_s, RigidSlaveOutput *out);
 #endif
