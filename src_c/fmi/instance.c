@@ -413,25 +413,34 @@ static int settable(ModelInstance *inst, const VariableInfo *v, const char *func
     return 0;
 }
 
+/* "name" or "name[k]" of one element, for messages */
+static const char *element_label(const VariableInfo *v, unsigned element, char label[96])
+{
+    if (v->dim) snprintf(label, 96, "%s[%u]", v->name, element + 1);
+    else snprintf(label, 96, "%s", v->name);
+    return label;
+}
+
+/* the label is formatted only for a rejected value: a valid one (every input of every step) costs no snprintf */
 static int value_valid(ModelInstance *inst, const VariableInfo *v, unsigned element, double x, const char *function)
 {
     char label[96];
     double lo, hi;
-    if (v->dim) snprintf(label, sizeof label, "%s[%u]", v->name, element + 1);
-    else snprintf(label, sizeof label, "%s", v->name);
     if (!isfinite(x)) {
-        fmu_log_error(inst, "%s: %s = %g rejected: the value must be finite", function, label, x);
+        fmu_log_error(inst, "%s: %s = %g rejected: the value must be finite", function,
+                      element_label(v, element, label), x);
         return 0;
     }
     lo = v->element_min ? v->element_min[element] : v->min;
     hi = v->element_max ? v->element_max[element] : v->max;
     if (v->has_min && (v->min_exclusive ? !(x > lo) : !(x >= lo))) {
-        fmu_log_error(inst, "%s: %s = %g rejected: it must be %s %g", function, label, x,
+        fmu_log_error(inst, "%s: %s = %g rejected: it must be %s %g", function, element_label(v, element, label), x,
                       v->min_exclusive ? ">" : ">=", lo);
         return 0;
     }
     if (v->has_max && !(x <= hi)) {
-        fmu_log_error(inst, "%s: %s = %g rejected: it must be <= %g", function, label, x, hi);
+        fmu_log_error(inst, "%s: %s = %g rejected: it must be <= %g", function, element_label(v, element, label), x,
+                      hi);
         return 0;
     }
     return 1;
