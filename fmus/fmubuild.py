@@ -829,11 +829,13 @@ def chain_code_source(t: FmuTable, staging: pathlib.Path) -> list[str]:
     if codegen.FAMILY_HEADER.search("".join(p.read_text() for p in sorted(t.folder.glob("binding.[ch]")))) is None:
         return []
     model = codegen.model_of_table(starts, t.folder)
-    # bit for bit the generic chain's results (M from the Jacobians, forward dynamics by Cholesky): the loops
-    # amplify any rounding difference (the Panda's by composite bodies moved master.tau by 10 N m at t = 4.6 s)
-    functions = codegen.FLEX_FMU if "K" in starts else codegen.RIGID_FMU   # the flexible tables have K
+    # The rigid FMUs: M by composite bodies (equal to rounding; over the shipped rigid scenarios the outputs stay
+    # within 1e-11 of the generic chain's, tests/robot/test_codegen.py); the flexible ones (their tables have K):
+    # bit for bit the generic chain (M from the Jacobians), the flexible loops amplify any rounding difference.
+    flexible = "K" in starts
+    functions = codegen.FLEX_FMU if flexible else codegen.RIGID_FMU
     (staging / "rigid_chain_code.c").write_text(codegen.generate([("robot", model)] if model else [],
-                                                                 functions=functions))
+                                                                 functions=functions, crba_mass_matrix=not flexible))
     return ["rigid_chain_code.c"]
 
 

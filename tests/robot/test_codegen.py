@@ -108,12 +108,14 @@ def test_fmu_runs_generated_code_at_its_start_values(folder, tmp_path):
     assert subprocess.run([str(tmp_path / "attach")], capture_output=True, text=True).stdout.strip() == "1"
 
 
-@pytest.mark.parametrize("scenario", ["flex2", "cft4"])
+@pytest.mark.parametrize("scenario", ["flex2", "cft4", "arm2"])
 def test_fmus_on_generated_code_give_the_generic_chains_results(scenario, tmp_path, monkeypatch):
     """The shipped FMUs (generated code) against the same FMUs built on the generic chain alone (a generated file
-    with no robot: rigid_chain_code_attach leaves every model on the generic chain), 1 s of the scenario: the
-    recorded results are bit for bit the same (the generated code keeps the generic chain's operation order)."""
+    with no robot: rigid_chain_code_attach leaves every model on the generic chain), 1 s of the scenario. The
+    flexible FMUs keep the generic chain's operation order: bit for bit the same results. The rigid ones take M by
+    composite bodies (another operation order): every recorded output within 1e-10 of the generic chain's."""
     import fmpy
+    import numpy as np
     import tomllib
 
     def generic_only(table, staging):
@@ -137,4 +139,9 @@ def test_fmus_on_generated_code_give_the_generic_chains_results(scenario, tmp_pa
         results.append((tmp_path / tag / "results.csv").read_text())
     summary = json.loads((tmp_path / "generic" / "summary.json").read_text())
     assert all(pathlib.Path(f["file"]).parent == tmp_path for f in summary["fmus"])   # the generic builds ran
-    assert results[0] == results[1]
+    if scenario.startswith("flex"):
+        assert results[0] == results[1]
+        return
+    generated, generic = (np.loadtxt(r.splitlines()[1:], delimiter=",") for r in results)
+    assert results[0].splitlines()[0] == results[1].splitlines()[0] and generated.shape == generic.shape
+    assert np.abs(generated - generic).max() <= 1e-10
