@@ -662,8 +662,9 @@ def _inputs(g: Graph, name: str, n: int):
 ALL = ("kinematics", "rnea", "rnea0", "nle", "bias", "gravity", "mass_matrix", "crba", "aba", "jet_kinematics",
        "jet_rnea")
 # What the FMUs call (src_c/rigid/sampled.c, slave_controller.c, flex/flexible_chain.c): no RNEA with a general q''.
-# Without crba and aba: M from the Jacobians and forward dynamics by Cholesky, as the generic chain, so that the
-# FMUs' results stay bit for bit those of the generic chain (the flexible loops amplify any rounding difference).
+# Without aba: forward dynamics by Cholesky of M, as the generic chain (M + Cholesky is the faster of the two here).
+# fmubuild.chain_code_source asks the rigid FMUs for M by composite bodies (crba_mass_matrix, equal to rounding) and
+# the flexible ones for M from the Jacobians (bit for bit the generic chain: their loops amplify rounding).
 RIGID_FMU = ("kinematics", "nle", "bias", "gravity", "mass_matrix")
 FLEX_FMU = RIGID_FMU + ("jet_kinematics", "jet_rnea")
 
