@@ -314,7 +314,10 @@ def build_robot(urdf: Path, options: BuildOptions) -> BuildResult:
         raise RobotError(str(urdf), f"--trajectory {options.trajectory}: 'joint' or 'cartesian'")
     if options.trajectory == "cartesian" and options.flexible:
         raise RobotError(str(urdf), NOT_FLEXIBLE)
-    chain = load_chain(Path(urdf), options.joints, options.tip)      # every rejection happens before writing
+    # every rejection happens before writing. The rigid robots' rotations snapped (cos(pi/2) = 6.1e-17 -> 0: fewer
+    # products in the generated code; their scenarios' outputs move by < 1e-11); the flexible loops amplify that
+    # 1e-16 change of the dynamics to 3e-8 N m over the PandaFlex scenario: their chain stays as the URDF gives it.
+    chain = load_chain(Path(urdf), options.joints, options.tip, snap_rotations=not options.flexible)
     if not 0 < options.torque_fraction <= 1:
         raise RobotError(str(urdf), f"--torque-fraction {options.torque_fraction}: must be in (0, 1]")
     models = _models(chain, options)

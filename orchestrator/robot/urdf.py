@@ -65,6 +65,17 @@ class _Body:
     masses: list = dataclasses.field(default_factory=list)   # (m, c, I about c) in the body frame
 
 
+def _snapped(x: float) -> float:
+    """A rotation entry within 1e-15 of 0 or +-1 as that number: rpy of +-pi/2 (a double a little off pi/2) gives
+    cos = 6.1e-17, which is the rounding of the intended 0; exact zeros and ones let the generated chain code fold
+    the products away (orchestrator/robot/codegen.py). M, C, g change by about 1e-16 relative."""
+    if abs(x) < 1e-15:
+        return 0.0
+    if abs(abs(x) - 1.0) < 1e-15:
+        return 1.0 if x > 0 else -1.0
+    return float(x)
+
+
 def _float(x, default: float = 0.0) -> float:
     return default if x is None else float(x)
 
@@ -223,8 +234,10 @@ def _combined(body: _Body) -> tuple[float, np.ndarray, np.ndarray]:
     return m, c, inertia
 
 
-def load_chain(path: Path, joint_names: Sequence[str] | None = None, tip: str | None = None) -> Chain:
-    """The serial chain of a URDF from its root to `tip` (default: the last moving joint's child link)."""
+def load_chain(path: Path, joint_names: Sequence[str] | None = None, tip: str | None = None,
+               snap_rotations: bool = False) -> Chain:
+    """The serial chain of a URDF from its root to `tip` (default: the last moving joint's child link).
+    snap_rotations: the joints' fixed rotations with their entries within 1e-15 of 0, +-1 made exact (_snapped)."""
     file = str(path)
     robot = load_urdf(Path(path))
     root, parent, children = _topology(robot, file)
@@ -269,7 +282,7 @@ def load_chain(path: Path, joint_names: Sequence[str] | None = None, tip: str | 
             and limit.upper is not None and float(limit.lower) < float(limit.upper)
         joints.append(ChainJoint(
             name=j.name, kind="prismatic" if j.type == "prismatic" else "revolute",
-            axis=tuple(float(x) for x in axis / norm), rot=tuple(float(x) for x in frames[i][:3, :3].ravel()),
+            axis=tuple(float(x) for x in axis / norm), rot=tuple(_snapped(x) if snap_rotations else float(x) for x in frames[i][:3, :3].ravel()),
             origin=tuple(float(x) for x in frames[i][:3, 3]), mass=float(m), com=tuple(float(x) for x in c),
             inertia=tuple(float(x) for x in inertia.ravel()),
             lower=float(limit.lower) if bounded else None, upper=float(limit.upper) if bounded else None,
