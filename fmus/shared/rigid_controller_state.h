@@ -10,10 +10,5 @@ typedef struct {
     double fault_elapsed;                 /* time spent in the safe behaviour */
     TorqueGuard guard;                    /* actuator limit and stuck-measurement monitor (torque_guard.h) */
     int status;                           /* RigidStatus of the last evaluation */
-    /* M_s(q_s) and its factor at frame_q (rigid_slave_frame), kept while q_s is: valid when frame_code is the
-     * model's generated code (the model then equals the one the code was made for), else NULL */
-    RigidSlaveFrame frame;
-    double frame_q[RIGID_MAX_DOF];
-    const void *frame_code;
 } ModelInternal;
 #endif

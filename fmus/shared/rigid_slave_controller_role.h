@@ -22,24 +22,6 @@ static RigidSlaveGains gains_of(const ModelData *d)
     return g;
 }
 
-/* The frame of the model at the measured q_s: the one kept from the last call at the same q_s (outputs, then the
- * step, at one communication point; an encoder-quantized q_s often stays for several steps), else computed. */
-static RigidStatus frame_at_q_s(ModelData *d, const RigidModel *model, const RigidSlaveFrame **frame)
-{
-    ModelInternal *c = &d->internal;
-    RigidStatus s;
-    *frame = &c->frame;
-    if (model->code != NULL && c->frame_code == (const void *)model->code &&
-        memcmp(c->frame_q, d->q_s, N * sizeof(double)) == 0)
-        return RIGID_OK;
-    c->frame_code = NULL;
-    s = rigid_slave_frame(model, d->q_s, &c->frame);
-    if (s != RIGID_OK) return s;
-    memcpy(c->frame_q, d->q_s, N * sizeof(double));
-    c->frame_code = (const void *)model->code;
-    return RIGID_OK;
-}
-
 Status model_check_parameters(ModelInstance *inst)
 {
     ModelData *d = fmu_data(inst);
@@ -79,7 +61,6 @@ void model_initialize(ModelInstance *inst)
     guard_reset(&d->internal.guard);
     d->internal.fault_elapsed = 0.0;
     d->internal.status = RIGID_OK;
-    d->internal.frame_code = NULL;
 }
 
 /* Safe behaviour: ramp to gravity compensation at the held estimate (safe_ramp.h). */
@@ -103,10 +84,7 @@ void model_update_outputs(ModelInstance *inst)
     if (d->internal.status == RIGID_OK && safe) {
         safe_torque(d, &model);
     } else if (d->internal.status == RIGID_OK) {
-        const RigidSlaveFrame *frame;
-        d->internal.status = frame_at_q_s(d, &model, &frame);
-        if (d->internal.status == RIGID_OK)
-            d->internal.status = rigid_slave_evaluate_f(&model, frame, &gains, z, d->q_m, d->q_s, &out);
+        d->internal.status = rigid_slave_evaluate(&model, &gains, z, d->q_m, d->q_s, &out);
         for (i = 0; i < N && d->internal.status == RIGID_OK; i++) {
             d->tau[i] = out.tau[i];
             d->qmd_hat[i] = out.qmd[i];
@@ -153,11 +131,9 @@ Status model_do_step(ModelInstance *inst, double t, double h)
     if (s == RIGID_OK) {
         for (i = 0; i < N; i++) d->internal.tau_last_valid[i] = d->tau[i];
         d->internal.fault_elapsed = 0.0;
-        const RigidSlaveFrame *frame;
-        s = frame_at_q_s(d, &model, &frame);
-        if (s == RIGID_OK)
-            s = rigid_slave_step_f(&model, frame, &gains, d->internal.z, d->q_m, d->q_s, d->internal.tau_deficit, h,
-                                   d->n_substeps, &w);
+        /* kinematics, M_s(q_s) and its factor once for the step's observer evaluations (sampled.c) */
+        s = rigid_slave_step(&model, &gains, d->internal.z, d->q_m, d->q_s, d->internal.tau_deficit, h,
+                             d->n_substeps, &w);
     }
     if (s != RIGID_OK) {
         fmu_log_error(inst, "doStep at t = %g: the controller's model failed: %s", t, rigid_status_message(s));

@@ -14,12 +14,8 @@ RigidStatus rigid_plant_step(const RigidModel *model, const RigidFriction *frict
  * tau_deficit (NULL or n entries): the torque commanded minus the torque (2) demanded at the sample (an actuator
  * limit), held over the step. The loop then obeys M_s e'' + C_s e' + Kd e^d + Kp e = tau_deficit instead of the
  * closed loop behind (4), (6), so e^d' and q^sd' gain M_s^-1(q_s) tau_deficit: the observers keep modelling the
- * torque the plant receives, and their error dynamics stay those of the unsaturated design. */
+ * torque the plant receives, and their error dynamics stay those of the unsaturated design. q_s held: the
+ * kinematics, M_s(q_s) and its factor are computed once for every observer evaluation of the step. */
 RigidStatus rigid_slave_step(const RigidModel *model, const RigidSlaveGains *gains, double *z, const double *q_m,
                              const double *q_s, const double *tau_deficit, double h, int substeps, Rk4Workspace *w);
-/* The same over a frame of rigid_slave_frame(model, q_s) (held with q_s: computed once per step, or kept from the
- * outputs' evaluation at the same q_s); cannot fail on a valid frame. */
-RigidStatus rigid_slave_step_f(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
-                               double *z, const double *q_m, const double *q_s, const double *tau_deficit, double h,
-                               int substeps, Rk4Workspace *w);
 #endif

@@ -169,9 +169,3 @@ RigidStatus rigid_slave_observer_derivatives_f(const RigidModel *model, const Ri
         for (i = 0; i < 4 * model->n; i++) dz[i] = out.dz[i];
     return status;
 }
-
-RigidStatus rigid_slave_evaluate_f(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
-                                   const double *z, const double *q_m, const double *q_s, RigidSlaveOutput *out)
-{
-    return slave_compute(model, frame, gains, z, q_m, q_s, WANT_DZ | WANT_ESTIMATES | WANT_TORQUE, out);
-}
