@@ -3,6 +3,7 @@
  * and the paper's claims (exact convergence for a resting master; bounded errors that shrink as Kp grows). */
 #include "rigid/defaults.h"
 #include "rigid/robots.h"
+#include "rigid/sampled.h"
 #include "rigid/slave_controller.h"
 #include "rigid/trajectory.h"
 #include "numerics/rk4.h"
@@ -289,6 +290,55 @@ static void test_cft4_sampled_loop(void)
     CHECK(quantized < 0.02);
 }
 
+/* rigid_slave_step (kinematics, M_s(q_s) and its factor once per step) against RK4 over the derivatives of
+ * rigid_slave_observer_derivatives, each evaluation with its own M_s, plus M_s^-1 tau_deficit (sampled.h): the same
+ * numbers, bit for bit; a q_s where M_s is not SPD leaves z as it was */
+typedef struct { ObserverContext o; double accel[4]; } DeficitContext;
+
+static void deficit_rhs(const void *ctx, double t, const double *z, double *dz)
+{
+    const DeficitContext *c = (const DeficitContext *)ctx;
+    int i;
+    observer_rhs(&c->o, t, z, dz);
+    for (i = 0; i < 4; i++) {
+        dz[4 + i] += c->accel[i];
+        dz[12 + i] += c->accel[i];
+    }
+}
+
+static void test_slave_step_equals_rk4_of_the_derivatives(void)
+{
+    Cft4Params sp = cft4_slave_params_default();
+    RigidModel m;
+    RigidSlaveGains k = cft4_slave_gains_default();
+    DeficitContext dc;
+    Rk4Workspace w;
+    double z[16], zref[16], deficit[4] = {3.0, -1.5, 0.25, 0.0}, M[16], L[16], zero[16] = {0};
+    int i, with;
+    rigid_model_cft4(&sp, &m);
+    dc.o.model = &m;
+    dc.o.gains = &k;
+    for (i = 0; i < 4; i++) {
+        dc.o.qm[i] = 0.1 * (i + 1);
+        dc.o.qs[i] = 0.1 * (i + 1) + 0.01 * (i - 1.5);
+    }
+    for (with = 0; with < 2; with++) {
+        for (i = 0; i < 16; i++) z[i] = zref[i] = 0.02 * (i % 5) - 0.03;
+        rigid_mass_matrix(&m, dc.o.qs, M);
+        CHECK(rigid_cholesky(4, M, L) == RIGID_OK);
+        rigid_cholesky_solve(4, L, with ? deficit : zero, dc.accel);
+        rk4_integrate(deficit_rhs, &dc, 0.0, 5e-4, 2, 16, zref, &w);
+        CHECK(rigid_slave_step(&m, &k, z, dc.o.qm, dc.o.qs, with ? deficit : NULL, 5e-4, 2, &w) == RIGID_OK);
+        for (i = 0; i < 16; i++) CHECK_CLOSE(z[i], zref[i], 0.0);
+    }
+    sp.m1 = sp.m2 = sp.m4 = sp.m5 = sp.m_tool = sp.I2 = sp.I4 = sp.I5 = 0.0;
+    for (i = 0; i < 4; i++) sp.motor_inertia[i] = 0.0;
+    rigid_model_cft4(&sp, &m);
+    for (i = 0; i < 16; i++) zref[i] = z[i];
+    CHECK(rigid_slave_step(&m, &k, z, dc.o.qm, dc.o.qs, NULL, 5e-4, 2, &w) == RIGID_ERR_NOT_SPD);
+    for (i = 0; i < 16; i++) CHECK_CLOSE(z[i], zref[i], 0.0);
+}
+
 /* the defaults transcribe Table 3 and robots.md */
 static void test_default_gains(void)
 {
@@ -330,6 +380,7 @@ int main(void)
     test_closed_loop_resting_master();
     test_closed_loop_error_shrinks_with_kp();
     test_cft4_sampled_loop();
+    test_slave_step_equals_rk4_of_the_derivatives();
     test_errors();
     return UNIT_DONE();
 }
