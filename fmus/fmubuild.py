@@ -830,7 +830,7 @@ def chain_code_source(t: FmuTable, staging: pathlib.Path) -> list[str]:
         return []
     model = codegen.model_of_table(starts, t.folder)
     # The rigid FMUs: M by composite bodies (equal to rounding; over the shipped rigid scenarios the outputs stay
-    # within 1e-11 of the generic chain's, tests/robot/test_codegen.py); the flexible ones (their tables have K):
+    # within 1e-10 of the generic chain's, tests/robot/test_codegen.py); the flexible ones (their tables have K):
     # bit for bit the generic chain (M from the Jacobians), the flexible loops amplify any rounding difference.
     flexible = "K" in starts
     functions = codegen.FLEX_FMU if flexible else codegen.RIGID_FMU
