@@ -131,6 +131,7 @@ Status model_do_step(ModelInstance *inst, double t, double h)
     if (s == RIGID_OK) {
         for (i = 0; i < N; i++) d->internal.tau_last_valid[i] = d->tau[i];
         d->internal.fault_elapsed = 0.0;
+        /* kinematics, M_s(q_s) and its factor once for the step's observer evaluations (sampled.c) */
         s = rigid_slave_step(&model, &gains, d->internal.z, d->q_m, d->q_s, d->internal.tau_deficit, h,
                              d->n_substeps, &w);
     }
