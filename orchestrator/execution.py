@@ -831,7 +831,7 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
         csv = CsvRecorder(staging) if scenario.write_csv else None
         if csv is not None:
             observers.append(csv)
-        binary = [BinaryRecorder(staging, name) for name in getattr(scenario, "formats", [])]
+        binary = [BinaryRecorder(staging, name, staged=checkpointed) for name in getattr(scenario, "formats", [])]
         observers += binary
         result = _run_loaded(system, settings, observers, recorded, progress, messages, plan, handle_signals)
         messages.close()
@@ -869,16 +869,12 @@ def _resumable(result: RunResult | None) -> bool:
 
 
 def _checkpoint_plan(scenario, system, settings: RunSettings, every, wall_every, command) -> CheckpointPlan:
-    """The checkpoints of a run, refused before it starts when an FMU cannot serialize its state or a results
-    format cannot be resumed."""
+    """The checkpoints of a run, refused before it starts when an FMU cannot serialize its state."""
     for name, inst in system.instances.items():
         if not inst.description.can_serialize:
             raise CheckpointError(f"instance '{name}' ({inst.description.path.name})",
                                   "its FMU cannot serialize its state (canSerializeFMUstate = false): "
                                   "this run cannot be checkpointed")
-    if getattr(scenario, "formats", None):
-        raise CheckpointError("recording.formats", f"{', '.join(scenario.formats)} cannot be resumed; "
-                                                   f"checkpointed runs write results.csv only")
     steps = None
     if every:
         steps = max(1, round(every / settings.step))

@@ -359,29 +359,45 @@ BINARY_FORMATS = {"parquet": "parquet", "hdf5": "h5", "mat": "mat"}     # --form
 
 class BinaryRecorder(_ResultFile):
     """results.parquet (pyarrow), results.h5 (h5py: dataset "results", attribute "columns") or results.mat
-    (scipy.io: "columns" and "data"): the columns of results.csv, streamed block by block (MAT: through a raw
-    temporary file, written at the end); results.partial.<suffix> when the run fails. Each library is imported
-    when its format is asked for (optional packages, slow to import)."""
+    (scipy.io: "columns" and "data"): the columns of results.csv, streamed block by block; results.partial.<suffix>
+    when the run fails. Each library is imported when its format is asked for (optional packages, slow to import).
 
-    def __init__(self, directory: Path, format_name: str, block_rows: int = 4096):
+    Staged (MAT always; parquet and HDF5 in a checkpointed run): the rows go to a raw side file
+    results.<suffix>.raw (float64, row after row), which a checkpoint flushes and fsyncs and a resumed run cuts back
+    to the checkpoint's row; the format's file is written from it at the end, block by block as the streaming
+    writer writes it, so it is the same file (parquet, HDF5: the same bytes; MAT: the same but for the creation
+    date scipy.io writes into its header)."""
+
+    def __init__(self, directory: Path, format_name: str, block_rows: int = 4096, staged: bool = False):
         if format_name not in BINARY_FORMATS:
             raise ValueError(f"unknown format {format_name!r}")
         self.format_name, self.block_rows = format_name, block_rows
+        self.staged = staged or format_name == "mat"
         suffix = BINARY_FORMATS[format_name]
         self.directory = Path(directory)
         self.final_path = self.directory / f"results.{suffix}"
         self.partial_path = self.directory / f"results.partial.{suffix}"
         self.temporary_path = self.directory / f"results.{suffix}.tmp"
+        self.raw_path = self.directory / f"results.{suffix}.raw"
         self.path: Path | None = None
         self._writer = None
 
-    def start(self, names, expected_rows):
+    def _prepare(self, names):
         if self.object_columns:
             raise OutputError(f"--format {self.format_name}: the run records strings, binaries or 64-bit integers; "
                               f"only results.csv holds those")
         self.columns = ["time", *names]
         self._buffer = np.empty((self.block_rows, len(self.columns)))
         self._count, self.rows = 0, 0
+
+    def start(self, names, expected_rows):
+        self._prepare(names)
+        if self.staged:
+            self._writer = open(self.raw_path, "wb")
+        else:
+            self._open_format()
+
+    def _open_format(self):
         if self.format_name == "parquet":
             import pyarrow as pa
             import pyarrow.parquet as pq
@@ -394,8 +410,7 @@ class BinaryRecorder(_ResultFile):
                                                         maxshape=(None, len(self.columns)), dtype="f8",
                                                         chunks=(self.block_rows, len(self.columns)))
             self._dataset.attrs["columns"] = self.columns
-        else:
-            self._writer = open(self.temporary_path.with_suffix(".raw"), "wb")
+            self._written = 0
 
     def record(self, step, time, row):
         self._buffer_row(time, row)
@@ -404,23 +419,56 @@ class BinaryRecorder(_ResultFile):
         self._buffer_block(times, rows)
 
     def checkpoint_support(self):
-        return f"results.{BINARY_FORMATS[self.format_name]} (recording.formats) cannot be resumed; only results.csv"
+        return None if self.staged else \
+            f"results.{BINARY_FORMATS[self.format_name]} is streamed, not staged (BinaryRecorder(staged=True))"
+
+    def checkpoint_state(self):
+        """The rows so far in the raw side file, flushed and fsynced."""
+        self._write_buffer()
+        self._writer.flush()
+        os.fsync(self._writer.fileno())
+        return {"rows": self.rows, "columns": len(self.columns)}
+
+    def resume(self, names, expected_rows, state):
+        """Continue the raw side file cut back to the checkpoint's row (rows after it are written again)."""
+        self._prepare(names)
+        rows, width = int(state["rows"]), int(state["columns"])
+        if width != len(self.columns):
+            raise OutputError(f"{self.raw_path}: the checkpoint has {width} columns, the run {len(self.columns)}")
+        try:
+            self._writer = open(self.raw_path, "r+b")
+        except OSError as e:
+            raise OutputError(f"{self.raw_path}: cannot resume the recording ({e.strerror or e})") from None
+        length = rows * width * 8
+        if self._writer.seek(0, os.SEEK_END) < length:
+            self._writer.close()
+            self._writer = None
+            raise OutputError(f"{self.raw_path}: shorter than the checkpoint's {rows} rows")
+        self._writer.truncate(length)
+        self._writer.seek(length)
+        self.rows = rows
 
     def _write_buffer(self):
         block = self._buffer[: self._count]
         if not len(block):
             return
+        if self.staged:
+            self._writer.write(np.ascontiguousarray(block).tobytes())
+        else:
+            self._write_block(block)
+        self.rows += len(block)
+        self._count = 0
+
+    def _write_block(self, block):
+        """One block into the parquet file (a row group) or the HDF5 dataset."""
         if self.format_name == "parquet":
             import pyarrow as pa
             self._writer.write_table(pa.Table.from_arrays([pa.array(block[:, i]) for i in range(block.shape[1])],
                                                           schema=self._schema))
-        elif self.format_name == "hdf5":
-            self._dataset.resize(self.rows + len(block), axis=0)
-            self._dataset[self.rows:] = block
         else:
-            self._writer.write(np.ascontiguousarray(block).tobytes())
-        self.rows += len(block)
-        self._count = 0
+            self._dataset.resize(self._written + len(block), axis=0)
+            self._dataset[self._written:] = block
+            self._written += len(block)
 
     def _close(self, target: Path):
         if self._writer is None:
@@ -428,17 +476,33 @@ class BinaryRecorder(_ResultFile):
         self._write_buffer()
         self._writer.close()
         self._writer = None
-        if self.format_name == "mat":
-            import scipy.io
-            raw = self.temporary_path.with_suffix(".raw")
-            data = np.memmap(raw, dtype=np.float64, mode="r", shape=(self.rows, len(self.columns))) \
-                if self.rows else np.empty((0, len(self.columns)))
-            scipy.io.savemat(self.temporary_path, {"columns": np.array(self.columns, dtype=object), "data": data},
-                             do_compression=False)
-            del data
-            raw.unlink()
+        if self.staged:
+            self._write_from_raw()
         os.replace(self.temporary_path, target)
         self.path = target
+
+    def _write_from_raw(self):
+        """The format's file from the raw side file: MAT at once, parquet / HDF5 in the streaming writer's
+        blocks (the same row groups and chunks as a streamed run)."""
+        width = len(self.columns)
+        data = np.memmap(self.raw_path, dtype=np.float64, mode="r", shape=(self.rows, width)) \
+            if self.rows else np.empty((0, width))
+        try:
+            if self.format_name == "mat":
+                import scipy.io
+                scipy.io.savemat(self.temporary_path, {"columns": np.array(self.columns, dtype=object), "data": data},
+                                 do_compression=False)
+            else:
+                self._open_format()
+                try:
+                    for first in range(0, self.rows, self.block_rows):
+                        self._write_block(np.array(data[first: first + self.block_rows]))
+                finally:
+                    self._writer.close()
+                    self._writer = None
+        finally:
+            del data
+        self.raw_path.unlink()
 
 
 def csv_field(value) -> str:

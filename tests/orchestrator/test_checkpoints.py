@@ -121,6 +121,75 @@ def test_killed_three_times_and_resumed_gives_the_uninterrupted_results(tmp_path
     assert resumed["step"] % every == 0 and resumed["step"] > points[-1] - every     # the last one written
 
 
+FORMAT_FILES = {"parquet": "results.parquet", "hdf5": "results.h5", "mat": "results.mat"}
+MAT_HEADER = 116           # bytes of a MAT 5 file's descriptive text: scipy.io writes the creation date there
+
+
+def decoded(path: Path):
+    """The columns and rows of a results file, read back by its own library."""
+    import numpy as np
+    if path.suffix == ".parquet":
+        import pyarrow.parquet as pq
+        table = pq.read_table(path)
+        return table.column_names, np.column_stack([c.to_numpy() for c in table.columns])
+    if path.suffix == ".h5":
+        import h5py
+        with h5py.File(path, "r") as f:
+            return [str(c) for c in f["results"].attrs["columns"]], f["results"][()]
+    import scipy.io
+    mat = scipy.io.loadmat(path)
+    return [str(c.item()).strip() for c in mat["columns"].ravel()], mat["data"]
+
+
+@pytest.mark.parametrize("name, extra", [("parquet", []), ("hdf5", []), ("mat", []),
+                                         ("parquet", ["--no-native"])])
+def test_binary_results_killed_and_resumed_are_the_uninterrupted_files(tmp_path, name, extra):
+    """5 s (5001 rows, one every second point: two parquet row groups / HDF5 chunks of 4096) killed three times; the file of the
+    resumed run against the one of a run without checkpoints (streamed, for parquet and HDF5), and its data
+    against that run's results.csv."""
+    import numpy as np
+    stop, every = 5.0, 0.5
+    options = ["--stop-time", str(stop), "--no-plots", "--no-progress", "-q", "--format", name, *extra]
+    scenario = scenario_file("flex1")
+    expected = reference(tmp_path, scenario, options)
+    out = tmp_path / "run"
+    for i, point in enumerate(kill_points(f"issue 23 {name} {extra}", round(stop / STEP), round(every / STEP))):
+        killed(out, scenario, options, point, resume=i > 0, every=every)
+        assert (out / WORK_NAME / (FORMAT_FILES[name] + ".raw")).is_file()       # the rows staged so far
+    assert cli.main(["resume", str(out), "--no-progress", "-q"]) == 0
+    summary = assert_same_results(expected, out)
+    assert summary["results_files"] == [FORMAT_FILES[name]]
+    got, want = (out / FORMAT_FILES[name]).read_bytes(), (expected / FORMAT_FILES[name]).read_bytes()
+    if name == "mat":
+        assert len(got) == len(want) and got[MAT_HEADER:] == want[MAT_HEADER:]
+        assert got[:MAT_HEADER].startswith(b"MATLAB 5.0 MAT-file")
+    else:
+        assert got == want
+    columns, data = decoded(out / FORMAT_FILES[name])
+    csv = np.loadtxt(expected / "results.csv", delimiter=",", skiprows=1)
+    header = (expected / "results.csv").read_text().split("\n", 1)[0].split(",")
+    assert columns == header and data.shape == csv.shape and len(csv) > 4096
+    assert np.array_equal(data.view(np.uint64), csv.view(np.uint64))       # bit for bit (%.17g is exact)
+
+
+def test_rows_staged_after_the_checkpoint_are_cut_on_resume(tmp_path):
+    """Killed at 9.5 s, its last checkpoint at 5 s (before row 5000): the raw side file holds a full block of 4096 rows
+    more (written when the buffer filled); the resumed run cuts them and writes them again."""
+    import numpy as np
+    options = ["--stop-time", "10", "--no-plots", "--no-progress", "-q", "--format", "hdf5"]
+    scenario = scenario_file("flex1")
+    expected = reference(tmp_path, scenario, options)
+    out = tmp_path / "run"
+    killed(out, scenario, options, 19000, resume=False, every=5.0)
+    state, _, _ = load_checkpoint(out / WORK_NAME)
+    staged = (out / WORK_NAME / "results.h5.raw").stat().st_size // 8 // state["observers"][-1]["columns"]
+    assert state["step"] == 10000 and state["observers"][-1]["rows"] == 5000 and staged == 5000 + 4096
+    assert cli.main(["resume", str(out), "--no-progress", "-q"]) == 0
+    assert_same_results(expected, out)
+    assert (out / "results.h5").read_bytes() == (expected / "results.h5").read_bytes()
+    assert np.array_equal(decoded(out / "results.h5")[1], decoded(expected / "results.h5")[1])
+
+
 def test_a_urdf_robot_killed_and_resumed(tmp_path):
     scenario = ROOT / "scenarios" / "panda.toml"
     for role in ("MasterRobot", "SlavePlant", "SlaveController"):
