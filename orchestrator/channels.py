@@ -215,3 +215,18 @@ def section_replicator(section: str) -> SectionReplicator | None:
     """How the plug-in of a section rewrites it for a fleet, None if it cannot (or no plug-in handles it)."""
     find_section_hook(section)
     return _SECTION_REPLICATORS.get(section)
+
+
+def checkpoint_problem(system) -> str | None:
+    """Why the channels and after-transfer hooks of `system`, stepped in Python (the Python loop, or callbacks of
+    the native one), cannot be checkpointed (None: they can)."""
+    for channel in system.channels:
+        reason = channel.checkpoint_support()
+        if reason is not None:
+            return reason
+    for hook in system.after_transfer:
+        support = getattr(hook, "checkpoint_support", None)
+        reason = support() if support is not None else "the system has after-transfer hooks stepped in Python"
+        if reason is not None:
+            return reason
+    return None

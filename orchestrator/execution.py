@@ -22,6 +22,7 @@ import numpy as np
 
 from .algorithm import CHANNEL, GAUSS_SEIDEL, WRITE, Schedule, compile_schedule, steps_between
 from .channels import Channel
+from .channels import checkpoint_problem as channels_checkpoint_problem
 from .checkpoint import (CHECKPOINT_NAME, PREVIOUS_NAME, compare_fingerprints, fmu_fingerprint, load_checkpoint,
                          scenario_fingerprint, write_checkpoint)
 from .errors import CheckpointError, ChannelError, InterruptedRun, OrchestratorError, ScenarioError, ValidationError
@@ -345,12 +346,9 @@ class Execution:
             if reason is not None:
                 return reason
         else:
-            for channel in self.system.channels:
-                reason = channel.checkpoint_support()
-                if reason is not None:
-                    return reason
-            if self.system.after_transfer:
-                return "the system has after-transfer hooks stepped in Python"
+            reason = channels_checkpoint_problem(self.system)
+            if reason is not None:
+                return reason
         for observer in self.observers:
             reason = observer.checkpoint_support()
             if reason is not None:

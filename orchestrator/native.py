@@ -36,6 +36,7 @@ from ._clib import (CALLBACK, FAILED_CALLBACK, FAILED_CHANNEL, FAILED_STEP, FAIL
                     OPERATION_CALLBACK, OPERATION_TRANSFER, Block, Copy, Instance, NativeError, Operation, Probe,
                     System, load_library)
 from .algorithm import native_plan
+from .channels import checkpoint_problem as channels_checkpoint_problem
 from .errors import ChannelError
 from .fmu import STEP_TERMINATED, FmuSlave, function_name
 
@@ -307,18 +308,27 @@ class NativeLoop:
     # ----- checkpoints (the C loop's own state: the CAN routes it steps; execution.py saves the rest)
 
     def checkpoint_support(self) -> str | None:
-        if self.callback_reason is not None:
-            return f"its CAN routes run as Python callbacks ({self.callback_reason})"
         if self.can is not None and self.can.node is not None:
             return "a hil node's real-time loop"
+        if self.callback_reason is not None:        # the Python channels' own state, and the fault columns
+            return channels_checkpoint_problem(self.execution.system)
         return None
 
     def checkpoint_state(self):
-        return self.can.checkpoint_state() if self.can is not None else None
+        if self.can is not None:
+            return self.can.checkpoint_state()
+        if self.callback_reason is not None:
+            return {"callbacks": [channel.checkpoint_state() for channel in self.execution.system.channels],
+                    "fault_values": self.fault_values.copy()}
+        return None
 
     def restore_state(self, state) -> None:
         if self.can is not None:
             self.can.restore_state(state)
+        elif self.callback_reason is not None:
+            for channel, data in zip(self.execution.system.channels, state["callbacks"]):
+                channel.restore_state(data)
+            self.fault_values[:] = state["fault_values"]
 
     def _ended(self):
         """(point, instance, status[, statuses]) if the failure is an FMU asking to end the run

@@ -191,6 +191,20 @@ class Transport(abc.ABC):
             out.append(msg)
         return out
 
+    # ----- checkpoints (lockstep in one process): the counters and the frames still on the bus
+    def checkpoint_state(self) -> dict:
+        """Read without losing them: what is on the bus is drained and sent again, in its order."""
+        pending = self._drain()
+        for msg in pending:
+            self.bus.send(msg)
+        return {"counts": dict(self.counts), "pending": [_message_state(m) for m in pending]}
+
+    def restore_state(self, state: dict) -> None:
+        self._drain()                                 # (a fresh bus: nothing of this process's own)
+        self.counts = {k: int(state["counts"][k]) for k in self.counts}
+        for values in state["pending"]:
+            self.bus.send(_message(values))
+
     def release(self) -> None:
         """A route is done; the last one closes the bus and the log."""
         self._users -= 1
@@ -206,6 +220,18 @@ class Transport(abc.ABC):
         finally:
             if self.log is not None:
                 self.log.close()
+
+
+def _message_state(msg: can.Message) -> list:
+    return [msg.arbitration_id, bool(msg.is_extended_id), bool(msg.is_fd), bool(msg.bitrate_switch), bytes(msg.data),
+            float(msg.timestamp), bool(msg.is_error_frame), bool(msg.is_remote_frame)]
+
+
+def _message(values: list) -> can.Message:
+    frame_id, extended, fd, brs, data, timestamp, error, remote = values
+    return can.Message(arbitration_id=int(frame_id), is_extended_id=bool(extended), is_fd=bool(fd),
+                       bitrate_switch=bool(brs), data=bytes(data), timestamp=float(timestamp),
+                       is_error_frame=bool(error), is_remote_frame=bool(remote), is_rx=False)
 
 
 class DrainTransport(Transport):

@@ -114,6 +114,33 @@ class FaultInjector:
     def pending(self) -> int:
         return len(self._queue) + (self._held is not None)
 
+    # ----- checkpoints: the generator, the rows drawn ahead, the frames in flight (heap order) and held back
+    def checkpoint_state(self) -> dict:
+        return {"rng": self.rng.bit_generator.state, "draws": np.array(self._draws, dtype=float).reshape(-1, 6),
+                "next": self._next, "queue": [[due, order, wire_state(f)] for due, order, f in self._queue],
+                "order": self._order, "held": None if self._held is None else wire_state(self._held),
+                "held_due": self._held_due, "counts": dict(self.counts)}
+
+    def restore_state(self, state: dict) -> None:
+        self.rng.bit_generator.state = state["rng"]
+        self._draws, self._next = state["draws"].tolist(), int(state["next"])
+        self._queue = [(float(due), int(order), wire_frame(f)) for due, order, f in state["queue"]]
+        self._order = int(state["order"])
+        self._held = None if state["held"] is None else wire_frame(state["held"])
+        self._held_due = float(state["held_due"])
+        self.counts = {k: int(state["counts"][k]) for k in INJECTED}
+
+
+def wire_state(frame) -> list:
+    """A WireFrame (or bus.ReceivedFrame: the same fields) as checkpoint values."""
+    return [frame.frame_id, bytes(frame.data), frame.fd,
+            frame.sample_time if isinstance(frame, WireFrame) else frame.receive_time, frame.extended]
+
+
+def wire_frame(values: list, kind=None):
+    frame_id, data, fd, time, extended = values
+    return (kind or WireFrame)(int(frame_id), bytes(data), bool(fd), float(time), bool(extended))
+
 
 
 def percentiles(values: Sequence[float]) -> dict[str, float]:

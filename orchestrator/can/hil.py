@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.channels import register_section_hook
-from orchestrator.errors import OrchestratorError
+from orchestrator.errors import CheckpointError, OrchestratorError
 from orchestrator.execution import prepare, run_scenario
 from orchestrator.recorder import SUMMARY_NAME, write_json_atomically
 from orchestrator.scenario import apply_overrides, load_scenario
@@ -93,11 +93,20 @@ def _layout_problems(config_table: dict, nodes: dict[int, tuple[str, ...]]) -> l
     return problems
 
 
+HIL_CHECKPOINTS = ("orchestrator hil nodes are not checkpointed: a real-time node's results depend on the wall "
+                   "clock (a resumed run cannot repeat them), and a --lockstep node would need every node to save "
+                   "its FMUs, routes and the frames on the bus between the processes at one barrier point, and "
+                   "the parent to restart and merge them (not implemented); run it with `orchestrator run` to "
+                   "checkpoint it in one process")
+
+
 def prepare_hil(scenario, overrides: list[str], lockstep: bool = False, barrier_timeout: float | None = None):
     """Check the scenario for hil; returns (system, recorded, settings, nodes, resolved [can] table)."""
     if "can" not in scenario.extra_sections:
         raise HilError(f"{scenario.file}: orchestrator hil needs a [can] section (the processes talk only over the bus)")
     scenario = apply_overrides(scenario, overrides)     # a copy, read below with the overrides
+    if getattr(scenario, "checkpoint_every", None) or getattr(scenario, "checkpoint_wall_every", None):
+        raise CheckpointError(f"{scenario.file}: checkpoint", HIL_CHECKPOINTS)
     system, recorded, settings = prepare(scenario, [])
     table = scenario.extra_sections["can"]
     if not lockstep and table.get("mode", "lockstep") != "realtime":

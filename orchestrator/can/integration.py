@@ -289,6 +289,19 @@ class CanSession:
             return "a fleet's broadcast route (one frame, several receivers)"
         return None
 
+    def checkpoint_support(self) -> str | None:
+        """None if the routes of this session can be checkpointed on the Python path, else why not."""
+        config = self.config
+        if self.layout is not None or self.pacer is not None:
+            return "CAN routes across the processes of `orchestrator hil` (a hil node)"
+        if config.interface != "virtual":
+            return f"CAN interface {config.interface!r}: the frames on a real bus cannot be saved (only 'virtual')"
+        if config.barrier:
+            return "can.barrier is set"
+        if config.log:
+            return "a bus log is written (can.log): its writer cannot be cut back to a checkpoint"
+        return None
+
     def after_transfer(self, step: int, time: float) -> None:
         if self.channels is None:
             return
@@ -339,6 +352,7 @@ class RouteChannel(Channel):
         self._inner: CanChannel | None = None
         self._native = None          # native_channel.NativeChannels stepping this route in C
         self._released = False
+        self.keeps_transport = session.users == 0     # its checkpoint holds the bus's (the session's first route)
         session.users += 1
 
     def native_support(self) -> str | None:
@@ -358,6 +372,25 @@ class RouteChannel(Channel):
     def _open(self) -> CanChannel:
         self._inner = self.session.open()[self.index]
         return self._inner
+
+    # ----- checkpoints of the Python path (the native one: native_channel.NativeChannels)
+    def checkpoint_support(self) -> str | None:
+        return self.session.checkpoint_support()
+
+    def checkpoint_state(self) -> dict:
+        inner = self._inner or self._open()
+        state = {"route": self.name, "channel": inner.checkpoint_state()}
+        if self.keeps_transport:
+            state["transport"] = inner.transport.checkpoint_state()
+        return state
+
+    def restore_state(self, state: dict) -> None:
+        if state.get("route") != self.name:
+            raise ValueError(f"the checkpoint has CAN route {state.get('route')!r} where the run has {self.name!r}")
+        inner = self._inner or self._open()
+        if "transport" in state:
+            inner.transport.restore_state(state["transport"])
+        inner.restore_state(state["channel"])
 
     @property
     def faulty(self) -> bool:
@@ -417,6 +450,15 @@ class FaultFlagChannel(Channel):
     def receive(self, step, time):
         self._value[0] = 1 if any(route.faulty for route in self.routes) else 0
         return self._value
+
+    def checkpoint_support(self) -> str | None:
+        return next((r for r in (route.checkpoint_support() for route in self.routes) if r), None)
+
+    def checkpoint_state(self) -> dict:
+        return {}                   # its value is the routes' (restored with them)
+
+    def restore_state(self, state: dict) -> None:
+        pass
 
     def native_support(self) -> str | None:
         reasons = [r for r in (route.native_support() for route in self.routes) if r]
@@ -495,6 +537,10 @@ class AfterTransfer:
 
     def native_support(self) -> str | None:
         return self.session.native_support()
+
+    def checkpoint_support(self) -> str | None:
+        """Lockstep in one process: it only ends each point on the transport (DrainTransport: nothing kept)."""
+        return self.session.checkpoint_support()
 
 
 def register() -> None:

@@ -37,6 +37,8 @@ import collections
 import math
 from collections.abc import Callable, Collection, Mapping, Sequence
 
+import numpy as np
+
 from orchestrator.channels import Channel
 
 from .auth import FrameAuthenticator, load_key
@@ -45,7 +47,7 @@ from .codec import FrameCodec, codec_for
 from .config import CanConfig, RouteConfig
 from .dbc import MessageSpec, render_dbc
 from .errors import CanConfigError, FrameError
-from .faults import TIME_EPS, FaultInjector, WireFrame, percentiles
+from .faults import TIME_EPS, FaultInjector, WireFrame, percentiles, wire_frame, wire_state
 from .realtime import PHASE
 
 
@@ -103,6 +105,13 @@ class RouteSender:
 
     def statistics(self) -> dict:
         return {**self.counts, "injected": dict(self.injector.counts), "in_flight": self.injector.pending()}
+
+    def checkpoint_state(self) -> dict:
+        return {"counts": dict(self.counts), "injector": self.injector.checkpoint_state()}
+
+    def restore_state(self, state: dict) -> None:
+        self.counts = {k: int(state["counts"][k]) for k in SENDER_COUNTS}
+        self.injector.restore_state(state["injector"])
 
 
 class RouteReceiver:
@@ -263,6 +272,32 @@ class RouteReceiver:
             return None
         return self.codec.positions(newest.counts)
 
+    # ----- checkpoints: counters, windows, fault state, frame ages, the frames waiting (inbox, early)
+    _SCALARS = ("last_delivered", "last_n", "last_fresh", "fault", "valid_run", "fault_time", "_prev_now", "early")
+
+    def checkpoint_state(self) -> dict:
+        return {"counts": dict(self.counts), "auth_counts": dict(self.auth_counts),
+                "last_counts": None if self.last_counts is None else list(self.last_counts),
+                **{k: getattr(self, k) for k in self._SCALARS},
+                "seen": sorted(self._seen), "gaps": sorted(self._gaps), "ages": np.asarray(self.ages, dtype=float),
+                "early_frames": [wire_state(f) for f in self._early], "inbox": [wire_state(f) for f in self.inbox],
+                "injector": None if self.injector is None else self.injector.checkpoint_state()}
+
+    def restore_state(self, state: dict) -> None:
+        self.counts = {k: int(state["counts"][k]) for k in self.COUNTERS}
+        self.auth_counts = {k: int(v) for k, v in state["auth_counts"].items()}
+        self.last_counts = None if state["last_counts"] is None else tuple(int(c) for c in state["last_counts"])
+        for k in self._SCALARS:
+            setattr(self, k, state[k])
+        self.fault = bool(self.fault)
+        self._seen, self._gaps = {int(n) for n in state["seen"]}, {int(n) for n in state["gaps"]}
+        self.ages = state["ages"].tolist()
+        self._early = [wire_frame(f, ReceivedFrame) for f in state["early_frames"]]
+        self.inbox.clear()
+        self.inbox.extend(wire_frame(f, ReceivedFrame) for f in state["inbox"])
+        if self.injector is not None:
+            self.injector.restore_state(state["injector"])
+
     def statistics(self) -> dict:
         age = percentiles(self.ages)
         extra = dict(self.auth_counts) if self.authenticator is not None else {}
@@ -334,6 +369,17 @@ class CanChannel(Channel):
         if self.receiver is not None:
             stats["receiver"] = self.receiver.statistics()
         return stats
+
+    def checkpoint_state(self) -> dict:
+        return {"sender": None if self.sender is None else self.sender.checkpoint_state(),
+                "receiver": None if self.receiver is None else self.receiver.checkpoint_state()}
+
+    def restore_state(self, state: dict) -> None:
+        for end in ("sender", "receiver"):
+            if (getattr(self, end) is None) != (state[end] is None):
+                raise ValueError(f"route {self.name}: the checkpoint's {end} does not match the run's")
+            if state[end] is not None:
+                getattr(self, end).restore_state(state[end])
 
     def close(self) -> None:
         if not self._closed:

@@ -96,6 +96,10 @@ SCENARIOS = {
     "arm2": ("arm2", []),
     "cft4": ("cft4", []),
     "flex1_can-faults": ("flex1_can", FAULTS),
+    "flex1_can-faults-python-path": ("flex1_can", FAULTS + ["--no-native"]),
+    # a broadcast route (slave 3 drops 5 % on its receiving side): Python routes called back by the native loop
+    "flex1_can_fleet-python-callbacks": ("flex1_can_fleet", ["--set",
+                                                             "can.route.master_encoders.jitter=0.001"]),
     "fleet-of-4": ("flex1_fleet", ["--slaves", "4"]),
 }
 
@@ -309,6 +313,41 @@ def test_an_fmu_that_cannot_serialize_its_state_is_named_before_the_run(tmp_path
     err = capsys.readouterr().err
     assert code == 7 and "instance 'plant' (BouncingBall.fmu): its FMU cannot serialize its state" in err, err
     assert not (tmp_path / "out" / "summary.json").exists()        # said before the run started
+
+
+def test_what_cannot_be_checkpointed_is_named_before_the_run(tmp_path, capsys):
+    """A CAN bus log (its writer cannot be cut back) and `orchestrator hil` (its nodes are not checkpointed)."""
+    code = cli.main(["run", str(scenario_file("flex1_can")), "--output", str(tmp_path / "out"), *OPTIONS,
+                     "--set", 'can.log="bus.asc"', "--checkpoint-every", "0.1"])
+    err = capsys.readouterr().err
+    assert code == 7 and "cannot be checkpointed: a bus log is written (can.log)" in err, err
+    assert json.loads((tmp_path / "out" / "summary.json").read_text())["stopped_at"]["step"] == 0   # before step 0
+    code = cli.main(["hil", str(ROOT / "scenarios" / "flex1_hil.toml"), "--output", str(tmp_path / "hil"),
+                     "--stop-time", "0.1", "--set", "checkpoint.every=0.05"])
+    err = capsys.readouterr().err
+    assert code == 7 and "orchestrator hil nodes are not checkpointed: a real-time node's results depend" in err, err
+    assert not (tmp_path / "hil" / "nodes").exists()
+
+
+def test_frames_left_on_the_virtual_bus_and_in_an_inbox_are_kept_by_a_checkpoint():
+    """The transport's state: what is on the bus stays there for the running run and comes back on a fresh bus;
+    a receiver's inbox comes back with its route."""
+    from orchestrator.can.bus import DrainTransport, open_bus
+    from orchestrator.can.faults import WireFrame
+    frames = [WireFrame(0x101, bytes([1, 2, 3, 4, 5, 6, 7, 8]), False, 0.0), WireFrame(0x102, b"\xff" * 8, False, 0.0)]
+    sender = DrainTransport(open_bus("virtual", "ckpt-test-a", False))
+    inbox = sender.register(rx_id=(0x101, False))
+    sender.transmit(frames, now=0.25)
+    state = sender.checkpoint_state()
+    assert state["counts"]["sent"] == 2 and [m[0] for m in state["pending"]] == [0x101, 0x102]
+    fresh = DrainTransport(open_bus("virtual", "ckpt-test-b", False))
+    fresh_inbox = fresh.register(rx_id=(0x101, False))
+    fresh.restore_state(decode(encode(state)))
+    for transport, box in ((sender, inbox), (fresh, fresh_inbox)):
+        transport.poll(0, 0.25)
+        assert [(f.frame_id, f.data) for f in box] == [(0x101, frames[0].data)]
+        assert transport.counts == {"sent": 2, "received": 1, "foreign": 1, "send_errors": 0}
+        transport.close()
 
 
 # ---------------------------------------------------------------- signals
