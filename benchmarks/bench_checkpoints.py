@@ -6,6 +6,8 @@ their share of the run's wall time at `--checkpoint-every 60`, and the time to r
 Each scenario runs twice from its file (stop time overridden; no plots): without checkpoints, and with one
 every `--every` simulated seconds; then the checkpointed run is resumed from the checkpoint it kept last
 (a copy of its working directory, taken while the run is stopped at that checkpoint by a SIGTERM).
+`identical` compares the resumed run's results.csv (and results.parquet / .h5 / .mat: the formats stage their rows
+in a raw side file in a checkpointed run) with the uninterrupted run's.
 """
 from __future__ import annotations
 
@@ -35,7 +37,15 @@ CASES = {
                            "--set", "can.route.slave_encoders.jitter=0.001"],
     "fleet of 4": ["scenarios/flex1_fleet.toml", "--slaves", "4"],
     "panda": ["scenarios/panda.toml"],
+    "flex1 + parquet": ["scenarios/flex1.toml", "--format", "parquet"],
+    "flex1 + hdf5": ["scenarios/flex1.toml", "--format", "hdf5"],
+    "flex1 + mat": ["scenarios/flex1.toml", "--format", "mat"],
+    "flex1_can (faults, py)": ["scenarios/flex1_can.toml", "--no-native", "--set", "can.route.master_encoders.drop=0.1",
+                               "--set", "can.route.slave_encoders.jitter=0.001"],
+    "can fleet (callbacks)": ["scenarios/flex1_can_fleet.toml"],
 }
+FILES = {"parquet": "results.parquet", "hdf5": "results.h5", "mat": "results.mat"}
+MAT_HEADER = 116     # a MAT file's text header holds its creation date: compared after it
 # signal this process at point K (after the loop passed it): the run stops at its next checkpoint (SIGTERM)
 DRIVER = """
 import os, signal, sys
@@ -75,6 +85,9 @@ def bench(name: str, case: list[str], stop: float, every: float, tmp: Path) -> d
     resume_total = time.perf_counter() - started
     resumed = json.loads((out / "summary.json").read_text())
     same = (out / "results.csv").read_bytes() == (tmp / "plain" / "results.csv").read_bytes()
+    for name in (case[i + 1] for i, a in enumerate(case) if a == "--format"):
+        skip = MAT_HEADER if name == "mat" else 0
+        same = same and (out / FILES[name]).read_bytes()[skip:] == (tmp / "plain" / FILES[name]).read_bytes()[skip:]
     return {"scenario": name, "stepping": plain["stepping"], "steps": plain["steps"],
             "wall_plain_s": plain["wall_time"], "wall_checkpointed_s": checked["wall_time"],
             "checkpoints": cp["written"], "checkpoint_bytes": cp["bytes_last"],

@@ -3,8 +3,9 @@
 A checkpoint is taken at a communication point n, after the transfers of n (the FMUs hold the inputs of n)
 and before the row of n is recorded: every FMU's serialized state (fmi2SerializeFMUstate /
 fmi3SerializeFMUState), the value blocks of the master (held outputs and inputs), the channels' state (the
-CAN routes' seeded generators, draws and frames in flight, the receivers' counters), the observers' state
-(the CSV's byte length, flushed and fsynced; the in-memory rows; the metric accumulators) and fingerprints
+CAN routes' seeded generators, draws and frames in flight, the receivers' counters; on the Python path also
+their inboxes and the frames on the virtual bus), the observers' state (the CSV's byte length and the binary
+formats' staged rows, flushed and fsynced; the in-memory rows; the metric accumulators) and fingerprints
 of the scenario and of every FMU. What it holds is assembled by orchestrator/execution.py; this module
 only writes, reads and compares.
 

@@ -277,12 +277,9 @@ class CanSession:
         if self.layout is not None or self.pacer is not None:
             reason = self._node_native_support()
             return None if reason is None else f"the routes run across processes (orchestrator hil): {reason}"
-        if config.interface != "virtual":
-            return f"CAN interface {config.interface!r} (the native channel stands in for 'virtual' only)"
-        if config.barrier:
-            return "can.barrier is set"
-        if config.log:
-            return "a bus log is written (can.log)"
+        reason = self._one_process_problem("the native channel stands in for 'virtual' only", "")
+        if reason is not None:
+            return reason
         if config.auth != "none":
             return "frames are authenticated (can.auth)"
         if any(r.broadcast_of or r.receive_faults is not None for r in config.routes):
@@ -291,15 +288,20 @@ class CanSession:
 
     def checkpoint_support(self) -> str | None:
         """None if the routes of this session can be checkpointed on the Python path, else why not."""
-        config = self.config
         if self.layout is not None or self.pacer is not None:
             return "CAN routes across the processes of `orchestrator hil` (a hil node)"
+        return self._one_process_problem("the frames on a real bus cannot be saved, only those of 'virtual'",
+                                         ": its writer cannot be cut back to a checkpoint")
+
+    def _one_process_problem(self, bus: str, log: str) -> str | None:
+        """Why the routes need more than python-can's `virtual` bus in lockstep (None: they do not)."""
+        config = self.config
         if config.interface != "virtual":
-            return f"CAN interface {config.interface!r}: the frames on a real bus cannot be saved (only 'virtual')"
+            return f"CAN interface {config.interface!r} ({bus})"
         if config.barrier:
             return "can.barrier is set"
         if config.log:
-            return "a bus log is written (can.log): its writer cannot be cut back to a checkpoint"
+            return f"a bus log is written (can.log){log}"
         return None
 
     def after_transfer(self, step: int, time: float) -> None:
