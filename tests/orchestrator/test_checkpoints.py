@@ -97,9 +97,11 @@ SCENARIOS = {
     "cft4": ("cft4", []),
     "flex1_can-faults": ("flex1_can", FAULTS),
     "flex1_can-faults-python-path": ("flex1_can", FAULTS + ["--no-native"]),
-    # a broadcast route (slave 3 drops 5 % on its receiving side): Python routes called back by the native loop
+    # a broadcast route (slave 3 drops 5 % on its receiving side): Python routes called back by the native loop;
+    # the master silent 0.1-0.8 s: most checkpoints hold fault flags at 1 (the C loop records them from Python)
     "flex1_can_fleet-python-callbacks": ("flex1_can_fleet", ["--set",
-                                                             "can.route.master_encoders.jitter=0.001"]),
+                                                             "can.route.master_encoders.jitter=0.001", "--set",
+                                                             "can.route.master_encoders.silent=[[0.1, 0.8]]"]),
     "fleet-of-4": ("flex1_fleet", ["--slaves", "4"]),
 }
 
