@@ -332,8 +332,8 @@ def test_what_cannot_be_checkpointed_is_named_before_the_run(tmp_path, capsys):
 
 
 def test_frames_left_on_the_virtual_bus_and_in_an_inbox_are_kept_by_a_checkpoint():
-    """The transport's state: what is on the bus stays there for the running run and comes back on a fresh bus;
-    a receiver's inbox comes back with its route."""
+    """The transport's state: what is on the bus stays there for the running run, comes back on a fresh bus (the
+    resumed run's), and is dispatched to the inbox of its route on both, with the same counters."""
     from orchestrator.can.bus import DrainTransport, open_bus
     from orchestrator.can.faults import WireFrame
     frames = [WireFrame(0x101, bytes([1, 2, 3, 4, 5, 6, 7, 8]), False, 0.0), WireFrame(0x102, b"\xff" * 8, False, 0.0)]
