@@ -2,6 +2,7 @@
 their share of the run's wall time at `--checkpoint-every 60`, and the time to resume (load, check, restore).
 
     .venv/bin/python benchmarks/bench_checkpoints.py [--stop-time 120] [--every 60] [scenario ...]
+    .venv/bin/python benchmarks/bench_checkpoints.py --staging      # parquet / HDF5 / MAT: streamed vs staged
 
 Each scenario runs twice from its file (stop time overridden; no plots): without checkpoints, and with one
 every `--every` simulated seconds; then the checkpointed run is resumed from the checkpoint it kept last
@@ -98,13 +99,41 @@ def bench(name: str, case: list[str], stop: float, every: float, tmp: Path) -> d
             "resume_command_s": resume_total, "identical_csv": same}
 
 
+def staging_cost(rows: int = 120001, columns: int = 19, repeat: int = 3) -> None:
+    """The binary formats' recording: streamed (a run without checkpoints) against staged in the raw side file
+    and written at the end (a checkpointed run), `rows` random rows recorded in blocks of 512 (best of `repeat`)."""
+    import numpy as np
+    from orchestrator.recorder import BinaryRecorder
+    data = np.random.default_rng(23).random((rows, columns))
+    for name in ("parquet", "hdf5", "mat"):
+        best = {}
+        for staged in (False, True) * repeat:
+            if name == "mat" and not staged:
+                continue                                   # MAT is always staged
+            with tempfile.TemporaryDirectory(prefix="bench-staging-") as folder:
+                recorder = BinaryRecorder(Path(folder), name, staged=staged)
+                started = time.perf_counter()
+                recorder.start([f"c{i}" for i in range(columns - 1)], rows)
+                for k in range(0, rows, 512):
+                    recorder.record_block(np.arange(k, min(k + 512, rows)), data[k:k + 512, 0], data[k:k + 512, 1:])
+                recorder.finish()
+                best[staged] = min(best.get(staged, float("inf")), time.perf_counter() - started)
+        print(f"{name:8s} {rows} x {columns}: " + ", ".join(f"{'staged' if k else 'streamed'} {1e3 * v:.0f} ms"
+                                                           for k, v in best.items()), flush=True)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--stop-time", type=float, default=120.0)
     parser.add_argument("--every", type=float, default=60.0)
+    parser.add_argument("--staging", action="store_true",
+                        help="only the binary formats' recording, streamed against staged (no scenario run)")
     parser.add_argument("scenarios", nargs="*", default=list(CASES))
     args = parser.parse_args()
     os.chdir(ROOT)
+    if args.staging:
+        staging_cost()
+        return 0
     rows = []
     for name in args.scenarios:
         with tempfile.TemporaryDirectory(prefix="bench-checkpoints-") as folder:
