@@ -22,6 +22,7 @@ import numpy as np
 
 from .algorithm import CHANNEL, GAUSS_SEIDEL, WRITE, Schedule, compile_schedule, steps_between
 from .channels import Channel
+from .channels import checkpoint_problem as channels_checkpoint_problem
 from .checkpoint import (CHECKPOINT_NAME, PREVIOUS_NAME, compare_fingerprints, fmu_fingerprint, load_checkpoint,
                          scenario_fingerprint, write_checkpoint)
 from .errors import CheckpointError, ChannelError, InterruptedRun, OrchestratorError, ScenarioError, ValidationError
@@ -345,12 +346,9 @@ class Execution:
             if reason is not None:
                 return reason
         else:
-            for channel in self.system.channels:
-                reason = channel.checkpoint_support()
-                if reason is not None:
-                    return reason
-            if self.system.after_transfer:
-                return "the system has after-transfer hooks stepped in Python"
+            reason = channels_checkpoint_problem(self.system)
+            if reason is not None:
+                return reason
         for observer in self.observers:
             reason = observer.checkpoint_support()
             if reason is not None:
@@ -831,7 +829,7 @@ def run_scenario(scenario, output_dir: Path | None = None, overrides: list[str] 
         csv = CsvRecorder(staging) if scenario.write_csv else None
         if csv is not None:
             observers.append(csv)
-        binary = [BinaryRecorder(staging, name) for name in getattr(scenario, "formats", [])]
+        binary = [BinaryRecorder(staging, name, staged=checkpointed) for name in getattr(scenario, "formats", [])]
         observers += binary
         if scenario.write_plots if plots is None else plots:
             preload_pyplot()
@@ -871,16 +869,12 @@ def _resumable(result: RunResult | None) -> bool:
 
 
 def _checkpoint_plan(scenario, system, settings: RunSettings, every, wall_every, command) -> CheckpointPlan:
-    """The checkpoints of a run, refused before it starts when an FMU cannot serialize its state or a results
-    format cannot be resumed."""
+    """The checkpoints of a run, refused before it starts when an FMU cannot serialize its state."""
     for name, inst in system.instances.items():
         if not inst.description.can_serialize:
             raise CheckpointError(f"instance '{name}' ({inst.description.path.name})",
                                   "its FMU cannot serialize its state (canSerializeFMUstate = false): "
                                   "this run cannot be checkpointed")
-    if getattr(scenario, "formats", None):
-        raise CheckpointError("recording.formats", f"{', '.join(scenario.formats)} cannot be resumed; "
-                                                   f"checkpointed runs write results.csv only")
     steps = None
     if every:
         steps = max(1, round(every / settings.step))

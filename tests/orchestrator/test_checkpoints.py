@@ -96,6 +96,12 @@ SCENARIOS = {
     "arm2": ("arm2", []),
     "cft4": ("cft4", []),
     "flex1_can-faults": ("flex1_can", FAULTS),
+    "flex1_can-faults-python-path": ("flex1_can", FAULTS + ["--no-native"]),
+    # a broadcast route (slave 3 drops 5 % on its receiving side): Python routes called back by the native loop;
+    # the master silent 0.1-0.8 s: most checkpoints hold fault flags at 1 (the C loop records them from Python)
+    "flex1_can_fleet-python-callbacks": ("flex1_can_fleet", ["--set",
+                                                             "can.route.master_encoders.jitter=0.001", "--set",
+                                                             "can.route.master_encoders.silent=[[0.1, 0.8]]"]),
     "fleet-of-4": ("flex1_fleet", ["--slaves", "4"]),
 }
 
@@ -119,6 +125,75 @@ def test_killed_three_times_and_resumed_gives_the_uninterrupted_results(tmp_path
     summary = assert_same_results(expected, out)
     resumed = summary["checkpoints"]["resumed_from"]
     assert resumed["step"] % every == 0 and resumed["step"] > points[-1] - every     # the last one written
+
+
+FORMAT_FILES = {"parquet": "results.parquet", "hdf5": "results.h5", "mat": "results.mat"}
+MAT_HEADER = 116           # bytes of a MAT 5 file's descriptive text: scipy.io writes the creation date there
+
+
+def decoded(path: Path):
+    """The columns and rows of a results file, read back by its own library."""
+    import numpy as np
+    if path.suffix == ".parquet":
+        import pyarrow.parquet as pq
+        table = pq.read_table(path)
+        return table.column_names, np.column_stack([c.to_numpy() for c in table.columns])
+    if path.suffix == ".h5":
+        import h5py
+        with h5py.File(path, "r") as f:
+            return [str(c) for c in f["results"].attrs["columns"]], f["results"][()]
+    import scipy.io
+    mat = scipy.io.loadmat(path)
+    return [str(c.item()).strip() for c in mat["columns"].ravel()], mat["data"]
+
+
+@pytest.mark.parametrize("name, extra", [("parquet", []), ("hdf5", []), ("mat", []),
+                                         ("parquet", ["--no-native"])])
+def test_binary_results_killed_and_resumed_are_the_uninterrupted_files(tmp_path, name, extra):
+    """5 s (5001 rows, one every second point: two parquet row groups / HDF5 chunks of 4096) killed three times; the file of the
+    resumed run against the one of a run without checkpoints (streamed, for parquet and HDF5), and its data
+    against that run's results.csv."""
+    import numpy as np
+    stop, every = 5.0, 0.5
+    options = ["--stop-time", str(stop), "--no-plots", "--no-progress", "-q", "--format", name, *extra]
+    scenario = scenario_file("flex1")
+    expected = reference(tmp_path, scenario, options)
+    out = tmp_path / "run"
+    for i, point in enumerate(kill_points(f"issue 23 {name} {extra}", round(stop / STEP), round(every / STEP))):
+        killed(out, scenario, options, point, resume=i > 0, every=every)
+        assert (out / WORK_NAME / (FORMAT_FILES[name] + ".raw")).is_file()       # the rows staged so far
+    assert cli.main(["resume", str(out), "--no-progress", "-q"]) == 0
+    summary = assert_same_results(expected, out)
+    assert summary["results_files"] == [FORMAT_FILES[name]]
+    got, want = (out / FORMAT_FILES[name]).read_bytes(), (expected / FORMAT_FILES[name]).read_bytes()
+    if name == "mat":
+        assert len(got) == len(want) and got[MAT_HEADER:] == want[MAT_HEADER:]
+        assert got[:MAT_HEADER].startswith(b"MATLAB 5.0 MAT-file")
+    else:
+        assert got == want
+    columns, data = decoded(out / FORMAT_FILES[name])
+    csv = np.loadtxt(expected / "results.csv", delimiter=",", skiprows=1)
+    header = (expected / "results.csv").read_text().split("\n", 1)[0].split(",")
+    assert columns == header and data.shape == csv.shape and len(csv) > 4096
+    assert np.array_equal(data.view(np.uint64), csv.view(np.uint64))       # bit for bit (%.17g is exact)
+
+
+def test_rows_staged_after_the_checkpoint_are_cut_on_resume(tmp_path):
+    """Killed at 9.5 s, its last checkpoint at 5 s (before row 5000): the raw side file holds a full block of 4096 rows
+    more (written when the buffer filled); the resumed run cuts them and writes them again."""
+    import numpy as np
+    options = ["--stop-time", "10", "--no-plots", "--no-progress", "-q", "--format", "hdf5"]
+    scenario = scenario_file("flex1")
+    expected = reference(tmp_path, scenario, options)
+    out = tmp_path / "run"
+    killed(out, scenario, options, 19000, resume=False, every=5.0)
+    state, _, _ = load_checkpoint(out / WORK_NAME)
+    staged = (out / WORK_NAME / "results.h5.raw").stat().st_size // 8 // state["observers"][-1]["columns"]
+    assert state["step"] == 10000 and state["observers"][-1]["rows"] == 5000 and staged == 5000 + 4096
+    assert cli.main(["resume", str(out), "--no-progress", "-q"]) == 0
+    assert_same_results(expected, out)
+    assert (out / "results.h5").read_bytes() == (expected / "results.h5").read_bytes()
+    assert np.array_equal(decoded(out / "results.h5")[1], decoded(expected / "results.h5")[1])
 
 
 def test_a_urdf_robot_killed_and_resumed(tmp_path):
@@ -240,6 +315,41 @@ def test_an_fmu_that_cannot_serialize_its_state_is_named_before_the_run(tmp_path
     err = capsys.readouterr().err
     assert code == 7 and "instance 'plant' (BouncingBall.fmu): its FMU cannot serialize its state" in err, err
     assert not (tmp_path / "out" / "summary.json").exists()        # said before the run started
+
+
+def test_what_cannot_be_checkpointed_is_named_before_the_run(tmp_path, capsys):
+    """A CAN bus log (its writer cannot be cut back) and `orchestrator hil` (its nodes are not checkpointed)."""
+    code = cli.main(["run", str(scenario_file("flex1_can")), "--output", str(tmp_path / "out"), *OPTIONS,
+                     "--set", 'can.log="bus.asc"', "--checkpoint-every", "0.1"])
+    err = capsys.readouterr().err
+    assert code == 7 and "cannot be checkpointed: a bus log is written (can.log)" in err, err
+    assert json.loads((tmp_path / "out" / "summary.json").read_text())["stopped_at"]["step"] == 0   # before step 0
+    code = cli.main(["hil", str(ROOT / "scenarios" / "flex1_hil.toml"), "--output", str(tmp_path / "hil"),
+                     "--stop-time", "0.1", "--set", "checkpoint.every=0.05"])
+    err = capsys.readouterr().err
+    assert code == 7 and "orchestrator hil nodes are not checkpointed: a real-time node's results depend" in err, err
+    assert not (tmp_path / "hil" / "nodes").exists()
+
+
+def test_frames_left_on_the_virtual_bus_and_in_an_inbox_are_kept_by_a_checkpoint():
+    """The transport's state: what is on the bus stays there for the running run, comes back on a fresh bus (the
+    resumed run's), and is dispatched to the inbox of its route on both, with the same counters."""
+    from orchestrator.can.bus import DrainTransport, open_bus
+    from orchestrator.can.faults import WireFrame
+    frames = [WireFrame(0x101, bytes([1, 2, 3, 4, 5, 6, 7, 8]), False, 0.0), WireFrame(0x102, b"\xff" * 8, False, 0.0)]
+    sender = DrainTransport(open_bus("virtual", "ckpt-test-a", False))
+    inbox = sender.register(rx_id=(0x101, False))
+    sender.transmit(frames, now=0.25)
+    state = sender.checkpoint_state()
+    assert state["counts"]["sent"] == 2 and [m[0] for m in state["pending"]] == [0x101, 0x102]
+    fresh = DrainTransport(open_bus("virtual", "ckpt-test-b", False))
+    fresh_inbox = fresh.register(rx_id=(0x101, False))
+    fresh.restore_state(decode(encode(state)))
+    for transport, box in ((sender, inbox), (fresh, fresh_inbox)):
+        transport.poll(0, 0.25)
+        assert [(f.frame_id, f.data) for f in box] == [(0x101, frames[0].data)]
+        assert transport.counts == {"sent": 2, "received": 1, "foreign": 1, "send_errors": 0}
+        transport.close()
 
 
 # ---------------------------------------------------------------- signals
