@@ -133,8 +133,9 @@ native: $(NATIVE_LIB)
 LSBUS_SRC := src_c/lsbus/lsbus_ops.c src_c/lsbus/can_bus.c src_c/lsbus/encoder_frame.c
 LSBUS_EXPORT := '-DLSBUS_API=__attribute__((visibility("default")))'
 NATIVE_SRC := orchestrator/native/stepper.c orchestrator/native/can_channel.c orchestrator/native/can_node.c \
-              orchestrator/native/pool.c $(LSBUS_SRC)
+              orchestrator/native/pool.c orchestrator/native/lsbus_network.c $(LSBUS_SRC)
 NATIVE_HDR := orchestrator/native/can_channel.h orchestrator/native/can_node.h orchestrator/native/pool.h \
+              orchestrator/native/lsbus_network.h \
               $(wildcard src_c/lsbus/*.h)
 $(NATIVE_LIB): $(NATIVE_SRC) $(NATIVE_HDR) $(STAMP)
 	@mkdir -p $(@D)

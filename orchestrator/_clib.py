@@ -31,8 +31,8 @@ class NativeError(OrchestratorError):
 # ---------------------------------------------------------------- the stepping loop (stepper.c)
 
 KINDS = {"real": 0, "int": 1, "bool": 2}                     # value kinds the C loop moves
-FAILED_TRANSFER, FAILED_STEP, FAILED_CHANNEL, FAILED_CALLBACK = 1, 2, 3, 4   # StepperFailure.where
-OPERATION_TRANSFER, OPERATION_CALLBACK = 0, 3                 # StepperOperation.kind (1, 2: CAN routes, flags)
+FAILED_TRANSFER, FAILED_STEP, FAILED_CHANNEL, FAILED_CALLBACK, FAILED_NETWORK = 1, 2, 3, 4, 5   # .where
+OPERATION_TRANSFER, OPERATION_CALLBACK, OPERATION_NETWORK = 0, 3, 4   # StepperOperation.kind (1, 2: CAN routes, flags)
 
 
 class Block(ctypes.Structure):
@@ -56,7 +56,8 @@ class Operation(ctypes.Structure):
 class Instance(ctypes.Structure):
     _fields_ = [("fmi_version", ctypes.c_int32), ("step_multiple", ctypes.c_int32),
                 ("component", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
-                ("status", ctypes.c_int32), ("terminated", ctypes.c_int32)]
+                ("status", ctypes.c_int32), ("terminated", ctypes.c_int32),
+                ("network", ctypes.c_int32), ("network_first", ctypes.c_int32)]
 
 
 class Failure(ctypes.Structure):
@@ -81,7 +82,8 @@ class System(ctypes.Structure):
                 ("n_flags", ctypes.c_int32), ("flags", ctypes.c_void_p),
                 ("fault_columns", ctypes.POINTER(ctypes.c_int32)), ("n_fault_columns", ctypes.c_int32),
                 ("callback", ctypes.c_void_p), ("fault_values", ctypes.POINTER(ctypes.c_double)),
-                ("node", ctypes.c_void_p), ("parallel", ctypes.c_void_p)]
+                ("node", ctypes.c_void_p), ("parallel", ctypes.c_void_p),
+                ("networks", ctypes.c_void_p), ("n_networks", ctypes.c_int32)]
 
 
 CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int32, ctypes.c_int64)   # (callback index, step) -> 0 / 1
@@ -171,8 +173,44 @@ class WireMessage(ctypes.Structure):
                 ("data", ctypes.c_uint8 * MAX_BYTES)]
 
 
-# in the order of stepper_struct_size(0) .. (12)
-STRUCTS = (System, Instance, Block, Operation, Copy, Probe, Failure, Route, Flag, Queued, Node, LogEntry, WireMessage)
+# ---------------------------------------------------------------- an LS-BUS network in C (lsbus_network.h)
+
+NET_MAX_TERMINALS, NET_MAX_MEMBERS, NET_INBOX_BYTES = 32, 32, 4096
+NET_FUNCTIONS = ("fmi3EnterEventMode", "fmi3EnterStepMode", "fmi3UpdateDiscreteStates", "fmi3GetClock",
+                 "fmi3SetClock", "fmi3GetBinary", "fmi3SetBinary", "fmi3GetIntervalDecimal", "fmi3DoStep")  # NET_F_*
+
+
+class NetMember(ctypes.Structure):
+    _fields_ = [("component", ctypes.c_void_p), *((f"f{k}", ctypes.c_void_p) for k in range(len(NET_FUNCTIONS))),
+                ("flags", ctypes.c_bool * 8), ("time_value", ctypes.c_double)]
+
+
+class NetTerminal(ctypes.Structure):
+    _fields_ = [("member", ctypes.c_int32), ("countdown", ctypes.c_int32), ("partner", ctypes.c_int32),
+                ("tx_data", ctypes.c_uint32), ("tx_clock", ctypes.c_uint32), ("rx_data", ctypes.c_uint32),
+                ("rx_clock", ctypes.c_uint32)]
+
+
+class NativeNetwork(ctypes.Structure):
+    """lsbus_network.h NativeNetwork: one LS-BUS network's members, terminals, bus and event state."""
+    _fields_ = [("composition", ctypes.c_int32), ("n_nodes", ctypes.c_int32), ("n_terminals", ctypes.c_int32),
+                ("n_members", ctypes.c_int32), ("terminals", NetTerminal * NET_MAX_TERMINALS),
+                ("members", NetMember * NET_MAX_MEMBERS), ("bus", ctypes.c_void_p),
+                ("ticked", ctypes.POINTER(ctypes.c_double)), ("in_event", ctypes.c_int32),
+                ("has_tick", ctypes.c_int32 * NET_MAX_TERMINALS), ("next_tick", ctypes.c_double * NET_MAX_TERMINALS),
+                ("tick_order", ctypes.c_uint64 * NET_MAX_TERMINALS), ("ticks_set", ctypes.c_uint64),
+                ("time", ctypes.c_double), ("frames", ctypes.c_int64), ("delivered", ctypes.c_int64),
+                ("error", ctypes.c_int32), ("error_member", ctypes.c_int32), ("error_terminal", ctypes.c_int32),
+                ("error_function", ctypes.c_int32), ("error_status", ctypes.c_int32), ("error_code", ctypes.c_int32),
+                ("error_time", ctypes.c_double), ("error_value", ctypes.c_double), ("n_inbox", ctypes.c_int32),
+                ("inbox_order", ctypes.c_int32 * NET_MAX_TERMINALS),
+                ("inbox_length", ctypes.c_int32 * NET_MAX_TERMINALS),
+                ("inbox", (ctypes.c_uint8 * NET_INBOX_BYTES) * NET_MAX_TERMINALS)]
+
+
+# in the order of stepper_struct_size(0) .. (13)
+STRUCTS = (System, Instance, Block, Operation, Copy, Probe, Failure, Route, Flag, Queued, Node, LogEntry, WireMessage,
+           NativeNetwork)
 
 
 # ---------------------------------------------------------------- loading

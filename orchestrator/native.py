@@ -16,7 +16,10 @@ no log, no authentication; bit-identical to the python-can path), or the routes 
 hil` node on udp_multicast (can_node.c: the bus socket, pacing; the whole run in one call). CAN routes it
 cannot step (lockstep hil nodes, real buses, a log in one process, authentication) and their after-transfer
 hook keep their Python code, called back by
-the C loop at their place in the schedule (`callback_reason`). Anything else (other channels such
+the C loop at their place in the schedule (`callback_reason`). A plug-in's partition (an LS-BUS network,
+orchestrator/lsbus) with `native_support()` None is stepped in C too (native/lsbus_network.c: its event is an
+operation of the schedule, its members step together at the place of the first), as are direct channels
+(copies). Anything else (other channels such
 as delays, scaling; other after-transfer hooks; fake slaves; the library not built) steps in Python;
 `why_not_native` says why.
 
@@ -32,10 +35,11 @@ from typing import Callable
 
 import numpy as np
 
-from ._clib import (CALLBACK, FAILED_CALLBACK, FAILED_CHANNEL, FAILED_STEP, FAILED_TRANSFER, KINDS, LIBRARY,
-                    OPERATION_CALLBACK, OPERATION_TRANSFER, Block, Copy, Instance, NativeError, Operation, Probe,
-                    System, load_library)
+from ._clib import (CALLBACK, FAILED_CALLBACK, FAILED_CHANNEL, FAILED_NETWORK, FAILED_STEP, FAILED_TRANSFER, KINDS,
+                    LIBRARY, OPERATION_CALLBACK, OPERATION_NETWORK, OPERATION_TRANSFER, Block, Copy, Instance,
+                    NativeError, NativeNetwork, Operation, Probe, System, load_library)
 from .algorithm import native_plan
+from .channels import DirectChannel
 from .errors import ChannelError
 from .fmu import STEP_TERMINATED, FmuSlave, function_name
 
@@ -60,7 +64,7 @@ def callback_reason(execution) -> str | None:
 
     The CAN routes that the native channel cannot step (other processes, a real bus, a log, authentication)
     keep their Python code; the C loop calls it at its place in the schedule and steps the FMUs itself."""
-    reasons = [getattr(ch, "native_support")() for ch in execution.system.channels]
+    reasons = [getattr(ch, "native_support")() for ch in execution.system.channels if _can_channel(ch)]
     reasons += [getattr(h, "native_support")() for h in execution.system.after_transfer]
     return next((r for r in reasons if r is not None), None)
 
@@ -69,10 +73,16 @@ def why_not_native(execution) -> str | None:
     """None if `execution` can step natively, else the reason it steps in Python."""
     if not getattr(execution.settings, "native", True):
         return "turned off"
-    if execution.system.partitions:
-        return "instances stepped by a plug-in (an LS-BUS network: event mode and clocks)"
-    for channel in execution.system.channels:
-        if getattr(channel, "native_support", None) is None:
+    system = execution.system
+    for partition in system.partitions:
+        support = getattr(partition, "native_support", None)
+        reason = support() if support is not None else "instances stepped by a plug-in"
+        if reason is not None:
+            return reason
+    can = any(_can_channel(ch) for ch in system.channels)
+    for c, channel in enumerate(system.channels):
+        if can and not _can_channel(channel) or getattr(channel, "native_support", None) is None and \
+                not _direct_channel(execution, c):
             return f"the system has channels ({type(channel).__name__}) that act at every step in Python"
     for hook in execution.system.after_transfer:
         if getattr(hook, "native_support", None) is None:
@@ -87,6 +97,20 @@ def why_not_native(execution) -> str | None:
     if getattr(execution, "pacing", None) is not None:
         return "real-time pacing acts at every step in Python"
     return None
+
+
+def _can_channel(channel) -> bool:
+    """A channel stepped by the C structs of its plug-in (the CAN routes: `native_channels`)."""
+    return getattr(channel, "native_channels", None) is not None
+
+
+def _direct_channel(execution, c: int) -> bool:
+    """Channel c is a DirectChannel between values of the same kind: copies in C."""
+    if type(execution.system.channels[c]) is not DirectChannel:
+        return False
+    blocks, schedule = execution.wiring.blocks, execution.schedule
+    return all(blocks[a.block].kind == blocks[b.block].kind and blocks[a.block].kind in KINDS
+               for a, b in zip(schedule.channel_sources[c], schedule.channel_destinations[c]))
 
 
 # ---------------------------------------------------------------- one execution
@@ -110,7 +134,7 @@ class NativeLoop:
         self.lib, self.execution = lib, execution
         self.position = 0
         self.threads = 1
-        plan = native_plan(execution.schedule, execution.system)
+        plan = self._plan = native_plan(execution.schedule, execution.system)
         slaves = execution._order
         self._keep: list = []
         blocks = (Block * len(plan["blocks"]))()
@@ -124,7 +148,8 @@ class NativeLoop:
             instances[i].do_step = _address(getattr(slave.fmu.dll, slave.step_function))
         self.can = None
         self.callback_reason = callback_reason(execution)
-        if execution.system.channels and self.callback_reason is None:
+        self.partitions = list(execution.system.partitions)
+        if any(_can_channel(ch) for ch in execution.system.channels) and self.callback_reason is None:
             offsets = [b["offsets"] for b in plan["blocks"]]      # the C structs of the plug-in's channels
             native_channels = execution.system.channels[0].native_channels
             self.can = native_channels(execution, lambda slot: (slot.block, offsets[slot.block][slot.slot]))
@@ -157,6 +182,8 @@ class NativeLoop:
             columns = (ctypes.c_int32 * n_faults)(*(-1 - k for k in range(n_faults)))
             self._keep.append(columns)
             self.system.fault_columns, self.system.n_fault_columns = columns, n_faults
+        if self.partitions:
+            self._networks(instances)
         self._callback = CALLBACK(self._run_callback)
         self.system.callback = ctypes.cast(self._callback, ctypes.c_void_p).value
         self.system.fault_values = self.fault_values.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
@@ -165,6 +192,20 @@ class NativeLoop:
         lib.stepper_reset_routes(self._ref)
         if self.can is not None and self.can.node is not None:
             self.can.open_node()                   # a hil node: handshake last, step 0 follows shortly
+
+    def _networks(self, instances) -> None:
+        """The LS-BUS networks (the plug-in's partitions) as C structs: their Tx_Clock columns are fault values."""
+        names, names_in_order = self.execution.wiring.fault_names, list(self.execution.schedule.instances)
+        networks = (NativeNetwork * len(self.partitions))()
+        self._keep.append(networks)
+        for k, partition in enumerate(self.partitions):
+            columns = list(partition.channel.fault_outputs())
+            first = names.index(columns[0]) if columns else 0
+            partition.native_network(networks[k], self.fault_values.ctypes.data + 8 * first)
+            members = [names_in_order.index(name) for name in partition.instances]
+            for i in members:
+                instances[i].network, instances[i].network_first = k + 1, int(i == min(members))
+        self.system.networks, self.system.n_networks = ctypes.addressof(networks), len(self.partitions)
 
     def _fill_block(self, block: Block, entry: dict, io, slave) -> None:
         version, kind = entry["fmi_version"], entry["kind"]
@@ -215,21 +256,34 @@ class NativeLoop:
         entries = list(entries) + [{"kind": "hook", "target": i, "blocks": [], "copies": []} for i in range(len(hooks))]
         operations = (Operation * len(entries))()
         n_blocks = sum(len(op["blocks"]) for op in entries)
-        n_copies = sum(len(op["copies"]) for op in entries)
+        n_copies = sum(len(op["copies"]) for op in entries) + sum(
+            len(self.execution.schedule.channel_sources[op["target"]]) for op in entries if op["kind"] == "channel")
         operation_blocks = (ctypes.c_int32 * max(1, n_blocks))()
         copies = (Copy * max(1, n_copies))()
         b = c = 0
         for op, entry in zip(operations, entries):
             if entry["kind"] == "channel":           # every point, as Wiring.channel_operation
+                channel = self.execution.system.channels[entry["target"]]
+                network = next((k for k, p in enumerate(self.partitions) if p.channel is channel), None)
                 if self.can is not None:
                     op.kind, op.channel = self.can.kinds[entry["target"]]
+                elif network is not None:            # an LS-BUS network's event (lsbus_network.c)
+                    op.kind, op.channel = OPERATION_NETWORK, network
+                elif type(channel) is DirectChannel:     # the values of the same point: copies
+                    pairs = zip(self.execution.schedule.channel_sources[entry["target"]],
+                                self.execution.schedule.channel_destinations[entry["target"]])
+                    entry = {"kind": "copies", "target": -1, "every": 1, "blocks": [],
+                             "copies": [[a.block, self._plan["blocks"][a.block]["offsets"][a.slot],
+                                         b.block, self._plan["blocks"][b.block]["offsets"][b.slot]]
+                                        for a, b in pairs]}
                 else:
                     index = entry["target"]
                     op.kind = OPERATION_CALLBACK
                     op.channel = self._python_operation(self.execution.wiring.channel_operation(index),
                                                         self.execution.system.channels[index])
-                op.instance, op.every = -1, 1
-                continue
+                if entry["kind"] == "channel":
+                    op.instance, op.every = -1, 1
+                    continue
             if entry["kind"] == "hook":              # after every transfer, as in Wiring.operations
                 op.kind, op.channel = OPERATION_CALLBACK, self._python_operation(hooks[entry["target"]])
                 op.instance, op.every = -1, 1
@@ -264,6 +318,8 @@ class NativeLoop:
             return self._run(observers, progress, total, every, start, stops)
         finally:
             self.execution.steps_on_threads = lib.stepper_pool_stop(ref)
+            for partition in self.partitions:     # the networks' state back to Python (results, statistics)
+                partition.native_done()
 
     def _run(self, observers, progress, total: int, every: int, start: int, stops):
         lib, ref = self.lib, self._ref
@@ -362,6 +418,8 @@ class NativeLoop:
         if failure.where == FAILED_CALLBACK and self._error is not None:
             error, self._error = self._error, None
             raise error
+        if failure.where == FAILED_NETWORK:
+            raise self.partitions[failure.block].native_error()
         if failure.where == FAILED_CHANNEL:
             what, why = self.can.describe_failure(failure.block, failure.status)
             raise ChannelError(f"{what} failed at step {n} (t={t:.9g} s): {why}")

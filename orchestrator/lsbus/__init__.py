@@ -23,8 +23,9 @@ def lsbus_hook(table: dict, system, scenario) -> SectionChannels:
     channels, partitions = [], []
     for spec in networks:
         network = Network(spec, system, scenario)
-        channels.append(NetworkChannel(network))
-        partitions.append(NetworkPartition(network))
+        channel = NetworkChannel(network)
+        channels.append(channel)
+        partitions.append(NetworkPartition(network, channel))
     return SectionChannels(channels, None, partitions)
 
 

@@ -16,6 +16,10 @@ members are set and before their outputs are read, so a frame sent at t_n carrie
 bus delivers it at t_n. Inside a communication step the members are stepped together from event to event (the
 next countdown tick, the bus's next frame end), each event handled in place; an event due at the end of the step
 waits for the communication point.
+
+The native loop (orchestrator/native.py) runs the same sequence in C (orchestrator/native/lsbus_network.c), call
+for call: `Network.native_support` says where it cannot, `fill_native` hands it the network's state and
+`from_native` takes it back.
 """
 from __future__ import annotations
 
@@ -23,6 +27,7 @@ import ctypes
 import math
 from pathlib import Path
 
+from orchestrator import _clib
 from orchestrator.channels import Channel, Partition
 from orchestrator.errors import ChannelError, FmuCallError
 
@@ -65,6 +70,8 @@ class Network:
         self.logger = None
         self._logged_at, self._logged = None, set()
         self.time = 0.0
+        self.columns = [f"lsbus.{spec.name}.{t.instance}.{t.terminal}.Tx_Clock" for t in self.terminals]
+        self.native = None                # the C state (_clib.NativeNetwork) while the native loop steps it
 
     def member_names(self, term: TerminalRef) -> dict[str, str]:
         """member -> variable name of a terminal."""
@@ -205,6 +212,93 @@ class Network:
             return 0 <= nxt <= t + self._eps(t)
         return False
 
+    # ----- the native loop (orchestrator/native/lsbus_network.c)
+
+    def native_support(self) -> str | None:
+        """None if the native loop can step this network, else why not (summary.json `stepping`)."""
+        name = f"LS-BUS network {self.spec.name}"
+        if self.spec.log:
+            return f"{name} writes a bus log (python-can writers, in Python)"
+        if len(self.terminals) > _clib.NET_MAX_TERMINALS or len(self.members) > _clib.NET_MAX_MEMBERS:
+            return f"{name} has more than {_clib.NET_MAX_TERMINALS} terminals or {_clib.NET_MAX_MEMBERS} FMUs"
+        if any(len(js) > 1 for js in self.partner.values()):
+            return f"{name} hands a Tx_Data to more than one terminal"
+        return None
+
+    def fill_native(self, net: "_clib.NativeNetwork", ticked: int) -> None:
+        """The network's members, terminals and state into `net`; `ticked`: the address of its recorded Tx_Clock
+        columns (doubles). The Python state is taken back by `from_native`."""
+        net.composition = 2 if self.bus is not None else 1 if self.spec.bus_terminals else 0
+        net.n_nodes, net.n_terminals, net.n_members = len(self.spec.terminals), len(self.terminals), len(self.members)
+        index = {name: k for k, name in enumerate(self.calls)}       # (the order network.py steps them in)
+        for k, name in enumerate(self.calls):
+            slave = self.slaves[name]
+            member = net.members[k]
+            member.component = slave.fmu.component
+            for f, function in enumerate(_clib.NET_FUNCTIONS):
+                setattr(member, f"f{f}", ctypes.cast(getattr(slave.fmu.dll, function), ctypes.c_void_p).value)
+        for i, term in enumerate(self.terminals):
+            t = net.terminals[i]
+            t.member, t.countdown = index[term.instance], int(term.countdown)
+            t.partner = self.partner.get(i, [-1])[0]
+            t.tx_data, t.tx_clock = term.vrs["Tx_Data"], term.vrs["Tx_Clock"]
+            t.rx_data, t.rx_clock = term.vrs["Rx_Data"], term.vrs["Rx_Clock"]
+        net.bus = ctypes.addressof(self.bus.bus) if self.bus is not None else None     # shared with CBus
+        net.ticked = ctypes.cast(ticked, ctypes.POINTER(ctypes.c_double))
+        for i, value in enumerate(self.ticked):
+            net.ticked[i] = value
+        net.in_event, net.time = int(self.in_event), self.time
+        net.frames, net.delivered = self.frames, self.delivered
+        for order, (i, tick) in enumerate(self.next_tick.items()):
+            net.has_tick[i], net.next_tick[i], net.tick_order[i] = 1, tick, order
+        net.ticks_set = len(self.next_tick)
+        self.native = net
+
+    def from_native(self) -> None:
+        """The state the native loop left (the results, the counters, a Python step after it)."""
+        net = self.native
+        if net is None:
+            return
+        self.ticked = [net.ticked[i] for i in range(len(self.terminals))]
+        self.in_event, self.time = bool(net.in_event), net.time
+        self.frames, self.delivered = int(net.frames), int(net.delivered)
+        ticks = sorted((net.tick_order[i], i) for i in range(len(self.terminals)) if net.has_tick[i])
+        self.next_tick = {i: net.next_tick[i] for _, i in ticks}
+        self.native = None
+
+    def native_error(self) -> Exception:
+        """The error the Python importer raises for the failure the C network reported."""
+        net, name = self.native, f"lsbus.{self.spec.name}"
+        t, code = net.error_time, net.error
+        member = list(self.calls)[net.error_member] if 0 <= net.error_member < len(self.calls) else None
+        function = _clib.NET_FUNCTIONS[net.error_function]
+        term = self.terminals[net.error_terminal] if 0 <= net.error_terminal < len(self.terminals) else None
+        if code == 1:
+            return self.slaves[member].error(function, net.error_status, t)
+        if code == 2:
+            return FmuCallError(member, function, 0, "the FMU requested termination " +
+                                self.slaves[member].last_message(), t, None)
+        if code == 3:
+            return ChannelError(f"{name}: '{member}' still needs discrete-state updates after {MAX_ITERATIONS} "
+                                f"fmi3UpdateDiscreteStates at t={t:.9g} s")
+        if code == 4:
+            return ChannelError(f"{name}: Tx_Clocks still active after {MAX_ITERATIONS} hand-overs at t={t:.9g} s")
+        if code == 5:
+            why = _clib.lsbus_library().lsbus_strerror(net.error_code).decode()
+            return ChannelError(f"{name}: Tx_Data of '{term.instance}.{term.terminal}' at t={t:.9g} s: offset "
+                                f"{int(net.error_value)}: {why}")
+        if code == 6:
+            from .bus import REASONS
+            function = ("can_bus_submit", "can_bus_set_arbitration_lost_behavior", "can_bus_advance",
+                        "lsbus_encode")[int(net.error_value)]
+            reason = REASONS.get(net.error_code) or _clib.lsbus_library().lsbus_strerror(net.error_code).decode()
+            return ChannelError(f"integrated LS-BUS bus: {function} returned {net.error_code} ({reason})")
+        if code == 7:
+            return ChannelError(f"{name}: '{term.instance}' gave the countdown interval {net.error_value!r} s at "
+                                f"t={t:.9g} s")
+        return ChannelError(f"{name}: more than {_clib.NET_INBOX_BYTES} bytes of Rx_Data for "
+                            f"'{term.instance}.{term.terminal}' in one hand-over at t={t:.9g} s")
+
     # ----- log and results
 
     def _log(self, data: bytes, t: float, rx: bool) -> None:
@@ -265,7 +359,7 @@ class NetworkChannel(Channel):
         self.network = network
         self.sources = self.destinations = ()
         self.after_inputs_of = self.before_outputs_of = network.members
-        self._columns = [f"lsbus.{network.spec.name}.{t.instance}.{t.terminal}.Tx_Clock" for t in network.terminals]
+        self._columns = network.columns
 
     def send(self, step, time, values):
         if self.network.in_event:
@@ -276,6 +370,9 @@ class NetworkChannel(Channel):
 
     def fault_outputs(self) -> dict[str, float]:
         return dict(zip(self._columns, self.network.ticked))
+
+    def native_support(self) -> str | None:
+        return self.network.native_support()
 
     def ssp_connections(self) -> list[tuple[str, str]]:
         """The network as SSP connections of its terminals' members (orchestrator/ssp.py): Tx_Data -> Rx_Data and
@@ -307,9 +404,22 @@ class NetworkChannel(Channel):
 class NetworkPartition(Partition):
     """The members of a network, stepped together between its events."""
 
-    def __init__(self, network: Network):
+    def __init__(self, network: Network, channel: NetworkChannel | None = None):
         self.network = network
         self.instances = network.members
+        self.channel = channel            # its event (the native loop runs both: orchestrator/native.py)
+
+    def native_support(self) -> str | None:
+        return self.network.native_support()
+
+    def native_network(self, net, ticked: int) -> None:
+        self.network.fill_native(net, ticked)
+
+    def native_done(self) -> None:
+        self.network.from_native()
+
+    def native_error(self) -> Exception:
+        return self.network.native_error()
 
     def event_mode(self, instance: str) -> bool:
         return True

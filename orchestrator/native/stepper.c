@@ -22,6 +22,7 @@
 
 #include "can_channel.h"
 #include "can_node.h"
+#include "lsbus_network.h"
 #include "pool.h"
 
 #define STEPPER_EXPORT __attribute__((visibility("default")))
@@ -30,8 +31,10 @@
 typedef void (*AnyFunction)(void);
 
 enum { KIND_REAL = 0, KIND_INT = 1, KIND_BOOL = 2 };
-enum { FAILED_NOWHERE = 0, FAILED_TRANSFER = 1, FAILED_STEP = 2, FAILED_CHANNEL = 3, FAILED_CALLBACK = 4 };
-enum { OPERATION_TRANSFER = 0, OPERATION_ROUTE = 1, OPERATION_FLAG = 2, OPERATION_CALLBACK = 3 };
+enum { FAILED_NOWHERE = 0, FAILED_TRANSFER = 1, FAILED_STEP = 2, FAILED_CHANNEL = 3, FAILED_CALLBACK = 4,
+       FAILED_NETWORK = 5 };
+enum { OPERATION_TRANSFER = 0, OPERATION_ROUTE = 1, OPERATION_FLAG = 2, OPERATION_CALLBACK = 3,
+       OPERATION_NETWORK = 4 };
 
 typedef struct StepPhase StepPhase;
 
@@ -82,6 +85,8 @@ typedef struct {
     AnyFunction do_step;     /* fmi2DoStep or fmi3DoStep */
     int32_t status;          /* of its last doStep (written by the thread that stepped it) */
     int32_t terminated;      /* FMI 3: terminate asked in its last doStep */
+    int32_t network;         /* 1 + the LS-BUS network stepping it (lsbus_network.c), 0: none */
+    int32_t network_first;   /* its first member: the network steps there, the others do not step */
 } NativeInstance;
 
 typedef struct {
@@ -127,6 +132,8 @@ typedef struct {
     double *fault_values;
     NativeNode *node;        /* hil node (can_node.c): routes on the bus socket, wall-clock pacing; or NULL */
     StepPhase *parallel;     /* the step phase on threads (stepper_pool_start), or NULL: sequential */
+    NativeNetwork *networks; /* LS-BUS networks (lsbus_network.c): their events, their members' steps */
+    int32_t n_networks;
 } NativeSystem;
 
 /* ------------------------------------------------------------------------------------------- value moves */
@@ -249,6 +256,11 @@ STEPPER_EXPORT int stepper_transfer(NativeSystem *s, int64_t n)
             flag_operation(s, op->channel);
             continue;
         }
+        if (op->kind == OPERATION_NETWORK) {         /* the network's event at its place in the schedule */
+            if (lsbus_network_point(&s->networks[op->channel], s->t0 + (double)n * s->h))
+                return fail(s, FAILED_NETWORK, n, -1, op->channel, 0);
+            continue;
+        }
         if (op->kind == OPERATION_CALLBACK) {
             if (s->callback(op->channel, n))
                 return fail(s, FAILED_CALLBACK, n, -1, op->channel, 0);
@@ -277,6 +289,11 @@ static void step_one(const NativeSystem *s, int32_t i, int64_t n)
     int64_t k = inst->step_multiple;
     double t = s->t0 + (double)n * s->h;
     double h = (double)(n + k <= s->total_steps ? k : s->total_steps - n) * s->h;
+    if (inst->network > 0) {                   /* NetworkPartition.step; -1: its failure in the network */
+        inst->status = inst->network_first && lsbus_network_step(&s->networks[inst->network - 1], t, h) ? -1 : 0;
+        inst->terminated = 0;
+        return;
+    }
     if (inst->fmi_version == 2) {
         inst->status = ((fmi2DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi2True);
         inst->terminated = 0;
@@ -294,6 +311,8 @@ static int step_outcome(NativeSystem *s, int32_t i, int64_t n)
 {
     const NativeInstance *inst = &s->instances[i];
     int status = inst->status;
+    if (inst->network > 0)
+        return status < 0 ? fail(s, FAILED_NETWORK, n, i, inst->network - 1, 0) : 0;
     if (inst->fmi_version == 2)
         return status > STATUS_WARNING ? fail(s, FAILED_STEP, n, i, -1, status) : 0;
     if (status > STATUS_DISCARD || (status == STATUS_DISCARD && !inst->terminated))
@@ -544,6 +563,7 @@ STEPPER_EXPORT size_t stepper_struct_size(int32_t which)
     case 10: return sizeof(NativeNode);
     case 11: return sizeof(CanLogEntry);
     case 12: return sizeof(CanWireMessage);
+    case 13: return sizeof(NativeNetwork);
     default: return sizeof(NativeFailure);
     }
 }
