@@ -67,15 +67,7 @@ static void take_operations(ModelInstance *inst, int node, double now)
         }
         if (op.op == LSBUS_OP_CAN_TRANSMIT || op.op == LSBUS_OP_CAN_FD_TRANSMIT) {
             can_frame f;
-            memset(&f, 0, sizeof f);
-            f.id = op.id;
-            f.ide = op.ide;
-            f.rtr = op.rtr;
-            f.fd = op.op == LSBUS_OP_CAN_FD_TRANSMIT;
-            f.brs = op.brs;
-            f.esi = op.esi;
-            f.length = op.data_length;
-            memcpy(f.data, op.data, op.data_length);
+            can_frame_from_op(&op, &f);
             rc = can_bus_submit(&m->bus, now, node, &f);
             if (rc != 0) {
                 d->dropped++;
@@ -141,13 +133,7 @@ static void deliver(ModelInstance *inst, const can_bus_event *ev)
         d->frames++;
         op.op = LSBUS_OP_CONFIRM;
         append(&m->pending[ev->node], &op);
-        op.op = ev->frame.fd ? LSBUS_OP_CAN_FD_TRANSMIT : LSBUS_OP_CAN_TRANSMIT;
-        op.ide = ev->frame.ide;
-        op.rtr = ev->frame.rtr;
-        op.brs = ev->frame.brs;
-        op.esi = ev->frame.esi;
-        op.data_length = ev->frame.length;
-        op.data = ev->frame.data;
+        can_frame_to_op(&ev->frame, &op);
         for (k = 0; k < d->nodes; k++)
             if (k != ev->node && append(&m->pending[k], &op) != 0)
                 fmu_log_warning(inst, "Node%d: Tx buffer full, frame 0x%X not delivered", k + 1, (unsigned)op.id);

@@ -164,16 +164,9 @@ static int route(NativeNetwork *net, int32_t i, const uint8_t *data, size_t size
         offset = next;
         if (op.op == LSBUS_OP_CAN_TRANSMIT || op.op == LSBUS_OP_CAN_FD_TRANSMIT) {
             can_frame f;
-            memset(&f, 0, sizeof f);
-            f.id = op.id;
-            f.ide = op.ide;
-            f.length = op.data_length;
-            f.fd = op.op == LSBUS_OP_CAN_FD_TRANSMIT;
-            f.rtr = f.fd ? 0 : op.rtr;
-            f.brs = f.fd ? op.brs : 0;
-            f.esi = f.fd ? op.esi : 0;
-            memcpy(f.data, op.data, op.data_length);
-            int r = can_bus_submit(net->bus, t, i, &f);
+            int r = can_frame_from_op(&op, &f);      /* (decode leaves the other kind's flags 0) */
+            if (r == 0)
+                r = can_bus_submit(net->bus, t, i, &f);
             if (r < 0)
                 return bus_error(net, i, r, 0, t);
             net->frames++;
@@ -205,13 +198,7 @@ static int bus_events(NativeNetwork *net, double t)
                 op.op = LSBUS_OP_CONFIRM;
                 if (inbox_encode(net, ev->node, &op, t))
                     return 1;
-                op.op = f->fd ? LSBUS_OP_CAN_FD_TRANSMIT : LSBUS_OP_CAN_TRANSMIT;
-                op.ide = f->ide;
-                op.rtr = f->fd ? 0 : f->rtr;
-                op.brs = f->fd ? f->brs : 0;
-                op.esi = f->fd ? f->esi : 0;
-                op.data_length = f->length;
-                op.data = f->data;
+                can_frame_to_op(f, &op);
                 for (int32_t j = 0; j < net->n_nodes; j++)
                     if (j != ev->node && inbox_encode(net, j, &op, t))
                         return 1;

@@ -144,6 +144,33 @@ size_t can_bus_sizeof(void) { return sizeof(can_bus); }
 size_t can_bus_event_sizeof(void) { return sizeof(can_bus_event); }
 size_t can_frame_sizeof(void) { return sizeof(can_frame); }
 
+int can_frame_from_op(const lsbus_op *op, can_frame *f) {
+    if (!op || !f) return LSBUS_E_ARGUMENT;
+    if ((op->op != LSBUS_OP_CAN_TRANSMIT && op->op != LSBUS_OP_CAN_FD_TRANSMIT) || op->data_length > 64)
+        return CAN_BUS_E_FRAME;
+    memset(f, 0, sizeof *f);
+    f->id = op->id;
+    f->ide = op->ide;
+    f->rtr = op->rtr;
+    f->fd = op->op == LSBUS_OP_CAN_FD_TRANSMIT;
+    f->brs = op->brs;
+    f->esi = op->esi;
+    f->length = op->data_length;
+    memcpy(f->data, op->data, op->data_length);
+    return 0;
+}
+
+void can_frame_to_op(const can_frame *f, lsbus_op *op) {
+    op->op = f->fd ? LSBUS_OP_CAN_FD_TRANSMIT : LSBUS_OP_CAN_TRANSMIT;
+    op->id = f->id;
+    op->ide = f->ide;
+    op->rtr = f->rtr;
+    op->brs = f->brs;
+    op->esi = f->esi;
+    op->data_length = f->length;
+    op->data = f->data;
+}
+
 int can_bus_init(can_bus *bus, int32_t nodes, uint32_t baud_rate, uint32_t data_baud_rate,
                  double error_probability, uint64_t seed) {
     int k;

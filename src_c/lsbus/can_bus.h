@@ -6,6 +6,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "lsbus_ops.h"
+
 /* Exported from the native library (Makefile: -DLSBUS_API=...), hidden inside an FMU. */
 #ifndef LSBUS_API
 #define LSBUS_API
@@ -133,6 +135,13 @@ LSBUS_API double can_bus_load(const can_bus *bus, double t);
 
 /* The uniform draw in [0, 1) that decides an attempt's error: splitmix64, top 53 bits (exposed for tests). */
 LSBUS_API double can_bus_draw(uint64_t *state);
+
+/* The frame of a CAN or CAN FD Transmit operation (as lsbus_decode gives it); CAN_BUS_E_FRAME for any other
+ * operation or more than 64 data bytes. */
+LSBUS_API int can_frame_from_op(const lsbus_op *op, can_frame *f);
+
+/* The CAN (FD) Transmit operation of a frame; op->data points into f. */
+LSBUS_API void can_frame_to_op(const can_frame *f, lsbus_op *op);
 
 /* sizeof(can_bus), sizeof(can_bus_event), sizeof(can_frame), for ctypes. */
 LSBUS_API size_t can_bus_sizeof(void);

@@ -47,12 +47,20 @@ to = "a.value"
 
 
 def run(tmp_path, text: str):
+    """The run of the native loop (orchestrator/native/lsbus_network.c), checked against the Python importer's:
+    the same recorded values, bit for bit, and the same counters."""
     path = tmp_path / "lsbus.toml"
     path.write_text(text)
     scenario = load_scenario(path)
     scenario.write_plots = False
     result, memory, summary = run_scenario(scenario, tmp_path / "out")
     assert result.completed, result.error
+    python, memory_py, summary_py = run_scenario(scenario, tmp_path / "python", native=False)
+    assert python.completed, python.error
+    assert summary["stepping"] == "native" and summary_py["stepping"] == "python: turned off"
+    assert summary["channels"] == summary_py["channels"]
+    for name in memory_py.names:
+        assert np.array_equal(memory[name], memory_py[name]), name
     return memory, summary
 
 
@@ -70,7 +78,6 @@ def test_a_direct_wire_delivers_each_frame_at_the_point_it_is_sent(tmp_path):
     # the triggered Tx_Clock as a 0/1 column: a ticks at every point after the first, b never
     assert np.array_equal(memory["lsbus.can1.a.CanBus.Tx_Clock"], (np.arange(len(steps)) > 0).astype(float))
     assert not memory["lsbus.can1.b.CanBus.Tx_Clock"].any()
-    assert summary["stepping"].startswith("python")
     assert summary["channels"][0]["network"] == "can1"
     assert summary["channels"][0]["nodes"]["b"]["received"] == len(steps) - 1
 
