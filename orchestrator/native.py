@@ -367,6 +367,10 @@ class NativeLoop:
             return f"its CAN routes run as Python callbacks ({self.callback_reason})"
         if self.can is not None and self.can.node is not None:
             return "a hil node's real-time loop"
+        for partition in self.partitions:         # (an LS-BUS network: its channel says)
+            reason = partition.channel.checkpoint_support()
+            if reason is not None:
+                return reason
         return None
 
     def checkpoint_state(self):

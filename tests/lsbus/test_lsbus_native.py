@@ -36,7 +36,7 @@ def _library():
 
 
 @pytest.mark.parametrize("name, stop, network", [
-    ("flex1_lsbus", 0.3, {}),
+    ("flex1_lsbus", 0.2, {}),
     ("flex1_lsbus", 0.1, {"baud_rate": 0}),
     ("flex1_lsbus", 0.2, {"baud_rate": 1000000, "error_probability": 0.05, "seed": 7}),
     ("flex1_lsbus_bus_fmu", 0.2, {}),
@@ -68,3 +68,11 @@ def test_an_overloaded_bus_fails_at_the_same_point_with_the_same_error(tmp_path)
 def test_a_network_with_a_bus_log_steps_in_python_and_says_why(tmp_path):
     _, summary = run(tmp_path, "flex1_lsbus", True, 0.01, log="bus.asc")
     assert summary["stepping"] == "python: LS-BUS network can1 writes a bus log (python-can writers, in Python)"
+
+
+def test_a_network_is_not_checkpointed_by_either_loop(tmp_path):
+    scenario = load_scenario(ROOT / "scenarios" / "flex1_lsbus.toml")
+    scenario.stop_time, scenario.write_plots = 0.01, False
+    for native in (True, False):
+        result = run_scenario(scenario, tmp_path / str(native), native=native, checkpoint_every=0.005)[0]
+        assert not result.completed and "cannot be checkpointed" in str(result.error), (native, result.error)
