@@ -416,15 +416,16 @@ static int settable(ModelInstance *inst, const VariableInfo *v, const char *func
 static int value_valid(ModelInstance *inst, const VariableInfo *v, unsigned element, double x, const char *function)
 {
     char label[96];
-    double lo, hi;
+    double lo = v->element_min ? v->element_min[element] : v->min;
+    double hi = v->element_max ? v->element_max[element] : v->max;
+    if (isfinite(x) && !(v->has_min && (v->min_exclusive ? !(x > lo) : !(x >= lo))) && !(v->has_max && !(x <= hi)))
+        return 1;                                    /* (the label is written only for a message) */
     if (v->dim) snprintf(label, sizeof label, "%s[%u]", v->name, element + 1);
     else snprintf(label, sizeof label, "%s", v->name);
     if (!isfinite(x)) {
         fmu_log_error(inst, "%s: %s = %g rejected: the value must be finite", function, label, x);
         return 0;
     }
-    lo = v->element_min ? v->element_min[element] : v->min;
-    hi = v->element_max ? v->element_max[element] : v->max;
     if (v->has_min && (v->min_exclusive ? !(x > lo) : !(x >= lo))) {
         fmu_log_error(inst, "%s: %s = %g rejected: it must be %s %g", function, label, x,
                       v->min_exclusive ? ">" : ">=", lo);

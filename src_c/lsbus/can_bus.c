@@ -41,15 +41,19 @@ static uint32_t fd_dlc(uint32_t length) {
     return 16;
 }
 
+/* Whether f is a frame of the model (identifier range, lengths, FD flags). */
+static int frame_valid(const can_frame *f) {
+    if (f->ide > 1 || f->id > (f->ide ? 0x1FFFFFFFu : 0x7FFu)) return 0;
+    return f->fd ? !f->rtr && lsbus_is_fd_length(f->length) : f->length <= 8 && !f->brs && !f->esi;
+}
+
 int can_frame_bit_length(const can_frame *f, can_frame_bits *out) {
     uint8_t raw[MAX_RAW_BITS + 21], st[MAX_STUFFED_BITS];
     uint32_t n = 0, data_from, m = 0, stuff = 0, stuff_data = 0, i, run = 0, nominal, data_bits, dlc;
     uint8_t last = 2;
     if (!f || !out) return CAN_BUS_E_FRAME;
     memset(out, 0, sizeof *out);
-    if (f->ide > 1 || f->id > (f->ide ? 0x1FFFFFFFu : 0x7FFu)) return CAN_BUS_E_FRAME;
-    if (f->fd ? (f->rtr || !lsbus_is_fd_length(f->length)) : (f->length > 8 || f->brs || f->esi))
-        return CAN_BUS_E_FRAME;
+    if (!frame_valid(f)) return CAN_BUS_E_FRAME;
     dlc = f->fd ? fd_dlc(f->length) : f->length;
     /* the unstuffed bits, SOF to the end of the data field (ISO 11898-1 frame formats CBFF/CEFF/FBFF/FEFF) */
     raw[n++] = 0;                                             /* SOF */
@@ -192,13 +196,12 @@ int can_bus_init(can_bus *bus, int32_t nodes, uint32_t baud_rate, uint32_t data_
 }
 
 int can_bus_submit(can_bus *bus, double t, int32_t node, const can_frame *frame) {
-    can_frame_bits bits;
     can_bus_pending *p;
     if (!bus || !frame) return LSBUS_E_ARGUMENT;
     if (node < 0 || node >= bus->nodes) return CAN_BUS_E_NODE;
     if (!isfinite(t) || t < bus->now) return CAN_BUS_E_TIME;
     if (bus->status[node] == LSBUS_BUS_OFF) return CAN_BUS_E_BUS_OFF;
-    if (can_frame_bit_length(frame, &bits) != 0) return CAN_BUS_E_FRAME;
+    if (!frame_valid(frame)) return CAN_BUS_E_FRAME;    /* (its bit length: at its arbitration) */
     if (bus->waiting >= CAN_BUS_QUEUE_CAPACITY) return CAN_BUS_E_QUEUE_FULL;
     p = &bus->queue[bus->waiting++];
     p->frame = *frame;

@@ -21,9 +21,9 @@ from orchestrator.scenario import apply_overrides, load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
-# the hil scenarios run as separate real-time node processes on a bus (tests/can/test_can_hil*.py)
-# and the LS-BUS scenarios step in Python (event mode and clocks: tests/orchestrator/test_lsbus_*.py)
-NOT_HERE = {"cft4_hil", "flex1_hil", "flex1_lsbus", "flex1_lsbus_bus_fmu", "cft4_lsbus"}
+# the hil scenarios run as separate real-time node processes on a bus (tests/can/test_can_hil*.py); the LS-BUS
+# scenarios are here (an LS-BUS network is one task of the step phase: orchestrator/native/lsbus_network.c)
+NOT_HERE = {"cft4_hil", "flex1_hil"}
 DO_STEP2 = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
 DO_STEP3 = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_bool,
                             ctypes.POINTER(ctypes.c_bool), ctypes.POINTER(ctypes.c_bool),
