@@ -6,7 +6,8 @@
  *   at communication point n (t = t0 + n*h):  every operation due at n (n % every == 0): copies, then its blocks
  *   are moved (get for outputs, set for inputs); then every instance due at n steps over min(k, total - n) * h.
  * Rows of the recorded values are written into a buffer Python owns, handed to its observers after each call.
- * CAN routes of the adapter (virtual bus, lockstep) run as channel operations in can_channel.c.
+ * CAN routes of the adapter (virtual bus, lockstep) run as channel operations in can_channel.c, FMI-LS-BUS
+ * networks in lsbus_network.c (their event an operation, their FMUs one step at the place of the first).
  * The step phase can run on worker threads (pool.c, stepper_pool_start): the instances due at a point depend on
  * one another only through the transfers, which stay on the calling thread in the schedule's order.
  * The library allocates only the pool (once per run) and never prints (its FMI 2 logger proxy formats into a stack buffer); on a status
