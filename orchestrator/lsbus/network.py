@@ -9,7 +9,8 @@ terminal's Rx_Data, a bus FMU's node terminal to its partner, the integrated bus
 (orchestrator/_clib.py, src_c/lsbus/can_bus.c) whose events due at t become Confirm / Transmit / Bus Error /
 Arbitration Lost operations; each Rx_Data set is followed by its Rx_Clock. This repeats until no Tx_Clock is
 active (a bus FMU forwards in the same event). The countdown intervals are read (fmi3GetIntervalDecimal, qualifier
-Changed: the next tick), and, once the outputs are read, fmi3UpdateDiscreteStates and fmi3EnterStepMode.
+Changed: the next tick), and, once the outputs are read, fmi3UpdateDiscreteStates, the intervals again and
+fmi3EnterStepMode.
 
 At a communication point the event runs as the network's channel (`NetworkChannel`), after the inputs of the
 members are set and before their outputs are read, so a frame sent at t_n carries the inputs of t_n and an ideal
@@ -87,7 +88,8 @@ class Network:
         self.in_event = True
 
     def leave_event_mode(self, t: float) -> None:
-        """fmi3UpdateDiscreteStates until no member needs another, then fmi3EnterStepMode."""
+        """fmi3UpdateDiscreteStates until no member needs another, the countdown intervals again (an FMU may
+        know them only once its discrete states are updated, e.g. the standard's demo bus), fmi3EnterStepMode."""
         for name, calls in self.calls.items():
             for _ in range(MAX_ITERATIONS):
                 if not calls.update_discrete_states(t):
@@ -95,6 +97,7 @@ class Network:
             else:
                 raise ChannelError(f"lsbus.{self.spec.name}: '{name}' still needs discrete-state updates after "
                                    f"{MAX_ITERATIONS} fmi3UpdateDiscreteStates at t={t:.9g} s")
+        self._read_intervals(t)
         for calls in self.calls.values():
             calls.enter_step_mode(t)
         self.in_event = False

@@ -52,7 +52,10 @@ static int enter_event_mode(NativeNetwork *net, double t)
     return 0;
 }
 
-/* fmi3UpdateDiscreteStates until no member needs another, then fmi3EnterStepMode (Network.leave_event_mode) */
+static int read_intervals(NativeNetwork *net, double t);
+
+/* fmi3UpdateDiscreteStates until no member needs another, the countdown intervals again, then fmi3EnterStepMode
+ * (Network.leave_event_mode) */
 static int leave_event_mode(NativeNetwork *net, double t)
 {
     for (int32_t m = 0; m < net->n_members; m++) {
@@ -72,6 +75,8 @@ static int leave_event_mode(NativeNetwork *net, double t)
         if (k == NET_MAX_ITERATIONS)
             return failed(net, NET_E_DISCRETE, m, NET_F_UPDATE, 0, t);
     }
+    if (read_intervals(net, t))
+        return 1;
     for (int32_t m = 0; m < net->n_members; m++) {
         NetMember *c = &net->members[m];
         if (check(net, m, NET_F_ENTER_STEP, ((fmi3EnterStepModeTYPE *)c->enter_step_mode)(c->component), t))

@@ -1,5 +1,5 @@
-"""The orchestrator as an FMI-LS-BUS importer (orchestrator/lsbus/), on its own clocked test FMUs LsNode and
-LsNodeCountdown (tests/orchestrator/fmus/lsbus/LsNode.c, `make test-fmus`): event mode, triggered output and
+"""The orchestrator as an FMI-LS-BUS importer (orchestrator/lsbus/), on its own clocked test FMUs LsNode,
+LsNodeCountdown and LsNodeLateCountdown (tests/orchestrator/fmus/lsbus/LsNode.c, `make test-fmus`): event mode, triggered output and
 countdown input clocks, Binary hand-over, the [lsbus] checks of `validate`. References are facts of the setup:
 an ideal wire delivers at the instant of sending, a countdown clock ticks at multiples of its interval."""
 from __future__ import annotations
@@ -82,9 +82,12 @@ def test_a_direct_wire_delivers_each_frame_at_the_point_it_is_sent(tmp_path):
     assert summary["channels"][0]["nodes"]["b"]["received"] == len(steps) - 1
 
 
-def test_a_countdown_clock_ticks_inside_the_communication_steps(tmp_path):
+# LsNodeLateCountdown gives its interval only after fmi3UpdateDiscreteStates (NotYetKnown before), as the
+# standard's demo bus simulation FMU does: the importer reads the intervals again before fmi3EnterStepMode
+@pytest.mark.parametrize("node", ["LsNodeCountdown", "LsNodeLateCountdown"])
+def test_a_countdown_clock_ticks_inside_the_communication_steps(tmp_path, node):
     period = 0.0025                      # ticks at 2.5 ms, 5 ms, ...: between the 1 ms communication points
-    memory, _ = run(tmp_path, scenario_text(DIRECT, "LsNodeCountdown", extra=f"period = {period}"))
+    memory, _ = run(tmp_path, scenario_text(DIRECT, node, extra=f"period = {period}"))
     t = memory["time"]
     ticks = np.floor(t / period + 1e-9)
     assert np.array_equal(memory["b.received"], ticks)

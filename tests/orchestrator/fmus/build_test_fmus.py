@@ -237,7 +237,8 @@ def build(name: str, fmi: int, out: Path, headers: Path, cc: str) -> Path:
 # ---------------------------------------------------------------- LS-BUS CAN nodes (lsbus/LsNode.c, own glue)
 
 LS_MIME = 'application/org.fmi-standard.fmi-ls-bus.can; version="1.0.0"'
-LS_NODES = {"LsNode": False, "LsNodeCountdown": True}     # name -> Tx_Clock is a countdown input clock
+LS_NODES = {"LsNode": False, "LsNodeCountdown": True,     # name -> Tx_Clock is a countdown input clock
+            "LsNodeLateCountdown": True}                 # its interval known only after fmi3UpdateDiscreteStates
 
 
 def lsbus_model_description(name: str, countdown: bool) -> str:
@@ -299,7 +300,7 @@ LS_MANIFEST = """<?xml version="1.0" encoding="UTF-8"?>
 def build_lsbus(name: str, countdown: bool, out: Path, headers: Path, cc: str) -> Path:
     with tempfile.TemporaryDirectory(prefix=f"testfmu-{name}-") as temporary:
         library = Path(temporary) / f"{name}.so"
-        defines = ["-DCOUNTDOWN"] if countdown else []
+        defines = (["-DCOUNTDOWN"] if countdown else []) + (["-DLATE_INTERVAL"] if "Late" in name else [])
         subprocess.run([cc, *CFLAGS, *defines, "-shared", f"-I{headers}", f"-I{HERE}", "-o", str(library),
                         str(HERE / "lsbus" / "LsNode.c")], check=True)
         target = out / "fmi3" / f"{name}.fmu"

@@ -5,7 +5,8 @@
  * Tx: with COUNTDOWN undefined, Tx_Clock is a triggered output clock: every doStep that reaches a multiple of
  * `period` (0: every doStep) ends with eventHandlingNeeded, and in that event Tx_Clock is active; with COUNTDOWN
  * defined, Tx_Clock is a countdown input clock whose interval `period` the importer reads with
- * fmi3GetIntervalDecimal. The frame (CAN Transmit, id `frame_id`, 4 data bytes = `value` little endian) is built
+ * fmi3GetIntervalDecimal; with LATE_INTERVAL also defined, the interval is known only after fmi3UpdateDiscreteStates
+ * of the event (qualifier NotYetKnown before, like a bus FMU that evaluates its inputs there). The frame (CAN Transmit, id `frame_id`, 4 data bytes = `value` little endian) is built
  * when Tx_Data is read, from the inputs set in that event. `send` = false: the node never sends.
  * Rx: every CAN Transmit with id `rx_id` (-1: any id) sets `received_value` and `rx_time` and counts `received`;
  * Confirm counts `confirmed`, Bus Error `bus_errors`; a malformed buffer is an fmi3Error with a message. */
@@ -27,7 +28,7 @@ typedef struct {
     double time, next_send;
     int value, frame_id, rx_id, send, received_value, received, confirmed, bus_errors;
     double period, rx_time;
-    int tx_active, tx_read, interval_reported;
+    int tx_active, tx_read, interval_reported, updated;
     unsigned char tx[MAX_DATA];
     size_t n_tx;
     unsigned char rx[MAX_DATA];
@@ -144,7 +145,12 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
     return fmi3OK;
 }
 
-fmi3Status fmi3EnterEventMode(fmi3Instance instance) { ((Node *)instance)->in_event_mode = 1; return fmi3OK; }
+fmi3Status fmi3EnterEventMode(fmi3Instance instance)
+{
+    ((Node *)instance)->in_event_mode = 1;
+    ((Node *)instance)->updated = 0;
+    return fmi3OK;
+}
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance)
 {
@@ -167,6 +173,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *need_upd
     *values = fmi3False;
     *next_defined = fmi3False;
     *next_time = 0.0;
+    n->updated = 1;
     return process_rx(n);
 }
 
@@ -342,6 +349,9 @@ fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReferenc
     for (size_t i = 0; i < nvr; i++) {
 #ifdef COUNTDOWN
         if (vr[i] != VR_TX_CLOCK) return fmi3Error;
+#ifdef LATE_INTERVAL
+        if (!n->updated) { q[i] = fmi3IntervalNotYetKnown; continue; }
+#endif
         v[i] = n->period;
         q[i] = n->interval_reported || !n->send ? fmi3IntervalUnchanged : fmi3IntervalChanged;
         n->interval_reported = 1;
