@@ -29,7 +29,7 @@ static void cartesian_path(const ModelData *d, double t, double x[3], double xd[
     }
 }
 
-static RigidStatus desired(const ModelData *d, double t, double *q, double *qd, double *qdd)
+static RigidStatus desired(ModelData *d, double t, double *q, double *qd, double *qdd)
 {
     const double tip[3] = {d->tip_point_x, d->tip_point_y, d->tip_point_z};
     RigidModel model;
@@ -44,7 +44,7 @@ static RigidStatus desired(const ModelData *d, double t, double *q, double *qd, 
 
 static Status check_trajectory(ModelInstance *inst)
 {
-    const ModelData *d = fmu_data(inst);
+    ModelData *d = fmu_data(inst);
     double q[RIGID_MAX_DOF], qd[RIGID_MAX_DOF], qdd[RIGID_MAX_DOF], x[3], xd[3], xdd[3];
     double period = d->traj_omega > 0.0 ? 2.0 * 3.14159265358979323846 / d->traj_omega : 0.0;
     int k, j;

@@ -8,10 +8,11 @@
 #include "rigid/sampled.h"
 #include "sensors/encoder.h"
 
-static RigidStatus model_of(const ModelData *d, RigidModel *model)
+static RigidStatus model_of(ModelData *d, RigidModel *model)
 {
     chain_links_of(d, model);
-    rigid_chain_code_attach(model);   /* the generated code when the parameters are the defaults */
+    /* the generated code when the parameters are the defaults; searched again only when they change */
+    rigid_chain_code_attach_cached(model, &d->internal.chain_code);
     return rigid_model_check(model);
 }
 

@@ -3,6 +3,7 @@
 #define RIGID_CONTROLLER_STATE_H
 #include "rigid/slave_controller.h"
 #include "torque_guard_state.h"
+#include "rigid/chain_code.h"
 typedef struct {
     double z[4 * RIGID_MAX_DOF];          /* e_hat, ed_hat, qs_hat, qsd_hat */
     double tau_last_valid[RIGID_MAX_DOF]; /* torque at the last communication point with valid measurements */
@@ -10,5 +11,6 @@ typedef struct {
     double fault_elapsed;                 /* time spent in the safe behaviour */
     TorqueGuard guard;                    /* actuator limit and stuck-measurement monitor (torque_guard.h) */
     int status;                           /* RigidStatus of the last evaluation */
+    RigidChainCodeCache chain_code;               /* chain_family.h: the generated code of the last model */
 } ModelInternal;
 #endif

@@ -25,7 +25,7 @@ static PidGains pid_of(const ModelData *d)
 }
 
 /* PID torque at time t and the integral state after the sample of length h. */
-static RigidStatus pid_torque(const ModelData *d, double t, double h, double *q_d, double *tau, PidState *next)
+static RigidStatus pid_torque(ModelData *d, double t, double h, double *q_d, double *tau, PidState *next)
 {
     double qd_d[RIGID_MAX_DOF], qdd_d[RIGID_MAX_DOF], e[RIGID_MAX_DOF], ed[RIGID_MAX_DOF];
     PidGains g = pid_of(d);

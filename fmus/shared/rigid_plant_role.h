@@ -6,7 +6,7 @@
 #include "divergence.h"
 
 /* The robot and its friction (14) from the plant's variable table. */
-static RigidStatus plant_of(const ModelData *d, RigidModel *model, RigidFriction *friction)
+static RigidStatus plant_of(ModelData *d, RigidModel *model, RigidFriction *friction)
 {
     int i;
     memset(friction, 0, sizeof *friction);

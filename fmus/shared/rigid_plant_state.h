@@ -2,9 +2,11 @@
 #ifndef RIGID_PLANT_STATE_H
 #define RIGID_PLANT_STATE_H
 #include "rigid/pid.h"
+#include "rigid/chain_code.h"
 typedef struct {
     double q[RIGID_MAX_DOF], qd[RIGID_MAX_DOF];   /* plant state */
     PidState pid;                                 /* master only: integral of the tracking error */
     double tau_servo[RIGID_MAX_DOF];              /* master only: PID torque held since the last servo tick */
+    RigidChainCodeCache chain_code;               /* chain_family.h: the generated code of the last model */
 } ModelInternal;
 #endif

@@ -421,6 +421,55 @@ def rnea(A, model: Model, poses, qd, qdd, with_gravity: bool):
     return tau
 
 
+def _cross2_sym(A, u, v, p):
+    """u x (v x p) + v x (u x p), as cross2_sym of serial_chain.c."""
+    return [A.add(x, y) for x, y in zip(_cross(A, u, _cross(A, v, p)), _cross(A, v, _cross(A, u, p)))]
+
+
+def coriolis(A, model: Model, poses, x, y):
+    """C(q, x) y in one pass, operation for operation rigid_coriolis_product_k: the RNEA (q'' = 0, no gravity) as
+    the symmetric bilinear form B with B(v, v) = c(q, v), carried as 2B and halved at the end."""
+    n = model.n
+    zero3 = [A.const(0.0)] * 3
+    wx, wy, wd, a = zero3, zero3, zero3, zero3
+    F, Nm = [], []
+    for i, j in enumerate(model.joints):
+        R, p = poses[i]
+        t1 = _cross(A, wd, p)
+        ab = [A.add(u, A.add(v, w)) for u, v, w in zip(_cross2_sym(A, wx, wy, p), a, t1)]
+        a, wd, wx, wy = _mtv(A, R, ab), _mtv(A, R, wd), _mtv(A, R, wx), _mtv(A, R, wy)
+        zx = [A.scale(x[i], ax) for ax in j.axis]
+        zy = [A.scale(y[i], ax) for ax in j.axis]
+        s = [A.add(u, v) for u, v in zip(_cross(A, wx, zy), _cross(A, wy, zx))]
+        if j.type == REVOLUTE:
+            wx = [A.add(u, v) for u, v in zip(wx, zx)]
+            wy = [A.add(u, v) for u, v in zip(wy, zy)]
+            wd = [A.add(u, v) for u, v in zip(wd, s)]
+        else:
+            a = [A.add(u, A.scale(v, 2.0)) for u, v in zip(a, s)]
+        com = _c(A, j.com)
+        F.append([A.scale(A.add(A.add(u, v), w), j.mass)
+                  for u, v, w in zip(a, _cross(A, wd, com), _cross2_sym(A, wx, wy, com))])
+        I = _c(A, j.inertia)
+        Nm.append([A.add(u, A.add(v, w)) for u, v, w in zip(_mv(A, I, wd), _cross(A, wx, _mv(A, I, wy)),
+                                                            _cross(A, wy, _mv(A, I, wx)))])
+    tau = [None] * n
+    f = nt = None
+    for i in range(n - 1, -1, -1):
+        j = model.joints[i]
+        if f is not None:
+            R, p = poses[i + 1]
+            fc = _mv(A, R, f)
+            nc = [A.add(u, v) for u, v in zip(_mv(A, R, nt), _cross(A, p, fc))]
+        else:
+            fc = nc = zero3
+        t1 = _cross(A, _c(A, j.com), F[i])
+        f = [A.add(u, v) for u, v in zip(F[i], fc)]
+        nt = [A.add(A.add(u, v), w) for u, v, w in zip(Nm[i], nc, t1)]
+        tau[i] = A.scale(_dot(A, _c(A, j.axis), nt if j.type == REVOLUTE else f), 0.5)
+    return tau
+
+
 def world_poses(A, poses):
     Rw, pw = [], []
     for i, (R, p) in enumerate(poses):
@@ -659,14 +708,14 @@ def _inputs(g: Graph, name: str, n: int):
     return [g.input(f"{name}[{i}]") for i in range(n)]
 
 
-ALL = ("kinematics", "rnea", "rnea0", "nle", "bias", "gravity", "mass_matrix", "crba", "aba", "jet_kinematics",
-       "jet_rnea")
+ALL = ("kinematics", "rnea", "rnea0", "nle", "bias", "gravity", "coriolis", "mass_matrix", "crba", "aba",
+       "jet_kinematics", "jet_rnea")   # the order of RigidChainCode
 # What the FMUs call (src_c/rigid/sampled.c, slave_controller.c, flex/flexible_chain.c): no RNEA with a general q''.
 # Without aba: forward dynamics by Cholesky of M, as the generic chain (M + Cholesky is the faster of the two here).
 # fmubuild.chain_code_source asks the rigid FMUs for M by composite bodies (crba_mass_matrix, equal to rounding) and
 # the flexible ones for M from the Jacobians (bit for bit the generic chain: their loops amplify rounding).
-RIGID_FMU = ("kinematics", "nle", "bias", "gravity", "mass_matrix")
-FLEX_FMU = RIGID_FMU + ("jet_kinematics", "jet_rnea")
+RIGID_FMU = ("kinematics", "nle", "bias", "gravity", "coriolis", "mass_matrix")
+FLEX_FMU = ("kinematics", "nle", "bias", "gravity", "mass_matrix", "jet_kinematics", "jet_rnea")
 
 
 def robot_functions(model: Model, prefix: str, functions: Sequence[str] = ALL, crba_mass_matrix: bool = False) -> list[str]:
@@ -715,6 +764,13 @@ def robot_functions(model: Model, prefix: str, functions: Sequence[str] = ALL, c
         params = "const RigidKinematics *kin" + ("" if zqd else ", const double *qd") + \
             ("" if zqdd else ", const double *qdd")
         out += _function(f"{prefix}_{name}", params + ", double *tau", g, [(f"tau[{i}]", tau[i]) for i in range(n)])
+    if "coriolis" in functions:
+        g = Graph()
+        A = ScalarAlgebra(g)
+        x, y = _inputs(g, "x", n), _inputs(g, "y", n)
+        tau = coriolis(A, model, kin_inputs(g)[0], x, y)
+        out += _function(f"{prefix}_coriolis", "const RigidKinematics *kin, const double *x, const double *y, double *out",
+                         g, [(f"out[{i}]", tau[i]) for i in range(n)])
     for name, algorithm in (("mass_matrix", crba if crba_mass_matrix else jacobian_mass_matrix), ("crba", crba)):
         if name not in functions:
             continue

@@ -6,6 +6,7 @@
 #define RIGID_CHAIN_CODE_H
 #include "flex/flexible_chain.h"
 #include "rigid/serial_chain.h"
+#include <string.h>
 
 typedef struct RigidChainCode {
     const RigidModel *model;                                             /* the model it was generated for */
@@ -16,6 +17,7 @@ typedef struct RigidChainCode {
     void (*nle)(const RigidKinematics *kin, const double *qd, double *tau);     /* C(q, q') q' + g(q) */
     void (*bias)(const RigidKinematics *kin, const double *qd, double *tau);    /* C(q, q') q' */
     void (*gravity)(const RigidKinematics *kin, double *tau);                   /* g(q) */
+    void (*coriolis)(const RigidKinematics *kin, const double *x, const double *y, double *out);   /* C(q,x)y */
     void (*mass_matrix)(const RigidKinematics *kin, double *M);   /* n x n row-major, rotor inertias in; from
                                                                    * the Jacobians, as the generic */
     void (*crba)(const RigidKinematics *kin, double *M);          /* the same M by composite bodies */
@@ -29,4 +31,33 @@ typedef struct RigidChainCode {
 extern const RigidChainCode *const rigid_chain_codes[];
 /* model->code = the generated code of a model equal to *model, or NULL. */
 void rigid_chain_code_attach(RigidModel *model);
+
+/* The attachment of the last model seen, so a per-step rebuild of an unchanged model skips the number-by-number
+ * search: `code` is an index into rigid_chain_codes (-1: none), not a pointer, so a serialized FMU state stays
+ * valid in another process. All-zero bytes (n = 0) match no model. */
+typedef struct {
+    RigidModel model;   /* byte copy, code NULL */
+    int code;
+} RigidChainCodeCache;
+
+/* rigid_chain_code_attach, reusing the cache when *model is byte for byte the cached one (model->code NULL and
+ * its padding zeroed, as chain_links_of leaves it). */
+static inline void rigid_chain_code_attach_cached(RigidModel *model, RigidChainCodeCache *cache)
+{
+    int i;
+    model->code = NULL;
+    if (memcmp(model, &cache->model, sizeof *model) == 0) {
+        if (cache->code == -1) return;
+        for (i = 0; rigid_chain_codes[i] != NULL; i++)
+            if (i == cache->code) {
+                model->code = rigid_chain_codes[i];
+                return;
+            }
+    }
+    memcpy(&cache->model, model, sizeof *model);
+    rigid_chain_code_attach(model);
+    cache->code = -1;
+    for (i = 0; model->code != NULL && rigid_chain_codes[i] != NULL; i++)
+        if (rigid_chain_codes[i] == model->code) cache->code = i;
+}
 #endif

@@ -334,18 +334,88 @@ void rigid_bias(const RigidModel *model, const double *q, const double *v, doubl
     rigid_bias_k(model, &kin, v, c);
 }
 
+/* u x (v x p) + v x (u x p): twice the symmetric part of the bilinear w x (w x p) */
+static void cross2_sym(const double u[3], const double v[3], const double p[3], double out[3])
+{
+    double t1[3], t2[3], a[3], b[3];
+    cross(v, p, t1);
+    cross(u, t1, a);
+    cross(u, p, t2);
+    cross(v, t2, b);
+    out[0] = a[0] + b[0];
+    out[1] = a[1] + b[1];
+    out[2] = a[2] + b[2];
+}
+
+/* C(q, x) y in one pass: the RNEA with q'' = 0 and no gravity as the symmetric bilinear form B(x, y) with
+ * B(v, v) = c(q, v). Velocities w^x, w^y are linear in x, y; every quadratic term u(v) x s(v) becomes
+ * u^x x s^y + u^y x s^x, i.e. the recursion carries 2B (halved at the end, exactly). */
 void rigid_coriolis_product_k(const RigidModel *model, const RigidKinematics *kin, const double *x,
                               const double *y, double *out)
 {
-    double s[RIGID_MAX_DOF] = {0}, d[RIGID_MAX_DOF] = {0}, cs[RIGID_MAX_DOF], cd[RIGID_MAX_DOF];
-    int i, n = model->n;
-    for (i = 0; i < n; i++) {
-        s[i] = x[i] + y[i];
-        d[i] = x[i] - y[i];
+    double F[RIGID_MAX_DOF][3], N[RIGID_MAX_DOF][3], f[3] = {0, 0, 0}, nt[3] = {0, 0, 0};
+    double wx[3] = {0, 0, 0}, wy[3] = {0, 0, 0}, wd[3] = {0, 0, 0}, a[3] = {0, 0, 0};
+    int n = model->n, i, k;
+    if (model->code != NULL && model->code->coriolis != NULL) {
+        model->code->coriolis(kin, x, y, out);
+        return;
     }
-    rigid_bias_k(model, kin, s, cs);
-    rigid_bias_k(model, kin, d, cd);
-    for (i = 0; i < n; i++) out[i] = 0.25 * (cs[i] - cd[i]);
+    for (i = 0; i < n; i++) {
+        const RigidJoint *j = &model->joint[i];
+        const double *R = kin->R[i], *p = kin->p[i];
+        double t1[3], ab[3], zx[3], zy[3], px[3], py[3], Ix[3], Iy[3];
+        cross(wd, p, t1);
+        cross2_sym(wx, wy, p, ab);
+        for (k = 0; k < 3; k++) ab[k] += a[k] + t1[k];
+        mat_t_vec(R, ab, a);
+        mat_t_vec(R, wd, t1);
+        for (k = 0; k < 3; k++) wd[k] = t1[k];
+        mat_t_vec(R, wx, t1);
+        for (k = 0; k < 3; k++) wx[k] = t1[k];
+        mat_t_vec(R, wy, t1);
+        for (k = 0; k < 3; k++) wy[k] = t1[k];
+        for (k = 0; k < 3; k++) {
+            zx[k] = j->axis[k] * x[i];
+            zy[k] = j->axis[k] * y[i];
+        }
+        cross(wx, zy, px);
+        cross(wy, zx, py);
+        if (j->type == RIGID_REVOLUTE) {
+            for (k = 0; k < 3; k++) {
+                wx[k] += zx[k];
+                wy[k] += zy[k];
+                wd[k] += px[k] + py[k];
+            }
+        } else {
+            for (k = 0; k < 3; k++) a[k] += 2.0 * (px[k] + py[k]);
+        }
+        cross(wd, j->com, t1);
+        cross2_sym(wx, wy, j->com, ab);
+        for (k = 0; k < 3; k++) F[i][k] = j->mass * (a[k] + t1[k] + ab[k]);
+        mat_vec(j->inertia, wx, Ix);
+        mat_vec(j->inertia, wy, Iy);
+        mat_vec(j->inertia, wd, t1);
+        cross(wx, Iy, px);
+        cross(wy, Ix, py);
+        for (k = 0; k < 3; k++) N[i][k] = t1[k] + (px[k] + py[k]);
+    }
+    /* backward recursion of rigid_inverse_dynamics_k (linear), then 2B / 2 */
+    for (i = n - 1; i >= 0; i--) {
+        const RigidJoint *j = &model->joint[i];
+        double fc[3] = {0, 0, 0}, nc[3] = {0, 0, 0}, t1[3];
+        if (i + 1 < n) {
+            mat_vec(kin->R[i + 1], f, fc);
+            mat_vec(kin->R[i + 1], nt, nc);
+            cross(kin->p[i + 1], fc, t1);
+            for (k = 0; k < 3; k++) nc[k] += t1[k];
+        }
+        cross(j->com, F[i], t1);
+        for (k = 0; k < 3; k++) {
+            f[k] = F[i][k] + fc[k];
+            nt[k] = N[i][k] + nc[k] + t1[k];
+        }
+        out[i] = 0.5 * (j->type == RIGID_REVOLUTE ? dot(j->axis, nt) : dot(j->axis, f));
+    }
 }
 
 void rigid_coriolis_product(const RigidModel *model, const double *q, const double *x, const double *y,

@@ -81,7 +81,8 @@ void rigid_mass_matrix(const RigidModel *model, const double *q, double *M);
 void rigid_bias_k(const RigidModel *model, const RigidKinematics *kin, const double *v, double *c);
 void rigid_bias(const RigidModel *model, const double *q, const double *v, double *c);
 
-/* Christoffel product C(q, x) y = 1/4 [c(q, x + y) - c(q, x - y)]  (symmetric in x and y). */
+/* Christoffel product C(q, x) y = 1/4 [c(q, x + y) - c(q, x - y)]  (symmetric in x and y), in one pass of the
+ * RNEA as a symmetric bilinear form (cheaper than the two passes of the identity; equal to rounding). */
 void rigid_coriolis_product_k(const RigidModel *model, const RigidKinematics *kin, const double *x,
                               const double *y, double *out);
 void rigid_coriolis_product(const RigidModel *model, const double *q, const double *x, const double *y,

@@ -126,8 +126,8 @@ static void christoffel_product(const RigidModel *m, const double *q, const doub
 static void test_coriolis_against_christoffel_symbols(void)
 {
     RigidModel m;
-    double q[NMAX], x[NMAX], y[NMAX], c1[NMAX], c2[NMAX], ref[NMAX];
-    int k, trial;
+    double q[NMAX], x[NMAX], y[NMAX], c1[NMAX], c2[NMAX], ref[NMAX], s[NMAX], d[NMAX], cs[NMAX], cd[NMAX];
+    int k, trial, i;
     lcg_state = 3u;
     for (k = 0; k < model_count(); k++) {
         model_by_index(k, &m);
@@ -139,6 +139,15 @@ static void test_coriolis_against_christoffel_symbols(void)
             christoffel_product(&m, q, x, y, ref);
             /* central differences with h = 1e-5: error ~ h^2 |M'''| ~ 1e-9 */
             CHECK(max_abs_diff(m.n, c1, ref) < 1e-7 * (1 + max_abs(m.n, ref)));
+            /* the one-pass bilinear form against the polarization 1/4 [c(x + y) - c(x - y)] by two RNEA passes */
+            for (i = 0; i < m.n; i++) {
+                s[i] = x[i] + y[i];
+                d[i] = x[i] - y[i];
+            }
+            rigid_bias(&m, q, s, cs);
+            rigid_bias(&m, q, d, cd);
+            for (i = 0; i < m.n; i++) c2[i] = 0.25 * (cs[i] - cd[i]);
+            CHECK(max_abs_diff(m.n, c1, c2) < 1e-12 * (1 + max_abs(m.n, c2)));
             /* symmetry C(q,x)y = C(q,y)x */
             rigid_coriolis_product(&m, q, y, x, c2);
             CHECK(max_abs_diff(m.n, c1, c2) < 1e-12 * (1 + max_abs(m.n, c1)));
