@@ -404,9 +404,17 @@ def rnea(A, model: Model, poses, qd, qdd, with_gravity: bool):
         F.append([A.scale(x, j.mass) for x in ac])
         I = _c(A, j.inertia)
         Nm.append([A.add(x, y) for x, y in zip(_mv(A, I, wd), _cross(A, w, _mv(A, I, w)))])
-    tau = [None] * n
+    return [A.add(t, A.scale(qdd[i], j.rotor_inertia))
+            for i, (t, j) in enumerate(zip(_rnea_backward(A, model, poses, F, Nm, sums), model.joints))]
+
+
+def _rnea_backward(A, model: Model, poses, F, Nm, sums):
+    """The backward recursion of the RNEA from the link wrenches F, N: each joint's force or moment along its axis
+    (rotor inertia not included)."""
+    zero3 = [A.const(0.0)] * 3
+    tau = [None] * model.n
     f = nt = None
-    for i in range(n - 1, -1, -1):
+    for i in range(model.n - 1, -1, -1):
         j = model.joints[i]
         if f is not None:
             R, p = poses[i + 1]
@@ -417,7 +425,7 @@ def rnea(A, model: Model, poses, qd, qdd, with_gravity: bool):
         t1 = _cross(A, _c(A, j.com), F[i])
         f = [A.add(x, y) for x, y in zip(F[i], fc)]
         nt = [sums(x, y, z) for x, y, z in zip(Nm[i], nc, t1)]
-        tau[i] = A.add(_dot(A, _c(A, j.axis), nt if j.type == REVOLUTE else f), A.scale(qdd[i], j.rotor_inertia))
+        tau[i] = _dot(A, _c(A, j.axis), nt if j.type == REVOLUTE else f)
     return tau
 
 
@@ -429,7 +437,6 @@ def _cross2_sym(A, u, v, p):
 def coriolis(A, model: Model, poses, x, y):
     """C(q, x) y in one pass, operation for operation rigid_coriolis_product_k: the RNEA (q'' = 0, no gravity) as
     the symmetric bilinear form B with B(v, v) = c(q, v), carried as 2B and halved at the end."""
-    n = model.n
     zero3 = [A.const(0.0)] * 3
     wx, wy, wd, a = zero3, zero3, zero3, zero3
     F, Nm = [], []
@@ -453,21 +460,7 @@ def coriolis(A, model: Model, poses, x, y):
         I = _c(A, j.inertia)
         Nm.append([A.add(u, A.add(v, w)) for u, v, w in zip(_mv(A, I, wd), _cross(A, wx, _mv(A, I, wy)),
                                                             _cross(A, wy, _mv(A, I, wx)))])
-    tau = [None] * n
-    f = nt = None
-    for i in range(n - 1, -1, -1):
-        j = model.joints[i]
-        if f is not None:
-            R, p = poses[i + 1]
-            fc = _mv(A, R, f)
-            nc = [A.add(u, v) for u, v in zip(_mv(A, R, nt), _cross(A, p, fc))]
-        else:
-            fc = nc = zero3
-        t1 = _cross(A, _c(A, j.com), F[i])
-        f = [A.add(u, v) for u, v in zip(F[i], fc)]
-        nt = [A.add(A.add(u, v), w) for u, v, w in zip(Nm[i], nc, t1)]
-        tau[i] = A.scale(_dot(A, _c(A, j.axis), nt if j.type == REVOLUTE else f), 0.5)
-    return tau
+    return [A.scale(t, 0.5) for t in _rnea_backward(A, model, poses, F, Nm, lambda u, v, w: A.add(A.add(u, v), w))]
 
 
 def world_poses(A, poses):

@@ -111,6 +111,31 @@ void rigid_kinematics(const RigidModel *model, const double *q, RigidKinematics 
 
 /* ---- recursive Newton-Euler (link frames) ---- */
 
+/* Backward recursion from the link wrenches F, N: tau_i = the force or moment along joint i's axis (no rotor
+ * inertia). f, nt hold the force and moment exerted on link i+1, in frame i+1. */
+static void rnea_backward(const RigidModel *model, const RigidKinematics *kin, double F[][3], double N[][3],
+                          double *tau)
+{
+    double f[3] = {0, 0, 0}, nt[3] = {0, 0, 0};
+    int n = model->n, i, k;
+    for (i = n - 1; i >= 0; i--) {
+        const RigidJoint *j = &model->joint[i];
+        double fc[3] = {0, 0, 0}, nc[3] = {0, 0, 0}, t1[3];
+        if (i + 1 < n) {
+            mat_vec(kin->R[i + 1], f, fc);
+            mat_vec(kin->R[i + 1], nt, nc);
+            cross(kin->p[i + 1], fc, t1);
+            for (k = 0; k < 3; k++) nc[k] += t1[k];
+        }
+        cross(j->com, F[i], t1);
+        for (k = 0; k < 3; k++) {
+            f[k] = F[i][k] + fc[k];
+            nt[k] = N[i][k] + nc[k] + t1[k];
+        }
+        tau[i] = j->type == RIGID_REVOLUTE ? dot(j->axis, nt) : dot(j->axis, f);
+    }
+}
+
 /* Motion of one link from its parent's (all in the respective own frames). */
 typedef struct { double w[3], wd[3], a[3]; } LinkMotion;
 
@@ -161,7 +186,7 @@ static void rnea_link_wrench(const RigidJoint *j, const LinkMotion *m, double F[
 void rigid_inverse_dynamics_k(const RigidModel *model, const RigidKinematics *kin, const double *qd,
                               const double *qdd, int with_gravity, double *tau)
 {
-    double F[RIGID_MAX_DOF][3], N[RIGID_MAX_DOF][3], f[3] = {0, 0, 0}, nt[3] = {0, 0, 0};
+    double F[RIGID_MAX_DOF][3], N[RIGID_MAX_DOF][3];
     LinkMotion motion = {{0, 0, 0}, {0, 0, 0}, {0, 0, 0}};
     int n = model->n, i, k;
     if (model->code != NULL) {   /* q'' = 0 (C q' + g, C q'): the shorter generated functions */
@@ -184,23 +209,8 @@ void rigid_inverse_dynamics_k(const RigidModel *model, const RigidKinematics *ki
         motion = rnea_link_motion(&model->joint[i], kin->R[i], kin->p[i], &motion, qd[i], qdd[i]);
         rnea_link_wrench(&model->joint[i], &motion, F[i], N[i]);
     }
-    /* backward recursion: f, nt hold the force and moment exerted on link i+1, in frame i+1 */
-    for (i = n - 1; i >= 0; i--) {
-        const RigidJoint *j = &model->joint[i];
-        double fc[3] = {0, 0, 0}, nc[3] = {0, 0, 0}, t1[3];
-        if (i + 1 < n) {
-            mat_vec(kin->R[i + 1], f, fc);
-            mat_vec(kin->R[i + 1], nt, nc);
-            cross(kin->p[i + 1], fc, t1);
-            for (k = 0; k < 3; k++) nc[k] += t1[k];
-        }
-        cross(j->com, F[i], t1);
-        for (k = 0; k < 3; k++) {
-            f[k] = F[i][k] + fc[k];
-            nt[k] = N[i][k] + nc[k] + t1[k];
-        }
-        tau[i] = (j->type == RIGID_REVOLUTE ? dot(j->axis, nt) : dot(j->axis, f)) + j->rotor_inertia * qdd[i];
-    }
+    rnea_backward(model, kin, F, N, tau);
+    for (i = 0; i < n; i++) tau[i] += model->joint[i].rotor_inertia * qdd[i];
 }
 
 void rigid_inverse_dynamics(const RigidModel *model, const double *q, const double *qd, const double *qdd,
@@ -353,7 +363,7 @@ static void cross2_sym(const double u[3], const double v[3], const double p[3], 
 void rigid_coriolis_product_k(const RigidModel *model, const RigidKinematics *kin, const double *x,
                               const double *y, double *out)
 {
-    double F[RIGID_MAX_DOF][3], N[RIGID_MAX_DOF][3], f[3] = {0, 0, 0}, nt[3] = {0, 0, 0};
+    double F[RIGID_MAX_DOF][3], N[RIGID_MAX_DOF][3];
     double wx[3] = {0, 0, 0}, wy[3] = {0, 0, 0}, wd[3] = {0, 0, 0}, a[3] = {0, 0, 0};
     int n = model->n, i, k;
     if (model->code != NULL && model->code->coriolis != NULL) {
@@ -399,23 +409,8 @@ void rigid_coriolis_product_k(const RigidModel *model, const RigidKinematics *ki
         cross(wy, Ix, py);
         for (k = 0; k < 3; k++) N[i][k] = t1[k] + (px[k] + py[k]);
     }
-    /* backward recursion of rigid_inverse_dynamics_k (linear), then 2B / 2 */
-    for (i = n - 1; i >= 0; i--) {
-        const RigidJoint *j = &model->joint[i];
-        double fc[3] = {0, 0, 0}, nc[3] = {0, 0, 0}, t1[3];
-        if (i + 1 < n) {
-            mat_vec(kin->R[i + 1], f, fc);
-            mat_vec(kin->R[i + 1], nt, nc);
-            cross(kin->p[i + 1], fc, t1);
-            for (k = 0; k < 3; k++) nc[k] += t1[k];
-        }
-        cross(j->com, F[i], t1);
-        for (k = 0; k < 3; k++) {
-            f[k] = F[i][k] + fc[k];
-            nt[k] = N[i][k] + nc[k] + t1[k];
-        }
-        out[i] = 0.5 * (j->type == RIGID_REVOLUTE ? dot(j->axis, nt) : dot(j->axis, f));
-    }
+    rnea_backward(model, kin, F, N, out);   /* linear: 2B, halved */
+    for (i = 0; i < n; i++) out[i] *= 0.5;
 }
 
 void rigid_coriolis_product(const RigidModel *model, const double *q, const double *x, const double *y,
