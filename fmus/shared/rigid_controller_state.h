@@ -11,6 +11,12 @@ typedef struct {
     double fault_elapsed;                 /* time spent in the safe behaviour */
     TorqueGuard guard;                    /* actuator limit and stuck-measurement monitor (torque_guard.h) */
     int status;                           /* RigidStatus of the last evaluation */
+    struct {                              /* rigid_slave_frame of the last (model, q_s): update_outputs and doStep */
+        RigidModel model;                 /* byte copy; n = 0 (all-zero state) matches no model */
+        double q_s[RIGID_MAX_DOF];
+        RigidSlaveFrame frame;
+        int status;
+    } frame;
     RigidChainCodeCache chain_code;               /* chain_family.h: the generated code of the last model */
 } ModelInternal;
 #endif

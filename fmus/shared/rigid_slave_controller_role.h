@@ -22,6 +22,24 @@ static RigidSlaveGains gains_of(const ModelData *d)
     return g;
 }
 
+/* rigid_slave_frame(model, q_s), reused while model and q_s are byte for byte the last ones (q_s is held from
+ * the outputs at a communication point to the step after it). */
+static RigidStatus frame_of(ModelData *d, const RigidModel *model, const double *q_s, const RigidSlaveFrame **frame)
+{
+    RigidModel key;
+    int i;
+    memcpy(&key, model, sizeof key);
+    key.code = NULL;
+    *frame = &d->internal.frame.frame;
+    if (memcmp(&key, &d->internal.frame.model, sizeof key) == 0
+        && memcmp(q_s, d->internal.frame.q_s, N * sizeof *q_s) == 0)
+        return (RigidStatus)d->internal.frame.status;
+    memcpy(&d->internal.frame.model, &key, sizeof key);
+    for (i = 0; i < N; i++) d->internal.frame.q_s[i] = q_s[i];
+    d->internal.frame.status = rigid_slave_frame(model, q_s, &d->internal.frame.frame);
+    return (RigidStatus)d->internal.frame.status;
+}
+
 Status model_check_parameters(ModelInstance *inst)
 {
     ModelData *d = fmu_data(inst);
@@ -84,7 +102,10 @@ void model_update_outputs(ModelInstance *inst)
     if (d->internal.status == RIGID_OK && safe) {
         safe_torque(d, &model);
     } else if (d->internal.status == RIGID_OK) {
-        d->internal.status = rigid_slave_evaluate(&model, &gains, z, d->q_m, d->q_s, &out);
+        const RigidSlaveFrame *frame;
+        d->internal.status = frame_of(d, &model, d->q_s, &frame);
+        if (d->internal.status == RIGID_OK)
+            d->internal.status = rigid_slave_evaluate_f(&model, frame, &gains, z, d->q_m, d->q_s, &out);
         for (i = 0; i < N && d->internal.status == RIGID_OK; i++) {
             d->tau[i] = out.tau[i];
             d->qmd_hat[i] = out.qmd[i];
@@ -129,11 +150,15 @@ Status model_do_step(ModelInstance *inst, double t, double h)
         return STATUS_OK;
     }
     if (s == RIGID_OK) {
+        const RigidSlaveFrame *frame;
         for (i = 0; i < N; i++) d->internal.tau_last_valid[i] = d->tau[i];
         d->internal.fault_elapsed = 0.0;
-        /* kinematics, M_s(q_s) and its factor once for the step's observer evaluations (sampled.c) */
-        s = rigid_slave_step(&model, &gains, d->internal.z, d->q_m, d->q_s, d->internal.tau_deficit, h,
-                             d->n_substeps, &w);
+        /* kinematics, M_s(q_s) and its factor once for the step's observer evaluations (sampled.c), the ones of
+         * the outputs at this q_s */
+        s = frame_of(d, &model, d->q_s, &frame);
+        if (s == RIGID_OK)
+            s = rigid_slave_step_f(&model, frame, &gains, d->internal.z, d->q_m, d->q_s, d->internal.tau_deficit, h,
+                                   d->n_substeps, &w);
     }
     if (s != RIGID_OK) {
         fmu_log_error(inst, "doStep at t = %g: the controller's model failed: %s", t, rigid_status_message(s));

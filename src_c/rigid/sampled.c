@@ -68,9 +68,9 @@ static void slave_rhs(const void *ctx, double t, const double *z, double *dz)
         }
 }
 
-static RigidStatus slave_step_frame(const RigidModel *model, const RigidSlaveFrame *frame,
-                                    const RigidSlaveGains *gains, double *z, const double *q_m, const double *q_s,
-                                    const double *tau_deficit, double h, int substeps, Rk4Workspace *w)
+RigidStatus rigid_slave_step_f(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
+                               double *z, const double *q_m, const double *q_s, const double *tau_deficit, double h,
+                               int substeps, Rk4Workspace *w)
 {
     double accel[RIGID_MAX_DOF];
     SlaveContext ctx;
@@ -99,5 +99,5 @@ RigidStatus rigid_slave_step(const RigidModel *model, const RigidSlaveGains *gai
     RigidSlaveFrame frame;
     RigidStatus status = rigid_slave_frame(model, q_s, &frame);
     return status != RIGID_OK ? status
-                              : slave_step_frame(model, &frame, gains, z, q_m, q_s, tau_deficit, h, substeps, w);
+                              : rigid_slave_step_f(model, &frame, gains, z, q_m, q_s, tau_deficit, h, substeps, w);
 }

@@ -18,4 +18,8 @@ RigidStatus rigid_plant_step(const RigidModel *model, const RigidFriction *frict
  * kinematics, M_s(q_s) and its factor are computed once for every observer evaluation of the step. */
 RigidStatus rigid_slave_step(const RigidModel *model, const RigidSlaveGains *gains, double *z, const double *q_m,
                              const double *q_s, const double *tau_deficit, double h, int substeps, Rk4Workspace *w);
+/* rigid_slave_step over a frame of rigid_slave_frame(model, q_s) (RIGID_OK status). */
+RigidStatus rigid_slave_step_f(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
+                               double *z, const double *q_m, const double *q_s, const double *tau_deficit, double h,
+                               int substeps, Rk4Workspace *w);
 #endif

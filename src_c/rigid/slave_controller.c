@@ -180,6 +180,12 @@ RigidStatus rigid_slave_evaluate(const RigidModel *model, const RigidSlaveGains 
     return slave_compute_at(model, gains, z, q_m, q_s, WANT_DZ | WANT_ESTIMATES | WANT_TORQUE, out);
 }
 
+RigidStatus rigid_slave_evaluate_f(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
+                                   const double *z, const double *q_m, const double *q_s, RigidSlaveOutput *out)
+{
+    return slave_compute(model, frame, gains, z, q_m, q_s, WANT_DZ | WANT_ESTIMATES | WANT_TORQUE, out);
+}
+
 RigidStatus rigid_slave_observer_derivatives_f(const RigidModel *model, const RigidSlaveFrame *frame,
                                                const RigidSlaveGains *gains, const double *z, const double *q_m,
                                                const double *q_s, double *dz)

@@ -49,6 +49,9 @@ RigidStatus rigid_slave_torque(const RigidModel *model, const RigidSlaveGains *g
 /* All of the above at once (one kinematic pass, one Cholesky factorization, three RNEA passes). */
 RigidStatus rigid_slave_evaluate(const RigidModel *model, const RigidSlaveGains *gains, const double *z,
                                  const double *q_m, const double *q_s, RigidSlaveOutput *out);
+/* rigid_slave_evaluate over a frame of rigid_slave_frame(model, q_s). */
+RigidStatus rigid_slave_evaluate_f(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
+                                   const double *z, const double *q_m, const double *q_s, RigidSlaveOutput *out);
 /* rigid_slave_observer_derivatives over a frame of rigid_slave_frame(model, q_s): no kinematics, M_s or
  * factorization computed. */
 RigidStatus rigid_slave_observer_derivatives_f(const RigidModel *model, const RigidSlaveFrame *frame,
