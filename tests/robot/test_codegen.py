@@ -145,3 +145,43 @@ def test_fmus_on_generated_code_give_the_generic_chains_results(scenario, tmp_pa
     generated, generic = (np.loadtxt(r.splitlines()[1:], delimiter=",") for r in results)
     assert results[0].splitlines()[0] == results[1].splitlines()[0] and generated.shape == generic.shape
     assert np.abs(generated - generic).max() <= 1e-10
+
+
+def test_controller_caches_follow_parameters_set_after_outputs(tmp_path):
+    """The Panda controller caches the generated code of its model and the frame M_s(q_s) of its outputs
+    (chain_code.h, rigid_slave_controller_role.h): outputs read in initialization mode at the start values, then
+    the link masses changed (the model leaves the generated code's), must give what an instance that never saw the
+    start values gives, and differ from the start values' outputs."""
+    import fmpy
+    from fmpy.fmi2 import FMU2Slave
+    fmu = ROOT / "fmus" / "dist" / "fmi2" / "PandaSlaveController.fmu"
+    if not fmu.exists():
+        pytest.skip("run `make robots` first")
+    md = fmpy.read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    masses = [float(v.start) for v in md.modelVariables if v.name.startswith("mass[")]
+    unzipped = fmpy.extract(str(fmu), unzipdir=str(tmp_path / "fmu"))
+
+    def run(peek_first: bool, scale: float):
+        s = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName=f"c{peek_first}{scale}")
+        s.instantiate()
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.setReal([vr[f"q_s[{i}]"] for i in range(1, 8)], [0.3, -0.4, 0.2, -1.9, 0.1, 1.5, 0.6])
+        s.setReal([vr[f"q_m[{i}]"] for i in range(1, 8)], [0.31, -0.38, 0.2, -1.9, 0.12, 1.5, 0.6])
+        taus = [vr[f"tau[{i}]"] for i in range(1, 8)]
+        if peek_first:
+            s.getReal(taus)
+        s.setReal([vr[f"mass[{i}]"] for i in range(1, 8)], [m * scale for m in masses])
+        s.exitInitializationMode()
+        out = list(s.getReal(taus))
+        for k in range(4):
+            s.doStep(currentCommunicationPoint=k * 5e-4, communicationStepSize=5e-4)
+            out += list(s.getReal(taus))
+        s.terminate()
+        s.freeInstance()
+        return out
+    changed = run(True, 1.3)
+    assert changed == run(False, 1.3)
+    assert changed != run(False, 1.0)
