@@ -19,4 +19,9 @@ typedef struct {
     } frame;
     RigidChainCodeCache chain_code;               /* chain_family.h: the generated code of the last model */
 } ModelInternal;
+/* A restored FMU state recomputes the frame and the code attachment (src_c/fmi/instance.c): a state written
+ * elsewhere cannot supply them. */
+#define MODEL_STATE_RESTORED(internal) \
+    do { memset(&(internal)->frame, 0, sizeof (internal)->frame); \
+         memset(&(internal)->chain_code, 0, sizeof (internal)->chain_code); } while (0)
 #endif

@@ -9,4 +9,7 @@ typedef struct {
     double tau_servo[RIGID_MAX_DOF];              /* master only: PID torque held since the last servo tick */
     RigidChainCodeCache chain_code;               /* chain_family.h: the generated code of the last model */
 } ModelInternal;
+/* A restored FMU state recomputes the code attachment (src_c/fmi/instance.c). */
+#define MODEL_STATE_RESTORED(internal) \
+    do { memset(&(internal)->chain_code, 0, sizeof (internal)->chain_code); } while (0)
 #endif

@@ -481,6 +481,12 @@ Status instance_set(ModelInstance *inst, VariableType type, const unsigned *vr, 
     return STATUS_OK;
 }
 
+/* A model whose ModelInternal holds caches (results of its own inputs, kept to skip recomputation) defines
+ * MODEL_STATE_RESTORED(internal) in its binding.h to drop them: a restored state never supplies them. */
+#ifndef MODEL_STATE_RESTORED
+#define MODEL_STATE_RESTORED(internal) ((void)(internal))
+#endif
+
 /* ---- Validation of a restored FMU state: the same rules as a set call, field by field (issue 14) ---- */
 
 /* the states GetFMUState may be called in (Event Mode only in an FMU that has it) */
@@ -772,6 +778,7 @@ static Status snapshot_valid(ModelInstance *inst, const InstanceSnapshot *candid
     if (candidate->state == STATE_ERROR) return STATUS_OK;   /* only reset, free and get are allowed there */
     scratch = *inst;
     scratch.s = *candidate;
+    MODEL_STATE_RESTORED(&scratch.s.data.internal);
     scratch.logging_on = 0;
     if ((candidate->state & (STATE_STEP | STATE_TERMINATED)) && model_check_parameters(&scratch) >= STATUS_ERROR) {
         fmu_log_error(inst, "%s: FMU state refused: its parameters fail the model's checks", function);
@@ -816,6 +823,7 @@ Status instance_set_state(ModelInstance *inst, const void *state, const char *fu
     }
     if (snapshot_valid(inst, &saved->s, function) >= STATUS_ERROR) return STATUS_ERROR;
     inst->s = saved->s;
+    MODEL_STATE_RESTORED(&inst->s.data.internal);
     return STATUS_OK;
 }
 
