@@ -29,7 +29,8 @@ static int check(NativeNetwork *net, int member, int function, int status, doubl
 
 static double eps(double t)
 {
-    return 1e-12 * fmax(1.0, fabs(t));
+    double a = fabs(t);
+    return 1e-12 * (a > 1.0 ? a : 1.0);   /* fmax(1, |t|) (also for NaN: 1), without a call into libm */
 }
 
 /* ------------------------------------------------------------------------------------------- FMI calls */

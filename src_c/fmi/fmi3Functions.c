@@ -67,10 +67,12 @@ static const struct { const char *name; unsigned allowed; } CALLS[F_COUNT] = {
     [F_Unsupported]             = {"fmi3", ALL_BUT_FATAL},
 };
 
-#define BEGIN(function)                                                            \
-    ModelInstance *inst = (ModelInstance *)instance;                              \
-    if (!inst) return fmi3Error;                                                   \
-    if (instance_check_state(inst, CALLS[function].allowed, CALLS[function].name)) \
+/* the state check inline (most calls pass it); instance_check_state only to log a refused call */
+#define BEGIN(function)                                                                \
+    ModelInstance *inst = (ModelInstance *)instance;                                  \
+    if (!inst) return fmi3Error;                                                       \
+    if (!(inst->s.state & CALLS[function].allowed) &&                                  \
+        instance_check_state(inst, CALLS[function].allowed, CALLS[function].name))     \
         return fmi3Error
 
 #define UNSUPPORTED(fname, why)                                       \

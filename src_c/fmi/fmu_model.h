@@ -50,8 +50,9 @@ void fmu_log_error(ModelInstance *inst, const char *fmt, ...);
 void fmu_log_warning(ModelInstance *inst, const char *fmt, ...);
 void fmu_log_info(ModelInstance *inst, const char *fmt, ...);
 
-/* The model data of an instance (parameters, inputs, outputs, internal state). */
-ModelData *fmu_data(ModelInstance *inst);
+/* The model data of an instance (parameters, inputs, outputs, internal state): the first member of the instance
+ * (instance.h, checked in instance.c), so a cast the compiler folds into every access. */
+#define fmu_data(inst) ((ModelData *)(void *)(inst))
 
 /* ---- implemented by each model's binding.c ---- */
 

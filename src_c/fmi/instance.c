@@ -2,6 +2,7 @@
 #include "fmi/internal_rate.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -80,10 +81,8 @@ void fmu_log_info(ModelInstance *inst, const char *fmt, ...)
     va_end(args);
 }
 
-ModelData *fmu_data(ModelInstance *inst)
-{
-    return &inst->s.data;
-}
+/* fmu_data (fmu_model.h) casts the instance to its model data: they must start at the same address */
+typedef char data_first_in_instance[offsetof(ModelInstance, s.data) == 0 ? 1 : -1];
 
 int fmu_event_mode_used(ModelInstance *inst)
 {
@@ -98,12 +97,19 @@ int fmu_in_event_mode(ModelInstance *inst)
 ModelInstance *instance_new(const char *name, LogSink sink, AllocFn alloc, FreeFn free_memory, void *adapter_data)
 {
     ModelInstance *inst = (ModelInstance *)calloc(1, sizeof *inst);
+    int i;
     if (!inst) return NULL;
     snprintf(inst->name, sizeof inst->name, "%s", name ? name : "");
     inst->log_sink = sink;
     inst->alloc = alloc;
     inst->free_memory = free_memory;
     inst->adapter_data = adapter_data;
+    for (i = 0; i < MODEL_NUM_VARIABLES; i++) {
+        const VariableInfo *v = &model_variables[i];
+        if (v->type == TYPE_FLOAT64 && v->causality == CAUSALITY_OUTPUT)
+            inst->float_outputs[inst->n_float_outputs++] = (short)i;
+        if (v->type == TYPE_CLOCK) inst->clocks[inst->n_clocks++] = (short)i;
+    }
     instance_reset(inst);
     return inst;
 }
@@ -158,10 +164,9 @@ static const VariableInfo *non_finite_output(ModelInstance *inst, unsigned *elem
 {
     int i;
     unsigned k;
-    for (i = 0; i < MODEL_NUM_VARIABLES; i++) {
-        const VariableInfo *v = &model_variables[i];
+    for (i = 0; i < inst->n_float_outputs; i++) {
+        const VariableInfo *v = &model_variables[inst->float_outputs[i]];
         const double *x = (const double *)((const char *)&inst->s.data + v->offset);
-        if (v->type != TYPE_FLOAT64 || v->causality != CAUSALITY_OUTPUT) continue;
         for (k = 0; k < (v->dim ? v->dim : 1); k++) {
             if (!isfinite(x[k])) { *element = k; return v; }
         }
@@ -221,7 +226,14 @@ static Status run_plan(ModelInstance *inst, const RateClock *clock, const RatePl
         return STATUS_ERROR;
     }
     for (i = 0; i < plan->count; i++) {
+#if MODEL_INTERNAL_STEP_KIND == INTERNAL_STEP_NONE   /* internal_rate_segment of the one equal step, inline */
+        RateSegment seg;
+        seg.t = plan->sub_t + (double)i * plan->sub_h;
+        seg.h = plan->sub_h;
+        (void)clock;
+#else
         RateSegment seg = internal_rate_segment(clock, plan, i);
+#endif
 #if MODEL_INTERNAL_STEP_KIND == INTERNAL_STEP_SERVO
         if (seg.sample) {
             s = model_servo_sample(inst, seg.t, clock->period);
@@ -268,7 +280,16 @@ Status instance_do_step(ModelInstance *inst, double t, double h, const char *fun
     step.h = h;
     step.end = inst->s.step_origin + (double)(inst->s.step_count + 1) * h;
     step.importer_end = t + h;
+#if MODEL_INTERNAL_STEP_KIND == INTERNAL_STEP_NONE   /* internal_rate_plan without an internal rate, inline */
+    memset(&plan, 0, sizeof plan);
+    plan.end = step.end;
+    plan.tick = clock.tick;
+    plan.sub_t = step.time;
+    plan.sub_h = step.h;
+    plan.count = 1;
+#else
     plan = internal_rate_plan(&clock, &step);
+#endif
     s = run_plan(inst, &clock, &plan, function);
     if (s > status) status = s;
     if (status >= STATUS_ERROR) {
@@ -660,8 +681,8 @@ Status instance_get_clock(ModelInstance *inst, const unsigned *vr, size_t nvr, i
     for (i = 0; i < nvr; i++)
         if (!instance_clock(inst, vr[i], function)) return STATUS_ERROR;
     refresh(inst);
-    for (i = 0; i < nvr; i++) {
-        const VariableInfo *v = instance_clock(inst, vr[i], function);
+    for (i = 0; i < nvr; i++) {   /* (each vr checked above) */
+        const VariableInfo *v = &model_variables[model_vr_variable[vr[i]]];
         int *clock = (int *)((char *)&inst->s.data + v->offset);
         values[i] = *clock;
         if (v->causality == CAUSALITY_OUTPUT) *clock = 0;   /* an activation is reported once */
@@ -684,8 +705,8 @@ Status instance_set_clock(ModelInstance *inst, const unsigned *vr, size_t nvr, c
             return STATUS_ERROR;
         }
     }
-    for (i = 0; i < nvr; i++) {
-        const VariableInfo *v = instance_clock(inst, vr[i], function);
+    for (i = 0; i < nvr; i++) {   /* (each vr checked above) */
+        const VariableInfo *v = &model_variables[model_vr_variable[vr[i]]];
         *(int *)((char *)&inst->s.data + v->offset) = values[i] ? 1 : 0;
     }
     inst->s.outputs_dirty = 1;
@@ -695,8 +716,7 @@ Status instance_set_clock(ModelInstance *inst, const unsigned *vr, size_t nvr, c
 static void clear_clocks(ModelInstance *inst)
 {
     int i;
-    for (i = 0; i < MODEL_NUM_VARIABLES; i++)
-        if (model_variables[i].type == TYPE_CLOCK) *(int *)((char *)&inst->s.data + model_variables[i].offset) = 0;
+    for (i = 0; i < inst->n_clocks; i++) *(int *)((char *)&inst->s.data + model_variables[inst->clocks[i]].offset) = 0;
 }
 
 void instance_refresh(ModelInstance *inst)

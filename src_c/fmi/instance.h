@@ -45,6 +45,10 @@ struct ModelInstance {
     FreeFn free_memory;
     void *adapter_data;   /* the adapter's callbacks / environment */
     int event_mode_used;  /* FMI 3 instantiated with eventModeUsed: initialization ends in Event Mode */
+    /* indices into model_variables[] (filled once by instance_new): the Float64 outputs checked after every
+       step, the clocks cleared on leaving Event Mode */
+    int n_float_outputs, n_clocks;
+    short float_outputs[MODEL_NUM_VARIABLES], clocks[MODEL_NUM_VARIABLES];
 };
 
 ModelInstance *instance_new(const char *name, LogSink sink, AllocFn alloc, FreeFn free_memory, void *adapter_data);

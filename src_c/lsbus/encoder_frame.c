@@ -4,12 +4,15 @@
 #include <string.h>
 
 uint8_t enc_crc8(const uint8_t *data, size_t length) {
+    /* four bits at a time: NIBBLE[n] is the register n << 4 shifted four times through the polynomial 0x1D */
+    static const uint8_t NIBBLE[16] = {0x00, 0x1D, 0x3A, 0x27, 0x74, 0x69, 0x4E, 0x53,
+                                       0xE8, 0xF5, 0xD2, 0xCF, 0x9C, 0x81, 0xA6, 0xBB};
     uint8_t crc = 0xFF;
     size_t i;
-    int k;
     for (i = 0; i < length; i++) {
         crc ^= data[i];
-        for (k = 0; k < 8; k++) crc = (uint8_t)(crc & 0x80 ? (crc << 1) ^ 0x1D : crc << 1);
+        crc = (uint8_t)((crc << 4) ^ NIBBLE[crc >> 4]);
+        crc = (uint8_t)((crc << 4) ^ NIBBLE[crc >> 4]);
     }
     return (uint8_t)(crc ^ 0xFF);
 }
