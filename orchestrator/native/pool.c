@@ -84,13 +84,49 @@ static int spin(const int32_t *word, int32_t value, int equal, int64_t spin_ns)
     }
 }
 
-void pool_wait_for(const int64_t *word, int64_t value)
+/* One round of a wait for another task: a pause; every 256, a look at the clock: after WAIT_SLOW ns the core
+ * is yielded (its writer may wait for it), after WAIT_NAP ns the waiter naps (a loaded machine: the writer may
+ * be runnable but not running, and a yield often gives it no core). 1 once the wait is slow. */
+#define WAIT_SLOW 30000
+#define WAIT_NAP 200000
+static int wait_round(uint32_t i, int64_t *started)
 {
-    for (uint32_t i = 1; __atomic_load_n(word, __ATOMIC_ACQUIRE) != value; i++) {
-        relax();
-        if ((i & 4095) == 0)
-            sched_yield();           /* its writer may wait for this core */
+    relax();
+    if ((i & 255) != 0)
+        return 0;
+    int64_t now = pool_now_ns();
+    if (*started == 0)
+        *started = now;
+    if (now - *started < WAIT_SLOW)
+        return 0;
+    if (now - *started < WAIT_NAP) {
+        sched_yield();
+        return 1;
     }
+    struct timespec nap = {0, 20000};
+    nanosleep(&nap, NULL);
+    return 1;
+}
+
+int pool_wait_for(const int64_t *word, int64_t value)
+{
+    int64_t started = 0;
+    int slow = 0;
+    for (uint32_t i = 1; __atomic_load_n(word, __ATOMIC_ACQUIRE) != value; i++)
+        slow |= wait_round(i, &started);
+    return slow;
+}
+
+int pool_wait_until(const int64_t *word, int64_t value, const int64_t *abort)
+{
+    int64_t started = 0;
+    int slow = 0;
+    for (uint32_t i = 1; __atomic_load_n(word, __ATOMIC_ACQUIRE) < value; i++) {
+        if (__atomic_load_n(abort, __ATOMIC_ACQUIRE))
+            return 0;
+        slow |= wait_round(i, &started);
+    }
+    return 1 + slow;
 }
 
 /* Takes and runs tasks of the current run until none is left. */

@@ -22,9 +22,12 @@ void pool_stop(StepPool *pool);
 int32_t pool_threads(const StepPool *pool);
 /* counters for the benchmark: sleeps of the workers and of the caller (futex waits) */
 int64_t pool_sleeps(const StepPool *pool);
-/* Waits until *word == value (acquire): spins with pause, yields the core after a while (never sleeps: the
- * word's writer is another task of the same run, which some thread runs to its end). */
-void pool_wait_for(const int64_t *word, int64_t value);
+/* Waits until *word == value (acquire): spins with pause, yields the core after a while, naps after longer
+ * (never sleeps on a futex: the word's writer is another task of the same run, which some thread runs to its
+ * end); 1 if the wait was slow (the writer was likely not running: pool.c WAIT_SLOW), else 0. */
+int pool_wait_for(const int64_t *word, int64_t value);
+/* Waits the same way until *word >= value (1, or 2 if slow) or *abort != 0 (0). */
+int pool_wait_until(const int64_t *word, int64_t value, const int64_t *abort);
 /* CLOCK_MONOTONIC in ns (for the step phase's timing) */
 int64_t pool_now_ns(void);
 

@@ -10,7 +10,8 @@
  * networks in lsbus_network.c (their event an operation, their FMUs one step at the place of the first).
  * The step phase can run on worker threads (pool.c, stepper_pool_start): the instances due at a point depend on
  * one another only through the transfers, which stay on the calling thread in the schedule's order, or (fused,
- * where every operation is a transfer) run on the threads too, chunk by chunk (fused_point).
+ * where every operation is a transfer) run on the threads too, chunk by chunk (fused_point), several points in
+ * one pool run where the rows allow it (fused_segment).
  * The library allocates only the pool (once per run) and never prints (its FMI 2 logger proxy formats into a stack buffer); on a status
  * above Warning it stops at once and says where in
  * NativeFailure, so Python can raise the error the Python loop would raise. */
@@ -19,6 +20,7 @@
 #include <stddef.h>
 #include <stdint.h>
 #include <stdlib.h>
+#include <string.h>
 
 #include "fmi2FunctionTypes.h"
 #include "fmi3FunctionTypes.h"
@@ -173,6 +175,14 @@ static int bool_at(const NativeBlock *b, int32_t offset)
     return ((const fmi3Boolean *)b->values)[offset] ? 1 : 0;
 }
 
+/* The bytes of a block's values. */
+static size_t block_bytes(const NativeBlock *b)
+{
+    size_t each = b->kind == KIND_REAL ? sizeof(double) : b->kind == KIND_INT ? sizeof(int32_t)
+                : b->fmi_version == 2 ? sizeof(fmi2Boolean) : sizeof(fmi3Boolean);
+    return each * b->n_values;
+}
+
 static void copy_value(const NativeSystem *s, const NativeCopy *c)
 {
     const NativeBlock *from = &s->blocks[c->source_block];
@@ -285,28 +295,30 @@ STEPPER_EXPORT int stepper_transfer(NativeSystem *s, int64_t n)
 
 /* -------------------------------------------------------------------------------------------- stepping */
 
-/* One doStep of instance i at point n; its status in the instance (only this instance is written). */
+/* One doStep of instance i at point n; its status in the instance (only this instance is written, and only
+ * where it changes: neighbouring instances stepped on other threads share its cache line). */
 static void step_one(const NativeSystem *s, int32_t i, int64_t n)
 {
     NativeInstance *inst = &s->instances[i];
     int64_t k = inst->step_multiple;
     double t = s->t0 + (double)n * s->h;
     double h = (double)(n + k <= s->total_steps ? k : s->total_steps - n) * s->h;
+    int32_t status, terminated = 0;
     if (inst->network > 0) {                   /* NetworkPartition.step; -1: its failure in the network */
-        inst->status = inst->network_first && lsbus_network_step(&s->networks[inst->network - 1], t, h) ? -1 : 0;
-        inst->terminated = 0;
-        return;
+        status = inst->network_first && lsbus_network_step(&s->networks[inst->network - 1], t, h) ? -1 : 0;
+    } else if (inst->fmi_version == 2) {
+        status = ((fmi2DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi2True);
+    } else {
+        fmi3Boolean event_needed = fmi3False, terminate = fmi3False, early_return = fmi3False;
+        fmi3Float64 last_time = 0.0;
+        status = ((fmi3DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi3True, &event_needed, &terminate,
+                                                   &early_return, &last_time);
+        terminated = terminate ? 1 : 0;
     }
-    if (inst->fmi_version == 2) {
-        inst->status = ((fmi2DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi2True);
-        inst->terminated = 0;
-        return;
-    }
-    fmi3Boolean event_needed = fmi3False, terminate = fmi3False, early_return = fmi3False;
-    fmi3Float64 last_time = 0.0;
-    inst->status = ((fmi3DoStepTYPE *)inst->do_step)(inst->component, t, h, fmi3True, &event_needed, &terminate,
-                                                     &early_return, &last_time);
-    inst->terminated = terminate ? 1 : 0;
+    if (inst->status != status)
+        inst->status = status;
+    if (inst->terminated != terminated)
+        inst->terminated = terminated;
 }
 
 /* The outcome of instance i's last doStep at n: 0, or 1 with NativeSystem.failure set. */
@@ -343,6 +355,7 @@ typedef struct {
 typedef struct {
     int32_t operation __attribute__((aligned(64)));  /* the chunk's first failing operation in this region, -1 */
     int32_t block, status;
+    int32_t slow;            /* a segment: the chunk waited long for another (fused_segment) */
 } ChunkFailure;
 struct StepPhase {
     StepPool *pool;
@@ -353,7 +366,7 @@ struct StepPhase {
     int timed;
     int adaptive, on_threads, last_on_threads;
     int previous_mode;
-    int64_t previous_n, previous_start, probe_ns[2], probe_points[2];
+    int64_t previous_n, previous_points, previous_start, probe_ns[2], probe_points[2];
     int64_t points_on_threads;
     /* fused (fused_point): chunks of clusters, marks of the operations */
     int fused;
@@ -371,6 +384,19 @@ struct StepPhase {
     int64_t region;          /* fused points so far (the marks' value) */
     int64_t stepped;         /* chunks done with their steps in this region */
     int32_t abort_sets;      /* a step failed or asked to terminate: no set runs in this region */
+    /* segments (fused_segment): several points in one pool run */
+    int segments;            /* allowed: every probe's block is written by one cluster's operations, no fault column */
+    int64_t segment_pause;   /* points left to fuse one by one (a loaded machine: fused_segment) */
+    int32_t slow_segments;   /* segments with a slow wait in a row (up to SLOW_MAX) */
+    int32_t *probe_cluster;  /* probe -> the cluster writing its block (its chunk records it) */
+    OperationMark *lanes;    /* per chunk: the region of its last steps */
+    int64_t segment_begin, segment_end, segment_row;   /* the points [begin, end), the row index of the first due */
+    char *shadow;            /* the blocks' values during a segment, each on lines of its own (no false sharing) */
+    size_t *shadow_at;       /* block -> its place in shadow */
+    void **own_values;       /* block -> its IoBlock's values (Python's), back after the segment */
+    int64_t step_abort __attribute__((aligned(64)));      /* the region a step failed or asked to end in, 0 */
+    int64_t cut __attribute__((aligned(64)));             /* the region the segment ends before (a slow wait), 0 */
+    int64_t transfer_abort __attribute__((aligned(64)));  /* the region a transfer failed in, 0 */
 };
 
 static void step_task(void *context, int32_t task)
@@ -408,11 +434,13 @@ static int on_threads(StepPhase *phase, int64_t n)
     int64_t now = pool_now_ns();
     if (cycle == 0)
         phase->probe_ns[0] = phase->probe_ns[1] = phase->probe_points[0] = phase->probe_points[1] = 0;
-    else if (n == phase->previous_n + 1) {           /* the whole previous point (no return to Python between) */
+    else if (n == phase->previous_n + phase->previous_points) {   /* the whole previous points (no return to Python
+                                                                   * between): one, or a segment (fused_segment) */
         phase->probe_ns[phase->previous_mode] += now - phase->previous_start;
-        phase->probe_points[phase->previous_mode]++;
+        phase->probe_points[phase->previous_mode] += phase->previous_points;
     }
     phase->previous_n = n;
+    phase->previous_points = 1;
     phase->previous_start = now;
     if (cycle == 2 * PROBE_POINTS) {                 /* mean ns per point: threads [1] against sequential [0] */
         if (phase->probe_points[0] > 0 && phase->probe_points[1] > 0)
@@ -464,47 +492,55 @@ static int step_all(NativeSystem *s, int64_t n, int threads)
  * that shortens the longest chunk by REDEAL. */
 #define REDEAL 0.95
 
-static void fused_steps(StepPhase *phase, int32_t k)
+/* Chunk k's steps at n (timed: their costs measured); 1 if one failed or asked to terminate. */
+static int chunk_steps(StepPhase *phase, int32_t k, int64_t n, int timed)
 {
     const NativeSystem *s = phase->s;
-    int64_t n = phase->n;
+    int failed = 0;
     for (int32_t i = 0; i < s->n_instances; i++) {
         if (phase->chunk_of[i] != k || n % s->instances[i].step_multiple)
             continue;
-        int64_t started = phase->timed ? pool_now_ns() : 0;
+        int64_t started = timed ? pool_now_ns() : 0;
         step_one(s, i, n);
-        if (phase->timed) {
+        if (timed) {
             double took = (double)(pool_now_ns() - started);
             phase->cost[i] = phase->cost[i] > 0.0 ? 0.75 * phase->cost[i] + 0.25 * took : took;
         }
-        if (s->instances[i].status > STATUS_WARNING || s->instances[i].terminated)
-            __atomic_store_n(&phase->abort_sets, 1, __ATOMIC_RELAXED);
+        failed |= s->instances[i].status > STATUS_WARNING || s->instances[i].terminated;
     }
+    return failed;
+}
+
+static void fused_steps(StepPhase *phase, int32_t k)
+{
+    if (chunk_steps(phase, k, phase->n, phase->timed))
+        __atomic_store_n(&phase->abort_sets, 1, __ATOMIC_RELAXED);
     __atomic_store_n(&phase->chunk_stepped[k].region, phase->region, __ATOMIC_RELEASE);
     __atomic_add_fetch(&phase->stepped, 1, __ATOMIC_ACQ_REL);
 }
 
-static void fused_transfers(StepPhase *phase, int32_t k)
+/* Chunk k's operations of point next in the schedule's order, marked with region; gated: the first set waits
+ * for every chunk's steps (fused_point; a segment gates before it). 1 if one failed (failures[k]): the
+ * chunk's later operations do not run, but are marked (no wait on them hangs). */
+static int chunk_transfers(StepPhase *phase, int32_t k, int64_t next, int64_t region, int timed, int gated)
 {
     const NativeSystem *s = phase->s;
-    int64_t next = phase->n + 1, region = phase->region;
     ChunkFailure *failure = &phase->failures[k];
     failure->operation = -1;
-    int gated = 0, stop = 0;
-    pool_wait_for(&phase->chunk_stepped[k].region, region);   /* its gets read the states its steps wrote */
+    int stop = 0;
     for (int32_t j = 0; j < s->n_operations; j++) {
         const NativeOperation *op = &s->operations[j];
         if (phase->chunk_of[op->instance] != k || next % op->every)
             continue;
         for (int32_t d = phase->dep_first[j]; d < phase->dep_first[j + 1]; d++)
             if (next % s->operations[phase->deps[d]].every == 0)
-                pool_wait_for(&phase->marks[phase->deps[d]].region, region);
+                failure->slow |= pool_wait_for(&phase->marks[phase->deps[d]].region, region);
         if (phase->has_sets[j] && !gated) {
             pool_wait_for(&phase->stepped, phase->n_chunks);
             gated = 1;
             stop |= __atomic_load_n(&phase->abort_sets, __ATOMIC_RELAXED);
         }
-        int64_t started = phase->timed ? pool_now_ns() : 0;
+        int64_t started = timed ? pool_now_ns() : 0;
         for (int32_t c = 0; !stop && c < op->n_copies; c++)
             copy_value(s, &s->copies[op->first_copy + c]);
         for (int32_t b = 0; !stop && b < op->n_blocks; b++) {
@@ -515,12 +551,19 @@ static void fused_transfers(StepPhase *phase, int32_t k)
                 stop = 1;
             }
         }
-        if (phase->timed) {
+        if (timed) {
             double took = (double)(pool_now_ns() - started);
             phase->op_cost[j] = phase->op_cost[j] > 0.0 ? 0.75 * phase->op_cost[j] + 0.25 * took : took;
         }
         __atomic_store_n(&phase->marks[j].region, region, __ATOMIC_RELEASE);
     }
+    return failure->operation >= 0;
+}
+
+static void fused_transfers(StepPhase *phase, int32_t k)
+{
+    pool_wait_for(&phase->chunk_stepped[k].region, phase->region);   /* its gets read the states its steps wrote */
+    chunk_transfers(phase, k, phase->n + 1, phase->region, phase->timed, 0);
 }
 
 /* Task t < n_chunks steps chunk t; task n_chunks + r runs the transfers of the chunk of rank r. Any thread
@@ -625,20 +668,12 @@ static void deal_chunks(StepPhase *phase)
     rank_chunks(phase);
 }
 
-/* Point n fused: the steps at n and the transfers of n + 1 on the threads. 0, or 1 with the failure set: the
- * first failing step in instance order, else the first failing transfer in the schedule's order. */
-static int fused_point(NativeSystem *s, int64_t n)
+/* The failure of fused point n: with steps, the first failing step in instance order, else (or if none) the
+ * first failing transfer of n + 1 in the schedule's order; 0 if none. */
+static int fused_failure(NativeSystem *s, int64_t n, int steps)
 {
-    StepPhase *phase = s->parallel;
-    phase->region++;
-    phase->n = n;
-    phase->timed = n % TIMED_EVERY == 0;
-    phase->stepped = 0;
-    phase->abort_sets = 0;
-    pool_run(phase->pool, fused_task, phase, 2 * phase->n_chunks);
-    if (phase->timed)
-        deal_chunks(phase);
-    for (int32_t i = 0; i < s->n_instances; i++)
+    const StepPhase *phase = s->parallel;
+    for (int32_t i = 0; steps && i < s->n_instances; i++)
         if (n % s->instances[i].step_multiple == 0 && step_outcome(s, i, n))
             return 1;
     const ChunkFailure *first = NULL;
@@ -653,11 +688,202 @@ static int fused_point(NativeSystem *s, int64_t n)
     return 0;
 }
 
+/* Point n fused: the steps at n and the transfers of n + 1 on the threads. 0, or 1 with the failure set: the
+ * first failing step in instance order, else the first failing transfer in the schedule's order. */
+static int fused_point(NativeSystem *s, int64_t n)
+{
+    StepPhase *phase = s->parallel;
+    phase->region++;
+    phase->n = n;
+    phase->timed = n % TIMED_EVERY == 0;
+    phase->stepped = 0;
+    phase->abort_sets = 0;
+    pool_run(phase->pool, fused_task, phase, 2 * phase->n_chunks);
+    if (phase->timed)
+        deal_chunks(phase);
+    return fused_failure(s, n, 1);
+}
+
+/* ---------------------------------------------------------------------------- fused segments
+ * Consecutive fused points [begin, end) in one pool run, no barrier between them: task k runs chunk k through
+ * every point (its columns of the row, its steps at n, its transfers of n + 1) and publishes the region of its
+ * last steps (its lane, a line of its own). Before the transfers of n + 1 it waits for every other chunk's lane
+ * (no set before every step at n, as in the sequential loop, none after a step that failed or asked to
+ * terminate; and every copy of n, done before its chunk's steps at n, has read the blocks the gets of n + 1
+ * write), then for its cross-chunk dependencies' marks of this region, as fused_point. Each chunk records the
+ * probes of the blocks only its own clusters write, after its transfers and before its next ones. Tasks never
+ * wait for tasks not yet running: each of the n_chunks <= threads tasks holds a thread for the whole run. A
+ * transfer that fails ends the run at its point; a chunk already past its transfers may step its FMUs once
+ * more (unseen: the error ends the run, its rows are those before). */
+#define SEGMENT 64          /* points per segment at most: they end at multiples of TIMED_EVERY (deal_chunks) */
+#define SLOW_MAX 6          /* after a segment with a slow wait, SEGMENT << (slow ones in a row, <= SLOW_MAX) points
+                             * fused one by one (fused_point) */
+
+static void record_columns(StepPhase *phase, int32_t k, int64_t row)
+{
+    const NativeSystem *s = phase->s;
+    double *out = s->rows + row * (s->n_probes + s->n_fault_columns);
+    for (int32_t i = 0; i < s->n_probes; i++)
+        if (phase->cluster_chunk[phase->probe_cluster[i]] == k)
+            out[i] = value_at(&s->blocks[s->probes[i].block], s->probes[i].offset);
+}
+
+/* A slow wait in region: the segment ends two regions on (no chunk can have stepped there yet: a chunk steps
+ * region + 2 only after the waiter's steps of region + 1), at the earliest such end any chunk asked for. */
+static void cut_segment(StepPhase *phase, int64_t region)
+{
+    int64_t cut = __atomic_load_n(&phase->cut, __ATOMIC_ACQUIRE);
+    while ((cut == 0 || region + 2 < cut) &&
+           !__atomic_compare_exchange_n(&phase->cut, &cut, region + 2, 0, __ATOMIC_ACQ_REL, __ATOMIC_ACQUIRE))
+        ;
+}
+
+static void segment_task(void *context, int32_t k)
+{
+    StepPhase *phase = context;
+    const NativeSystem *s = phase->s;
+    int64_t row = phase->segment_row;
+    for (int64_t n = phase->segment_begin; n < phase->segment_end; n++) {
+        int64_t region = phase->region + 1 + (n - phase->segment_begin);
+        int64_t cut = __atomic_load_n(&phase->cut, __ATOMIC_ACQUIRE);
+        if (__atomic_load_n(&phase->transfer_abort, __ATOMIC_ACQUIRE) || (cut != 0 && region >= cut))
+            return;
+        int timed = n % TIMED_EVERY == 0;
+        if (n % s->record_every == 0 && row++ < s->row_capacity)
+            record_columns(phase, k, row - 1);
+        if (chunk_steps(phase, k, n, timed))
+            __atomic_store_n(&phase->step_abort, region, __ATOMIC_RELAXED);
+        __atomic_store_n(&phase->lanes[k].region, region, __ATOMIC_RELEASE);
+        for (int32_t j = 0; j < phase->n_chunks; j++) {
+            int waited = j == k ? 1 : pool_wait_until(&phase->lanes[j].region, region, &phase->transfer_abort);
+            if (waited == 0)
+                return;
+            phase->failures[k].slow |= waited == 2;
+        }
+        if (__atomic_load_n(&phase->step_abort, __ATOMIC_RELAXED))
+            return;
+        if (chunk_transfers(phase, k, n + 1, region, timed, 1)) {
+            __atomic_store_n(&phase->transfer_abort, region, __ATOMIC_RELEASE);
+            return;
+        }
+        if (n == phase->segment_begin)
+            phase->failures[k].slow = 0;     /* the first point: a thread may be waking up */
+        else if (phase->failures[k].slow)
+            cut_segment(phase, region);
+    }
+}
+
+/* Points [n, *end) fused in one segment, *end moved back where a slow wait cut it; 0, or 1 with the failure set
+ * as fused_point sets it (the rows up to the failing point recorded). */
+static int fused_segment(NativeSystem *s, int64_t n, int64_t *until)
+{
+    StepPhase *phase = s->parallel;
+    int64_t end = *until;
+    phase->segment_begin = n;
+    phase->segment_end = end;
+    phase->segment_row = s->n_rows;
+    phase->step_abort = phase->transfer_abort = phase->cut = 0;
+    for (int32_t k = 0; k < phase->n_chunks; k++)
+        phase->failures[k] = (ChunkFailure){.operation = -1};
+    for (int32_t b = 0; b < s->n_blocks; b++) {          /* the values to the shadow during the segment */
+        NativeBlock *block = &s->blocks[b];
+        phase->own_values[b] = block->values;
+        block->values = phase->shadow + phase->shadow_at[b];
+        memcpy(block->values, phase->own_values[b], block_bytes(block));
+    }
+    pool_run(phase->pool, segment_task, phase, phase->n_chunks);
+    for (int32_t b = 0; b < s->n_blocks; b++) {          /* and back */
+        NativeBlock *block = &s->blocks[b];
+        memcpy(phase->own_values[b], block->values, block_bytes(block));
+        block->values = phase->own_values[b];
+    }
+    int64_t region = phase->region, step_abort = phase->step_abort, transfer_abort = phase->transfer_abort;
+    phase->region += end - n;
+    int64_t stop = end, failed = 0;          /* the rows of [n, stop) and of a failing point */
+    if (phase->cut != 0 && n + (phase->cut - region - 1) < end)
+        stop = *until = n + (phase->cut - region - 1);
+    if (transfer_abort && (!step_abort || transfer_abort < step_abort))
+        failed = transfer_abort;
+    else if (step_abort)
+        failed = step_abort;
+    if (failed)
+        stop = n + (failed - region - 1) + 1;
+    int64_t every = s->record_every, due = (stop - 1) / every - (n + every - 1) / every + 1;   /* rows in [n, stop) */
+    s->n_rows = s->n_rows + due < s->row_capacity ? s->n_rows + due : s->row_capacity;
+    phase->points_on_threads += stop - n;
+    int slow = 0;
+    for (int32_t k = 0; k < phase->n_chunks; k++)
+        slow |= phase->failures[k].slow;
+    if (slow) {                              /* a thread was not running: points one by one for a while, */
+        phase->segment_pause = (int64_t)SEGMENT << phase->slow_segments;   /* longer each time in a row */
+        phase->slow_segments += phase->slow_segments < SLOW_MAX;
+    } else {
+        phase->slow_segments = 0;
+    }
+    if (n % TIMED_EVERY == 0)
+        deal_chunks(phase);
+    /* (after a failing transfer, the statuses may be those of a step after it: not looked at) */
+    return failed ? fused_failure(s, stop - 1, failed == step_abort) : 0;
+}
+
 static int32_t find_root(int32_t *parent, int32_t i)
 {
     while (parent[i] != i)
         i = parent[i] = parent[parent[i]];
     return i;
+}
+
+/* The segments' tables (fused_segment), if the system allows them: 1 if so. */
+static int segments_start(StepPhase *phase)
+{
+    const NativeSystem *s = phase->s;
+    if (s->n_fault_columns > 0 || posix_memalign((void **)&phase->lanes, 64,
+                                                  (size_t)phase->n_chunks * sizeof *phase->lanes) != 0)
+        return 0;
+    for (int32_t k = 0; k < phase->n_chunks; k++)
+        phase->lanes[k].region = 0;
+    size_t size = 0;
+    phase->shadow_at = malloc((size_t)(s->n_blocks > 0 ? s->n_blocks : 1) * sizeof *phase->shadow_at);
+    phase->own_values = malloc((size_t)(s->n_blocks > 0 ? s->n_blocks : 1) * sizeof *phase->own_values);
+    if (phase->shadow_at == NULL || phase->own_values == NULL)
+        return 0;
+    for (int32_t b = 0; b < s->n_blocks; b++) {
+        phase->shadow_at[b] = size;
+        size += (block_bytes(&s->blocks[b]) + 63) / 64 * 64;
+    }
+    if (posix_memalign((void **)&phase->shadow, 64, size > 0 ? size : 64) != 0) {
+        phase->shadow = NULL;
+        return 0;
+    }
+    int32_t *writer = malloc((size_t)(s->n_blocks > 0 ? s->n_blocks : 1) * sizeof *writer);
+    phase->probe_cluster = malloc((size_t)(s->n_probes > 0 ? s->n_probes : 1) * sizeof *phase->probe_cluster);
+    if (writer == NULL || phase->probe_cluster == NULL) {
+        free(writer);
+        return 0;
+    }
+    for (int32_t b = 0; b < s->n_blocks; b++)
+        writer[b] = -1;                                  /* the cluster writing block b, -2: several */
+    for (int32_t j = 0; j < s->n_operations; j++) {
+        const NativeOperation *op = &s->operations[j];
+        int32_t cluster = phase->cluster_of[op->instance];
+        for (int32_t e = 0; e < op->n_blocks + op->n_copies; e++) {
+            int32_t b = e < op->n_blocks ? s->operation_blocks[op->first_block + e]
+                                         : s->copies[op->first_copy + e - op->n_blocks].destination_block;
+            if (e < op->n_blocks && s->blocks[b].is_input)
+                continue;                                /* a set reads its block */
+            writer[b] = writer[b] == -1 || writer[b] == cluster ? cluster : -2;
+        }
+    }
+    int ok = 1;
+    for (int32_t i = 0; i < s->n_probes; i++) {
+        const NativeBlock *b = &s->blocks[s->probes[i].block];
+        int32_t w = writer[s->probes[i].block];
+        ok &= w != -2;
+        phase->probe_cluster[i] = w >= 0 ? w : b->instance >= 0 && b->instance < s->n_instances
+                                                 ? phase->cluster_of[b->instance] : 0;   /* never written */
+    }
+    free(writer);
+    return ok;
 }
 
 /* The fused phase's tables (clusters, chunks, dependencies), if the system allows it: 1 if fused. */
@@ -782,7 +1008,10 @@ static int fused_start(StepPhase *phase, int32_t n_threads)
     }
     for (int32_t i = 0; i < ni; i++)
         phase->chunk_of[i] = phase->cluster_chunk[phase->cluster_of[i]];
-    return rank_chunks(phase);
+    if (!rank_chunks(phase))
+        return 0;
+    phase->segments = segments_start(phase);
+    return 1;
 }
 
 static void fused_free(StepPhase *phase)
@@ -800,6 +1029,11 @@ static void fused_free(StepPhase *phase)
     free(phase->marks);
     free(phase->chunk_stepped);
     free(phase->failures);
+    free(phase->lanes);
+    free(phase->probe_cluster);
+    free(phase->shadow);
+    free(phase->shadow_at);
+    free(phase->own_values);
 }
 
 /* A recorded value as a double, whatever the block's type (as numpy converts it in the Python recorder). */
@@ -835,11 +1069,22 @@ STEPPER_EXPORT int stepper_advance(NativeSystem *s, int64_t n_begin, int64_t n_e
     for (int64_t n = n_begin; n < n_end; n++) {
         if (s->node != NULL)
             can_node_sleep(s->node, n);                  /* hil: until the deadline of point n + 1 */
-        if (n % s->record_every == 0 && s->n_rows < s->row_capacity)
-            record_row(s);
         StepPhase *phase = s->parallel;
         int threads = phase != NULL && (phase->last_on_threads = on_threads(phase, n)) != 0;
         phase = threads ? phase : NULL;
+        if (phase != NULL && phase->fused && phase->segments && phase->segment_pause > 0)
+            phase->segment_pause--;
+        else if (phase != NULL && phase->fused && phase->segments) {
+            int64_t end = n - n % SEGMENT + SEGMENT < n_end ? n - n % SEGMENT + SEGMENT : n_end;
+            int failed = fused_segment(s, n, &end);
+            phase->previous_points = end - n;
+            if (failed)
+                return 1;
+            n = end - 1;
+            continue;
+        }
+        if (n % s->record_every == 0 && s->n_rows < s->row_capacity)
+            record_row(s);
         if (phase != NULL)
             phase->points_on_threads++;
         if (phase != NULL && phase->fused) {
@@ -884,9 +1129,10 @@ STEPPER_EXPORT int32_t stepper_pool_start(NativeSystem *s, int32_t n_threads, in
 {
     if (s->parallel != NULL || n_threads < 2 || s->n_instances < 2 || s->n_instances > POOL_MAX_TASKS)
         return s->parallel != NULL ? pool_threads(s->parallel->pool) : 1;
-    StepPhase *phase = calloc(1, sizeof *phase);
-    if (phase == NULL)
+    StepPhase *phase = NULL;
+    if (posix_memalign((void **)&phase, 64, sizeof *phase) != 0)    /* (its abort words: lines of their own) */
         return 1;
+    *phase = (StepPhase){0};
     s->parallel = phase;
     phase->s = s;
     phase->adaptive = adaptive != 0;

@@ -7,6 +7,7 @@ from __future__ import annotations
 import ctypes
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -212,3 +213,30 @@ def test_a_failing_set_ends_the_run_as_on_one_thread(monkeypatch):
     assert not one.completed and not two.completed
     assert str(one.error) == str(two.error) and "fmi2SetReal" in str(one.error)
     assert one.steps_done == two.steps_done and same_rows(one_rows, two_rows)
+
+
+def test_a_thread_held_up_ends_the_segment_with_the_same_rows(monkeypatch):
+    """Consecutive points run as one segment on the threads without a barrier between them (stepper.c
+    fused_segment); a chunk held up (here one doStep that sleeps 5 ms, as a thread the machine does not run)
+    cuts the segment short and the points go on one by one: the rows stay those of the sequential loop."""
+    init = native.NativeLoop.__init__
+
+    def init_with_slow_step(self, lib, execution):
+        init(self, lib, execution)
+        last = self.system.n_instances - 1
+        real, calls = DO_STEP2(self.system.instances[last].do_step), []
+
+        def step(instance, t, h, no_set_state):
+            calls.append(t)
+            if len(calls) in (1000, 2000):
+                time.sleep(0.005)
+            return real(instance, t, h, no_set_state)
+        callback = DO_STEP2(step)
+        self._keep.append(callback)
+        self.system.instances[last].do_step = ctypes.cast(callback, ctypes.c_void_p).value
+    monkeypatch.setattr(native.NativeLoop, "__init__", init_with_slow_step)
+    s = load_scenario(SCENARIOS / "flex1_fleet.toml")
+    s.fleet.slaves, s.stop_time, s.record_interval, s.write_csv, s.write_plots = 4, 1.5, 0.001, False, False
+    (one, one_rows), (two, two_rows) = [run_flex1(s, threads) for threads in (1, 2)]
+    assert one.completed and two.completed and two.steps_on_threads == two.total_steps == 3000
+    assert same_rows(one_rows, two_rows)
