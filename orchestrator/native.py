@@ -8,9 +8,10 @@ from the same buffers with its own recorder and calls again. The C loop makes th
 same order with the same arithmetic as the Python loop, so results are bit-identical. The step phase of
 each point can run on a pool of threads (`algorithm.threads`, default: the cores available; stepper.c
 StepPhase, pool.c); where every operation is a transfer the threads run the transfers of their instances too
-(FUSED, stepper.c fused_point: cross-thread copies wait for their source's get), else the transfers stay on the
-calling thread in the schedule's order; the results are the same bytes on any number of threads. The Python
-loop steps sequentially.
+(FUSED, stepper.c fused_point: cross-thread copies wait for their source's get; fused_segment: many points per
+pool run, each thread its chunk, no barrier between points), else the transfers stay on the calling thread in
+the schedule's order; the results are the same bytes on any number of threads. The Python loop steps
+sequentially.
 
 It applies to systems of FmuSlave instances whose connections are all direct, or go through CAN
 routes the native CAN channel can step (orchestrator/can/native_channel.py: one process, `virtual` bus,

@@ -715,9 +715,9 @@ static int fused_point(NativeSystem *s, int64_t n)
  * wait for tasks not yet running: each of the n_chunks <= threads tasks holds a thread for the whole run. A
  * transfer that fails ends the run at its point; a chunk already past its transfers may step its FMUs once
  * more (unseen: the error ends the run, its rows are those before). */
-#define SEGMENT 64          /* points per segment at most: they end at multiples of TIMED_EVERY (deal_chunks) */
-#define SLOW_MAX 6          /* after a segment with a slow wait, SEGMENT << (slow ones in a row, <= SLOW_MAX) points
-                             * fused one by one (fused_point) */
+#define SEGMENT TIMED_EVERY /* points per segment at most: they end at its multiples (deal_chunks, PROBE_POINTS) */
+#define PAUSE 64            /* after a segment with a slow wait, PAUSE << (slow ones in a row, <= SLOW_MAX) points */
+#define SLOW_MAX 8          /* fused one by one (fused_point) */
 
 static void record_columns(StepPhase *phase, int32_t k, int64_t row)
 {
@@ -815,7 +815,7 @@ static int fused_segment(NativeSystem *s, int64_t n, int64_t *until)
     for (int32_t k = 0; k < phase->n_chunks; k++)
         slow |= phase->failures[k].slow;
     if (slow) {                              /* a thread was not running: points one by one for a while, */
-        phase->segment_pause = (int64_t)SEGMENT << phase->slow_segments;   /* longer each time in a row */
+        phase->segment_pause = (int64_t)PAUSE << phase->slow_segments;   /* longer each time in a row */
         phase->slow_segments += phase->slow_segments < SLOW_MAX;
     } else {
         phase->slow_segments = 0;
