@@ -372,6 +372,8 @@ struct StepPhase {
     int fused;
     int32_t n_chunks, n_clusters;
     int32_t *chunk_of;       /* instance -> chunk (pool task) */
+    int32_t *members, *member_first;   /* chunk k's instances: members[member_first[k] .. member_first[k + 1]) */
+    int32_t *chunk_ops, *chunk_op_first;   /* its operations, in the schedule's order, the same way */
     int32_t *cluster_of;     /* instance -> cluster */
     int32_t *dep_first, *deps;       /* operation j waits for deps[dep_first[j] .. dep_first[j + 1]) */
     int32_t *has_sets;       /* operation j sets inputs */
@@ -497,8 +499,9 @@ static int chunk_steps(StepPhase *phase, int32_t k, int64_t n, int timed)
 {
     const NativeSystem *s = phase->s;
     int failed = 0;
-    for (int32_t i = 0; i < s->n_instances; i++) {
-        if (phase->chunk_of[i] != k || n % s->instances[i].step_multiple)
+    for (int32_t m = phase->member_first[k]; m < phase->member_first[k + 1]; m++) {
+        int32_t i = phase->members[m];
+        if (n % s->instances[i].step_multiple)
             continue;
         int64_t started = timed ? pool_now_ns() : 0;
         step_one(s, i, n);
@@ -528,9 +531,10 @@ static int chunk_transfers(StepPhase *phase, int32_t k, int64_t next, int64_t re
     ChunkFailure *failure = &phase->failures[k];
     failure->operation = -1;
     int stop = 0;
-    for (int32_t j = 0; j < s->n_operations; j++) {
+    for (int32_t m = phase->chunk_op_first[k]; m < phase->chunk_op_first[k + 1]; m++) {
+        int32_t j = phase->chunk_ops[m];
         const NativeOperation *op = &s->operations[j];
-        if (phase->chunk_of[op->instance] != k || next % op->every)
+        if (next % op->every)
             continue;
         for (int32_t d = phase->dep_first[j]; d < phase->dep_first[j + 1]; d++)
             if (next % s->operations[phase->deps[d]].every == 0)
@@ -578,11 +582,29 @@ static void fused_task(void *context, int32_t task)
         fused_transfers(phase, phase->chunk_by_rank[task - phase->n_chunks]);
 }
 
+/* Instances (operations NULL) or operations 0 .. count-1 grouped by chunk, each group in ascending order. */
+static void group_by_chunk(StepPhase *phase, int32_t *out, int32_t *first, int32_t count,
+                           const NativeOperation *operations)
+{
+    for (int32_t k = 0; k <= phase->n_chunks; k++)
+        first[k] = 0;
+    for (int32_t e = 0; e < count; e++)
+        first[phase->chunk_of[operations != NULL ? operations[e].instance : e] + 1]++;
+    for (int32_t k = 0; k < phase->n_chunks; k++)
+        first[k + 1] += first[k];
+    for (int32_t k = phase->n_chunks; k > 0; k--)     /* filled from the end of each group */
+        first[k] = first[k - 1];
+    for (int32_t e = 0; e < count; e++)
+        out[first[phase->chunk_of[operations != NULL ? operations[e].instance : e] + 1]++] = e;
+}
+
 /* chunk_by_rank: the chunks in an order where every operation waits only for operations of its own chunk or of
  * chunks before it; 0 if there is none (a cycle between chunks). */
 static int rank_chunks(StepPhase *phase)
 {
     const NativeSystem *s = phase->s;
+    group_by_chunk(phase, phase->members, phase->member_first, s->n_instances, NULL);
+    group_by_chunk(phase, phase->chunk_ops, phase->chunk_op_first, s->n_operations, s->operations);
     int32_t placed = 0, *rank = phase->chunk_by_rank;
     while (placed < phase->n_chunks) {
         int32_t found = -1;
@@ -989,6 +1011,10 @@ static int fused_start(StepPhase *phase, int32_t n_threads)
     phase->cluster_order = malloc((size_t)phase->n_clusters * sizeof *phase->cluster_order);
     phase->cluster_chunk = malloc(2 * (size_t)phase->n_clusters * sizeof *phase->cluster_chunk);
     phase->chunk_by_rank = malloc((size_t)phase->n_chunks * sizeof *phase->chunk_by_rank);
+    phase->members = malloc((size_t)ni * sizeof *phase->members);
+    phase->member_first = malloc((size_t)(phase->n_chunks + 1) * sizeof *phase->member_first);
+    phase->chunk_ops = malloc((size_t)(no > 0 ? no : 1) * sizeof *phase->chunk_ops);
+    phase->chunk_op_first = malloc((size_t)(phase->n_chunks + 1) * sizeof *phase->chunk_op_first);
     if (posix_memalign((void **)&phase->marks, 64, (size_t)(no > 0 ? no : 1) * sizeof *phase->marks) != 0)
         phase->marks = NULL;
     if (posix_memalign((void **)&phase->failures, 64, (size_t)phase->n_chunks * sizeof *phase->failures) != 0)
@@ -996,7 +1022,9 @@ static int fused_start(StepPhase *phase, int32_t n_threads)
     if (posix_memalign((void **)&phase->chunk_stepped, 64, (size_t)phase->n_chunks * sizeof *phase->chunk_stepped))
         phase->chunk_stepped = NULL;
     if (phase->scratch == NULL || phase->cluster_order == NULL || phase->cluster_chunk == NULL ||
-        phase->marks == NULL || phase->failures == NULL || phase->chunk_by_rank == NULL || phase->chunk_stepped == NULL)
+        phase->marks == NULL || phase->failures == NULL || phase->chunk_by_rank == NULL ||
+        phase->chunk_stepped == NULL || phase->members == NULL || phase->member_first == NULL ||
+        phase->chunk_ops == NULL || phase->chunk_op_first == NULL)
         return 0;
     for (int32_t j = 0; j < no; j++)
         phase->marks[j].region = 0;
@@ -1026,6 +1054,10 @@ static void fused_free(StepPhase *phase)
     free(phase->cluster_order);
     free(phase->cluster_chunk);
     free(phase->chunk_by_rank);
+    free(phase->members);
+    free(phase->member_first);
+    free(phase->chunk_ops);
+    free(phase->chunk_op_first);
     free(phase->marks);
     free(phase->chunk_stepped);
     free(phase->failures);
