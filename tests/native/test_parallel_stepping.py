@@ -135,16 +135,16 @@ def run_flex1(s, threads: int):
     return result, memory
 
 
-def wrap_first_step(monkeypatch, fmi_version: int, after: int, outcome: str):
-    """The master's doStep (instance 0) through a Python wrapper: from call `after` on it fails (`error`) or
-    asks to terminate (`terminate`, FMI 3). The instances after it step all the same on other threads."""
+def wrap_first_step(monkeypatch, fmi_version: int, after: int, outcome: str, index: int = 0):
+    """The master's doStep (instance 0, or `index`) through a Python wrapper: from call `after` on it fails
+    (`error`) or asks to terminate (`terminate`, FMI 3). The other instances step all the same on other threads."""
     init = native.NativeLoop.__init__
 
     def init_with_wrapped_step(self, lib, execution):
         init(self, lib, execution)
         calls = []
         if fmi_version == 2:
-            real = DO_STEP2(self.system.instances[0].do_step)
+            real = DO_STEP2(self.system.instances[index].do_step)
 
             def step(instance, t, h, no_set_state):
                 calls.append(t)
@@ -152,7 +152,7 @@ def wrap_first_step(monkeypatch, fmi_version: int, after: int, outcome: str):
                 return 3 if len(calls) > after else status
             callback = DO_STEP2(step)
         else:
-            real = DO_STEP3(self.system.instances[0].do_step)
+            real = DO_STEP3(self.system.instances[index].do_step)
 
             def step(instance, t, h, no_set_state, event, terminate, early, last):
                 calls.append(t)
@@ -161,7 +161,7 @@ def wrap_first_step(monkeypatch, fmi_version: int, after: int, outcome: str):
                 return status
             callback = DO_STEP3(step)
         self._keep.append(callback)
-        self.system.instances[0].do_step = ctypes.cast(callback, ctypes.c_void_p).value
+        self.system.instances[index].do_step = ctypes.cast(callback, ctypes.c_void_p).value
     monkeypatch.setattr(native.NativeLoop, "__init__", init_with_wrapped_step)
 
 
@@ -176,6 +176,18 @@ def test_a_failing_step_ends_the_run_as_on_one_thread(monkeypatch):
     assert not one.completed and not two.completed
     assert str(one.error) == str(two.error) and "fmi2DoStep" in str(one.error) and one.steps_done == 40
     assert two.steps_done == 40 and same_rows(one_rows, two_rows)
+
+
+def test_a_failing_step_in_a_fleet_ends_the_run_as_on_one_thread(monkeypatch):
+    """The last controller of a fleet fails inside a segment of points (stepper.c fused_segment), stepped by
+    whichever thread holds its chunk: the same error, point and rows as the sequential loop."""
+    wrap_first_step(monkeypatch, 2, 150, "error", index=8)
+    s = load_scenario(SCENARIOS / "flex1_fleet.toml")
+    s.fleet.slaves, s.stop_time, s.record_interval, s.write_csv, s.write_plots = 4, 0.5, 0.001, False, False
+    (one, one_rows), (two, two_rows) = [run_flex1(s, threads) for threads in (1, 2)]
+    assert not one.completed and not two.completed and one.steps_done == two.steps_done == 150
+    assert str(one.error) == str(two.error) and "fmi2DoStep" in str(one.error)
+    assert same_rows(one_rows, two_rows)
 
 
 def test_a_terminating_fmu_ends_the_run_as_on_one_thread(monkeypatch):
