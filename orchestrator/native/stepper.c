@@ -860,8 +860,10 @@ static int segments_start(StepPhase *phase)
 {
     const NativeSystem *s = phase->s;
     if (s->n_fault_columns > 0 || posix_memalign((void **)&phase->lanes, 64,
-                                                  (size_t)phase->n_chunks * sizeof *phase->lanes) != 0)
+                                                  (size_t)phase->n_chunks * sizeof *phase->lanes) != 0) {
+        phase->lanes = NULL;
         return 0;
+    }
     for (int32_t k = 0; k < phase->n_chunks; k++)
         phase->lanes[k].region = 0;
     size_t size = 0;
