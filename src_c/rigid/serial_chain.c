@@ -451,38 +451,93 @@ void rigid_friction(const RigidFriction *friction, int n, const double *qd, doub
     }
 }
 
-RigidStatus rigid_cholesky(int n, const double *M, double *L)
+/* The Cholesky kernels are inlined with n a constant for the chains of the generated robots (6 and 7 joints), so
+ * that their loops unroll: the same operations in the same order, faster. */
+#if defined(__GNUC__)
+#define FIXED_N_KERNEL static inline __attribute__((always_inline))
+#define UNROLL _Pragma("GCC unroll 7")
+#else
+#define FIXED_N_KERNEL static
+#define UNROLL
+#endif
+
+FIXED_N_KERNEL RigidStatus cholesky_n(const int n, const double *M, double *L)
 {
     int i, j, k;
-    for (i = 0; i < n * n; i++) L[i] = 0.0;
-    for (j = 0; j < n; j++) {
+    UNROLL for (i = 0; i < n * n; i++) L[i] = 0.0;
+    UNROLL for (j = 0; j < n; j++) {
         double d = M[j * n + j];
-        for (k = 0; k < j; k++) d -= L[j * n + k] * L[j * n + k];
+        UNROLL for (k = 0; k < j; k++) d -= L[j * n + k] * L[j * n + k];
         if (!(d > 0.0) || !isfinite(d)) return RIGID_ERR_NOT_SPD;
         L[j * n + j] = sqrt(d);
-        for (i = j + 1; i < n; i++) {
+        UNROLL for (i = j + 1; i < n; i++) {
             double s = M[i * n + j];
-            for (k = 0; k < j; k++) s -= L[i * n + k] * L[j * n + k];
+            UNROLL for (k = 0; k < j; k++) s -= L[i * n + k] * L[j * n + k];
             L[i * n + j] = s / L[j * n + j];
         }
     }
     return RIGID_OK;
 }
 
-void rigid_cholesky_solve(int n, const double *L, const double *b, double *x)
+FIXED_N_KERNEL void cholesky_solve_n(const int n, const double *L, const double *b, double *x)
 {
     double y[RIGID_MAX_DOF];
     int i, k;
-    for (i = 0; i < n; i++) {
+    UNROLL for (i = 0; i < n; i++) {
         double s = b[i];
-        for (k = 0; k < i; k++) s -= L[i * n + k] * y[k];
+        UNROLL for (k = 0; k < i; k++) s -= L[i * n + k] * y[k];
         y[i] = s / L[i * n + i];
     }
-    for (i = n - 1; i >= 0; i--) {
+    UNROLL for (i = n - 1; i >= 0; i--) {
         double s = y[i];
-        for (k = i + 1; k < n; k++) s -= L[k * n + i] * x[k];
+        UNROLL for (k = i + 1; k < n; k++) s -= L[k * n + i] * x[k];
         x[i] = s / L[i * n + i];
     }
+}
+
+/* cholesky_solve_n for two right-hand sides in one sweep over L, each operation for operation as there */
+FIXED_N_KERNEL void cholesky_solve2_n(const int n, const double *L, const double *b1, const double *b2, double *x1,
+                                      double *x2)
+{
+    double y1[RIGID_MAX_DOF], y2[RIGID_MAX_DOF];
+    int i, k;
+    UNROLL for (i = 0; i < n; i++) {
+        double s1 = b1[i], s2 = b2[i];
+        UNROLL for (k = 0; k < i; k++) {
+            s1 -= L[i * n + k] * y1[k];
+            s2 -= L[i * n + k] * y2[k];
+        }
+        y1[i] = s1 / L[i * n + i];
+        y2[i] = s2 / L[i * n + i];
+    }
+    UNROLL for (i = n - 1; i >= 0; i--) {
+        double s1 = y1[i], s2 = y2[i];
+        UNROLL for (k = i + 1; k < n; k++) {
+            s1 -= L[k * n + i] * x1[k];
+            s2 -= L[k * n + i] * x2[k];
+        }
+        x1[i] = s1 / L[i * n + i];
+        x2[i] = s2 / L[i * n + i];
+    }
+}
+
+RigidStatus rigid_cholesky(int n, const double *M, double *L)
+{
+    return n == 7 ? cholesky_n(7, M, L) : n == 6 ? cholesky_n(6, M, L) : cholesky_n(n, M, L);
+}
+
+void rigid_cholesky_solve(int n, const double *L, const double *b, double *x)
+{
+    if (n == 7) cholesky_solve_n(7, L, b, x);
+    else if (n == 6) cholesky_solve_n(6, L, b, x);
+    else cholesky_solve_n(n, L, b, x);
+}
+
+void rigid_cholesky_solve2(int n, const double *L, const double *b1, const double *b2, double *x1, double *x2)
+{
+    if (n == 7) cholesky_solve2_n(7, L, b1, b2, x1, x2);
+    else if (n == 6) cholesky_solve2_n(6, L, b1, b2, x1, x2);
+    else cholesky_solve2_n(n, L, b1, b2, x1, x2);
 }
 
 RigidStatus rigid_forward_dynamics(const RigidModel *model, const RigidFriction *friction, const double *q,

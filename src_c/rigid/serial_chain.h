@@ -108,4 +108,6 @@ double rigid_energy(const RigidModel *model, const double *q, const double *qd);
 /* Small dense SPD solve (n <= RIGID_MAX_DOF): Cholesky factor L (row-major, lower) of M, then x = M^-1 b. */
 RigidStatus rigid_cholesky(int n, const double *M, double *L);
 void rigid_cholesky_solve(int n, const double *L, const double *b, double *x);
+/* rigid_cholesky_solve of two right-hand sides in one sweep over L (the same results) */
+void rigid_cholesky_solve2(int n, const double *L, const double *b1, const double *b2, double *x1, double *x2);
 #endif

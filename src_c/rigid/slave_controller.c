@@ -36,31 +36,6 @@ RigidStatus rigid_slave_frame(const RigidModel *model, const double *q_s, RigidS
     return rigid_cholesky(model->n, frame->M, frame->L);
 }
 
-/* rigid_cholesky_solve for two right-hand sides in one sweep over L, each operation for operation as there */
-static void cholesky_solve_pair(int n, const double *L, const double *b1, const double *b2, double *x1, double *x2)
-{
-    double y1[RIGID_MAX_DOF], y2[RIGID_MAX_DOF];
-    int i, k;
-    for (i = 0; i < n; i++) {
-        double s1 = b1[i], s2 = b2[i];
-        for (k = 0; k < i; k++) {
-            s1 -= L[i * n + k] * y1[k];
-            s2 -= L[i * n + k] * y2[k];
-        }
-        y1[i] = s1 / L[i * n + i];
-        y2[i] = s2 / L[i * n + i];
-    }
-    for (i = n - 1; i >= 0; i--) {
-        double s1 = y1[i], s2 = y2[i];
-        for (k = i + 1; k < n; k++) {
-            s1 -= L[k * n + i] * x1[k];
-            s2 -= L[k * n + i] * x2[k];
-        }
-        x1[i] = s1 / L[i * n + i];
-        x2[i] = s2 / L[i * n + i];
-    }
-}
-
 static RigidStatus slave_compute(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *k,
                                  const double *z, const double *q_m, const double *q_s, int want,
                                  RigidSlaveOutput *out)
@@ -88,7 +63,7 @@ static RigidStatus slave_compute(const RigidModel *model, const RigidSlaveFrame 
             rhs[i] = C_ed[i] + k->Kd[i] * s.ed_hat[i] + k->Kp[i] * s.e_hat[i];
             rhs6[i] = C_ed[i] + k->Kd[i] * s.ed_hat[i] + k->Kp[i] * s.e[i];
         }
-        cholesky_solve_pair(n, L, rhs, rhs6, sol, sol6);
+        rigid_cholesky_solve2(n, L, rhs, rhs6, sol, sol6);
         for (i = 0; i < n; i++) {
             out->dz[i] = s.ed_hat[i] + k->Lp1[i] * s.e_tilde[i];
             out->dz[n + i] = -sol[i] + k->Lp2[i] * s.e_tilde[i];

@@ -125,15 +125,21 @@ void arm2_desired_joint(double omega, double t, double q[2], double qd[2], doubl
 
 void joint_harmonic_desired(const JointHarmonicTrajectory *traj, double t, double *q, double *qd, double *qdd)
 {
+    double w[JOINT_HARMONICS], s[JOINT_HARMONICS], c[JOINT_HARMONICS];
     int j, k;
+    for (k = 1; k <= JOINT_HARMONICS; k++) {   /* the same k w t for every joint: its sine and cosine once */
+        w[k - 1] = k * traj->omega;
+        s[k - 1] = sin(w[k - 1] * t);
+        c[k - 1] = cos(w[k - 1] * t);
+    }
     for (j = 0; j < traj->n; j++) {
         q[j] = traj->offset[j];
         qd[j] = qdd[j] = 0.0;
-        for (k = 1; k <= JOINT_HARMONICS; k++) {
-            double w = k * traj->omega, a = traj->a[k - 1][j];
-            q[j] += a * sin(w * t);
-            qd[j] += a * w * cos(w * t);
-            qdd[j] -= a * w * w * sin(w * t);
+        for (k = 0; k < JOINT_HARMONICS; k++) {
+            double a = traj->a[k][j];
+            q[j] += a * s[k];
+            qd[j] += a * w[k] * c[k];
+            qdd[j] -= a * w[k] * w[k] * s[k];
         }
     }
 }
