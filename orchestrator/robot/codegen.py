@@ -702,13 +702,19 @@ def _inputs(g: Graph, name: str, n: int):
 
 
 ALL = ("kinematics", "rnea", "rnea0", "nle", "bias", "gravity", "coriolis", "mass_matrix", "crba", "aba",
-       "jet_kinematics", "jet_rnea")   # the order of RigidChainCode
+       "jet_kinematics", "jet_rnea", "local_kinematics")   # the order of RigidChainCode
 # What the FMUs call (src_c/rigid/sampled.c, slave_controller.c, flex/flexible_chain.c): no RNEA with a general q''.
 # Without aba: forward dynamics by Cholesky of M, as the generic chain (M + Cholesky is the faster of the two here).
 # fmubuild.chain_code_source asks the rigid FMUs for M by composite bodies (crba_mass_matrix, equal to rounding) and
 # the flexible ones for M from the Jacobians (bit for bit the generic chain: their loops amplify rounding).
-RIGID_FMU = ("kinematics", "nle", "bias", "gravity", "coriolis", "mass_matrix")
+RIGID_FMU = ("kinematics", "nle", "bias", "gravity", "coriolis", "mass_matrix", "local_kinematics")
 FLEX_FMU = ("kinematics", "nle", "bias", "gravity", "mass_matrix", "jet_kinematics", "jet_rnea")
+
+
+def _local_kinematics(functions: Sequence[str], crba_mass_matrix: bool) -> bool:
+    """Whether the link-frame kinematics is generated: only beside a mass_matrix by composite bodies (the one from
+    the Jacobians reads the world poses it leaves out)."""
+    return "local_kinematics" in functions and "mass_matrix" in functions and crba_mass_matrix
 
 
 def robot_functions(model: Model, prefix: str, functions: Sequence[str] = ALL, crba_mass_matrix: bool = False) -> list[str]:
@@ -732,6 +738,15 @@ def robot_functions(model: Model, prefix: str, functions: Sequence[str] = ALL, c
     out += _function(f"{prefix}_kinematics", "const double *q, RigidKinematics *kin", g, outs)
     if "kinematics" not in functions:
         raise ValueError("the kinematics is always generated: the generic functions read its poses")
+    if _local_kinematics(functions, crba_mass_matrix):   # q, R, p: what forward dynamics by CRBA and RNEA reads
+        g = Graph()
+        q = _inputs(g, "q", n)
+        poses = link_poses(ScalarAlgebra(g), model, q)
+        outs = [(f"kin->q[{i}]", q[i]) for i in range(n)]
+        for i in range(n):
+            outs += [(f"kin->R[{i}][{k}]", poses[i][0][k]) for k in range(9)]
+            outs += [(f"kin->p[{i}][{k}]", poses[i][1][k]) for k in range(3)]
+        out += _function(f"{prefix}_local_kinematics", "const double *q, RigidKinematics *kin", g, outs)
 
     def kin_inputs(g: Graph):
         """The poses as the generated kinematics leaves them in *kin: its constant entries folded in again."""
@@ -833,7 +848,8 @@ def generate(models: Sequence[tuple[str, Model]], header: str = "rigid/chain_cod
             continue
         seen[model] = name
         lines += robot_functions(model, name, functions, crba_mass_matrix)
-        pointers = ", ".join(f"{name}_{f}" if f in functions else "NULL" for f in ALL)
+        pointers = ", ".join(f"{name}_{f}" if f in functions and (f != "local_kinematics" or _local_kinematics(
+            functions, crba_mass_matrix)) else "NULL" for f in ALL)
         lines += [f"static const RigidModel {name}_model = {_model_initializer(model)};", "",
                   f"static const RigidChainCode {name}_code = {{&{name}_model, {pointers}}};", ""]
         entries.append(name)

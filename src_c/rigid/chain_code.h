@@ -25,6 +25,9 @@ typedef struct RigidChainCode {
                                                                   /* articulated bodies; RIGID_ERR_NOT_SPD */
     void (*jet_kinematics)(const Jet *q, FlexJetKinematics *kin);       /* poses along a motion (jets) */
     void (*jet_rnea)(const FlexJetKinematics *kin, const Jet *qd, const Jet *qdd, Jet *tau);   /* with gravity */
+    void (*local_kinematics)(const double *q, RigidKinematics *kin);   /* q, R, p only (Rw, pw not written): set
+                                                                        * only beside a mass_matrix by composite
+                                                                        * bodies, for rigid_forward_dynamics */
 } RigidChainCode;
 
 /* Defined by the generated file; NULL-terminated list of its robots. */

@@ -554,7 +554,10 @@ RigidStatus rigid_forward_dynamics(const RigidModel *model, const RigidFriction 
         model->code->kinematics(q, &kin);
         return model->code->aba(&kin, qd, rhs, qdd);
     }
-    rigid_kinematics(model, q, &kin);
+    if (model->code != NULL && model->code->local_kinematics != NULL)   /* M, h read no world pose */
+        model->code->local_kinematics(q, &kin);
+    else
+        rigid_kinematics(model, q, &kin);
     rigid_mass_matrix_k(model, &kin, M);
     status = rigid_cholesky(n, M, L);
     if (status != RIGID_OK) return status;
