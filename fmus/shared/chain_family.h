@@ -8,12 +8,25 @@
 #include "rigid/sampled.h"
 #include "sensors/encoder.h"
 
+/* The model of the parameters, checked, with the generated code when they are the defaults; built again only
+ * after they change (RigidChainCodeCache). */
 static RigidStatus model_of(ModelData *d, RigidModel *model)
 {
-    chain_links_of(d, model);
-    /* the generated code when the parameters are the defaults; searched again only when they change */
-    rigid_chain_code_attach_cached(model, &d->internal.chain_code);
-    return rigid_model_check(model);
+    RigidChainCodeCache *c = &d->internal.chain_code;
+    if (!c->valid) {
+        int i;
+        chain_links_of(d, &c->model);
+        rigid_chain_code_attach(&c->model);
+        c->code = -1;
+        for (i = 0; c->model.code != NULL && rigid_chain_codes[i] != NULL; i++)
+            if (rigid_chain_codes[i] == c->model.code) c->code = i;
+        c->model.code = NULL;
+        c->status = rigid_model_check(&c->model);
+        c->valid = 1;
+    }
+    memcpy(model, &c->model, sizeof *model);
+    model->code = c->code >= 0 ? rigid_chain_codes[c->code] : NULL;
+    return (RigidStatus)c->status;
 }
 
 #endif

@@ -17,11 +17,13 @@ typedef struct {
         RigidSlaveFrame frame;
         int status;
     } frame;
-    RigidChainCodeCache chain_code;               /* chain_family.h: the generated code of the last model */
+    RigidChainCodeCache chain_code;               /* chain_family.h: the model of the parameters */
 } ModelInternal;
 /* A restored FMU state recomputes the frame and the code attachment (src_c/fmi/instance.c): a state written
  * elsewhere cannot supply them. */
 #define MODEL_STATE_RESTORED(internal) \
     do { memset(&(internal)->frame, 0, sizeof (internal)->frame); \
          memset(&(internal)->chain_code, 0, sizeof (internal)->chain_code); } while (0)
+/* A stored parameter rebuilds the model (chain_family.h). */
+#define MODEL_PARAMETERS_SET(internal) ((internal)->chain_code.valid = 0)
 #endif

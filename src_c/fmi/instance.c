@@ -467,12 +467,18 @@ static int value_valid(ModelInstance *inst, const VariableInfo *v, unsigned elem
     return 1;
 }
 
+/* A model whose ModelInternal holds results of its parameters defines MODEL_PARAMETERS_SET(internal) in its
+ * binding.h to drop them: called when a set call stored any parameter. */
+#ifndef MODEL_PARAMETERS_SET
+#define MODEL_PARAMETERS_SET(internal) ((void)(internal))
+#endif
+
 Status instance_set(ModelInstance *inst, VariableType type, const unsigned *vr, size_t nvr, const void *values,
                     size_t nvalues, int arrays, const char *function)
 {
     size_t i, in = 0;
     unsigned element = 0, k;
-    int tunable_changed = 0;
+    int tunable_changed = 0, parameters = 0;
     if (nvr > 0 && (!vr || !values)) {
         fmu_log_error(inst, "%s: NULL argument", function);
         return STATUS_ERROR;
@@ -490,6 +496,7 @@ Status instance_set(ModelInstance *inst, VariableType type, const unsigned *vr, 
     for (i = 0, in = 0; i < nvr; i++) {
         const VariableInfo *v = resolve(vr[i], arrays, &element);
         if (v->causality == CAUSALITY_PARAMETER && (inst->s.state & (STATE_STEP | STATE_EVENT))) tunable_changed = 1;
+        if (v->causality != CAUSALITY_INPUT) parameters = 1;
         for (k = 0; k < count_of(inst, v, arrays); k++, in++) {
             void *dst = address(inst, v, element + k);
             if (type == TYPE_FLOAT64) *(double *)dst = ((const double *)values)[in];
@@ -498,6 +505,7 @@ Status instance_set(ModelInstance *inst, VariableType type, const unsigned *vr, 
         }
     }
     inst->s.outputs_dirty = 1;
+    if (parameters) MODEL_PARAMETERS_SET(&inst->s.data.internal);
     if (tunable_changed) return model_check_parameters(inst);
     return STATUS_OK;
 }

@@ -35,32 +35,13 @@ extern const RigidChainCode *const rigid_chain_codes[];
 /* model->code = the generated code of a model equal to *model, or NULL. */
 void rigid_chain_code_attach(RigidModel *model);
 
-/* The attachment of the last model seen, so a per-step rebuild of an unchanged model skips the number-by-number
- * search: `code` is an index into rigid_chain_codes (-1: none), not a pointer, so a serialized FMU state stays
- * valid in another process. All-zero bytes (n = 0) match no model. */
+/* The model of an FMU's parameters with its code attachment, built once after they change (chain_family.h):
+ * `code` is an index into rigid_chain_codes (-1: none), not a pointer. All-zero bytes (valid = 0): rebuild at
+ * the next use, as after a parameter set (MODEL_PARAMETERS_SET) or a restored FMU state (MODEL_STATE_RESTORED). */
 typedef struct {
-    RigidModel model;   /* byte copy, code NULL */
+    RigidModel model;   /* code NULL */
     int code;
+    int status;         /* rigid_model_check(&model) */
+    int valid;
 } RigidChainCodeCache;
-
-/* rigid_chain_code_attach, reusing the cache when *model is byte for byte the cached one (model->code NULL and
- * its padding zeroed, as chain_links_of leaves it). */
-static inline void rigid_chain_code_attach_cached(RigidModel *model, RigidChainCodeCache *cache)
-{
-    int i;
-    model->code = NULL;
-    if (memcmp(model, &cache->model, sizeof *model) == 0) {
-        if (cache->code == -1) return;
-        for (i = 0; rigid_chain_codes[i] != NULL; i++)
-            if (i == cache->code) {
-                model->code = rigid_chain_codes[i];
-                return;
-            }
-    }
-    memcpy(&cache->model, model, sizeof *model);
-    rigid_chain_code_attach(model);
-    cache->code = -1;
-    for (i = 0; model->code != NULL && rigid_chain_codes[i] != NULL; i++)
-        if (rigid_chain_codes[i] == model->code) cache->code = i;
-}
 #endif
