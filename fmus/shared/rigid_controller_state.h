@@ -11,8 +11,8 @@ typedef struct {
     double fault_elapsed;                 /* time spent in the safe behaviour */
     TorqueGuard guard;                    /* actuator limit and stuck-measurement monitor (torque_guard.h) */
     int status;                           /* RigidStatus of the last evaluation */
-    struct {                              /* rigid_slave_frame of the last (model, q_s): update_outputs and doStep */
-        RigidModel model;                 /* byte copy; n = 0 (all-zero state) matches no model */
+    struct {                              /* rigid_slave_frame of the last q_s: update_outputs and doStep */
+        int valid;                        /* 0 (all-zero state): none; a parameter set drops it */
         double q_s[RIGID_MAX_DOF];
         RigidSlaveFrame frame;
         int status;
@@ -24,6 +24,6 @@ typedef struct {
 #define MODEL_STATE_RESTORED(internal) \
     do { memset(&(internal)->frame, 0, sizeof (internal)->frame); \
          memset(&(internal)->chain_code, 0, sizeof (internal)->chain_code); } while (0)
-/* A stored parameter rebuilds the model (chain_family.h). */
-#define MODEL_PARAMETERS_SET(internal) ((internal)->chain_code.valid = 0)
+/* A stored parameter rebuilds the model (chain_family.h) and the frame. */
+#define MODEL_PARAMETERS_SET(internal) ((internal)->chain_code.valid = (internal)->frame.valid = 0)
 #endif

@@ -22,19 +22,16 @@ static RigidSlaveGains gains_of(const ModelData *d)
     return g;
 }
 
-/* rigid_slave_frame(model, q_s), reused while model and q_s are byte for byte the last ones (q_s is held from
- * the outputs at a communication point to the step after it). */
+/* rigid_slave_frame(model, q_s), reused while q_s is byte for byte the last one (q_s is held from the outputs at a
+ * communication point to the step after it) and no parameter was set (MODEL_PARAMETERS_SET: model is the one of
+ * the parameters). */
 static RigidStatus frame_of(ModelData *d, const RigidModel *model, const double *q_s, const RigidSlaveFrame **frame)
 {
-    RigidModel key;
     int i;
-    memcpy(&key, model, sizeof key);
-    key.code = NULL;
     *frame = &d->internal.frame.frame;
-    if (memcmp(&key, &d->internal.frame.model, sizeof key) == 0
-        && memcmp(q_s, d->internal.frame.q_s, N * sizeof *q_s) == 0)
+    if (d->internal.frame.valid && memcmp(q_s, d->internal.frame.q_s, N * sizeof *q_s) == 0)
         return (RigidStatus)d->internal.frame.status;
-    memcpy(&d->internal.frame.model, &key, sizeof key);
+    d->internal.frame.valid = 1;
     for (i = 0; i < N; i++) d->internal.frame.q_s[i] = q_s[i];
     d->internal.frame.status = rigid_slave_frame(model, q_s, &d->internal.frame.frame);
     return (RigidStatus)d->internal.frame.status;
