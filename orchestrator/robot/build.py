@@ -32,7 +32,9 @@ from .tables import ROLES, chain_values, default_trajectory, readme, write_role,
 from .urdf import Chain, load_chain
 
 ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_CFLAGS = "-std=c99 -O2 -fPIC -Wall -Wextra -Wpedantic -Werror -fvisibility=hidden"
+# -O3: the robot FMUs' loops (RK4 stages, observers) inline and unroll; the same IEEE operations as -O2 (no
+# reassociation, FMA contraction off on every platform: fmubuild.platform_flags), bit for bit the same results.
+DEFAULT_CFLAGS = "-std=c99 -O3 -fPIC -Wall -Wextra -Wpedantic -Werror -fvisibility=hidden"
 SLAVE_OFFSET = 0.05   # slave start = master start + 0.05 rad (0.01 m) per joint, inside the limits
 HOST_PLATFORM = "x86_64-linux"
 # The cross compilers of the other platforms, as the Makefile's MINGW_CC and ARM_CC (make system-deps installs them).
