@@ -215,7 +215,7 @@ void flex_mass_derivatives(const FlexModel *model, FlexWorkspace *ws, const doub
 static void bias_jets(const FlexModel *model, FlexWorkspace *ws, const double *qd, const double *qdd,
                       const double *qddd, double N[3][FLEX_MAX_DOF])
 {
-    Jet qdj[FLEX_MAX_DOF], zero[FLEX_MAX_DOF], out[FLEX_MAX_DOF];
+    Jet qdj[FLEX_MAX_DOF] = {{{0.0}}}, zero[FLEX_MAX_DOF], out[FLEX_MAX_DOF];
     int n = model->links.n, i;
     motion_jets(n, qd, qdd, qddd, qdj);
     for (i = 0; i < FLEX_MAX_DOF; i++) zero[i] = jet_const(0.0);
