@@ -44,37 +44,60 @@ def _models() -> list[tuple[str, codegen.Model]]:
     return models
 
 
-@pytest.fixture(scope="module")
-def check_binary(tmp_path_factory):
-    out = tmp_path_factory.mktemp("codegen")
-    models = _models()
-    (out / "gen.c").write_text(codegen.generate(models))
-    unique = []   # generate() drops repeated models: the names of the ones it kept, in order
-    for name, m in models:
-        if m not in [u for _, u in unique]:
-            unique.append((name, m))
+def _check_binary(out: pathlib.Path, models, **options) -> pathlib.Path:
+    (out / "gen.c").write_text(codegen.generate(models, **options))
     binary = out / "check"
     subprocess.run(["cc", "-std=c99", "-O1", "-Wall", "-Wextra", "-Wpedantic", "-Werror", f"-I{SRC}", "-o", str(binary),
                     str(TOOLS / "codegen_check.c"), str(out / "gen.c"), str(SRC / "rigid" / "serial_chain.c"),
                     str(SRC / "flex" / "flexible_chain.c"), str(SRC / "numerics" / "rk4.c"), "-lm"],
                    check=True, capture_output=True, text=True)
-    return binary, [name for name, _ in unique]
+    return binary
 
 
-def test_generated_code_equals_generic_chain(check_binary):
-    binary, names = check_binary
+def _worst(binary: pathlib.Path, names: list[str]) -> dict[str, float]:
     lines = subprocess.run([str(binary), "100"], check=True, capture_output=True, text=True).stdout.split("\n")
     worst: dict[str, float] = {}
     for line in filter(None, lines):
         index, function, err = line.split()
         worst[f"{names[int(index)]}.{function}"] = float(err)
-    assert len(worst) == 12 * len(names)
+    return worst
+
+
+@pytest.fixture(scope="module")
+def check_binary(tmp_path_factory):
+    out = tmp_path_factory.mktemp("codegen")
+    models = _models()
+    unique = []   # generate() drops repeated models: the names of the ones it kept, in order
+    for name, m in models:
+        if m not in [u for _, u in unique]:
+            unique.append((name, m))
+    return _check_binary(out, models), [name for name, _ in unique]
+
+
+def test_generated_code_equals_generic_chain(check_binary):
+    binary, names = check_binary
+    worst = _worst(binary, names)
+    assert len(worst) == 13 * len(names)
     print({k: f"{v:.1e}" for k, v in worst.items() if v > 1e-15})
     bad = {k: v for k, v in worst.items() if not v <= RELATIVE}
     assert not bad, bad
     # all but the two other algorithms (composite bodies, articulated bodies) keep the generic's operation order
     inexact = {k: v for k, v in worst.items() if v != 0.0 and k.split(".")[1] not in ("crba", "aba")}
     assert not inexact, inexact
+
+
+def test_rigid_fmu_code_runs_forward_dynamics_on_link_frame_kinematics(tmp_path):
+    """The rigid FMUs' code (RIGID_FMU, M by composite bodies) has the link-frame kinematics that
+    rigid_forward_dynamics runs on: its q, R, p are the generic chain's bit for bit, and q'' over it (no world
+    pose) agrees with the generic chain's to RELATIVE."""
+    models = [(name, m) for name, m in _models() if name in ("panda", "ur5")]
+    worst = _worst(_check_binary(tmp_path, models, functions=codegen.RIGID_FMU, crba_mass_matrix=True),
+                   [name for name, _ in models])
+    assert all(f"static void {name}_local_kinematics(" in (tmp_path / "gen.c").read_text() for name, _ in models)
+    for name, _ in models:
+        assert worst[f"{name}.local_kinematics"] == 0.0
+        assert worst[f"{name}.aba"] <= RELATIVE   # index 7: rigid_forward_dynamics, here CRBA + Cholesky
+    assert "_local_kinematics(" not in codegen.generate(models, functions=codegen.RIGID_FMU)   # beside Jacobian M
 
 
 def test_generated_code_folds_constants():

@@ -18,7 +18,7 @@ static double uniform(double lo, double hi)
 
 static double worst[16];
 static const char *NAMES[] = {"kinematics", "rnea", "rnea0", "nle", "bias", "gravity", "mass_matrix", "aba",
-                              "jet_rnea", "feedback", "coriolis", "crba"};
+                              "jet_rnea", "feedback", "coriolis", "crba", "local_kinematics"};
 
 static void compare(int which, const double *a, const double *b, int len)
 {
@@ -107,11 +107,17 @@ int main(int argc, char **argv)
                 rigid_mass_matrix(&ref, q, b);
                 compare(11, a, b, n * n);
             }
+            if (gen.code->local_kinematics != NULL) {   /* q, R, p of the generic; Rw, pw left as they were */
+                gen.code->local_kinematics(q, &ka);
+                compare(12, ka.q, kb.q, n);
+                compare(12, &ka.R[0][0], &kb.R[0][0], 9 * n);
+                compare(12, &ka.p[0][0], &kb.p[0][0], 3 * n);
+            }
             rigid_coriolis_product(&gen, q, qd, qdd, a);
             rigid_coriolis_product(&ref, q, qd, qdd, b);
             compare(10, a, b, n);
         }
-        for (i = 0; i < 12; i++) printf("%d %s %.3e\n", r, NAMES[i], worst[i]);
+        for (i = 0; i < 13; i++) printf("%d %s %.3e\n", r, NAMES[i], worst[i]);
     }
     return 0;
 }
