@@ -437,6 +437,12 @@ void rigid_coriolis_matrix(const RigidModel *model, const double *q, const doubl
 
 /* ---- friction (14), forward dynamics, energy ---- */
 
+/* B tanh(x); for B = +-0 and finite x, B x: the same signed zero (tanh keeps the sign of x) without the tanh */
+static double coulomb(double B, double x)
+{
+    return B == 0.0 && isfinite(x) ? B * x : B * tanh(x);
+}
+
 void rigid_friction(const RigidFriction *friction, int n, const double *qd, double *f)
 {
     int i;
@@ -446,8 +452,8 @@ void rigid_friction(const RigidFriction *friction, int n, const double *qd, doub
             continue;
         }
         /* (14): 1 - 2/(1 + exp(2 w v)) = tanh(w v), written with tanh so large |w v| cannot overflow */
-        f[i] = friction->Bv[i] * qd[i] + friction->Bf1[i] * tanh(friction->w1[i] * qd[i])
-             + friction->Bf2[i] * tanh(friction->w2[i] * qd[i]);
+        f[i] = friction->Bv[i] * qd[i] + coulomb(friction->Bf1[i], friction->w1[i] * qd[i])
+             + coulomb(friction->Bf2[i], friction->w2[i] * qd[i]);
     }
 }
 
