@@ -12,12 +12,13 @@ int main(void)
     printf("snapshot 0 %zu\n", sizeof(InstanceSnapshot));
 #ifdef RIGID_CONTROLLER_STATE_H
     FIELD(data.q_s);
-    FIELD(data.internal.frame.model);
+    FIELD(data.internal.frame.valid);
     FIELD(data.internal.frame.q_s);
     FIELD(data.internal.frame.frame);
 #endif
 #if defined RIGID_CONTROLLER_STATE_H || defined RIGID_PLANT_STATE_H
     FIELD(data.internal.chain_code.model);
+    FIELD(data.internal.chain_code.valid);
     FIELD(data.internal.chain_code.code);
 #endif
     return 0;

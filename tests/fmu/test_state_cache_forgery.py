@@ -1,9 +1,10 @@
 """A restored FMU state never supplies the rigid FMUs' caches (MODEL_STATE_RESTORED, fmus/shared/rigid_*_state.h).
 
 The caches live in the model state and so in every serialized state: the controller's frame (kinematics, M_s and
-its factor of the last (model, q_s), reused while both are byte for byte the same) and, in the generated (URDF)
-controllers, plants and masters, the attachment of the last model to the generated chain code (an index). A
-forged state keeps the cache key valid (the state's own model and q_s) and changes what it maps to; deserialized
+its factor of the last q_s, reused while q_s is byte for byte the same and no parameter was set) and the model of
+the parameters with its attachment to the generated chain code (an index; only the generated URDF FMUs have
+code). A forged state keeps the cache key valid (its valid flag set, the state's own q_s) and changes what it
+maps to; deserialized
 into a fresh instance, its next steps must give bit for bit what the genuine state's restore gives. That holds
 only when the restore drops the caches: the trial evaluation that validates a state (a NaN frame would be refused)
 and the instance it is set into (a wrong frame or code would be used).
@@ -140,7 +141,7 @@ def test_the_rigid_fmus_are_found():
 @pytest.mark.parametrize("fmi", (2, 3))
 @pytest.mark.parametrize("name", FRAME_FMUS)
 def test_a_forged_controller_frame_is_not_used(tmp_path, name, fmi, forgery):
-    """Under the key (model, q_s) of the state's own, the frame of another q_s (a genuine frame, for the wrong
+    """Under the key (valid, q_s) of the state's own, the frame of another q_s (a genuine frame, for the wrong
     configuration) or NaN (which the restore's trial evaluation would refuse): the restore recomputes it."""
     path = archive_of(name, fmi)
     lay = layout(path, tmp_path)
@@ -150,6 +151,7 @@ def test_a_forged_controller_frame_is_not_used(tmp_path, name, fmi, forgery):
     n = lay["data.q_s"][1] // 8
     q_s = field(genuine, at, lay, "data.q_s")
     assert field(genuine, at, lay, "data.internal.frame.q_s")[:8 * n] == q_s, "the frame is not cached at q_s"
+    assert struct.unpack("<i", field(genuine, at, lay, "data.internal.frame.valid"))[0], "no frame cached"
     if forgery == "nan":
         wrong_frame = b"\xff" * lay["data.internal.frame.frame"][1]
     else:   # the same instance's frame at another q_s
@@ -180,6 +182,7 @@ def test_a_forged_code_attachment_is_not_used(tmp_path, name, fmi):
     heavier = Run(path, tmp_path, {m: 1.25 * defaults.start(m) for m in masses})
     genuine = heavier.state
     assert struct.unpack("<i", field(genuine, at, lay, "data.internal.chain_code.code"))[0] == -1
+    assert struct.unpack("<i", field(genuine, at, lay, "data.internal.chain_code.valid"))[0], "no model cached"
     assert field(genuine, at, lay, "data.internal.chain_code.model") != field(defaults.state, at, lay,
                                                                               "data.internal.chain_code.model")
     forged = replaced(genuine, at, lay, "data.internal.chain_code.code", code)
