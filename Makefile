@@ -17,7 +17,9 @@ FMU_NAMES := $(filter-out $(LSBUS_NAMES),$(patsubst fmus/%/variables.toml,%,$(wi
 NUMERIC_SRC := $(shell find src_c -name '*.c' -not -path 'src_c/fmi/*' | sort)
 ALL_C := $(shell find src_c fmus -name '*.c' -o -name '*.h' | sort)
 FMUBUILD := fmus/fmubuild.py
-FMI_HEADERS = $(shell $(PY) -c 'import fmpy, os; print(os.path.join(os.path.dirname(fmpy.__file__), "c-code"))')
+# fmpy's FMI headers: asked of Python once per make (not once per recipe: ~0.2 s of CPU each, ~100 recipes), and only
+# once the venv exists (an empty answer is not kept).
+FMI_HEADERS = $(or $(FMI_HEADERS_CACHED),$(eval FMI_HEADERS_CACHED := $(shell $(PY) -c 'import fmpy, os; print(os.path.join(os.path.dirname(fmpy.__file__), "c-code"))' 2>/dev/null))$(FMI_HEADERS_CACHED))
 
 # Platforms of the FMU binaries: x86_64-linux always, plus every platform whose cross compiler is installed
 # (make system-deps installs them). Override with e.g. `make fmus FMU_PLATFORMS=x86_64-linux`.
@@ -39,12 +41,23 @@ CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c)
         chain-bench bench-dynamics robots chain-lib test-fmus fmus-scalar cross-check cross-hosts FORCE
 all: fmus
 
+# The packages are installed by uv (PyPI package, put into the venv by the base Python's pip): parallel downloads and
+# installs, the same versions as pip resolves; --compile-bytecode as pip does (PYTHONDONTWRITEBYTECODE is set here:
+# Python would never write them later). A fresh venv has no pip (no ensurepip, no pip upgrade: nothing uses it).
+# Without uv (a base Python whose pip has no --python, or no uv to be had): ensurepip and pip, as before.
+UV := $(VENV)/bin/uv
 venv: $(STAMP)
 $(STAMP): pyproject.toml
-	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	@$(PY) -m pip uninstall -q -y robosync-orchestrator 2>/dev/null || true   # the distribution's old name
-	$(PY) -m pip install -q -e '.[test]'
+	@test -x $(PY) || $(PYTHON) -m venv --without-pip $(VENV)
+	@if test -x $(UV) || $(PYTHON) -m pip --python $(PY) install -q --root-user-action=ignore uv; then \
+	  $(UV) pip uninstall -q --python $(PY) robosync-orchestrator 2>/dev/null || true; \
+	  echo "$(UV) pip install -q --python $(PY) --compile-bytecode -e '.[test]'"; \
+	  $(UV) pip install -q --python $(PY) --compile-bytecode -e '.[test]'; \
+	else \
+	  { $(PY) -m pip --version >/dev/null 2>&1 || $(PY) -m ensurepip -q; } && $(PY) -m pip install -q --upgrade pip && \
+	  { $(PY) -m pip uninstall -q -y robosync-orchestrator 2>/dev/null || true; } && \
+	  echo "$(PY) -m pip install -q -e '.[test]'" && $(PY) -m pip install -q -e '.[test]'; \
+	fi
 	@touch $@
 
 # Debian packages pip cannot give: libtbb12 (ecospy), valgrind, cmake (fmpy's source-FMU build), the cross
@@ -240,8 +253,10 @@ run: fmus native
 # (all these targets are -j safe), then the whole suite on JOBS pytest-xdist workers. `make test-quick`: the host
 # builds and the tests not marked slow (tests/conftest.py: SLOW), for the inner loop.
 JOBS ?= 2
-# The longest chains (the robots: plain, then sanitizer build; the fuzz builds) first in the list: make prefers them
-# (a job waiting for the venv or a stamp is passed over, so the order is a preference, not a guarantee).
+# The longest chains (the robots: plain, then sanitizer build; the fuzz builds) first in the list: make starts the
+# jobs in this order, but it passes over a target whose prerequisites are not made yet and comes back to it only after
+# it has started everything else; so the robots' prerequisites (venv, chain library, platform stamp) are made first,
+# with the C unit tests, and the robots start at once.
 TEST_BUILDS := robots fuzz asan-fmus fmus fmus-scalar ctests host cross-hosts native tsan c-loop chain-lib test-fmus lint-imports docs
 QUICK_BUILDS := fmus native tsan c-loop host ctests chain-lib test-fmus
 PYTEST_XDIST = -n $(JOBS) --dist loadgroup
@@ -249,7 +264,7 @@ PYTEST_ARGS ?=
 test:
 	@$(MAKE) --no-print-directory system-deps
 	@$(MAKE) --no-print-directory fuzz-deps
-	@start=$$(date +%s); $(MAKE) --no-print-directory -j$(JOBS) $(STAMP) ctests && \
+	@start=$$(date +%s); $(MAKE) --no-print-directory -j$(JOBS) $(STAMP) ctests build/robot/librigidchain.so $(PLATFORM_STAMP) && \
 	  $(MAKE) --no-print-directory -j$(JOBS) $(TEST_BUILDS) && echo "make test: builds $$(($$(date +%s) - start)) s"
 	$(PY) -m pytest -q --durations=25 $(PYTEST_XDIST) $(PYTEST_ARGS) tests
 
@@ -285,10 +300,8 @@ ROBOT_DEPS := $(STAMP) $(ALL_C) $(FMUBUILD) $(wildcard orchestrator/robot/*.py) 
 # The generated FMUs get what the hand-written ones have: every platform of FMU_PLATFORMS and the scalar FMI 3 build
 # (robot build alone would take every installed cross compiler; the sanitizer builds are --host-only).
 ROBOT_PLATFORMS = $(PLATFORM_ARGS) --fmi3-scalar
-ROBOT_NAMES := Panda UR5 PandaFlex PandaCart
-# How each robot is made from its example-robot-data URDF; <Name> and its sanitizer build are separate targets, so
-# that `make -j` builds them side by side. A sanitizer build writes the same tables (build/robots/<Name>) as the
-# plain one and so waits for it.
+# How each robot is made from its example-robot-data URDF; its sanitizer FMUs are built from the tables
+# (build/robots/<Name>) of that plain build and so wait for it.
 ROBOT_URDF_Panda     := panda
 ROBOT_URDF_UR5       := ur5
 ROBOT_URDF_PandaFlex := panda
@@ -297,18 +310,27 @@ ROBOT_ARGS_Panda     := --tip panda_link8
 ROBOT_ARGS_UR5       :=
 ROBOT_ARGS_PandaFlex := --tip panda_link8 --flexible --flex-params robots/panda.flex.toml --flex-gains paper
 ROBOT_ARGS_PandaCart := --tip panda_link8 --trajectory cartesian
-ROBOT_ASAN_Panda     := asan_panda
-ROBOT_ASAN_UR5       := asan_ur5
-ROBOT_ASAN_PandaFlex := asan_panda_flex
-ROBOT_ASAN_PandaCart := asan_panda_cart
+# The longest chain first (make starts the goals' jobs in this order): PandaFlex, the flexible design and chain code.
+ROBOT_NAMES := PandaFlex Panda UR5 PandaCart
+ROBOT_ROLES := MasterRobot SlavePlant SlaveController
 robots: $(ROBOT_NAMES:%=build/robots/.robot-%) $(ROBOT_NAMES:%=build/robots/.asan-%)
 	@echo "robot FMU binaries for: $(strip $(FMU_PLATFORMS))"
 build/robots/.robot-%: $(ROBOT_DEPS) $(PLATFORM_STAMP)
 	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples $(ROBOT_URDF_$*))" --name $* $(ROBOT_ARGS_$*) $(ROBOT_PLATFORMS)
 	@touch $@
-build/robots/.asan-%: build/robots/.robot-% $(ROBOT_DEPS)
-	$(ROBOT_BUILD) "$$($(PY) -m orchestrator.robot.examples $(ROBOT_URDF_$*))" --name $* $(ROBOT_ARGS_$*) --dist build/asan --scenario build/robots/$(ROBOT_ASAN_$*).toml --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined --host-only
-	@touch $@
+# The sanitizer builds: fmubuild on the tables the plain build wrote (build/robots/<Name>/<FMU>), one job per FMU, the
+# command `robot build --dist build/asan --host-only` runs for each (the same archives; the design is not done twice).
+define ROBOT_ASAN_RULES
+$(1)_ASAN_FMUS := $$(foreach v,2 3,$$(ROBOT_ROLES:%=build/asan/fmi$$(v)/$(1)%.fmu))
+$$($(1)_ASAN_FMUS): build/robots/.robot-$(1) $$(FMUBUILD)
+	@echo "  FMU  $$@"; $$(PY) $$(FMUBUILD) --name $$(basename $$(@F)) --fmi $$(patsubst build/asan/fmi%,%,$$(@D)) --out $$@ \
+	  --table build/robots/$(1)/$$(basename $$(@F)) --platform $$(HOST_PLATFORM_TUPLE)=$$(CC) --cflags "$$(SANFLAGS)" \
+	  --ldflags=-fsanitize=address,undefined --fmi-headers "$$(FMI_HEADERS)"
+build/robots/.asan-$(1): $$($(1)_ASAN_FMUS)
+	@touch $$@
+endef
+HOST_PLATFORM_TUPLE := x86_64-linux
+$(foreach r,$(ROBOT_NAMES),$(eval $(call ROBOT_ASAN_RULES,$(r))))
 chain-lib: build/robot/librigidchain.so
 build/robot/librigidchain.so: src_c/rigid/serial_chain.c src_c/rigid/serial_chain.h src_c/rigid/chain_ik.c src_c/rigid/chain_ik.h $(STAMP)
 	$(PY) -c 'from orchestrator.robot.chainlib import build_library; build_library("$(CC)")'
