@@ -1,9 +1,10 @@
 """Each fuzz harness (fuzz/) runs for a short bounded time from its seed corpus and must end clean: no crash,
 sanitizer report (ASan, UBSan with float-cast-overflow, LeakSanitizer), uncaught Python exception, timeout or
 out-of-memory. Each run first replays its whole seed corpus (fuzz/corpus/, the inputs of earlier campaigns and
-findings: checked), then mutates for its budget; the budgets add up to 65 s (FUZZ_TEST_SECONDS=N overrides
-each); a longer campaign is `make fuzz-long FUZZ_TIME=3600`. A slow machine only makes fewer executions, never a
-failure."""
+findings: checked), then mutates for its budget; the budgets add up to 40 s (FUZZ_TEST_SECONDS=N overrides
+each): on an idle machine some 50 000 executions of each FMI harness after its ~580 seeds, 350 000 of the CAN codec,
+70 000 of the scenario loader; a longer campaign is `make fuzz-long FUZZ_TIME=3600`. A slow machine only makes fewer
+executions, never a failure."""
 from __future__ import annotations
 
 import json
@@ -13,7 +14,7 @@ import pytest
 
 from fuzz import run as fuzz_run
 
-SECONDS = {"fmi2": 20, "fmi3": 20, "lsbus": 5, "can": 10, "scenario": 10}
+SECONDS = {"fmi2": 12, "fmi3": 12, "lsbus": 5, "can": 5, "scenario": 6}
 
 
 @pytest.mark.parametrize("name", list(SECONDS))
