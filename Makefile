@@ -38,7 +38,7 @@ ASAN_FMUS := $(FMU_NAMES:%=build/asan/fmi2/%.fmu) $(FMU_NAMES:%=build/asan/fmi3/
 CTEST_BINS := $(patsubst tests/c/%.c,build/ctests/%,$(wildcard tests/c/test_*.c))
 
 .PHONY: all venv system-deps lint-imports fmus asan-fmus ctests host native tsan pool-cost c-loop run test test-quick clean bench bench-hil dist docs \
-        chain-bench bench-dynamics robots chain-lib test-fmus fmus-scalar cross-check cross-hosts FORCE
+        chain-bench bench-dynamics robots chain-lib test-fmus fmus-scalar cross-check cross-hosts
 all: fmus
 
 # The packages are installed by uv (PyPI package, put into the venv by the base Python's pip): parallel downloads and
@@ -79,9 +79,10 @@ system-deps:
 fmus: $(FMI2_FMUS) $(FMI3_FMUS) $(LSBUS_FMUS)
 	@echo "FMU binaries for: $(strip $(FMU_PLATFORMS))$(if $(filter-out $(FMU_PLATFORMS),x86_64-windows aarch64-linux), (not built: $(filter-out $(FMU_PLATFORMS),x86_64-windows aarch64-linux); the cross compilers come with make system-deps))"
 
-# Rewritten only when the platform list changes, so that a new cross compiler rebuilds the archives.
-$(PLATFORM_STAMP): FORCE
-	@mkdir -p $(@D); echo '$(strip $(FMU_PLATFORMS))' | cmp -s - $@ || echo '$(strip $(FMU_PLATFORMS))' > $@
+# Rewritten only when the platform list changes, so that a new cross compiler rebuilds the archives. Written when
+# make reads this file, not by a FORCE rule: a target remade in every run would make the robots wait for it (see JOBS).
+_PLATFORM_STAMPED := $(shell mkdir -p $(dir $(PLATFORM_STAMP)) && { echo '$(strip $(FMU_PLATFORMS))' | cmp -s - $(PLATFORM_STAMP) || \
+                       echo '$(strip $(FMU_PLATFORMS))' > $(PLATFORM_STAMP); })
 
 fmus/dist/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml $(PLATFORM_STAMP)
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ $(PLATFORM_ARGS) --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
@@ -255,7 +256,7 @@ run: fmus native
 JOBS ?= 2
 # The longest chains (the robots: plain, then sanitizer build; the fuzz builds) first in the list: make starts the
 # jobs in this order, but it passes over a target whose prerequisites are not made yet and comes back to it only after
-# it has started everything else; so the robots' prerequisites (venv, chain library, platform stamp) are made first,
+# it has started everything else; so the robots' prerequisites (venv, chain library) are made first,
 # with the C unit tests, and the robots start at once.
 TEST_BUILDS := robots fuzz asan-fmus fmus fmus-scalar ctests host cross-hosts native tsan c-loop chain-lib test-fmus lint-imports docs
 QUICK_BUILDS := fmus native tsan c-loop host ctests chain-lib test-fmus
@@ -264,7 +265,7 @@ PYTEST_ARGS ?=
 test:
 	@$(MAKE) --no-print-directory system-deps
 	@$(MAKE) --no-print-directory fuzz-deps
-	@start=$$(date +%s); $(MAKE) --no-print-directory -j$(JOBS) $(STAMP) ctests build/robot/librigidchain.so $(PLATFORM_STAMP) && \
+	@start=$$(date +%s); $(MAKE) --no-print-directory -j$(JOBS) $(STAMP) ctests build/robot/librigidchain.so && \
 	  $(MAKE) --no-print-directory -j$(JOBS) $(TEST_BUILDS) && echo "make test: builds $$(($$(date +%s) - start)) s"
 	$(PY) -m pytest -q --durations=25 $(PYTEST_XDIST) $(PYTEST_ARGS) tests
 
