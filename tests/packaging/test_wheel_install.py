@@ -3,6 +3,7 @@
 from the installed package). One build and one venv for the module; pip may use the registry and its cache."""
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import shutil
@@ -33,7 +34,10 @@ def installed(tmp_path_factory):
     if len(BUILT) < 18 or not NATIVE.is_file():
         pytest.fail("the FMUs and the native library are not built: run `make fmus native` first")
     base = tmp_path_factory.mktemp("wheel")
-    proc = _run([sys.executable, "-m", "build", "--outdir", base / "dist", ROOT], cwd=base, timeout=900)
+    # build's isolated environments (setuptools, twice: the sdist, then the wheel from it) made by uv when the venv
+    # has it (make venv): the same isolated builds; pip took 6 times as long to make each on a loaded machine.
+    installer = ["--installer", "uv"] if importlib.util.find_spec("uv") else []
+    proc = _run([sys.executable, "-m", "build", *installer, "--outdir", base / "dist", ROOT], cwd=base, timeout=900)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     wheel, = (base / "dist").glob("robosync-*.whl")
     sdist, = (base / "dist").glob("robosync-*.tar.gz")
