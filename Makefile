@@ -44,16 +44,16 @@ all: fmus
 # The packages are installed by uv (PyPI package, put into the venv by the base Python's pip): parallel downloads and
 # installs, the same versions as pip resolves; --compile-bytecode as pip does (PYTHONDONTWRITEBYTECODE is set here:
 # Python would never write them later). A fresh venv has no pip (no ensurepip, no pip upgrade: nothing uses it).
-# Without uv (a base Python whose pip has no --python, or no uv to be had): ensurepip and pip, as before.
+# Without uv (a base Python whose pip has no --python, no uv to be had, or uv failing): ensurepip and pip, as before.
 UV := $(VENV)/bin/uv
 venv: $(STAMP)
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv --without-pip $(VENV)
-	@if test -x $(UV) || $(PYTHON) -m pip --python $(PY) install -q --root-user-action=ignore uv; then \
-	  $(UV) pip uninstall -q --python $(PY) robosync-orchestrator 2>/dev/null || true; \
-	  echo "$(UV) pip install -q --python $(PY) --compile-bytecode -e '.[test]'"; \
-	  $(UV) pip install -q --python $(PY) --compile-bytecode -e '.[test]'; \
-	else \
+	@if { test -x $(UV) || $(PYTHON) -m pip --python $(PY) install -q --root-user-action=ignore uv; } && \
+	  { $(UV) pip uninstall -q --python $(PY) robosync-orchestrator 2>/dev/null || true; } && \
+	  echo "$(UV) pip install -q --python $(PY) --compile-bytecode -e '.[test]'" && \
+	  $(UV) pip install -q --python $(PY) --compile-bytecode -e '.[test]'; then :; else \
+	  echo "uv not to be had or it failed: the packages by pip"; \
 	  { $(PY) -m pip --version >/dev/null 2>&1 || $(PY) -m ensurepip -q; } && $(PY) -m pip install -q --upgrade pip && \
 	  { $(PY) -m pip uninstall -q -y robosync-orchestrator 2>/dev/null || true; } && \
 	  echo "$(PY) -m pip install -q -e '.[test]'" && $(PY) -m pip install -q -e '.[test]'; \
