@@ -41,10 +41,12 @@ static const struct { const char *name; unsigned allowed; } CALLS[F_COUNT] = {
     [F_GetStatus]                = {"fmi2GetStatus", STATE_STEP | STATE_TERMINATED | STATE_ERROR},
 };
 
+/* the state check inline (most calls pass it); instance_check_state only to log a refused call */
 #define BEGIN(function)                                                            \
     ModelInstance *inst = (ModelInstance *)c;                                      \
     if (!inst) return fmi2Error;                                                   \
-    if (instance_check_state(inst, CALLS[function].allowed, CALLS[function].name)) \
+    if (!(inst->s.state & CALLS[function].allowed) &&                              \
+        instance_check_state(inst, CALLS[function].allowed, CALLS[function].name)) \
         return fmi2Error
 
 static fmi2Status to_fmi2(Status s)

@@ -358,6 +358,23 @@ static void *address(ModelInstance *inst, const VariableInfo *v, unsigned elemen
     return (char *)&inst->s.data + v->offset + element * size;
 }
 
+/* Unknown vr or wrong type of one value reference (logged). */
+static const VariableInfo *resolve_typed(ModelInstance *inst, VariableType type, unsigned vr, int arrays,
+                                         unsigned *element, const char *function)
+{
+    const VariableInfo *v = resolve(vr, arrays, element);
+    if (!v) {
+        fmu_log_error(inst, "%s: unknown value reference %u", function, vr);
+        return NULL;
+    }
+    if (v->type != type) {
+        fmu_log_error(inst, "%s: variable %s (vr %u) is %s, not %s", function, v->name, vr, type_name(v->type),
+                      type_name(type));
+        return NULL;
+    }
+    return v;
+}
+
 /* Walks (vr, values) pairs; checks counts and types. Returns the number of values consumed or -1. */
 static long check_layout(ModelInstance *inst, VariableType type, const unsigned *vr, size_t nvr, size_t nvalues,
                          int arrays, const char *function)
@@ -365,16 +382,8 @@ static long check_layout(ModelInstance *inst, VariableType type, const unsigned 
     size_t i, used = 0;
     unsigned element = 0;
     for (i = 0; i < nvr; i++) {
-        const VariableInfo *v = resolve(vr[i], arrays, &element);
-        if (!v) {
-            fmu_log_error(inst, "%s: unknown value reference %u", function, vr[i]);
-            return -1;
-        }
-        if (v->type != type) {
-            fmu_log_error(inst, "%s: variable %s (vr %u) is %s, not %s", function, v->name, vr[i], type_name(v->type),
-                          type_name(type));
-            return -1;
-        }
+        const VariableInfo *v = resolve_typed(inst, type, vr[i], arrays, &element, function);
+        if (!v) return -1;
         used += count_of(inst, v, arrays);
     }
     if (arrays && used != nvalues) {
@@ -382,6 +391,14 @@ static long check_layout(ModelInstance *inst, VariableType type, const unsigned 
         return -1;
     }
     return (long)used;
+}
+
+/* One element of type `type` (a constant where inlined) from src to dst. */
+static void copy_value(VariableType type, void *dst, size_t i, const void *src, size_t j)
+{
+    if (type == TYPE_FLOAT64) ((double *)dst)[i] = ((const double *)src)[j];
+    else if (type == TYPE_INT32) ((int32_t *)dst)[i] = ((const int32_t *)src)[j];
+    else ((int *)dst)[i] = ((const int *)src)[j];
 }
 
 Status instance_get(ModelInstance *inst, VariableType type, const unsigned *vr, size_t nvr, void *values,
@@ -393,27 +410,34 @@ Status instance_get(ModelInstance *inst, VariableType type, const unsigned *vr, 
         fmu_log_error(inst, "%s: NULL argument", function);
         return STATUS_ERROR;
     }
+    if (!arrays) {   /* one value per vr (FMI 2, scalar builds): the checks of check_layout, then the values */
+        for (i = 0; i < nvr; i++)
+            if (!resolve_typed(inst, type, vr[i], 0, &element, function)) return STATUS_ERROR;
+        if (inst->s.state & (STATE_INITIALIZATION | STATE_STEP | STATE_INSTANTIATED | STATE_EVENT)) refresh(inst);
+        for (i = 0; i < nvr; i++) {   /* (each vr checked above) */
+            const VariableInfo *v = &model_variables[model_vr_variable[vr[i]]];
+            copy_value(type, values, i, address(inst, v, model_vr_element[vr[i]]), 0);
+        }
+        return STATUS_OK;
+    }
     if (check_layout(inst, type, vr, nvr, nvalues, arrays, function) < 0) return STATUS_ERROR;
     if (inst->s.state & (STATE_INITIALIZATION | STATE_STEP | STATE_INSTANTIATED | STATE_EVENT)) refresh(inst);
     for (i = 0; i < nvr; i++) {
         const VariableInfo *v = resolve(vr[i], arrays, &element);
-        for (k = 0; k < count_of(inst, v, arrays); k++, out++) {
-            const void *src = address(inst, v, element + k);
-            if (type == TYPE_FLOAT64) ((double *)values)[out] = *(const double *)src;
-            else if (type == TYPE_INT32) ((int32_t *)values)[out] = *(const int32_t *)src;
-            else ((int *)values)[out] = *(const int *)src;
-        }
+        for (k = 0; k < count_of(inst, v, arrays); k++, out++) copy_value(type, values, out, address(inst, v, element + k), 0);
     }
     return STATUS_OK;
 }
 
 /* Whether variable v may be set in the current state; logs why not. */
+#define INPUT_SETTABLE (STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEP | STATE_EVENT)
 static int settable(ModelInstance *inst, const VariableInfo *v, const char *function)
 {
     unsigned allowed;
+    if (v->causality == CAUSALITY_INPUT && (inst->s.state & INPUT_SETTABLE)) return 1;   /* the common case */
     switch (v->causality) {
     case CAUSALITY_INPUT:
-        allowed = STATE_INSTANTIATED | STATE_INITIALIZATION | STATE_STEP | STATE_EVENT;
+        allowed = INPUT_SETTABLE;
         break;
     case CAUSALITY_PARAMETER:
         allowed = v->variability == VARIABILITY_TUNABLE
@@ -446,14 +470,15 @@ static const char *element_label(const VariableInfo *v, unsigned element, char l
 static int value_valid(ModelInstance *inst, const VariableInfo *v, unsigned element, double x, const char *function)
 {
     char label[96];
-    double lo, hi;
+    double lo = v->element_min ? v->element_min[element] : v->min;
+    double hi = v->element_max ? v->element_max[element] : v->max;
+    if (isfinite(x) && (!v->has_min || (v->min_exclusive ? x > lo : x >= lo)) && (!v->has_max || x <= hi))
+        return 1;   /* the common case first, no message built */
     if (!isfinite(x)) {
         fmu_log_error(inst, "%s: %s = %g rejected: the value must be finite", function,
                       element_label(v, element, label), x);
         return 0;
     }
-    lo = v->element_min ? v->element_min[element] : v->min;
-    hi = v->element_max ? v->element_max[element] : v->max;
     if (v->has_min && (v->min_exclusive ? !(x > lo) : !(x >= lo))) {
         fmu_log_error(inst, "%s: %s = %g rejected: it must be %s %g", function, element_label(v, element, label), x,
                       v->min_exclusive ? ">" : ">=", lo);
@@ -473,6 +498,31 @@ static int value_valid(ModelInstance *inst, const VariableInfo *v, unsigned elem
 #define MODEL_PARAMETERS_SET(internal) ((void)(internal))
 #endif
 
+/* Value i of type `type` as a double, for the range checks (Boolean: 0). */
+static double value_of(VariableType type, const void *values, size_t i)
+{
+    return type == TYPE_FLOAT64 ? ((const double *)values)[i]
+         : type == TYPE_INT32 ? (double)((const int32_t *)values)[i] : 0.0;
+}
+
+/* Value i of type `type` into dst (a Boolean as 0 or 1). */
+static void store_value(VariableType type, void *dst, const void *values, size_t i)
+{
+    if (type == TYPE_FLOAT64) *(double *)dst = ((const double *)values)[i];
+    else if (type == TYPE_INT32) *(int32_t *)dst = ((const int32_t *)values)[i];
+    else *(int *)dst = ((const int *)values)[i] ? 1 : 0;
+}
+
+/* 1 if a set of these (checked) value references changes a tunable parameter while the FMU runs. */
+static int has_tunable(ModelInstance *inst, const unsigned *vr, size_t nvr)
+{
+    size_t i;
+    if (!(inst->s.state & (STATE_STEP | STATE_EVENT))) return 0;
+    for (i = 0; i < nvr; i++)
+        if (model_variables[model_vr_variable[vr[i]]].causality == CAUSALITY_PARAMETER) return 1;
+    return 0;
+}
+
 Status instance_set(ModelInstance *inst, VariableType type, const unsigned *vr, size_t nvr, const void *values,
                     size_t nvalues, int arrays, const char *function)
 {
@@ -483,25 +533,33 @@ Status instance_set(ModelInstance *inst, VariableType type, const unsigned *vr, 
         fmu_log_error(inst, "%s: NULL argument", function);
         return STATUS_ERROR;
     }
-    if (check_layout(inst, type, vr, nvr, nvalues, arrays, function) < 0) return STATUS_ERROR;
-    for (i = 0; i < nvr; i++) {   /* check everything first: a rejected call changes nothing */
-        const VariableInfo *v = resolve(vr[i], arrays, &element);
-        if (!settable(inst, v, function)) return STATUS_ERROR;
-        for (k = 0; k < count_of(inst, v, arrays); k++, in++) {
-            double x = type == TYPE_FLOAT64 ? ((const double *)values)[in]
-                     : type == TYPE_INT32 ? (double)((const int32_t *)values)[in] : 0.0;
-            if (type != TYPE_BOOLEAN && !value_valid(inst, v, element + k, x, function)) return STATUS_ERROR;
+    if (!arrays) {   /* one value per vr (FMI 2, scalar builds): every check in one pass, then the values */
+        for (i = 0; i < nvr; i++) {   /* check everything first: a rejected call changes nothing */
+            const VariableInfo *v = resolve_typed(inst, type, vr[i], 0, &element, function);
+            if (!v || !settable(inst, v, function)) return STATUS_ERROR;
+            if (type != TYPE_BOOLEAN && !value_valid(inst, v, element, value_of(type, values, i), function))
+                return STATUS_ERROR;
         }
-    }
-    for (i = 0, in = 0; i < nvr; i++) {
-        const VariableInfo *v = resolve(vr[i], arrays, &element);
-        if (v->causality == CAUSALITY_PARAMETER && (inst->s.state & (STATE_STEP | STATE_EVENT))) tunable_changed = 1;
-        if (v->causality != CAUSALITY_INPUT) parameters = 1;
-        for (k = 0; k < count_of(inst, v, arrays); k++, in++) {
-            void *dst = address(inst, v, element + k);
-            if (type == TYPE_FLOAT64) *(double *)dst = ((const double *)values)[in];
-            else if (type == TYPE_INT32) *(int32_t *)dst = ((const int32_t *)values)[in];
-            else *(int *)dst = ((const int *)values)[in] ? 1 : 0;
+        for (i = 0; i < nvr; i++) {   /* (each vr checked above) */
+            const VariableInfo *v = &model_variables[model_vr_variable[vr[i]]];
+            if (v->causality != CAUSALITY_INPUT) parameters = 1;
+            store_value(type, address(inst, v, model_vr_element[vr[i]]), values, i);
+        }
+        tunable_changed = parameters && has_tunable(inst, vr, nvr);
+    } else {
+        if (check_layout(inst, type, vr, nvr, nvalues, arrays, function) < 0) return STATUS_ERROR;
+        for (i = 0; i < nvr; i++) {   /* check everything first: a rejected call changes nothing */
+            const VariableInfo *v = resolve(vr[i], arrays, &element);
+            if (!settable(inst, v, function)) return STATUS_ERROR;
+            for (k = 0; k < count_of(inst, v, arrays); k++, in++)
+                if (type != TYPE_BOOLEAN && !value_valid(inst, v, element + k, value_of(type, values, in), function))
+                    return STATUS_ERROR;
+        }
+        for (i = 0, in = 0; i < nvr; i++) {
+            const VariableInfo *v = resolve(vr[i], arrays, &element);
+            if (v->causality == CAUSALITY_PARAMETER && (inst->s.state & (STATE_STEP | STATE_EVENT))) tunable_changed = 1;
+            if (v->causality != CAUSALITY_INPUT) parameters = 1;
+            for (k = 0; k < count_of(inst, v, arrays); k++, in++) store_value(type, address(inst, v, element + k), values, in);
         }
     }
     inst->s.outputs_dirty = 1;
