@@ -335,6 +335,82 @@ static void test_friction(void)
     CHECK_CLOSE(out[0], f.Bv[0] * 10.0 + f.Bf1[0] + f.Bf2[0], 1e-12);
     rigid_friction(NULL, 4, v, out);
     CHECK(max_abs(4, out) == 0.0);
+    /* zero Coulomb coefficients (+0 and -0): exactly the viscous term, the sign of zero kept, NaN still NaN */
+    memset(&f, 0, sizeof f);
+    f.Bv[0] = 2.0; f.Bf1[0] = -0.0; f.w1[0] = 50.0; f.w2[0] = 1e300;
+    f.Bv[1] = 0.0; f.Bf1[1] = -0.0; f.w1[1] = 5.0;
+    v[0] = 0.3; v[1] = 0.2;
+    rigid_friction(&f, 2, v, out);
+    CHECK(out[0] == 2.0 * 0.3);
+    CHECK(out[1] == 0.0 && !signbit(out[1]));   /* 0*0.2 + (-0)*tanh(1) + 0*tanh(0) = +0 */
+    v[0] = NAN;
+    rigid_friction(&f, 1, v, out);
+    CHECK(isnan(out[0]));
+}
+
+/* ---- Cholesky kernels (unrolled for n = 6, 7): the textbook factor and solves, written out here ---- */
+
+static void reference_solve(int n, const double *M, const double *b, double *x)
+{
+    double L[NMAX * NMAX] = {0}, y[NMAX];
+    int i, j, k;
+    for (j = 0; j < n; j++) {
+        double d = M[j * n + j];
+        for (k = 0; k < j; k++) d -= L[j * n + k] * L[j * n + k];
+        L[j * n + j] = sqrt(d);
+        for (i = j + 1; i < n; i++) {
+            double s = M[i * n + j];
+            for (k = 0; k < j; k++) s -= L[i * n + k] * L[j * n + k];
+            L[i * n + j] = s / L[j * n + j];
+        }
+    }
+    for (i = 0; i < n; i++) {
+        double s = b[i];
+        for (k = 0; k < i; k++) s -= L[i * n + k] * y[k];
+        y[i] = s / L[i * n + i];
+    }
+    for (i = n - 1; i >= 0; i--) {
+        double s = y[i];
+        for (k = i + 1; k < n; k++) s -= L[k * n + i] * x[k];
+        x[i] = s / L[i * n + i];
+    }
+}
+
+static void test_cholesky_kernels(void)
+{
+    double A[NMAX * NMAX], M[NMAX * NMAX], L[NMAX * NMAX], b1[NMAX], b2[NMAX], x1[NMAX], x2[NMAX], r1[NMAX],
+           r2[NMAX], s1[NMAX], s2[NMAX];
+    unsigned seed = 12345;
+    int n, i, j, k, trial;
+    for (n = 1; n <= NMAX; n++)
+        for (trial = 0; trial < 20; trial++) {
+            for (i = 0; i < n * n; i++) A[i] = (seed = seed * 1103515245u + 12345u, (seed >> 8) / 16777216.0 - 0.5);
+            for (i = 0; i < n; i++) {   /* M = A A^T + n I: symmetric positive definite */
+                for (j = 0; j < n; j++) {
+                    double s = i == j ? n : 0.0;
+                    for (k = 0; k < n; k++) s += A[i * n + k] * A[j * n + k];
+                    M[i * n + j] = s;
+                }
+                b1[i] = A[i] + 1.0;
+                b2[i] = A[n * n - 1 - i] - 2.0;
+            }
+            CHECK(rigid_cholesky(n, M, L) == RIGID_OK);
+            rigid_cholesky_solve(n, L, b1, x1);
+            rigid_cholesky_solve(n, L, b2, x2);
+            rigid_cholesky_solve2(n, L, b1, b2, s1, s2);
+            reference_solve(n, M, b1, r1);
+            reference_solve(n, M, b2, r2);
+            /* the same operations in the same order: the same bits */
+            CHECK(memcmp(x1, r1, n * sizeof *x1) == 0 && memcmp(x2, r2, n * sizeof *x2) == 0);
+            CHECK(memcmp(s1, x1, n * sizeof *s1) == 0 && memcmp(s2, x2, n * sizeof *s2) == 0);
+            for (i = 0; i < n; i++) {   /* M x = b */
+                double e = -b1[i];
+                for (j = 0; j < n; j++) e += M[i * n + j] * x1[j];
+                CHECK(fabs(e) < 1e-12 * (1 + n));
+            }
+        }
+    M[0] = -1.0;   /* not positive definite */
+    CHECK(rigid_cholesky(NMAX, M, L) == RIGID_ERR_NOT_SPD);
 }
 
 /* forward and inverse dynamics (+ friction) are inverse to each other */
@@ -454,6 +530,7 @@ int main(void)
     test_gravity();
     test_arm2_closed_form();
     test_friction();
+    test_cholesky_kernels();
     test_forward_inverse_consistency();
     test_prismatic_textbook();
     test_energy_conservation();
