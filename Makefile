@@ -261,11 +261,16 @@ JOBS ?= 2
 TEST_BUILDS := robots fuzz asan-fmus fmus fmus-scalar ctests host cross-hosts native tsan c-loop chain-lib test-fmus lint-imports docs
 QUICK_BUILDS := fmus native tsan c-loop host ctests chain-lib test-fmus
 PYTEST_XDIST = -n $(JOBS) --dist loadgroup
+# The project's own modules byte-compiled once (__pycache__, not in git): where PYTHONDONTWRITEBYTECODE is set (as
+# here and on CI) every process of the suite (fmubuild, robot build, each `orchestrator` subprocess of a test)
+# would compile them from source again; Python reads a .pyc whose source is unchanged, and skips a stale one.
+BYTECODE_DIRS := orchestrator fmus tests benchmarks fuzz
 PYTEST_ARGS ?=
 test:
 	@$(MAKE) --no-print-directory system-deps
 	@$(MAKE) --no-print-directory fuzz-deps
 	@start=$$(date +%s); $(MAKE) --no-print-directory -j$(JOBS) $(STAMP) ctests build/robot/librigidchain.so && \
+	  $(PY) -m compileall -q -j $(JOBS) $(BYTECODE_DIRS) && \
 	  $(MAKE) --no-print-directory -j$(JOBS) $(TEST_BUILDS) && echo "make test: builds $$(($$(date +%s) - start)) s"
 	$(PY) -m pytest -q --durations=25 $(PYTEST_XDIST) $(PYTEST_ARGS) tests
 

@@ -839,11 +839,15 @@ def chain_code_source(t: FmuTable, staging: pathlib.Path) -> list[str]:
     return ["rigid_chain_code.c"]
 
 
-# ---- the object cache: one object per (compiler, flags, preprocessed source), shared by every FMU, FMI version
-# and variant (the numerics of src_c/ are the same translation unit in all of them). The key is the hash of what
-# the compiler really compiles (its -E output, the staging folder's name taken out), so a changed source, header,
-# flag or compiler is a new key; without -flto, objects compiled apart link into the same binary as one call.
-# FMUBUILD_CACHE=DIR moves it, FMUBUILD_CACHE= (empty) turns it off.
+# ---- the object cache: one object per (compiler, flags, source and the headers it includes), shared by every FMU,
+# FMI version and variant (the numerics of src_c/ are the same translation unit in all of them). The key hashes
+# the compiler's --version, the flags, the source's name and the bytes of the source and of every project header it
+# includes, transitively (both include forms, resolved as the compiler does: the including file's folder for "x",
+# then the -I folders; a header not found there is the toolchain's, covered by its --version). Every #include line
+# counts, also one inside #if 0 or a comment: a key may change for nothing, never stay for a change. A computed
+# #include (a macro) makes the key the hash of the compiler's -E output instead, the folders' names taken out.
+# So a changed source, header, flag or compiler is a new key; without -flto, objects compiled apart link into the
+# same binary as one call. FMUBUILD_CACHE=DIR moves it, FMUBUILD_CACHE= (empty) turns it off.
 CACHE = pathlib.Path(os.environ.get("FMUBUILD_CACHE", ROOT / "build" / "fmu-objects")) \
     if os.environ.get("FMUBUILD_CACHE", None) != "" else None
 _COMPILER_IDS: dict[str, str] = {}
@@ -870,6 +874,37 @@ def _compiler_id(cc: str) -> str:
     return _COMPILER_IDS[cc]
 
 
+_INCLUDE = re.compile(rb'^[ \t]*#[ \t]*include[ \t]*(?:"([^"\n]+)"|<([^>\n]+)>|(\S))', re.MULTILINE)
+
+
+def _include_closure(source: pathlib.Path, folders: list[pathlib.Path]) -> list[tuple[str, bytes]] | None:
+    """(name, bytes) of the source and of every header it includes from `folders`, transitively, in a fixed order;
+    None for a computed #include. Names are relative to the folder a file was found in (the key must not depend on
+    where the staging folder is)."""
+    seen: dict[pathlib.Path, tuple[str, bytes]] = {}
+    todo = [(source, source.name)]
+    while todo:
+        path, name = todo.pop()
+        if path in seen:
+            continue
+        data = path.read_bytes()
+        seen[path] = (name, data)
+        for quoted, angled, other in _INCLUDE.findall(data):
+            if other:
+                return None
+            header = (quoted or angled).decode()
+            candidates = ([path.parent] if quoted else []) + folders
+            for folder in candidates:
+                found = (folder / header).resolve()
+                if found.is_file():
+                    base = next((f for f in folders if found.is_relative_to(f)), None)
+                    if base is None:    # outside every folder (a "../" out of them): let the compiler say
+                        return None
+                    todo.append((found, found.relative_to(base).as_posix()))
+                    break
+    return sorted(seen.values())
+
+
 def _object(target: Target, source: pathlib.Path, includes: list[str], sources_dir: pathlib.Path,
             tmp: pathlib.Path) -> pathlib.Path:
     """The object file of one source: from the cache, or compiled (and then stored)."""
@@ -879,15 +914,23 @@ def _object(target: Target, source: pathlib.Path, includes: list[str], sources_d
     if CACHE is None:
         key = None
     else:
-        code, text = _run([*cc, *target.flags, *includes, "-E", str(source)])
-        if code != 0:   # let the compiler report it
-            key = None
+        digest = hashlib.sha256()
+        for part in (_compiler_id(target.cc), "\0".join(target.flags), source.relative_to(sources_dir).as_posix()):
+            digest.update(part.encode() + b"\0")
+        folders = [pathlib.Path(i[2:]).resolve() for i in includes]
+        closure = _include_closure(source.resolve(), folders)
+        if closure is not None:
+            for name, data in closure:
+                digest.update(name.encode() + b"\0" + hashlib.sha256(data).digest())
         else:
-            digest = hashlib.sha256()
-            for part in (_compiler_id(target.cc), "\0".join(target.flags),
-                         source.relative_to(sources_dir).as_posix(), text.replace(str(sources_dir), "@SOURCES@")):
-                digest.update(part.encode() + b"\0")
-            key = digest.hexdigest()
+            code, text = _run([*cc, *target.flags, *includes, "-E", str(source)])
+            for folder in folders:
+                text = text.replace(str(folder), "@INCLUDE@")
+            digest.update(b"-E\0" + text.encode())
+            if code != 0:   # let the compiler report it
+                digest = None
+        key = digest.hexdigest() if digest is not None else None
+        if key is not None:
             cached = CACHE / key[:2] / f"{key}.o"
             if cached.is_file():
                 return cached

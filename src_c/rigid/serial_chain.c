@@ -459,10 +459,10 @@ void rigid_friction(const RigidFriction *friction, int n, const double *qd, doub
 
 /* The Cholesky kernels are inlined with n a constant for the chains of the generated robots (6 and 7 joints), so
  * that their loops unroll: the same operations in the same order, faster. */
-#if defined(__GNUC__)
+#if defined(__GNUC__) && !defined(__clang__)
 #define FIXED_N_KERNEL static inline __attribute__((always_inline))
 #define UNROLL _Pragma("GCC unroll 7")
-#else
+#else   /* clang (the fuzz builds): a full unroll under UBSan took 25 s of compile for this file */
 #define FIXED_N_KERNEL static
 #define UNROLL
 #endif

@@ -44,6 +44,9 @@ ASAN_CYCLES = 50
 VALGRIND_CYCLES = 100
 GENERATED_VALGRIND_CYCLES = 20    # URDF robots (fmus.VALGRIND_ROBOTS): same code every cycle, 6-10x the cost per step
 CARTESIAN_VALGRIND_CYCLES = 10    # a Cartesian master's initialization: 501 IK solves (100 cycles: 52 s)
+# The hand-written Cft4 master checks its Cartesian trajectory by 501 IK solves at each initialization too
+# (Cft4MasterRobot/binding.c check_trajectory: 100 cycles took 12 s under valgrind, its steps a small part of it).
+IK_CHECKED_MASTERS = {"Cft4MasterRobot"}
 TIMEOUT = 900            # seconds: only there to stop a hung process, never a speed requirement
 
 SANITIZER_MARKERS = ("ERROR: AddressSanitizer", "ERROR: LeakSanitizer", "runtime error:")
@@ -65,7 +68,7 @@ VALGRIND_ARCHIVES = archives(DIST, fmus.NOT_IN_VALGRIND, fmus.VALGRIND_EXTRA_ARC
 
 
 def valgrind_cycles(name: str) -> int:
-    if name in fmus.CARTESIAN_MASTERS:
+    if name in fmus.CARTESIAN_MASTERS or name in IK_CHECKED_MASTERS:
         return CARTESIAN_VALGRIND_CYCLES
     return GENERATED_VALGRIND_CYCLES if name in fmus.GENERATED_NAMES else VALGRIND_CYCLES
 
