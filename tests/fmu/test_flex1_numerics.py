@@ -6,6 +6,7 @@ import zipfile
 
 import numpy as np
 import pytest
+from fmpy import read_model_description
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
@@ -91,7 +92,40 @@ def test_master_link_obeys_the_linear_error_dynamics_of_q4_equals_v(fmi):
     assert np.max(np.abs(e_fmu - e_exact)) < 1e-7
 
 
-@pytest.mark.parametrize("name,fmi", fmus.ARCHIVES, ids=fmus.ARCHIVE_IDS)
+# fmpy rebuilds one archive of each FMU, FMI 2 and FMI 3 in turn (both FMI adapters, both ways of listing sources:
+# modelDescription.xml and buildDescription.xml, each by about half of the FMUs); the other archive of the FMU is
+# shown to carry the same sources (test below), so that the rebuild covers it without compiling everything again
+# (each rebuild compiles every source at -O3: ~3 s of CPU, 36 of them took a tenth of the suite).
+REBUILT = [(name, 2 + k % 2) for k, name in enumerate(fmus.NAMES)]
+OTHER = [(name, 5 - fmi) for name, fmi in REBUILT]
+ADAPTERS = {2: "fmi/fmi2Functions.c", 3: "fmi/fmi3Functions.c"}
+
+
+def _listed_sources(unzipped: pathlib.Path) -> list[str]:
+    return list(read_model_description(str(unzipped)).buildConfigurations[0].sourceFileSets[0].sourceFiles)
+
+
+@pytest.mark.parametrize("name,fmi", OTHER, ids=[f"{n}-fmi{f}" for n, f in OTHER])
+def test_the_archive_not_rebuilt_carries_the_rebuilt_ones_sources(name, fmi, tmp_path):
+    """Same listed sources but the FMI adapter, every file of sources/ byte for byte the same but the adapter and
+    FMI 3's buildDescription.xml."""
+    trees = {}
+    for version in (fmi, 5 - fmi):
+        trees[version] = tmp_path / f"fmi{version}"
+        with zipfile.ZipFile(fmus.archive(name, version)) as z:
+            z.extractall(trees[version])
+    listed = {v: _listed_sources(trees[v]) for v in trees}
+    assert ADAPTERS[fmi] in listed[fmi] and ADAPTERS[5 - fmi] in listed[5 - fmi]
+    assert [f for f in listed[fmi] if f != ADAPTERS[fmi]] == [f for f in listed[5 - fmi] if f != ADAPTERS[5 - fmi]]
+    files = {v: {p.relative_to(trees[v] / "sources").as_posix(): p.read_bytes()
+                 for p in (trees[v] / "sources").rglob("*") if p.is_file()} for v in trees}
+    own = {ADAPTERS[2], ADAPTERS[3], "buildDescription.xml"}
+    assert {k: d for k, d in files[fmi].items() if k not in own} == \
+        {k: d for k, d in files[5 - fmi].items() if k not in own}
+    assert set(listed[fmi]) <= set(files[fmi])
+
+
+@pytest.mark.parametrize("name,fmi", REBUILT, ids=[f"{n}-fmi{f}" for n, f in REBUILT])
 def test_source_fmu_rebuilds_to_a_binary_with_the_same_results(name, fmi):
     from fmpy.build import build_platform_binary
     from tests.fmu.test_other_importers import fmpy_reference, outputs
