@@ -1,6 +1,10 @@
 """The wheel as a user gets it: built from the repository, installed into a fresh venv outside it, and used there
 (`orchestrator run flex1`, `orchestrator fmus --out`, `fmpy validate`, the example suite with the plugin loaded
-from the installed package). One build and one venv for the module; pip may use the registry and its cache."""
+from the installed package). One build and one venv for the module. The wheel and its dependencies are installed
+by uv when the dev venv has it (`make venv`: its cache holds the same packages, so nothing is downloaded again;
+a fresh machine's pip cache is empty), else by pip; either resolves the wheel's requirements from the registry.
+The user venv's processes write their bytecode as a user's would (PYTHONDONTWRITEBYTECODE, set on CI, is left out
+of their environment): without it every process compiled numpy, scipy, fmpy ... from source again."""
 from __future__ import annotations
 
 import importlib.util
@@ -19,6 +23,9 @@ import pytest
 import orchestrator
 from tests.conftest import ROOT
 
+# build's isolated environments (setuptools, twice: the sdist, then the wheel from it) and the user venv's packages
+# installed by uv when the venv has it (make venv); pip took 6 times as long to make each build environment.
+INSTALLER = ["--installer", "uv"] if importlib.util.find_spec("uv") else []
 BUILT = sorted((ROOT / "fmus" / "dist").glob("fmi*/*.fmu"))
 NATIVE = ROOT / "build" / "native" / "libstepper.so"
 
@@ -34,26 +41,29 @@ def installed(tmp_path_factory):
     if len(BUILT) < 18 or not NATIVE.is_file():
         pytest.fail("the FMUs and the native library are not built: run `make fmus native` first")
     base = tmp_path_factory.mktemp("wheel")
-    # build's isolated environments (setuptools, twice: the sdist, then the wheel from it) made by uv when the venv
-    # has it (make venv): the same isolated builds; pip took 6 times as long to make each on a loaded machine.
-    installer = ["--installer", "uv"] if importlib.util.find_spec("uv") else []
+    installer = INSTALLER
     proc = _run([sys.executable, "-m", "build", *installer, "--outdir", base / "dist", ROOT], cwd=base, timeout=900)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     wheel, = (base / "dist").glob("robosync-*.whl")
     sdist, = (base / "dist").glob("robosync-*.tar.gz")
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV", "PYTEST_ADDOPTS")}
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONPATH", "VIRTUAL_ENV", "PYTEST_ADDOPTS", "PYTHONDONTWRITEBYTECODE")}
     proc = _run([sys.executable, "-m", "venv", base / "venv"], cwd=base)
     assert proc.returncode == 0, proc.stderr
     bin_dir = base / "venv" / "bin"
     started = time.perf_counter()
-    # --no-compile: no .pyc of numpy, scipy, dask ... ahead (CPU the suite would pay for modules it never imports);
-    # Python compiles what it imports, as it does for a user.
-    proc = _run([bin_dir / "python", "-m", "pip", "install", "-q", "--no-compile", "--disable-pip-version-check", wheel,
-                 "pytest"], cwd=base, timeout=900, env=env)
+    # No .pyc of numpy, scipy, dask ... ahead (uv's default, pip's --no-compile: CPU the suite would pay for modules
+    # it never imports); Python compiles what it imports, once, as it does for a user.
+    if INSTALLER:
+        command = [sys.executable, "-m", "uv", "pip", "install", "-q", "--python", bin_dir / "python", wheel, "pytest"]
+    else:
+        command = [bin_dir / "python", "-m", "pip", "install", "-q", "--no-compile", "--disable-pip-version-check",
+                   wheel, "pytest"]
+    proc = _run(command, cwd=base, timeout=900, env=env)
     install_seconds = time.perf_counter() - started
     assert proc.returncode == 0, proc.stderr[-3000:]
     print(f"\nwheel {wheel.name}: {wheel.stat().st_size / 1e6:.2f} MB, sdist {sdist.stat().st_size / 1e6:.2f} MB, "
-          f"pip install (with dependencies) {install_seconds:.1f} s")
+          f"{'uv pip' if INSTALLER else 'pip'} install (with dependencies) {install_seconds:.1f} s")
     work = base / "user"
     work.mkdir()
     return bin_dir, wheel, sdist, work, env
@@ -140,7 +150,8 @@ def test_building_without_the_built_artefacts_names_what_is_missing(tmp_path):
     shutil.copytree(ROOT / "scenarios", source / "scenarios")
     for name in ("pyproject.toml", "setup.py", "README.md"):
         shutil.copy(ROOT / name, source / name)
-    proc = _run([sys.executable, "-m", "build", "--wheel", "--outdir", tmp_path / "dist", source], cwd=tmp_path)
+    proc = _run([sys.executable, "-m", "build", *INSTALLER, "--wheel", "--outdir", tmp_path / "dist", source],
+                cwd=tmp_path)
     assert proc.returncode != 0 and not list(tmp_path.glob("dist/*.whl"))
     assert ("setup.py: nothing built at fmus/dist/fmi*/*.fmu, build/native/libstepper.so: run `make dist` "
             "(or `make fmus native` first)") in proc.stdout + proc.stderr
