@@ -124,11 +124,16 @@ def test_paper_gains_give_no_warning(fmi):
 
 
 def drive(f: Fmu, steps: int, t0: float) -> list[list[float]]:
-    outputs = [n for n in f.names("output") if f._ref(n)[0].type in ("Real", "Float64")]
+    """Every Float64 output element after each step, all read by one get call per step."""
+    variables = [v for v in f.md.modelVariables if v.causality == "output" and v.type in ("Real", "Float64")]
+    vrs = [v.valueReference for v in variables]
+    count = sum(f._count(v) for v in variables)
+    read = (lambda: f.slave.getReal(vrs)) if f.fmi == 2 else (lambda: f.slave.getFloat64(vrs, count))
     rows = []
     for k in range(steps):
         f.slave.doStep(currentCommunicationPoint=t0 + k * H, communicationStepSize=H)
-        rows.append([f.get(n) for n in outputs])
+        rows.append(list(read()))
+    assert len(rows[-1]) == count
     return rows
 
 
