@@ -4,6 +4,7 @@ Gauss-Seidel at each communication point: plants' outputs -> controller inputs -
 plant input, then every FMU steps by h. Time is t0 + n*h."""
 from __future__ import annotations
 
+import atexit
 import pathlib
 import shutil
 import tempfile
@@ -23,13 +24,37 @@ def fmu_path(name: str, fmi: int = 2) -> pathlib.Path:
     return DIST / f"fmi{fmi}" / f"{name}.fmu"
 
 
+# One extraction and one parsed model description per archive and process: every Fmu of an archive loads the
+# same unzipped folder (FMI lets one FMU's instances share it; our FMUs keep no mutable static data,
+# tests/fmu/test_fmu_static_state.py). Each Fmu took ~25 ms of CPU to unzip ~70 members and parse the XML, for
+# thousands of instances in the suite. Keyed on the archive's path, size and modification time; the folders go
+# with the process. Callers that need their own folder pass `unzipdir`.
+_UNZIPPED: dict[tuple, tuple[str, object]] = {}
+_UNZIP_ROOT: list[pathlib.Path] = []
+
+
+def _unzipped(path: pathlib.Path):
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+    if key not in _UNZIPPED:
+        if not _UNZIP_ROOT:
+            _UNZIP_ROOT.append(pathlib.Path(tempfile.mkdtemp(prefix="fmus-unzipped-")))
+            atexit.register(shutil.rmtree, _UNZIP_ROOT[0], True)
+        folder = extract(str(path), unzipdir=str(_UNZIP_ROOT[0] / f"{len(_UNZIPPED)}-{path.stem}"))
+        _UNZIPPED[key] = (folder, read_model_description(folder))
+    return _UNZIPPED[key]
+
+
 class Fmu:
     """One instantiated FMU with scalar access by name (FMI 3 arrays as name[i])."""
 
     def __init__(self, path: pathlib.Path, instance: str, unzip_root: pathlib.Path, unzipdir: str | None = None):
-        self.md = read_model_description(str(path))
+        """`unzip_root`: kept for the callers (the archive is unzipped once per process, see _unzipped)."""
+        if unzipdir is None:
+            unzipdir, self.md = _unzipped(pathlib.Path(path))
+        else:
+            self.md = read_model_description(str(path))
         self.fmi = 3 if self.md.fmiVersion.startswith("3") else 2
-        unzipdir = unzipdir or extract(str(path), unzipdir=str(unzip_root / instance))
         cls = FMU3Slave if self.fmi == 3 else FMU2Slave
         self.messages: list[tuple[int, str]] = []   # (status, message) from the FMU's logger
         self.slave = cls(guid=self.md.guid, unzipDirectory=unzipdir,
@@ -81,6 +106,31 @@ class Fmu:
             return (self.slave.getInteger([v.valueReference]) if self.fmi == 2
                     else self.slave.getInt32([v.valueReference], n))[i]
         return self.slave.getBoolean([v.valueReference])[i]
+
+    def _vector_refs(self, name: str, n: int):
+        if self.fmi == 3:
+            v = self.vars[name]
+            assert self._count(v) == n, (name, n)
+            return [v.valueReference], v
+        elements = [self.vars[f"{name}[{j}]"] for j in range(1, n + 1)]
+        return [v.valueReference for v in elements], elements[0]
+
+    def get_vector(self, name: str, n: int) -> list[float]:
+        """name[1] ... name[n] (Float64) by one get call: the values get() reads one by one."""
+        vrs, v = self._vector_refs(name, n)
+        assert v.type in ("Real", "Float64"), name
+        return list(self.slave.getReal(vrs) if self.fmi == 2 else self.slave.getFloat64(vrs, n))
+
+    def set_vector(self, name: str, values) -> None:
+        """name[1] ... name[n] (Float64) by one set call: the state set() leaves after setting each element."""
+        vrs, v = self._vector_refs(name, len(values))
+        assert v.type in ("Real", "Float64"), name
+        values = [float(x) for x in values]
+        if self.fmi == 3:
+            self._arrays[name] = list(values)
+            self.slave.setFloat64(vrs, values)
+        else:
+            self.slave.setReal(vrs, values)
 
     def set(self, name: str, value) -> None:
         v, i = self._ref(name)

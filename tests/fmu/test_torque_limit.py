@@ -29,16 +29,13 @@ def loop(tmp_path, family: str, stop: float, freeze_at: float | None = None, par
             fmu.set(key, value)
     for f in every:
         f.enter_init()
-    idx = range(1, n + 1)
 
-    def exchange(frozen):
-        q_s = frozen if frozen is not None else [plant.get(f"q[{j}]") for j in idx]
-        for j in idx:
-            ctrl.set(f"q_m[{j}]", master.get(f"q[{j}]"))
-            ctrl.set(f"q_s[{j}]", q_s[j - 1])
-        tau = [ctrl.get(f"tau[{j}]") for j in idx]
-        for j in idx:
-            plant.set(f"tau[{j}]", tau[j - 1])
+    def exchange(frozen):   # whole vectors per get/set call (tests/fmu/loop.py get_vector, set_vector)
+        q_s = frozen if frozen is not None else plant.get_vector("q", n)
+        ctrl.set_vector("q_m", master.get_vector("q", n))
+        ctrl.set_vector("q_s", q_s)
+        tau = ctrl.get_vector("tau", n)
+        plant.set_vector("tau", tau)
         return q_s, tau
 
     exchange(None)
@@ -50,13 +47,13 @@ def loop(tmp_path, family: str, stop: float, freeze_at: float | None = None, par
     for k in range(steps + 1):
         t = k * H
         if freeze_at is not None and frozen is None and t >= freeze_at - 1e-12:
-            frozen = [plant.get(f"q[{j}]") for j in idx]
+            frozen = plant.get_vector("q", n)
         q_s, tau = exchange(frozen)
         rec["time"].append(t)
         rec["tau"].append(tau)
         rec["q_s"].append(q_s)
-        rec["e"].append([ctrl.get(f"e[{j}]") for j in idx])
-        rec["e_hat"].append([ctrl.get(f"e_hat[{j}]") for j in idx])
+        rec["e"].append(ctrl.get_vector("e", n))
+        rec["e_hat"].append(ctrl.get_vector("e_hat", n))
         rec["safe"].append(ctrl.get("safe_mode"))
         if k == steps:
             break
