@@ -17,6 +17,8 @@ FMU_NAMES := $(filter-out $(LSBUS_NAMES),$(patsubst fmus/%/variables.toml,%,$(wi
 NUMERIC_SRC := $(shell find src_c -name '*.c' -not -path 'src_c/fmi/*' | sort)
 ALL_C := $(shell find src_c fmus -name '*.c' -o -name '*.h' | sort)
 FMUBUILD := fmus/fmubuild.py
+# The generated chain code of every FMU over a family adapter comes from it (fmubuild chain_code_source).
+CODEGEN := orchestrator/robot/codegen.py
 # fmpy's FMI headers: asked of Python once per make (not once per recipe: ~0.2 s of CPU each, ~100 recipes), and only
 # once the venv exists (an empty answer is not kept).
 FMI_HEADERS = $(or $(FMI_HEADERS_CACHED),$(eval FMI_HEADERS_CACHED := $(shell $(PY) -c 'import fmpy, os; print(os.path.join(os.path.dirname(fmpy.__file__), "c-code"))' 2>/dev/null))$(FMI_HEADERS_CACHED))
@@ -84,18 +86,18 @@ fmus: $(FMI2_FMUS) $(FMI3_FMUS) $(LSBUS_FMUS)
 _PLATFORM_STAMPED := $(shell mkdir -p $(dir $(PLATFORM_STAMP)) && { echo '$(strip $(FMU_PLATFORMS))' | cmp -s - $(PLATFORM_STAMP) || \
                        echo '$(strip $(FMU_PLATFORMS))' > $(PLATFORM_STAMP); })
 
-fmus/dist/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml $(PLATFORM_STAMP)
+fmus/dist/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) $(CODEGEN) fmus/%/variables.toml $(PLATFORM_STAMP)
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ $(PLATFORM_ARGS) --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
-fmus/dist/fmi3/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml $(PLATFORM_STAMP)
+fmus/dist/fmi3/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) $(CODEGEN) fmus/%/variables.toml $(PLATFORM_STAMP)
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ $(PLATFORM_ARGS) --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
 
-fmus/dist/fmi3-lsbus/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml $(PLATFORM_STAMP)
+fmus/dist/fmi3-lsbus/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) $(CODEGEN) fmus/%/variables.toml $(PLATFORM_STAMP)
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ $(PLATFORM_ARGS) --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
 
 # FMI 3 archives with scalar variables q[1], q[2], ... for importers without FMI 3 array support (README).
 FMI3_SCALAR_FMUS := $(FMU_NAMES:%=fmus/dist/fmi3-scalar/%.fmu)
 fmus-scalar: $(FMI3_SCALAR_FMUS)
-fmus/dist/fmi3-scalar/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml $(PLATFORM_STAMP)
+fmus/dist/fmi3-scalar/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) $(CODEGEN) fmus/%/variables.toml $(PLATFORM_STAMP)
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --fmi3-scalar --out $@ $(PLATFORM_ARGS) --cflags "$(CFLAGS)" --fmi-headers "$(FMI_HEADERS)"
 
 # The FMI Cross-Check repository layout with our reference results (not committed: build/cross-check).
@@ -104,11 +106,11 @@ cross-check: fmus robots native
 
 # The same FMUs built with AddressSanitizer + UBSan, exercised by tests/c/host/fmu_host.c.
 asan-fmus: $(ASAN_FMUS)
-build/asan/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
+build/asan/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) $(CODEGEN) fmus/%/variables.toml
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined,float-cast-overflow --fmi-headers "$(FMI_HEADERS)"
-build/asan/fmi3/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
+build/asan/fmi3/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) $(CODEGEN) fmus/%/variables.toml
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined,float-cast-overflow --fmi-headers "$(FMI_HEADERS)"
-build/asan/fmi3-lsbus/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
+build/asan/fmi3-lsbus/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) $(CODEGEN) fmus/%/variables.toml
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out $@ --cc "$(CC)" --cflags "$(SANFLAGS)" --ldflags=-fsanitize=address,undefined,float-cast-overflow --fmi-headers "$(FMI_HEADERS)"
 
 # A plain C importer: loads an FMU binary with dlopen and drives it (sanitizer and valgrind runs, C floor benchmark).
@@ -165,7 +167,7 @@ tsan: $(TSAN_LIB) $(TSAN_FMUS)
 $(TSAN_LIB): $(NATIVE_SRC) $(NATIVE_HDR) $(STAMP)
 	@mkdir -p $(@D)
 	$(CC) $(TSAN_FLAGS) -ffp-contract=off -shared -pthread -I"$(FMI_HEADERS)" $(LSBUS_EXPORT) -o $@ $(NATIVE_SRC) -lm
-build/tsan/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml
+build/tsan/fmi2/%.fmu: $(STAMP) $(ALL_C) $(FMUBUILD) $(CODEGEN) fmus/%/variables.toml
 	@echo "  FMU  $@"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out $@ --cc "$(CC)" --cflags "$(TSAN_FLAGS)" --ldflags=-fsanitize=thread --fmi-headers "$(FMI_HEADERS)"
 
 # The cost of the step phase's pool without FMUs (benchmarks/pool_cost.c; not a test).
@@ -237,10 +239,10 @@ build/fuzz/fmi%_fuzz: fuzz/fmi_fuzz.c $(STAMP) | fuzz-deps
 	$(FUZZ_CC) -std=c99 -O1 -g $(WARN) -DFUZZ_FMI=$* -I"$(FMI_HEADERS)" -fsanitize=fuzzer $(FUZZ_SAN) -shared-libasan \
 	  -Wl,-rpath,$(FUZZ_RT) -Wl,--export-dynamic -o $@ $< -ldl -lm
 
-build/fuzz/fmi2/%/modelDescription.xml: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml | fuzz-deps
+build/fuzz/fmi2/%/modelDescription.xml: $(STAMP) $(ALL_C) $(FMUBUILD) $(CODEGEN) fmus/%/variables.toml | fuzz-deps
 	@echo "  FUZZ FMU $*"; $(PY) $(FMUBUILD) --name $* --fmi 2 --out build/fuzz/archives/fmi2/$*.fmu --cc "$(FUZZ_CC)" --cflags "$(FUZZ_FMU_CFLAGS)" --ldflags "-shared-libasan $(FUZZ_SAN)" --fmi-headers "$(FMI_HEADERS)"
 	@rm -rf $(@D) && $(PY) -m zipfile -e build/fuzz/archives/fmi2/$*.fmu $(@D) && touch $@
-build/fuzz/fmi3/%/modelDescription.xml: $(STAMP) $(ALL_C) $(FMUBUILD) fmus/%/variables.toml | fuzz-deps
+build/fuzz/fmi3/%/modelDescription.xml: $(STAMP) $(ALL_C) $(FMUBUILD) $(CODEGEN) fmus/%/variables.toml | fuzz-deps
 	@echo "  FUZZ FMU $*"; $(PY) $(FMUBUILD) --name $* --fmi 3 --out build/fuzz/archives/fmi3/$*.fmu --cc "$(FUZZ_CC)" --cflags "$(FUZZ_FMU_CFLAGS)" --ldflags "-shared-libasan $(FUZZ_SAN)" --fmi-headers "$(FMI_HEADERS)"
 	@rm -rf $(@D) && $(PY) -m zipfile -e build/fuzz/archives/fmi3/$*.fmu $(@D) && touch $@
 
@@ -301,7 +303,7 @@ bench-hil: system-deps fmus native $(SLEEP_FLOOR)
 # Scenarios scenarios/panda.toml, ur5.toml are committed (kept). build/robot/librigidchain.so: the C chain numerics
 # for ctypes (orchestrator/robot/chainlib.py: tune, pinocchio tests).
 ROBOT_BUILD = $(VENV)/bin/orchestrator robot build
-ROBOT_DEPS := $(STAMP) $(ALL_C) $(FMUBUILD) $(wildcard orchestrator/robot/*.py) $(wildcard fmus/Arm2*/variables.toml) \
+ROBOT_DEPS := $(STAMP) $(ALL_C) $(FMUBUILD) $(CODEGEN) $(wildcard orchestrator/robot/*.py) $(wildcard fmus/Arm2*/variables.toml) \
               $(wildcard fmus/Flex1*/variables.toml) robots/panda.flex.toml build/robot/librigidchain.so
 # The generated FMUs get what the hand-written ones have: every platform of FMU_PLATFORMS and the scalar FMI 3 build
 # (robot build alone would take every installed cross compiler; the sanitizer builds are --host-only).
