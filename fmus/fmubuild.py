@@ -845,7 +845,8 @@ def chain_code_source(t: FmuTable, staging: pathlib.Path) -> list[str]:
 # includes, transitively (both include forms, resolved as the compiler does: the including file's folder for "x",
 # then the -I folders; a header not found there is the toolchain's, covered by its --version). Every #include line
 # counts, also one inside #if 0 or a comment: a key may change for nothing, never stay for a change. A computed
-# #include (a macro) makes the key the hash of the compiler's -E output instead, the folders' names taken out.
+# #include (a macro) or a flag that brings headers of its own (-I, -include, -isystem, --sysroot ...) makes the
+# key the hash of the compiler's -E output instead, the folders' names taken out.
 # So a changed source, header, flag or compiler is a new key; without -flto, objects compiled apart link into the
 # same binary as one call. FMUBUILD_CACHE=DIR moves it, FMUBUILD_CACHE= (empty) turns it off.
 CACHE = pathlib.Path(os.environ.get("FMUBUILD_CACHE", ROOT / "build" / "fmu-objects")) \
@@ -874,6 +875,7 @@ def _compiler_id(cc: str) -> str:
     return _COMPILER_IDS[cc]
 
 
+_HEADER_FLAGS = ("-I", "-i", "--include", "--sysroot", "-nostdinc")
 _INCLUDE = re.compile(rb'^[ \t]*#[ \t]*include[ \t]*(?:"([^"\n]+)"|<([^>\n]+)>|(\S))', re.MULTILINE)
 
 
@@ -918,7 +920,9 @@ def _object(target: Target, source: pathlib.Path, includes: list[str], sources_d
         for part in (_compiler_id(target.cc), "\0".join(target.flags), source.relative_to(sources_dir).as_posix()):
             digest.update(part.encode() + b"\0")
         folders = [pathlib.Path(i[2:]).resolve() for i in includes]
-        closure = _include_closure(source.resolve(), folders)
+        # flags that add headers from elsewhere (-I, -include, ...): only the preprocessed text knows them
+        closure = None if any(f.startswith(_HEADER_FLAGS) for f in target.flags) else \
+            _include_closure(source.resolve(), folders)
         if closure is not None:
             for name, data in closure:
                 digest.update(name.encode() + b"\0" + hashlib.sha256(data).digest())

@@ -90,3 +90,16 @@ def test_a_computed_include_is_keyed_by_the_preprocessed_text(tree, tmp_path):
     assert _value(_compile(staging, headers, tmp_path / "t1"), tmp_path) == 321
     (staging / "sub" / "b.h").write_text("#define B 70\n")                # reached only through the macro
     assert _value(_compile(staging, headers, tmp_path / "t2"), tmp_path) == 371 and _objects(cache) == 2
+
+
+def test_a_header_folder_in_the_flags_is_keyed_by_the_preprocessed_text(tree, tmp_path):
+    staging, headers, cache = tree
+    extra = tmp_path / "extra"
+    extra.mkdir()
+    (extra / "e.h").write_text("#define E 4000\n")
+    (staging / "main.c").write_text('#include "a.h"\n#include <fmi_like.h>\n#include <e.h>\n'
+                                    "int value(void) { return A + B + F + E; }\n")
+    flags = ("-O1", "-fPIC", f"-I{extra}")
+    assert _value(_compile(staging, headers, tmp_path / "t1", flags=flags), tmp_path) == 4321
+    (extra / "e.h").write_text("#define E 6000\n")
+    assert _value(_compile(staging, headers, tmp_path / "t2", flags=flags), tmp_path) == 6321 and _objects(cache) == 2
