@@ -26,11 +26,14 @@ static Cft4Params cft4_params_of(const ModelData *d)
     return p;
 }
 
-static RigidStatus model_of(const ModelData *d, RigidModel *model)
+/* Built at each call into the state's scratch (the roles read the model through a pointer, chain_family.h). */
+static RigidStatus model_of(ModelData *d, const RigidModel **model)
 {
     Cft4Params p = cft4_params_of(d);
-    RigidStatus s = rigid_model_cft4(&p, model);
-    rigid_chain_code_attach(model);   /* the generated code when the parameters are the defaults */
+    RigidModel *m = &d->internal.chain_code.model;
+    RigidStatus s = rigid_model_cft4(&p, m);
+    rigid_chain_code_attach(m);   /* the generated code when the parameters are the defaults */
+    *model = m;
     return s;
 }
 

@@ -32,14 +32,14 @@ static void cartesian_path(const ModelData *d, double t, double x[3], double xd[
 static RigidStatus desired(ModelData *d, double t, double *q, double *qd, double *qdd)
 {
     const double tip[3] = {d->tip_point_x, d->tip_point_y, d->tip_point_z};
-    RigidModel model;
+    const RigidModel *model;
     ChainIkTask task;
     double x[3], xd[3], xdd[3];
     RigidStatus s = model_of(d, &model);
-    if (s == RIGID_OK) s = chain_ik_task(&model, tip, d->traj_offset, &task);
+    if (s == RIGID_OK) s = chain_ik_task(model, tip, d->traj_offset, &task);
     if (s != RIGID_OK) return s;
     cartesian_path(d, t, x, xd, xdd);
-    return chain_ik_desired(&model, &task, x, xd, xdd, q, qd, qdd);
+    return chain_ik_desired(model, &task, x, xd, xdd, q, qd, qdd);
 }
 
 static Status check_trajectory(ModelInstance *inst)

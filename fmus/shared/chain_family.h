@@ -9,8 +9,9 @@
 #include "sensors/encoder.h"
 
 /* The model of the parameters, checked, with the generated code when they are the defaults; built again only
- * after they change (RigidChainCodeCache). */
-static RigidStatus model_of(ModelData *d, RigidModel *model)
+ * after they change (RigidChainCodeCache). *model points into the cache (no copy): valid until the next parameter
+ * set or state restore. */
+static RigidStatus model_of(ModelData *d, const RigidModel **model)
 {
     RigidChainCodeCache *c = &d->internal.chain_code;
     if (!c->valid) {
@@ -22,10 +23,10 @@ static RigidStatus model_of(ModelData *d, RigidModel *model)
             if (rigid_chain_codes[i] == c->model.code) c->code = i;
         c->model.code = NULL;
         c->status = rigid_model_check(&c->model);
+        c->model.code = c->code >= 0 ? rigid_chain_codes[c->code] : NULL;
         c->valid = 1;
     }
-    memcpy(model, &c->model, sizeof *model);
-    model->code = c->code >= 0 ? rigid_chain_codes[c->code] : NULL;
+    *model = &c->model;
     return (RigidStatus)c->status;
 }
 

@@ -16,6 +16,9 @@ typedef struct {
         double q_s[RIGID_MAX_DOF];
         RigidSlaveFrame frame;
         int status;
+        int c_valid;                      /* c_ed below is C_s(q_s, q^sd) e^d at this frame and z = c_z (the */
+        double c_z[4 * RIGID_MAX_DOF];    /* outputs' evaluation), for the step's first observer evaluation */
+        double c_ed[RIGID_MAX_DOF];
     } frame;
     RigidChainCodeCache chain_code;               /* chain_family.h: the model of the parameters */
 } ModelInternal;
@@ -24,6 +27,8 @@ typedef struct {
 #define MODEL_STATE_RESTORED(internal) \
     do { memset(&(internal)->frame, 0, sizeof (internal)->frame); \
          memset(&(internal)->chain_code, 0, sizeof (internal)->chain_code); } while (0)
+/* The outputs of a step wait for their next use (src_c/fmi/instance.c): doStep checks the observer state. */
+#define MODEL_DEFERRED_OUTPUTS 1
 /* A stored parameter rebuilds the model (chain_family.h) and the frame. */
 #define MODEL_PARAMETERS_SET(internal) ((internal)->chain_code.valid = (internal)->frame.valid = 0)
 #endif

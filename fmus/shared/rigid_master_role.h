@@ -24,12 +24,31 @@ static PidGains pid_of(const ModelData *d)
     return g;
 }
 
+/* desired(d, t, ...), kept for the last t (bytes equal; a parameter set or restored state drops it): the outputs at
+ * a servo tick and the tick's sample in the doStep after them read q_d at the same t. */
+static RigidStatus desired_at(ModelData *d, double t, double *q, double *qd, double *qdd)
+{
+    RigidStatus s = RIGID_OK;
+    int i;
+    if (!d->internal.desired.valid || memcmp(&d->internal.desired.t, &t, sizeof t) != 0) {
+        s = desired(d, t, d->internal.desired.q, d->internal.desired.qd, d->internal.desired.qdd);
+        d->internal.desired.valid = s == RIGID_OK;
+        d->internal.desired.t = t;
+    }
+    for (i = 0; i < N; i++) {   /* (as desired left them, also on a failure) */
+        q[i] = d->internal.desired.q[i];
+        qd[i] = d->internal.desired.qd[i];
+        qdd[i] = d->internal.desired.qdd[i];
+    }
+    return s;
+}
+
 /* PID torque at time t and the integral state after the sample of length h. */
 static RigidStatus pid_torque(ModelData *d, double t, double h, double *q_d, double *tau, PidState *next)
 {
     double qd_d[RIGID_MAX_DOF], qdd_d[RIGID_MAX_DOF], e[RIGID_MAX_DOF], ed[RIGID_MAX_DOF];
     PidGains g = pid_of(d);
-    RigidStatus s = desired(d, t, q_d, qd_d, qdd_d);
+    RigidStatus s = desired_at(d, t, q_d, qd_d, qdd_d);
     int i;
     if (s != RIGID_OK) return s;
     for (i = 0; i < N; i++) {
@@ -64,7 +83,7 @@ void model_update_outputs(ModelInstance *inst)
         (void)pid_torque(d, d->time, 0.0, d->q_ref, d->tau, &unused);   /* failures are reported by doStep */
         return;
     }
-    (void)desired(d, d->time, d->q_ref, qd_d, qdd_d);
+    (void)desired_at(d, d->time, d->q_ref, qd_d, qdd_d);
     for (i = 0; i < N; i++) d->tau[i] = d->internal.tau_servo[i];   /* between ticks: the torque held */
 }
 

@@ -5,8 +5,8 @@
 #define RIGID_PLANT_ROLE_H
 #include "divergence.h"
 
-/* The robot and its friction (14) from the plant's variable table. */
-static RigidStatus plant_of(ModelData *d, RigidModel *model, RigidFriction *friction)
+/* The robot (model_of: a pointer, no copy) and its friction (14) from the plant's variable table. */
+static RigidStatus plant_of(ModelData *d, const RigidModel **model, RigidFriction *friction)
 {
     int i;
     memset(friction, 0, sizeof *friction);
@@ -22,10 +22,10 @@ static RigidStatus plant_of(ModelData *d, RigidModel *model, RigidFriction *fric
 
 static Status check_plant(ModelInstance *inst)
 {
-    RigidModel model;
+    const RigidModel *model;
     RigidFriction friction;
     RigidStatus s = plant_of(fmu_data(inst), &model, &friction);
-    if (s == RIGID_OK) s = rigid_model_check(&model);
+    if (s == RIGID_OK) s = rigid_model_check(model);
     if (s != RIGID_OK) {
         fmu_log_error(inst, "robot parameters (masses, lengths, inertias): %s", rigid_status_message(s));
         return STATUS_ERROR;
@@ -63,13 +63,13 @@ static int plant_diverged(ModelInstance *inst, double t)
 static Status step_plant(ModelInstance *inst, double t, double h, const double *tau)
 {
     ModelData *d = fmu_data(inst);
-    RigidModel model;
+    const RigidModel *model;
     RigidFriction friction;
     Rk4Workspace w;
     RigidStatus s = plant_of(d, &model, &friction);
     if (plant_diverged(inst, t)) return STATUS_ERROR;
     if (s == RIGID_OK)
-        s = rigid_plant_step(&model, &friction, d->internal.q, d->internal.qd, tau, h, d->n_substeps, &w);
+        s = rigid_plant_step(model, &friction, d->internal.q, d->internal.qd, tau, h, d->n_substeps, &w);
     if (s != RIGID_OK) {
         fmu_log_error(inst, "doStep at t = %g: forward dynamics failed: %s", t, rigid_status_message(s));
         return STATUS_ERROR;

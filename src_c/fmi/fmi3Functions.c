@@ -546,7 +546,7 @@ fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReferenc
         int qualifier = 0;
         const VariableInfo *v = instance_clock(inst, vr[i], "fmi3GetIntervalDecimal");
         if (!v) return fmi3Error;
-        instance_refresh(inst);
+        if (instance_refresh(inst, "fmi3GetIntervalDecimal") >= STATUS_ERROR) return fmi3Error;
         if (model_clock_interval(inst, vr[i], &intervals[i], &qualifier) >= STATUS_ERROR) return fmi3Error;
         qualifiers[i] = qualifier == 2 ? fmi3IntervalChanged : qualifier == 1 ? fmi3IntervalUnchanged
                                                                              : fmi3IntervalNotYetKnown;

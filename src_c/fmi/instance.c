@@ -106,8 +106,19 @@ ModelInstance *instance_new(const char *name, LogSink sink, AllocFn alloc, FreeF
     inst->adapter_data = adapter_data;
     for (i = 0; i < MODEL_NUM_VARIABLES; i++) {
         const VariableInfo *v = &model_variables[i];
-        if (v->type == TYPE_FLOAT64 && v->causality == CAUSALITY_OUTPUT)
+        if (v->type == TYPE_FLOAT64 && v->causality == CAUSALITY_OUTPUT) {
+            size_t start = v->offset;
+            unsigned count = v->dim ? v->dim : 1;
+            int r = inst->n_output_runs;
             inst->float_outputs[inst->n_float_outputs++] = (short)i;
+            if (r > 0 && inst->output_runs[r - 1].start + inst->output_runs[r - 1].count * sizeof(double) == start) {
+                inst->output_runs[r - 1].count += count;
+            } else {
+                inst->output_runs[r].start = start;
+                inst->output_runs[r].count = count;
+                inst->n_output_runs++;
+            }
+        }
         if (v->type == TYPE_CLOCK) inst->clocks[inst->n_clocks++] = (short)i;
     }
     instance_reset(inst);
@@ -136,14 +147,77 @@ Status instance_check_state(ModelInstance *inst, unsigned allowed, const char *f
     return STATUS_ERROR;
 }
 
+/* First Float64 output that is not finite, or NULL. The common case (all finite) in one pass over the runs of
+ * output doubles, on the bits (exponent all ones: inf or NaN; no floating-point operation, so no exception raised),
+ * then the variable and element of a non-finite one. */
+static const VariableInfo *non_finite_output(ModelInstance *inst, unsigned *element)
+{
+    const char *base = (const char *)&inst->s.data;
+    uint64_t bad = 0;
+    int i;
+    unsigned k;
+    for (i = 0; i < inst->n_output_runs; i++) {
+        const char *x = base + inst->output_runs[i].start;
+        for (k = 0; k < inst->output_runs[i].count; k++) {
+            uint64_t bits;
+            memcpy(&bits, x + k * sizeof(double), sizeof bits);
+            /* exponent field + 1 carries into the sign bit only when the field is all ones */
+            bad |= ((bits & UINT64_C(0x7ff0000000000000)) + UINT64_C(0x0010000000000000)) >> 63;
+        }
+    }
+    if (!bad) return NULL;
+    for (i = 0; i < inst->n_float_outputs; i++) {
+        const VariableInfo *v = &model_variables[inst->float_outputs[i]];
+        const double *x = (const double *)((const char *)&inst->s.data + v->offset);
+        for (k = 0; k < (v->dim ? v->dim : 1); k++) {
+            if (!isfinite(x[k])) { *element = k; return v; }
+        }
+    }
+    return NULL;
+}
+
+/* A step gave a non-finite output: logged, the instance in the error state. */
+static Status check_outputs(ModelInstance *inst, const char *function)
+{
+    unsigned element = 0;
+    const VariableInfo *bad = non_finite_output(inst, &element);
+    if (!bad) return STATUS_OK;
+    fmu_log_error(inst, "%s: the solution diverged: output %s[%u] is not finite at t = %g", function, bad->name,
+                  element + 1, inst->s.time);
+    inst->s.state = STATE_ERROR;
+    return STATUS_ERROR;
+}
+
+/* A model may leave the outputs of a step to their next use (MODEL_DEFERRED_OUTPUTS 1 in its binding.h: an importer
+ * sets new inputs before it reads them, so the outputs at the old inputs would be computed for nothing). Its doStep
+ * checks its own state; the outputs are checked where they are computed in Step Mode, so a non-finite one is the
+ * error of that call (a get, or the next doStep) and never reaches the importer as a value. */
+#ifndef MODEL_DEFERRED_OUTPUTS
+#define MODEL_DEFERRED_OUTPUTS 0
+#endif
+
 /* Recompute outputs if inputs or parameters changed. Before the run starts, the state follows the parameters. */
-static void refresh(ModelInstance *inst)
+static void compute_outputs(ModelInstance *inst)
 {
     if (!inst->s.outputs_dirty) return;
     if (inst->s.state & (STATE_INSTANTIATED | STATE_INITIALIZATION)) model_initialize(inst);
     inst->s.data.time = inst->s.time;
     model_update_outputs(inst);
     inst->s.outputs_dirty = 0;
+}
+
+/* compute_outputs, and for a model with deferred outputs in Step Mode the check of what it computed. */
+static Status refresh(ModelInstance *inst, const char *function)
+{
+#if MODEL_DEFERRED_OUTPUTS
+    if (inst->s.outputs_dirty && (inst->s.state & STATE_STEP)) {
+        compute_outputs(inst);
+        return check_outputs(inst, function);
+    }
+#endif
+    (void)function;
+    compute_outputs(inst);
+    return STATUS_OK;
 }
 
 Status instance_enter_initialization(ModelInstance *inst, double start_time)
@@ -159,21 +233,6 @@ Status instance_enter_initialization(ModelInstance *inst, double start_time)
     return STATUS_OK;
 }
 
-/* First Float64 output that is not finite, or NULL. */
-static const VariableInfo *non_finite_output(ModelInstance *inst, unsigned *element)
-{
-    int i;
-    unsigned k;
-    for (i = 0; i < inst->n_float_outputs; i++) {
-        const VariableInfo *v = &model_variables[inst->float_outputs[i]];
-        const double *x = (const double *)((const char *)&inst->s.data + v->offset);
-        for (k = 0; k < (v->dim ? v->dim : 1); k++) {
-            if (!isfinite(x[k])) { *element = k; return v; }
-        }
-    }
-    return NULL;
-}
-
 Status instance_exit_initialization(ModelInstance *inst, const char *function)
 {
     Status status = model_check_parameters(inst);
@@ -182,7 +241,7 @@ Status instance_exit_initialization(ModelInstance *inst, const char *function)
         return status;
     }
     inst->s.outputs_dirty = 1;
-    refresh(inst);
+    compute_outputs(inst);
     inst->s.state = inst->event_mode_used ? STATE_EVENT : STATE_STEP;
     inst->s.outputs_dirty = inst->event_mode_used;   /* Event Mode: its outputs follow the inputs set in it */
     return status;
@@ -251,8 +310,6 @@ static Status run_plan(ModelInstance *inst, const RateClock *clock, const RatePl
 Status instance_do_step(ModelInstance *inst, double t, double h, const char *function)
 {
     Status status, s;
-    const VariableInfo *bad;
-    unsigned element = 0;
     double tolerance;
     RateClock clock;
     RateStep step;
@@ -274,7 +331,8 @@ Status instance_do_step(ModelInstance *inst, double t, double h, const char *fun
         inst->s.step_count = 0;
         status = warn_unstable_step(inst, h, function);
     }
-    refresh(inst);
+    s = refresh(inst, function);   /* the outputs at t: doStep reads them (deferred: checked here) */
+    if (s >= STATUS_ERROR) return s;
     clock = clock_of(&inst->s);
     step.time = inst->s.time;
     step.h = h;
@@ -305,14 +363,10 @@ Status instance_do_step(ModelInstance *inst, double t, double h, const char *fun
     inst->s.time = inst->s.step_origin + (double)inst->s.step_count * h;
     inst->s.tick = plan.tick;
     inst->s.outputs_dirty = 1;
-    refresh(inst);
-    bad = non_finite_output(inst, &element);
-    if (bad) {
-        fmu_log_error(inst, "%s: the solution diverged: output %s[%u] is not finite at t = %g", function, bad->name,
-                      element + 1, inst->s.time);
-        inst->s.state = STATE_ERROR;
-        return STATUS_ERROR;
-    }
+#if !MODEL_DEFERRED_OUTPUTS
+    compute_outputs(inst);
+    if (check_outputs(inst, function) >= STATUS_ERROR) return STATUS_ERROR;
+#endif
     return status;
 }
 
@@ -406,6 +460,7 @@ Status instance_get(ModelInstance *inst, VariableType type, const unsigned *vr, 
 {
     size_t i, out = 0;
     unsigned element = 0, k;
+    Status status = STATUS_OK;
     if (nvr > 0 && (!vr || !values)) {
         fmu_log_error(inst, "%s: NULL argument", function);
         return STATUS_ERROR;
@@ -413,20 +468,22 @@ Status instance_get(ModelInstance *inst, VariableType type, const unsigned *vr, 
     if (!arrays) {   /* one value per vr (FMI 2, scalar builds): the checks of check_layout, then the values */
         for (i = 0; i < nvr; i++)
             if (!resolve_typed(inst, type, vr[i], 0, &element, function)) return STATUS_ERROR;
-        if (inst->s.state & (STATE_INITIALIZATION | STATE_STEP | STATE_INSTANTIATED | STATE_EVENT)) refresh(inst);
+        if (inst->s.state & (STATE_INITIALIZATION | STATE_STEP | STATE_INSTANTIATED | STATE_EVENT))
+            status = refresh(inst, function);
         for (i = 0; i < nvr; i++) {   /* (each vr checked above) */
             const VariableInfo *v = &model_variables[model_vr_variable[vr[i]]];
             copy_value(type, values, i, address(inst, v, model_vr_element[vr[i]]), 0);
         }
-        return STATUS_OK;
+        return status;
     }
     if (check_layout(inst, type, vr, nvr, nvalues, arrays, function) < 0) return STATUS_ERROR;
-    if (inst->s.state & (STATE_INITIALIZATION | STATE_STEP | STATE_INSTANTIATED | STATE_EVENT)) refresh(inst);
+    if (inst->s.state & (STATE_INITIALIZATION | STATE_STEP | STATE_INSTANTIATED | STATE_EVENT))
+        status = refresh(inst, function);
     for (i = 0; i < nvr; i++) {
         const VariableInfo *v = resolve(vr[i], arrays, &element);
         for (k = 0; k < count_of(inst, v, arrays); k++, out++) copy_value(type, values, out, address(inst, v, element + k), 0);
     }
-    return STATUS_OK;
+    return status;
 }
 
 /* Whether variable v may be set in the current state; logs why not. */
@@ -532,6 +589,18 @@ Status instance_set(ModelInstance *inst, VariableType type, const unsigned *vr, 
     if (nvr > 0 && (!vr || !values)) {
         fmu_log_error(inst, "%s: NULL argument", function);
         return STATUS_ERROR;
+    }
+    if (!arrays && nvr == 1 && type == TYPE_FLOAT64 && vr[0] < MODEL_NUM_VRS && model_vr_variable[vr[0]] >= 0) {
+        /* one Float64 input (an importer's scalar transfer): the checks below that apply to it, then the store;
+         * anything else (a parameter, a range, a refused value or state) takes the general path and its message */
+        const VariableInfo *v = &model_variables[model_vr_variable[vr[0]]];
+        double x = *(const double *)values;
+        if (v->type == TYPE_FLOAT64 && v->causality == CAUSALITY_INPUT && (inst->s.state & INPUT_SETTABLE) &&
+            isfinite(x) && !v->has_min && !v->has_max) {
+            *(double *)address(inst, v, model_vr_element[vr[0]]) = x;
+            inst->s.outputs_dirty = 1;
+            return STATUS_OK;
+        }
     }
     if (!arrays) {   /* one value per vr (FMI 2, scalar builds): every check in one pass, then the values */
         for (i = 0; i < nvr; i++) {   /* check everything first: a rejected call changes nothing */
@@ -704,7 +773,7 @@ Status instance_get_binary(ModelInstance *inst, const unsigned *vr, size_t nvr, 
     size_t i;
     unsigned element = 0;
     if (binary_layout(inst, vr, nvr, sizes, values, nvalues, function)) return STATUS_ERROR;
-    refresh(inst);
+    if (refresh(inst, function) >= STATUS_ERROR) return STATUS_ERROR;
     for (i = 0; i < nvr; i++) {
         const VariableInfo *v = resolve(vr[i], 1, &element);
         const BinaryValueHeader *b = (const BinaryValueHeader *)((const char *)&inst->s.data + v->offset);
@@ -752,7 +821,7 @@ Status instance_get_clock(ModelInstance *inst, const unsigned *vr, size_t nvr, i
     }
     for (i = 0; i < nvr; i++)
         if (!instance_clock(inst, vr[i], function)) return STATUS_ERROR;
-    refresh(inst);
+    if (refresh(inst, function) >= STATUS_ERROR) return STATUS_ERROR;
     for (i = 0; i < nvr; i++) {   /* (each vr checked above) */
         const VariableInfo *v = &model_variables[model_vr_variable[vr[i]]];
         int *clock = (int *)((char *)&inst->s.data + v->offset);
@@ -791,22 +860,22 @@ static void clear_clocks(ModelInstance *inst)
     for (i = 0; i < inst->n_clocks; i++) *(int *)((char *)&inst->s.data + model_variables[inst->clocks[i]].offset) = 0;
 }
 
-void instance_refresh(ModelInstance *inst)
+Status instance_refresh(ModelInstance *inst, const char *function)
 {
-    refresh(inst);
+    return refresh(inst, function);
 }
 
 #if MODEL_HAS_EVENT_MODE
 Status instance_update_discrete_states(ModelInstance *inst)
 {
-    refresh(inst);
+    if (refresh(inst, "fmi3UpdateDiscreteStates") >= STATUS_ERROR) return STATUS_ERROR;
     inst->s.outputs_dirty = 1;
     return model_update_discrete_states(inst);
 }
 
 void instance_enter_step_mode(ModelInstance *inst)
 {
-    refresh(inst);
+    compute_outputs(inst);   /* Event Mode: no deferred check (that is for Step Mode) */
     model_enter_step_mode(inst);
     clear_clocks(inst);
     inst->s.outputs_dirty = 1;
@@ -835,7 +904,7 @@ static const VariableInfo *trial_outputs(ModelInstance *scratch, unsigned *eleme
     int i;
     unsigned k;
     scratch->s.outputs_dirty = 1;
-    refresh(scratch);
+    compute_outputs(scratch);
     if ((bad = non_finite_output(scratch, element)) != NULL) return bad;
     for (i = 0; i < MODEL_NUM_VARIABLES; i++) {
         const VariableInfo *v = &model_variables[i];
@@ -843,7 +912,7 @@ static const VariableInfo *trial_outputs(ModelInstance *scratch, unsigned *eleme
         if (v->type != TYPE_BOOLEAN || v->causality != CAUSALITY_INPUT) continue;
         for (k = 0; k < (v->dim ? v->dim : 1); k++) flags[k] = !flags[k];
         scratch->s.outputs_dirty = 1;
-        refresh(scratch);
+        compute_outputs(scratch);
         if ((bad = non_finite_output(scratch, element)) != NULL) return bad;
         for (k = 0; k < (v->dim ? v->dim : 1); k++) flags[k] = !flags[k];
     }

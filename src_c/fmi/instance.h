@@ -49,6 +49,9 @@ struct ModelInstance {
        step, the clocks cleared on leaving Event Mode */
     int n_float_outputs, n_clocks;
     short float_outputs[MODEL_NUM_VARIABLES], clocks[MODEL_NUM_VARIABLES];
+    /* the same outputs as runs of adjacent doubles in ModelData (byte offset, count): the finiteness scan */
+    int n_output_runs;
+    struct { size_t start; unsigned count; } output_runs[MODEL_NUM_VARIABLES];
 };
 
 ModelInstance *instance_new(const char *name, LogSink sink, AllocFn alloc, FreeFn free_memory, void *adapter_data);
@@ -92,8 +95,9 @@ Status instance_set_clock(ModelInstance *inst, const unsigned *vr, size_t nvr, c
 /* Event Mode: process pending inputs (refresh), then the model's update; leaving it clears every clock. */
 Status instance_update_discrete_states(ModelInstance *inst);
 void instance_enter_step_mode(ModelInstance *inst);
-/* Recompute the outputs if inputs changed (the model's update_outputs). */
-void instance_refresh(ModelInstance *inst);
+/* Recompute the outputs if inputs changed (the model's update_outputs); STATUS_ERROR for a non-finite one of a model
+ * with deferred outputs (instance.c, MODEL_DEFERRED_OUTPUTS). */
+Status instance_refresh(ModelInstance *inst, const char *function);
 /* The clock variable of vr (Clock type), or NULL with a logged message. */
 const VariableInfo *instance_clock(ModelInstance *inst, unsigned vr, const char *function);
 

@@ -36,10 +36,11 @@ extern const RigidChainCode *const rigid_chain_codes[];
 void rigid_chain_code_attach(RigidModel *model);
 
 /* The model of an FMU's parameters with its code attachment, built once after they change (chain_family.h):
- * `code` is an index into rigid_chain_codes (-1: none), not a pointer. All-zero bytes (valid = 0): rebuild at
- * the next use, as after a parameter set (MODEL_PARAMETERS_SET) or a restored FMU state (MODEL_STATE_RESTORED). */
+ * `code` is an index into rigid_chain_codes (-1: none); model.code is the pointer of that index, set only by the
+ * build, never trusted from a state. All-zero bytes (valid = 0): rebuild at the next use, as after a parameter set
+ * (MODEL_PARAMETERS_SET) or a restored FMU state (MODEL_STATE_RESTORED), which so never supplies the pointer. */
 typedef struct {
-    RigidModel model;   /* code NULL */
+    RigidModel model;   /* code: rigid_chain_codes[code], or NULL */
     int code;
     int status;         /* rigid_model_check(&model) */
     int valid;

@@ -52,6 +52,8 @@ typedef struct {
     const RigidSlaveGains *gains;
     const double *q_m, *q_s;
     const double *deficit_accel;   /* M_s^-1(q_s) tau_deficit, or NULL */
+    const double *c_ed0;           /* C_s(q_s, q^sd) e^d at the first evaluation's z (rk4's k1 at the entry), or NULL */
+    int *first;                    /* 1 until the first evaluation */
 } SlaveContext;
 
 static void slave_rhs(const void *ctx, double t, const double *z, double *dz)
@@ -60,7 +62,9 @@ static void slave_rhs(const void *ctx, double t, const double *z, double *dz)
     int i;
     (void)t;
     /* cannot fail: the frame (the only failure, M_s not SPD) was checked by the caller */
-    (void)rigid_slave_observer_derivatives_f(c->model, c->frame, c->gains, z, c->q_m, c->q_s, dz);
+    (void)rigid_slave_observer_derivatives_fc(c->model, c->frame, c->gains, z, c->q_m, c->q_s,
+                                              *c->first ? c->c_ed0 : NULL, dz);
+    *c->first = 0;
     if (c->deficit_accel != NULL)   /* e'' and q_s'' of the saturated loop (sampled.h) */
         for (i = 0; i < c->model->n; i++) {
             dz[c->model->n + i] += c->deficit_accel[i];
@@ -72,9 +76,16 @@ RigidStatus rigid_slave_step_f(const RigidModel *model, const RigidSlaveFrame *f
                                double *z, const double *q_m, const double *q_s, const double *tau_deficit, double h,
                                int substeps, Rk4Workspace *w)
 {
+    return rigid_slave_step_fc(model, frame, gains, z, q_m, q_s, tau_deficit, NULL, h, substeps, w);
+}
+
+RigidStatus rigid_slave_step_fc(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
+                                double *z, const double *q_m, const double *q_s, const double *tau_deficit,
+                                const double *c_ed0, double h, int substeps, Rk4Workspace *w)
+{
     double accel[RIGID_MAX_DOF];
     SlaveContext ctx;
-    int i, any = 0;
+    int i, any = 0, first = 1;
     if (model == NULL || frame == NULL || gains == NULL || z == NULL || q_m == NULL || q_s == NULL || w == NULL)
         return RIGID_ERR_ARGUMENT;
     if (model->n < 1 || model->n > RIGID_MAX_DOF) return RIGID_ERR_DOF;
@@ -84,6 +95,8 @@ RigidStatus rigid_slave_step_f(const RigidModel *model, const RigidSlaveFrame *f
     ctx.q_m = q_m;
     ctx.q_s = q_s;
     ctx.deficit_accel = NULL;
+    ctx.c_ed0 = c_ed0;
+    ctx.first = &first;
     for (i = 0; tau_deficit != NULL && i < model->n; i++) any |= tau_deficit[i] != 0.0;
     if (any) {   /* q_s is held over the step, so M_s(q_s)^-1 tau_deficit is too */
         rigid_cholesky_solve(model->n, frame->L, tau_deficit, accel);

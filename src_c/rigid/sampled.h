@@ -22,4 +22,9 @@ RigidStatus rigid_slave_step(const RigidModel *model, const RigidSlaveGains *gai
 RigidStatus rigid_slave_step_f(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
                                double *z, const double *q_m, const double *q_s, const double *tau_deficit, double h,
                                int substeps, Rk4Workspace *w);
+/* rigid_slave_step_f with c_ed0 = C_s(q_s, q^sd) e^d at the z given (out->c_ed of rigid_slave_outputs_f at this z
+ * and frame, or NULL): the first observer evaluation, at that z, reuses it. The same numbers. */
+RigidStatus rigid_slave_step_fc(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
+                                double *z, const double *q_m, const double *q_s, const double *tau_deficit,
+                                const double *c_ed0, double h, int substeps, Rk4Workspace *w);
 #endif

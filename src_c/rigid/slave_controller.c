@@ -36,13 +36,14 @@ RigidStatus rigid_slave_frame(const RigidModel *model, const double *q_s, RigidS
     return rigid_cholesky(model->n, frame->M, frame->L);
 }
 
+/* c_ed: C_s(q_s, q^sd) e^d at this z and frame when known, or NULL (computed here) */
 static RigidStatus slave_compute(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *k,
-                                 const double *z, const double *q_m, const double *q_s, int want,
+                                 const double *z, const double *q_m, const double *q_s, const double *c_ed, int want,
                                  RigidSlaveOutput *out)
 {
     const RigidKinematics *kin;
     const double *M, *L;
-    double C_ed[RIGID_MAX_DOF] = {0}, rhs[RIGID_MAX_DOF] = {0}, sol[RIGID_MAX_DOF];
+    double *C_ed, rhs[RIGID_MAX_DOF] = {0}, sol[RIGID_MAX_DOF];
     SlaveSignals s;
     int n, i;
     if (model == NULL || frame == NULL || k == NULL || z == NULL || q_m == NULL || q_s == NULL || out == NULL)
@@ -54,7 +55,12 @@ static RigidStatus slave_compute(const RigidModel *model, const RigidSlaveFrame 
     M = frame->M;
     L = frame->L;
     /* C_s(q_s, q^sd) e^d, shared by both observers and (2) */
-    rigid_coriolis_product_k(model, kin, s.qsd_hat, s.ed_hat, C_ed);
+    C_ed = out->c_ed;
+    for (i = n; i < RIGID_MAX_DOF; i++) C_ed[i] = 0.0;
+    if (c_ed != NULL)
+        for (i = 0; i < n; i++) C_ed[i] = c_ed[i];
+    else
+        rigid_coriolis_product_k(model, kin, s.qsd_hat, s.ed_hat, C_ed);
 
     if (want & WANT_DZ) {
         /* (4), and (6) with the measured e, not e^, in the Kp term: one sweep for both solves */
@@ -104,7 +110,7 @@ static RigidStatus slave_compute_at(const RigidModel *model, const RigidSlaveGai
     if (model == NULL || k == NULL || z == NULL || q_m == NULL || q_s == NULL || out == NULL)
         return RIGID_ERR_ARGUMENT;
     status = rigid_slave_frame(model, q_s, &frame);
-    return status != RIGID_OK ? status : slave_compute(model, &frame, k, z, q_m, q_s, want, out);
+    return status != RIGID_OK ? status : slave_compute(model, &frame, k, z, q_m, q_s, NULL, want, out);
 }
 
 RigidStatus rigid_slave_observer_derivatives(const RigidModel *model, const RigidSlaveGains *gains, const double *z,
@@ -158,18 +164,31 @@ RigidStatus rigid_slave_evaluate(const RigidModel *model, const RigidSlaveGains 
 RigidStatus rigid_slave_evaluate_f(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
                                    const double *z, const double *q_m, const double *q_s, RigidSlaveOutput *out)
 {
-    return slave_compute(model, frame, gains, z, q_m, q_s, WANT_DZ | WANT_ESTIMATES | WANT_TORQUE, out);
+    return slave_compute(model, frame, gains, z, q_m, q_s, NULL, WANT_DZ | WANT_ESTIMATES | WANT_TORQUE, out);
+}
+
+RigidStatus rigid_slave_outputs_f(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
+                                  const double *z, const double *q_m, const double *q_s, RigidSlaveOutput *out)
+{
+    return slave_compute(model, frame, gains, z, q_m, q_s, NULL, WANT_ESTIMATES | WANT_TORQUE, out);
 }
 
 RigidStatus rigid_slave_observer_derivatives_f(const RigidModel *model, const RigidSlaveFrame *frame,
                                                const RigidSlaveGains *gains, const double *z, const double *q_m,
                                                const double *q_s, double *dz)
 {
+    return rigid_slave_observer_derivatives_fc(model, frame, gains, z, q_m, q_s, NULL, dz);
+}
+
+RigidStatus rigid_slave_observer_derivatives_fc(const RigidModel *model, const RigidSlaveFrame *frame,
+                                                const RigidSlaveGains *gains, const double *z, const double *q_m,
+                                                const double *q_s, const double *c_ed, double *dz)
+{
     RigidSlaveOutput out;
     RigidStatus status;
     int i;
     if (dz == NULL) return RIGID_ERR_ARGUMENT;
-    status = slave_compute(model, frame, gains, z, q_m, q_s, WANT_DZ, &out);
+    status = slave_compute(model, frame, gains, z, q_m, q_s, c_ed, WANT_DZ, &out);
     if (status == RIGID_OK)
         for (i = 0; i < 4 * model->n; i++) dz[i] = out.dz[i];
     return status;

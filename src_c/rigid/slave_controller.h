@@ -27,6 +27,7 @@ typedef struct {
     double qmd[RIGID_MAX_DOF];          /* estimate of q_m' (8) */
     double qmdd[RIGID_MAX_DOF];         /* estimate of q_m'' (8), closed form */
     double tau[RIGID_MAX_DOF];          /* control (2) */
+    double c_ed[RIGID_MAX_DOF];         /* C_s(q_s, q^sd) e^d, shared by (4), (6) and (2) */
 } RigidSlaveOutput;
 
 /* What the controller needs of its model at one q_s: the kinematics, M_s(q_s) and its Cholesky factor. q_s is
@@ -52,9 +53,18 @@ RigidStatus rigid_slave_evaluate(const RigidModel *model, const RigidSlaveGains 
 /* rigid_slave_evaluate over a frame of rigid_slave_frame(model, q_s). */
 RigidStatus rigid_slave_evaluate_f(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
                                    const double *z, const double *q_m, const double *q_s, RigidSlaveOutput *out);
+/* The outputs alone over a frame: out->qmd, qmdd (8) and tau (2) as rigid_slave_evaluate_f gives them, out->dz not
+ * written (no observer solve). */
+RigidStatus rigid_slave_outputs_f(const RigidModel *model, const RigidSlaveFrame *frame, const RigidSlaveGains *gains,
+                                  const double *z, const double *q_m, const double *q_s, RigidSlaveOutput *out);
 /* rigid_slave_observer_derivatives over a frame of rigid_slave_frame(model, q_s): no kinematics, M_s or
  * factorization computed. */
 RigidStatus rigid_slave_observer_derivatives_f(const RigidModel *model, const RigidSlaveFrame *frame,
                                                const RigidSlaveGains *gains, const double *z, const double *q_m,
                                                const double *q_s, double *dz);
+/* The same with c_ed = C_s(q_s, q^sd) e^d at this z and frame already known (out->c_ed of an evaluation at them):
+ * the same numbers without the Coriolis pass. */
+RigidStatus rigid_slave_observer_derivatives_fc(const RigidModel *model, const RigidSlaveFrame *frame,
+                                                const RigidSlaveGains *gains, const double *z, const double *q_m,
+                                                const double *q_s, const double *c_ed, double *dz);
 #endif

@@ -10,6 +10,7 @@
 #include "sensors/encoder.h"
 #include "test_rigid_util.h"
 #include "unit.h"
+#include <string.h>
 
 #define NMAX RIGID_MAX_DOF
 
@@ -127,6 +128,20 @@ static void test_against_arm2_closed_form(void)
             CHECK(rel_diff(out.tau[i], tau_ref[i]) < 1e-12);
             CHECK(rigid_slave_torque(&m, &k, z, qm, qs, tau1) == RIGID_OK);
             CHECK_CLOSE(tau1[i], out.tau[i], 0.0);
+        }
+        {   /* the outputs alone (the FMUs' read of the outputs) over a frame: the same numbers, dz untouched */
+            RigidSlaveFrame frame;
+            RigidSlaveOutput only;
+            for (i = 0; i < 8; i++) only.dz[i] = -7.0;
+            CHECK(rigid_slave_frame(&m, qs, &frame) == RIGID_OK);
+            CHECK(rigid_slave_outputs_f(&m, &frame, &k, z, qm, qs, &only) == RIGID_OK);
+            for (i = 0; i < 8; i++) CHECK(only.dz[i] == -7.0);
+            for (i = 0; i < 2; i++) {
+                CHECK(rel_diff(only.tau[i], tau_ref[i]) < 1e-12);
+                CHECK(memcmp(&only.tau[i], &out.tau[i], sizeof(double)) == 0);
+                CHECK(memcmp(&only.qmd[i], &out.qmd[i], sizeof(double)) == 0);
+                CHECK(memcmp(&only.qmdd[i], &out.qmdd[i], sizeof(double)) == 0);
+            }
         }
     }
 }
@@ -330,6 +345,22 @@ static void test_slave_step_equals_rk4_of_the_derivatives(void)
         rk4_integrate(deficit_rhs, &dc, 0.0, 5e-4, 2, 16, zref, &w);
         CHECK(rigid_slave_step(&m, &k, z, dc.o.qm, dc.o.qs, with ? deficit : NULL, 5e-4, 2, &w) == RIGID_OK);
         for (i = 0; i < 16; i++) CHECK_CLOSE(z[i], zref[i], 0.0);
+        {   /* the outputs' C_s(q_s, q^sd) e^d at the entry z for the first evaluation (the FMU's doStep): the same
+             * bits; a wrong one given changes them (it is used) */
+            RigidSlaveFrame frame;
+            RigidSlaveOutput out;
+            double z0[16], zc[16], zw[16], wrong[4];
+            for (i = 0; i < 16; i++) z0[i] = zc[i] = zw[i] = 0.02 * (i % 5) - 0.03;
+            CHECK(rigid_slave_frame(&m, dc.o.qs, &frame) == RIGID_OK);
+            CHECK(rigid_slave_outputs_f(&m, &frame, &k, z0, dc.o.qm, dc.o.qs, &out) == RIGID_OK);
+            CHECK(rigid_slave_step_fc(&m, &frame, &k, zc, dc.o.qm, dc.o.qs, with ? deficit : NULL, out.c_ed, 5e-4, 2,
+                                      &w) == RIGID_OK);
+            for (i = 0; i < 16; i++) CHECK(memcmp(&zc[i], &zref[i], sizeof(double)) == 0);
+            for (i = 0; i < 4; i++) wrong[i] = out.c_ed[i] + 1.0;
+            CHECK(rigid_slave_step_fc(&m, &frame, &k, zw, dc.o.qm, dc.o.qs, with ? deficit : NULL, wrong, 5e-4, 2,
+                                      &w) == RIGID_OK);
+            CHECK(zw[4] != zref[4]);
+        }
     }
     sp.m1 = sp.m2 = sp.m4 = sp.m5 = sp.m_tool = sp.I2 = sp.I4 = sp.I5 = 0.0;
     for (i = 0; i < 4; i++) sp.motor_inertia[i] = 0.0;

@@ -16,6 +16,10 @@ int main(void)
     FIELD(data.internal.frame.q_s);
     FIELD(data.internal.frame.frame);
 #endif
+#ifdef RIGID_PLANT_STATE_H
+    FIELD(data.internal.desired.valid);
+    FIELD(data.internal.desired.q);
+#endif
 #if defined RIGID_CONTROLLER_STATE_H || defined RIGID_PLANT_STATE_H
     FIELD(data.internal.chain_code.model);
     FIELD(data.internal.chain_code.valid);

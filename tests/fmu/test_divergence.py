@@ -16,7 +16,7 @@ import re
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from .fmus import archive
+from .fmus import GENERATED_NAMES, NAMES, archive
 from .loop import Fmu
 from .test_any_step import CASES, IDS, RIGID_MASTERS, _table
 
@@ -88,3 +88,56 @@ def test_a_link_wound_up_is_reported_at_the_position_bound(name, tmp_path):
     match = DIVERGED.search(errors[0])
     assert match and match[2] in ("q", "theta") and abs(float(match[4])) > BOUND[match[2]], errors
     assert "turns this far" in errors[0]
+
+
+# The rigid slave controllers defer their outputs after a step (MODEL_DEFERRED_OUTPUTS, src_c/fmi/instance.c): doStep
+# checks the observer state (4), (6) against the plant's bounds, and a non-finite output is the error of the call that
+# computes it.
+def _start(name: str, variable: str) -> list[float]:
+    return next(v["start"] for v in _table(name)["variable"] if v["name"] == variable)
+
+
+RIGID_CONTROLLERS = [(n, fmi) for n in sorted(set(NAMES) | GENERATED_NAMES) if n.endswith("SlaveController")
+                     and any(v["name"] == "Lp1" for v in _table(n)["variable"]) for fmi in (2, 3) if archive(n, fmi).exists()]
+OBSERVER_DIVERGED = re.compile(r"doStep at t = (\S+): the solution diverged: (e_hat|ed_hat|qs_hat|qsd_hat)\[(\d+)\] "
+                               r"= ([^\s,]+)")
+
+
+@pytest.mark.parametrize("name,fmi", RIGID_CONTROLLERS, ids=[f"{n}-fmi{f}" for n, f in RIGID_CONTROLLERS])
+def test_absurd_controller_gains_are_reported_by_dostep_from_the_observers(name, fmi, tmp_path):
+    """Kp = 1e9 on every joint against a held error e = 0.1 rad (no torque limit): q^sd' of (6) gains about
+    M_s^-1 Kp e per second, far past any robot's speed within the first steps. doStep fails naming the estimate and
+    its value beyond the speed bound 1e4 (or not finite)."""
+    joints = int(_table(name)["fmu"]["joints"])
+    values = {f"{p}[{j + 1}]": v for p, v in (("Kp", 1e9), ("tau_max", 0.0)) for j in range(joints)}
+    values["q_s[1]"] = _start(name, "q_m")[0] + 0.1
+    errors = _diverge(name, fmi, tmp_path, values)
+    assert errors, "no error logged"
+    match = OBSERVER_DIVERGED.search(errors[0])
+    assert match, errors
+    assert 0.0 < float(match[1]) <= 1.0 and 1 <= int(match[3]) <= joints
+    value = float(match[4])
+    assert not math.isfinite(value) or (match[2] in ("ed_hat", "qsd_hat") and abs(value) > 1.0e4), errors[0]
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_a_non_finite_output_is_the_error_of_the_get_that_computes_it(fmi, tmp_path):
+    """Finite inputs q_s = 1.5e308, q_m = -1.5e308 (accepted: no range) give e = q_s - q_m = 3e308, beyond the
+    largest double (1.8e308): the outputs computed from them at the next read are not finite. The read fails and
+    names the output; the instance is then in the error state and refuses doStep."""
+    f = Fmu(archive("Arm2SlaveController", fmi), "overflow", tmp_path)
+    try:
+        f.enter_init(0.0)
+        f.slave.exitInitializationMode()
+        f.slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=5e-4)
+        f.set("q_s[1]", 1.5e308)
+        f.set("q_m[1]", -1.5e308)
+        with pytest.raises(FMICallException):
+            f.get("e[1]")
+        errors = [m for status, m in f.messages if status >= 3]
+        assert errors and re.search(r"Get(Real|Float64): the solution diverged: output \w+\[\d\] is not finite "
+                                    r"at t = 0.0005", errors[0]), errors
+        with pytest.raises(FMICallException):
+            f.slave.doStep(currentCommunicationPoint=5e-4, communicationStepSize=5e-4)
+    finally:
+        f.slave.freeInstance()

@@ -1,9 +1,10 @@
 """A restored FMU state never supplies the rigid FMUs' caches (MODEL_STATE_RESTORED, fmus/shared/rigid_*_state.h).
 
 The caches live in the model state and so in every serialized state: the controller's frame (kinematics, M_s and
-its factor of the last q_s, reused while q_s is byte for byte the same and no parameter was set) and the model of
-the parameters with its attachment to the generated chain code (an index; only the generated URDF FMUs have
-code). A forged state keeps the cache key valid (its valid flag set, the state's own q_s) and changes what it
+its factor of the last q_s, reused while q_s is byte for byte the same and no parameter was set; with it the
+outputs' Coriolis product C_s(q_s, q^sd) e^d for the next step's first observer evaluation, which a rebuilt frame
+drops), the masters' desired motion of the last t, and the model of the parameters with its attachment to the generated chain code (an
+index; only the generated URDF FMUs have code). A forged state keeps the cache key valid (its valid flag set, the state's own q_s) and changes what it
 maps to; deserialized
 into a fresh instance, its next steps must give bit for bit what the genuine state's restore gives. That holds
 only when the restore drops the caches: the trial evaluation that validates a state (a NaN frame would be refused)
@@ -39,6 +40,8 @@ def includes(name: str, header: str) -> bool:
 FRAME_FMUS = [n for n in fmus.NAMES if includes(n, "rigid_controller_state.h")]
 CODE_FMUS = [n for n in fmus.NAMES if includes(n, "chain_family.h")
              and (includes(n, "rigid_controller_state.h") or includes(n, "rigid_plant_state.h"))]
+# the desired motion: the rigid masters (hand-written and generated)
+MASTER_FMUS = [n for n in fmus.NAMES if n.endswith("MasterRobot") and includes(n, "rigid_plant_state.h")]
 
 
 def archive_of(name: str, fmi: int) -> pathlib.Path:
@@ -133,6 +136,7 @@ def replaced(state: bytes, at: int, lay, name: str, value: bytes) -> bytes:
 
 def test_the_rigid_fmus_are_found():
     assert {"Arm2SlaveController", "Cft4SlaveController"} <= set(FRAME_FMUS)
+    assert {"Arm2MasterRobot", "Cft4MasterRobot"} <= set(MASTER_FMUS)
     if "PandaSlaveController" in fmus.NAMES:   # `make robots`
         assert {"PandaSlaveController", "PandaSlavePlant", "PandaMasterRobot"} <= set(CODE_FMUS)
 
@@ -164,6 +168,25 @@ def test_a_forged_controller_frame_is_not_used(tmp_path, name, fmi, forgery):
         wrong_frame = field(moved, at, lay, "data.internal.frame.frame")
     assert wrong_frame != field(genuine, at, lay, "data.internal.frame.frame")
     forged = replaced(genuine, at, lay, "data.internal.frame.frame", wrong_frame)
+    assert run.restored_steps(forged) == run.restored_steps(genuine)
+    run.f.free()
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+@pytest.mark.parametrize("name", MASTER_FMUS)
+def test_a_forged_desired_motion_is_not_used(tmp_path, name, fmi):
+    """The master's q_d of the last t (the outputs at a servo tick, read again by the tick's sample in the next
+    doStep): another q_d under the state's own key would change the PID torque of that step. The restore drops it."""
+    path = archive_of(name, fmi)
+    lay = layout(path, tmp_path)
+    run = Run(path, tmp_path)
+    at = run.body(lay)
+    genuine = run.state
+    assert struct.unpack("<i", field(genuine, at, lay, "data.internal.desired.valid"))[0], "no desired motion kept"
+    n = lay["data.internal.desired.q"][1] // 8
+    wrong = struct.pack(f"<{n}d", *[x + 0.5 for x in struct.unpack(f"<{n}d", field(genuine, at, lay,
+                                                                                     "data.internal.desired.q"))])
+    forged = replaced(genuine, at, lay, "data.internal.desired.q", wrong)
     assert run.restored_steps(forged) == run.restored_steps(genuine)
     run.f.free()
 

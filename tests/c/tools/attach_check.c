@@ -17,11 +17,11 @@ int main(void)
     model_of(&d, &m);
     printf("%d\n", m.links.code != NULL);
 #else
-    RigidModel m;
+    const RigidModel *m;   /* the rigid families' model_of: a pointer to the model of the parameters */
     memset(&d, 0, sizeof d);
     model_set_start_values(&d);
     model_of(&d, &m);
-    printf("%d\n", m.code != NULL);
+    printf("%d\n", m->code != NULL);
 #endif
     return 0;
 }
