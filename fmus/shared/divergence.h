@@ -10,14 +10,19 @@
  * (link side) turns this far; the n = 1 closed form (flex/flex1_closed.h) stays finite at any angle, so without it
  * a divergent flex1 loop could wind up its angles with sin, cos still finite */
 #define DIVERGED_POSITION 1.0e3
+/* |an observer's estimate of a joint speed| (the rigid slave controllers' (4), (6)): a high-gain observer peaks far
+ * above the true speeds in a transient (the Cft4 controller alone at 1.5 x its stable step: 1.2e4 rad/s after four
+ * steps), so 1e4 x DIVERGED_SPEED; a divergent loop passes it long before the torque (2) overflows */
+#define DIVERGED_ESTIMATE 1.0e8
 
-enum { DIVERGE_FINITE = 0, DIVERGE_SPEED = 1, DIVERGE_POSITION = 2 };
+enum { DIVERGE_FINITE = 0, DIVERGE_SPEED = 1, DIVERGE_POSITION = 2, DIVERGE_ESTIMATE = 3 };
 
 /* 1 (with a logged error) when x[0..n-1], named name[1..n], has an element that is not finite or, by kind, beyond
- * DIVERGED_SPEED (DIVERGE_SPEED) or DIVERGED_POSITION (DIVERGE_POSITION). */
+ * DIVERGED_SPEED (DIVERGE_SPEED), DIVERGED_POSITION (DIVERGE_POSITION) or DIVERGED_ESTIMATE (DIVERGE_ESTIMATE). */
 static int state_diverged(ModelInstance *inst, double t, const char *name, const double *x, int n, int kind)
 {
-    double bound = kind == DIVERGE_SPEED ? DIVERGED_SPEED : DIVERGED_POSITION;
+    double bound = kind == DIVERGE_SPEED ? DIVERGED_SPEED : kind == DIVERGE_ESTIMATE ? DIVERGED_ESTIMATE
+                                                                                     : DIVERGED_POSITION;
     int i;
     for (i = 0; i < n; i++) {
         if (!isfinite(x[i])) {
@@ -28,7 +33,7 @@ static int state_diverged(ModelInstance *inst, double t, const char *name, const
         if (kind != DIVERGE_FINITE && fabs(x[i]) > bound) {
             fmu_log_error(inst, "doStep at t = %g: the solution diverged: %s[%d] = %g, beyond %g (no robot joint "
                                 "%s): the loop is unstable at this step or with these gains", t, name, i + 1, x[i],
-                          bound, kind == DIVERGE_SPEED ? "moves this fast" : "turns this far");
+                          bound, kind == DIVERGE_POSITION ? "turns this far" : "moves this fast");
             return 1;
         }
     }

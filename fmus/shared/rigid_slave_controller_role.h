@@ -127,8 +127,8 @@ void model_update_outputs(ModelInstance *inst)
     }
 }
 
-/* The observer state (4), (6) at t leaves any robot's bound (divergence.h, the plant's bounds: the estimates of q_s
- * and e finite, those of the speeds within DIVERGED_SPEED): logged, 1. The outputs are deferred
+/* The observer state (4), (6) at t leaves any robot's bound (divergence.h: the estimates of q_s and e finite, those
+ * of the speeds within DIVERGED_ESTIMATE): logged, 1. The outputs are deferred
  * (MODEL_DEFERRED_OUTPUTS, rigid_controller_state.h), so doStep reports a divergence from its state, before the
  * torque (2) computed from it can overflow; a non-finite output is still the error of the call that computes it
  * (src_c/fmi/instance.c). Named by the outputs that copy the state. */
@@ -136,9 +136,9 @@ static int observers_diverged(ModelInstance *inst, double t)
 {
     const double *z = fmu_data(inst)->internal.z;
     return state_diverged(inst, t, "e_hat", z, N, DIVERGE_FINITE) ||
-           state_diverged(inst, t, "ed_hat", z + N, N, DIVERGE_SPEED) ||
+           state_diverged(inst, t, "ed_hat", z + N, N, DIVERGE_ESTIMATE) ||
            state_diverged(inst, t, "qs_hat", z + 2 * N, N, DIVERGE_FINITE) ||
-           state_diverged(inst, t, "qsd_hat", z + 3 * N, N, DIVERGE_SPEED);
+           state_diverged(inst, t, "qsd_hat", z + 3 * N, N, DIVERGE_ESTIMATE);
 }
 
 Status model_do_step(ModelInstance *inst, double t, double h)

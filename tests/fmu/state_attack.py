@@ -98,9 +98,11 @@ class Attack:
         self.s.exitInitializationMode()
         for k in range(STEPS):
             self.s.doStep(currentCommunicationPoint=k * self.h, communicationStepSize=self.h)
+        # read first: an FMU with deferred outputs (src_c/fmi/instance.c) computes them here, so the Step Mode state
+        # below differs from the Terminated one in the call-sequence word only
+        self.reference_outputs = self.outputs()
         self.step_state = self.s.getFMUState()
         self.step_bytes = self.s.serializeFMUState(self.step_state)
-        self.reference_outputs = self.outputs()
         self.s.terminate()
         term = self.s.getFMUState()
         self.term_bytes = self.s.serializeFMUState(term)

@@ -107,7 +107,7 @@ OBSERVER_DIVERGED = re.compile(r"doStep at t = (\S+): the solution diverged: (e_
 def test_absurd_controller_gains_are_reported_by_dostep_from_the_observers(name, fmi, tmp_path):
     """Kp = 1e9 on every joint against a held error e = 0.1 rad (no torque limit): q^sd' of (6) gains about
     M_s^-1 Kp e per second, far past any robot's speed within the first steps. doStep fails naming the estimate and
-    its value beyond the speed bound 1e4 (or not finite)."""
+    its value beyond the estimates' bound 1e8 (divergence.h) or not finite."""
     joints = int(_table(name)["fmu"]["joints"])
     values = {f"{p}[{j + 1}]": v for p, v in (("Kp", 1e9), ("tau_max", 0.0)) for j in range(joints)}
     values["q_s[1]"] = _start(name, "q_m")[0] + 0.1
@@ -117,7 +117,7 @@ def test_absurd_controller_gains_are_reported_by_dostep_from_the_observers(name,
     assert match, errors
     assert 0.0 < float(match[1]) <= 1.0 and 1 <= int(match[3]) <= joints
     value = float(match[4])
-    assert not math.isfinite(value) or (match[2] in ("ed_hat", "qsd_hat") and abs(value) > 1.0e4), errors[0]
+    assert not math.isfinite(value) or (match[2] in ("ed_hat", "qsd_hat") and abs(value) > 1.0e8), errors[0]
 
 
 @pytest.mark.parametrize("fmi", [2, 3])
