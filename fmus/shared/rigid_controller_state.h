@@ -22,6 +22,9 @@ typedef struct {
     } frame;
     RigidChainCodeCache chain_code;               /* chain_family.h: the model of the parameters */
 } ModelInternal;
+/* A serialized state carries no code address (the model's pointer into rigid_chain_codes; restored states drop
+ * it and rebuild from the index anyway). */
+#define MODEL_STATE_SERIALIZED(internal) ((internal)->chain_code.model.code = NULL)
 /* A restored FMU state recomputes the frame and the code attachment (src_c/fmi/instance.c): a state written
  * elsewhere cannot supply them. */
 #define MODEL_STATE_RESTORED(internal) \

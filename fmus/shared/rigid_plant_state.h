@@ -13,6 +13,9 @@ typedef struct {
     } desired;
     RigidChainCodeCache chain_code;               /* chain_family.h: the model of the parameters */
 } ModelInternal;
+/* A serialized state carries no code address (the model's pointer into rigid_chain_codes; restored states drop
+ * it and rebuild from the index anyway). */
+#define MODEL_STATE_SERIALIZED(internal) ((internal)->chain_code.model.code = NULL)
 /* A restored FMU state recomputes the code attachment and the desired motion (src_c/fmi/instance.c). */
 #define MODEL_STATE_RESTORED(internal) \
     do { memset(&(internal)->chain_code, 0, sizeof (internal)->chain_code); \

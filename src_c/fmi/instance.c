@@ -638,7 +638,11 @@ Status instance_set(ModelInstance *inst, VariableType type, const unsigned *vr, 
 }
 
 /* A model whose ModelInternal holds caches (results of its own inputs, kept to skip recomputation) defines
- * MODEL_STATE_RESTORED(internal) in its binding.h to drop them: a restored state never supplies them. */
+ * MODEL_STATE_RESTORED(internal) in its binding.h to drop them: a restored state never supplies them; and
+ * MODEL_STATE_SERIALIZED(internal) to clear, in the serialized copy, what must not leave the process. */
+#ifndef MODEL_STATE_SERIALIZED
+#define MODEL_STATE_SERIALIZED(internal) ((void)(internal))
+#endif
 #ifndef MODEL_STATE_RESTORED
 #define MODEL_STATE_RESTORED(internal) ((void)(internal))
 #endif
@@ -1015,7 +1019,11 @@ Status instance_serialize(ModelInstance *inst, const void *state, unsigned char 
     header.size = (unsigned)sizeof(InstanceSnapshot);
     snprintf(header.guid, sizeof header.guid, "%s", MODEL_GUID);
     memcpy(buffer, &header, sizeof header);
-    memcpy(buffer + sizeof header, &saved->s, sizeof saved->s);
+    {   /* MODEL_STATE_SERIALIZED: what must not leave the process (a code address) is cleared in the copy */
+        InstanceSnapshot copy = saved->s;
+        MODEL_STATE_SERIALIZED(&copy.data.internal);
+        memcpy(buffer + sizeof header, &copy, sizeof copy);
+    }
     return STATUS_OK;
 }
 

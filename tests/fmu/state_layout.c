@@ -22,6 +22,7 @@ int main(void)
 #endif
 #if defined RIGID_CONTROLLER_STATE_H || defined RIGID_PLANT_STATE_H
     FIELD(data.internal.chain_code.model);
+    FIELD(data.internal.chain_code.model.code);
     FIELD(data.internal.chain_code.valid);
     FIELD(data.internal.chain_code.code);
 #endif

@@ -212,3 +212,19 @@ def test_a_forged_code_attachment_is_not_used(tmp_path, name, fmi):
     assert heavier.restored_steps(forged) == heavier.restored_steps(genuine)
     defaults.f.free()
     heavier.f.free()
+
+
+@pytest.mark.parametrize("fmi", (2, 3))
+@pytest.mark.parametrize("name", CODE_FMUS)
+def test_a_serialized_state_carries_no_code_address(tmp_path, name, fmi):
+    """The instance's model points at its generated code (model.code); the serialized bytes hold the index only
+    (MODEL_STATE_SERIALIZED): no address of the binary leaves the process."""
+    path = archive_of(name, fmi)
+    lay = layout(path, tmp_path)
+    run = Run(path, tmp_path)
+    at = run.body(lay)
+    assert struct.unpack("<i", field(run.state, at, lay, "data.internal.chain_code.code"))[0] >= 0, "no code attached"
+    assert struct.unpack("<i", field(run.state, at, lay, "data.internal.chain_code.valid"))[0], "no model cached"
+    pointer = "data.internal.chain_code.model.code"
+    assert field(run.state, at, lay, pointer) == bytes(lay[pointer][1])
+    run.f.free()
